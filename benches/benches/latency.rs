@@ -1,0 +1,2 @@
+//! Latency benchmark (placeholder until the benchmark issue lands).
+fn main() {}

@@ -1,0 +1,38 @@
+//! refgov-core: the per-sample work of the refgov reference governor.
+//!
+//! Offline design (models, admissible-set rows) happens in Python; this crate takes the
+//! precomputed closed-loop model and constraint rows once ([`Governor::new`], allocation allowed)
+//! and then does the per-sample work ([`Governor::step`]) without allocating or panicking:
+//!
+//! 1. the unconstrained one-step MPC reference `r_opt` (paper eq. (3)-(7)), reduced offline to a
+//!    gain vector so that it costs one dot product per sample ([`prediction`]);
+//! 2. one pass over the `q (kappa + 1)` rows `h x + g r <= m` of the maximal output admissible
+//!    set, giving the interval of admissible constant references ([`rows`]);
+//! 3. the scalar-governor blend `r(alpha) = (1 - alpha) rbar + alpha r_opt` with a sign-aware
+//!    largest admissible `alpha`, and a documented fallback when none exists ([`governor`]).
+//!
+//! [`sim`] runs whole closed-loop simulations (plant and controller as separate discrete blocks)
+//! for the Python studies. The crate is `no_std` (with `alloc`) when built without the default
+//! `std` feature, so it can go into firmware.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![forbid(unsafe_code)]
+
+extern crate alloc;
+
+pub mod error;
+pub mod governor;
+pub mod prediction;
+pub mod rows;
+pub mod sim;
+
+pub use error::Error;
+pub use governor::{
+    AlphaRule, Decision, Fallback, Governor, Guarantee, Options, RbarRule, Status,
+};
+pub use prediction::Prediction;
+pub use rows::{ConstraintRows, Interval};
+pub use sim::{simulate, Controller, Plant, SimOptions, Trace};
+
+/// Largest magnitude accepted for a state or reference entry. Bounding inputs (checked in O(n))
+/// guarantees that no row product can overflow, so the row scan needs no per-row NaN guard.
+pub const INPUT_LIMIT: f64 = 1e150;

@@ -1,0 +1,213 @@
+//! Closed-loop simulation with the plant and the controller as separate discrete blocks.
+//!
+//! This is the batched form the Python studies call: one call runs a whole impulse response
+//! (thousands of samples) in Rust. The loop per sample is the one a real controller runs:
+//! measure y, let the governor (if any) choose r, controller output u = C_c x_c + D_c (r - y),
+//! optional saturation of the plant input (with optional anti-windup), then both blocks advance.
+//! The closed-loop state handed to the governor is `x = [x_p, x_c]`.
+
+use alloc::vec::Vec;
+use nalgebra::{DMatrix, DVector, RowDVector};
+
+use crate::error::{check_finite, Error};
+use crate::governor::Governor;
+
+/// Discrete plant `x_p+ = A_p x_p + B_p u + B_w w`, `y = C_p x_p`.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    /// State matrix A_p (np x np).
+    pub a: DMatrix<f64>,
+    /// Control input column B_p (np).
+    pub b: DVector<f64>,
+    /// Output row C_p (np).
+    pub c: RowDVector<f64>,
+    /// Disturbance input column B_w (np); the usual choice is B_p (force at the plant input).
+    pub bw: DVector<f64>,
+}
+
+/// Discrete controller `x_c+ = A_c x_c + B_c e`, `u = C_c x_c + D_c e`, `e = r - y`.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    /// State matrix A_c (nc x nc).
+    pub a: DMatrix<f64>,
+    /// Error input column B_c (nc).
+    pub b: DVector<f64>,
+    /// Output row C_c (nc).
+    pub c: RowDVector<f64>,
+    /// Feedthrough D_c.
+    pub d: f64,
+}
+
+/// Saturation and anti-windup of the plant input.
+#[derive(Debug, Clone, Default)]
+pub struct SimOptions {
+    /// Plain clipping of the plant input at +-u_sat; `None` = no saturation in the loop.
+    pub u_sat: Option<f64>,
+    /// Back-calculation gain (nc): `x_c+ += aw_gain (u - u_cmd)`.
+    pub aw_gain: Option<DVector<f64>>,
+    /// Conditional integration: hold x_c while saturated and the error pushes further.
+    pub conditional: bool,
+}
+
+/// Output buffers, one entry per sample (`x`: N x n row-major, state before the step).
+pub struct Trace<'a> {
+    /// Applied reference.
+    pub r: &'a mut [f64],
+    /// Governor alpha (1 without a governor).
+    pub alpha: &'a mut [f64],
+    /// Unconstrained MPC reference (r* without a governor).
+    pub r_opt: &'a mut [f64],
+    /// [`crate::Status`] code.
+    pub status: &'a mut [u8],
+    /// [`crate::Guarantee`] code.
+    pub guarantee: &'a mut [u8],
+    /// Plant input after saturation.
+    pub u: &'a mut [f64],
+    /// Controller output before saturation.
+    pub u_cmd: &'a mut [f64],
+    /// Measured output y.
+    pub y: &'a mut [f64],
+    /// Closed-loop state `[x_p, x_c]` at the start of each sample.
+    pub x: &'a mut [f64],
+}
+
+fn check_block(
+    name: [&'static str; 3],
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    c: &RowDVector<f64>,
+) -> Result<usize, Error> {
+    let n = a.nrows();
+    if n == 0 || a.ncols() != n {
+        return Err(Error::Range(name[0], "must be a nonempty square matrix"));
+    }
+    if b.len() != n {
+        return Err(Error::Shape(name[1], n, b.len()));
+    }
+    if c.len() != n {
+        return Err(Error::Shape(name[2], n, c.len()));
+    }
+    check_finite(name[0], a.iter())?;
+    check_finite(name[1], b.iter())?;
+    check_finite(name[2], c.iter())?;
+    Ok(n)
+}
+
+/// Runs `w.len()` samples from `x_p0`, `x_c0`. `r_star` has one entry per sample.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate(
+    plant: &Plant,
+    ctrl: &Controller,
+    w: &[f64],
+    r_star: &[f64],
+    mut governor: Option<&mut Governor>,
+    opts: &SimOptions,
+    xp0: &DVector<f64>,
+    xc0: &DVector<f64>,
+    out: Trace<'_>,
+) -> Result<(), Error> {
+    let np = check_block(["ap", "bp", "cp"], &plant.a, &plant.b, &plant.c)?;
+    let nc = check_block(["ac", "bc", "cc"], &ctrl.a, &ctrl.b, &ctrl.c)?;
+    let n = np + nc;
+    let steps = w.len();
+    if plant.bw.len() != np {
+        return Err(Error::Shape("bw", np, plant.bw.len()));
+    }
+    check_finite("bw", plant.bw.iter())?;
+    check_finite("dc", [&ctrl.d])?;
+    check_finite("w", w.iter())?;
+    check_finite("r_star", r_star.iter())?;
+    if r_star.len() != steps {
+        return Err(Error::Shape("r_star", steps, r_star.len()));
+    }
+    if xp0.len() != np {
+        return Err(Error::Shape("xp0", np, xp0.len()));
+    }
+    if xc0.len() != nc {
+        return Err(Error::Shape("xc0", nc, xc0.len()));
+    }
+    check_finite("xp0", xp0.iter())?;
+    check_finite("xc0", xc0.iter())?;
+    if let Some(u_sat) = opts.u_sat {
+        if !(u_sat.is_finite() && u_sat > 0.0) {
+            return Err(Error::Range("u_sat", "must be finite and positive"));
+        }
+    }
+    if let Some(k) = &opts.aw_gain {
+        if k.len() != nc {
+            return Err(Error::Shape("aw_gain", nc, k.len()));
+        }
+        check_finite("aw_gain", k.iter())?;
+    }
+    if let Some(gov) = governor.as_deref() {
+        if gov.n() != n {
+            return Err(Error::Shape("governor (states)", n, gov.n()));
+        }
+    }
+    for (len, name) in [
+        (out.r.len(), "trace r"),
+        (out.alpha.len(), "trace alpha"),
+        (out.r_opt.len(), "trace r_opt"),
+        (out.status.len(), "trace status"),
+        (out.guarantee.len(), "trace guarantee"),
+        (out.u.len(), "trace u"),
+        (out.u_cmd.len(), "trace u_cmd"),
+        (out.y.len(), "trace y"),
+    ] {
+        if len != steps {
+            return Err(Error::Shape(name, steps, len));
+        }
+    }
+    if out.x.len() != steps * n {
+        return Err(Error::Shape("trace x", steps * n, out.x.len()));
+    }
+
+    let mut xp = xp0.clone();
+    let mut xc = xc0.clone();
+    let (mut xp_next, mut xc_next) = (xp.clone(), xc.clone());
+    let mut x: Vec<f64> = Vec::with_capacity(n);
+    x.resize(n, 0.0);
+    for k in 0..steps {
+        x[..np].copy_from_slice(xp.as_slice());
+        x[np..].copy_from_slice(xc.as_slice());
+        out.x[k * n..(k + 1) * n].copy_from_slice(&x);
+        let y = plant.c.dot(&xp.transpose());
+        let (r, alpha, r_opt, status, guarantee) = match governor.as_deref_mut() {
+            Some(gov) => {
+                let d = gov.step(&x, r_star[k]);
+                (d.r, d.alpha, d.r_opt, d.status as u8, d.guarantee as u8)
+            }
+            None => (r_star[k], 1.0, r_star[k], 0, 0),
+        };
+        let e = r - y;
+        let u_cmd = ctrl.c.dot(&xc.transpose()) + ctrl.d * e;
+        let u = match opts.u_sat {
+            Some(lim) => u_cmd.clamp(-lim, lim),
+            None => u_cmd,
+        };
+        let saturated = u != u_cmd;
+        if opts.conditional && saturated && e * u_cmd > 0.0 {
+            xc_next.copy_from(&xc);
+        } else {
+            xc_next.gemv(1.0, &ctrl.a, &xc, 0.0);
+            xc_next.axpy(e, &ctrl.b, 1.0);
+            if let Some(kaw) = &opts.aw_gain {
+                xc_next.axpy(u - u_cmd, kaw, 1.0);
+            }
+        }
+        xp_next.gemv(1.0, &plant.a, &xp, 0.0);
+        xp_next.axpy(u, &plant.b, 1.0);
+        xp_next.axpy(w[k], &plant.bw, 1.0);
+        core::mem::swap(&mut xp, &mut xp_next);
+        core::mem::swap(&mut xc, &mut xc_next);
+        out.r[k] = r;
+        out.alpha[k] = alpha;
+        out.r_opt[k] = r_opt;
+        out.status[k] = status;
+        out.guarantee[k] = guarantee;
+        out.u[k] = u;
+        out.u_cmd[k] = u_cmd;
+        out.y[k] = y;
+    }
+    Ok(())
+}

@@ -1,0 +1,1 @@
+//! Fixed-period real-time loop and a simulated linear-motor stage (std only).
