@@ -1,5 +1,17 @@
 //! Thin PyO3 binding of refgov-core, compiled as `refgov._core`.
+//!
+//! Only translation lives here: numpy arrays in, validated into nalgebra blocks, core calls,
+//! numpy arrays out; core errors become `ValueError`s that name the argument.
 use pyo3::prelude::*;
 
+mod convert;
+mod governor;
+mod sim;
+
 #[pymodule]
-mod _core {}
+mod _core {
+    #[pymodule_export]
+    use super::governor::{Decision, Governor};
+    #[pymodule_export]
+    use super::sim::simulate;
+}

@@ -1,0 +1,260 @@
+//! `refgov._core.Governor` and `refgov._core.Decision`.
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use refgov_core as core;
+
+use crate::convert::{matrix, row, square, value_error, vector};
+
+/// Status names, indexed by the core's `Status` code.
+pub const STATUS: [&str; 4] = ["admissible", "fallback", "invalid_input", "inadmissible"];
+/// Guarantee names, indexed by the core's `Guarantee` code.
+pub const GUARANTEE: [&str; 3] = ["all_future", "current_sample", "none"];
+
+/// The result of one governor step.
+#[pyclass(frozen, module = "refgov._core")]
+pub struct Decision {
+    /// Applied reference [m].
+    #[pyo3(get)]
+    r: f64,
+    /// Blend factor of r(alpha) = (1 - alpha) rbar + alpha r_opt.
+    #[pyo3(get)]
+    alpha: f64,
+    /// Unconstrained MPC reference [m].
+    #[pyo3(get)]
+    r_opt: f64,
+    /// "admissible", "fallback", "invalid_input" or "inadmissible".
+    #[pyo3(get)]
+    status: &'static str,
+    /// "all_future", "current_sample" or "none".
+    #[pyo3(get)]
+    guarantee: &'static str,
+}
+
+#[pymethods]
+impl Decision {
+    fn __repr__(&self) -> String {
+        format!(
+            "Decision(r={:e}, alpha={}, r_opt={:e}, status='{}', guarantee='{}')",
+            self.r, self.alpha, self.r_opt, self.status, self.guarantee
+        )
+    }
+}
+
+impl From<core::Decision> for Decision {
+    fn from(d: core::Decision) -> Self {
+        Self {
+            r: d.r,
+            alpha: d.alpha,
+            r_opt: d.r_opt,
+            status: STATUS[d.status as usize],
+            guarantee: GUARANTEE[d.guarantee as usize],
+        }
+    }
+}
+
+/// The reference governor: built once from the closed loop and the admissible-set rows,
+/// then stepped every sample.
+#[pyclass(module = "refgov._core")]
+pub struct Governor {
+    pub inner: core::Governor,
+    /// Scratch for non-contiguous state arrays (allocated once here, not per step).
+    scratch: Vec<f64>,
+}
+
+fn parse<T: Copy>(name: &str, value: &str, table: &[(&str, T)]) -> PyResult<T> {
+    table
+        .iter()
+        .find(|(k, _)| *k == value)
+        .map(|(_, v)| *v)
+        .ok_or_else(|| {
+            let names: Vec<&str> = table.iter().map(|(k, _)| *k).collect();
+            PyValueError::new_err(format!(
+                "{name}: unknown value {value:?}, expected one of {names:?}"
+            ))
+        })
+}
+
+#[pymethods]
+impl Governor {
+    #[new]
+    #[pyo3(signature = (a, b, c, h, g, m, *, horizon=3, weights=None, beta=10.0,
+                        rbar="scaled", alpha_rule="sign_aware", fallback="nearest",
+                        current_rows=None, r0=0.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        a: PyReadonlyArray2<'_, f64>,
+        b: PyReadonlyArray1<'_, f64>,
+        c: PyReadonlyArray1<'_, f64>,
+        h: PyReadonlyArray2<'_, f64>,
+        g: PyReadonlyArray1<'_, f64>,
+        m: PyReadonlyArray1<'_, f64>,
+        horizon: i64,
+        weights: Option<PyReadonlyArray1<'_, f64>>,
+        beta: f64,
+        rbar: &str,
+        alpha_rule: &str,
+        fallback: &str,
+        current_rows: Option<i64>,
+        r0: f64,
+    ) -> PyResult<Self> {
+        if horizon < 1 {
+            return Err(PyValueError::new_err(format!(
+                "horizon: must be at least 1, got {horizon}"
+            )));
+        }
+        let a = square("a", &a)?;
+        let n = a.nrows();
+        if h.shape()[1] != n && h.shape()[0] > 0 {
+            return Err(PyValueError::new_err(format!(
+                "h: expected {n} columns (states), got {}",
+                h.shape()[1]
+            )));
+        }
+        let h = if h.shape()[0] == 0 {
+            nalgebra::DMatrix::zeros(0, n)
+        } else {
+            matrix("h", &h)?
+        };
+        let rows = h.nrows();
+        let current_rows = match current_rows {
+            None => rows.min(2),
+            Some(q) if q >= 0 && (q as usize) <= rows => q as usize,
+            Some(q) => {
+                return Err(PyValueError::new_err(format!(
+                    "current_rows: must be in [0, {rows}], got {q}"
+                )))
+            }
+        };
+        let weights = match weights {
+            Some(w) => Some(vector("weights", &w)?.iter().copied().collect()),
+            None => None,
+        };
+        let options = core::Options {
+            horizon: horizon as usize,
+            weights,
+            rbar: match parse("rbar", rbar, &[("scaled", 0), ("previous", 1)])? {
+                0 => core::RbarRule::Scaled(beta),
+                _ => core::RbarRule::Previous,
+            },
+            alpha_rule: parse(
+                "alpha_rule",
+                alpha_rule,
+                &[
+                    ("sign_aware", core::AlphaRule::SignAware),
+                    ("literal", core::AlphaRule::Literal),
+                    ("positive_only", core::AlphaRule::PositiveOnly),
+                ],
+            )?,
+            fallback: parse(
+                "fallback",
+                fallback,
+                &[
+                    ("nearest", core::Fallback::Nearest),
+                    ("hold", core::Fallback::Hold),
+                    ("rbar", core::Fallback::Rbar),
+                ],
+            )?,
+            current_rows,
+            r0,
+        };
+        let inner = core::Governor::new(
+            &a,
+            &vector("b", &b)?,
+            &row("c", &c)?,
+            &h,
+            &vector("g", &g)?,
+            &vector("m", &m)?,
+            options,
+        )
+        .map_err(value_error)?;
+        Ok(Self {
+            inner,
+            scratch: vec![0.0; n],
+        })
+    }
+
+    /// One governor step for the closed-loop state x (shape (n,)) and original reference
+    /// r_star [m]. Never raises for bad values: a non-finite x or r_star gives status
+    /// "invalid_input" and the last applied reference. A wrong shape raises ValueError.
+    fn step(&mut self, x: PyReadonlyArray1<'_, f64>, r_star: f64) -> PyResult<Decision> {
+        let n = self.inner.n();
+        if x.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "x: expected shape ({n},), got ({},)",
+                x.len()
+            )));
+        }
+        let d = match x.as_slice() {
+            Ok(s) => self.inner.step(s, r_star),
+            Err(_) => {
+                for (dst, src) in self.scratch.iter_mut().zip(x.as_array().iter()) {
+                    *dst = *src;
+                }
+                self.inner.step(&self.scratch, r_star)
+            }
+        };
+        Ok(d.into())
+    }
+
+    /// The unconstrained MPC reference r_opt [m] at state x.
+    fn r_opt(&self, x: PyReadonlyArray1<'_, f64>, r_star: f64) -> PyResult<f64> {
+        let x: Vec<f64> = x.as_array().iter().copied().collect();
+        self.inner
+            .r_opt(&x, r_star)
+            .ok_or_else(|| PyValueError::new_err("x: wrong length or non-finite"))
+    }
+
+    /// The interval (lo, hi) [m] of constant references admissible at x; lo > hi if empty.
+    fn interval(&self, x: PyReadonlyArray1<'_, f64>) -> PyResult<(f64, f64)> {
+        let x: Vec<f64> = x.as_array().iter().copied().collect();
+        let set = self
+            .inner
+            .interval(&x)
+            .ok_or_else(|| PyValueError::new_err("x: wrong length or non-finite"))?;
+        Ok(if set.nonempty() {
+            (set.lo, set.hi)
+        } else {
+            (f64::INFINITY, f64::NEG_INFINITY)
+        })
+    }
+
+    /// Forget the past: the held reference becomes r0 [m].
+    #[pyo3(signature = (r0=0.0))]
+    fn reset(&mut self, r0: f64) -> PyResult<()> {
+        self.inner.reset(r0).map_err(value_error)
+    }
+
+    /// Number of closed-loop states.
+    #[getter]
+    fn n(&self) -> usize {
+        self.inner.n()
+    }
+
+    /// Number of admissible-set rows.
+    #[getter]
+    fn rows(&self) -> usize {
+        self.inner.rows().len()
+    }
+
+    /// Prediction horizon i.
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.prediction().horizon()
+    }
+
+    /// The last applied reference [m].
+    #[getter]
+    fn last_reference(&self) -> f64 {
+        self.inner.last_reference()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Governor(n={}, rows={}, horizon={})",
+            self.inner.n(),
+            self.inner.rows().len(),
+            self.inner.prediction().horizon()
+        )
+    }
+}

@@ -1,0 +1,135 @@
+//! `refgov._core.simulate`: a whole closed-loop run inside Rust.
+use nalgebra::DVector;
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use refgov_core as core;
+
+use crate::convert::{row, square, value_error, vector};
+use crate::governor::Governor;
+
+/// Simulate `len(w)` samples of plant + controller (+ governor) and return a dict of arrays:
+/// r, alpha, r_opt [m or 1], status, guarantee (uint8 codes), u, u_cmd [N], y [m], x (N, n).
+///
+/// w: disturbance force [N] per sample on the plant input (zero-order hold); r_star: scalar or
+/// (N,) original reference [m]; governor: a Governor (a copy is stepped from its r0, the object
+/// itself is not changed) or None for r = r_star; u_sat: plain clipping at +-u_sat [N];
+/// aw_gain: back-calculation gain (n_c,); conditional: conditional integration.
+#[pyfunction]
+#[pyo3(signature = (ap, bp, cp, ac, bc, cc, dc, w, *, r_star=None, governor=None, u_sat=None,
+                    aw_gain=None, conditional=false, bw=None, xp0=None, xc0=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate<'py>(
+    py: Python<'py>,
+    ap: PyReadonlyArray2<'py, f64>,
+    bp: PyReadonlyArray1<'py, f64>,
+    cp: PyReadonlyArray1<'py, f64>,
+    ac: PyReadonlyArray2<'py, f64>,
+    bc: PyReadonlyArray1<'py, f64>,
+    cc: PyReadonlyArray1<'py, f64>,
+    dc: f64,
+    w: PyReadonlyArray1<'py, f64>,
+    r_star: Option<&Bound<'py, PyAny>>,
+    governor: Option<PyRef<'py, Governor>>,
+    u_sat: Option<f64>,
+    aw_gain: Option<PyReadonlyArray1<'py, f64>>,
+    conditional: bool,
+    bw: Option<PyReadonlyArray1<'py, f64>>,
+    xp0: Option<PyReadonlyArray1<'py, f64>>,
+    xc0: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let plant_b = vector("bp", &bp)?;
+    let plant = core::Plant {
+        a: square("ap", &ap)?,
+        bw: match &bw {
+            Some(v) => vector("bw", v)?,
+            None => plant_b.clone(),
+        },
+        b: plant_b,
+        c: row("cp", &cp)?,
+    };
+    let ctrl = core::Controller {
+        a: square("ac", &ac)?,
+        b: vector("bc", &bc)?,
+        c: row("cc", &cc)?,
+        d: dc,
+    };
+    let (np, nc) = (plant.a.nrows(), ctrl.a.nrows());
+    let w: Vec<f64> = vector("w", &w)?.iter().copied().collect();
+    let steps = w.len();
+    let r_star: Vec<f64> = match r_star {
+        None => vec![0.0; steps],
+        Some(obj) => {
+            if let Ok(v) = obj.extract::<f64>() {
+                vec![v; steps]
+            } else {
+                let arr: PyReadonlyArray1<'py, f64> = obj.extract().map_err(|_| {
+                    PyValueError::new_err("r_star: expected a float or a 1-D float64 array")
+                })?;
+                vector("r_star", &arr)?.iter().copied().collect()
+            }
+        }
+    };
+    let opts = core::SimOptions {
+        u_sat,
+        aw_gain: aw_gain.map(|k| vector("aw_gain", &k)).transpose()?,
+        conditional,
+    };
+    let xp0 = match xp0 {
+        Some(v) => vector("xp0", &v)?,
+        None => DVector::zeros(np),
+    };
+    let xc0 = match xc0 {
+        Some(v) => vector("xc0", &v)?,
+        None => DVector::zeros(nc),
+    };
+    let mut gov = governor.map(|g| {
+        let mut inner = g.inner.clone();
+        let r0 = inner.options().r0;
+        // r0 was validated at construction, so the reset cannot fail.
+        let _ = inner.reset(r0);
+        inner
+    });
+    let n = np + nc;
+    let (mut r, mut alpha, mut r_opt) = (vec![0.0; steps], vec![0.0; steps], vec![0.0; steps]);
+    let (mut status, mut guarantee) = (vec![0u8; steps], vec![0u8; steps]);
+    let (mut u, mut u_cmd, mut y) = (vec![0.0; steps], vec![0.0; steps], vec![0.0; steps]);
+    let mut x = vec![0.0; steps * n];
+    py.detach(|| {
+        core::simulate(
+            &plant,
+            &ctrl,
+            &w,
+            &r_star,
+            gov.as_mut(),
+            &opts,
+            &xp0,
+            &xc0,
+            core::Trace {
+                r: &mut r,
+                alpha: &mut alpha,
+                r_opt: &mut r_opt,
+                status: &mut status,
+                guarantee: &mut guarantee,
+                u: &mut u,
+                u_cmd: &mut u_cmd,
+                y: &mut y,
+                x: &mut x,
+            },
+        )
+    })
+    .map_err(value_error)?;
+    let out = PyDict::new(py);
+    out.set_item("r", r.into_pyarray(py))?;
+    out.set_item("alpha", alpha.into_pyarray(py))?;
+    out.set_item("r_opt", r_opt.into_pyarray(py))?;
+    out.set_item("status", status.into_pyarray(py))?;
+    out.set_item("guarantee", guarantee.into_pyarray(py))?;
+    out.set_item("u", u.into_pyarray(py))?;
+    out.set_item("u_cmd", u_cmd.into_pyarray(py))?;
+    out.set_item("y", y.into_pyarray(py))?;
+    let x: Bound<'py, PyArray1<f64>> = x.into_pyarray(py);
+    out.set_item("x", x.reshape([steps, n])?)?;
+    Ok(out)
+}
