@@ -1,6 +1,8 @@
-//! numpy -> nalgebra conversions with errors that name the argument.
+//! Python objects -> nalgebra blocks, with `ValueError`s that name the argument.
+//!
+//! Anything numpy can turn into a float64 array is accepted (lists, int arrays, any strides).
 use nalgebra::{DMatrix, DVector, RowDVector};
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -9,45 +11,69 @@ pub fn value_error(e: refgov_core::Error) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-fn check_finite(name: &str, mut it: impl Iterator<Item = f64>) -> PyResult<()> {
-    if it.all(f64::is_finite) {
-        Ok(())
-    } else {
-        Err(PyValueError::new_err(format!(
-            "{name}: contains NaN or infinity"
-        )))
-    }
+fn err(msg: String) -> PyErr {
+    PyValueError::new_err(msg)
 }
 
-/// A 2-D float64 array (any strides) as a matrix.
-pub fn matrix(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<DMatrix<f64>> {
-    let v = a.as_array();
-    let m = DMatrix::from_fn(v.nrows(), v.ncols(), |i, j| v[[i, j]]);
-    check_finite(name, m.iter().copied())?;
+fn array<'py>(
+    name: &str,
+    obj: &Bound<'py, PyAny>,
+    ndim: usize,
+) -> PyResult<PyArrayLikeDyn<'py, f64, AllowTypeChange>> {
+    let arr: PyArrayLikeDyn<'py, f64, AllowTypeChange> = obj
+        .extract()
+        .map_err(|_| err(format!("{name}: expected an array of floats")))?;
+    if arr.ndim() != ndim {
+        return Err(err(format!(
+            "{name}: expected a {ndim}-D array, got {}-D with shape {:?}",
+            arr.ndim(),
+            arr.shape()
+        )));
+    }
+    if !arr.as_array().iter().all(|v| v.is_finite()) {
+        return Err(err(format!("{name}: contains NaN or infinity")));
+    }
+    Ok(arr)
+}
+
+/// A 2-D array as a matrix.
+pub fn matrix(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<DMatrix<f64>> {
+    let arr = array(name, obj, 2)?;
+    let v = arr.as_array();
+    let s = v.shape();
+    Ok(DMatrix::from_fn(s[0], s[1], |i, j| v[[i, j]]))
+}
+
+/// A nonempty square 2-D array as a matrix.
+pub fn square(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<DMatrix<f64>> {
+    let m = matrix(name, obj)?;
+    if m.nrows() != m.ncols() || m.nrows() == 0 {
+        return Err(err(format!(
+            "{name}: must be a nonempty square matrix, got shape ({}, {})",
+            m.nrows(),
+            m.ncols()
+        )));
+    }
     Ok(m)
 }
 
-/// A 1-D float64 array (any strides) as a column vector.
-pub fn vector(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<DVector<f64>> {
-    let v = a.as_array();
-    let out = DVector::from_iterator(v.len(), v.iter().copied());
-    check_finite(name, out.iter().copied())?;
-    Ok(out)
+/// A 1-D array as a column vector.
+pub fn vector(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<DVector<f64>> {
+    let arr = array(name, obj, 1)?;
+    let v = arr.as_array();
+    Ok(DVector::from_iterator(v.len(), v.iter().copied()))
 }
 
-/// A 1-D float64 array as a row vector.
-pub fn row(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<RowDVector<f64>> {
-    Ok(vector(name, a)?.transpose())
+/// A 1-D array as a row vector.
+pub fn row(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<RowDVector<f64>> {
+    Ok(vector(name, obj)?.transpose())
 }
 
-/// Requires `a` to be square with `n` rows, naming the argument otherwise.
-pub fn square(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<DMatrix<f64>> {
-    let shape = a.shape();
-    if shape[0] != shape[1] || shape[0] == 0 {
-        return Err(PyValueError::new_err(format!(
-            "{name}: must be a nonempty square matrix, got shape ({}, {})",
-            shape[0], shape[1]
-        )));
+/// A finite float, naming the argument otherwise.
+pub fn finite(name: &str, v: f64) -> PyResult<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(err(format!("{name}: must be finite, got {v}")))
     }
-    matrix(name, a)
 }

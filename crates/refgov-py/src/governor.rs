@@ -1,10 +1,10 @@
 //! `refgov._core.Governor` and `refgov._core.Decision`.
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use refgov_core as core;
 
-use crate::convert::{matrix, row, square, value_error, vector};
+use crate::convert::{finite, matrix, row, square, value_error, vector};
 
 /// Status names, indexed by the core's `Status` code.
 pub const STATUS: [&str; 4] = ["admissible", "fallback", "invalid_input", "inadmissible"];
@@ -75,6 +75,36 @@ fn parse<T: Copy>(name: &str, value: &str, table: &[(&str, T)]) -> PyResult<T> {
         })
 }
 
+impl Governor {
+    /// Copies x into the scratch buffer; non-finite values are kept (the step reports them).
+    fn load(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
+        let n = self.inner.n();
+        let arr: numpy::PyArrayLike1<'_, f64, numpy::AllowTypeChange> = x
+            .extract()
+            .map_err(|_| PyValueError::new_err(format!("x: expected a 1-D array of {n} floats")))?;
+        let v = arr.as_array();
+        if v.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "x: expected shape ({n},), got ({},)",
+                v.len()
+            )));
+        }
+        for (dst, src) in self.scratch.iter_mut().zip(v.iter()) {
+            *dst = *src;
+        }
+        Ok(())
+    }
+
+    fn load_finite(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.load(x)?;
+        if self.scratch.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(PyValueError::new_err("x: contains NaN or infinity"))
+        }
+    }
+}
+
 #[pymethods]
 impl Governor {
     #[new]
@@ -83,14 +113,14 @@ impl Governor {
                         current_rows=None, r0=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        a: PyReadonlyArray2<'_, f64>,
-        b: PyReadonlyArray1<'_, f64>,
-        c: PyReadonlyArray1<'_, f64>,
-        h: PyReadonlyArray2<'_, f64>,
-        g: PyReadonlyArray1<'_, f64>,
-        m: PyReadonlyArray1<'_, f64>,
+        a: &Bound<'_, PyAny>,
+        b: &Bound<'_, PyAny>,
+        c: &Bound<'_, PyAny>,
+        h: &Bound<'_, PyAny>,
+        g: &Bound<'_, PyAny>,
+        m: &Bound<'_, PyAny>,
         horizon: i64,
-        weights: Option<PyReadonlyArray1<'_, f64>>,
+        weights: Option<&Bound<'_, PyAny>>,
         beta: f64,
         rbar: &str,
         alpha_rule: &str,
@@ -103,19 +133,21 @@ impl Governor {
                 "horizon: must be at least 1, got {horizon}"
             )));
         }
-        let a = square("a", &a)?;
+        let a = square("a", a)?;
         let n = a.nrows();
-        if h.shape()[1] != n && h.shape()[0] > 0 {
-            return Err(PyValueError::new_err(format!(
-                "h: expected {n} columns (states), got {}",
-                h.shape()[1]
-            )));
-        }
-        let h = if h.shape()[0] == 0 {
+        let h = matrix("h", h)?;
+        let h = if h.nrows() == 0 {
             nalgebra::DMatrix::zeros(0, n)
+        } else if h.ncols() != n {
+            return Err(PyValueError::new_err(format!(
+                "h: expected {n} columns (one per closed-loop state), got {}",
+                h.ncols()
+            )));
         } else {
-            matrix("h", &h)?
+            h
         };
+        let beta = finite("beta", beta)?;
+        let r0 = finite("r0", r0)?;
         let rows = h.nrows();
         let current_rows = match current_rows {
             None => rows.min(2),
@@ -127,7 +159,7 @@ impl Governor {
             }
         };
         let weights = match weights {
-            Some(w) => Some(vector("weights", &w)?.iter().copied().collect()),
+            Some(w) => Some(vector("weights", w)?.iter().copied().collect()),
             None => None,
         };
         let options = core::Options {
@@ -160,11 +192,11 @@ impl Governor {
         };
         let inner = core::Governor::new(
             &a,
-            &vector("b", &b)?,
-            &row("c", &c)?,
+            &vector("b", b)?,
+            &row("c", c)?,
             &h,
-            &vector("g", &g)?,
-            &vector("m", &m)?,
+            &vector("g", g)?,
+            &vector("m", m)?,
             options,
         )
         .map_err(value_error)?;
@@ -177,41 +209,36 @@ impl Governor {
     /// One governor step for the closed-loop state x (shape (n,)) and original reference
     /// r_star [m]. Never raises for bad values: a non-finite x or r_star gives status
     /// "invalid_input" and the last applied reference. A wrong shape raises ValueError.
-    fn step(&mut self, x: PyReadonlyArray1<'_, f64>, r_star: f64) -> PyResult<Decision> {
+    fn step(&mut self, x: &Bound<'_, PyAny>, r_star: f64) -> PyResult<Decision> {
         let n = self.inner.n();
-        if x.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "x: expected shape ({n},), got ({},)",
-                x.len()
-            )));
-        }
-        let d = match x.as_slice() {
-            Ok(s) => self.inner.step(s, r_star),
-            Err(_) => {
-                for (dst, src) in self.scratch.iter_mut().zip(x.as_array().iter()) {
-                    *dst = *src;
+        // Fast path: a contiguous float64 array is read in place.
+        if let Ok(arr) = x.cast::<PyArray1<f64>>() {
+            let ro = arr.readonly();
+            if ro.len() == n {
+                if let Ok(s) = ro.as_slice() {
+                    return Ok(self.inner.step(s, r_star).into());
                 }
-                self.inner.step(&self.scratch, r_star)
             }
-        };
-        Ok(d.into())
+        }
+        self.load(x)?;
+        Ok(self.inner.step(&self.scratch, r_star).into())
     }
 
     /// The unconstrained MPC reference r_opt [m] at state x.
-    fn r_opt(&self, x: PyReadonlyArray1<'_, f64>, r_star: f64) -> PyResult<f64> {
-        let x: Vec<f64> = x.as_array().iter().copied().collect();
+    fn r_opt(&mut self, x: &Bound<'_, PyAny>, r_star: f64) -> PyResult<f64> {
+        self.load_finite(x)?;
         self.inner
-            .r_opt(&x, r_star)
-            .ok_or_else(|| PyValueError::new_err("x: wrong length or non-finite"))
+            .r_opt(&self.scratch, finite("r_star", r_star)?)
+            .ok_or_else(|| PyValueError::new_err("x: out of range"))
     }
 
     /// The interval (lo, hi) [m] of constant references admissible at x; lo > hi if empty.
-    fn interval(&self, x: PyReadonlyArray1<'_, f64>) -> PyResult<(f64, f64)> {
-        let x: Vec<f64> = x.as_array().iter().copied().collect();
+    fn interval(&mut self, x: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
+        self.load_finite(x)?;
         let set = self
             .inner
-            .interval(&x)
-            .ok_or_else(|| PyValueError::new_err("x: wrong length or non-finite"))?;
+            .interval(&self.scratch)
+            .ok_or_else(|| PyValueError::new_err("x: out of range"))?;
         Ok(if set.nonempty() {
             (set.lo, set.hi)
         } else {

@@ -1,12 +1,12 @@
 //! `refgov._core.simulate`: a whole closed-loop run inside Rust.
 use nalgebra::DVector;
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use refgov_core as core;
 
-use crate::convert::{row, square, value_error, vector};
+use crate::convert::{finite, row, square, value_error, vector};
 use crate::governor::Governor;
 
 /// Simulate `len(w)` samples of plant + controller (+ governor) and return a dict of arrays:
@@ -22,66 +22,70 @@ use crate::governor::Governor;
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
-    ap: PyReadonlyArray2<'py, f64>,
-    bp: PyReadonlyArray1<'py, f64>,
-    cp: PyReadonlyArray1<'py, f64>,
-    ac: PyReadonlyArray2<'py, f64>,
-    bc: PyReadonlyArray1<'py, f64>,
-    cc: PyReadonlyArray1<'py, f64>,
+    ap: &Bound<'py, PyAny>,
+    bp: &Bound<'py, PyAny>,
+    cp: &Bound<'py, PyAny>,
+    ac: &Bound<'py, PyAny>,
+    bc: &Bound<'py, PyAny>,
+    cc: &Bound<'py, PyAny>,
     dc: f64,
-    w: PyReadonlyArray1<'py, f64>,
+    w: &Bound<'py, PyAny>,
     r_star: Option<&Bound<'py, PyAny>>,
     governor: Option<PyRef<'py, Governor>>,
     u_sat: Option<f64>,
-    aw_gain: Option<PyReadonlyArray1<'py, f64>>,
+    aw_gain: Option<&Bound<'py, PyAny>>,
     conditional: bool,
-    bw: Option<PyReadonlyArray1<'py, f64>>,
-    xp0: Option<PyReadonlyArray1<'py, f64>>,
-    xc0: Option<PyReadonlyArray1<'py, f64>>,
+    bw: Option<&Bound<'py, PyAny>>,
+    xp0: Option<&Bound<'py, PyAny>>,
+    xc0: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let plant_b = vector("bp", &bp)?;
+    let plant_b = vector("bp", bp)?;
     let plant = core::Plant {
-        a: square("ap", &ap)?,
+        a: square("ap", ap)?,
         bw: match &bw {
             Some(v) => vector("bw", v)?,
             None => plant_b.clone(),
         },
         b: plant_b,
-        c: row("cp", &cp)?,
+        c: row("cp", cp)?,
     };
     let ctrl = core::Controller {
-        a: square("ac", &ac)?,
-        b: vector("bc", &bc)?,
-        c: row("cc", &cc)?,
-        d: dc,
+        a: square("ac", ac)?,
+        b: vector("bc", bc)?,
+        c: row("cc", cc)?,
+        d: finite("dc", dc)?,
     };
     let (np, nc) = (plant.a.nrows(), ctrl.a.nrows());
-    let w: Vec<f64> = vector("w", &w)?.iter().copied().collect();
+    let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
     let steps = w.len();
     let r_star: Vec<f64> = match r_star {
         None => vec![0.0; steps],
         Some(obj) => {
             if let Ok(v) = obj.extract::<f64>() {
-                vec![v; steps]
+                vec![finite("r_star", v)?; steps]
             } else {
-                let arr: PyReadonlyArray1<'py, f64> = obj.extract().map_err(|_| {
-                    PyValueError::new_err("r_star: expected a float or a 1-D float64 array")
-                })?;
-                vector("r_star", &arr)?.iter().copied().collect()
+                let v: Vec<f64> = vector("r_star", obj)?.iter().copied().collect();
+                if v.len() != steps {
+                    return Err(PyValueError::new_err(format!(
+                        "r_star: expected {steps} entries (one per sample of w), got {}",
+                        v.len()
+                    )));
+                }
+                v
             }
         }
     };
     let opts = core::SimOptions {
         u_sat,
-        aw_gain: aw_gain.map(|k| vector("aw_gain", &k)).transpose()?,
+        aw_gain: aw_gain.map(|k| vector("aw_gain", k)).transpose()?,
         conditional,
     };
     let xp0 = match xp0 {
-        Some(v) => vector("xp0", &v)?,
+        Some(v) => vector("xp0", v)?,
         None => DVector::zeros(np),
     };
     let xc0 = match xc0 {
-        Some(v) => vector("xc0", &v)?,
+        Some(v) => vector("xc0", v)?,
         None => DVector::zeros(nc),
     };
     let mut gov = governor.map(|g| {
