@@ -1,0 +1,424 @@
+"""The maximal output admissible set of the paper, eq. (12)-(19), built offline.
+
+For the closed loop ``x+ = A x + B r``, the constraint output ``z = L x + D r`` and the polytope
+``M z <= m`` (q rows; for ``|u| <= u_lim``: ``M = [1, -1]^T``, ``m = [u_lim, u_lim]``), holding
+the reference constant at r gives the rows (eq. (18))::
+
+    h_{l,i} = M_l L A^i,   g_{l,i} = M_l (L sum_{j<i} A^j B + D),   h_{l,i} x + g_{l,i} r <= m_l,
+
+stored in the order of ``docs/CONTRACT.md``: by prediction step i first, then l (row index
+``i q + l``). The i = 0 rows are always kept and always first: the Rust governor reads the first
+``q`` rows as the current sample's constraint (``Governor(..., current_rows=q)``).
+
+kappa (the finite determination index) comes from the Gilbert-Tan LP test: kappa is the first
+k for which every row of step k + 1 is implied by the rows of steps 0..k. The LPs are solved on
+the *deviation system* ``x~ = x - x_ss r`` with ``x_ss = (I - A)^-1 B``: there
+``h x + g r = h x~ + (M_l z_ss) r`` with the steady-state constraint output ``z_ss`` (the same
+for every i), so the set is a bounded polytope in ``x~`` (times an interval of r). Where the
+steady-state row ``M_l z_ss r <= m_l`` would bind, the set is not finitely determined and the
+row is tightened to ``(1 - epsilon) m_l`` and appended (marked ``steady_state``). For the
+paper's type-2 loop (rigid body + PID) the steady-state controller output for a constant r is 0,
+so no such row is needed and r is free (:attr:`AdmissibleSet.info` reports ``z_ss``).
+
+All LPs use ``scipy.optimize.linprog(method="highs")`` on normalized rows (each row divided by
+its m_l so the right-hand side is 1, variables scaled to unit extent); a row counts as implied
+when its LP maximum is at most ``1 + lp_tol``. Tolerances are arguments and reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linprog
+
+from refgov.models import ClosedLoop, ParameterError
+
+__all__ = [
+    "AdmissibleSet",
+    "KappaNotConverged",
+    "admissible_set",
+    "constraint_rows",
+    "determine_kappa",
+    "interval",
+    "kappa_at_state",
+    "paper_initial_state",
+    "prune",
+]
+
+_HIGHS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+
+
+class KappaNotConverged(RuntimeError):
+    """The Gilbert-Tan test did not terminate within the cap (the set is not finitely
+    determined there, or the loop is too slow for the cap)."""
+
+
+@dataclass(frozen=True)
+class AdmissibleSet:
+    """Constraint rows ``h x + g r <= m`` (original, unnormalized coordinates).
+
+    Attributes:
+        h: (rows, n) state coefficients.
+        g: (rows,) reference coefficients.
+        m: (rows,) right-hand sides (N for a force limit).
+        q: rows per prediction step; the first q rows are the i = 0 rows.
+        kappa: finite determination index (rows for i = 0..kappa).
+        index: (rows,) original row index ``i q + l``; -1 for a steady-state row.
+        raw_count: number of rows before pruning.
+        info: tolerances, z_ss, LP counts and other reportables.
+    """
+
+    h: np.ndarray
+    g: np.ndarray
+    m: np.ndarray
+    q: int
+    kappa: int
+    index: np.ndarray
+    raw_count: int
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def rows(self) -> int:
+        """Number of rows."""
+        return int(self.g.shape[0])
+
+    def governor_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(h, g, m)`` contiguous float64 for ``refgov._core.Governor``."""
+        return (
+            np.ascontiguousarray(self.h, dtype=float),
+            np.ascontiguousarray(self.g, dtype=float),
+            np.ascontiguousarray(self.m, dtype=float),
+        )
+
+
+def _constraint_spec(
+    cl: ClosedLoop,
+    u_lim: float | None,
+    l_mat: Any | None,
+    d_vec: Any | None,
+    m_mat: Any | None,
+    m_vec: Any | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    l_ = np.atleast_2d(np.asarray(cl.l if l_mat is None else l_mat, dtype=float))
+    d_ = np.atleast_1d(np.asarray(cl.d if d_vec is None else d_vec, dtype=float))
+    if m_mat is None:
+        if u_lim is None:
+            raise ParameterError("u_lim", "give u_lim or the polytope (M, m)")
+        u_lim = float(u_lim)
+        if not (np.isfinite(u_lim) and u_lim > 0.0):
+            raise ParameterError("u_lim", f"must be a positive finite number, got {u_lim!r}")
+        mm = np.array([[1.0], [-1.0]])
+        mv = np.array([u_lim, u_lim])
+    else:
+        mm = np.atleast_2d(np.asarray(m_mat, dtype=float))
+        mv = np.atleast_1d(np.asarray(m_vec, dtype=float))
+    p = l_.shape[0]
+    if l_.shape[1] != cl.n or d_.shape != (p,) or mm.shape[1] != p or mv.shape != (mm.shape[0],):
+        raise ParameterError("M", "inconsistent shapes of L, D, M, m")
+    if not (np.all(np.isfinite(mv)) and np.all(mv > 0.0)):
+        # Gilbert-Tan needs the origin in the interior of Z (the paper assumes O in Z).
+        raise ParameterError("m", "every right-hand side must be positive and finite")
+    return l_, d_, mm, mv
+
+
+def constraint_rows(
+    cl: ClosedLoop,
+    steps: int,
+    u_lim: float | None = None,
+    *,
+    l_mat: Any | None = None,
+    d_vec: Any | None = None,
+    m_mat: Any | None = None,
+    m_vec: Any | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of eq. (18) for i = 0..steps, ordered i-major: ``(h, g, m)``."""
+    l_, d_, mm, mv = _constraint_spec(cl, u_lim, l_mat, d_vec, m_mat, m_vec)
+    q = mm.shape[0]
+    h = np.empty(((steps + 1) * q, cl.n))
+    g = np.empty((steps + 1) * q)
+    la = l_.copy()  # L A^i
+    s = d_.copy()  # L sum_{j<i} A^j B + D
+    lb = l_ @ cl.b
+    for i in range(steps + 1):
+        h[i * q : (i + 1) * q] = mm @ la
+        g[i * q : (i + 1) * q] = mm @ s
+        s = s + (la @ cl.b if i > 0 else lb)
+        la = la @ cl.a
+    return h, g, np.tile(mv, steps + 1)
+
+
+class _Lp:
+    """Normalized LP data on the deviation system: rows ``a_j . v <= 1``."""
+
+    def __init__(self, cl: ClosedLoop, h: np.ndarray, gt: np.ndarray, m: np.ndarray) -> None:
+        self.use_r = bool(np.any(gt != 0.0))
+        a = np.hstack([h, gt[:, None]]) if self.use_r else h.copy()
+        a = a / m[:, None]
+        # Variable scaling to unit extent: the first rows bound each direction about as
+        # tightly as the whole set does, so their column maxima are good extents.
+        scale = np.max(np.abs(a), axis=0)
+        scale[scale == 0.0] = 1.0
+        self.scale = scale
+        self.rows = a / scale
+        self.lp_count = 0
+
+    def normalize(self, h: np.ndarray, gt: np.ndarray, m: np.ndarray) -> np.ndarray:
+        a = np.hstack([h, gt[:, None]]) if self.use_r else h
+        return (a / m[:, None]) / self.scale
+
+    def maximize(self, obj: np.ndarray, a_ub: np.ndarray) -> float:
+        """``max obj . v`` subject to ``a_ub v <= 1``; inf if unbounded."""
+        self.lp_count += 1
+        res = linprog(
+            -obj,
+            A_ub=a_ub,
+            b_ub=np.ones(a_ub.shape[0]),
+            bounds=(None, None),
+            method="highs",
+            options=_HIGHS,
+        )
+        if res.status == 3:
+            return np.inf
+        if res.status != 0:
+            raise RuntimeError(f"LP failed in the admissible-set computation: {res.message}")
+        return float(-res.fun)
+
+
+def _steady_state(cl: ClosedLoop, l_: np.ndarray, d_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x_ss = np.linalg.solve(np.eye(cl.n) - cl.a, cl.b)
+    return x_ss, l_ @ x_ss + d_
+
+
+def determine_kappa(
+    cl: ClosedLoop,
+    u_lim: float | None = None,
+    *,
+    kappa_max: int = 1000,
+    lp_tol: float = 1e-9,
+    epsilon: float = 1e-3,
+    l_mat: Any | None = None,
+    d_vec: Any | None = None,
+    m_mat: Any | None = None,
+    m_vec: Any | None = None,
+) -> AdmissibleSet:
+    """Gilbert-Tan: the raw rows for i = 0..kappa (plus an epsilon-tightened steady-state row
+    where one is needed).
+
+    Args:
+        cl: the closed loop (must be stable).
+        u_lim: force limit [N] for ``|u| <= u_lim`` (or give ``m_mat``/``m_vec``).
+        kappa_max: hard cap on kappa; exceeding it raises :class:`KappaNotConverged`.
+        lp_tol: a row is implied when its normalized LP maximum is <= 1 + lp_tol.
+        epsilon: tightening of the steady-state row, ``(1 - epsilon) m``.
+
+    Raises:
+        KappaNotConverged: no kappa <= kappa_max.
+        ParameterError: bad limit or unstable loop.
+    """
+    l_, d_, mm, mv = _constraint_spec(cl, u_lim, l_mat, d_vec, m_mat, m_vec)
+    if not cl.spectral_radius() < 1.0:
+        raise ParameterError("pole_hz", "the closed loop is unstable")
+    q = mm.shape[0]
+    x_ss, z_ss = _steady_state(cl, l_, d_)
+    gt = mm @ z_ss  # deviation-system r coefficient, the same for every i
+    # A steady-state row matters only if it can bind; tiny |gt| is rounding of a true 0.
+    gscale = np.abs(mm) @ np.abs(d_) + 1e-300
+    ss_needed = np.abs(gt) > 1e-9 * gscale
+    gt = np.where(ss_needed, gt, 0.0)
+    h_all, g_all, m_all = constraint_rows(
+        cl, min(kappa_max + 1, 2 * cl.n + 1), l_mat=l_, d_vec=d_, m_mat=mm, m_vec=mv
+    )
+    lp = _Lp(cl, h_all, np.tile(gt, h_all.shape[0] // q), m_all)
+    ss_rows = np.zeros((0, lp.rows.shape[1]))
+    if np.any(ss_needed):
+        ss_h = np.zeros((int(ss_needed.sum()), cl.n))
+        ss_rows = lp.normalize(ss_h, gt[ss_needed], (1.0 - epsilon) * mv[ss_needed])
+    # Incremental generation of rows beyond the preview block.
+    la = l_ @ np.linalg.matrix_power(cl.a, 0)
+    kappa = None
+    a_rows = [lp.normalize(mm @ la, gt, mv)]
+    for k in range(kappa_max + 1):
+        la_next = la @ cl.a
+        new = lp.normalize(mm @ la_next, gt, mv)
+        a_ub = np.vstack([*a_rows, ss_rows])
+        implied = all(lp.maximize(row, a_ub) <= 1.0 + lp_tol for row in new)
+        if implied:
+            kappa = k
+            break
+        a_rows.append(new)
+        la = la_next
+    if kappa is None:
+        raise KappaNotConverged(
+            f"kappa: the admissible set is not finitely determined within kappa_max={kappa_max} "
+            f"steps (closed-loop spectral radius {cl.spectral_radius():.6f}); raise kappa_max"
+        )
+    h, g, m = constraint_rows(cl, kappa, l_mat=l_, d_vec=d_, m_mat=mm, m_vec=mv)
+    index = np.arange(h.shape[0])
+    if np.any(ss_needed):
+        h = np.vstack([h, np.zeros((int(ss_needed.sum()), cl.n))])
+        g = np.concatenate([g, gt[ss_needed]])
+        m = np.concatenate([m, (1.0 - epsilon) * mv[ss_needed]])
+        index = np.concatenate([index, -np.ones(int(ss_needed.sum()), dtype=int)])
+    info = {
+        "lp_tol": lp_tol,
+        "epsilon": epsilon,
+        "kappa_max": kappa_max,
+        "z_ss_per_unit_r": z_ss.tolist(),
+        "steady_state_rows": int(ss_needed.sum()),
+        "x_ss_per_unit_r": x_ss.tolist(),
+        "lp_count_kappa": lp.lp_count,
+        "_lp": lp,
+        "_gt": gt,
+    }
+    return AdmissibleSet(
+        h=h, g=g, m=m, q=q, kappa=kappa, index=index, raw_count=int(g.shape[0]), info=info
+    )
+
+
+def _deviation_rows(aset: AdmissibleSet) -> np.ndarray:
+    lp: _Lp = aset.info["_lp"]
+    gt: np.ndarray = aset.info["_gt"]
+    ss = aset.index < 0
+    gt_rows = np.where(ss, aset.g, np.tile(gt, aset.rows // aset.q + 1)[: aset.rows])
+    return lp.normalize(aset.h, gt_rows, aset.m)
+
+
+def prune(aset: AdmissibleSet, tol: float = 1e-9) -> AdmissibleSet:
+    """Removes rows implied by the others (LP test on normalized rows, maximum <= 1 + tol).
+
+    The i = 0 rows are never removed and stay first. Rows are tested from the deepest step
+    back, each against all rows still kept, so the result describes the same polytope (to
+    ``tol``) as the raw rows.
+    """
+    lp: _Lp = aset.info["_lp"]
+    a = _deviation_rows(aset)
+    keep = np.ones(aset.rows, dtype=bool)
+    start = lp.lp_count
+    # Duplicates (up to rounding) first: cheap, and HiGHS handles the rest.
+    for j in range(aset.rows - 1, aset.q - 1, -1):
+        keep[j] = False
+        if lp.maximize(a[j], a[keep]) > 1.0 + tol:
+            keep[j] = True
+    info = dict(aset.info)
+    info["prune_tol"] = tol
+    info["lp_count_prune"] = lp.lp_count - start
+    return replace(
+        aset,
+        h=aset.h[keep],
+        g=aset.g[keep],
+        m=aset.m[keep],
+        index=aset.index[keep],
+        info=info,
+    )
+
+
+def admissible_set(
+    cl: ClosedLoop,
+    u_lim: float,
+    *,
+    kappa: int | str = "auto",
+    prune_rows: bool = True,
+    **kwargs: Any,
+) -> tuple[AdmissibleSet, AdmissibleSet]:
+    """``(raw, pruned)`` rows for ``|u| <= u_lim``; ``kappa="auto"`` runs Gilbert-Tan, an int
+    uses rows i = 0..kappa as given (no determination test; the caller vouches for it)."""
+    if kappa == "auto":
+        raw = determine_kappa(cl, u_lim, **kwargs)
+    else:
+        try:
+            k = int(kappa)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                "kappa", f"must be 'auto' or an integer >= 0, got {kappa!r}"
+            ) from None
+        if k < 0 or k != kappa:
+            raise ParameterError("kappa", f"must be 'auto' or an integer >= 0, got {kappa!r}")
+        raw = _fixed_kappa(cl, u_lim, k, kwargs.get("lp_tol", 1e-9))
+    pruned = prune(raw) if prune_rows else raw
+    return raw, pruned
+
+
+def _fixed_kappa(cl: ClosedLoop, u_lim: float, k: int, lp_tol: float) -> AdmissibleSet:
+    """Rows i = 0..k as given, with the LP data prune() needs (no determination test)."""
+    l_, d_, mm, mv = _constraint_spec(cl, u_lim, None, None, None, None)
+    h, g, m = constraint_rows(cl, k, l_mat=l_, d_vec=d_, m_mat=mm, m_vec=mv)
+    _, z_ss = _steady_state(cl, l_, d_)
+    gt = mm @ z_ss
+    gt = np.where(np.abs(gt) > 1e-9 * (np.abs(mm) @ np.abs(d_) + 1e-300), gt, 0.0)
+    lp = _Lp(cl, h, np.tile(gt, k + 1), m)
+    info = {"lp_tol": lp_tol, "fixed_kappa": True, "_lp": lp, "_gt": gt}
+    return AdmissibleSet(
+        h=h,
+        g=g,
+        m=m,
+        q=mm.shape[0],
+        kappa=k,
+        index=np.arange(h.shape[0]),
+        raw_count=h.shape[0],
+        info=info,
+    )
+
+
+def interval(aset: AdmissibleSet, x: np.ndarray, rows: int | None = None) -> tuple[float, float]:
+    """Admissible constant references ``[lo, hi]`` at state x (lo > hi: empty); ``rows``
+    limits to the first rows (e.g. ``q`` for the current sample only)."""
+    h, g, m = aset.h[:rows], aset.g[:rows], aset.m[:rows]
+    slack = m - h @ np.asarray(x, dtype=float)
+    pos, neg, zero = g > 0, g < 0, g == 0
+    if np.any(slack[zero] < 0):
+        return np.inf, -np.inf
+    hi = float(np.min(slack[pos] / g[pos], initial=np.inf))
+    lo = float(np.max(slack[neg] / g[neg], initial=-np.inf))
+    return lo, hi
+
+
+def paper_initial_state(cl: ClosedLoop, impulse: float) -> np.ndarray:
+    """The paper's initial state for kappa: plant at ``A_p^-1 b_p w``, controller at rest
+    (the impulse response from 0 equals the free response from this state one sample
+    earlier)."""
+    p = cl.plant
+    xp0 = np.linalg.solve(p.ap, p.bw * float(impulse))
+    return np.concatenate([xp0, np.zeros(cl.controller.n)])
+
+
+def kappa_at_state(aset: AdmissibleSet, x0: np.ndarray) -> dict[str, Any]:
+    """The determination index at one initial state (the paper's variant of kappa).
+
+    The smallest k such that every constant reference admitted by the rows of steps 0..k at
+    ``x0`` also keeps every later row (checked exactly up to the set's kappa, beyond which
+    every row is implied anyway). If from some depth no constant reference is admitted at all,
+    the implication is vacuous there: ``kappa`` is that depth and ``empty_from`` reports it.
+    """
+    q = aset.q
+    raw_rows = aset.index >= 0
+    h, g, m = aset.h[raw_rows], aset.g[raw_rows], aset.m[raw_rows]
+    x0 = np.asarray(x0, dtype=float)
+    slack = m - h @ x0
+    steps = h.shape[0] // q
+    lo, hi = -np.inf, np.inf
+    for k in range(steps):
+        sl, gk = slack[k * q : (k + 1) * q], g[k * q : (k + 1) * q]
+        if np.any(sl[gk == 0] < 0):
+            return {"kappa": k, "empty_from": k}
+        hi = min(hi, float(np.min(sl[gk > 0] / gk[gk > 0], initial=np.inf)))
+        lo = max(lo, float(np.max(sl[gk < 0] / gk[gk < 0], initial=-np.inf)))
+        if lo > hi:
+            return {"kappa": k, "empty_from": k}
+        rest_s, rest_g = slack[(k + 1) * q :], g[(k + 1) * q :]
+        with np.errstate(invalid="ignore"):
+            ok = True
+            for r in (lo, hi):
+                if not np.isfinite(r):
+                    bad = (rest_g > 0) if r > 0 else (rest_g < 0)
+                    if np.any(bad):
+                        ok = False
+                        break
+                    continue
+                if np.any(rest_g * r > rest_s + 1e-12 * np.abs(m[(k + 1) * q :])):
+                    ok = False
+                    break
+        if ok:
+            return {"kappa": k, "empty_from": None}
+    return {"kappa": steps - 1, "empty_from": None}

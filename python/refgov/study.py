@@ -1,0 +1,234 @@
+"""The paper's simulation study (sections II-C and III-C, Table I) and its open variants.
+
+Every run is one call of :func:`refgov._core.simulate` (the whole impulse response in Rust):
+an impulse of ``impulse`` N on the plant input during sample 0, ``r* = 0``, the closed loop at
+rest. Methods (keys of :attr:`Study.methods`):
+
+========================== ============================================================
+conventional1              PID, r = r* (Table I)
+proposed1                  unconstrained MPC reference r_opt (zero admissible-set rows)
+conventional2              PID with the plant input clipped at +-u_lim (no anti-windup)
+conventional2_backcalc     ... plus back-calculation anti-windup (Hanus conditioning gain)
+conventional2_conditional  ... plus conditional integration
+proposed2                  governor, sign-aware alpha, ``nearest`` fallback, no clipping
+proposed2_literal          eq. (22) applied literally (plain min over all ratios)
+proposed2_positive_only    only positive denominators of eq. (22) count
+proposed2_fallback_hold    sign-aware, hold the last reference when no alpha is admissible
+proposed2_fallback_rbar    sign-aware, apply alpha = 0 (r = rbar) when none is admissible
+proposed2_srg              classic scalar governor: rbar = last applied reference
+========================== ============================================================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from refgov._core import simulate
+from refgov.admissible import (
+    AdmissibleSet,
+    admissible_set,
+    kappa_at_state,
+    paper_initial_state,
+)
+from refgov.design import build_governor
+from refgov.metrics import Metrics, evaluate
+from refgov.models import ClosedLoop, ParameterError, paper_loop
+
+__all__ = [
+    "PAPER",
+    "MethodResult",
+    "Study",
+    "StudyParams",
+    "run_study",
+]
+
+#: The paper's settling times [s]: (simulation, experiment); None where the paper has none.
+PAPER: dict[str, tuple[float | None, float | None]] = {
+    "conventional1": (0.177, 0.198),
+    "proposed1": (0.00749, 0.0171),
+    "conventional2": (0.185, 0.167),
+    "proposed2": (0.0892, 0.112),
+}
+
+#: Short labels for tables and plots.
+LABELS: dict[str, str] = {
+    "conventional1": "Conventional 1 (PID, r = r*)",
+    "proposed1": "Proposed 1 (MPC r_opt)",
+    "conventional2": "Conventional 2 (PID, clip u)",
+    "conventional2_backcalc": "Conv. 2 + back-calculation AW",
+    "conventional2_conditional": "Conv. 2 + conditional integration",
+    "proposed2": "Proposed 2 (RG, nearest fallback)",
+    "proposed2_literal": "RG, eq. (22) literal",
+    "proposed2_positive_only": "RG, positive denominators only",
+    "proposed2_fallback_hold": "RG, fallback hold",
+    "proposed2_fallback_rbar": "RG, fallback rbar",
+    "proposed2_srg": "RG, rbar = previous r (SRG)",
+}
+
+
+@dataclass(frozen=True)
+class StudyParams:
+    """Study parameters (SI units). Defaults are the paper's."""
+
+    mass: float = 14.0  # kg
+    pole_hz: float = 10.0  # Hz, PID design pole frequency
+    ts: float = 1e-3  # s
+    impulse: float = 100.0  # N over the first sample
+    u_lim: float = 6.0  # N
+    horizon: int = 3  # samples
+    beta: float = 10.0
+    kappa: int | str = "auto"
+    tol: float = 1e-6  # m, settling band
+    duration: float = 3.0  # s
+
+    def validate(self) -> StudyParams:
+        """Checks every value; raises :class:`ParameterError` naming the first bad one."""
+        for name in ("mass", "pole_hz", "ts", "u_lim", "beta", "tol", "duration"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ParameterError(name, f"must be a positive finite number, got {v!r}")
+        if not isinstance(self.impulse, (int, float)) or not math.isfinite(self.impulse):
+            raise ParameterError("impulse", f"must be a finite number, got {self.impulse!r}")
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int):
+            raise ParameterError("horizon", f"must be an integer >= 1, got {self.horizon!r}")
+        if self.horizon < 1:
+            raise ParameterError("horizon", f"must be an integer >= 1, got {self.horizon!r}")
+        if self.kappa != "auto" and (
+            isinstance(self.kappa, bool) or not isinstance(self.kappa, int) or self.kappa < 0
+        ):
+            raise ParameterError("kappa", f"must be 'auto' or an integer >= 0, got {self.kappa!r}")
+        if self.pole_hz * self.ts >= 0.5:
+            raise ParameterError("pole_hz", "must be below the Nyquist frequency 1/(2 ts)")
+        steps = self.duration / self.ts
+        if steps < 10:
+            raise ParameterError("duration", "must cover at least 10 samples")
+        if steps > 1e7:
+            raise ParameterError("duration", "more than 1e7 samples; raise ts or shorten it")
+        return self
+
+    @property
+    def steps(self) -> int:
+        """Number of simulated samples."""
+        return int(round(self.duration / self.ts))
+
+
+@dataclass
+class MethodResult:
+    """One simulated method: metrics plus the raw trace from ``simulate``."""
+
+    key: str
+    label: str
+    metrics: Metrics
+    trace: dict[str, np.ndarray]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-friendly metrics and counts (non-finite values become None)."""
+        out = self.metrics.as_dict()
+        out.update(self.extra)
+        return {k: _finite_or_none(v) for k, v in out.items()}
+
+
+def _finite_or_none(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+@dataclass
+class Study:
+    """The whole study: parameters, loop, rows, and every method's result."""
+
+    params: StudyParams
+    loop: ClosedLoop
+    raw: AdmissibleSet
+    rows: AdmissibleSet
+    kappa_paper: dict[str, Any]
+    methods: dict[str, MethodResult]
+    w: np.ndarray
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``--json`` document (schema in docs/reproduce.md)."""
+        return {
+            "parameters": asdict(self.params),
+            "kappa": self.raw.kappa,
+            "kappa_paper_initial_state": self.kappa_paper,
+            "rows": {"raw": self.raw.raw_count, "pruned": self.rows.rows},
+            "admissible_set": {
+                "lp_tol": self.raw.info.get("lp_tol"),
+                "prune_tol": self.rows.info.get("prune_tol"),
+                "steady_state_rows": self.raw.info.get("steady_state_rows", 0),
+                "z_ss_per_unit_r": self.raw.info.get("z_ss_per_unit_r"),
+            },
+            "loop": self.loop.report(),
+            "paper_settling_s": {
+                k: {"simulation": v[0], "experiment": v[1]} for k, v in PAPER.items()
+            },
+            "methods": {k: r.summary() for k, r in self.methods.items()},
+        }
+
+
+def _run(
+    key: str,
+    cl: ClosedLoop,
+    w: np.ndarray,
+    params: StudyParams,
+    *,
+    governor: Any | None = None,
+    **sim_kwargs: Any,
+) -> MethodResult:
+    trace = simulate(**cl.sim_blocks(), w=w, r_star=0.0, governor=governor, **sim_kwargs)
+    m = evaluate(cl.plant, trace, w, 0.0, tol=params.tol)
+    u = np.asarray(trace["u"])
+    u_cmd = np.asarray(trace["u_cmd"])
+    limit = params.u_lim * (1.0 + 1e-9)
+    status = np.asarray(trace["status"])
+    extra: dict[str, Any] = {
+        "max_abs_u_cmd": float(np.max(np.abs(u_cmd))),
+        "samples_over_limit": int(np.sum(np.abs(u) > limit)),
+        "clipped": bool(sim_kwargs.get("u_sat") is not None),
+    }
+    if governor is not None:
+        extra["fallback_samples"] = int(np.sum(status == 1))
+        extra["invalid_samples"] = int(np.sum(status == 2))
+        extra["inadmissible_samples"] = int(np.sum(status == 3))
+    return MethodResult(key=key, label=LABELS.get(key, key), metrics=m, trace=trace, extra=extra)
+
+
+def run_study(params: StudyParams | None = None, variants: bool = True) -> Study:
+    """Runs every method for ``params`` (default: the paper's setting)."""
+    params = (params or StudyParams()).validate()
+    cl = paper_loop(params.mass, params.pole_hz, params.ts)
+    raw, rows = admissible_set(cl, params.u_lim, kappa=params.kappa)
+    kp = kappa_at_state(raw, paper_initial_state(cl, params.impulse))
+    w = np.zeros(params.steps)
+    w[0] = params.impulse
+    gov = {"horizon": params.horizon, "beta": params.beta}
+    methods: dict[str, MethodResult] = {}
+
+    def add(key: str, **kw: Any) -> None:
+        methods[key] = _run(key, cl, w, params, **kw)
+
+    add("conventional1")
+    add("proposed1", governor=build_governor(cl, None, **gov))
+    add("conventional2", u_sat=params.u_lim)
+    add("proposed2", governor=build_governor(cl, rows, **gov))
+    if variants:
+        # Hanus conditioning: the controller state moves as if fed the error that would have
+        # produced the applied (clipped) output, e' = e + (u - u_cmd)/D_c.
+        k = cl.controller
+        add("conventional2_backcalc", u_sat=params.u_lim, aw_gain=k.bc / k.dc)
+        add("conventional2_conditional", u_sat=params.u_lim, conditional=True)
+        add("proposed2_literal", governor=build_governor(cl, rows, alpha_rule="literal", **gov))
+        add(
+            "proposed2_positive_only",
+            governor=build_governor(cl, rows, alpha_rule="positive_only", **gov),
+        )
+        add("proposed2_fallback_hold", governor=build_governor(cl, rows, fallback="hold", **gov))
+        add("proposed2_fallback_rbar", governor=build_governor(cl, rows, fallback="rbar", **gov))
+        add("proposed2_srg", governor=build_governor(cl, rows, rbar="previous", **gov))
+    return Study(params=params, loop=cl, raw=raw, rows=rows, kappa_paper=kp, methods=methods, w=w)
