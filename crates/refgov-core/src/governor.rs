@@ -133,6 +133,16 @@ impl Default for Options {
     }
 }
 
+/// `r(alpha) = rbar + alpha (r_opt - rbar)`, exactly `r_opt` at alpha = 1.
+#[inline]
+fn blend(rbar: f64, r_opt: f64, alpha: f64) -> f64 {
+    if alpha == 1.0 {
+        r_opt
+    } else {
+        rbar + alpha * (r_opt - rbar)
+    }
+}
+
 /// The reference governor: built once, then stepped every sample without allocating.
 #[derive(Debug, Clone)]
 pub struct Governor {
@@ -197,7 +207,8 @@ impl Governor {
         let valid = x.len() == self.prediction.n()
             && r_star.is_finite()
             && r_star.abs() <= crate::INPUT_LIMIT
-            && x.iter().all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT);
+            && x.iter()
+                .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT);
         if !valid {
             return self.invalid();
         }
@@ -219,7 +230,7 @@ impl Governor {
                 } else {
                     f64::INFINITY
                 };
-                self.blend(x, &set, r_opt, rbar, delta, ratio.min(1.0))
+                self.rule_result(x, &set, r_opt, rbar, ratio.min(1.0))
             }
             AlphaRule::PositiveOnly => {
                 let ratio = if delta > 0.0 {
@@ -229,7 +240,7 @@ impl Governor {
                 } else {
                     f64::INFINITY
                 };
-                self.blend(x, &set, r_opt, rbar, delta, ratio.clamp(0.0, 1.0))
+                self.rule_result(x, &set, r_opt, rbar, ratio.clamp(0.0, 1.0))
             }
         };
         if !(decision.r.is_finite() && decision.alpha.is_finite() && decision.r_opt.is_finite()) {
@@ -250,33 +261,31 @@ impl Governor {
     }
 
     /// A literal rule's result: apply alpha as computed and report whether it is admissible.
-    fn blend(
+    fn rule_result(
         &self,
         x: &[f64],
         set: &Interval,
         r_opt: f64,
         rbar: f64,
-        delta: f64,
         alpha: f64,
     ) -> Decision {
-        let r = rbar + alpha * delta;
+        let r = blend(rbar, r_opt, alpha);
         let guarantee = self.guarantee(x, set, r);
         let status = if guarantee == Guarantee::AllFuture {
             Status::Admissible
         } else {
             Status::Inadmissible
         };
-        Decision { r, alpha, r_opt, status, guarantee }
+        Decision {
+            r,
+            alpha,
+            r_opt,
+            status,
+            guarantee,
+        }
     }
 
-    fn sign_aware(
-        &self,
-        x: &[f64],
-        set: &Interval,
-        r_opt: f64,
-        rbar: f64,
-        delta: f64,
-    ) -> Decision {
+    fn sign_aware(&self, x: &[f64], set: &Interval, r_opt: f64, rbar: f64, delta: f64) -> Decision {
         if set.nonempty() {
             // alpha range from lo <= rbar + alpha delta <= hi, intersected with [0, 1].
             let (a_lo, a_hi) = if delta > 0.0 {
@@ -291,7 +300,7 @@ impl Governor {
             let (a_lo, a_hi) = (a_lo.max(0.0), a_hi.min(1.0));
             if a_lo <= a_hi {
                 // Clamping guards the last rounding of the blend; it moves r by ulps at most.
-                let r = (rbar + a_hi * delta).clamp(set.lo, set.hi);
+                let r = blend(rbar, r_opt, a_hi).clamp(set.lo, set.hi);
                 return Decision {
                     r,
                     alpha: a_hi,
@@ -317,7 +326,11 @@ impl Governor {
             Fallback::Hold => self.last_r,
             Fallback::Rbar => rbar,
         };
-        let alpha = if delta != 0.0 { (r - rbar) / delta } else { 0.0 };
+        let alpha = if delta != 0.0 {
+            (r - rbar) / delta
+        } else {
+            0.0
+        };
         Decision {
             r,
             alpha: if alpha.is_finite() { alpha } else { 0.0 },
@@ -345,8 +358,10 @@ impl Governor {
 
     /// The admissible interval of constant references at x (`None` for a bad state).
     pub fn interval(&self, x: &[f64]) -> Option<Interval> {
-        (x.len() == self.n() && x.iter().all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT))
-            .then(|| self.rows.scan(x))
+        (x.len() == self.n()
+            && x.iter()
+                .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT))
+        .then(|| self.rows.scan(x))
     }
 
     /// Forgets the past: the held reference becomes `r0` (must be finite).

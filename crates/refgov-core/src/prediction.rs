@@ -73,7 +73,7 @@ impl Prediction {
             num_a += wj * gj;
             den += wj * gj * gj;
         }
-        if !(den > 0.0) || !den.is_finite() {
+        if den <= 0.0 || !den.is_finite() {
             return Err(Error::Range(
                 "horizon",
                 "the reference has no effect on the weighted predicted output (sum w_j G_j^2 = 0)",
@@ -81,8 +81,15 @@ impl Prediction {
         }
         let k: Vec<f64> = num_k.iter().map(|v| v / den).collect();
         let a_gain = num_a / den;
-        check_finite("prediction gains (a, b, c badly scaled)", k.iter().chain([&a_gain]))?;
-        Ok(Self { k, a: a_gain, horizon })
+        check_finite(
+            "prediction gains (a, b, c badly scaled)",
+            k.iter().chain([&a_gain]),
+        )?;
+        Ok(Self {
+            k,
+            a: a_gain,
+            horizon,
+        })
     }
 
     /// `r_opt = a r* - k . x`; `x.len()` must equal [`Self::n`] (checked by the caller).

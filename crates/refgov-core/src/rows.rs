@@ -151,7 +151,10 @@ impl ConstraintRows {
             let scale = if gl == 0.0 { 1.0 } else { gl.abs() };
             let hl: Vec<f64> = (0..n).map(|j| h[(l, j)] / scale).collect();
             let ml = m[l] / scale;
-            check_finite("h/|g| (a row with tiny g; drop it or scale it)", hl.iter().chain([&ml]))?;
+            check_finite(
+                "h/|g| (a row with tiny g; drop it or scale it)",
+                hl.iter().chain([&ml]),
+            )?;
             match gl {
                 v if v > 0.0 => pos.push((hl, ml)),
                 v if v < 0.0 => neg.push((hl, ml)),

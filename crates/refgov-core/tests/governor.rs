@@ -1,0 +1,218 @@
+//! Behaviour of the governor step against direct per-row formulas, and its error handling.
+mod common;
+
+use nalgebra::{DMatrix, DVector};
+use refgov_core::{AlphaRule, Error, Fallback, Governor, Guarantee, Options, Status};
+
+fn row_ok(sys: &common::System, x: &[f64], r: f64, rows: usize) -> bool {
+    (0..rows).all(|l| {
+        let hx: f64 = (0..x.len()).map(|j| sys.h[(l, j)] * x[j]).sum();
+        hx + sys.g[l] * r <= sys.m[l] + 1e-9 * (1.0 + hx.abs() + (sys.g[l] * r).abs())
+    })
+}
+
+/// Brute-force interval: direct division per row.
+fn interval(sys: &common::System, x: &[f64]) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for l in 0..sys.g.len() {
+        let hx: f64 = (0..x.len()).map(|j| sys.h[(l, j)] * x[j]).sum();
+        let b = (sys.m[l] - hx) / sys.g[l];
+        if sys.g[l] > 0.0 {
+            hi = hi.min(b);
+        } else {
+            lo = lo.max(b);
+        }
+    }
+    (lo, hi)
+}
+
+#[test]
+fn scan_matches_direct_formula() {
+    let sys = common::system(5, 40, 3);
+    let gov = common::governor(&sys, Options::default());
+    let mut rng = common::Rng(5);
+    for k in 0..2000 {
+        let scale = [0.01, 0.3, 3.0][k % 3];
+        let x: Vec<f64> = (0..5).map(|_| scale * rng.sym()).collect();
+        let set = gov.interval(&x).unwrap();
+        let (lo, hi) = interval(&sys, &x);
+        let tol = 1e-12 * (1.0 + lo.abs().max(hi.abs()));
+        assert!(
+            (set.lo - lo).abs() <= tol && (set.hi - hi).abs() <= tol,
+            "k={k}"
+        );
+        assert_eq!(set.nonempty(), lo <= hi);
+    }
+}
+
+#[test]
+fn admissible_and_fallback_keep_their_promises() {
+    let sys = common::system(5, 40, 11);
+    let mut rng = common::Rng(12);
+    let mut seen = [0usize; 4];
+    for options in common::all_options() {
+        let rule = options.alpha_rule;
+        let mut gov = common::governor(&sys, options);
+        for k in 0..1500 {
+            let scale = [0.01, 0.5, 5.0][k % 3];
+            let x: Vec<f64> = (0..5).map(|_| scale * rng.sym()).collect();
+            let d = gov.step(&x, 0.2 * rng.sym());
+            assert!(d.r.is_finite() && d.alpha.is_finite() && d.r_opt.is_finite());
+            seen[d.status as usize] += 1;
+            match d.guarantee {
+                Guarantee::AllFuture => assert!(row_ok(&sys, &x, d.r, sys.g.len())),
+                Guarantee::CurrentSample => assert!(row_ok(&sys, &x, d.r, 2)),
+                Guarantee::None => {}
+            }
+            if d.status == Status::Admissible {
+                assert_eq!(d.guarantee, Guarantee::AllFuture);
+                if rule == AlphaRule::SignAware {
+                    assert!((0.0..=1.0).contains(&d.alpha));
+                }
+            }
+        }
+    }
+    assert!(seen[Status::Admissible as usize] > 0 && seen[Status::Fallback as usize] > 0);
+    assert!(seen[Status::Inadmissible as usize] > 0);
+}
+
+#[test]
+fn nearest_fallback_keeps_current_sample_whenever_possible() {
+    let sys = common::system(4, 30, 21);
+    let mut gov = common::governor(&sys, Options::default());
+    let mut rng = common::Rng(22);
+    let mut current_only = 0;
+    for _ in 0..3000 {
+        let x: Vec<f64> = (0..4).map(|_| 10.0 * rng.sym()).collect();
+        let d = gov.step(&x, 0.0);
+        // The two current rows (|u| <= 1 with D > 0) always admit some r.
+        assert!(row_ok(&sys, &x, d.r, 2), "current sample violated at {x:?}");
+        if d.guarantee == Guarantee::CurrentSample {
+            current_only += 1;
+        }
+    }
+    assert!(current_only > 0, "the empty-set case was never exercised");
+}
+
+#[test]
+fn unconstrained_governor_applies_r_opt() {
+    let sys = common::system(4, 0, 2);
+    let mut gov = Governor::new(
+        &sys.a,
+        &sys.b,
+        &sys.c,
+        &DMatrix::zeros(0, 4),
+        &DVector::zeros(0),
+        &DVector::zeros(0),
+        Options {
+            current_rows: 0,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    let x = [0.1, -0.2, 0.3, 0.05];
+    let d = gov.step(&x, 0.5);
+    assert_eq!(d.status, Status::Admissible);
+    assert_eq!(d.r, d.r_opt);
+    assert_eq!(d.r_opt, gov.r_opt(&x, 0.5).unwrap());
+}
+
+#[test]
+fn invalid_input_holds_last_reference() {
+    let sys = common::system(4, 20, 8);
+    for fallback in [Fallback::Nearest, Fallback::Hold, Fallback::Rbar] {
+        let mut gov = common::governor(
+            &sys,
+            Options {
+                fallback,
+                ..Options::default()
+            },
+        );
+        let good = gov.step(&[0.01, 0.0, -0.01, 0.0], 0.1);
+        assert_ne!(good.status, Status::InvalidInput);
+        for (x, r_star) in [
+            (vec![f64::NAN, 0.0, 0.0, 0.0], 0.0),
+            (vec![0.0, f64::INFINITY, 0.0, 0.0], 0.0),
+            (vec![0.0, 0.0, f64::NEG_INFINITY, 0.0], 0.0),
+            (vec![0.0; 4], f64::NAN),
+            (vec![0.0; 4], f64::INFINITY),
+            (vec![1e200, 0.0, 0.0, 0.0], 0.0),
+            (vec![0.0; 3], 0.0),
+            (vec![0.0; 5], 0.0),
+        ] {
+            let d = gov.step(&x, r_star);
+            assert_eq!(d.status, Status::InvalidInput, "{x:?} {r_star}");
+            assert_eq!(d.r, good.r, "the last applied reference must be held");
+            assert!(d.alpha.is_finite() && d.r_opt.is_finite());
+            assert_eq!(d.guarantee, Guarantee::None);
+        }
+        assert_eq!(gov.last_reference(), good.r);
+    }
+}
+
+#[test]
+fn construction_errors_name_the_argument() {
+    let sys = common::system(4, 5, 1);
+    let opts = Options::default;
+    let bad_b = DVector::zeros(3);
+    let e = Governor::new(&sys.a, &bad_b, &sys.c, &sys.h, &sys.g, &sys.m, opts()).unwrap_err();
+    assert_eq!(e, Error::Shape("b", 4, 3));
+    let mut a = sys.a.clone();
+    a[(1, 1)] = f64::NAN;
+    let e = Governor::new(&a, &sys.b, &sys.c, &sys.h, &sys.g, &sys.m, opts()).unwrap_err();
+    assert_eq!(e, Error::NonFinite("a"));
+    let e = Governor::new(
+        &sys.a,
+        &sys.b,
+        &sys.c,
+        &sys.h,
+        &sys.g.rows(0, 3).into(),
+        &sys.m,
+        opts(),
+    )
+    .unwrap_err();
+    assert!(matches!(e, Error::Shape("g", _, 3)));
+    let e = Governor::new(
+        &sys.a,
+        &sys.b,
+        &sys.c,
+        &sys.h,
+        &sys.g,
+        &sys.m,
+        Options {
+            horizon: 0,
+            ..opts()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, Error::Range("horizon", _)));
+    let e = Governor::new(
+        &sys.a,
+        &sys.b,
+        &sys.c,
+        &sys.h,
+        &sys.g,
+        &sys.m,
+        Options {
+            rbar: refgov_core::RbarRule::Scaled(-1.0),
+            ..opts()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, Error::Range("beta", _)));
+    let e = Governor::new(
+        &sys.a,
+        &sys.b,
+        &sys.c,
+        &sys.h,
+        &sys.g,
+        &sys.m,
+        Options {
+            current_rows: 99,
+            ..opts()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, Error::Range("current_rows", _)));
+    assert!(e.to_string().starts_with("current_rows"));
+}

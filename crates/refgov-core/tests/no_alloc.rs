@@ -1,0 +1,66 @@
+//! The step must never touch the heap: a counting global allocator proves it, in debug and
+//! release builds, for every policy and for valid, inadmissible and invalid inputs.
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn step_never_allocates() {
+    let sys = common::system(6, 60, 7);
+    let mut rng = common::Rng(99);
+    // States prepared before counting starts: small (admissible), large (fallback), invalid.
+    let mut states: Vec<Vec<f64>> = (0..300)
+        .map(|k| {
+            let scale = [0.01, 1.0, 100.0][k % 3];
+            (0..6).map(|_| scale * rng.sym()).collect()
+        })
+        .collect();
+    states.push(vec![f64::NAN; 6]);
+    states.push(vec![f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    states.push(vec![1e200; 6]);
+    states.push(vec![0.0; 5]);
+    for options in common::all_options() {
+        let mut gov = common::governor(&sys, options);
+        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let mut sink = 0.0;
+        for (k, x) in states.iter().enumerate() {
+            let d = gov.step(x, if k % 7 == 0 { f64::NAN } else { 0.3 });
+            sink += d.r + d.alpha;
+        }
+        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        assert!(sink.is_finite());
+        assert_eq!(after - before, 0, "step allocated {} times", after - before);
+    }
+}
+
+#[test]
+fn counter_sees_allocations() {
+    // The counter itself must work, or the test above proves nothing.
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let v: Vec<f64> = std::hint::black_box(vec![1.0; 16]);
+    assert!(ALLOCATIONS.load(Ordering::SeqCst) > before);
+    drop(v);
+}
