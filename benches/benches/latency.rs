@@ -1,2 +1,394 @@
-//! Latency benchmark (placeholder until the benchmark issue lands).
-fn main() {}
+//! Worst-case per-sample latency of `Governor::step` (issue 4).
+//!
+//! ```text
+//! cargo bench -p refgov-benches --bench latency -- [--json FILE] [--quick] [--steps N]
+//!       [--floor-steps N] [--only SUBSTRING] [--callgrind-one N [--case NAME] [--state K]]
+//! ```
+//!
+//! Every case times each single `step` call with `std::time::Instant` (CLOCK_MONOTONIC through
+//! the vDSO; the clock source here is the TSC) into a histogram allocated beforehand, on states
+//! replayed cyclically from real closed-loop trajectories (free impulse response, then the
+//! governed one). The floor, `governor.rows().floor(x)` (only `h x` for every row, same rows and
+//! layout), is timed the same way on the same states right after. Timings include the clock
+//! read itself; its cost (an empty timed region) is measured and reported as
+//! `timer_overhead_ns`, not subtracted.
+//!
+//! `--callgrind-one N` runs N steps of one case (default `paper_raw`) inside
+//! `callgrind_steps`, so `valgrind --tool=callgrind --toggle-collect='*callgrind_steps*'` counts
+//! exactly those steps; instructions per step = Ir / N. `--state K` repeats state K instead of
+//! replaying the trajectory.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use nalgebra::{DMatrix, DVector, RowDVector};
+use refgov_benches::{json_num, json_str, synthetic, Histogram, Json, System};
+use refgov_core::{Governor, Options, Status};
+
+const PAPER_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/paper.json");
+
+struct Case {
+    name: String,
+    kappa: usize,
+    system: System,
+}
+
+struct Args {
+    json: Option<PathBuf>,
+    quick: bool,
+    steps: Option<u64>,
+    floor_steps: Option<u64>,
+    only: Option<String>,
+    callgrind: Option<u64>,
+    case: String,
+    state: Option<usize>,
+}
+
+fn parse_args() -> Args {
+    let mut a = Args {
+        json: None,
+        quick: false,
+        steps: None,
+        floor_steps: None,
+        only: None,
+        callgrind: None,
+        case: "paper_raw".into(),
+        state: None,
+    };
+    let mut it = std::env::args().skip(1);
+    let num = |v: Option<String>, flag: &str| -> u64 {
+        v.and_then(|s| s.replace('_', "").parse().ok())
+            .unwrap_or_else(|| panic!("{flag} needs a nonnegative integer"))
+    };
+    while let Some(arg) = it.next() {
+        match arg.as_str() {
+            "--json" => a.json = Some(it.next().expect("--json needs a file").into()),
+            "--quick" => a.quick = true,
+            "--steps" => a.steps = Some(num(it.next(), "--steps")),
+            "--floor-steps" => a.floor_steps = Some(num(it.next(), "--floor-steps")),
+            "--only" => a.only = it.next(),
+            "--callgrind-one" => a.callgrind = Some(num(it.next(), "--callgrind-one")),
+            "--case" => a.case = it.next().expect("--case needs a name"),
+            "--state" => a.state = Some(num(it.next(), "--state") as usize),
+            // cargo bench passes --bench; libtest-style filters are not used.
+            _ => {}
+        }
+    }
+    a
+}
+
+fn load_paper() -> Vec<Case> {
+    let text = std::fs::read_to_string(PAPER_JSON)
+        .unwrap_or_else(|e| panic!("{PAPER_JSON}: {e} (run scripts/export_bench_data.py)"));
+    let doc = Json::parse(&text).unwrap_or_else(|e| panic!("{PAPER_JSON}: {e}"));
+    let field = |k: &str| {
+        doc.get(k)
+            .unwrap_or_else(|| panic!("{PAPER_JSON}: no field {k}"))
+    };
+    let mat = |k: &str| {
+        let (r, c, d) = field(k)
+            .matrix()
+            .unwrap_or_else(|| panic!("{k}: not a matrix"));
+        DMatrix::from_row_slice(r, c, &d)
+    };
+    let vec = |k: &str| {
+        DVector::from_vec(
+            field(k)
+                .vec()
+                .unwrap_or_else(|| panic!("{k}: not a vector")),
+        )
+    };
+    let a = mat("a");
+    let b = vec("b");
+    let c = RowDVector::from_vec(field("c").vec().expect("c"));
+    let kappa = field("kappa").num().expect("kappa") as usize;
+    let (_, _, states) = field("states").matrix().expect("states");
+    let mk = |suffix: &str| System {
+        a: a.clone(),
+        b: b.clone(),
+        c: c.clone(),
+        h: mat(&format!("h{suffix}")),
+        g: vec(&format!("g{suffix}")),
+        m: vec(&format!("m{suffix}")),
+        states: states.clone(),
+    };
+    vec![
+        Case {
+            name: "paper_raw".into(),
+            kappa,
+            system: mk(""),
+        },
+        Case {
+            name: "paper_pruned".into(),
+            kappa,
+            system: mk("_pruned"),
+        },
+    ]
+}
+
+fn governor(s: &System) -> Governor {
+    Governor::new(&s.a, &s.b, &s.c, &s.h, &s.g, &s.m, Options::default())
+        .expect("benchmark system is valid")
+}
+
+fn cases(quick: bool) -> Vec<Case> {
+    let mut out = load_paper();
+    let grid: &[(usize, usize)] = if quick {
+        &[(4, 100)]
+    } else {
+        &[
+            (4, 10),
+            (4, 100),
+            (4, 1000),
+            (4, 10000),
+            (8, 10),
+            (8, 100),
+            (8, 1000),
+            (8, 10000),
+            (16, 10),
+            (16, 100),
+            (16, 1000),
+            (16, 10000),
+        ]
+    };
+    for &(n, kappa) in grid {
+        out.push(Case {
+            name: format!("synthetic_n{n}_kappa{kappa}"),
+            kappa,
+            system: synthetic(n, kappa, 0x5EED_2026, 2000, governor),
+        });
+    }
+    out
+}
+
+/// Times `steps` single governor steps on the states replayed cyclically.
+#[inline(never)]
+fn time_steps(
+    gov: &mut Governor,
+    states: &[f64],
+    n: usize,
+    steps: u64,
+    hist: &mut Histogram,
+) -> [u64; 4] {
+    let len = states.len() / n;
+    let mut status = [0u64; 4];
+    let mut k = 0;
+    for _ in 0..steps {
+        let x = black_box(&states[k * n..(k + 1) * n]);
+        k = if k + 1 == len { 0 } else { k + 1 };
+        let t0 = Instant::now();
+        let d = black_box(gov.step(x, 0.0));
+        let t1 = Instant::now();
+        hist.record((t1 - t0).as_nanos() as u64);
+        status[d.status as usize] += 1;
+    }
+    status
+}
+
+/// Times `steps` single floor passes on the same states.
+#[inline(never)]
+fn time_floor(gov: &Governor, states: &[f64], n: usize, steps: u64, hist: &mut Histogram) {
+    let len = states.len() / n;
+    let rows = gov.rows();
+    let mut k = 0;
+    for _ in 0..steps {
+        let x = black_box(&states[k * n..(k + 1) * n]);
+        k = if k + 1 == len { 0 } else { k + 1 };
+        let t0 = Instant::now();
+        black_box(rows.floor(x));
+        let t1 = Instant::now();
+        hist.record((t1 - t0).as_nanos() as u64);
+    }
+}
+
+/// The cost of the clock reads alone: an empty timed region.
+#[inline(never)]
+fn timer_overhead(steps: u64) -> Histogram {
+    let mut hist = Histogram::new();
+    for i in 0..steps {
+        let t0 = Instant::now();
+        black_box(i);
+        let t1 = Instant::now();
+        hist.record((t1 - t0).as_nanos() as u64);
+    }
+    hist
+}
+
+/// The steps counted by callgrind (`--toggle-collect='*callgrind_steps*'`).
+#[inline(never)]
+fn callgrind_steps(
+    gov: &mut Governor,
+    states: &[f64],
+    n: usize,
+    steps: u64,
+    fixed: Option<usize>,
+) -> f64 {
+    let len = states.len() / n;
+    let mut acc = 0.0;
+    for i in 0..steps as usize {
+        let k = fixed.unwrap_or(i % len);
+        acc += gov.step(black_box(&states[k * n..(k + 1) * n]), 0.0).r;
+    }
+    acc
+}
+
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|v| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+fn main() {
+    let args = parse_args();
+    if let Some(steps) = args.callgrind {
+        let case = load_paper()
+            .into_iter()
+            .find(|c| c.name == args.case)
+            .unwrap_or_else(|| panic!("no paper case {}", args.case));
+        let mut gov = governor(&case.system);
+        let n = case.system.a.nrows();
+        let acc = callgrind_steps(&mut gov, &case.system.states, n, steps, args.state);
+        println!(
+            "{}: {steps} steps ({} rows), checksum {acc:e}",
+            case.name,
+            case.system.g.len()
+        );
+        return;
+    }
+
+    let default_steps = if args.quick { 20_000 } else { 1_000_000 };
+    let steps = args.steps.unwrap_or(default_steps);
+    let t_start = Instant::now();
+    let overhead = timer_overhead(steps.min(1_000_000));
+    let timer_ns = overhead.quantile(0.5);
+    println!(
+        "cpu: {}; target avx2: {}; timer overhead (empty timed region): median {} ns, p99.99 {} ns",
+        cpu_model(),
+        cfg!(target_feature = "avx2"),
+        timer_ns,
+        overhead.quantile(0.9999)
+    );
+    println!(
+        "{:<26} {:>6} {:>8} {:>7} {:>8} {:>8} {:>8} {:>9} {:>9} {:>7} {:>8} {:>6} {:>6}",
+        "case",
+        "n",
+        "rows",
+        "min",
+        "median",
+        "p99",
+        "p99.9",
+        "p99.99",
+        "max",
+        "ns/row",
+        "floor",
+        "ratio",
+        "fallb"
+    );
+    let mut records = Vec::new();
+    for case in cases(args.quick) {
+        if args.only.as_deref().is_some_and(|s| !case.name.contains(s)) {
+            continue;
+        }
+        let sys = &case.system;
+        let n = sys.a.nrows();
+        let rows = sys.g.len();
+        let mut gov = governor(sys);
+        // The floor's median settles with far fewer samples than the tails; the biggest cases
+        // cap it so the whole run stays within a few minutes.
+        let floor_steps =
+            args.floor_steps
+                .unwrap_or(if rows * n > 50_000 { steps / 5 } else { steps });
+        let mut hist = Histogram::new();
+        let mut floor = Histogram::new();
+        // Warm-up: one pass over the trajectory (caches, branch predictors, CPU frequency).
+        let warm = (sys.states.len() / n).max(10_000) as u64;
+        time_steps(&mut gov, &sys.states, n, warm, &mut Histogram::new());
+        gov.reset(0.0).expect("finite");
+        let t_case = Instant::now();
+        let status = time_steps(&mut gov, &sys.states, n, steps, &mut hist);
+        time_floor(&gov, &sys.states, n, floor_steps, &mut floor);
+        let wall = t_case.elapsed().as_secs_f64();
+        let med = hist.quantile(0.5);
+        let fmed = floor.quantile(0.5);
+        let fallback = status[Status::Fallback as usize] as f64 / steps as f64;
+        println!(
+            "{:<26} {:>6} {:>8} {:>7} {:>8.0} {:>8.0} {:>8.0} {:>9.0} {:>9} {:>7.3} {:>8.0} {:>6.2} {:>6.3}",
+            case.name,
+            n,
+            rows,
+            hist.min(),
+            med,
+            hist.quantile(0.99),
+            hist.quantile(0.999),
+            hist.quantile(0.9999),
+            hist.max(),
+            med / rows as f64,
+            fmed,
+            med / fmed,
+            fallback
+        );
+        let fields: Vec<(&str, String)> = vec![
+            ("name", json_str(&case.name)),
+            ("n", n.to_string()),
+            ("rows", rows.to_string()),
+            ("kappa", case.kappa.to_string()),
+            ("states", (sys.states.len() / n).to_string()),
+            ("steps", steps.to_string()),
+            ("min_ns", hist.min().to_string()),
+            ("median_ns", json_num(med)),
+            ("p99_ns", json_num(hist.quantile(0.99))),
+            ("p999_ns", json_num(hist.quantile(0.999))),
+            ("p9999_ns", json_num(hist.quantile(0.9999))),
+            ("max_ns", hist.max().to_string()),
+            ("median_ns_per_row", json_num(med / rows as f64)),
+            (
+                "p9999_ns_per_row",
+                json_num(hist.quantile(0.9999) / rows as f64),
+            ),
+            ("floor_steps", floor_steps.to_string()),
+            ("floor_min_ns", floor.min().to_string()),
+            ("floor_median_ns", json_num(fmed)),
+            ("floor_p99_ns", json_num(floor.quantile(0.99))),
+            ("floor_p9999_ns", json_num(floor.quantile(0.9999))),
+            ("floor_max_ns", floor.max().to_string()),
+            ("median_over_floor", json_num(med / fmed)),
+            (
+                "admissible_fraction",
+                json_num(status[Status::Admissible as usize] as f64 / steps as f64),
+            ),
+            ("fallback_fraction", json_num(fallback)),
+            ("wall_s", json_num(wall)),
+        ];
+        let body: Vec<String> = fields
+            .iter()
+            .map(|(k, v)| format!("{}: {v}", json_str(k)))
+            .collect();
+        records.push(format!("    {{{}}}", body.join(", ")));
+    }
+    let total = t_start.elapsed().as_secs_f64();
+    println!("total wall time {total:.1} s");
+    if let Some(path) = args.json {
+        let unix = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let doc = format!(
+            "{{\n  \"cpu\": {},\n  \"unix_time\": {unix},\n  \"target_avx2\": {},\n  \"clock\": \"std::time::Instant (CLOCK_MONOTONIC), timings include the clock read\",\n  \"timer_overhead_median_ns\": {},\n  \"timer_overhead_p9999_ns\": {},\n  \"quick\": {},\n  \"total_wall_s\": {},\n  \"cases\": [\n{}\n  ]\n}}\n",
+            json_str(&cpu_model()),
+            cfg!(target_feature = "avx2"),
+            json_num(timer_ns),
+            json_num(overhead.quantile(0.9999)),
+            args.quick,
+            json_num(total),
+            records.join(",\n")
+        );
+        std::fs::write(&path, doc).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        println!("wrote {}", path.display());
+    }
+}
