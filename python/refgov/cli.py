@@ -1,0 +1,228 @@
+"""The ``refgov`` console script.
+
+Subcommands are registered in :data:`SUBCOMMANDS` as ``(name, add_parser)`` pairs; an entry's
+``add_parser`` is a callable or a lazily imported ``"module:function"`` string. It receives
+the ``subparsers`` object, adds its parser (use :class:`Parser` via ``parser_class``, already
+set) and sets ``func`` to a callable ``(args) -> int``. Adding a subcommand is one line, e.g.
+``("rt", "refgov.rt:add_parser")``.
+
+Errors in parameters print one line naming the parameter and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+__all__ = ["SUBCOMMANDS", "Parser", "main", "add_reproduce_parser"]
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are a single line (no usage dump), exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _flag(param: str) -> str:
+    return "--" + param.replace("_", "-")
+
+
+def _fail(prog: str, message: str) -> int:
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    return 2
+
+
+# ---------------------------------------------------------------------------------------------
+# refgov reproduce
+
+
+def _kappa(text: str) -> int | str:
+    if text == "auto":
+        return "auto"
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be 'auto' or an integer >= 0, got {text!r}"
+        ) from None
+    if k < 0:
+        raise argparse.ArgumentTypeError(f"must be 'auto' or an integer >= 0, got {text!r}")
+    return k
+
+
+def add_reproduce_parser(subparsers: Any) -> None:
+    """``refgov reproduce``: the paper's simulation study, table, figures and JSON."""
+    p = subparsers.add_parser(
+        "reproduce",
+        help="reproduce the paper's simulation study (Table I, Fig. 3, Fig. 5)",
+        description=(
+            "Impulse-disturbance study of the paper (rigid-body stage, PID, MPC reference, "
+            "reference governor). Defaults reproduce the paper. SI units."
+        ),
+    )
+    p.add_argument("--mass", type=float, default=14.0, help="stage mass M [kg] (14)")
+    p.add_argument(
+        "--pole-hz", type=float, default=10.0, help="PID design pole frequency f [Hz] (10)"
+    )
+    p.add_argument("--ts", type=float, default=1e-3, help="sample period [s] (0.001)")
+    p.add_argument(
+        "--impulse", type=float, default=100.0, help="disturbance force in sample 0 [N] (100)"
+    )
+    p.add_argument("--u-lim", type=float, default=6.0, help="controller output limit [N] (6)")
+    p.add_argument("--horizon", type=int, default=3, help="MPC prediction horizon [samples] (3)")
+    p.add_argument("--beta", type=float, default=10.0, help="rbar = -beta r_opt (10)")
+    p.add_argument(
+        "--kappa", type=_kappa, default="auto", help="admissible-set depth: auto or integer"
+    )
+    p.add_argument("--tol", type=float, default=1e-6, help="settling band on |r* - y| [m] (1e-6)")
+    p.add_argument("--duration", type=float, default=3.0, help="simulated time [s] (3)")
+    p.add_argument("--out", type=Path, default=None, help="directory for the PNG figures")
+    p.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
+    p.set_defaults(func=_reproduce)
+
+
+def _ms(v: float | None) -> str:
+    return "not settled" if v is None else f"{v * 1e3:.1f}"
+
+
+def _num(v: float | None, scale: float = 1.0, fmt: str = ".2f") -> str:
+    if v is None or not math.isfinite(v):
+        return "diverged"
+    x = v * scale
+    return f"{x:{fmt}}" if abs(x) < 1e5 else f"{x:.2e}"
+
+
+def format_table(study: Any) -> str:
+    """The printed table: every method beside the paper's figures."""
+    from refgov.study import LABELS, PAPER
+
+    p = study.params
+    bw = study.loop.bandwidth_hz()
+    lines = [
+        f"refgov reproduce: M = {p.mass:g} kg, PID poles at {p.pole_hz:g} Hz "
+        f"(-3 dB bandwidth {bw:.1f} Hz), Ts = {p.ts * 1e3:g} ms, impulse {p.impulse:g} N, "
+        f"u_lim = {p.u_lim:g} N, horizon {p.horizon}, beta {p.beta:g}",
+        f"admissible set: kappa = {study.raw.kappa} (at the paper's initial state "
+        f"A_p^-1 b_p w: {study.kappa_paper['kappa']}), rows {study.raw.raw_count} raw -> "
+        f"{study.rows.rows} after pruning",
+        "",
+        f"{'method':36s} {'settling':>11s} {'paper sim':>9s} {'paper exp':>9s} "
+        f"{'peak |e|':>9s} {'max |u|':>9s}",
+        f"{'':36s} {'[ms]':>11s} {'[ms]':>9s} {'[ms]':>9s} {'[um]':>9s} {'[N]':>9s}",
+    ]
+    for key, res in study.methods.items():
+        sim, exp = PAPER.get(key, (None, None))
+        m = res.metrics
+        lines.append(
+            f"{LABELS.get(key, key):36s} {_ms(m.settling_s):>11s} "
+            f"{'' if sim is None else f'{sim * 1e3:.3g}':>9s} "
+            f"{'' if exp is None else f'{exp * 1e3:.3g}':>9s} "
+            f"{_num(m.peak_error_m, 1e6, '.1f'):>9s} {_num(m.max_abs_u):>9s}"
+        )
+    prop2 = study.methods["proposed2"]
+    lines += [
+        "",
+        f"Proposed 2: {prop2.extra['samples_over_limit']} samples with |u| > u_lim, "
+        f"{prop2.extra['fallback_samples']} fallback samples, no clipping in the loop.",
+        "Settling: last instant with |r* - y(t)| >= tol, y(t) evaluated between samples.",
+    ]
+    return "\n".join(lines)
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from refgov.admissible import KappaNotConverged
+    from refgov.models import ParameterError
+    from refgov.study import StudyParams, run_study
+
+    prog = "refgov reproduce"
+    try:
+        params = StudyParams(
+            mass=args.mass,
+            pole_hz=args.pole_hz,
+            ts=args.ts,
+            impulse=args.impulse,
+            u_lim=args.u_lim,
+            horizon=args.horizon,
+            beta=args.beta,
+            kappa=args.kappa,
+            tol=args.tol,
+            duration=args.duration,
+        ).validate()
+        study = run_study(params)
+    except ParameterError as err:
+        msg = str(err).split(": ", 1)[-1]
+        return _fail(prog, f"{_flag(err.param)}: {msg}")
+    except KappaNotConverged as err:
+        return _fail(prog, f"--kappa: {str(err).split(': ', 1)[-1]}")
+    except ValueError as err:  # from the Rust core: the message names the argument
+        return _fail(prog, str(err).splitlines()[0])
+    print(format_table(study))
+    if args.out is not None:
+        from refgov.plots import save_figures
+
+        try:
+            paths = save_figures(study, args.out)
+        except OSError as err:
+            return _fail(prog, f"--out: {err}")
+        for path in paths:
+            print(f"wrote {path}")
+    if args.json is not None:
+        try:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(study.to_json(), indent=2, allow_nan=False) + "\n")
+        except OSError as err:
+            return _fail(prog, f"--json: {err}")
+        print(f"wrote {args.json}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# registry and entry point
+
+AddParser = Callable[[Any], None]
+
+#: ``(name, add_parser)``; add a subcommand with one line here.
+SUBCOMMANDS: list[tuple[str, AddParser | str]] = [
+    ("reproduce", add_reproduce_parser),
+]
+
+
+def _resolve(entry: AddParser | str) -> AddParser:
+    if callable(entry):
+        return entry
+    module, _, attr = entry.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def build_parser() -> Parser:
+    """The top-level parser with every registered subcommand."""
+    parser = Parser(prog="refgov", description="refgov: reference governor for motion stages")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    for name, entry in SUBCOMMANDS:
+        try:
+            _resolve(entry)(sub)
+        except ImportError as err:  # an optional subcommand whose module is missing
+            sub.add_parser(name, help=f"(unavailable: {err})")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console-script entry point; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.print_help()
+        return 2
+    return int(func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
