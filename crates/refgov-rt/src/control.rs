@@ -1,0 +1,550 @@
+//! The periodic control loop: sensor, velocity estimate, governor, PID, actuator.
+//!
+//! # Timing
+//! Period k starts at the absolute deadline `t_k = t_0 + k T` on `CLOCK_MONOTONIC`. The loop
+//! sleeps with `clock_nanosleep(TIMER_ABSTIME)` until `t_k - spin` and busy-waits the last
+//! `spin` nanoseconds (optional). Deadlines are computed from `t_0`, never from the previous
+//! wake-up, so nothing accumulates: there is no drift however long the run.
+//!
+//! # Overrun policy (skip, counted)
+//! - A cycle that finishes after the start of the next period (`overrun`) does not run that
+//!   period late: every period whose start has already passed is *skipped* and the loop waits
+//!   for the next deadline in the future.
+//! - A wake-up later than a whole period (`late_wakeup`) likewise skips the periods that
+//!   passed and runs the cycle of the period it woke in.
+//! - A skipped period is a `miss`: it is logged (`executed = 0`, measured signals NaN), the
+//!   actuator keeps its last value (zero-order hold, as a DAC or amplifier does) and a
+//!   simulated stage integrates that period under it. Nothing is ever dropped silently.
+//!   The controller and the governor step once per executed cycle; the velocity estimate
+//!   divides by the actual time since the last executed cycle.
+//!
+//! # What the controller sees
+//! Only the quantized position. The plant part of the governor's closed-loop state,
+//! `x_p`, is reconstructed from the measured position y and the velocity estimate
+//! `v = (y_k - y_prev) / dt + c_v u_prev` (the paper's position difference for `c_v = 0`;
+//! `c_v = T / (2 M)` removes its half-sample lag for a rigid body under ZOH). A plant model
+//! whose states are not `[position, velocity]` maps them with `est_map` (`x_p = E [y, v]`).
+//!
+//! # Allocation
+//! [`Loop::new`] allocates and touches every buffer; [`Loop::run`] does not allocate (tested
+//! with a counting allocator).
+
+use refgov_core::{Controller, Governor};
+
+use crate::os;
+use crate::stage::Stage;
+use crate::stats::Stats;
+
+/// Loop settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopConfig {
+    /// Control period T [ns].
+    pub period_ns: i64,
+    /// Wall-clock periods (`true`) or as fast as possible in simulated time (`false`).
+    pub realtime: bool,
+    /// Busy-wait before each deadline [ns] (0 = sleep only).
+    pub spin_ns: i64,
+    /// Software saturation of the controller output at +-u_sat [N] (Conventional 2).
+    pub u_sat: Option<f64>,
+    /// Back-calculation anti-windup gain (n_c): `x_c+ += k_aw (u - u_cmd)`.
+    pub aw_gain: Option<Vec<f64>>,
+    /// Conditional integration: hold x_c while saturated and the error pushes further.
+    pub conditional: bool,
+    /// Velocity-estimate compensation `c_v` [s/kg] (0 = the plain position difference).
+    pub velocity_comp: f64,
+    /// `E` (n_p x 2, row-major): `x_p = E [y, v]`. `None` = identity (n_p = 2).
+    pub est_map: Option<Vec<f64>>,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        Self {
+            period_ns: 1_000_000,
+            realtime: false,
+            spin_ns: 0,
+            u_sat: None,
+            aw_gain: None,
+            conditional: false,
+            velocity_comp: 0.0,
+            est_map: None,
+        }
+    }
+}
+
+/// Every logged signal, one entry per period (preallocated).
+#[derive(Debug, Clone, Default)]
+pub struct Log {
+    /// Measured position [m] (NaN for a skipped period).
+    pub y: Vec<f64>,
+    /// Velocity estimate [m/s] (NaN when skipped).
+    pub v_est: Vec<f64>,
+    /// Applied reference [m] (NaN when skipped).
+    pub r: Vec<f64>,
+    /// Governor alpha (1 without a governor; NaN when skipped).
+    pub alpha: Vec<f64>,
+    /// Unconstrained MPC reference [m] (r* without a governor; NaN when skipped).
+    pub r_opt: Vec<f64>,
+    /// Governor status code (0 admissible, 1 fallback, 2 invalid input, 3 inadmissible;
+    /// 255 when skipped).
+    pub status: Vec<u8>,
+    /// Controller output before the software saturation [N] (held value when skipped).
+    pub u_cmd: Vec<f64>,
+    /// Controller output after the software saturation [N] (held value when skipped).
+    pub u: Vec<f64>,
+    /// Software disturbance added to the command [N] (0 when skipped).
+    pub w: Vec<f64>,
+    /// True position at the sample [m] (simulation only, NaN otherwise).
+    pub pos_true: Vec<f64>,
+    /// True velocity at the sample [m/s] (simulation only, NaN otherwise).
+    pub vel_true: Vec<f64>,
+    /// Wake-up latency [ns]: actual minus scheduled start (0 in fast mode, -1 when skipped).
+    pub latency_ns: Vec<i64>,
+    /// Compute time [ns] from wake-up to the actuator write (-1 when skipped).
+    pub compute_ns: Vec<i64>,
+    /// 1 if the period's cycle ran, 0 if it was skipped.
+    pub executed: Vec<u8>,
+}
+
+impl Log {
+    fn new(n: usize) -> Self {
+        let f = |v: f64| {
+            let mut b = vec![v; n];
+            os::prefault(&mut b, v);
+            b
+        };
+        let i = |v: i64| {
+            let mut b = vec![v; n];
+            os::prefault(&mut b, v);
+            b
+        };
+        let u = |v: u8| {
+            let mut b = vec![v; n];
+            os::prefault(&mut b, v);
+            b
+        };
+        Self {
+            y: f(f64::NAN),
+            v_est: f(f64::NAN),
+            r: f(f64::NAN),
+            alpha: f(f64::NAN),
+            r_opt: f(f64::NAN),
+            status: u(255),
+            u_cmd: f(f64::NAN),
+            u: f(f64::NAN),
+            w: f(f64::NAN),
+            pos_true: f(f64::NAN),
+            vel_true: f(f64::NAN),
+            latency_ns: i(-1),
+            compute_ns: i(-1),
+            executed: u(0),
+        }
+    }
+}
+
+/// Counters of one run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Counters {
+    /// Periods in the run.
+    pub periods: usize,
+    /// Cycles executed.
+    pub cycles: usize,
+    /// Periods skipped (missed deadlines).
+    pub misses: usize,
+    /// Cycles that finished after the start of the next period.
+    pub overruns: usize,
+    /// Wake-ups later than one whole period.
+    pub late_wakeups: usize,
+    /// Wall-clock duration of the run [ns].
+    pub wall_ns: i64,
+    /// Scheduled start `t_0` [ns, CLOCK_MONOTONIC] (real time), else the start time.
+    pub t0_ns: i64,
+}
+
+/// The timing summary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    /// Counters.
+    pub counters: Counters,
+    /// Wake-up latency over executed cycles [ns].
+    pub wake_latency_ns: Stats,
+    /// Compute time over executed cycles [ns].
+    pub compute_ns: Stats,
+    /// Mean period between the first and last executed wake-ups [ns] (drift check).
+    pub mean_period_ns: f64,
+}
+
+/// The discrete controller block, laid out for the loop (row-major, no allocation per step).
+#[derive(Debug, Clone)]
+struct Pid {
+    n: usize,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    c: Vec<f64>,
+    d: f64,
+    x: Vec<f64>,
+    next: Vec<f64>,
+}
+
+impl Pid {
+    fn new(ctrl: &Controller) -> Result<Self, String> {
+        let n = ctrl.a.nrows();
+        if n == 0 || ctrl.a.ncols() != n || ctrl.b.len() != n || ctrl.c.len() != n {
+            return Err("controller: inconsistent (ac, bc, cc) shapes".into());
+        }
+        let a: Vec<f64> = (0..n * n).map(|k| ctrl.a[(k / n, k % n)]).collect();
+        let b: Vec<f64> = ctrl.b.iter().copied().collect();
+        let c: Vec<f64> = ctrl.c.iter().copied().collect();
+        if !a
+            .iter()
+            .chain(&b)
+            .chain(&c)
+            .chain([&ctrl.d])
+            .all(|v| v.is_finite())
+        {
+            return Err("controller: contains NaN or infinity".into());
+        }
+        Ok(Self {
+            n,
+            a,
+            b,
+            c,
+            d: ctrl.d,
+            x: vec![0.0; n],
+            next: vec![0.0; n],
+        })
+    }
+
+    #[inline]
+    fn output(&self, e: f64) -> f64 {
+        self.c.iter().zip(&self.x).map(|(c, x)| c * x).sum::<f64>() + self.d * e
+    }
+
+    #[inline]
+    fn update(&mut self, e: f64, aw: Option<(&[f64], f64)>) {
+        let n = self.n;
+        for i in 0..n {
+            let row = &self.a[i * n..(i + 1) * n];
+            let mut acc = self.b[i] * e;
+            for (aij, xj) in row.iter().zip(&self.x) {
+                acc += aij * xj;
+            }
+            if let Some((k, du)) = aw {
+                acc += k[i] * du;
+            }
+            self.next[i] = acc;
+        }
+        core::mem::swap(&mut self.x, &mut self.next);
+    }
+}
+
+/// A prepared run: configuration, controller, optional governor, inputs and the log.
+pub struct Loop {
+    cfg: LoopConfig,
+    pid: Pid,
+    governor: Option<Governor>,
+    np: usize,
+    est: Vec<f64>,
+    w: Vec<f64>,
+    r_star: Vec<f64>,
+    x: Vec<f64>,
+    log: Log,
+    counters: Counters,
+}
+
+impl Loop {
+    /// Prepares a run of `w.len()` periods. `w`: software disturbance [N] added to the
+    /// actuator command in each period (the paper injects its impulse this way); `r_star`:
+    /// original reference per period [m]. `governor = None`: r = r* (Conventional 1, 2).
+    pub fn new(
+        cfg: LoopConfig,
+        controller: &Controller,
+        governor: Option<Governor>,
+        w: Vec<f64>,
+        r_star: Vec<f64>,
+    ) -> Result<Self, String> {
+        if cfg.period_ns <= 0 {
+            return Err(format!(
+                "period: must be positive, got {} ns",
+                cfg.period_ns
+            ));
+        }
+        if cfg.spin_ns < 0 || cfg.spin_ns >= cfg.period_ns {
+            return Err(format!(
+                "spin: must be in [0, period), got {} ns",
+                cfg.spin_ns
+            ));
+        }
+        if r_star.len() != w.len() {
+            return Err(format!(
+                "r_star: expected {} entries (one per period, as w), got {}",
+                w.len(),
+                r_star.len()
+            ));
+        }
+        if !w.iter().chain(&r_star).all(|v| v.is_finite()) {
+            return Err("w, r_star: must be finite".into());
+        }
+        if let Some(u) = cfg.u_sat {
+            if !(u.is_finite() && u > 0.0) {
+                return Err(format!("u_sat: must be finite and positive, got {u}"));
+            }
+        }
+        if !cfg.velocity_comp.is_finite() {
+            return Err("velocity_comp: must be finite".into());
+        }
+        let pid = Pid::new(controller)?;
+        if let Some(k) = &cfg.aw_gain {
+            if k.len() != pid.n || !k.iter().all(|v| v.is_finite()) {
+                return Err(format!("aw_gain: expected {} finite entries", pid.n));
+            }
+        }
+        let est = match &cfg.est_map {
+            None => vec![1.0, 0.0, 0.0, 1.0],
+            Some(e) => {
+                if e.is_empty() || e.len() % 2 != 0 || !e.iter().all(|v| v.is_finite()) {
+                    return Err("est_map: must be a finite (n_p, 2) matrix".into());
+                }
+                e.clone()
+            }
+        };
+        let np = est.len() / 2;
+        if let Some(g) = &governor {
+            if g.n() != np + pid.n {
+                return Err(format!(
+                    "governor: has {} states, the loop has n_p + n_c = {} + {}",
+                    g.n(),
+                    np,
+                    pid.n
+                ));
+            }
+        }
+        let n = w.len();
+        Ok(Self {
+            x: vec![0.0; np + pid.n],
+            log: Log::new(n),
+            counters: Counters {
+                periods: n,
+                ..Counters::default()
+            },
+            cfg,
+            pid,
+            governor,
+            np,
+            est,
+            w,
+            r_star,
+        })
+    }
+
+    /// The log (valid after [`Loop::run`]).
+    pub fn log(&self) -> &Log {
+        &self.log
+    }
+
+    /// Takes the log out (leaves an empty one).
+    pub fn take_log(&mut self) -> Log {
+        core::mem::take(&mut self.log)
+    }
+
+    /// The counters of the last run.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LoopConfig {
+        &self.cfg
+    }
+
+    /// Logs period p as skipped and lets it pass on the stage under the held output.
+    #[inline]
+    fn skip<S: Stage + ?Sized>(&mut self, p: usize, stage: &mut S, held: (f64, f64)) {
+        let log = &mut self.log;
+        if let Some((pos, vel)) = stage.truth() {
+            log.pos_true[p] = pos;
+            log.vel_true[p] = vel;
+        }
+        log.u_cmd[p] = held.0;
+        log.u[p] = held.1;
+        log.w[p] = 0.0;
+        log.executed[p] = 0;
+        self.counters.misses += 1;
+        stage.elapse();
+    }
+
+    /// Runs every period against the stage. Does not allocate.
+    pub fn run<S: Stage + ?Sized>(&mut self, stage: &mut S) -> Counters {
+        let n = self.w.len();
+        let period = self.cfg.period_ns;
+        let spin = self.cfg.spin_ns;
+        let realtime = self.cfg.realtime;
+        let np = self.np;
+        let start = os::now_ns();
+        // Two periods of lead-in so that the first deadline is in the future.
+        let t0 = if realtime { start + 2 * period } else { start };
+        self.counters = Counters {
+            periods: n,
+            t0_ns: t0,
+            ..Counters::default()
+        };
+        let mut prev: Option<(usize, f64)> = None; // (period, measured y) of the last cycle
+        let mut held = (0.0, 0.0); // (u_cmd, u) last written
+        let aw = self.cfg.aw_gain.take();
+        let mut k = 0usize;
+        while k < n {
+            let wake = if realtime {
+                let deadline = t0 + k as i64 * period;
+                let wake = if spin > 0 {
+                    os::sleep_until(deadline - spin);
+                    os::spin_until(deadline)
+                } else {
+                    os::sleep_until(deadline);
+                    os::now_ns()
+                };
+                let j = ((wake - t0) / period) as usize;
+                if j > k {
+                    self.counters.late_wakeups += 1;
+                    let upto = j.min(n);
+                    for p in k..upto {
+                        self.skip(p, stage, held);
+                    }
+                    k = upto;
+                    if k >= n {
+                        break;
+                    }
+                }
+                wake
+            } else {
+                os::now_ns()
+            };
+
+            // --- the cycle: what a real controller does ---
+            let y = stage.read_position();
+            let v = match prev {
+                Some((kp, yp)) => {
+                    let dt = (k - kp) as f64 * period as f64 * 1e-9;
+                    (y - yp) / dt + self.cfg.velocity_comp * held.1
+                }
+                None => 0.0,
+            };
+            for i in 0..np {
+                self.x[i] = self.est[2 * i] * y + self.est[2 * i + 1] * v;
+            }
+            self.x[np..].copy_from_slice(&self.pid.x);
+            let r_star = self.r_star[k];
+            let (r, alpha, r_opt, status) = match self.governor.as_mut() {
+                Some(g) => {
+                    let d = g.step(&self.x, r_star);
+                    (d.r, d.alpha, d.r_opt, d.status as u8)
+                }
+                None => (r_star, 1.0, r_star, 0),
+            };
+            let e = r - y;
+            let u_cmd = self.pid.output(e);
+            let u = match self.cfg.u_sat {
+                Some(lim) => u_cmd.clamp(-lim, lim),
+                None => u_cmd,
+            };
+            let saturated = u != u_cmd;
+            if self.cfg.conditional && saturated && e * u_cmd > 0.0 {
+                // Conditional integration: the controller state is held.
+            } else {
+                self.pid.update(e, aw.as_deref().map(|k| (k, u - u_cmd)));
+            }
+            let wk = self.w[k];
+            stage.write_force(u + wk);
+            let done = os::now_ns();
+            // --- end of the cycle ---
+
+            let log = &mut self.log;
+            log.y[k] = y;
+            log.v_est[k] = v;
+            log.r[k] = r;
+            log.alpha[k] = alpha;
+            log.r_opt[k] = r_opt;
+            log.status[k] = status;
+            log.u_cmd[k] = u_cmd;
+            log.u[k] = u;
+            log.w[k] = wk;
+            if let Some((pos, vel)) = stage.truth() {
+                log.pos_true[k] = pos;
+                log.vel_true[k] = vel;
+            }
+            log.latency_ns[k] = if realtime {
+                wake - (t0 + k as i64 * period)
+            } else {
+                0
+            };
+            log.compute_ns[k] = done - wake;
+            log.executed[k] = 1;
+            self.counters.cycles += 1;
+            held = (u_cmd, u);
+            prev = Some((k, y));
+            stage.elapse();
+            k += 1;
+
+            if realtime && k < n {
+                let now = os::now_ns();
+                if now >= t0 + k as i64 * period {
+                    // Overrun: skip every period that has already started.
+                    self.counters.overruns += 1;
+                    let j = (((now - t0) / period) as usize + 1).min(n);
+                    for p in k..j {
+                        self.skip(p, stage, held);
+                    }
+                    k = j;
+                }
+            }
+        }
+        self.cfg.aw_gain = aw;
+        self.counters.wall_ns = os::now_ns() - start;
+        self.counters
+    }
+
+    /// The timing summary of the last run (allocates).
+    pub fn summary(&self) -> Summary {
+        let log = &self.log;
+        let ran = || (0..log.executed.len()).filter(|&k| log.executed[k] == 1);
+        let wake = Stats::of(ran().map(|k| log.latency_ns[k] as f64));
+        let compute = Stats::of(ran().map(|k| log.compute_ns[k] as f64));
+        let (first, last) = (ran().next(), ran().next_back());
+        let mean_period_ns = match (first, last) {
+            (Some(a), Some(b)) if b > a && self.cfg.realtime => {
+                let ta = log.latency_ns[a] + a as i64 * self.cfg.period_ns;
+                let tb = log.latency_ns[b] + b as i64 * self.cfg.period_ns;
+                (tb - ta) as f64 / (b - a) as f64
+            }
+            _ => f64::NAN,
+        };
+        Summary {
+            counters: self.counters,
+            wake_latency_ns: wake,
+            compute_ns: compute,
+            mean_period_ns,
+        }
+    }
+}
+
+/// Runs a prepared loop on its own thread with the requested real-time settings (which end
+/// with the thread; memory locking is undone). Returns the loop, the stage and what was
+/// granted.
+pub fn run_on_thread<S: Stage + 'static>(
+    mut lp: Loop,
+    mut stage: S,
+    req: os::RtRequest,
+) -> Result<(Loop, S, os::RtReport), String> {
+    let handle = std::thread::Builder::new()
+        .name("refgov-rt".into())
+        .stack_size(1 << 20)
+        .spawn(move || {
+            let report = os::apply(&req, lp.cfg.realtime);
+            os::prefault_stack();
+            lp.run(&mut stage);
+            os::release(&report);
+            (lp, stage, report)
+        })
+        .map_err(|e| format!("cannot start the loop thread: {e}"))?;
+    handle
+        .join()
+        .map_err(|_| "the loop thread panicked".to_string())
+}
