@@ -1,0 +1,95 @@
+"""Type stub of the compiled Rust core, ``refgov._core`` (crates/refgov-py).
+
+Units: references and positions in m, forces in N, everything per sample (Ts) of the loop.
+"""
+
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+ArrayLike = npt.ArrayLike
+Status = Literal["admissible", "fallback", "invalid_input", "inadmissible"]
+GuaranteeName = Literal["all_future", "current_sample", "none"]
+
+class Decision:
+    """The result of one governor step."""
+
+    @property
+    def r(self) -> float:
+        """Applied reference [m]."""
+    @property
+    def alpha(self) -> float:
+        """Blend factor of r(alpha) = (1 - alpha) rbar + alpha r_opt (always finite)."""
+    @property
+    def r_opt(self) -> float:
+        """Unconstrained MPC reference [m]."""
+    @property
+    def status(self) -> Status:
+        """What the step did."""
+    @property
+    def guarantee(self) -> GuaranteeName:
+        """What the applied reference guarantees for the constrained output, under the model."""
+
+class Governor:
+    """The reference governor: built once from the closed loop and the admissible-set rows."""
+
+    def __init__(
+        self,
+        a: ArrayLike,
+        b: ArrayLike,
+        c: ArrayLike,
+        h: ArrayLike,
+        g: ArrayLike,
+        m: ArrayLike,
+        *,
+        horizon: int = 3,
+        weights: ArrayLike | None = None,
+        beta: float = 10.0,
+        rbar: Literal["scaled", "previous"] = "scaled",
+        alpha_rule: Literal["sign_aware", "literal", "positive_only"] = "sign_aware",
+        fallback: Literal["nearest", "hold", "rbar"] = "nearest",
+        current_rows: int | None = None,
+        r0: float = 0.0,
+    ) -> None: ...
+    def step(self, x: ArrayLike, r_star: float) -> Decision:
+        """One step for closed-loop state x (n,) and original reference r_star [m]."""
+    def r_opt(self, x: ArrayLike, r_star: float) -> float:
+        """The unconstrained MPC reference [m] at x."""
+    def interval(self, x: ArrayLike) -> tuple[float, float]:
+        """Admissible constant references (lo, hi) [m] at x; lo > hi when empty."""
+    def reset(self, r0: float = 0.0) -> None:
+        """Forget the past: the held reference becomes r0 [m]."""
+    @property
+    def n(self) -> int: ...
+    @property
+    def rows(self) -> int: ...
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def last_reference(self) -> float: ...
+
+def simulate(
+    ap: ArrayLike,
+    bp: ArrayLike,
+    cp: ArrayLike,
+    ac: ArrayLike,
+    bc: ArrayLike,
+    cc: ArrayLike,
+    dc: float,
+    w: ArrayLike,
+    *,
+    r_star: float | ArrayLike | None = None,
+    governor: Governor | None = None,
+    u_sat: float | None = None,
+    aw_gain: ArrayLike | None = None,
+    conditional: bool = False,
+    bw: ArrayLike | None = None,
+    xp0: ArrayLike | None = None,
+    xc0: ArrayLike | None = None,
+) -> dict[str, np.ndarray]:
+    """Run len(w) samples of plant + controller (+ governor) in Rust.
+
+    Returns arrays r, alpha, r_opt, status (uint8), guarantee (uint8), u, u_cmd [N], y [m]
+    (each (N,)) and x (N, n), the closed-loop state [x_p, x_c] at the start of each sample.
+    """
