@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The project's one test command (README "Tests"; .ci/run calls exactly this).
+# Builds the Rust extension from source and installs the package with its test extra, then runs
+# the Rust checks (no_std build, fmt, clippy, cargo test) and ruff and pytest. Fails on any part.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+python3 -m pip install --quiet -e ".[test]"
+cargo build --quiet -p refgov-core --no-default-features
+cargo fmt --all --check
+cargo clippy --quiet --workspace --all-targets -- -D warnings
+cargo test --workspace
+python3 -m ruff check python tests bench scripts
+python3 -m pytest
