@@ -11,6 +11,22 @@
 //! 3. the scalar-governor blend `r(alpha) = (1 - alpha) rbar + alpha r_opt` with a sign-aware
 //!    largest admissible `alpha`, and a documented fallback when none exists ([`governor`]).
 //!
+//! ```
+//! use nalgebra::{DMatrix, DVector, RowDVector};
+//! use refgov_core::{Governor, Options, Status};
+//!
+//! // A stable one-state loop x+ = 0.9 x + 0.1 r, y = x, with |u| = |-x + r| <= 1 for i = 0..2.
+//! let a = DMatrix::from_element(1, 1, 0.9);
+//! let (b, c) = (DVector::from_element(1, 0.1), RowDVector::from_element(1, 1.0));
+//! let h = DMatrix::from_row_slice(6, 1, &[-1.0, 1.0, -0.9, 0.9, -0.81, 0.81]);
+//! let g = DVector::from_row_slice(&[1.0, -1.0, 0.9, -0.9, 0.81, -0.81]);
+//! let m = DVector::from_element(6, 1.0);
+//! let mut gov = Governor::new(&a, &b, &c, &h, &g, &m, Options::default()).unwrap();
+//! let d = gov.step(&[0.5], 0.0);
+//! assert_eq!(d.status, Status::Admissible);
+//! assert!((-0.5..=1.5).contains(&d.r)); // |u| = |-0.5 + r| <= 1
+//! ```
+//!
 //! [`sim`] runs whole closed-loop simulations (plant and controller as separate discrete blocks)
 //! for the Python studies. The crate is `no_std` (with `alloc`) when built without the default
 //! `std` feature, so it can go into firmware.
