@@ -10,5 +10,7 @@ cargo build --quiet -p refgov-core --no-default-features
 cargo fmt --all --check
 cargo clippy --quiet --workspace --all-targets -- -D warnings
 cargo test --workspace
+# The no-allocation proof must hold in release builds too (the optimizer changes the code).
+cargo test --quiet -p refgov-core --release --test no_alloc
 python3 -m ruff check python tests bench scripts
 python3 -m pytest

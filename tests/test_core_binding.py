@@ -8,12 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from systems import random_loop
 
 import refgov._core as core
 from refgov.admissible import admissible_set
 from refgov.design import build_governor
 from refgov.models import design_pid, paper_loop
+
+from systems import random_loop
 
 SYS = random_loop(n=4, kappa=20, seed=1)
 ARGS = [SYS[k] for k in "abchgm"]
@@ -107,8 +108,7 @@ def test_simulate_errors_name_the_argument() -> None:
         core.simulate(**bad, w=w)
     gov = core.Governor(*ARGS)
     with pytest.raises(ValueError, match="^governor"):
-        core.simulate(**dict(blocks, ac=np.eye(3), bc=np.ones(3), cc=np.ones(3)), w=w,
-                      governor=gov)
+        core.simulate(**dict(blocks, ac=np.eye(3), bc=np.ones(3), cc=np.ones(3)), w=w, governor=gov)
 
 
 def test_stub_matches_module() -> None:

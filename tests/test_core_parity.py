@@ -6,10 +6,11 @@ import itertools
 
 import numpy as np
 import pytest
-from reference_step import ReferenceGovernor
-from systems import random_loop
 
 from refgov._core import Governor
+
+from reference_step import ReferenceGovernor
+from systems import random_loop
 
 POLICIES = list(
     itertools.product(
@@ -32,15 +33,21 @@ def on_boundary(ref: ReferenceGovernor, x: np.ndarray, r: float) -> bool:
 @pytest.mark.parametrize(("rbar", "alpha_rule", "fallback"), POLICIES)
 def test_parity_every_policy(rbar: str, alpha_rule: str, fallback: str) -> None:
     sys_ = random_loop(n=5, kappa=30, seed=42)
-    kw = dict(horizon=3, weights=np.array([1.0, 0.5, 2.0]), beta=7.0, rbar=rbar,
-              alpha_rule=alpha_rule, fallback=fallback)
+    kw = dict(
+        horizon=3,
+        weights=np.array([1.0, 0.5, 2.0]),
+        beta=7.0,
+        rbar=rbar,
+        alpha_rule=alpha_rule,
+        fallback=fallback,
+    )
     args = [sys_[k] for k in "abchgm"]
     core = Governor(*args, **kw)
     ref = ReferenceGovernor(*args, **kw)
     rng = np.random.default_rng(7)
     statuses: dict[str, int] = {}
     mismatches = 0
-    steps = 10_000 if (rbar, alpha_rule, fallback) == POLICIES[0] else 1_500
+    steps = 10_000
     for k in range(steps):
         scale = [0.01, 0.3, 3.0, 30.0][k % 4]
         x = scale * rng.standard_normal(5)
