@@ -1,0 +1,316 @@
+"""The time-optimal bound: the fastest settling any bounded input can achieve after the impulse.
+
+Problem (SI units). The sampled plant ``x_p+ = ap x_p + bp (u + w)``, ``y = cp x_p`` starts at
+rest at the reference (``x_p = 0``, ``r* = 0``); the disturbance ``w`` (N) is the impulse, and
+the input ``u`` is *any* sequence with ``|u_k| <= u_lim`` (no controller structure at all).
+The settling time is, as everywhere in the project (FACTS.md), the last instant ``t`` at which
+``|y(t)| >= tol``, with ``y(t)`` evaluated between samples too.
+
+``T`` is achievable iff a linear feasibility problem in ``u`` has a solution:
+
+* ``|y(t)| <= tol`` for ``t >= T``: enforced at every sample and at ``intersample`` points
+  inside every sample interval (the path between samples of a ZOH plant is
+  ``y(k Ts + th Ts) = cp Phi(th) [x_k; u_k + w_k]`` with ``Phi(th) = expm(th logm(Phi(1)))``,
+  ``Phi(1) = [[ap, bp], [0, 1]]``, so no continuous model is needed);
+* the stage can stay put afterwards: after ``tail`` more samples the state is an equilibrium
+  ``x = ap x + bp u_eq`` with ``|u_eq| <= u_lim`` inside the band, so holding ``u_eq`` keeps it
+  settled forever (for the rigid body: zero velocity, ``u_eq = 0``).
+
+Feasibility is monotone in ``T``, so the smallest sample count ``N`` is found by bisection and
+then the fraction of the last interval by a second bisection. Enforcing the band at finitely
+many intersample points is a relaxation, so the value returned is a lower bound; for the rigid
+body (parabolic intersample path) :func:`time_optimal` also solves the inner problem, in which
+the Bernstein coefficients of each parabola are kept in the band (a sufficient condition), and
+reports the gap between the two (zero at millisecond resolution on every case we ran).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.optimize import linprog
+
+__all__ = ["OptimalResult", "time_optimal", "time_optimal_settling"]
+
+
+@dataclass(frozen=True)
+class OptimalResult:
+    """Result of :func:`time_optimal`.
+
+    Attributes:
+        settling_s: the bound [s] (relaxed problem: no input can settle faster).
+        samples: smallest whole number of samples N with the band kept from ``N Ts`` on.
+        inner_settling_s: settling time [s] certified by the inner (sufficient) problem, or
+            ``None`` when not computed (not a polynomial intersample path).
+        u: (K,) a witness input sequence [N] for ``samples`` (relaxed problem), ``|u| <= u_lim``.
+        y: (K + 1,) its sampled output [m].
+    """
+
+    settling_s: float
+    samples: int
+    inner_settling_s: float | None
+    u: np.ndarray
+    y: np.ndarray
+
+
+def _phi(ap: np.ndarray, bp: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+    """``Phi(th)`` for each th: (len, n+1, n+1) maps ``[x_k; u_k]`` to ``x(k Ts + th Ts)``."""
+    n = ap.shape[0]
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n] = ap
+    big[:n, n] = bp
+    big[n, n] = 1.0
+    log = sla.logm(big)
+    if np.iscomplexobj(log):
+        if np.max(np.abs(log.imag)) > 1e-9 * max(1.0, np.max(np.abs(log.real))):
+            raise ValueError("ap: the ZOH sample map has no real logarithm (no intersample model)")
+        log = log.real
+    return np.array([sla.expm(t * log) for t in thetas])
+
+
+class _Problem:
+    """Prediction matrices of the sampled plant for a horizon of ``k_max`` samples."""
+
+    def __init__(
+        self,
+        ap: np.ndarray,
+        bp: np.ndarray,
+        cp: np.ndarray,
+        w: np.ndarray,
+        u_lim: float,
+        tol: float,
+        intersample: int,
+        tail: int,
+        delay: int,
+    ) -> None:
+        self.ap, self.bp, self.cp = ap, bp, cp
+        self.n = ap.shape[0]
+        self.w = w
+        self.u_lim = u_lim
+        # |y| < tol is strict in the settling definition: keep the LP a hair inside the band.
+        self.tol = tol * (1.0 - 1e-6)
+        self.tail = tail
+        self.delay = delay
+        self.thetas = np.arange(1, intersample + 1) / (intersample + 1)
+        self.phis = _phi(ap, bp, self.thetas) if intersample > 0 else np.zeros((0,))
+        self._phi_cache: dict[tuple[float, ...], np.ndarray] = {}
+        # Rigid body (or any plant whose intersample output is a parabola in th): inner test.
+        self.parabolic = self._is_parabolic()
+
+    def _is_parabolic(self) -> bool:
+        th = np.linspace(0.0, 1.0, 5)
+        rows = np.einsum("i,tij->tj", self.cp, _phi(self.ap, self.bp, th)[:, : self.n, :])
+        vander = np.vander(th, 3)
+        coef, *_ = np.linalg.lstsq(vander, rows, rcond=None)
+        scale = max(1.0, float(np.max(np.abs(rows))))
+        return bool(np.max(np.abs(vander @ coef - rows)) <= 1e-9 * scale)
+
+    def phi(self, thetas: tuple[float, ...]) -> np.ndarray:
+        """Cached :func:`_phi` (each LP needs the same few intersample maps)."""
+        if thetas not in self._phi_cache:
+            self._phi_cache[thetas] = _phi(self.ap, self.bp, np.array(thetas, dtype=float))
+        return self._phi_cache[thetas]
+
+    def matrices(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``X = F + G u`` for the states ``x_0..x_k``: F (k+1, n), G (k+1, n, k)."""
+        n = self.n
+        f = np.zeros((k + 1, n))
+        g = np.zeros((k + 1, n, k))
+        for j in range(k):
+            wj = self.w[j] if j < len(self.w) else 0.0
+            f[j + 1] = self.ap @ f[j] + self.bp * wj
+            g[j + 1] = self.ap @ g[j]
+            g[j + 1, :, j] += self.bp
+        return f, g
+
+    def feasible(self, n_settle: int, frac: float, inner: bool) -> np.ndarray | None:
+        """Witness u (length K) if the band can hold from ``(n_settle - 1 + frac) Ts`` on.
+
+        ``frac`` in [0, 1]: 1 means from sample ``n_settle`` on; smaller values add the part
+        ``[frac, 1]`` of interval ``n_settle - 1``. ``inner``: Bernstein (sufficient) form.
+        """
+        # The horizon covers the whole disturbance, so the terminal equilibrium comes after it.
+        k = max(n_settle + self.tail, len(self.w))
+        f, g = self.matrices(k)
+        cp = self.cp
+        rows_a: list[np.ndarray] = []
+        rows_b: list[float] = []
+
+        def band(coef: np.ndarray, const: float) -> None:
+            # |coef . u + const| <= tol -> two rows on [u, u_eq], in units of tol so that the
+            # solver's feasibility tolerance is a tiny fraction of the band.
+            row = np.concatenate([coef, [0.0]]) / self.tol
+            rows_a.append(row)
+            rows_b.append(1.0 - const / self.tol)
+            rows_a.append(-row)
+            rows_b.append(1.0 + const / self.tol)
+
+        for j in range(max(n_settle, 0), k + 1):
+            band(cp @ g[j], float(cp @ f[j]))
+
+        def interval(j: int, th_lo: float) -> None:
+            """Band on [th_lo, 1] of interval j (from x_j with u_j + w_j applied)."""
+            wj = self.w[j] if j < len(self.w) else 0.0
+            ej = np.zeros(k)
+            ej[j] = 1.0
+            if inner:
+                # y(th) = y0 + y1 th + y2 th^2 on [th_lo, 1], reparametrized to s in [0, 1];
+                # Bernstein coefficients in the band keep the whole parabola in the band.
+                ph = self.phi((th_lo, 0.5 * (th_lo + 1.0), 1.0))
+                pts_g = [
+                    cp @ (p[: self.n, : self.n] @ g[j] + np.outer(p[: self.n, self.n], ej))
+                    for p in ph
+                ]
+                pts_f = [
+                    float(cp @ (p[: self.n, : self.n] @ f[j] + p[: self.n, self.n] * wj))
+                    for p in ph
+                ]
+                # Bernstein middle coefficient: 2 y(mid) - (y(0) + y(1)) / 2.
+                band(pts_g[0], pts_f[0])
+                band(pts_g[2], pts_f[2])
+                band(
+                    2.0 * pts_g[1] - 0.5 * (pts_g[0] + pts_g[2]),
+                    2.0 * pts_f[1] - 0.5 * (pts_f[0] + pts_f[2]),
+                )
+            else:
+                ths = np.concatenate([[th_lo], self.thetas[self.thetas > th_lo]])
+                for p in self.phi(tuple(ths)):
+                    coef = cp @ (p[: self.n, : self.n] @ g[j] + np.outer(p[: self.n, self.n], ej))
+                    const = float(cp @ (p[: self.n, : self.n] @ f[j] + p[: self.n, self.n] * wj))
+                    band(coef, const)
+
+        if n_settle >= 1 and frac < 1.0:
+            interval(n_settle - 1, frac)
+        for j in range(n_settle, k):
+            interval(j, 0.0)
+        # Terminal equilibrium: (ap - I) x_K + bp u_eq = 0.
+        eq_a = np.hstack([(self.ap - np.eye(self.n)) @ g[k], self.bp[:, None]])
+        eq_b = -(self.ap - np.eye(self.n)) @ f[k]
+        scale = 1.0 / np.maximum(np.max(np.abs(eq_a), axis=1), 1e-300)
+        eq_a, eq_b = eq_a * scale[:, None], eq_b * scale
+        res = linprog(
+            np.zeros(k + 1),
+            A_ub=np.array(rows_a),
+            b_ub=np.array(rows_b),
+            A_eq=eq_a,
+            b_eq=eq_b,
+            bounds=[(0.0, 0.0) if j < self.delay else (-self.u_lim, self.u_lim) for j in range(k)]
+            + [(-self.u_lim, self.u_lim)],
+            method="highs",
+            options={"primal_feasibility_tolerance": 1e-9},
+        )
+        if res.status == 0:
+            return np.asarray(res.x[:k])
+        return None
+
+
+def time_optimal(
+    ap: np.ndarray,
+    bp: np.ndarray,
+    cp: np.ndarray,
+    impulse: float | np.ndarray,
+    u_lim: float,
+    tol: float = 1e-6,
+    ts: float = 1e-3,
+    *,
+    intersample: int = 4,
+    tail: int = 40,
+    delay: int = 1,
+    max_samples: int = 20000,
+    frac_iters: int = 10,
+    inner: bool = True,
+) -> OptimalResult:
+    """Smallest settling time [s] of the sampled plant after the impulse, ``|u| <= u_lim``.
+
+    Args:
+        ap, bp, cp: discrete plant (ZOH), ``x_p+ = ap x_p + bp (u + w)``, ``y = cp x_p`` [m].
+        impulse: disturbance force [N]: a scalar is applied during the first sample only (the
+            paper's 100 N for one sample); an array gives ``w_k`` per sample.
+        u_lim: input limit [N], > 0.
+        tol: settling band [m] (1 um in the paper).
+        ts: sample period [s].
+        intersample: band checks inside each sample interval (besides its ends).
+        tail: samples after settling by which the stage must be at an equilibrium; 0 asks
+            for an equilibrium (rest) at the settling sample itself, which is more restrictive
+            (the stage may enter the band moving and stop inside it).
+        delay: first samples with ``u = 0``: a causal controller cannot react to the impulse
+            before it has moved the stage (the loop measures ``y_0 = 0`` at the sample the
+            impulse hits), so 1 is the default; 0 lets the input anticipate the impulse.
+        max_samples: give up above this many samples (ValueError).
+        frac_iters: bisection steps on the fraction of the last interval (Ts / 1024 default).
+        inner: also solve the inner (sufficient) problem when the path is a parabola.
+
+    Returns:
+        :class:`OptimalResult`; ``settling_s`` is the bound.
+    """
+    ap = np.atleast_2d(np.asarray(ap, dtype=float))
+    n = ap.shape[0]
+    bp = np.asarray(bp, dtype=float).reshape(n)
+    cp = np.asarray(cp, dtype=float).reshape(n)
+    w = np.atleast_1d(np.asarray(impulse, dtype=float)).ravel()
+    for name, v in (("u_lim", u_lim), ("tol", tol), ("ts", ts)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name}: must be positive and finite, got {v!r}")
+    if not np.all(np.isfinite(w)):
+        raise ValueError("impulse: must be finite")
+    prob = _Problem(ap, bp, cp, w, float(u_lim), float(tol), intersample, tail, delay)
+
+    def ok(nn: int) -> bool:
+        return prob.feasible(nn, 1.0, inner=False) is not None
+
+    if ok(0):
+        return OptimalResult(0.0, 0, 0.0, np.zeros(tail), np.zeros(tail + 1))
+    lo, hi = 0, max(1, len(w))
+    while not ok(hi):
+        lo, hi = hi, 2 * hi
+        if hi > max_samples:
+            raise ValueError("u_lim: the stage cannot be settled within max_samples")
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    n_settle = hi
+
+    def frac_search(inner: bool, n_s: int) -> float:
+        # Largest part [f, 1] of interval n_s - 1 that can also be kept in the band.
+        f_lo, f_hi = 0.0, 1.0  # f_hi always feasible, f_lo not (n_s - 1 is infeasible).
+        for _ in range(frac_iters):
+            mid = 0.5 * (f_lo + f_hi)
+            if prob.feasible(n_s, mid, inner) is not None:
+                f_hi = mid
+            else:
+                f_lo = mid
+        return f_hi
+
+    frac = frac_search(False, n_settle)
+    u = prob.feasible(n_settle, 1.0, inner=False)
+    assert u is not None
+    f, g = prob.matrices(len(u))
+    y = np.array([cp @ (f[j] + g[j] @ u) for j in range(len(u) + 1)])
+    inner_s: float | None = None
+    if inner and prob.parabolic:
+        n_in = n_settle
+        while prob.feasible(n_in, 1.0, inner=True) is None:
+            n_in += 1
+        inner_s = (n_in - 1 + frac_search(True, n_in)) * ts
+    return OptimalResult((n_settle - 1 + frac) * ts, n_settle, inner_s, u, y)
+
+
+def time_optimal_settling(
+    ap: np.ndarray,
+    bp: np.ndarray,
+    cp: np.ndarray,
+    impulse: float | np.ndarray,
+    u_lim: float,
+    tol: float = 1e-6,
+    ts: float = 1e-3,
+    *,
+    tail: int = 40,
+    delay: int = 1,
+) -> float:
+    """The time-optimal bound [s]: see :func:`time_optimal` (this returns ``settling_s``)."""
+    return time_optimal(ap, bp, cp, impulse, u_lim, tol, ts, tail=tail, delay=delay).settling_s
