@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from refgov import simulate
 from refgov.metrics import evaluate, intersample_error, settling_time
 from refgov.models import Plant, paper_loop

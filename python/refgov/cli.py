@@ -216,7 +216,10 @@ def build_parser() -> Parser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Console-script entry point; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # --help, or a one-line usage error (status 2)
+        return int(stop.code or 0)
     func = getattr(args, "func", None)
     if func is None:
         parser.print_help()
