@@ -133,6 +133,24 @@ impl Default for Options {
     }
 }
 
+/// What r guarantees given the full interval and the current sample's interval.
+#[inline]
+fn guarantee(set: &Interval, now: &Interval, r: f64) -> Guarantee {
+    if set.contains(r) {
+        Guarantee::AllFuture
+    } else if now.contains(r) {
+        Guarantee::CurrentSample
+    } else {
+        Guarantee::None
+    }
+}
+
+/// `v` limited to `[lo, hi]` (callers ensure lo <= hi). Unlike `f64::clamp` this cannot panic.
+#[inline]
+fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
+    v.max(lo).min(hi)
+}
+
 /// `r(alpha) = rbar + alpha (r_opt - rbar)`, exactly `r_opt` at alpha = 1.
 #[inline]
 fn blend(rbar: f64, r_opt: f64, alpha: f64) -> f64 {
@@ -270,7 +288,11 @@ impl Governor {
         alpha: f64,
     ) -> Decision {
         let r = blend(rbar, r_opt, alpha);
-        let guarantee = self.guarantee(x, set, r);
+        let guarantee = if set.contains(r) {
+            Guarantee::AllFuture
+        } else {
+            guarantee(set, &self.current.scan(x), r)
+        };
         let status = if guarantee == Guarantee::AllFuture {
             Status::Admissible
         } else {
@@ -300,7 +322,7 @@ impl Governor {
             let (a_lo, a_hi) = (a_lo.max(0.0), a_hi.min(1.0));
             if a_lo <= a_hi {
                 // Clamping guards the last rounding of the blend; it moves r by ulps at most.
-                let r = blend(rbar, r_opt, a_hi).clamp(set.lo, set.hi);
+                let r = clamp(blend(rbar, r_opt, a_hi), set.lo, set.hi);
                 return Decision {
                     r,
                     alpha: a_hi,
@@ -310,20 +332,12 @@ impl Governor {
                 };
             }
         }
+        // Only the q current rows: cheap, and only on this path.
+        let now = self.current.scan(x);
         let r = match self.options.fallback {
-            Fallback::Nearest => {
-                if set.nonempty() {
-                    r_opt.clamp(set.lo, set.hi)
-                } else {
-                    let now = self.current.scan(x);
-                    if now.nonempty() {
-                        r_opt.clamp(now.lo, now.hi)
-                    } else {
-                        self.last_r
-                    }
-                }
-            }
-            Fallback::Hold => self.last_r,
+            Fallback::Nearest if set.nonempty() => clamp(r_opt, set.lo, set.hi),
+            Fallback::Nearest if now.nonempty() => clamp(r_opt, now.lo, now.hi),
+            Fallback::Nearest | Fallback::Hold => self.last_r,
             Fallback::Rbar => rbar,
         };
         let alpha = if delta != 0.0 {
@@ -336,17 +350,7 @@ impl Governor {
             alpha: if alpha.is_finite() { alpha } else { 0.0 },
             r_opt,
             status: Status::Fallback,
-            guarantee: self.guarantee(x, set, r),
-        }
-    }
-
-    fn guarantee(&self, x: &[f64], set: &Interval, r: f64) -> Guarantee {
-        if set.contains(r) {
-            Guarantee::AllFuture
-        } else if self.current.scan(x).contains(r) {
-            Guarantee::CurrentSample
-        } else {
-            Guarantee::None
+            guarantee: guarantee(set, &now, r),
         }
     }
 

@@ -3,23 +3,34 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Per thread, so the test harness's other threads cannot disturb the count.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 // SAFETY: forwards to the system allocator; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -44,13 +55,13 @@ fn step_never_allocates() {
     states.push(vec![0.0; 5]);
     for options in common::all_options() {
         let mut gov = common::governor(&sys, options);
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = allocations();
         let mut sink = 0.0;
         for (k, x) in states.iter().enumerate() {
             let d = gov.step(x, if k % 7 == 0 { f64::NAN } else { 0.3 });
             sink += d.r + d.alpha;
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = allocations();
         assert!(sink.is_finite());
         assert_eq!(after - before, 0, "step allocated {} times", after - before);
     }
@@ -59,8 +70,8 @@ fn step_never_allocates() {
 #[test]
 fn counter_sees_allocations() {
     // The counter itself must work, or the test above proves nothing.
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let v: Vec<f64> = std::hint::black_box(vec![1.0; 16]);
-    assert!(ALLOCATIONS.load(Ordering::SeqCst) > before);
+    assert!(allocations() > before);
     drop(v);
 }
