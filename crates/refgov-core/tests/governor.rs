@@ -216,3 +216,19 @@ fn construction_errors_name_the_argument() {
     assert!(matches!(e, Error::Range("current_rows", _)));
     assert!(e.to_string().starts_with("current_rows"));
 }
+
+#[test]
+fn step_never_panics_or_returns_non_finite_on_garbage() {
+    // Arbitrary bit patterns: NaN payloads, infinities, subnormals, huge and tiny values.
+    let sys = common::system(4, 25, 77);
+    let mut rng = common::Rng(78);
+    let mut bits = move || f64::from_bits(((rng.next_f64() * 2f64.powi(53)) as u64) << 11 ^ 0x5bd1);
+    for options in common::all_options() {
+        let mut gov = common::governor(&sys, options);
+        for _ in 0..2000 {
+            let x = [bits(), bits(), bits(), bits()];
+            let d = gov.step(&x, bits());
+            assert!(d.r.is_finite() && d.alpha.is_finite() && d.r_opt.is_finite());
+        }
+    }
+}
