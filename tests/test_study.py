@@ -9,7 +9,7 @@ import pytest
 
 from refgov import simulate
 from refgov.metrics import evaluate, intersample_error, settling_time
-from refgov.models import Plant, paper_loop
+from refgov.models import Controller, Plant, build_closed_loop, paper_loop
 from refgov.study import StudyParams, run_study
 
 TOL_U = 1 + 1e-9
@@ -167,3 +167,17 @@ def test_evaluate_reports_peak_error_and_max_u() -> None:
     # The intersample peak is at least the sampled one and close to it.
     assert np.max(np.abs(out["y"])) <= m.peak_error_m <= np.max(np.abs(out["y"])) * 1.001
     assert set(m.as_dict()) == {"settling_s", "peak_error_m", "max_abs_u"}
+
+
+def test_a_stage_with_a_resonance_goes_through_the_same_path() -> None:
+    # Collocated 150 Hz mode on top of the rigid body: P(s) = 1/(M s^2) + 0.3/(s^2 + ...).
+    m, ts, wr, zr = 14.0, 1e-3, 2 * np.pi * 150.0, 0.05
+    num = np.polyadd([1.0, 2 * zr * wr, wr**2], [0.3 * m, 0.0, 0.0])
+    den = np.polymul([m, 0.0, 0.0], [1.0, 2 * zr * wr, wr**2])
+    cl = build_closed_loop(Plant.from_transfer_function(num, den, ts), Controller.pid(m, 10, ts))
+    st = run_study(StudyParams(), variants=False, loop=cl)
+    assert st.loop.n == 6 and st.raw.kappa > 0
+    p2, c2 = st.methods["proposed2"], st.methods["conventional2"]
+    assert np.all(np.abs(p2.trace["u"]) <= 6.0 * TOL_U)
+    assert p2.metrics.settling_s is not None and c2.metrics.settling_s is not None
+    assert p2.metrics.settling_s < c2.metrics.settling_s

@@ -199,10 +199,22 @@ def _run(
     return MethodResult(key=key, label=LABELS.get(key, key), metrics=m, trace=trace, extra=extra)
 
 
-def run_study(params: StudyParams | None = None, variants: bool = True) -> Study:
-    """Runs every method for ``params`` (default: the paper's setting)."""
+def run_study(
+    params: StudyParams | None = None, variants: bool = True, loop: ClosedLoop | None = None
+) -> Study:
+    """Runs every method for ``params`` (default: the paper's setting).
+
+    ``loop`` replaces the paper's rigid-body loop by any closed loop (for example a stage model
+    with a resonance, :meth:`refgov.models.Plant.from_continuous`); ``params.mass`` and
+    ``params.pole_hz`` are then not used and ``params.ts`` must equal the loop's sample period.
+    """
     params = (params or StudyParams()).validate()
-    cl = paper_loop(params.mass, params.pole_hz, params.ts)
+    if loop is None:
+        cl = paper_loop(params.mass, params.pole_hz, params.ts)
+    else:
+        if abs(loop.ts - params.ts) > 1e-12 * params.ts:
+            raise ParameterError("ts", f"the loop samples at {loop.ts} s, params.ts = {params.ts}")
+        cl = loop
     raw, rows = admissible_set(cl, params.u_lim, kappa=params.kappa)
     kp = kappa_at_state(raw, paper_initial_state(cl, params.impulse))
     w = np.zeros(params.steps)
