@@ -90,9 +90,10 @@ def _figure(
     axes[0].set_ylabel("(a) reference r\n[um]")
     axes[1].set_ylabel("(b) position error\nr* - y [um]")
     axes[2].set_ylabel("(c) controller\noutput u [N]")
-    for ax in axes:
+    for i, ax in enumerate(axes):
         ax.grid(True, lw=0.4, alpha=0.6)
-        ax.legend(loc="best", fontsize=7, framealpha=0.85)
+        # Panel (c): keep the legend off the limit lines.
+        ax.legend(loc="center right" if i == 2 else "best", fontsize=7, framealpha=0.85)
     if with_alpha:
         axes[3].set_ylabel("(d) alpha [-]")
         a = np.asarray(study.methods[keys[1]].trace["alpha"])[:n_show]

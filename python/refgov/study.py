@@ -35,7 +35,7 @@ from refgov.admissible import (
     paper_initial_state,
 )
 from refgov.design import build_governor
-from refgov.metrics import Metrics, evaluate
+from refgov.metrics import Metrics, evaluate, settling_time
 from refgov.models import ClosedLoop, ParameterError, paper_loop
 
 __all__ = [
@@ -187,7 +187,10 @@ def _run(
     u_cmd = np.asarray(trace["u_cmd"])
     limit = params.u_lim * (1.0 + 1e-9)
     status = np.asarray(trace["status"])
+    xp = np.asarray(trace["x"])[:, : cl.plant.n]
+    coarse = settling_time(cl.plant, xp, u + w, 0.0, params.tol, intersample=False)
     extra: dict[str, Any] = {
+        "settling_sample_resolution_s": coarse,
         "max_abs_u_cmd": float(np.max(np.abs(u_cmd))),
         "samples_over_limit": int(np.sum(np.abs(u) > limit)),
         "clipped": bool(sim_kwargs.get("u_sat") is not None),
