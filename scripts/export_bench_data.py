@@ -8,8 +8,11 @@ rows ``h_pruned``, ``g_pruned``, ``m_pruned`` (redundant rows removed, i = 0 row
 r = r* = 0) and then with the governor in the loop, concatenated.
 
 Usage: ``python scripts/export_bench_data.py [--out benches/data/paper.json] [--samples 2000]``.
-The rows come from ``refgov.admissible`` when that module exists, otherwise from the NumPy
-prototype in ``bench/numpy_governor.py``.
+The loop, rows and trajectories come from ``refgov`` (``models``, ``admissible`` and the Rust
+``_core.simulate``) when importable, otherwise (or with ``--prototype``) from the NumPy
+prototype in ``bench/numpy_governor.py``. Pruning is an exact LP redundancy test in (x, r);
+for the paper's kappa = 75 set it removes no row (every row is a facet), so the two paper
+cases carry the same 152 rows.
 """
 
 from __future__ import annotations
@@ -23,22 +26,56 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
+sys.path.insert(0, str(ROOT / "python"))
 
 import numpy_governor as ng  # noqa: E402
 
 KAPPA = 75  # FACTS.md: determination index of the constant-reference set for |u| <= 6 N
 
 
-def rows_from_refgov(loop: ng.PaperLoop):
-    """Rows and pruned rows from ``refgov.admissible`` if it exists and fits, else ``None``."""
+def from_refgov(samples: int) -> dict | None:
+    """Loop, rows and trajectories from ``refgov`` (models, admissible, the Rust core)."""
     if not (ROOT / "python" / "refgov" / "admissible.py").exists():
         return None
     try:
-        from refgov import admissible  # type: ignore[import-not-found]
-    except Exception as exc:  # the compiled core or the module may be mid-rewrite
-        print(f"refgov.admissible not importable ({exc}); using the NumPy prototype")
+        from refgov import _core, admissible, models
+    except Exception as exc:  # the compiled core or a module may be mid-rewrite
+        print(f"refgov not importable ({exc}); using the NumPy prototype")
         return None
-    return admissible
+    cl = models.paper_loop()
+    raw, pruned = admissible.admissible_set(cl, ng.U_LIM_N, kappa=KAPPA)
+    a, b, c = cl.a, np.ravel(cl.b), np.ravel(cl.c)
+    w = np.zeros(samples)
+    w[0] = ng.IMPULSE_N
+    blocks = cl.sim_blocks()
+    free = _core.simulate(**blocks, w=w)
+    gov = _core.Governor(a, b, c, raw.h, raw.g, raw.m, current_rows=raw.q)
+    governed = _core.simulate(**blocks, w=w, governor=gov)
+    return {
+        "source": "refgov.models.paper_loop, refgov.admissible.admissible_set(kappa=75), "
+        "refgov._core.simulate",
+        "a": a, "b": b, "c": c,
+        "h": raw.h, "g": raw.g, "m": raw.m,
+        "pruned_index": np.asarray(pruned.index),
+        "h_pruned": pruned.h, "g_pruned": pruned.g, "m_pruned": pruned.m,
+        "free": free, "governed": governed,
+    }
+
+
+def from_prototype(samples: int) -> dict:
+    """The same from the NumPy prototype in ``bench/numpy_governor.py``."""
+    loop = ng.paper_loop()
+    h, g, m = ng.constraint_rows(loop.a, loop.b, loop.l, loop.d, ng.U_LIM_N, KAPPA)
+    keep = ng.prune_rows(h, g, m, keep_first=2)
+    w = np.zeros(samples)
+    w[0] = ng.IMPULSE_N
+    gov = ng.NumpyGovernor(loop.a, loop.b, loop.c, h, g, m)
+    return {
+        "source": "bench/numpy_governor.py",
+        "a": loop.a, "b": loop.b, "c": loop.c, "h": h, "g": g, "m": m,
+        "pruned_index": keep, "h_pruned": h[keep], "g_pruned": g[keep], "m_pruned": m[keep],
+        "free": ng.simulate_numpy(loop, w), "governed": ng.simulate_numpy(loop, w, gov),
+    }
 
 
 def main() -> None:
@@ -46,29 +83,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benches" / "data" / "paper.json")
     ap.add_argument("--samples", type=int, default=1000, help="samples per trajectory (1 ms each)")
+    ap.add_argument("--prototype", action="store_true", help="ignore refgov, use the prototype")
     args = ap.parse_args()
 
-    loop = ng.paper_loop()
-    h, g, m = ng.constraint_rows(loop.a, loop.b, loop.l, loop.d, ng.U_LIM_N, KAPPA)
-    source = "bench/numpy_governor.py"
-    if rows_from_refgov(loop) is not None:
-        source += " (refgov.admissible present but its API is not wired here yet)"
-    keep = ng.prune_rows(h, g, m, keep_first=2)
-
-    w = np.zeros(args.samples)
-    w[0] = ng.IMPULSE_N
-    free = ng.simulate_numpy(loop, w)
-    gov = ng.NumpyGovernor(loop.a, loop.b, loop.c, h, g, m)
-    governed = ng.simulate_numpy(loop, w, gov)
+    src = None if args.prototype else from_refgov(args.samples)
+    if src is None:
+        src = from_prototype(args.samples)
+    free, governed = src.pop("free"), src.pop("governed")
     umax_free = float(np.abs(free["u"]).max())
     umax_gov = float(np.abs(governed["u"]).max())
     states = np.vstack([free["x"], governed["x"]])
-
     data = {
         "description": "paper closed loop (M = 14 kg, Ts = 1 ms, PID 4 poles at -2 pi 10 rad/s, "
         "Tustin), rows of |u| <= 6 N for i = 0..kappa, states of the 100 N impulse response "
         "without and with the governor",
-        "source": source,
         "kappa": KAPPA,
         "q": 2,
         "u_lim": ng.U_LIM_N,
@@ -77,21 +105,14 @@ def main() -> None:
         "samples_per_trajectory": args.samples,
         "u_peak_without_governor": umax_free,
         "u_peak_with_governor": umax_gov,
-        "a": loop.a.tolist(),
-        "b": loop.b.tolist(),
-        "c": loop.c.tolist(),
-        "h": h.tolist(),
-        "g": g.tolist(),
-        "m": m.tolist(),
-        "pruned_index": keep.tolist(),
-        "h_pruned": h[keep].tolist(),
-        "g_pruned": g[keep].tolist(),
-        "m_pruned": m[keep].tolist(),
-        "states": states.tolist(),
     }
+    for key, val in src.items():
+        data[key] = val.tolist() if isinstance(val, np.ndarray) else val
+    data["states"] = states.tolist()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(data, separators=(",", ":")) + "\n")
-    print(f"wrote {args.out}: {len(g)} raw rows, {len(keep)} pruned, {len(states)} states, "
+    print(f"wrote {args.out} from {src['source']}: {len(data['g'])} raw rows, "
+          f"{len(data['g_pruned'])} pruned, {len(states)} states, "
           f"peak |u| {umax_free:.2f} N free, {umax_gov:.3f} N governed")
 
 

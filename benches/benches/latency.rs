@@ -112,6 +112,7 @@ fn load_paper() -> Vec<Case> {
         g: vec(&format!("g{suffix}")),
         m: vec(&format!("m{suffix}")),
         states: states.clone(),
+        r_star: vec![0.0; states.len() / a.nrows()],
     };
     vec![
         Case {
@@ -164,21 +165,17 @@ fn cases(quick: bool) -> Vec<Case> {
 
 /// Times `steps` single governor steps on the states replayed cyclically.
 #[inline(never)]
-fn time_steps(
-    gov: &mut Governor,
-    states: &[f64],
-    n: usize,
-    steps: u64,
-    hist: &mut Histogram,
-) -> [u64; 4] {
+fn time_steps(gov: &mut Governor, sys: &System, steps: u64, hist: &mut Histogram) -> [u64; 4] {
+    let (states, n) = (&sys.states, sys.a.nrows());
     let len = states.len() / n;
     let mut status = [0u64; 4];
     let mut k = 0;
     for _ in 0..steps {
         let x = black_box(&states[k * n..(k + 1) * n]);
+        let r_star = sys.r_star[k];
         k = if k + 1 == len { 0 } else { k + 1 };
         let t0 = Instant::now();
-        let d = black_box(gov.step(x, 0.0));
+        let d = black_box(gov.step(x, r_star));
         let t1 = Instant::now();
         hist.record((t1 - t0).as_nanos() as u64);
         status[d.status as usize] += 1;
@@ -309,10 +306,10 @@ fn main() {
         let mut floor = Histogram::new();
         // Warm-up: one pass over the trajectory (caches, branch predictors, CPU frequency).
         let warm = (sys.states.len() / n).max(10_000) as u64;
-        time_steps(&mut gov, &sys.states, n, warm, &mut Histogram::new());
+        time_steps(&mut gov, sys, warm, &mut Histogram::new());
         gov.reset(0.0).expect("finite");
         let t_case = Instant::now();
-        let status = time_steps(&mut gov, &sys.states, n, steps, &mut hist);
+        let status = time_steps(&mut gov, sys, steps, &mut hist);
         time_floor(&gov, &sys.states, n, floor_steps, &mut floor);
         let wall = t_case.elapsed().as_secs_f64();
         let med = hist.quantile(0.5);
@@ -364,6 +361,14 @@ fn main() {
                 json_num(status[Status::Admissible as usize] as f64 / steps as f64),
             ),
             ("fallback_fraction", json_num(fallback)),
+            (
+                "invalid_fraction",
+                json_num(status[Status::InvalidInput as usize] as f64 / steps as f64),
+            ),
+            (
+                "state_max_abs",
+                json_num(sys.states.iter().fold(0.0f64, |a, v| a.max(v.abs()))),
+            ),
             ("wall_s", json_num(wall)),
         ];
         let body: Vec<String> = fields

@@ -185,6 +185,8 @@ pub struct System {
     pub m: DVector<f64>,
     /// States to replay, one per row-major chunk of n.
     pub states: Vec<f64>,
+    /// The original reference r* that went with each state.
+    pub r_star: Vec<f64>,
 }
 
 /// Rows `+-(L A^i x + (L sum_{j<i} A^j B + D) r) <= u_lim` for i = 0..kappa (q = 2, paper
@@ -221,11 +223,15 @@ pub fn constraint_rows(
 /// subnormal numbers (which would time the FPU's slow path instead of the scan).
 ///
 /// A = T diag(rotation blocks) T^-1 with moduli between rho and rho^3 (rho = 1e-4^(1/kappa)),
-/// T = I + 0.4 N(0,1)/sqrt(n); B, C, L, D standard normal. `u_lim` is set to 40 % of the peak
-/// |u| of the free response from a random initial state, so the constraints bind.
-/// States: that initial state's free response (r = 0), then the same with the governor from
-/// `make_governor` in the loop, each until the slowest mode has decayed by 1e-12 (at most
-/// `max_len` samples).
+/// T = I + 0.4 N(0,1)/sqrt(n); B, C, L, D standard normal. `u_lim` is 40 % of the peak |u| of
+/// the free response from a random initial state x0, so the constraints bind.
+///
+/// States, each trajectory until the slowest mode has decayed by 1e-12 (50 to `max_len`
+/// samples): (1) the free response from x0 with r = 0, which leaves the admissible set (the
+/// governor's fallback branches); (2) the governed step response from rest to a reference r*
+/// three times the largest admissible steady state, with the governor from `make_governor` in
+/// the loop (the admissible branch; a governor started inside the set keeps the loop there, so
+/// this trajectory stays bounded, unlike an impulse into a random loop).
 pub fn synthetic(
     n: usize,
     kappa: usize,
@@ -233,7 +239,7 @@ pub fn synthetic(
     max_len: usize,
     make_governor: impl Fn(&System) -> refgov_core::Governor,
 ) -> System {
-    assert!(n % 2 == 0 && n > 0, "n must be even");
+    assert!(n.is_multiple_of(2) && n > 0, "n must be even");
     let mut rng = Rng::new(seed ^ ((n as u64) << 32) ^ kappa as u64);
     let rho = (1e-4f64).ln() / kappa as f64;
     let mut lam = DMatrix::zeros(n, n);
@@ -261,16 +267,24 @@ pub fn synthetic(
     let x0 = DVector::from_fn(n, |_, _| rng.normal());
 
     let len = ((12.0 / -rho.exp().log10()).ceil() as usize).clamp(50, max_len);
-    let mut free: Vec<f64> = Vec::with_capacity(len * n);
-    let mut x = x0.clone();
+    let mut states: Vec<f64> = Vec::with_capacity(2 * len * n);
+    let mut x = x0;
     let mut u_peak: f64 = 0.0;
     for _ in 0..len {
-        free.extend(x.iter());
+        states.extend(x.iter());
         u_peak = u_peak.max((&l * &x)[0].abs());
         x = &a * &x;
     }
     let u_lim = 0.4 * u_peak;
     let (h, g, m) = constraint_rows(&a, &b, &l, d, u_lim, kappa);
+    // Steady-state u per unit constant r: L (I - A)^-1 B + D.
+    let i_minus_a = DMatrix::<f64>::identity(n, n) - &a;
+    let x_ss = i_minus_a
+        .lu()
+        .solve(&b)
+        .expect("A is stable, so I - A is invertible");
+    let z_ss = (&l * &x_ss)[0] + d;
+    let r_step = 3.0 * u_lim / z_ss.abs().max(1e-12);
     let mut sys = System {
         a,
         b,
@@ -278,17 +292,17 @@ pub fn synthetic(
         h,
         g,
         m,
-        states: free,
+        states,
+        r_star: vec![0.0; len],
     };
     let mut gov = make_governor(&sys);
-    let mut x = x0;
-    let mut governed: Vec<f64> = Vec::with_capacity(len * n);
+    let mut x = DVector::zeros(n);
     for _ in 0..len {
-        governed.extend(x.iter());
-        let r = gov.step(x.as_slice(), 0.0).r;
+        sys.states.extend(x.iter());
+        sys.r_star.push(r_step);
+        let r = gov.step(x.as_slice(), r_step).r;
         x = &sys.a * &x + &sys.b * r;
     }
-    sys.states.extend(governed);
     sys
 }
 
