@@ -89,6 +89,9 @@ def test_epsilon_steady_state_row_for_a_type_1_loop() -> None:
     np.testing.assert_allclose(np.abs(aset.g[ss]), 1.0, rtol=1e-9)
     np.testing.assert_allclose(aset.m[ss], 0.99)
     np.testing.assert_array_equal(aset.h[ss], 0.0)
+    # The tightened rows are the only bound on r in the deviation system: pruning keeps them.
+    pr = prune(aset)
+    assert np.sum(pr.index < 0) == 2 and pr.rows <= aset.rows
     # At the equilibrium of r = 0.98 the tightened row is what bounds r from above.
     x_ss = np.asarray(aset.info["x_ss_per_unit_r"])
     lo, hi = interval(aset, 0.98 * x_ss)

@@ -235,8 +235,8 @@ def determine_kappa(
     if np.any(ss_needed):
         ss_h = np.zeros((int(ss_needed.sum()), cl.n))
         ss_rows = lp.normalize(ss_h, gt[ss_needed], (1.0 - epsilon) * mv[ss_needed])
-    # Incremental generation of rows beyond the preview block.
-    la = l_ @ np.linalg.matrix_power(cl.a, 0)
+    # Rows of step k + 1 are generated as the test proceeds.
+    la = l_.copy()
     kappa = None
     a_rows = [lp.normalize(mm @ la, gt, mv)]
     for k in range(kappa_max + 1):
@@ -270,7 +270,6 @@ def determine_kappa(
         "x_ss_per_unit_r": x_ss.tolist(),
         "lp_count_kappa": lp.lp_count,
         "_lp": lp,
-        "_gt": gt,
     }
     return AdmissibleSet(
         h=h, g=g, m=m, q=q, kappa=kappa, index=index, raw_count=int(g.shape[0]), info=info
@@ -278,10 +277,13 @@ def determine_kappa(
 
 
 def _deviation_rows(aset: AdmissibleSet) -> np.ndarray:
+    """Normalized rows on the deviation system: ``h x + g r = h x~ + (h x_ss + g) r``."""
     lp: _Lp = aset.info["_lp"]
-    gt: np.ndarray = aset.info["_gt"]
-    ss = aset.index < 0
-    gt_rows = np.where(ss, aset.g, np.tile(gt, aset.rows // aset.q + 1)[: aset.rows])
+    x_ss = np.asarray(aset.info["x_ss_per_unit_r"])
+    gt_rows = aset.h @ x_ss + aset.g
+    if not lp.use_r:
+        # r does not enter the deviation system (zero steady-state output): drop rounding.
+        gt_rows = np.zeros_like(gt_rows)
     return lp.normalize(aset.h, gt_rows, aset.m)
 
 
@@ -296,7 +298,6 @@ def prune(aset: AdmissibleSet, tol: float = 1e-9) -> AdmissibleSet:
     a = _deviation_rows(aset)
     keep = np.ones(aset.rows, dtype=bool)
     start = lp.lp_count
-    # Duplicates (up to rounding) first: cheap, and HiGHS handles the rest.
     for j in range(aset.rows - 1, aset.q - 1, -1):
         keep[j] = False
         if lp.maximize(a[j], a[keep]) > 1.0 + tol:
@@ -344,11 +345,18 @@ def _fixed_kappa(cl: ClosedLoop, u_lim: float, k: int, lp_tol: float) -> Admissi
     """Rows i = 0..k as given, with the LP data prune() needs (no determination test)."""
     l_, d_, mm, mv = _constraint_spec(cl, u_lim, None, None, None, None)
     h, g, m = constraint_rows(cl, k, l_mat=l_, d_vec=d_, m_mat=mm, m_vec=mv)
-    _, z_ss = _steady_state(cl, l_, d_)
+    x_ss, z_ss = _steady_state(cl, l_, d_)
     gt = mm @ z_ss
     gt = np.where(np.abs(gt) > 1e-9 * (np.abs(mm) @ np.abs(d_) + 1e-300), gt, 0.0)
     lp = _Lp(cl, h, np.tile(gt, k + 1), m)
-    info = {"lp_tol": lp_tol, "fixed_kappa": True, "_lp": lp, "_gt": gt}
+    info = {
+        "lp_tol": lp_tol,
+        "fixed_kappa": True,
+        "z_ss_per_unit_r": z_ss.tolist(),
+        "x_ss_per_unit_r": x_ss.tolist(),
+        "steady_state_rows": 0,
+        "_lp": lp,
+    }
     return AdmissibleSet(
         h=h,
         g=g,

@@ -109,7 +109,9 @@ def format_table(study: Any) -> str:
         f"refgov reproduce: M = {p.mass:g} kg, PID poles at {p.pole_hz:g} Hz "
         f"(-3 dB bandwidth {bw:.1f} Hz), Ts = {p.ts * 1e3:g} ms, impulse {p.impulse:g} N, "
         f"u_lim = {p.u_lim:g} N, horizon {p.horizon}, beta {p.beta:g}",
-        f"admissible set: kappa = {study.raw.kappa} (at the paper's initial state "
+        f"admissible set: kappa = {study.raw.kappa}"
+        f"{' (fixed by --kappa, not tested)' if study.raw.info.get('fixed_kappa') else ''} "
+        f"(at the paper's initial state "
         f"A_p^-1 b_p w: {study.kappa_paper['kappa']}), rows {study.raw.raw_count} raw -> "
         f"{study.rows.rows} after pruning",
         "",
