@@ -6,12 +6,15 @@ use pyo3::prelude::*;
 
 mod convert;
 mod governor;
+mod rt;
 mod sim;
 
 #[pymodule]
 mod _core {
     #[pymodule_export]
     use super::governor::{Decision, Governor};
+    #[pymodule_export]
+    use super::rt::run_loop;
     #[pymodule_export]
     use super::sim::simulate;
 }

@@ -13,12 +13,14 @@
 //!   mismatch `gain`, force-constant ripple `e_r`, cogging `a_c` and a smoothed Coulomb friction
 //!   `F_c` (the tanh keeps the explicit sub-step integration stable near v = 0);
 //! - an encoder with resolution `res` (rounding to the nearest count), optional Gaussian noise
-//!   (deterministic PRNG) added before quantization, and an optional one-sample computation
-//!   delay (the force written in period k acts during period k + 1).
+//!   (deterministic PRNG) added before quantization, and an optional computation delay
+//!   `d T` (0 <= d <= 1): the force written in period k acts from `t_k + d T`, the previous
+//!   one before (d = 1: a whole sample late).
 //!
 //! Integration: the linear part (mass, viscous friction, flexible mode) is propagated exactly
-//! by its zero-order-hold matrices; the nonlinear forces are evaluated at the start of each of
-//! `substeps` sub-steps and held over it. With every non-ideality off there is one sub-step and
+//! by its zero-order-hold matrices over the two segments of a period (before and after the
+//! delayed write); the nonlinear forces are evaluated at the start of each of `substeps`
+//! sub-steps per segment and held over it. With every non-ideality off there is one sub-step and
 //! the stage is exactly the ZOH-sampled `1/(M s^2)` (tested to 1e-12).
 
 use nalgebra::{DMatrix, DVector};
@@ -80,8 +82,9 @@ pub struct SimParams {
     pub noise: f64,
     /// Seed of the noise generator.
     pub seed: u64,
-    /// One-sample computation delay: the force written in period k acts in period k + 1.
-    pub delay: bool,
+    /// Computation delay as a fraction d of the period (0..=1): the force written in period
+    /// k acts from `t_k + d T` (1 = one whole sample).
+    pub delay: f64,
     /// Sub-steps per period for the nonlinear forces (0 = automatic: 1 if there are none,
     /// else 20).
     pub substeps: usize,
@@ -111,7 +114,7 @@ impl SimParams {
             resolution: 0.0,
             noise: 0.0,
             seed: 1,
-            delay: false,
+            delay: 0.0,
             substeps: 0,
             initial: (0.0, 0.0),
         }
@@ -149,6 +152,12 @@ impl SimParams {
         nonneg("flex_damping", self.flex_damping)?;
         nonneg("resolution", self.resolution)?;
         nonneg("noise", self.noise)?;
+        if !(0.0..=1.0).contains(&self.delay) {
+            return Err(format!(
+                "delay: must be in [0, 1] periods, got {}",
+                self.delay
+            ));
+        }
         if self.thrust_limit.is_nan() || self.thrust_limit <= 0.0 {
             return Err(format!(
                 "thrust_limit: must be positive, got {}",
@@ -230,21 +239,44 @@ pub fn zoh(a: &DMatrix<f64>, b: &DVector<f64>, dt: f64) -> (DMatrix<f64>, DVecto
     )
 }
 
+/// Sub-step ZOH matrices of one segment of a period, row-major.
+#[derive(Debug, Clone, Default)]
+struct Segment {
+    steps: usize,
+    phi: Vec<f64>,
+    gamma: Vec<f64>,
+}
+
+impl Segment {
+    fn new(a: &DMatrix<f64>, b: &DVector<f64>, length: f64, steps: usize) -> Self {
+        if length <= 0.0 {
+            return Self::default();
+        }
+        let n = a.nrows();
+        let (phi, gamma) = zoh(a, b, length / steps as f64);
+        Self {
+            steps,
+            phi: (0..n * n).map(|k| phi[(k / n, k % n)]).collect(),
+            gamma: gamma.iter().copied().collect(),
+        }
+    }
+}
+
 /// The simulated stage. States `[p, v]` or `[p, v, q, q']` with a flexible mode.
 #[derive(Debug, Clone)]
 pub struct SimStage {
     params: SimParams,
     nonlinear: bool,
     substeps: usize,
-    /// Sub-step ZOH matrices, row-major (n x n) and (n).
-    phi: Vec<f64>,
-    gamma: Vec<f64>,
+    /// The part of the period before the delayed write (previous force) and after it.
+    before: Segment,
+    after: Segment,
     state: Vec<f64>,
     next: Vec<f64>,
-    /// Force acting in the current period (before gain and limit).
-    applied: f64,
-    /// Force written this period, acting next period (delay on).
-    pending: f64,
+    /// Command acting at the start of the period (the previous write).
+    previous: f64,
+    /// Command written in this period (acts from `d T`); held when nothing is written.
+    current: f64,
     prng: Prng,
 }
 
@@ -273,19 +305,21 @@ impl SimStage {
             (0, true) => 20,
             (s, _) => s,
         };
-        let (phi, gamma) = zoh(&a, &b, params.period / substeps as f64);
+        let t = params.period;
+        let before = Segment::new(&a, &b, params.delay * t, substeps);
+        let after = Segment::new(&a, &b, (1.0 - params.delay) * t, substeps);
         let mut state = vec![0.0; n];
         state[0] = params.initial.0;
         state[1] = params.initial.1;
         Ok(Self {
             nonlinear,
             substeps,
-            phi: (0..n * n).map(|k| phi[(k / n, k % n)]).collect(),
-            gamma: gamma.iter().copied().collect(),
+            before,
+            after,
             next: state.clone(),
             state,
-            applied: 0.0,
-            pending: 0.0,
+            previous: 0.0,
+            current: 0.0,
             prng: Prng::new(params.seed),
             params,
         })
@@ -301,7 +335,7 @@ impl SimStage {
         &self.state
     }
 
-    /// Sub-steps per period actually used.
+    /// Sub-steps per period segment actually used.
     pub fn substeps(&self) -> usize {
         self.substeps
     }
@@ -315,11 +349,11 @@ impl SimStage {
         }
     }
 
-    /// The force on the mass for the current state and applied command [N].
+    /// The force on the mass for the current state and the acting command [N].
     #[inline]
-    fn force(&self) -> f64 {
+    fn force(&self, command: f64) -> f64 {
         let p = &self.params;
-        let mut f = p.gain * self.applied;
+        let mut f = p.gain * command;
         if p.thrust_limit.is_finite() {
             f = f.clamp(-p.thrust_limit, p.thrust_limit);
         }
@@ -337,6 +371,30 @@ impl SimStage {
         }
         f
     }
+
+    /// Integrates one segment under the command `command`.
+    #[inline]
+    fn integrate(&mut self, which: bool, command: f64) {
+        let n = self.state.len();
+        let steps = if which {
+            self.after.steps
+        } else {
+            self.before.steps
+        };
+        for _ in 0..steps {
+            let f = self.force(command);
+            let seg = if which { &self.after } else { &self.before };
+            for i in 0..n {
+                let row = &seg.phi[i * n..(i + 1) * n];
+                let mut acc = seg.gamma[i] * f;
+                for (pj, xj) in row.iter().zip(&self.state) {
+                    acc += pj * xj;
+                }
+                self.next[i] = acc;
+            }
+            core::mem::swap(&mut self.state, &mut self.next);
+        }
+    }
 }
 
 impl Stage for SimStage {
@@ -353,31 +411,14 @@ impl Stage for SimStage {
     }
 
     fn write_force(&mut self, force: f64) {
-        if self.params.delay {
-            self.applied = core::mem::replace(&mut self.pending, force);
-        } else {
-            self.applied = force;
-        }
+        self.current = force;
     }
 
     fn elapse(&mut self) {
-        let n = self.state.len();
-        for _ in 0..self.substeps {
-            let f = self.force();
-            for i in 0..n {
-                let row = &self.phi[i * n..(i + 1) * n];
-                let mut acc = self.gamma[i] * f;
-                for (pj, xj) in row.iter().zip(&self.state) {
-                    acc += pj * xj;
-                }
-                self.next[i] = acc;
-            }
-            core::mem::swap(&mut self.state, &mut self.next);
-        }
-        if self.params.delay {
-            // A period with no new write keeps acting with the last command (ZOH).
-            self.applied = self.pending;
-        }
+        self.integrate(false, self.previous);
+        self.integrate(true, self.current);
+        // A period with no new write keeps acting with the last command (ZOH).
+        self.previous = self.current;
     }
 
     fn truth(&self) -> Option<(f64, f64)> {
@@ -466,7 +507,7 @@ mod tests {
     fn delay_shifts_the_force_by_one_period() {
         let mut p = SimParams::ideal(14.0, 1e-3);
         let mut now = SimStage::new(p.clone()).unwrap();
-        p.delay = true;
+        p.delay = 1.0;
         let mut late = SimStage::new(p).unwrap();
         late.write_force(100.0);
         late.elapse();
@@ -476,6 +517,23 @@ mod tests {
         now.write_force(100.0);
         now.elapse();
         assert!((late.state()[1] - now.state()[1]).abs() < 1e-15);
+    }
+
+    #[test]
+    fn fractional_delay_splits_the_period_exactly() {
+        // d = 0.3: the rigid body sees 0 N for 0.3 T, then F for 0.7 T.
+        let (m, t, f) = (14.0, 1e-3, 10.0);
+        let mut p = SimParams::ideal(m, t);
+        p.delay = 0.3;
+        let mut s = SimStage::new(p).unwrap();
+        s.write_force(f);
+        s.elapse();
+        let tb = 0.7 * t;
+        assert!((s.state()[1] - f / m * tb).abs() < 1e-15);
+        assert!((s.state()[0] - f / (2.0 * m) * tb * tb).abs() < 1e-16);
+        // The next period: F throughout (held).
+        s.elapse();
+        assert!((s.state()[1] - f / m * (tb + t)).abs() < 1e-15);
     }
 
     #[test]

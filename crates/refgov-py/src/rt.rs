@@ -1,0 +1,226 @@
+//! `refgov._core.run_loop`: the 1 ms loop of `refgov-rt` against its simulated stage.
+use numpy::IntoPyArray;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use refgov_core as core;
+use refgov_rt as rt;
+
+use crate::convert::{finite, matrix, row, square, vector};
+use crate::governor::Governor;
+
+/// The stage parameters from a dict whose keys are the `SimParams` field names.
+fn stage_params(d: &Bound<'_, PyDict>, period: f64) -> PyResult<rt::SimParams> {
+    let mut p = rt::SimParams::ideal(14.0, period);
+    for (key, value) in d.iter() {
+        let key: String = key.extract()?;
+        let f = || -> PyResult<f64> {
+            value
+                .extract::<f64>()
+                .map_err(|_| PyValueError::new_err(format!("stage[{key:?}]: expected a number")))
+        };
+        match key.as_str() {
+            "mass" => p.mass = f()?,
+            "viscous" => p.viscous = f()?,
+            "coulomb" => p.coulomb = f()?,
+            "coulomb_velocity" => p.coulomb_velocity = f()?,
+            "gain" => p.gain = f()?,
+            "thrust_limit" => p.thrust_limit = f()?,
+            "ripple" => p.ripple = f()?,
+            "cogging" => p.cogging = f()?,
+            "pitch" => p.pitch = f()?,
+            "ripple_phase" => p.ripple_phase = f()?,
+            "cogging_phase" => p.cogging_phase = f()?,
+            "flex_hz" => p.flex_hz = f()?,
+            "flex_damping" => p.flex_damping = f()?,
+            "flex_gain" => p.flex_gain = f()?,
+            "resolution" => p.resolution = f()?,
+            "noise" => p.noise = f()?,
+            "seed" => p.seed = value.extract()?,
+            "delay" => p.delay = value.extract()?,
+            "substeps" => p.substeps = value.extract()?,
+            "initial" => p.initial = value.extract()?,
+            _ => {
+                return Err(PyValueError::new_err(format!(
+                    "stage: unknown parameter {key:?}"
+                )))
+            }
+        }
+    }
+    Ok(p)
+}
+
+fn grant<'py>(py: Python<'py>, g: &rt::Grant) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("status", g.name())?;
+    d.set_item("detail", g.detail())?;
+    Ok(d)
+}
+
+fn stats<'py>(py: Python<'py>, s: &rt::Stats) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in [
+        ("min", s.min),
+        ("median", s.median),
+        ("p99", s.p99),
+        ("p999", s.p999),
+        ("max", s.max),
+        ("mean", s.mean),
+    ] {
+        d.set_item(k, v)?;
+    }
+    d.set_item("count", s.count)?;
+    Ok(d)
+}
+
+/// Run the control loop for `len(w)` periods against the simulated stage and return a dict:
+/// numpy arrays y, v_est, r, alpha, r_opt, u_cmd, u, w, pos_true, vel_true [SI], status,
+/// executed (uint8), latency_ns, compute_ns (int64); "timing" (wake_latency_ns, compute_ns
+/// statistics, cycles, periods, misses, overruns, late_wakeups, wall_s, mean_period_ns) and
+/// "rt" (what the OS granted).
+///
+/// stage: dict of SimParams fields (mass [kg], viscous [N s/m], coulomb [N], ... see
+/// refgov.stage). ac, bc, cc, dc: the discrete controller. w: software disturbance [N] per
+/// period, added to the actuator command. r_star: scalar or (N,) [m]. governor: a Governor
+/// (a copy from its r0 is stepped) or None (r = r_star). period [s]; realtime: wall-clock
+/// periods or as fast as possible; spin [s] busy-wait before each deadline; u_sat [N],
+/// aw_gain (n_c,), conditional: software saturation and anti-windup; velocity_comp [s/kg]:
+/// v = dy/dt + velocity_comp * u_prev; est_map (n_p, 2): x_p = est_map @ [y, v];
+/// fifo_priority, lock_memory, cpu: optional real-time settings.
+#[pyfunction]
+#[pyo3(signature = (stage, ac, bc, cc, dc, w, *, r_star=None, governor=None, period=1e-3,
+                    realtime=false, spin=0.0, u_sat=None, aw_gain=None, conditional=false,
+                    velocity_comp=0.0, est_map=None, fifo_priority=None, lock_memory=false,
+                    cpu=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn run_loop<'py>(
+    py: Python<'py>,
+    stage: &Bound<'py, PyDict>,
+    ac: &Bound<'py, PyAny>,
+    bc: &Bound<'py, PyAny>,
+    cc: &Bound<'py, PyAny>,
+    dc: f64,
+    w: &Bound<'py, PyAny>,
+    r_star: Option<&Bound<'py, PyAny>>,
+    governor: Option<PyRef<'py, Governor>>,
+    period: f64,
+    realtime: bool,
+    spin: f64,
+    u_sat: Option<f64>,
+    aw_gain: Option<&Bound<'py, PyAny>>,
+    conditional: bool,
+    velocity_comp: f64,
+    est_map: Option<&Bound<'py, PyAny>>,
+    fifo_priority: Option<i32>,
+    lock_memory: bool,
+    cpu: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    if !(period.is_finite() && period > 0.0 && period <= 10.0) {
+        return Err(PyValueError::new_err(format!(
+            "period: must be in (0, 10] s, got {period}"
+        )));
+    }
+    if !(spin.is_finite() && spin >= 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "spin: must be finite and >= 0, got {spin}"
+        )));
+    }
+    let params = stage_params(stage, period)?;
+    let sim = rt::SimStage::new(params).map_err(PyValueError::new_err)?;
+    let ctrl = core::Controller {
+        a: square("ac", ac)?,
+        b: vector("bc", bc)?,
+        c: row("cc", cc)?,
+        d: finite("dc", dc)?,
+    };
+    let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
+    let n = w.len();
+    let r_star: Vec<f64> = match r_star {
+        None => vec![0.0; n],
+        Some(obj) => match obj.extract::<f64>() {
+            Ok(v) => vec![finite("r_star", v)?; n],
+            Err(_) => vector("r_star", obj)?.iter().copied().collect(),
+        },
+    };
+    let est_map = match est_map {
+        None => None,
+        Some(e) => {
+            let m = matrix("est_map", e)?;
+            if m.ncols() != 2 {
+                return Err(PyValueError::new_err(format!(
+                    "est_map: expected shape (n_p, 2), got ({}, {})",
+                    m.nrows(),
+                    m.ncols()
+                )));
+            }
+            Some((0..m.nrows() * 2).map(|k| m[(k / 2, k % 2)]).collect())
+        }
+    };
+    let cfg = rt::LoopConfig {
+        period_ns: (period * 1e9).round() as i64,
+        realtime,
+        spin_ns: (spin * 1e9).round() as i64,
+        u_sat,
+        aw_gain: aw_gain
+            .map(|k| vector("aw_gain", k).map(|v| v.iter().copied().collect()))
+            .transpose()?,
+        conditional,
+        velocity_comp,
+        est_map,
+    };
+    let gov = governor.map(|g| {
+        let mut inner = g.inner.clone();
+        let r0 = inner.options().r0;
+        // r0 was validated at construction, so the reset cannot fail.
+        let _ = inner.reset(r0);
+        inner
+    });
+    let lp = rt::Loop::new(cfg, &ctrl, gov, w, r_star).map_err(PyValueError::new_err)?;
+    let req = rt::RtRequest {
+        fifo_priority,
+        lock_memory,
+        cpu,
+    };
+    let (mut lp, _stage, report) = py
+        .detach(|| rt::run_on_thread(lp, sim, req))
+        .map_err(PyRuntimeError::new_err)?;
+    let summary = lp.summary();
+    let log = lp.take_log();
+    let out = PyDict::new(py);
+    out.set_item("y", log.y.into_pyarray(py))?;
+    out.set_item("v_est", log.v_est.into_pyarray(py))?;
+    out.set_item("r", log.r.into_pyarray(py))?;
+    out.set_item("alpha", log.alpha.into_pyarray(py))?;
+    out.set_item("r_opt", log.r_opt.into_pyarray(py))?;
+    out.set_item("status", log.status.into_pyarray(py))?;
+    out.set_item("u_cmd", log.u_cmd.into_pyarray(py))?;
+    out.set_item("u", log.u.into_pyarray(py))?;
+    out.set_item("w", log.w.into_pyarray(py))?;
+    out.set_item("pos_true", log.pos_true.into_pyarray(py))?;
+    out.set_item("vel_true", log.vel_true.into_pyarray(py))?;
+    out.set_item("latency_ns", log.latency_ns.into_pyarray(py))?;
+    out.set_item("compute_ns", log.compute_ns.into_pyarray(py))?;
+    out.set_item("executed", log.executed.into_pyarray(py))?;
+    let c = summary.counters;
+    let timing = PyDict::new(py);
+    timing.set_item("wake_latency_ns", stats(py, &summary.wake_latency_ns)?)?;
+    timing.set_item("compute_ns", stats(py, &summary.compute_ns)?)?;
+    timing.set_item("periods", c.periods)?;
+    timing.set_item("cycles", c.cycles)?;
+    timing.set_item("misses", c.misses)?;
+    timing.set_item("overruns", c.overruns)?;
+    timing.set_item("late_wakeups", c.late_wakeups)?;
+    timing.set_item("wall_s", c.wall_ns as f64 * 1e-9)?;
+    timing.set_item("mean_period_ns", summary.mean_period_ns)?;
+    timing.set_item("realtime", realtime)?;
+    timing.set_item("period_s", period)?;
+    timing.set_item("spin_s", spin)?;
+    out.set_item("timing", timing)?;
+    let grants = PyDict::new(py);
+    grants.set_item("sched_fifo", grant(py, &report.fifo)?)?;
+    grants.set_item("mlockall", grant(py, &report.lock_memory)?)?;
+    grants.set_item("cpu_affinity", grant(py, &report.cpu)?)?;
+    grants.set_item("timer_slack", grant(py, &report.timer_slack)?)?;
+    out.set_item("rt", grants)?;
+    Ok(out)
+}
