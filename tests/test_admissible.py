@@ -150,10 +150,10 @@ def test_rows_beyond_kappa_are_implied_but_not_before(loop, raw) -> None:
         determine_kappa(loop, U_LIM, kappa_max=raw.kappa - 1)
 
 
-def test_prune_keeps_current_rows_first_and_removes_implied_rows(loop, raw) -> None:
-    # Append loosened copies of deep rows and scaled duplicates: all implied.
+def _augmented(raw):
+    """raw plus implied rows: loosened copies of deep rows and scaled duplicates."""
     extra = slice(2 * 10, 2 * 40)
-    aug = replace(
+    return replace(
         raw,
         h=np.vstack([raw.h, raw.h[extra], 3.0 * raw.h[2:6]]),
         g=np.concatenate([raw.g, raw.g[extra], 3.0 * raw.g[2:6]]),
@@ -161,6 +161,10 @@ def test_prune_keeps_current_rows_first_and_removes_implied_rows(loop, raw) -> N
         index=np.concatenate([raw.index, raw.index[extra] + 1000, raw.index[2:6] + 2000]),
         raw_count=raw.rows + 64,
     )
+
+
+def test_prune_keeps_current_rows_first_and_removes_implied_rows(loop, raw) -> None:
+    aug = _augmented(raw)
     p = prune(aug)
     assert p.rows <= raw.rows
     np.testing.assert_array_equal(p.index[:2], [0, 1])
@@ -183,9 +187,14 @@ def test_prune_keeps_current_rows_first_and_removes_implied_rows(loop, raw) -> N
 
 
 def test_pruned_set_gives_the_same_governor_decisions(loop, raw, pruned) -> None:
-    assert pruned.rows <= raw.rows
-    gov_raw = build_governor(loop, raw)
-    gov_pruned = build_governor(loop, pruned)
+    # The paper's rows are all irredundant (pruned == raw), so compare on a set with implied
+    # rows added: its pruned version must decide exactly the same.
+    assert pruned.rows == raw.rows
+    aug = _augmented(raw)
+    small = prune(aug)
+    assert small.rows < aug.rows
+    gov_raw = build_governor(loop, aug)
+    gov_pruned = build_governor(loop, small)
     w = np.zeros(400)
     w[0] = 100.0
     a = simulate(**loop.sim_blocks(), w=w, governor=gov_raw)
@@ -200,7 +209,8 @@ def test_pruned_set_gives_the_same_governor_decisions(loop, raw, pruned) -> None
         assert da.status == db.status
         assert da.r == pytest.approx(db.r, rel=1e-9, abs=1e-15)
         lo_a, hi_a = gov_raw.interval(x)
-        lo, hi = interval(raw, x)
+        assert gov_pruned.interval(x) == pytest.approx((lo_a, hi_a), rel=1e-9, abs=1e-15)
+        lo, hi = interval(aug, x)
         if lo > hi:
             assert lo_a > hi_a
             continue
