@@ -35,6 +35,7 @@
 
 extern crate alloc;
 
+pub mod command;
 pub mod error;
 pub mod governor;
 pub mod prediction;
