@@ -232,3 +232,11 @@ def test_paper_initial_state_kappa(loop, raw) -> None:
     # A state well inside the set needs no empty-set clause.
     k0 = kappa_at_state(raw, np.zeros(loop.n))
     assert k0["empty_from"] is None and k0["kappa"] <= raw.kappa
+
+
+def test_slow_loop_survives_lp_trouble_and_hits_the_cap() -> None:
+    # A 0.5 Hz loop at 1 kHz has nearly parallel rows: HiGHS with tight tolerances reports
+    # numerical trouble on an early LP; the retry must carry on until the cap.
+    slow = paper_loop(14.0, 0.5, 1e-3)
+    with pytest.raises(KappaNotConverged, match="kappa_max=20"):
+        determine_kappa(slow, U_LIM, kappa_max=20)

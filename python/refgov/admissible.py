@@ -37,6 +37,7 @@ from refgov.models import ClosedLoop, ParameterError
 
 __all__ = [
     "AdmissibleSet",
+    "AdmissibleSetError",
     "KappaNotConverged",
     "admissible_set",
     "constraint_rows",
@@ -50,7 +51,11 @@ __all__ = [
 _HIGHS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
 
 
-class KappaNotConverged(RuntimeError):
+class AdmissibleSetError(RuntimeError):
+    """The admissible set could not be computed (an LP failed numerically)."""
+
+
+class KappaNotConverged(AdmissibleSetError):
     """The Gilbert-Tan test did not terminate within the cap (the set is not finitely
     determined there, or the loop is too slow for the cap)."""
 
@@ -169,21 +174,26 @@ class _Lp:
         return (a / m[:, None]) / self.scale
 
     def maximize(self, obj: np.ndarray, a_ub: np.ndarray) -> float:
-        """``max obj . v`` subject to ``a_ub v <= 1``; inf if unbounded."""
+        """``max obj . v`` subject to ``a_ub v <= 1``; inf if unbounded.
+
+        Tight HiGHS tolerances first; if HiGHS reports numerical trouble, its default
+        tolerances, then the interior-point solver (a slow loop makes the rows nearly parallel).
+        """
         self.lp_count += 1
-        res = linprog(
-            -obj,
-            A_ub=a_ub,
-            b_ub=np.ones(a_ub.shape[0]),
-            bounds=(None, None),
-            method="highs",
-            options=_HIGHS,
+        b_ub = np.ones(a_ub.shape[0])
+        res = None
+        for method, options in (("highs", _HIGHS), ("highs", {}), ("highs-ipm", {})):
+            res = linprog(
+                -obj, A_ub=a_ub, b_ub=b_ub, bounds=(None, None), method=method, options=options
+            )
+            if res.status == 3:
+                return np.inf
+            if res.status == 0:
+                return float(-res.fun)
+        raise AdmissibleSetError(
+            f"kappa: the LP of the admissible-set computation failed ({res.message}); "
+            "the loop may be too slow for its sample period, or give --kappa explicitly"
         )
-        if res.status == 3:
-            return np.inf
-        if res.status != 0:
-            raise RuntimeError(f"LP failed in the admissible-set computation: {res.message}")
-        return float(-res.fun)
 
 
 def _steady_state(cl: ClosedLoop, l_: np.ndarray, d_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -252,7 +262,8 @@ def determine_kappa(
     if kappa is None:
         raise KappaNotConverged(
             f"kappa: the admissible set is not finitely determined within kappa_max={kappa_max} "
-            f"steps (closed-loop spectral radius {cl.spectral_radius():.6f}); raise kappa_max"
+            f"steps (closed-loop spectral radius {cl.spectral_radius():.6f}); raise kappa_max "
+            "(determine_kappa) or fix the depth with --kappa N"
         )
     h, g, m = constraint_rows(cl, kappa, l_mat=l_, d_vec=d_, m_mat=mm, m_vec=mv)
     index = np.arange(h.shape[0])

@@ -139,7 +139,7 @@ def format_table(study: Any) -> str:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from refgov.admissible import KappaNotConverged
+    from refgov.admissible import AdmissibleSetError
     from refgov.models import ParameterError
     from refgov.study import StudyParams, run_study
 
@@ -161,7 +161,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     except ParameterError as err:
         msg = str(err).split(": ", 1)[-1]
         return _fail(prog, f"{_flag(err.param)}: {msg}")
-    except KappaNotConverged as err:
+    except AdmissibleSetError as err:
         return _fail(prog, f"--kappa: {str(err).split(': ', 1)[-1]}")
     except ValueError as err:  # from the Rust core: the message names the argument
         return _fail(prog, str(err).splitlines()[0])
@@ -193,6 +193,7 @@ AddParser = Callable[[Any], None]
 #: ``(name, add_parser)``; add a subcommand with one line here.
 SUBCOMMANDS: list[tuple[str, AddParser | str]] = [
     ("reproduce", add_reproduce_parser),
+    ("rt", "refgov.rt:add_parser"),
 ]
 
 
