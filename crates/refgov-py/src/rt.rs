@@ -86,12 +86,12 @@ fn stats<'py>(py: Python<'py>, s: &rt::Stats) -> PyResult<Bound<'py, PyDict>> {
 /// periods or as fast as possible; spin [s] busy-wait before each deadline; u_sat [N],
 /// aw_gain (n_c,), conditional: software saturation and anti-windup; velocity_comp [s/kg]:
 /// v = dy/dt + velocity_comp * u_prev; est_map (n_p, 2): x_p = est_map @ [y, v];
-/// fifo_priority, lock_memory, cpu: optional real-time settings.
+/// fifo_priority, lock_memory, cpu, cpu_dma_latency [us] (PM QoS): optional real-time settings.
 #[pyfunction]
 #[pyo3(signature = (stage, ac, bc, cc, dc, w, *, r_star=None, governor=None, period=1e-3,
                     realtime=false, spin=0.0, u_sat=None, aw_gain=None, conditional=false,
                     velocity_comp=0.0, est_map=None, fifo_priority=None, lock_memory=false,
-                    cpu=None))]
+                    cpu=None, cpu_dma_latency=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run_loop<'py>(
     py: Python<'py>,
@@ -114,6 +114,7 @@ pub fn run_loop<'py>(
     fifo_priority: Option<i32>,
     lock_memory: bool,
     cpu: Option<usize>,
+    cpu_dma_latency: Option<i32>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if !(period.is_finite() && period > 0.0 && period <= 10.0) {
         return Err(PyValueError::new_err(format!(
@@ -180,6 +181,7 @@ pub fn run_loop<'py>(
         fifo_priority,
         lock_memory,
         cpu,
+        cpu_dma_latency_us: cpu_dma_latency,
     };
     let (mut lp, _stage, report) = py
         .detach(|| rt::run_on_thread(lp, sim, req))
@@ -221,6 +223,7 @@ pub fn run_loop<'py>(
     grants.set_item("mlockall", grant(py, &report.lock_memory)?)?;
     grants.set_item("cpu_affinity", grant(py, &report.cpu)?)?;
     grants.set_item("timer_slack", grant(py, &report.timer_slack)?)?;
+    grants.set_item("cpu_dma_latency", grant(py, &report.cpu_dma_latency)?)?;
     out.set_item("rt", grants)?;
     Ok(out)
 }

@@ -51,6 +51,7 @@ fn main() {
         fifo_priority: prio,
         lock_memory: prio.is_some(),
         cpu,
+        cpu_dma_latency_us: std::env::var("QOS").ok().and_then(|v| v.parse().ok()),
     };
     let (lp, _, rep) = run_on_thread(lp, stage, req).unwrap();
     let s = lp.summary();

@@ -541,6 +541,8 @@ pub fn run_on_thread<S: Stage + 'static>(
             os::prefault_stack();
             lp.run(&mut stage);
             os::release(&report);
+            let mut report = report;
+            report.qos_fd = -1;
             (lp, stage, report)
         })
         .map_err(|e| format!("cannot start the loop thread: {e}"))?;

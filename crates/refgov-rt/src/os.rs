@@ -62,6 +62,9 @@ pub struct RtRequest {
     pub lock_memory: bool,
     /// Pin the loop thread to this CPU.
     pub cpu: Option<usize>,
+    /// Hold `/dev/cpu_dma_latency` at this many microseconds for the run (PM QoS; 0 keeps
+    /// idle CPUs out of halt states, whose exit costs tens of microseconds in a VM).
+    pub cpu_dma_latency_us: Option<i32>,
 }
 
 /// The outcome of one requested setting.
@@ -106,6 +109,10 @@ pub struct RtReport {
     /// Timer slack 1 ns (`PR_SET_TIMERSLACK`; the default 50 us slack would delay every
     /// wake-up of a normal thread). Always attempted in real-time mode.
     pub timer_slack: Grant,
+    /// The PM QoS request on `/dev/cpu_dma_latency`.
+    pub cpu_dma_latency: Grant,
+    /// The open PM QoS file descriptor (the request lasts while it is open), or -1.
+    pub qos_fd: i32,
 }
 
 impl Default for RtReport {
@@ -115,6 +122,8 @@ impl Default for RtReport {
             lock_memory: Grant::NotRequested,
             cpu: Grant::NotRequested,
             timer_slack: Grant::NotRequested,
+            cpu_dma_latency: Grant::NotRequested,
+            qos_fd: -1,
         }
     }
 }
@@ -171,6 +180,25 @@ pub fn apply(req: &RtRequest, realtime: bool) -> RtReport {
             from_rc(unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) })
         };
     }
+    if let Some(us) = req.cpu_dma_latency_us {
+        // SAFETY: a NUL-terminated path; the write reads 4 bytes from a live i32.
+        unsafe {
+            let fd = libc::open(c"/dev/cpu_dma_latency".as_ptr(), libc::O_WRONLY);
+            if fd < 0 {
+                rep.cpu_dma_latency = Grant::Refused(last_os_error());
+            } else {
+                let v: i32 = us.max(0);
+                let n = libc::write(fd, (&v as *const i32).cast(), 4);
+                if n == 4 {
+                    rep.cpu_dma_latency = Grant::Granted;
+                    rep.qos_fd = fd;
+                } else {
+                    rep.cpu_dma_latency = Grant::Refused(last_os_error());
+                    libc::close(fd);
+                }
+            }
+        }
+    }
     if req.lock_memory {
         // SAFETY: plain flags.
         rep.lock_memory = from_rc(unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) });
@@ -181,6 +209,12 @@ pub fn apply(req: &RtRequest, realtime: bool) -> RtReport {
 /// Undoes the process-wide part of [`apply`] (memory locking); thread settings end with the
 /// loop thread.
 pub fn release(rep: &RtReport) {
+    if rep.qos_fd >= 0 {
+        // SAFETY: the descriptor was opened by apply() and is closed once, here.
+        unsafe {
+            libc::close(rep.qos_fd);
+        }
+    }
     if rep.lock_memory == Grant::Granted {
         // SAFETY: no arguments.
         unsafe {

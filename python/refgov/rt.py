@@ -1,0 +1,587 @@
+"""The 1 ms control loop against the simulated stage, from Python (SI units).
+
+The loop runs in Rust (``refgov._core.run_loop``, ``crates/refgov-rt``): each period it reads
+the quantized encoder, estimates the velocity by position difference, steps the governor on the
+*estimated* closed-loop state ``x = [y, v_est, x_c]``, updates the discrete PID and writes the
+force, in real time (absolute ``clock_nanosleep`` deadlines) or as fast as possible in
+simulated time. This module
+
+* builds the four methods of the paper's Table I for it (:func:`method_options`);
+* runs one method on a stage (:func:`run`) and evaluates it (:func:`control_summary`);
+* provides the baseline a user would write: the same cycle as a plain Python loop at 1 ms
+  with ``time.sleep`` to absolute deadlines, timed the same way (:func:`python_loop`);
+* the ``refgov rt`` subcommand (:func:`add_parser`).
+
+Disturbances enter as in the paper's experiment: a software force added to the actuator
+command (``w``, N per period).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from refgov._core import run_loop
+from refgov.admissible import AdmissibleSet, admissible_set
+from refgov.design import build_governor
+from refgov.models import ClosedLoop, paper_loop
+from refgov.stage import StageParams
+
+__all__ = [
+    "METHODS",
+    "RunResult",
+    "add_parser",
+    "control_summary",
+    "design",
+    "impulse_train",
+    "method_options",
+    "python_loop",
+    "run",
+    "settling_samples",
+    "timing_summary",
+]
+
+#: Methods of Table I (plus the anti-windup variant of Conventional 2).
+METHODS: tuple[str, ...] = (
+    "conventional1",
+    "proposed1",
+    "conventional2",
+    "proposed2",
+    "conventional2_backcalc",
+)
+
+
+@functools.lru_cache(maxsize=32)
+def design(
+    mass: float = 14.0,
+    pole_hz: float = 10.0,
+    ts: float = 1e-3,
+    u_lim: float = 6.0,
+    kappa: int | str = "auto",
+) -> tuple[ClosedLoop, AdmissibleSet]:
+    """The controller's model (rigid body of ``mass`` kg, PID) and its admissible-set rows for
+    ``|u| <= u_lim`` N (cached: the Gilbert-Tan test takes about a second)."""
+    cl = paper_loop(mass, pole_hz, ts)
+    _, rows = admissible_set(cl, u_lim, kappa=kappa)
+    return cl, rows
+
+
+def method_options(
+    method: str,
+    cl: ClosedLoop,
+    rows: AdmissibleSet | None,
+    *,
+    u_lim: float = 6.0,
+    horizon: int = 3,
+    beta: float = 10.0,
+) -> dict[str, Any]:
+    """The ``run_loop`` keywords (governor, software saturation, anti-windup) of a method."""
+    gov = {"horizon": horizon, "beta": beta}
+    k = cl.controller
+    if method == "conventional1":
+        return {}
+    if method == "proposed1":
+        return {"governor": build_governor(cl, None, **gov)}
+    if method == "conventional2":
+        return {"u_sat": u_lim}
+    if method == "conventional2_backcalc":
+        return {"u_sat": u_lim, "aw_gain": k.bc / k.dc}
+    if method == "proposed2":
+        if rows is None:
+            raise ValueError("rows: proposed2 needs the admissible-set rows")
+        return {"governor": build_governor(cl, rows, **gov)}
+    raise ValueError(f"method: unknown {method!r}, expected one of {METHODS}")
+
+
+def impulse_train(
+    periods: int, amplitude: float = 100.0, every: int | None = None, first: int = 0
+) -> np.ndarray:
+    """Software disturbance [N]: ``amplitude`` during period ``first`` and then every
+    ``every`` periods (None: once)."""
+    w = np.zeros(int(periods))
+    if every is None:
+        if 0 <= first < periods:
+            w[first] = amplitude
+    else:
+        w[first::every] = amplitude
+    return w
+
+
+def settling_samples(
+    y: np.ndarray, ts: float, tol: float = 1e-6, r_star: float = 0.0
+) -> float | None:
+    """Settling time [s] at sample resolution: from the start of sample 0 to the sample after
+    the last one with ``|r* - y| >= tol`` (what an encoder log shows); 0 if never, None if not
+    settled by the end. NaN samples (skipped periods) count as unsettled."""
+    e = np.abs(r_star - np.asarray(y, dtype=float))
+    bad = np.nonzero(~(e < tol))[0]
+    if bad.size == 0:
+        return 0.0
+    if bad[-1] == e.size - 1:
+        return None
+    return float((bad[-1] + 1) * ts)
+
+
+def control_summary(
+    trace: dict[str, Any],
+    ts: float,
+    *,
+    u_lim: float = 6.0,
+    tol: float = 1e-6,
+    every: int | None = None,
+    first: int = 0,
+) -> dict[str, Any]:
+    """Settling (encoder samples and true position), max |u| / u_lim and samples above the
+    limit; with an impulse train, per impulse (first, median, max)."""
+    y = np.asarray(trace["y"])
+    pos = np.asarray(trace["pos_true"])
+    u = np.asarray(trace["u"])
+    n = y.size
+    starts = [first] if every is None else list(range(first, n, every))
+    ends = starts[1:] + [n]
+    settle = [settling_samples(y[a:b], ts, tol) for a, b in zip(starts, ends, strict=True)]
+    settle_true = [settling_samples(pos[a:b], ts, tol) for a, b in zip(starts, ends, strict=True)]
+    finite_u = u[np.isfinite(u)]
+    max_u = float(np.max(np.abs(finite_u))) if finite_u.size else math.nan
+    out: dict[str, Any] = {
+        "settling_s": settle[0],
+        "settling_true_s": settle_true[0],
+        "max_abs_u": max_u,
+        "max_abs_u_over_limit": max_u / u_lim,
+        "samples_above_limit": int(np.sum(np.abs(finite_u) > u_lim * (1.0 + 1e-9))),
+        "fallback_samples": int(np.sum(np.asarray(trace["status"]) == 1)),
+        "tol_m": tol,
+        "u_lim_N": u_lim,
+    }
+    if len(starts) > 1:
+        ok = [s for s in settle if s is not None]
+        out["impulses"] = len(starts)
+        out["settled_impulses"] = len(ok)
+        out["settling_median_s"] = float(np.median(ok)) if ok else None
+        out["settling_max_s"] = float(np.max(ok)) if ok else None
+    return out
+
+
+def timing_summary(latency_ns: np.ndarray, compute_ns: np.ndarray) -> dict[str, Any]:
+    """min / median / p99 / p99.9 / max (nearest rank, as in Rust) of executed cycles [ns]."""
+
+    def stats(v: np.ndarray) -> dict[str, float]:
+        v = np.sort(np.asarray(v, dtype=float))
+        if v.size == 0:
+            return {k: math.nan for k in ("min", "median", "p99", "p999", "max", "mean")}
+
+        def pct(p: float) -> float:
+            rank = int(math.ceil(p / 100.0 * v.size - 1e-9))
+            return float(v[min(max(rank, 1), v.size) - 1])
+
+        return {
+            "min": float(v[0]),
+            "median": pct(50.0),
+            "p99": pct(99.0),
+            "p999": pct(99.9),
+            "max": float(v[-1]),
+            "mean": float(np.mean(v)),
+            "count": int(v.size),
+        }
+
+    return {"wake_latency_ns": stats(latency_ns), "compute_ns": stats(compute_ns)}
+
+
+@dataclass
+class RunResult:
+    """One loop run: the trace (numpy arrays), timing, what the OS granted, control summary."""
+
+    method: str
+    trace: dict[str, np.ndarray]
+    timing: dict[str, Any]
+    rt: dict[str, Any]
+    control: dict[str, Any]
+    stage: StageParams
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def run(
+    method: str = "proposed2",
+    stage: StageParams | None = None,
+    *,
+    duration: float = 3.0,
+    impulse: float = 100.0,
+    every: float | None = None,
+    u_lim: float = 6.0,
+    horizon: int = 3,
+    beta: float = 10.0,
+    kappa: int | str = "auto",
+    model_mass: float = 14.0,
+    pole_hz: float = 10.0,
+    ts: float = 1e-3,
+    tol: float = 1e-6,
+    velocity: str = "difference",
+    realtime: bool = False,
+    spin: float = 0.0,
+    fifo_priority: int | None = None,
+    lock_memory: bool = False,
+    cpu: int | None = None,
+    cpu_dma_latency: int | None = None,
+    rows: AdmissibleSet | None = None,
+) -> RunResult:
+    """Runs ``method`` on the simulated ``stage`` (default: ideal) for ``duration`` s.
+
+    Args:
+        impulse: software disturbance [N] during the first period (and every ``every`` s).
+        model_mass, pole_hz, ts: the controller's model and PID design (the paper's).
+        kappa: admissible-set depth (``"auto"``: Gilbert-Tan); ``rows`` overrides the rows.
+        velocity: ``"difference"`` (the paper: position difference) or ``"compensated"``
+            (adds ``Ts u_prev / (2 M)``, exact for the ideal rigid body).
+        realtime: 1 ms wall-clock periods (else as fast as possible, simulated time).
+        spin: busy-wait before each deadline [s]; fifo_priority, lock_memory, cpu,
+            cpu_dma_latency [us] (PM QoS request): optional real-time settings, each reported
+            as granted or refused in :attr:`RunResult.rt`.
+    """
+    stage = stage or StageParams.ideal()
+    cl, auto_rows = design(model_mass, pole_hz, ts, u_lim, kappa)
+    rows = rows if rows is not None else auto_rows
+    periods = int(round(duration / ts))
+    step = None if every is None else int(round(every / ts))
+    w = impulse_train(periods, impulse, step)
+    if velocity == "difference":
+        comp = 0.0
+    elif velocity == "compensated":
+        comp = ts / (2.0 * model_mass)
+    else:
+        raise ValueError(f"velocity: expected 'difference' or 'compensated', got {velocity!r}")
+    opts = method_options(method, cl, rows, u_lim=u_lim, horizon=horizon, beta=beta)
+    k = cl.controller
+    out = run_loop(
+        stage.as_dict(),
+        k.ac,
+        k.bc,
+        k.cc,
+        k.dc,
+        w,
+        r_star=0.0,
+        period=ts,
+        realtime=realtime,
+        spin=spin,
+        velocity_comp=comp,
+        fifo_priority=fifo_priority,
+        lock_memory=lock_memory,
+        cpu=cpu,
+        cpu_dma_latency=cpu_dma_latency,
+        **opts,
+    )
+    timing = out.pop("timing")
+    grants = out.pop("rt")
+    control = control_summary(out, ts, u_lim=u_lim, tol=tol, every=step)
+    info = {"kappa": rows.kappa, "rows": rows.rows, "velocity": velocity}
+    return RunResult(method, out, timing, grants, control, stage, info)
+
+
+class _PyStage:
+    """The ideal rigid body with a 1 nm encoder, in plain Python (the baseline's plant)."""
+
+    def __init__(self, mass: float, ts: float, resolution: float = 1e-9) -> None:
+        self.p = 0.0
+        self.v = 0.0
+        self.f = 0.0
+        self.a1 = ts * ts / (2.0 * mass)
+        self.a2 = ts / mass
+        self.ts = ts
+        self.res = resolution
+
+    def read(self) -> float:
+        return round(self.p / self.res) * self.res
+
+    def write(self, f: float) -> None:
+        self.f = f
+
+    def elapse(self) -> None:
+        self.p += self.ts * self.v + self.a1 * self.f
+        self.v += self.a2 * self.f
+
+
+def python_loop(
+    seconds: float = 10.0,
+    *,
+    period: float = 1e-3,
+    impulse: float = 100.0,
+    every: float | None = 1.0,
+    u_lim: float = 6.0,
+    realtime: bool = True,
+    keep_trace: bool = False,
+) -> dict[str, Any]:
+    """The baseline: the same cycle (encoder, position difference, governor step, PID update,
+    actuator) as a plain Python loop a user would write, at ``period`` with ``time.sleep`` to
+    absolute deadlines; the same skip policy and the same timing (wake-up latency = actual
+    minus scheduled start, compute = wake-up to actuator write). The governor step is the Rust
+    one through the binding; the rest is Python floats. ``realtime=False`` runs it without
+    sleeping (for checking it against the Rust loop); ``keep_trace`` adds the arrays."""
+    cl, rows = design(u_lim=u_lim)
+    gov = build_governor(cl, rows)
+    ac = cl.controller.ac.tolist()
+    bc = cl.controller.bc.tolist()
+    cc = cl.controller.cc.tolist()
+    dc = float(cl.controller.dc)
+    n = int(round(seconds / period))
+    p_ns = int(round(period * 1e9))
+    step = None if every is None else int(round(every / period))
+    w = impulse_train(n, impulse, step).tolist()
+    stage = _PyStage(cl.plant.mass or 14.0, period)
+    lat = np.full(n, -1, dtype=np.int64)
+    comp = np.full(n, -1, dtype=np.int64)
+    ys = np.full(n, np.nan)
+    us = np.full(n, np.nan)
+    executed = np.zeros(n, dtype=np.uint8)
+    x = np.zeros(cl.n)
+    xc = [0.0, 0.0]
+    y_prev: float | None = None
+    k_prev = 0
+    misses = overruns = late = 0
+    clock = time.monotonic_ns
+    t0 = clock() + 2 * p_ns
+    k = 0
+    while k < n:
+        deadline = t0 + k * p_ns
+        if realtime:
+            delay = deadline - clock()
+            if delay > 0:
+                time.sleep(delay * 1e-9)
+        wake = clock()
+        j = (wake - t0) // p_ns if realtime else k
+        if j > k:
+            late += 1
+            upto = min(j, n)
+            for _ in range(k, upto):
+                stage.elapse()
+            misses += upto - k
+            k = upto
+            if k >= n:
+                break
+        y = stage.read()
+        v = 0.0 if y_prev is None else (y - y_prev) / ((k - k_prev) * period)
+        x[0] = y
+        x[1] = v
+        x[2] = xc[0]
+        x[3] = xc[1]
+        r = gov.step(x, 0.0).r
+        e = r - y
+        u = cc[0] * xc[0] + cc[1] * xc[1] + dc * e
+        xc = [
+            ac[0][0] * xc[0] + ac[0][1] * xc[1] + bc[0] * e,
+            ac[1][0] * xc[0] + ac[1][1] * xc[1] + bc[1] * e,
+        ]
+        stage.write(u + w[k])
+        done = clock()
+        lat[k] = wake - (t0 + k * p_ns)
+        comp[k] = done - wake
+        ys[k] = y
+        us[k] = u
+        executed[k] = 1
+        y_prev, k_prev = y, k
+        stage.elapse()
+        k += 1
+        now = clock()
+        if realtime and k < n and now >= t0 + k * p_ns:
+            overruns += 1
+            j = min((now - t0) // p_ns + 1, n)
+            for _ in range(k, j):
+                stage.elapse()
+            misses += j - k
+            k = j
+    ran = executed == 1
+    out = timing_summary(lat[ran], comp[ran])
+    out.update(
+        {
+            "periods": n,
+            "cycles": int(np.sum(ran)),
+            "misses": misses,
+            "overruns": overruns,
+            "late_wakeups": late,
+            "sleep": "time.sleep to absolute deadlines (time.monotonic_ns)",
+        }
+    )
+    idx = np.nonzero(ran)[0]
+    if idx.size > 1:
+        t_first = lat[idx[0]] + idx[0] * p_ns
+        t_last = lat[idx[-1]] + idx[-1] * p_ns
+        out["mean_period_ns"] = float((t_last - t_first) / (idx[-1] - idx[0]))
+    trace = {"y": ys, "pos_true": ys, "u": us, "status": np.zeros(n, dtype=np.uint8)}
+    out["control"] = control_summary(trace, period, u_lim=u_lim, every=step)
+    if keep_trace:
+        out["trace"] = trace
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# refgov rt
+
+
+def add_parser(subparsers: Any) -> None:
+    """``refgov rt``: the loop in real time, its timing, and the plain-Python baseline."""
+    p = subparsers.add_parser(
+        "rt",
+        help="run the 1 ms real-time loop (Proposed 2 on the simulated stage) and time it",
+        description=(
+            "Runs the paper's Proposed 2 in the Rust 1 ms loop against the simulated "
+            "linear-motor stage in real time (an impulse every --every s), then the same cycle "
+            "as a plain Python loop, and reports wake-up latency, compute time, misses and the "
+            "control summary of both. SI units."
+        ),
+    )
+    p.add_argument("--seconds", type=float, default=10.0, help="real-time run length [s] (10)")
+    p.add_argument("--json", type=Path, default=None, help="write the summary as JSON here")
+    p.add_argument(
+        "--method", choices=METHODS, default="proposed2", help="control method (proposed2)"
+    )
+    p.add_argument(
+        "--stage",
+        choices=("experiment", "ideal"),
+        default="experiment",
+        help="simulated stage: the emulated experiment's non-idealities, or ideal",
+    )
+    p.add_argument("--impulse", type=float, default=100.0, help="impulse force [N] (100)")
+    p.add_argument("--every", type=float, default=1.0, help="impulse interval [s] (1)")
+    p.add_argument(
+        "--spin-us", type=float, default=200.0, help="busy-wait before each deadline [us] (200)"
+    )
+    p.add_argument(
+        "--dma-latency-us",
+        type=int,
+        default=0,
+        help="PM QoS request on /dev/cpu_dma_latency during the run [us], -1 = none (0)",
+    )
+    p.add_argument(
+        "--fifo", type=int, default=80, help="SCHED_FIFO priority to request, 0 = none (80)"
+    )
+    p.add_argument("--no-mlock", action="store_true", help="do not request mlockall")
+    p.add_argument(
+        "--cpu", type=int, default=None, help="CPU to pin the loop to (default: the last one)"
+    )
+    p.add_argument("--no-pin", action="store_true", help="do not pin the loop thread")
+    p.add_argument(
+        "--python-seconds",
+        type=float,
+        default=None,
+        help="length of the plain-Python baseline [s] (default: --seconds; 0 = skip)",
+    )
+    p.add_argument("--fast", action="store_true", help="also time a 60 s run as fast as possible")
+    p.set_defaults(func=_rt_command)
+
+
+def _fmt_ns(d: dict[str, Any]) -> str:
+    return "  ".join(
+        f"{k} {d[k] / 1e3:8.2f}" for k in ("min", "median", "p99", "p999", "max") if k in d
+    )
+
+
+def _rt_command(args: argparse.Namespace) -> int:
+    prog = "refgov rt"
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        print(f"{prog}: error: --seconds: must be positive, got {args.seconds}", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.spin_us) and 0 <= args.spin_us < 1000):
+        msg = f"--spin-us: must be in [0, 1000), got {args.spin_us}"
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 2
+    stage = StageParams.experiment() if args.stage == "experiment" else StageParams.ideal()
+    cpu = None if args.no_pin else (args.cpu if args.cpu is not None else (os.cpu_count() or 1) - 1)
+    res = run(
+        args.method,
+        stage,
+        duration=args.seconds,
+        impulse=args.impulse,
+        every=args.every,
+        realtime=True,
+        spin=args.spin_us * 1e-6,
+        fifo_priority=args.fifo or None,
+        lock_memory=not args.no_mlock,
+        cpu=cpu,
+        cpu_dma_latency=None if args.dma_latency_us < 0 else args.dma_latency_us,
+    )
+    t = res.timing
+    report: dict[str, Any] = {
+        "method": args.method,
+        "stage": args.stage,
+        "seconds": args.seconds,
+        "period_s": 1e-3,
+        "spin_us": args.spin_us,
+        "wake_latency_ns": t["wake_latency_ns"],
+        "compute_ns": t["compute_ns"],
+        "cycles": t["cycles"],
+        "periods": t["periods"],
+        "misses": t["misses"],
+        "overruns": t["overruns"],
+        "late_wakeups": t["late_wakeups"],
+        "mean_period_ns": t["mean_period_ns"],
+        "wall_s": t["wall_s"],
+        "rt_settings": res.rt,
+        "control": res.control,
+        "load_average": list(os.getloadavg()),
+    }
+    print(f"Rust loop, {args.seconds:g} s at 1 ms, {args.method} on the {args.stage} stage")
+    for name, g in res.rt.items():
+        extra = f" ({g['detail']})" if g["detail"] else ""
+        print(f"  {name:13s} {g['status']}{extra}")
+    print(f"  wake-up latency [us]  {_fmt_ns(t['wake_latency_ns'])}")
+    print(f"  compute time    [us]  {_fmt_ns(t['compute_ns'])}")
+    print(
+        f"  cycles {t['cycles']} of {t['periods']}, misses {t['misses']}, "
+        f"mean period {t['mean_period_ns']:.1f} ns"
+    )
+    c = res.control
+    print(
+        f"  settling (first impulse) {_ms(c['settling_s'])} ms, median "
+        f"{_ms(c.get('settling_median_s'))} ms; max |u| {c['max_abs_u']:.3f} N, "
+        f"samples above limit {c['samples_above_limit']}"
+    )
+    py_secs = args.seconds if args.python_seconds is None else args.python_seconds
+    if py_secs > 0:
+        base = python_loop(py_secs, impulse=args.impulse, every=args.every)
+        report["python_loop"] = base
+        print(f"Plain Python loop, {py_secs:g} s at 1 ms (time.sleep to absolute deadlines)")
+        print(f"  wake-up latency [us]  {_fmt_ns(base['wake_latency_ns'])}")
+        print(f"  compute time    [us]  {_fmt_ns(base['compute_ns'])}")
+        print(
+            f"  cycles {base['cycles']} of {base['periods']}, misses {base['misses']}, "
+            f"settling (first impulse) {_ms(base['control']['settling_s'])} ms"
+        )
+    if args.fast:
+        t0 = time.perf_counter()
+        fast = run(args.method, stage, duration=60.0, impulse=args.impulse, every=args.every)
+        wall = time.perf_counter() - t0
+        report["fast_60s"] = {"wall_s": wall, "loop_wall_s": fast.timing["wall_s"]}
+        print(f"As fast as possible: 60 s simulated in {fast.timing['wall_s']:.3f} s (loop), ")
+        print(f"  {wall:.3f} s including the Python side")
+    if args.json is not None:
+        try:
+            args.json.write_text(json.dumps(_jsonable(report), indent=2) + "\n")
+        except OSError as err:
+            print(f"{prog}: error: --json: {err}", file=sys.stderr)
+            return 2
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _ms(v: float | None) -> str:
+    return "not settled" if v is None else f"{v * 1e3:.1f}"
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    return obj
