@@ -87,6 +87,7 @@ def test_reproduce_prints_the_table(capsys) -> None:
         (["--ts", "inf"], "--ts"),
         (["--impulse", "nan"], "--impulse"),
         (["--beta", "0"], "--beta"),
+        (["--beta", "1e13"], "--beta"),
         (["--kappa", "-1"], "--kappa"),
         (["--kappa", "3"], None),  # valid: a fixed kappa
         (["--duration", "0"], "--duration"),

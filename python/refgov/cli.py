@@ -164,7 +164,11 @@ def _reproduce(args: argparse.Namespace) -> int:
     except AdmissibleSetError as err:
         return _fail(prog, f"--kappa: {str(err).split(': ', 1)[-1]}")
     except ValueError as err:  # from the Rust core: the message names the argument
-        return _fail(prog, str(err).splitlines()[0])
+        msg = str(err).splitlines()[0]
+        name, sep, rest = msg.partition(": ")
+        if sep and name in StudyParams.__dataclass_fields__:
+            msg = f"{_flag(name)}: {rest}"
+        return _fail(prog, msg)
     print(format_table(study))
     if args.out is not None:
         from refgov.plots import save_figures

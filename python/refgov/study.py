@@ -101,6 +101,8 @@ class StudyParams:
             isinstance(self.kappa, bool) or not isinstance(self.kappa, int) or self.kappa < 0
         ):
             raise ParameterError("kappa", f"must be 'auto' or an integer >= 0, got {self.kappa!r}")
+        if self.beta > 1e12:
+            raise ParameterError("beta", f"must be at most 1e12, got {self.beta!r}")
         if self.pole_hz * self.ts >= 0.5:
             raise ParameterError("pole_hz", "must be below the Nyquist frequency 1/(2 ts)")
         steps = self.duration / self.ts
