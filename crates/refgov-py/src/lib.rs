@@ -4,6 +4,7 @@
 //! numpy arrays out; core errors become `ValueError`s that name the argument.
 use pyo3::prelude::*;
 
+mod command;
 mod convert;
 mod governor;
 mod rt;
@@ -11,6 +12,8 @@ mod sim;
 
 #[pymodule]
 mod _core {
+    #[pymodule_export]
+    use super::command::{simulate_command, CommandDecision, CommandGovernor};
     #[pymodule_export]
     use super::governor::{Decision, Governor};
     #[pymodule_export]

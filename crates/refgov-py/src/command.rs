@@ -1,0 +1,342 @@
+//! `refgov._core.CommandGovernor`, `CommandDecision` and `simulate_command`.
+use numpy::{
+    AllowTypeChange, IntoPyArray, PyArray1, PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use refgov_core as core;
+use refgov_core::command::{
+    simulate_command as core_simulate, CommandData, CommandOptions, CommandTrace,
+};
+
+use crate::convert::{finite, row, square, value_error, vector};
+
+/// Status names, indexed by the core's `CommandStatus` code.
+pub const STATUS: [&str; 4] = ["converged", "budget", "stalled", "invalid_input"];
+
+/// A float array of the given dimension flattened row-major; `allow_inf` admits +-inf (box).
+fn flat(
+    name: &str,
+    obj: &Bound<'_, PyAny>,
+    ndim: usize,
+    allow_inf: bool,
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj
+        .extract()
+        .map_err(|_| PyValueError::new_err(format!("{name}: expected an array of floats")))?;
+    if arr.ndim() != ndim {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected a {ndim}-D array, got {}-D with shape {:?}",
+            arr.ndim(),
+            arr.shape()
+        )));
+    }
+    let v = arr.as_array();
+    let ok = v.iter().all(|x| {
+        if allow_inf {
+            !x.is_nan()
+        } else {
+            x.is_finite()
+        }
+    });
+    if !ok {
+        return Err(PyValueError::new_err(format!(
+            "{name}: contains {}",
+            if allow_inf { "NaN" } else { "NaN or infinity" }
+        )));
+    }
+    Ok((v.iter().copied().collect(), arr.shape().to_vec()))
+}
+
+/// The result of one command-governor step.
+#[pyclass(frozen, module = "refgov._core")]
+pub struct CommandDecision {
+    /// Applied reference [m].
+    #[pyo3(get)]
+    r: f64,
+    /// Controller output this reference gives under the model [N].
+    #[pyo3(get)]
+    u: f64,
+    /// The plan's terminal constant reference [m].
+    #[pyo3(get)]
+    r_c: f64,
+    /// Objective of the plan used.
+    #[pyo3(get)]
+    cost: f64,
+    /// Newton iterations used.
+    #[pyo3(get)]
+    iterations: u32,
+    /// "converged", "budget", "stalled" or "invalid_input".
+    #[pyo3(get)]
+    status: &'static str,
+}
+
+#[pymethods]
+impl CommandDecision {
+    fn __repr__(&self) -> String {
+        format!(
+            "CommandDecision(r={:e}, u={}, r_c={:e}, iterations={}, status='{}')",
+            self.r, self.u, self.r_c, self.iterations, self.status
+        )
+    }
+}
+
+impl From<core::command::CommandDecision> for CommandDecision {
+    fn from(d: core::command::CommandDecision) -> Self {
+        Self {
+            r: d.r,
+            u: d.u,
+            r_c: d.r_c,
+            cost: d.cost,
+            iterations: d.iterations,
+            status: STATUS[d.status as usize],
+        }
+    }
+}
+
+/// The command governor (planned reference sequence); matrices from
+/// `refgov.command.design_command_governor(...).core_kwargs()`.
+#[pyclass(module = "refgov._core")]
+pub struct CommandGovernor {
+    pub inner: core::command::CommandGovernor,
+    scratch: Vec<f64>,
+}
+
+#[pymethods]
+impl CommandGovernor {
+    #[new]
+    #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, lo, hi, l_row, d, *, max_iter=30,
+                        line_search=30, shift=0, r0=0.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        h: &Bound<'_, PyAny>,
+        fx: &Bound<'_, PyAny>,
+        fr: &Bound<'_, PyAny>,
+        a: &Bound<'_, PyAny>,
+        b0: &Bound<'_, PyAny>,
+        bx: &Bound<'_, PyAny>,
+        br: &Bound<'_, PyAny>,
+        mu: &Bound<'_, PyAny>,
+        lo: &Bound<'_, PyAny>,
+        hi: &Bound<'_, PyAny>,
+        l_row: &Bound<'_, PyAny>,
+        d: f64,
+        max_iter: i64,
+        line_search: i64,
+        shift: i64,
+        r0: f64,
+    ) -> PyResult<Self> {
+        let (h, sh) = flat("h", h, 2, false)?;
+        let (fx, sfx) = flat("fx", fx, 2, false)?;
+        let (fr, _) = flat("fr", fr, 1, false)?;
+        let (a, sa) = flat("a", a, 2, false)?;
+        let (b0, _) = flat("b0", b0, 1, false)?;
+        let (bx, sbx) = flat("bx", bx, 2, false)?;
+        let (br, _) = flat("br", br, 1, false)?;
+        let (mu, _) = flat("mu", mu, 1, false)?;
+        let (lo, _) = flat("lo", lo, 1, true)?;
+        let (hi, _) = flat("hi", hi, 1, true)?;
+        let (l, _) = flat("l_row", l_row, 1, false)?;
+        let (nz, n, rows) = (fr.len(), l.len(), b0.len());
+        for (name, shape, want) in [
+            ("h", &sh, [nz, nz]),
+            ("fx", &sfx, [nz, n]),
+            ("a", &sa, [rows, nz]),
+            ("bx", &sbx, [rows, n]),
+        ] {
+            // An empty (0, k) array is fine for zero rows, whatever k numpy reports.
+            if shape[..] != want[..] && !(want[0] == 0 && shape[0] == 0) {
+                return Err(PyValueError::new_err(format!(
+                    "{name}: expected shape {want:?}, got {shape:?}"
+                )));
+            }
+        }
+        let to_u32 = |name: &str, v: i64| -> PyResult<u32> {
+            u32::try_from(v)
+                .ok()
+                .filter(|&v| v >= 1)
+                .ok_or_else(|| PyValueError::new_err(format!("{name}: must be >= 1, got {v}")))
+        };
+        let options = CommandOptions {
+            max_iter: to_u32("max_iter", max_iter)?,
+            line_search: to_u32("line_search", line_search)?,
+            shift: usize::try_from(shift)
+                .map_err(|_| PyValueError::new_err(format!("shift: must be >= 0, got {shift}")))?,
+            r0: finite("r0", r0)?,
+        };
+        let data = CommandData {
+            h: &h,
+            fx: &fx,
+            fr: &fr,
+            a: if rows == 0 { &[] } else { &a },
+            b0: &b0,
+            bx: if rows == 0 { &[] } else { &bx },
+            br: &br,
+            mu: &mu,
+            lo: &lo,
+            hi: &hi,
+            l: &l,
+            d: finite("d", d)?,
+        };
+        let inner = core::command::CommandGovernor::new(data, options).map_err(value_error)?;
+        Ok(Self {
+            inner,
+            scratch: vec![0.0; n],
+        })
+    }
+
+    /// One step for the closed-loop state x (n,) and the original reference r_star [m].
+    /// Bad values give status "invalid_input"; a wrong shape raises ValueError.
+    fn step(&mut self, x: &Bound<'_, PyAny>, r_star: f64) -> PyResult<CommandDecision> {
+        let n = self.inner.n();
+        let arr: numpy::PyArrayLike1<'_, f64, AllowTypeChange> = x
+            .extract()
+            .map_err(|_| PyValueError::new_err(format!("x: expected a 1-D array of {n} floats")))?;
+        let v = arr.as_array();
+        if v.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "x: expected shape ({n},), got ({},)",
+                v.len()
+            )));
+        }
+        for (dst, src) in self.scratch.iter_mut().zip(v.iter()) {
+            *dst = *src;
+        }
+        Ok(self.inner.step(&self.scratch, r_star).into())
+    }
+
+    /// The current plan (decision variables: u blocks [N], then r_c [m]).
+    fn plan<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.plan().to_vec().into_pyarray(py)
+    }
+
+    /// Forget the past: plan zeroed, held reference r0 [m].
+    #[pyo3(signature = (r0=0.0))]
+    fn reset(&mut self, r0: f64) -> PyResult<()> {
+        self.inner.reset(r0).map_err(value_error)
+    }
+
+    /// Number of closed-loop states.
+    #[getter]
+    fn n(&self) -> usize {
+        self.inner.n()
+    }
+
+    /// Number of decision variables.
+    #[getter]
+    fn nz(&self) -> usize {
+        self.inner.nz()
+    }
+
+    /// Number of penalized rows.
+    #[getter]
+    fn rows(&self) -> usize {
+        self.inner.rows()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "CommandGovernor(n={}, nz={}, rows={})",
+            self.inner.n(),
+            self.inner.nz(),
+            self.inner.rows()
+        )
+    }
+}
+
+/// Simulate `len(w)` samples of plant + controller + command governor (a copy, reset to its
+/// r0) and return a dict of arrays: r [m], u [N], y [m], r_c [m], iterations, status (uint8,
+/// index into "converged", "budget", "stalled", "invalid_input"), x (N, n). No clipping.
+#[pyfunction]
+#[pyo3(signature = (ap, bp, cp, ac, bc, cc, dc, w, governor, *, r_star=0.0, bw=None,
+                    xp0=None, xc0=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_command<'py>(
+    py: Python<'py>,
+    ap: &Bound<'py, PyAny>,
+    bp: &Bound<'py, PyAny>,
+    cp: &Bound<'py, PyAny>,
+    ac: &Bound<'py, PyAny>,
+    bc: &Bound<'py, PyAny>,
+    cc: &Bound<'py, PyAny>,
+    dc: f64,
+    w: &Bound<'py, PyAny>,
+    governor: PyRef<'py, CommandGovernor>,
+    r_star: f64,
+    bw: Option<&Bound<'py, PyAny>>,
+    xp0: Option<&Bound<'py, PyAny>>,
+    xc0: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let plant_b = vector("bp", bp)?;
+    let plant = core::Plant {
+        a: square("ap", ap)?,
+        bw: match &bw {
+            Some(v) => vector("bw", v)?,
+            None => plant_b.clone(),
+        },
+        b: plant_b,
+        c: row("cp", cp)?,
+    };
+    let ctrl = core::Controller {
+        a: square("ac", ac)?,
+        b: vector("bc", bc)?,
+        c: row("cc", cc)?,
+        d: finite("dc", dc)?,
+    };
+    let (np, nc) = (plant.a.nrows(), ctrl.a.nrows());
+    let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
+    let steps = w.len();
+    let r_star = vec![finite("r_star", r_star)?; steps];
+    let xp0: Vec<f64> = match xp0 {
+        Some(v) => vector("xp0", v)?.iter().copied().collect(),
+        None => vec![0.0; np],
+    };
+    let xc0: Vec<f64> = match xc0 {
+        Some(v) => vector("xc0", v)?.iter().copied().collect(),
+        None => vec![0.0; nc],
+    };
+    let mut gov = governor.inner.clone();
+    let r0 = gov.options().r0;
+    gov.reset(r0).map_err(value_error)?;
+    let n = np + nc;
+    let (mut r, mut u, mut y, mut r_c) = (
+        vec![0.0; steps],
+        vec![0.0; steps],
+        vec![0.0; steps],
+        vec![0.0; steps],
+    );
+    let (mut iterations, mut status) = (vec![0u32; steps], vec![0u8; steps]);
+    let mut x = vec![0.0; steps * n];
+    py.detach(|| {
+        core_simulate(
+            &plant,
+            &ctrl,
+            &w,
+            &r_star,
+            &mut gov,
+            &xp0,
+            &xc0,
+            CommandTrace {
+                r: &mut r,
+                u: &mut u,
+                y: &mut y,
+                r_c: &mut r_c,
+                iterations: &mut iterations,
+                status: &mut status,
+                x: &mut x,
+            },
+        )
+    })
+    .map_err(value_error)?;
+    let out = PyDict::new(py);
+    out.set_item("r", r.into_pyarray(py))?;
+    out.set_item("u", u.into_pyarray(py))?;
+    out.set_item("y", y.into_pyarray(py))?;
+    out.set_item("r_c", r_c.into_pyarray(py))?;
+    out.set_item("iterations", iterations.into_pyarray(py))?;
+    out.set_item("status", status.into_pyarray(py))?;
+    let x: Bound<'py, PyArray1<f64>> = x.into_pyarray(py);
+    out.set_item("x", x.reshape([steps, n])?)?;
+    Ok(out)
+}
