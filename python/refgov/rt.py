@@ -585,3 +585,117 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.generic):
         return _jsonable(obj.item())
     return obj
+
+
+# ---------------------------------------------------------------------------------------------
+# The paper's experiment, emulated (docs/realtime.md)
+
+#: The paper's experimental settling times [s] (Table I methods, section IV-B).
+PAPER_EXPERIMENT: dict[str, float] = {
+    "conventional1": 0.198,
+    "proposed1": 0.0171,
+    "conventional2": 0.167,
+    "proposed2": 0.112,
+}
+
+TABLE_METHODS: tuple[str, ...] = ("conventional1", "proposed1", "conventional2", "proposed2")
+
+
+def experiment_table(duration: float = 3.0) -> list[dict[str, Any]]:
+    """Settling times [s] of the four methods, one row per stage variant: the ideal model with
+    the true state (what the simulation assumes), the encoder with the position-difference
+    velocity (what the controller can see), each non-ideality of
+    :meth:`StageParams.experiment` alone on top of that, and all of them together."""
+    from refgov.stage import NONIDEALITIES
+
+    exp = StageParams.experiment()
+    variants: list[tuple[str, StageParams, str]] = [
+        ("ideal model, exact state", StageParams.ideal(), "compensated"),
+        ("ideal stage, position-difference velocity", StageParams.ideal(), "difference"),
+    ]
+    for name in NONIDEALITIES:
+        variants.append((f"+ {name} only", exp.only(name), "difference"))
+    variants.append(("emulated experiment (all)", exp, "difference"))
+    rows = []
+    for label, st, vel in variants:
+        row: dict[str, Any] = {"stage": label}
+        for m in TABLE_METHODS:
+            c = run(m, st, duration=duration, velocity=vel).control
+            row[m] = c["settling_s"]
+            row[f"{m}_max_abs_u"] = c["max_abs_u"]
+        rows.append(row)
+    return rows
+
+
+def experiment_figures(outdir: Path, duration: float = 0.3) -> list[Path]:
+    """Fig. 7 / Fig. 8 style figures of the emulated experiment: reference, position, error
+    and controller output of Conventional 1 vs Proposed 1, and Conventional 2 vs Proposed 2."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    exp = StageParams.experiment()
+    paths = []
+    for fig_no, pair in ((7, ("conventional1", "proposed1")), (8, ("conventional2", "proposed2"))):
+        fig, axes = plt.subplots(2, 2, figsize=(10, 6.5))
+        for method, col in zip(pair, ("C1", "C0"), strict=True):
+            res = run(method, exp, duration=duration)
+            tr = res.trace
+            t = np.arange(tr["y"].size) * 1e-3 * 1e3
+            s = res.control["settling_s"]
+            lab = f"{method} (settling {_ms(s)} ms)"
+            axes[0, 0].plot(t, tr["r"] * 1e6, color=col, label=lab)
+            axes[0, 1].plot(t, tr["y"] * 1e6, color=col, label=lab)
+            axes[1, 0].plot(t, -tr["y"] * 1e6, color=col, label=lab)
+            axes[1, 1].plot(t, tr["u"], color=col, label=lab)
+        axes[0, 0].set_ylabel("(a) reference r [um]")
+        axes[0, 1].set_ylabel("(b) encoder position y [um]")
+        axes[1, 0].set_ylabel("(c) error r* - y [um] (band +-1 um)")
+        axes[1, 0].set_ylim(-5, 5)
+        for v in (-1, 1):
+            axes[1, 0].axhline(v, color="k", lw=0.6, ls=":")
+        axes[1, 1].set_ylabel("(d) controller output u [N]")
+        if fig_no == 8:
+            for v in (-6, 6):
+                axes[1, 1].axhline(v, color="k", lw=0.6, ls=":")
+        else:
+            axes[1, 1].set_yscale("symlog", linthresh=10)
+        for ax in axes.ravel():
+            ax.set_xlabel("time [ms]")
+            ax.grid(True, alpha=0.3)
+        axes[0, 1].legend(fontsize=8)
+        fig.suptitle(
+            f"Emulated experiment, Fig. {fig_no} style: 100 N for 1 ms, 1 ms loop in Rust, "
+            "non-ideal stage"
+        )
+        fig.tight_layout()
+        p = outdir / f"rt_fig{fig_no}.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def _experiment_main(argv: list[str]) -> int:
+    outdir = Path(argv[0]) if argv else Path("rt_experiment")
+    outdir.mkdir(parents=True, exist_ok=True)
+    table = experiment_table()
+    head = "| stage | " + " | ".join(TABLE_METHODS) + " |"
+    print(head)
+    print("|" + "---|" * (len(TABLE_METHODS) + 1))
+    for row in table:
+        cells = [_ms(row[m]) for m in TABLE_METHODS]
+        print(f"| {row['stage']} | " + " | ".join(cells) + " |")
+    paper = [f"{PAPER_EXPERIMENT[m] * 1e3:.1f}" for m in TABLE_METHODS]
+    print("| paper, experiment | " + " | ".join(paper) + " |")
+    (outdir / "rt_experiment.json").write_text(json.dumps(_jsonable(table), indent=1) + "\n")
+    for p in experiment_figures(outdir):
+        print(f"wrote {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_experiment_main(sys.argv[1:]))
