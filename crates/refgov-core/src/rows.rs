@@ -12,6 +12,10 @@
 //! the block (`h'[0][0..B], .., h'[n-1][0..B], m'[0..B]`), so the inner loop is a fixed-width
 //! multiply-add over contiguous memory that the compiler vectorizes. A partial last block is
 //! padded by repeating its last row, which leaves every min and max unchanged.
+//!
+//! Symmetric limits (`|u| <= u_lim`: each +u row has a -u partner with exactly negated h and
+//! g) are detected and stored once per pair, so one product `h' x` serves both rows, with the
+//! same per-row arithmetic (benches/tests/scan_exact.rs checks it bit for bit).
 
 use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector};
@@ -44,46 +48,182 @@ impl Group {
     /// `(min, max)` over the group's rows of the slack `m' - h' x`; `(inf, -inf)` when empty.
     #[inline]
     fn slack_range(&self, n: usize, x: &[f64]) -> (f64, f64) {
-        let mut mn = [f64::INFINITY; BLOCK];
-        let mut mx = [f64::NEG_INFINITY; BLOCK];
-        for block in self.data.chunks_exact((n + 1) * BLOCK) {
-            let (h, m) = block.split_at(n * BLOCK);
-            let mut acc = [0.0; BLOCK];
-            acc.copy_from_slice(m);
-            for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
-                for t in 0..BLOCK {
-                    acc[t] -= hj[t] * xj;
-                }
-            }
-            for t in 0..BLOCK {
-                // Comparisons rather than f64::min: they compile to plain min/max instructions.
-                mn[t] = if acc[t] < mn[t] { acc[t] } else { mn[t] };
-                mx[t] = if acc[t] > mx[t] { acc[t] } else { mx[t] };
-            }
-        }
-        let lo = mn.iter().fold(f64::INFINITY, |a, &b| a.min(b));
-        let hi = mx.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
-        (lo, hi)
+        let (mn, mx) = slack_kernel(&self.data, n, x);
+        (fold_min(&mn), fold_max(&mx))
     }
 
     /// The benchmark floor: `h' x` for every row and nothing else (the minimum is returned so
     /// the work cannot be optimized away).
     #[inline]
     fn floor(&self, n: usize, x: &[f64]) -> f64 {
-        let mut mn = [f64::INFINITY; BLOCK];
-        for block in self.data.chunks_exact((n + 1) * BLOCK) {
-            let mut acc = [0.0; BLOCK];
-            for (hj, &xj) in block[..n * BLOCK].chunks_exact(BLOCK).zip(x) {
-                for t in 0..BLOCK {
-                    acc[t] += hj[t] * xj;
-                }
+        fold_min(&floor_kernel(&self.data, n, 1, x))
+    }
+}
+
+/// Rows that come in exact pairs `(h', m'_+)`, `(-h', m'_-)` (a g > 0 row and a g < 0 row
+/// whose normalized h are exact negatives, as `|u| <= u_lim` gives for every i). Block layout
+/// `h'[0][0..B], .., h'[n-1][0..B], m'_+[0..B], m'_-[0..B]`: one product `h' x` serves both
+/// rows, and `m'_- - (-h') x` is computed as `m'_- + h' x`, which is the same IEEE operation,
+/// so the slacks equal those of scanning the two rows separately (pairs are matched by value,
+/// so an entry may be +0 in one row and +0 rather than -0 in the other: only the sign of an
+/// exactly zero slack could differ, and min/max never specified which zero they return).
+#[derive(Debug, Clone, Default)]
+struct PairGroup {
+    data: Vec<f64>,
+}
+
+impl PairGroup {
+    /// Pairs `pos[k]` with `neg[k]` if every such pair is an exact negation; `None` otherwise
+    /// (then the rows stay in separate groups).
+    fn new(n: usize, pos: &[(Vec<f64>, f64)], neg: &[(Vec<f64>, f64)]) -> Option<Self> {
+        let paired = !pos.is_empty()
+            && pos.len() == neg.len()
+            && pos
+                .iter()
+                .zip(neg)
+                .all(|(p, q)| p.0.iter().zip(&q.0).all(|(a, b)| -a == *b));
+        if !paired {
+            return None;
+        }
+        let blocks = pos.len().div_ceil(BLOCK);
+        let mut data = Vec::with_capacity(blocks * (n + 2) * BLOCK);
+        for b in 0..blocks {
+            // Padding repeats the last pair, as in [`Group`]: min and max are unchanged.
+            let k = |t: usize| (b * BLOCK + t).min(pos.len() - 1);
+            for j in 0..n {
+                data.extend((0..BLOCK).map(|t| pos[k(t)].0[j]));
             }
+            data.extend((0..BLOCK).map(|t| pos[k(t)].1));
+            data.extend((0..BLOCK).map(|t| neg[k(t)].1));
+        }
+        Some(Self { data })
+    }
+
+    /// `((min, max) of the g > 0 slacks, (min, max) of the g < 0 slacks)`.
+    #[inline]
+    fn slack_ranges(&self, n: usize, x: &[f64]) -> ((f64, f64), (f64, f64)) {
+        let (pmn, pmx, nmn, nmx) = pair_kernel(&self.data, n, x);
+        ((pmn, pmx), (nmn, nmx))
+    }
+
+    /// The floor on this layout: `h' x` once per pair (the product both rows share).
+    #[inline]
+    fn floor(&self, n: usize, x: &[f64]) -> f64 {
+        fold_min(&floor_kernel(&self.data, n, 2, x))
+    }
+}
+
+#[inline]
+fn fold_min(v: &[f64; BLOCK]) -> f64 {
+    v.iter().fold(f64::INFINITY, |a, &b| a.min(b))
+}
+
+#[inline]
+fn fold_max(v: &[f64; BLOCK]) -> f64 {
+    v.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b))
+}
+
+/// Per-lane `(min, max)` of `m' - h' x` over the blocks of a [`Group`].
+#[inline]
+fn slack_kernel(data: &[f64], n: usize, x: &[f64]) -> ([f64; BLOCK], [f64; BLOCK]) {
+    let x = &x[..n];
+    let mut mn = [f64::INFINITY; BLOCK];
+    let mut mx = [f64::NEG_INFINITY; BLOCK];
+    for block in data.chunks_exact((n + 1) * BLOCK) {
+        let (h, m) = block.split_at(n * BLOCK);
+        let mut acc = [0.0; BLOCK];
+        acc.copy_from_slice(m);
+        for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
             for t in 0..BLOCK {
-                mn[t] = if acc[t] < mn[t] { acc[t] } else { mn[t] };
+                acc[t] -= hj[t] * xj;
             }
         }
-        mn.iter().fold(f64::INFINITY, |a, &b| a.min(b))
+        for t in 0..BLOCK {
+            // Comparisons rather than f64::min: they compile to plain min/max instructions.
+            mn[t] = if acc[t] < mn[t] { acc[t] } else { mn[t] };
+            mx[t] = if acc[t] > mx[t] { acc[t] } else { mx[t] };
+        }
     }
+    (mn, mx)
+}
+
+/// Running lanes of the pair kernel: two (one SSE2 register per quantity), so that the eight
+/// accumulators and the four running extremes fit in the sixteen vector registers.
+const LANES: usize = 2;
+
+#[inline(always)]
+fn lt(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn gt(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `(min, max)` of the g > 0 slacks and of the g < 0 slacks over the blocks of a [`PairGroup`].
+#[inline]
+fn pair_kernel(data: &[f64], n: usize, x: &[f64]) -> (f64, f64, f64, f64) {
+    let x = &x[..n];
+    let mut pmn = [f64::INFINITY; LANES];
+    let mut pmx = [f64::NEG_INFINITY; LANES];
+    let mut nmn = [f64::INFINITY; LANES];
+    let mut nmx = [f64::NEG_INFINITY; LANES];
+    for block in data.chunks_exact((n + 2) * BLOCK) {
+        let (h, m) = block.split_at(n * BLOCK);
+        let (mp, mneg) = m.split_at(BLOCK);
+        let mut ap = [0.0; BLOCK];
+        let mut an = [0.0; BLOCK];
+        ap.copy_from_slice(mp);
+        an.copy_from_slice(mneg);
+        for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
+            for t in 0..BLOCK {
+                let p = hj[t] * xj;
+                ap[t] -= p;
+                an[t] += p;
+            }
+        }
+        for t in 0..LANES {
+            let (a, b) = (&ap, &an);
+            pmn[t] = lt(lt(lt(a[t], a[t + 2]), lt(a[t + 4], a[t + 6])), pmn[t]);
+            pmx[t] = gt(gt(gt(a[t], a[t + 2]), gt(a[t + 4], a[t + 6])), pmx[t]);
+            nmn[t] = lt(lt(lt(b[t], b[t + 2]), lt(b[t + 4], b[t + 6])), nmn[t]);
+            nmx[t] = gt(gt(gt(b[t], b[t + 2]), gt(b[t + 4], b[t + 6])), nmx[t]);
+        }
+    }
+    (
+        pmn[0].min(pmn[1]),
+        pmx[0].max(pmx[1]),
+        nmn[0].min(nmn[1]),
+        nmx[0].max(nmx[1]),
+    )
+}
+
+/// Per-lane minimum of `h' x` over blocks of `n` h-columns followed by `extra` m-columns.
+#[inline]
+fn floor_kernel(data: &[f64], n: usize, extra: usize, x: &[f64]) -> [f64; BLOCK] {
+    let x = &x[..n];
+    let mut mn = [f64::INFINITY; BLOCK];
+    for block in data.chunks_exact((n + extra) * BLOCK) {
+        let mut acc = [0.0; BLOCK];
+        for (hj, &xj) in block[..n * BLOCK].chunks_exact(BLOCK).zip(x) {
+            for t in 0..BLOCK {
+                acc[t] += hj[t] * xj;
+            }
+        }
+        for t in 0..BLOCK {
+            mn[t] = if acc[t] < mn[t] { acc[t] } else { mn[t] };
+        }
+    }
+    mn
 }
 
 /// What one pass over the rows says about the state x.
@@ -120,6 +260,8 @@ impl Interval {
 pub struct ConstraintRows {
     n: usize,
     rows: usize,
+    /// Exact (g > 0, g < 0) pairs, normalized; when present, `pos` and `neg` are empty.
+    pair: Option<PairGroup>,
     /// Rows with g > 0, normalized by g: slack = upper bound on r.
     pos: Group,
     /// Rows with g < 0, normalized by |g|: slack = minus a lower bound on r.
@@ -161,9 +303,15 @@ impl ConstraintRows {
                 _ => fixed.push((hl, ml)),
             }
         }
+        let pair = PairGroup::new(n, &pos, &neg);
+        if pair.is_some() {
+            pos.clear();
+            neg.clear();
+        }
         Ok(Self {
             n,
             rows,
+            pair,
             pos: Group::new(n, &pos),
             neg: Group::new(n, &neg),
             fixed: Group::new(n, &fixed),
@@ -188,8 +336,13 @@ impl ConstraintRows {
     /// One pass over all rows for the state x (`x.len() == n`, checked by the caller).
     #[inline]
     pub fn scan(&self, x: &[f64]) -> Interval {
-        let (pos_min, pos_max) = self.pos.slack_range(self.n, x);
-        let (neg_min, neg_max) = self.neg.slack_range(self.n, x);
+        let ((pos_min, pos_max), (neg_min, neg_max)) = match &self.pair {
+            Some(pair) => pair.slack_ranges(self.n, x),
+            None => (
+                self.pos.slack_range(self.n, x),
+                self.neg.slack_range(self.n, x),
+            ),
+        };
         let (fixed_min, _) = self.fixed.slack_range(self.n, x);
         // For the g < 0 rows the bound on r is minus the normalized slack.
         let (lo, neg_bound_min) = (-neg_min, -neg_max);
@@ -202,11 +355,17 @@ impl ConstraintRows {
         }
     }
 
-    /// The benchmark floor on the same rows and layout: only `h x` for every row.
+    /// The benchmark floor on the same rows and layout: only `h x` for every stored row (once
+    /// per exact +- pair, since one product serves both rows of a pair).
     #[inline]
     pub fn floor(&self, x: &[f64]) -> f64 {
+        let pair = self
+            .pair
+            .as_ref()
+            .map_or(f64::INFINITY, |p| p.floor(self.n, x));
         self.pos
             .floor(self.n, x)
+            .min(pair)
             .min(self.neg.floor(self.n, x))
             .min(self.fixed.floor(self.n, x))
     }
