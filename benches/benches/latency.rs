@@ -23,7 +23,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector, RowDVector};
-use refgov_benches::{json_num, json_str, synthetic, Histogram, Json, System};
+use refgov_benches::{json_num, json_str, synthetic, AllRowsFloor, Histogram, Json, System};
 use refgov_core::{Governor, Options, Status};
 
 const PAPER_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/paper.json");
@@ -199,6 +199,27 @@ fn time_floor(gov: &Governor, states: &[f64], n: usize, steps: u64, hist: &mut H
     }
 }
 
+/// Times `steps` passes of the literal all-rows floor on the same states.
+#[inline(never)]
+fn time_floor_all(
+    floor: &AllRowsFloor,
+    states: &[f64],
+    n: usize,
+    steps: u64,
+    hist: &mut Histogram,
+) {
+    let len = states.len() / n;
+    let mut k = 0;
+    for _ in 0..steps {
+        let x = black_box(&states[k * n..(k + 1) * n]);
+        k = if k + 1 == len { 0 } else { k + 1 };
+        let t0 = Instant::now();
+        black_box(floor.floor(x));
+        let t1 = Instant::now();
+        hist.record((t1 - t0).as_nanos() as u64);
+    }
+}
+
 /// The cost of the clock reads alone: an empty timed region.
 #[inline(never)]
 fn timer_overhead(steps: u64) -> Histogram {
@@ -273,7 +294,7 @@ fn main() {
         overhead.quantile(0.9999)
     );
     println!(
-        "{:<26} {:>6} {:>8} {:>7} {:>8} {:>8} {:>8} {:>9} {:>9} {:>7} {:>8} {:>6} {:>6}",
+        "{:<26} {:>6} {:>8} {:>7} {:>8} {:>8} {:>8} {:>9} {:>9} {:>7} {:>8} {:>6} {:>8} {:>6} {:>6}",
         "case",
         "n",
         "rows",
@@ -286,6 +307,8 @@ fn main() {
         "ns/row",
         "floor",
         "ratio",
+        "floorA",
+        "ratioA",
         "fallb"
     );
     let mut records = Vec::new();
@@ -311,12 +334,15 @@ fn main() {
         let t_case = Instant::now();
         let status = time_steps(&mut gov, sys, steps, &mut hist);
         time_floor(&gov, &sys.states, n, floor_steps, &mut floor);
+        let all_rows = AllRowsFloor::new(&sys.h, &sys.g);
+        let mut floor_all = Histogram::new();
+        time_floor_all(&all_rows, &sys.states, n, floor_steps, &mut floor_all);
         let wall = t_case.elapsed().as_secs_f64();
         let med = hist.quantile(0.5);
         let fmed = floor.quantile(0.5);
         let fallback = status[Status::Fallback as usize] as f64 / steps as f64;
         println!(
-            "{:<26} {:>6} {:>8} {:>7} {:>8.0} {:>8.0} {:>8.0} {:>9.0} {:>9} {:>7.3} {:>8.0} {:>6.2} {:>6.3}",
+            "{:<26} {:>6} {:>8} {:>7} {:>8.0} {:>8.0} {:>8.0} {:>9.0} {:>9} {:>7.3} {:>8.0} {:>6.2} {:>8.0} {:>6.2} {:>6.3}",
             case.name,
             n,
             rows,
@@ -329,6 +355,8 @@ fn main() {
             med / rows as f64,
             fmed,
             med / fmed,
+            floor_all.quantile(0.5),
+            med / floor_all.quantile(0.5),
             fallback
         );
         let fields: Vec<(&str, String)> = vec![
@@ -356,6 +384,18 @@ fn main() {
             ("floor_p9999_ns", json_num(floor.quantile(0.9999))),
             ("floor_max_ns", floor.max().to_string()),
             ("median_over_floor", json_num(med / fmed)),
+            (
+                "floor_all_rows_median_ns",
+                json_num(floor_all.quantile(0.5)),
+            ),
+            (
+                "floor_all_rows_p9999_ns",
+                json_num(floor_all.quantile(0.9999)),
+            ),
+            (
+                "median_over_floor_all_rows",
+                json_num(med / floor_all.quantile(0.5)),
+            ),
             (
                 "admissible_fraction",
                 json_num(status[Status::Admissible as usize] as f64 / steps as f64),

@@ -306,6 +306,54 @@ pub fn synthetic(
     sys
 }
 
+/// The literal floor of issue 4: `h' x` for every row (no pairing), normalized by `|g|` and
+/// blocked like the core's scan layout (8 rows per block, column-major). The core's own
+/// `ConstraintRows::floor` computes one product per exact +- pair, which is the stricter floor
+/// once pairs share their product; both are reported.
+#[derive(Debug, Clone)]
+pub struct AllRowsFloor {
+    n: usize,
+    data: Vec<f64>,
+}
+
+const FLOOR_BLOCK: usize = 8;
+
+impl AllRowsFloor {
+    /// Lays out every row of `h` (rows x n) divided by `|g|` (1 where g = 0).
+    pub fn new(h: &DMatrix<f64>, g: &DVector<f64>) -> Self {
+        let (rows, n) = h.shape();
+        let blocks = rows.div_ceil(FLOOR_BLOCK);
+        let mut data = Vec::with_capacity(blocks * n * FLOOR_BLOCK);
+        for b in 0..blocks {
+            let row = |t: usize| (b * FLOOR_BLOCK + t).min(rows - 1);
+            let scale = |l: usize| if g[l] == 0.0 { 1.0 } else { g[l].abs() };
+            for j in 0..n {
+                data.extend((0..FLOOR_BLOCK).map(|t| h[(row(t), j)] / scale(row(t))));
+            }
+        }
+        Self { n, data }
+    }
+
+    /// Minimum of `h' x` over all rows (returned so the work cannot be optimized away).
+    #[inline]
+    pub fn floor(&self, x: &[f64]) -> f64 {
+        let x = &x[..self.n];
+        let mut mn = [f64::INFINITY; FLOOR_BLOCK];
+        for block in self.data.chunks_exact(self.n * FLOOR_BLOCK) {
+            let mut acc = [0.0; FLOOR_BLOCK];
+            for (hj, &xj) in block.chunks_exact(FLOOR_BLOCK).zip(x) {
+                for t in 0..FLOOR_BLOCK {
+                    acc[t] += hj[t] * xj;
+                }
+            }
+            for t in 0..FLOOR_BLOCK {
+                mn[t] = if acc[t] < mn[t] { acc[t] } else { mn[t] };
+            }
+        }
+        mn.iter().fold(f64::INFINITY, |a, &b| a.min(b))
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // JSON
 // ---------------------------------------------------------------------------------------------
