@@ -19,7 +19,7 @@
 //! sample is bounded by `max_iter` iterations of at most `line_search` trial points each.
 //!
 //! Whatever the solver reached (converged, budget exhausted, stalled), the applied `u_0` is
-//! the iterate's first entry clamped into `[lo_0, hi_0]`, the current sample's limit: with
+//! the iterate's first entry clamped into `[-u_lim, u_lim]`, the current sample's limit: with
 //! `D != 0` that limit always admits a reference, and the governor always returns one that
 //! keeps it. Nothing is allocated per step: every buffer is sized at construction.
 
@@ -104,10 +104,12 @@ pub struct CommandData<'a> {
     pub br: &'a [f64],
     /// Hinge weights, rows (>= 0).
     pub mu: &'a [f64],
-    /// Lower box, nz (`-inf` allowed except for the first entry).
+    /// Lower box, nz (`-inf` allowed).
     pub lo: &'a [f64],
-    /// Upper box, nz (`inf` allowed except for the first entry).
+    /// Upper box, nz (`inf` allowed).
     pub hi: &'a [f64],
+    /// The controller output limit of the current sample: `u_0` is clamped to `[-u_lim, u_lim]`.
+    pub u_lim: f64,
     /// `u = l x + d r`: the loop's constraint output row, n.
     pub l: &'a [f64],
     /// `u = l x + d r`: the loop's feedthrough (nonzero).
@@ -132,6 +134,7 @@ pub struct CommandGovernor {
     hi: Vec<f64>,
     l: Vec<f64>,
     d: f64,
+    u_lim: f64,
     options: CommandOptions,
     last_r: f64,
     // Workspace.
@@ -145,6 +148,8 @@ pub struct CommandGovernor {
     free: Vec<usize>,
     active: Vec<usize>,
     m: Vec<f64>,
+    /// The last solve's plan, kept before the warm-start shift.
+    last_plan: Vec<f64>,
 }
 
 fn check_len(name: &'static str, v: &[f64], want: usize) -> Result<(), Error> {
@@ -195,11 +200,8 @@ impl CommandGovernor {
         if data.mu.iter().any(|&v| v < 0.0) {
             return Err(Error::Range("mu", "must be nonnegative"));
         }
-        if !(data.lo[0].is_finite() && data.hi[0].is_finite() && data.lo[0] <= data.hi[0]) {
-            return Err(Error::Range(
-                "lo/hi",
-                "the first variable (u_0) needs a finite box",
-            ));
+        if !(data.u_lim.is_finite() && data.u_lim > 0.0) {
+            return Err(Error::Range("u_lim", "must be finite and positive"));
         }
         if data
             .lo
@@ -240,6 +242,7 @@ impl CommandGovernor {
             hi: data.hi.to_vec(),
             l: data.l.to_vec(),
             d: data.d,
+            u_lim: data.u_lim,
             options,
             last_r: options.r0,
             z: alloc::vec![0.0; nz],
@@ -252,6 +255,7 @@ impl CommandGovernor {
             free: alloc::vec![0; nz],
             active: alloc::vec![0; rows],
             m: alloc::vec![0.0; nz * nz],
+            last_plan: alloc::vec![0.0; nz],
         };
         // H must be positive definite: the Newton system relies on it.
         gov.m.copy_from_slice(&gov.h);
@@ -291,7 +295,7 @@ impl CommandGovernor {
 
     /// The current plan (decision variables of the last solve, before the warm-start shift).
     pub fn plan(&self) -> &[f64] {
-        &self.z
+        &self.last_plan
     }
 
     /// Forgets the past: plan zeroed, held reference `r0`.
@@ -299,6 +303,7 @@ impl CommandGovernor {
         check_finite("r0", [&r0])?;
         self.last_r = r0;
         self.z.iter_mut().for_each(|v| *v = 0.0);
+        self.last_plan.iter_mut().for_each(|v| *v = 0.0);
         Ok(())
     }
 
@@ -465,7 +470,7 @@ impl CommandGovernor {
         } else {
             0.0
         };
-        let u = u.clamp(self.lo[0], self.hi[0]);
+        let u = u.clamp(-self.u_lim, self.u_lim);
         let r = (u - lx) / self.d;
         if !(r.is_finite() && phi.is_finite()) {
             return self.invalid(x);
@@ -479,6 +484,7 @@ impl CommandGovernor {
             status,
         };
         self.last_r = r;
+        self.last_plan.copy_from_slice(&self.z);
         // Warm start for the next sample: the leading one-sample blocks move up by one.
         let shift = self.options.shift;
         if shift > 1 {
@@ -498,7 +504,7 @@ impl CommandGovernor {
                 .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT)
         {
             let lx = self.lx(x);
-            let ulim = ((self.lo[0] - lx) / self.d, (self.hi[0] - lx) / self.d);
+            let ulim = ((-self.u_lim - lx) / self.d, (self.u_lim - lx) / self.d);
             let (a, b) = if ulim.0 <= ulim.1 {
                 ulim
             } else {
@@ -679,6 +685,7 @@ mod tests {
             hi: &[1.0],
             l: &[0.0],
             d: 1.0,
+            u_lim: 1.0,
         };
         let mut g = CommandGovernor::new(data, CommandOptions::default()).unwrap();
         let d = g.step(&[0.0], 1.0);
@@ -702,6 +709,7 @@ mod tests {
             hi: &[10.0, 10.0],
             l: &[0.0],
             d: 2.0,
+            u_lim: 10.0,
         };
         let mut g = CommandGovernor::new(data, CommandOptions::default()).unwrap();
         let d = g.step(&[0.0], 1.0);
@@ -722,10 +730,11 @@ mod tests {
             bx: &[0.0, 0.0],
             br: &[0.0],
             mu: &[1e8],
-            lo: &[-0.5, -1.0],
-            hi: &[0.5, 1.0],
+            lo: &[f64::NEG_INFINITY, -1.0],
+            hi: &[f64::INFINITY, 1.0],
             l: &[3.0, -1.0],
             d: 0.25,
+            u_lim: 0.5,
         };
         let opts = CommandOptions {
             max_iter: 1,
@@ -757,19 +766,22 @@ mod tests {
             hi: &[1.0],
             l: &[0.0],
             d: 1.0,
+            u_lim: 1.0,
         };
         assert!(
             CommandGovernor::new(CommandData { h: &[-1.0], ..ok }, Default::default()).is_err()
         );
         assert!(CommandGovernor::new(CommandData { d: 0.0, ..ok }, Default::default()).is_err());
-        assert!(CommandGovernor::new(
-            CommandData {
-                lo: &[f64::NEG_INFINITY],
-                ..ok
-            },
-            Default::default()
-        )
-        .is_err());
+        let no_limit = CommandData { u_lim: 0.0, ..ok };
+        assert!(CommandGovernor::new(no_limit, Default::default()).is_err());
+        let crossed = CommandData { lo: &[2.0], ..ok };
+        assert!(CommandGovernor::new(crossed, Default::default()).is_err());
+        let open_box = CommandData {
+            lo: &[f64::NEG_INFINITY],
+            hi: &[f64::INFINITY],
+            ..ok
+        };
+        assert!(CommandGovernor::new(open_box, Default::default()).is_ok());
         assert!(CommandGovernor::new(ok, Default::default()).is_ok());
     }
 }

@@ -106,7 +106,7 @@ pub struct CommandGovernor {
 #[pymethods]
 impl CommandGovernor {
     #[new]
-    #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, lo, hi, l_row, d, *, max_iter=30,
+    #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, lo, hi, l_row, d, u_lim, *, max_iter=30,
                         line_search=30, shift=0, r0=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -122,6 +122,7 @@ impl CommandGovernor {
         hi: &Bound<'_, PyAny>,
         l_row: &Bound<'_, PyAny>,
         d: f64,
+        u_lim: f64,
         max_iter: i64,
         line_search: i64,
         shift: i64,
@@ -178,6 +179,7 @@ impl CommandGovernor {
             hi: &hi,
             l: &l,
             d: finite("d", d)?,
+            u_lim: finite("u_lim", u_lim)?,
         };
         let inner = core::command::CommandGovernor::new(data, options).map_err(value_error)?;
         Ok(Self {

@@ -1,0 +1,431 @@
+"""A command governor that plans a short reference sequence (offline design + numpy reference).
+
+Architecture (unchanged from the paper): the PID loop ``x+ = A x + B r``, ``u = L x + D r`` is
+left as designed; the governor only chooses the reference r each sample. Unlike the scalar
+governor it plans a whole sequence: free references over a horizon of ``sum(blocks)`` samples
+(move blocking: one value per block), then one constant reference ``r_c`` held forever.
+
+Change of variables. Because the loop has a direct feedthrough ``D != 0`` (PID), the predicted
+controller output is a bijection of the reference at each predicted sample,
+``r_j = (u_j - L x_j) / D``, so the plan is parametrized by the predicted controller outputs
+``u_j`` (piecewise constant over the blocks) and ``r_c``. In these variables ``|u_j| <= u_lim``
+at every predicted sample is a plain box, and the prediction is linear:
+``x_{j+1} = (A - B L / D) x_j + (B / D) u_j`` inside the horizon, ``x_{j+1} = A x_j + B r_c``
+after it. The decision variables are ``z = [u-block values, r_c]``.
+
+Per-sample problem (all terms affine in the state x and the original reference r*)::
+
+    minimize   1/2 z' H z + f(x, r*)' z + 1/2 sum_i mu_i max(0, a_i' z - b_i(x, r*))^2
+    subject to -u_lim <= z_j <= u_lim  (the u blocks; r_c is free)
+
+* ``H, f``: time-weighted squared error ``sum_j q_j (y_j - r*)^2`` over the horizon and a long
+  tail after it (the loop's own response to r_c), a tiny move penalty, and ``(r_c - r*)^2``;
+* rows ``a_i' z <= b_i``, softened by the squared hinge with weights ``mu_i``:
+  the maximal output admissible set of the constant reference r_c at the end of the horizon
+  (the terminal set: with r_c held, |u| <= u_lim for ever), and the settling band
+  ``|y_j - r*| <= band tol`` at the predicted samples, which is what makes the plan
+  settling-time minded rather than energy minded.
+
+The solve is a projected Newton method on the box with the active hinge rows (piecewise
+quadratic, so it ends in a few iterations when the active sets settle), with a fixed iteration
+budget and a backtracking line search; the first block is applied. The answer is always a
+reference that keeps the current sample's limit, because the applied ``u_0`` is clamped into
+the box, whatever the solver reached. The Rust core (``refgov._core.CommandGovernor``) runs the
+same algorithm with the same matrices; this module builds them and holds the numpy reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from refgov.admissible import admissible_set
+from refgov.models import ClosedLoop, paper_loop
+
+__all__ = [
+    "CommandDesign",
+    "NumpyCommandGovernor",
+    "design_command_governor",
+    "run_command_governor",
+    "core_governor",
+    "simulate_numpy",
+    "simulate_rust",
+]
+
+
+@dataclass(frozen=True)
+class CommandDesign:
+    """Offline matrices of the command governor (SI units; y scaled to um inside the cost).
+
+    Per sample, with the closed-loop state x (n,) and the original reference r* [m]::
+
+        f = fx @ x + fr * r*,   b = b0 - bx @ x + br * r*,   rows a (rows, nz), weights mu.
+
+    Attributes:
+        h: (nz, nz) cost Hessian (positive definite).
+        fx, fr: cost gradient terms.
+        a, b0, bx, br, mu: penalized rows ``a z <= b`` and their weights.
+        lo, hi: (nz,) box (``-inf``/``inf`` for r_c).
+        l_row, d: ``u = l_row x + d r`` of the loop (to turn ``u_0`` into ``r_0``).
+        blocks: samples per u block (the horizon is their sum).
+        u_lim: controller output limit [N].
+        info: the settings used.
+    """
+
+    h: np.ndarray
+    fx: np.ndarray
+    fr: np.ndarray
+    a: np.ndarray
+    b0: np.ndarray
+    bx: np.ndarray
+    br: np.ndarray
+    mu: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    l_row: np.ndarray
+    d: float
+    blocks: tuple[int, ...]
+    u_lim: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def nz(self) -> int:
+        """Number of decision variables (u blocks + r_c)."""
+        return self.h.shape[0]
+
+    def core_kwargs(self) -> dict[str, Any]:
+        """Arguments of ``refgov._core.CommandGovernor`` (same names)."""
+        return {
+            "h": self.h,
+            "fx": self.fx,
+            "fr": self.fr,
+            "a": self.a,
+            "b0": self.b0,
+            "bx": self.bx,
+            "br": self.br,
+            "mu": self.mu,
+            "lo": self.lo,
+            "hi": self.hi,
+            "l_row": self.l_row,
+            "d": self.d,
+            "u_lim": self.u_lim,
+        }
+
+
+def default_blocks() -> tuple[int, ...]:
+    """30 one-sample moves, then blocks of 2, 4 and 8 samples: a 70-sample horizon."""
+    return tuple([1] * 30 + [2] * 6 + [4] * 3 + [8] * 2)
+
+
+def design_command_governor(
+    cl: ClosedLoop,
+    u_lim: float,
+    *,
+    blocks: tuple[int, ...] | None = None,
+    tail: int = 300,
+    time_weight: float = 2.0,
+    band_tol: float = 0.5e-6,
+    band_weight: float = 1e3,
+    terminal_weight: float = 1e4,
+    move_weight: float = 1e-6,
+    rc_weight: float = 1.0,
+    terminal: bool = True,
+    band: bool = True,
+    hard_box: bool = False,
+    box_weight: float = 1e6,
+    admissible: Any | None = None,
+) -> CommandDesign:
+    """Builds the command governor's matrices for the loop ``cl`` and ``|u| <= u_lim`` [N].
+
+    Args:
+        blocks: samples per free u block (default :func:`default_blocks`); ``(1,)`` with
+            ``band=False`` is close to a constant-reference command governor.
+        tail: samples of the loop's response to r_c counted after the horizon.
+        time_weight: the error weight grows like ``(1 + j / horizon)^time_weight`` with the
+            predicted sample j, so late errors cost more (a settling-time minded cost).
+        band_tol: half width [m] of the penalized band on the predicted error.
+        band_weight, terminal_weight: hinge weights (per um^2 and per normalized row).
+        move_weight: weight on u^2 per sample [1/N^2] (keeps H well conditioned).
+        rc_weight: weight on (r_c - r*)^2 in um^2.
+        terminal: include the terminal admissible set rows.
+        band: include the band rows.
+        hard_box: keep ``|u_j| <= u_lim`` as a hard box of the solver (projected Newton);
+            the default makes it hinge rows too (weight ``box_weight`` per N^2), which the
+            Newton method handles far better; the applied u_0 is clamped either way.
+        admissible: pruned rows (``refgov.admissible.admissible_set(cl, u_lim)[1]``) if
+            already computed.
+    """
+    if not (np.isfinite(u_lim) and u_lim > 0):
+        raise ValueError(f"u_lim: must be positive and finite, got {u_lim!r}")
+    blocks = tuple(int(b) for b in (blocks or default_blocks()))
+    if not blocks or min(blocks) < 1:
+        raise ValueError("blocks: need at least one block, each of >= 1 sample")
+    a, b, c, l_row, d = cl.a, cl.b, cl.c, cl.l, cl.d
+    if d == 0.0:
+        raise ValueError("cl: the loop has no feedthrough D, u cannot be set through r")
+    n = cl.n
+    nb = len(blocks)
+    nz = nb + 1
+    horizon = sum(blocks)
+    au = a - np.outer(b, l_row) / d
+    bu = b / d
+    t_map = np.zeros((horizon, nb))
+    j = 0
+    for k, length in enumerate(blocks):
+        t_map[j : j + length, k] = 1.0
+        j += length
+    total = horizon + tail
+    # x_j = px[j] x + pz[j] z + pr[j] r* ; y in um.
+    px = np.zeros((total + 1, n, n))
+    pz = np.zeros((total + 1, n, nz))
+    px[0] = np.eye(n)
+    for k in range(total):
+        if k < horizon:
+            px[k + 1] = au @ px[k]
+            pz[k + 1] = au @ pz[k]
+            pz[k + 1, :, :nb] += np.outer(bu, t_map[k])
+        else:
+            px[k + 1] = a @ px[k]
+            pz[k + 1] = a @ pz[k]
+            pz[k + 1, :, nb] += b
+    um = 1e6
+    yx = np.einsum("i,kij->kj", c, px[1:]) * um  # (total, n)
+    yz = np.einsum("i,kij->kj", c, pz[1:]) * um  # (total, nz)
+    jj = np.arange(1, total + 1)
+    q = (1.0 + jj / horizon) ** time_weight
+    q = q / q[0]
+    # sum q (y - r*)^2 with y = yx x + yz z (um) and r* in m -> um.
+    h = (yz * q[:, None]).T @ yz
+    fx = (yz * q[:, None]).T @ yx
+    fr = -(yz * q[:, None]).T @ np.full(total, um)
+    h[:nb, :nb] += move_weight * np.diag(np.asarray(blocks, dtype=float))
+    h[nb, nb] += rc_weight * um**2
+    fr[nb] += -rc_weight * um**2
+    rows_a: list[np.ndarray] = []
+    rows_b0: list[np.ndarray] = []
+    rows_bx: list[np.ndarray] = []
+    rows_br: list[np.ndarray] = []
+    rows_mu: list[np.ndarray] = []
+    if terminal:
+        aset = admissible if admissible is not None else admissible_set(cl, u_lim)[1]
+        # h_t x_N + g_t r_c <= m, normalized by m.
+        sc = 1.0 / aset.m
+        ta = (aset.h @ pz[horizon]) * sc[:, None]
+        ta[:, nb] += aset.g * sc
+        rows_a.append(ta)
+        rows_b0.append(np.ones(len(sc)))
+        rows_bx.append((aset.h @ px[horizon]) * sc[:, None])
+        rows_br.append(np.zeros(len(sc)))
+        rows_mu.append(np.full(len(sc), terminal_weight))
+    if band:
+        # +-(y_j - r*) <= band_tol at the predicted samples of the horizon and a few of the
+        # tail; in um so the weight is per um^2 of excess.
+        idx = np.concatenate([np.arange(horizon), np.arange(horizon, total, 10)])
+        bt = band_tol * um
+        for s in (1.0, -1.0):
+            rows_a.append(s * yz[idx])
+            rows_b0.append(np.full(len(idx), bt))
+            rows_bx.append(s * yx[idx])
+            rows_br.append(np.full(len(idx), s * um))
+            rows_mu.append(band_weight * q[idx])
+    if not hard_box:
+        eye = np.eye(nb, nz)
+        for s in (1.0, -1.0):
+            rows_a.append(s * eye)
+            rows_b0.append(np.full(nb, u_lim))
+            rows_bx.append(np.zeros((nb, n)))
+            rows_br.append(np.zeros(nb))
+            rows_mu.append(np.full(nb, box_weight))
+    if rows_a:
+        ra = np.vstack(rows_a)
+        rb0 = np.concatenate(rows_b0)
+        rbx = np.vstack(rows_bx)
+        rbr = np.concatenate(rows_br)
+        rmu = np.concatenate(rows_mu)
+    else:
+        ra, rb0, rbx, rbr, rmu = (
+            np.zeros((0, nz)),
+            np.zeros(0),
+            np.zeros((0, n)),
+            np.zeros(0),
+            np.zeros(0),
+        )
+    box = u_lim if hard_box else np.inf
+    lo = np.concatenate([np.full(nb, -box), [-np.inf]])
+    hi = np.concatenate([np.full(nb, box), [np.inf]])
+    info = {
+        "blocks": list(blocks),
+        "horizon": horizon,
+        "tail": tail,
+        "time_weight": time_weight,
+        "band_tol": band_tol,
+        "band_weight": band_weight,
+        "terminal_weight": terminal_weight,
+        "move_weight": move_weight,
+        "rc_weight": rc_weight,
+        "terminal": terminal,
+        "band": band,
+        "hard_box": hard_box,
+        "box_weight": box_weight,
+        "rows": int(ra.shape[0]),
+    }
+    return CommandDesign(
+        h=h,
+        fx=fx,
+        fr=fr,
+        a=ra,
+        b0=rb0,
+        bx=rbx,
+        br=rbr,
+        mu=rmu,
+        lo=lo,
+        hi=hi,
+        l_row=np.asarray(l_row, dtype=float).copy(),
+        d=float(d),
+        blocks=blocks,
+        u_lim=float(u_lim),
+        info=info,
+    )
+
+
+class NumpyCommandGovernor:
+    """The per-sample solve in numpy (reference for the Rust core; slow)."""
+
+    def __init__(self, design: CommandDesign, max_iter: int = 30) -> None:
+        self.dz = design
+        self.max_iter = max_iter
+        self.z = np.zeros(design.nz)
+        self.iterations = 0
+
+    def _phi(self, z: np.ndarray, f: np.ndarray, b: np.ndarray) -> float:
+        dz = self.dz
+        v = np.maximum(0.0, dz.a @ z - b)
+        return float(0.5 * z @ dz.h @ z + f @ z + 0.5 * np.sum(dz.mu * v * v))
+
+    def solve(self, x: np.ndarray, r_star: float) -> np.ndarray:
+        """Projected Newton from the warm start; returns z."""
+        dz = self.dz
+        f = dz.fx @ x + dz.fr * r_star
+        b = dz.b0 - dz.bx @ x + dz.br * r_star
+        z = np.clip(self.z, dz.lo, dz.hi)
+        phi = self._phi(z, f, b)
+        it = 0
+        for it in range(1, self.max_iter + 1):  # noqa: B007 - it is reported
+            s = dz.a @ z - b
+            act = s > 0.0
+            grad = dz.h @ z + f + dz.a[act].T @ (dz.mu[act] * s[act])
+            hess = dz.h + (dz.a[act].T * dz.mu[act]) @ dz.a[act]
+            eps = 1e-9 * (1.0 + dz.u_lim)
+            fixed = ((z <= dz.lo + eps) & (grad > 0)) | ((z >= dz.hi - eps) & (grad < 0))
+            free = ~fixed
+            d = np.zeros_like(z)
+            if np.any(free):
+                d[free] = -np.linalg.solve(hess[np.ix_(free, free)], grad[free])
+            alpha = 1.0
+            accepted = False
+            for _ in range(20):
+                zn = np.clip(z + alpha * d, dz.lo, dz.hi)
+                pn = self._phi(zn, f, b)
+                if pn <= phi + 1e-4 * float(grad @ (zn - z)):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                break
+            step = np.max(np.abs(zn - z))
+            z, phi = zn, pn
+            if step <= 1e-12 * (1.0 + np.max(np.abs(z))):
+                break
+        self.iterations = it
+        self.z = z
+        return z
+
+    def step(self, x: np.ndarray, r_star: float) -> float:
+        """The reference r for this sample."""
+        dz = self.dz
+        z = self.solve(np.asarray(x, dtype=float), float(r_star))
+        u0 = float(np.clip(z[0], -dz.u_lim, dz.u_lim))
+        # Warm start for the next sample: shift the one-sample blocks by one.
+        nb = len(dz.blocks)
+        ones = next((k for k, bl in enumerate(dz.blocks) if bl != 1), nb)
+        if ones > 1:
+            self.z[: ones - 1] = z[1:ones]
+        return (u0 - float(dz.l_row @ x)) / dz.d
+
+
+def simulate_numpy(
+    cl: ClosedLoop,
+    gov: NumpyCommandGovernor,
+    w: np.ndarray,
+    r_star: float = 0.0,
+) -> dict[str, np.ndarray]:
+    """Closed-loop run of the numpy governor (same dict keys as ``refgov._core.simulate``)."""
+    n_s = len(w)
+    x = np.zeros(cl.n)
+    out = {k: np.zeros(n_s) for k in ("r", "u", "y", "iterations")}
+    xs = np.zeros((n_s, cl.n))
+    for k in range(n_s):
+        xs[k] = x
+        r = gov.step(x, r_star)
+        u = float(cl.l @ x + cl.d * r)
+        out["r"][k], out["u"][k], out["y"][k] = r, u, float(cl.c @ x)
+        out["iterations"][k] = gov.iterations
+        x = cl.a @ x + cl.b * r + cl.bw * w[k]
+    out["x"] = xs
+    return out
+
+
+def core_governor(design: CommandDesign, max_iter: int = 30, r0: float = 0.0) -> Any:
+    """The Rust ``refgov._core.CommandGovernor`` for a design."""
+    from refgov import _core
+
+    ones = next((k for k, bl in enumerate(design.blocks) if bl != 1), len(design.blocks))
+    return _core.CommandGovernor(**design.core_kwargs(), max_iter=max_iter, shift=ones, r0=r0)
+
+
+def simulate_rust(
+    cl: ClosedLoop,
+    design: CommandDesign,
+    w: np.ndarray,
+    r_star: float = 0.0,
+    max_iter: int = 30,
+) -> dict[str, np.ndarray]:
+    """Closed-loop run in Rust (``refgov._core.simulate_command``); arrays as numpy's."""
+    from refgov import _core
+
+    gov = core_governor(design, max_iter=max_iter)
+    out = _core.simulate_command(**cl.sim_blocks(), w=w, governor=gov, r_star=r_star)
+    return dict(out)
+
+
+def run_command_governor(
+    cl: ClosedLoop | None = None,
+    u_lim: float = 6.0,
+    impulse: float = 100.0,
+    samples: int = 400,
+    *,
+    engine: str = "rust",
+    max_iter: int = 30,
+    **design_kw: Any,
+) -> dict[str, Any]:
+    """Impulse response with the command governor; the study's metrics dict shape.
+
+    Returns ``{"settling_s", "max_abs_u", "peak_error_m", "trace"}`` (trace: the run's arrays).
+    """
+    from refgov.metrics import evaluate
+
+    cl = cl or paper_loop()
+    design = design_command_governor(cl, u_lim, **design_kw)
+    w = np.zeros(samples)
+    w[0] = impulse
+    if engine == "numpy":
+        trace = simulate_numpy(cl, NumpyCommandGovernor(design, max_iter=max_iter), w)
+    elif engine == "rust":
+        trace = simulate_rust(cl, design, w, max_iter=max_iter)
+    else:
+        raise ValueError(f"engine: unknown {engine!r} (expected 'rust' or 'numpy')")
+    met = evaluate(cl.plant, trace, w).as_dict()
+    met["trace"] = trace
+    return met
