@@ -345,6 +345,7 @@ def python_loop(
     xc = [0.0, 0.0]
     y_prev: float | None = None
     k_prev = 0
+    u_last = 0.0
     misses = overruns = late = 0
     clock = time.monotonic_ns
     t0 = clock() + 2 * p_ns
@@ -360,6 +361,7 @@ def python_loop(
         if j > k:
             late += 1
             upto = min(j, n)
+            stage.write(u_last)
             for _ in range(k, upto):
                 stage.elapse()
             misses += upto - k
@@ -381,6 +383,7 @@ def python_loop(
         ]
         stage.write(u + w[k])
         done = clock()
+        u_last = u
         lat[k] = wake - (t0 + k * p_ns)
         comp[k] = done - wake
         ys[k] = y
@@ -393,6 +396,7 @@ def python_loop(
         if realtime and k < n and now >= t0 + k * p_ns:
             overruns += 1
             j = min((now - t0) // p_ns + 1, n)
+            stage.write(u_last)
             for _ in range(k, j):
                 stage.elapse()
             misses += j - k
@@ -477,6 +481,27 @@ def add_parser(subparsers: Any) -> None:
     p.set_defaults(func=_rt_command)
 
 
+def _steal_ticks() -> dict[str, int]:
+    """Steal time per CPU from /proc/stat (ticks): time the hypervisor ran something else
+    while this virtual CPU wanted to run."""
+    out: dict[str, int] = {}
+    try:
+        with open("/proc/stat") as f:
+            for line in f:
+                if line.startswith("cpu"):
+                    parts = line.split()
+                    if len(parts) > 8:
+                        out[parts[0]] = int(parts[8])
+    except OSError:
+        pass
+    return out
+
+
+def _steal_ms(before: dict[str, int], after: dict[str, int]) -> dict[str, float]:
+    tick_ms = 1000.0 / os.sysconf("SC_CLK_TCK")
+    return {k: (after[k] - before[k]) * tick_ms for k in after if k in before}
+
+
 def _fmt_ns(d: dict[str, Any]) -> str:
     return "  ".join(
         f"{k} {d[k] / 1e3:8.2f}" for k in ("min", "median", "p99", "p999", "max") if k in d
@@ -494,6 +519,7 @@ def _rt_command(args: argparse.Namespace) -> int:
         return 2
     stage = StageParams.experiment() if args.stage == "experiment" else StageParams.ideal()
     cpu = None if args.no_pin else (args.cpu if args.cpu is not None else (os.cpu_count() or 1) - 1)
+    steal0 = _steal_ticks()
     res = run(
         args.method,
         stage,
@@ -507,6 +533,7 @@ def _rt_command(args: argparse.Namespace) -> int:
         cpu=cpu,
         cpu_dma_latency=None if args.dma_latency_us < 0 else args.dma_latency_us,
     )
+    steal = _steal_ms(steal0, _steal_ticks())
     t = res.timing
     report: dict[str, Any] = {
         "method": args.method,
@@ -524,6 +551,7 @@ def _rt_command(args: argparse.Namespace) -> int:
         "mean_period_ns": t["mean_period_ns"],
         "wall_s": t["wall_s"],
         "rt_settings": res.rt,
+        "steal_ms": steal,
         "control": res.control,
         "load_average": list(os.getloadavg()),
     }
@@ -537,6 +565,8 @@ def _rt_command(args: argparse.Namespace) -> int:
         f"  cycles {t['cycles']} of {t['periods']}, misses {t['misses']}, "
         f"mean period {t['mean_period_ns']:.1f} ns"
     )
+    if steal:
+        print(f"  hypervisor steal during the run: {steal.get('cpu', 0.0):.0f} ms (all CPUs)")
     c = res.control
     print(
         f"  settling (first impulse) {_ms(c['settling_s'])} ms, median "
@@ -545,7 +575,9 @@ def _rt_command(args: argparse.Namespace) -> int:
     )
     py_secs = args.seconds if args.python_seconds is None else args.python_seconds
     if py_secs > 0:
+        steal0 = _steal_ticks()
         base = python_loop(py_secs, impulse=args.impulse, every=args.every)
+        base["steal_ms"] = _steal_ms(steal0, _steal_ticks())
         report["python_loop"] = base
         print(f"Plain Python loop, {py_secs:g} s at 1 ms (time.sleep to absolute deadlines)")
         print(f"  wake-up latency [us]  {_fmt_ns(base['wake_latency_ns'])}")

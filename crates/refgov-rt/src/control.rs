@@ -13,8 +13,9 @@
 //! - A wake-up later than a whole period (`late_wakeup`) likewise skips the periods that
 //!   passed and runs the cycle of the period it woke in.
 //! - A skipped period is a `miss`: it is logged (`executed = 0`, measured signals NaN), the
-//!   actuator keeps its last value (zero-order hold, as a DAC or amplifier does) and a
-//!   simulated stage integrates that period under it. Nothing is ever dropped silently.
+//!   actuator keeps the last control output (zero-order hold, as a DAC or amplifier does;
+//!   the software disturbance of the last cycle is not repeated) and a simulated stage
+//!   integrates that period under it. Nothing is ever dropped silently.
 //!   The controller and the governor step once per executed cycle; the velocity estimate
 //!   divides by the actual time since the last executed cycle.
 //!
@@ -369,6 +370,9 @@ impl Loop {
         log.w[p] = 0.0;
         log.executed[p] = 0;
         self.counters.misses += 1;
+        // The actuator holds the last control output; a one-period software disturbance
+        // written with it is not repeated.
+        stage.write_force(held.1);
         stage.elapse();
     }
 
