@@ -49,9 +49,14 @@ def paper_loop(mass: float = MASS_KG, ts: float = TS_S, bw_hz: float = BANDWIDTH
     """
     w = 2 * np.pi * bw_hz
     ap, bp, cp, _, _ = sig.cont2discrete(
-        (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1 / mass]]),
-         np.array([[1.0, 0.0]]), np.zeros((1, 1))),
-        ts, method="zoh",
+        (
+            np.array([[0.0, 1.0], [0.0, 0.0]]),
+            np.array([[0.0], [1 / mass]]),
+            np.array([[1.0, 0.0]]),
+            np.zeros((1, 1)),
+        ),
+        ts,
+        method="zoh",
     )
     num = [6 * mass * w**2, 4 * mass * w**3, mass * w**4]
     ac, bc, cc, dc = sig.tf2ss(num, [1.0, 4 * w, 0.0])
@@ -61,8 +66,9 @@ def paper_loop(mass: float = MASS_KG, ts: float = TS_S, bw_hz: float = BANDWIDTH
     a = np.block([[ap - dcf * bp @ cp, bp @ cc], [-bc @ cp, ac]])
     b = np.vstack([bp * dcf, bc]).ravel()
     c = np.hstack([cp, np.zeros((1, 2))]).ravel()
-    return PaperLoop(ap, bp.ravel(), cp.ravel(), ac, bc.ravel(), cc.ravel(), dcf,
-                     a, b, c, lrow, dcf)
+    return PaperLoop(
+        ap, bp.ravel(), cp.ravel(), ac, bc.ravel(), cc.ravel(), dcf, a, b, c, lrow, dcf
+    )
 
 
 def constraint_rows(
@@ -104,15 +110,21 @@ def prune_rows(
         # Row idx relaxed by 1 keeps the LP bounded without changing the redundancy verdict.
         a_ub = np.vstack([z[others], z[idx]])
         b_ub = np.hstack([m[others], m[idx] + 1.0])
-        res = linprog(-z[idx], A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * z.shape[1],
-                      method="highs")
+        res = linprog(
+            -z[idx], A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * z.shape[1], method="highs"
+        )
         if res.status == 0 and -res.fun <= m[idx] + tol * max(1.0, abs(m[idx])):
             keep[idx] = False
     return np.flatnonzero(keep)
 
 
-def mpc_gains(a: np.ndarray, b: np.ndarray, c: np.ndarray, horizon: int = 3) -> tuple[float, np.ndarray]:
-    """``(a_gain, k)`` of the one-step MPC reference ``r_opt = a_gain r* - k . x`` (eq. (7), (10))."""
+def mpc_gains(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, horizon: int = 3
+) -> tuple[float, np.ndarray]:
+    """``(a_gain, k)`` of the one-step MPC reference ``r_opt = a_gain r* - k . x``.
+
+    Eq. (7) with the cost (10): unit weights on the predicted errors e[k+1..k+horizon].
+    """
     n = a.shape[0]
     ca = c.copy()
     s = np.zeros(n)
@@ -137,16 +149,18 @@ class NumpyGovernor:
     a few reductions per call remain: the fair vectorized baseline.
     """
 
-    def __init__(self, a, b, c, h, g, m, *, horizon: int = 3, beta: float = 10.0, q: int = 2,
-                 r0: float = 0.0) -> None:
+    def __init__(
+        self, a, b, c, h, g, m, *, horizon: int = 3, beta: float = 10.0, q: int = 2, r0: float = 0.0
+    ) -> None:
         self.a_gain, self.k = mpc_gains(np.asarray(a), np.asarray(b), np.asarray(c), horizon)
         self.beta = beta
         g = np.asarray(g, dtype=float)
         h = np.asarray(h, dtype=float)
         m = np.asarray(m, dtype=float)
         scale = np.where(g == 0.0, 1.0, np.abs(g))
-        order = np.concatenate([np.flatnonzero(g > 0), np.flatnonzero(g < 0),
-                                np.flatnonzero(g == 0)])
+        order = np.concatenate(
+            [np.flatnonzero(g > 0), np.flatnonzero(g < 0), np.flatnonzero(g == 0)]
+        )
         self.np_ = int((g > 0).sum())
         self.nn = int((g < 0).sum())
         self.hn = np.ascontiguousarray((h / scale[:, None])[order])
@@ -163,8 +177,8 @@ class NumpyGovernor:
         s = self.mn - self.hn @ x
         p, nn = self.np_, self.nn
         hi = s[:p].min() if p else np.inf
-        lo = -s[p:p + nn].min() if nn else -np.inf
-        ok = bool((s[p + nn:] >= 0).all())
+        lo = -s[p : p + nn].min() if nn else -np.inf
+        ok = bool((s[p + nn :] >= 0).all())
         return lo, hi, ok
 
     def _current_interval(self, x):
@@ -202,8 +216,9 @@ class NumpyGovernor:
         return r
 
 
-def simulate_numpy(loop: PaperLoop, w: np.ndarray, governor: NumpyGovernor | None = None,
-                   r_star: float = 0.0) -> dict[str, np.ndarray]:
+def simulate_numpy(
+    loop: PaperLoop, w: np.ndarray, governor: NumpyGovernor | None = None, r_star: float = 0.0
+) -> dict[str, np.ndarray]:
     """Closed loop with separate plant and PID blocks, as ``refgov._core.simulate``.
 
     ``w``: disturbance force on the plant input per sample (N). Returns ``x`` (N, 4) before each

@@ -54,11 +54,18 @@ def from_refgov(samples: int) -> dict | None:
     return {
         "source": "refgov.models.paper_loop, refgov.admissible.admissible_set(kappa=75), "
         "refgov._core.simulate",
-        "a": a, "b": b, "c": c,
-        "h": raw.h, "g": raw.g, "m": raw.m,
+        "a": a,
+        "b": b,
+        "c": c,
+        "h": raw.h,
+        "g": raw.g,
+        "m": raw.m,
         "pruned_index": np.asarray(pruned.index),
-        "h_pruned": pruned.h, "g_pruned": pruned.g, "m_pruned": pruned.m,
-        "free": free, "governed": governed,
+        "h_pruned": pruned.h,
+        "g_pruned": pruned.g,
+        "m_pruned": pruned.m,
+        "free": free,
+        "governed": governed,
     }
 
 
@@ -72,9 +79,18 @@ def from_prototype(samples: int) -> dict:
     gov = ng.NumpyGovernor(loop.a, loop.b, loop.c, h, g, m)
     return {
         "source": "bench/numpy_governor.py",
-        "a": loop.a, "b": loop.b, "c": loop.c, "h": h, "g": g, "m": m,
-        "pruned_index": keep, "h_pruned": h[keep], "g_pruned": g[keep], "m_pruned": m[keep],
-        "free": ng.simulate_numpy(loop, w), "governed": ng.simulate_numpy(loop, w, gov),
+        "a": loop.a,
+        "b": loop.b,
+        "c": loop.c,
+        "h": h,
+        "g": g,
+        "m": m,
+        "pruned_index": keep,
+        "h_pruned": h[keep],
+        "g_pruned": g[keep],
+        "m_pruned": m[keep],
+        "free": ng.simulate_numpy(loop, w),
+        "governed": ng.simulate_numpy(loop, w, gov),
     }
 
 
@@ -111,9 +127,11 @@ def main() -> None:
     data["states"] = states.tolist()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(data, separators=(",", ":")) + "\n")
-    print(f"wrote {args.out} from {src['source']}: {len(data['g'])} raw rows, "
-          f"{len(data['g_pruned'])} pruned, {len(states)} states, "
-          f"peak |u| {umax_free:.2f} N free, {umax_gov:.3f} N governed")
+    print(
+        f"wrote {args.out} from {src['source']}: {len(data['g'])} raw rows, "
+        f"{len(data['g_pruned'])} pruned, {len(states)} states, "
+        f"peak |u| {umax_free:.2f} N free, {umax_gov:.3f} N governed"
+    )
 
 
 if __name__ == "__main__":
