@@ -169,6 +169,9 @@ def control_summary(
         out["settled_impulses"] = len(ok)
         out["settling_median_s"] = float(np.median(ok)) if ok else None
         out["settling_max_s"] = float(np.max(ok)) if ok else None
+        ok_true = [s for s in settle_true if s is not None]
+        out["settling_true_median_s"] = float(np.median(ok_true)) if ok_true else None
+        out["settling_true_max_s"] = float(np.max(ok_true)) if ok_true else None
     return out
 
 
@@ -339,6 +342,7 @@ def python_loop(
     lat = np.full(n, -1, dtype=np.int64)
     comp = np.full(n, -1, dtype=np.int64)
     ys = np.full(n, np.nan)
+    pos = np.full(n, np.nan)
     us = np.full(n, np.nan)
     executed = np.zeros(n, dtype=np.uint8)
     x = np.zeros(cl.n)
@@ -348,7 +352,7 @@ def python_loop(
     u_last = 0.0
     misses = overruns = late = 0
     clock = time.monotonic_ns
-    t0 = clock() + 2 * p_ns
+    t0 = clock() + 10 * p_ns  # lead-in: the first deadline is safely in the future
     k = 0
     while k < n:
         deadline = t0 + k * p_ns
@@ -362,7 +366,8 @@ def python_loop(
             late += 1
             upto = min(j, n)
             stage.write(u_last)
-            for _ in range(k, upto):
+            for q in range(k, upto):
+                pos[q] = stage.p
                 stage.elapse()
             misses += upto - k
             k = upto
@@ -387,6 +392,7 @@ def python_loop(
         lat[k] = wake - (t0 + k * p_ns)
         comp[k] = done - wake
         ys[k] = y
+        pos[k] = stage.p
         us[k] = u
         executed[k] = 1
         y_prev, k_prev = y, k
@@ -397,7 +403,8 @@ def python_loop(
             overruns += 1
             j = min((now - t0) // p_ns + 1, n)
             stage.write(u_last)
-            for _ in range(k, j):
+            for q in range(k, j):
+                pos[q] = stage.p
                 stage.elapse()
             misses += j - k
             k = j
@@ -418,7 +425,7 @@ def python_loop(
         t_first = lat[idx[0]] + idx[0] * p_ns
         t_last = lat[idx[-1]] + idx[-1] * p_ns
         out["mean_period_ns"] = float((t_last - t_first) / (idx[-1] - idx[0]))
-    trace = {"y": ys, "pos_true": ys, "u": us, "status": np.zeros(n, dtype=np.uint8)}
+    trace = {"y": ys, "pos_true": pos, "u": us, "status": np.zeros(n, dtype=np.uint8)}
     out["control"] = control_summary(trace, period, u_lim=u_lim, every=step)
     if keep_trace:
         out["trace"] = trace
@@ -568,11 +575,7 @@ def _rt_command(args: argparse.Namespace) -> int:
     if steal:
         print(f"  hypervisor steal during the run: {steal.get('cpu', 0.0):.0f} ms (all CPUs)")
     c = res.control
-    print(
-        f"  settling (first impulse) {_ms(c['settling_s'])} ms, median "
-        f"{_ms(c.get('settling_median_s'))} ms; max |u| {c['max_abs_u']:.3f} N, "
-        f"samples above limit {c['samples_above_limit']}"
-    )
+    print(_control_line(c))
     py_secs = args.seconds if args.python_seconds is None else args.python_seconds
     if py_secs > 0:
         steal0 = _steal_ticks()
@@ -582,10 +585,8 @@ def _rt_command(args: argparse.Namespace) -> int:
         print(f"Plain Python loop, {py_secs:g} s at 1 ms (time.sleep to absolute deadlines)")
         print(f"  wake-up latency [us]  {_fmt_ns(base['wake_latency_ns'])}")
         print(f"  compute time    [us]  {_fmt_ns(base['compute_ns'])}")
-        print(
-            f"  cycles {base['cycles']} of {base['periods']}, misses {base['misses']}, "
-            f"settling (first impulse) {_ms(base['control']['settling_s'])} ms"
-        )
+        print(f"  cycles {base['cycles']} of {base['periods']}, misses {base['misses']}")
+        print(_control_line(base["control"]))
     if args.fast:
         t0 = time.perf_counter()
         fast = run(args.method, stage, duration=60.0, impulse=args.impulse, every=args.every)
@@ -601,6 +602,15 @@ def _rt_command(args: argparse.Namespace) -> int:
             return 2
         print(f"wrote {args.json}")
     return 0
+
+
+def _control_line(c: dict[str, Any]) -> str:
+    return (
+        f"  settling of the true position: first impulse {_ms(c['settling_true_s'])} ms, "
+        f"median {_ms(c.get('settling_true_median_s'))} ms; encoder samples (skipped periods "
+        f"unsettled): median {_ms(c.get('settling_median_s'))} ms; max |u| "
+        f"{c['max_abs_u']:.3f} N, samples above limit {c['samples_above_limit']}"
+    )
 
 
 def _ms(v: float | None) -> str:
@@ -634,21 +644,30 @@ TABLE_METHODS: tuple[str, ...] = ("conventional1", "proposed1", "conventional2",
 
 
 def experiment_table(duration: float = 3.0) -> list[dict[str, Any]]:
-    """Settling times [s] of the four methods, one row per stage variant: the ideal model with
-    the true state (what the simulation assumes), the encoder with the position-difference
+    """Settling times [s] (encoder samples) of the four methods, one row per stage variant:
+    the simulation with the true state (what the paper's simulation assumes), the loop on the
+    ideal stage with a lag-compensated velocity, the loop with the position-difference
     velocity (what the controller can see), each non-ideality of
     :meth:`StageParams.experiment` alone on top of that, and all of them together."""
     from refgov.stage import NONIDEALITIES
+    from refgov.study import run_study
 
+    study = run_study(variants=False)
+    rows = [
+        {
+            "stage": "simulation: true state, no loop (refgov.study)",
+            **{m: study.methods[m].extra["settling_sample_resolution_s"] for m in TABLE_METHODS},
+            **{f"{m}_max_abs_u": study.methods[m].metrics.max_abs_u for m in TABLE_METHODS},
+        }
+    ]
     exp = StageParams.experiment()
     variants: list[tuple[str, StageParams, str]] = [
-        ("ideal model, exact state", StageParams.ideal(), "compensated"),
+        ("ideal stage, lag-compensated velocity", StageParams.ideal(), "compensated"),
         ("ideal stage, position-difference velocity", StageParams.ideal(), "difference"),
     ]
     for name in NONIDEALITIES:
         variants.append((f"+ {name} only", exp.only(name), "difference"))
     variants.append(("emulated experiment (all)", exp, "difference"))
-    rows = []
     for label, st, vel in variants:
         row: dict[str, Any] = {"stage": label}
         for m in TABLE_METHODS:
