@@ -263,6 +263,19 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
+/// A `key: value` line of a /proc file of this process (affinity, scheduling policy).
+fn proc_self(file: &str, key: &str) -> String {
+    std::fs::read_to_string(format!("/proc/self/{file}"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.trim_start().starts_with(key))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|v| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
 fn main() {
     let args = parse_args();
     if let Some(steps) = args.callgrind {
@@ -372,6 +385,7 @@ fn main() {
             ("p999_ns", json_num(hist.quantile(0.999))),
             ("p9999_ns", json_num(hist.quantile(0.9999))),
             ("max_ns", hist.max().to_string()),
+            ("above_2us_fraction", json_num(hist.fraction_above(2000))),
             ("median_ns_per_row", json_num(med / rows as f64)),
             (
                 "p9999_ns_per_row",
@@ -424,8 +438,10 @@ fn main() {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
         let doc = format!(
-            "{{\n  \"cpu\": {},\n  \"unix_time\": {unix},\n  \"target_avx2\": {},\n  \"clock\": \"std::time::Instant (CLOCK_MONOTONIC), timings include the clock read\",\n  \"timer_overhead_median_ns\": {},\n  \"timer_overhead_p9999_ns\": {},\n  \"quick\": {},\n  \"total_wall_s\": {},\n  \"cases\": [\n{}\n  ]\n}}\n",
+            "{{\n  \"cpu\": {},\n  \"cpus_allowed\": {},\n  \"sched_policy\": {},\n  \"unix_time\": {unix},\n  \"target_avx2\": {},\n  \"clock\": \"std::time::Instant (CLOCK_MONOTONIC), timings include the clock read\",\n  \"timer_overhead_median_ns\": {},\n  \"timer_overhead_p9999_ns\": {},\n  \"quick\": {},\n  \"total_wall_s\": {},\n  \"cases\": [\n{}\n  ]\n}}\n",
             json_str(&cpu_model()),
+            json_str(&proc_self("status", "Cpus_allowed_list")),
+            json_str(&proc_self("sched", "policy")),
             cfg!(target_feature = "avx2"),
             json_num(timer_ns),
             json_num(overhead.quantile(0.9999)),

@@ -99,6 +99,16 @@ impl Histogram {
         self.max
     }
 
+    /// Fraction of the recorded values above `ns` (bucket resolution: values in the bucket that
+    /// holds `ns` count as not above).
+    pub fn fraction_above(&self, ns: u64) -> f64 {
+        if self.total == 0 {
+            return f64::NAN;
+        }
+        let above: u64 = self.counts[Self::index(ns) + 1..].iter().sum();
+        above as f64 / self.total as f64
+    }
+
     /// The p-quantile (0 < p <= 1) in ns: the midpoint of the bucket holding the
     /// `ceil(p N)`-th smallest value, clamped to the exact min and max.
     pub fn quantile(&self, p: f64) -> f64 {
@@ -612,6 +622,8 @@ mod tests {
         }
         assert_eq!(h.quantile(0.5), 5.0);
         assert_eq!(h.quantile(1.0), 7.0);
+        assert_eq!(h.fraction_above(5), 0.25);
+        assert_eq!(h.fraction_above(7), 0.0);
     }
 
     #[test]
