@@ -67,7 +67,9 @@ class CommandDesign:
         h: (nz, nz) cost Hessian (positive definite).
         fx, fr: cost gradient terms.
         a, b0, bx, br, mu: penalized rows ``a z <= b`` and their weights.
-        lo, hi: (nz,) box (``-inf``/``inf`` for r_c).
+        step_of: (rows,) predicted sample of each band row (-1: not a band row); empty when
+            the design has no deadline.
+        mu_late: (rows,) weights of the band rows at and after the deadline.
         l_row, d: ``u = l_row x + d r`` of the loop (to turn ``u_0`` into ``r_0``).
         blocks: samples per u block (the horizon is their sum).
         u_lim: controller output limit [N].
@@ -82,8 +84,8 @@ class CommandDesign:
     bx: np.ndarray
     br: np.ndarray
     mu: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
+    step_of: np.ndarray
+    mu_late: np.ndarray
     l_row: np.ndarray
     d: float
     blocks: tuple[int, ...]
@@ -106,8 +108,8 @@ class CommandDesign:
             "bx": self.bx,
             "br": self.br,
             "mu": self.mu,
-            "lo": self.lo,
-            "hi": self.hi,
+            "step_of": self.step_of if self.step_of.size else None,
+            "mu_late": self.mu_late if self.mu_late.size else None,
             "l_row": self.l_row,
             "d": self.d,
             "u_lim": self.u_lim,
@@ -126,15 +128,21 @@ def design_command_governor(
     blocks: tuple[int, ...] | None = None,
     tail: int = 300,
     time_weight: float = 2.0,
+    weight_shape: str = "power",
+    weight_cap: float = np.inf,
     band_tol: float = 0.5e-6,
     band_weight: float = 1e3,
     terminal_weight: float = 1e4,
     move_weight: float = 1e-6,
+    error_weight: float = 1.0,
+    smooth_weight: float = 0.0,
     rc_weight: float = 1.0,
-    terminal: bool = True,
+    terminal: str = "rest",
+    rest_tol: float = 1e-9,
     band: bool = True,
-    hard_box: bool = False,
-    box_weight: float = 1e6,
+    box_weight: float = 1e10,
+    deadline: bool = True,
+    late_weight: float = 1e6,
     admissible: Any | None = None,
 ) -> CommandDesign:
     """Builds the command governor's matrices for the loop ``cl`` and ``|u| <= u_lim`` [N].
@@ -144,16 +152,29 @@ def design_command_governor(
             ``band=False`` is close to a constant-reference command governor.
         tail: samples of the loop's response to r_c counted after the horizon.
         time_weight: the error weight grows like ``(1 + j / horizon)^time_weight`` with the
-            predicted sample j, so late errors cost more (a settling-time minded cost).
+            predicted sample j, so late errors cost more (a settling-time minded cost);
+            with ``weight_shape="exp"`` it is ``exp(j / time_weight)`` instead.
+        weight_shape: "power" or "exp".
+        weight_cap: the weight stops growing after ``weight_cap * horizon`` samples.
         band_tol: half width [m] of the penalized band on the predicted error.
         band_weight, terminal_weight: hinge weights (per um^2 and per normalized row).
         move_weight: weight on u^2 per sample [1/N^2] (keeps H well conditioned).
-        rc_weight: weight on (r_c - r*)^2 in um^2.
-        terminal: include the terminal admissible set rows.
+        error_weight: scale of the squared-error cost (per um^2) against the band hinge.
+        smooth_weight: weight on the planned increments (u_{j+1} - u_j)^2 [1/N^2].
+        rc_weight: weight on (r_c - r*)^2 in um^2 (terminal "constant" only).
+        terminal: what follows the horizon. "rest" (default): the controller output is 0
+            and the stage must be at rest (plant equilibrium), so it stays put for ever while
+            the reference follows the PID's zero dynamics; "constant": one constant
+            reference r_c (an extra variable) held for ever, with the maximal output
+            admissible set of r_c at the end of the horizon (the classic command governor's
+            terminal set); "none": r_c held, no terminal rows.
+        rest_tol: plant displacement per sample [m] still counted as at rest.
         band: include the band rows.
-        hard_box: keep ``|u_j| <= u_lim`` as a hard box of the solver (projected Newton);
-            the default makes it hinge rows too (weight ``box_weight`` per N^2), which the
-            Newton method handles far better; the applied u_0 is clamped either way.
+        deadline: settling deadline search (see the module docstring): band rows at and
+            after the deadline get ``late_weight``.
+        late_weight: band hinge weight (per um^2) from the deadline on.
+        box_weight: hinge weight of ``|u_j| <= u_lim`` per N^2 (the applied u_0 is clamped
+            to the limit anyway; this keeps the plan honest about the later samples).
         admissible: pruned rows (``refgov.admissible.admissible_set(cl, u_lim)[1]``) if
             already computed.
     """
@@ -165,9 +186,12 @@ def design_command_governor(
     a, b, c, l_row, d = cl.a, cl.b, cl.c, cl.l, cl.d
     if d == 0.0:
         raise ValueError("cl: the loop has no feedthrough D, u cannot be set through r")
+    if terminal not in ("rest", "constant", "none"):
+        raise ValueError(f"terminal: expected 'rest', 'constant' or 'none', got {terminal!r}")
     n = cl.n
     nb = len(blocks)
-    nz = nb + 1
+    held = terminal != "rest"  # a constant reference r_c after the horizon (extra variable)
+    nz = nb + 1 if held else nb
     horizon = sum(blocks)
     au = a - np.outer(b, l_row) / d
     bu = b / d
@@ -186,29 +210,53 @@ def design_command_governor(
             px[k + 1] = au @ px[k]
             pz[k + 1] = au @ pz[k]
             pz[k + 1, :, :nb] += np.outer(bu, t_map[k])
-        else:
+        elif held:
             px[k + 1] = a @ px[k]
             pz[k + 1] = a @ pz[k]
             pz[k + 1, :, nb] += b
+        else:
+            # u = 0 after the horizon: the reference follows the PID's zero dynamics.
+            px[k + 1] = au @ px[k]
+            pz[k + 1] = au @ pz[k]
     um = 1e6
     yx = np.einsum("i,kij->kj", c, px[1:]) * um  # (total, n)
     yz = np.einsum("i,kij->kj", c, pz[1:]) * um  # (total, nz)
     jj = np.arange(1, total + 1)
-    q = (1.0 + jj / horizon) ** time_weight
-    q = q / q[0]
+    if weight_shape == "power":
+        q = (1.0 + np.minimum(jj, weight_cap * horizon) / horizon) ** time_weight
+    else:
+        q = np.exp(np.minimum(jj, weight_cap * horizon) / time_weight)
+    q = error_weight * q / q[0]
     # sum q (y - r*)^2 with y = yx x + yz z (um) and r* in m -> um.
     h = (yz * q[:, None]).T @ yz
     fx = (yz * q[:, None]).T @ yx
     fr = -(yz * q[:, None]).T @ np.full(total, um)
     h[:nb, :nb] += move_weight * np.diag(np.asarray(blocks, dtype=float))
-    h[nb, nb] += rc_weight * um**2
-    fr[nb] += -rc_weight * um**2
+    if smooth_weight > 0.0 and nb > 1:
+        diff = np.diff(np.eye(nb), axis=0)
+        h[:nb, :nb] += smooth_weight * diff.T @ diff
+    if held:
+        h[nb, nb] += rc_weight * um**2
+        fr[nb] += -rc_weight * um**2
     rows_a: list[np.ndarray] = []
     rows_b0: list[np.ndarray] = []
     rows_bx: list[np.ndarray] = []
     rows_br: list[np.ndarray] = []
     rows_mu: list[np.ndarray] = []
-    if terminal:
+    rows_step: list[np.ndarray] = []
+    if terminal == "rest":
+        # Plant at an equilibrium of u = 0 at the end of the horizon: (A_p - I) x_p = 0,
+        # in units of rest_tol.
+        npl = cl.plant.n
+        sel = np.hstack([cl.plant.ap - np.eye(npl), np.zeros((npl, n - npl))]) / rest_tol
+        for s in (1.0, -1.0):
+            rows_a.append(s * sel @ pz[horizon])
+            rows_b0.append(np.ones(npl))
+            rows_bx.append(s * sel @ px[horizon])
+            rows_br.append(np.zeros(npl))
+            rows_mu.append(np.full(npl, terminal_weight))
+            rows_step.append(np.full(npl, -1))
+    if terminal == "constant":
         aset = admissible if admissible is not None else admissible_set(cl, u_lim)[1]
         # h_t x_N + g_t r_c <= m, normalized by m.
         sc = 1.0 / aset.m
@@ -219,6 +267,7 @@ def design_command_governor(
         rows_bx.append((aset.h @ px[horizon]) * sc[:, None])
         rows_br.append(np.zeros(len(sc)))
         rows_mu.append(np.full(len(sc), terminal_weight))
+        rows_step.append(np.full(len(sc), -1))
     if band:
         # +-(y_j - r*) <= band_tol at the predicted samples of the horizon and a few of the
         # tail; in um so the weight is per um^2 of excess.
@@ -229,46 +278,45 @@ def design_command_governor(
             rows_b0.append(np.full(len(idx), bt))
             rows_bx.append(s * yx[idx])
             rows_br.append(np.full(len(idx), s * um))
-            rows_mu.append(band_weight * q[idx])
-    if not hard_box:
-        eye = np.eye(nb, nz)
-        for s in (1.0, -1.0):
-            rows_a.append(s * eye)
-            rows_b0.append(np.full(nb, u_lim))
-            rows_bx.append(np.zeros((nb, n)))
-            rows_br.append(np.zeros(nb))
-            rows_mu.append(np.full(nb, box_weight))
-    if rows_a:
-        ra = np.vstack(rows_a)
-        rb0 = np.concatenate(rows_b0)
-        rbx = np.vstack(rows_bx)
-        rbr = np.concatenate(rows_br)
-        rmu = np.concatenate(rows_mu)
+            rows_mu.append(band_weight * q[idx] / error_weight)
+            rows_step.append(idx + 1)
+    eye = np.eye(nb, nz)
+    for s in (1.0, -1.0):
+        rows_a.append(s * eye)
+        rows_b0.append(np.full(nb, u_lim))
+        rows_bx.append(np.zeros((nb, n)))
+        rows_br.append(np.zeros(nb))
+        rows_mu.append(np.full(nb, box_weight))
+        rows_step.append(np.full(nb, -1))
+    ra = np.vstack(rows_a)
+    rb0 = np.concatenate(rows_b0)
+    rbx = np.vstack(rows_bx)
+    rbr = np.concatenate(rows_br)
+    rmu = np.concatenate(rows_mu)
+    rstep = np.concatenate(rows_step).astype(np.int64)
+    if deadline:
+        mu_late = np.where(rstep >= 0, late_weight, rmu)
     else:
-        ra, rb0, rbx, rbr, rmu = (
-            np.zeros((0, nz)),
-            np.zeros(0),
-            np.zeros((0, n)),
-            np.zeros(0),
-            np.zeros(0),
-        )
-    box = u_lim if hard_box else np.inf
-    lo = np.concatenate([np.full(nb, -box), [-np.inf]])
-    hi = np.concatenate([np.full(nb, box), [np.inf]])
+        rstep, mu_late = np.zeros(0, dtype=np.int64), np.zeros(0)
     info = {
         "blocks": list(blocks),
         "horizon": horizon,
         "tail": tail,
         "time_weight": time_weight,
+        "weight_shape": weight_shape,
+        "weight_cap": weight_cap,
         "band_tol": band_tol,
         "band_weight": band_weight,
         "terminal_weight": terminal_weight,
         "move_weight": move_weight,
+        "error_weight": error_weight,
+        "smooth_weight": smooth_weight,
         "rc_weight": rc_weight,
         "terminal": terminal,
         "band": band,
-        "hard_box": hard_box,
         "box_weight": box_weight,
+        "deadline": deadline,
+        "late_weight": late_weight,
         "rows": int(ra.shape[0]),
     }
     return CommandDesign(
@@ -280,8 +328,8 @@ def design_command_governor(
         bx=rbx,
         br=rbr,
         mu=rmu,
-        lo=lo,
-        hi=hi,
+        step_of=rstep,
+        mu_late=mu_late,
         l_row=np.asarray(l_row, dtype=float).copy(),
         d=float(d),
         blocks=blocks,
@@ -291,66 +339,104 @@ def design_command_governor(
 
 
 class NumpyCommandGovernor:
-    """The per-sample solve in numpy (reference for the Rust core; slow)."""
+    """The per-sample solve in numpy, step for step the algorithm of the Rust core (slow;
+    for tests and for reading): semismooth Newton with an exact line search."""
 
-    def __init__(self, design: CommandDesign, max_iter: int = 30) -> None:
+    def __init__(self, design: CommandDesign, max_iter: int = 60, line_search: int = 30) -> None:
         self.dz = design
         self.max_iter = max_iter
+        self.line_search = line_search
         self.z = np.zeros(design.nz)
+        self.plan = np.zeros(design.nz)
         self.iterations = 0
+        self.status = "converged"
 
     def _phi(self, z: np.ndarray, f: np.ndarray, b: np.ndarray) -> float:
         dz = self.dz
         v = np.maximum(0.0, dz.a @ z - b)
         return float(0.5 * z @ dz.h @ z + f @ z + 0.5 * np.sum(dz.mu * v * v))
 
+    def _alpha(self, s: np.ndarray, hz: np.ndarray, d: np.ndarray) -> float:
+        dz = self.dz
+        dhd, gd, t = float(d @ dz.h @ d), float(d @ hz), dz.a @ d
+
+        def deriv(alpha: float) -> tuple[float, float]:
+            v = s + alpha * t
+            on = v > 0.0
+            return (
+                alpha * dhd + gd + float(np.sum(dz.mu[on] * t[on] * v[on])),
+                dhd + float(np.sum(dz.mu[on] * t[on] ** 2)),
+            )
+
+        d0, _ = deriv(0.0)
+        if not d0 < 0.0:
+            return 0.0
+        lo, hi = 0.0, 1.0
+        d_hi, s_hi = deriv(hi)
+        grow = 0
+        while d_hi < 0.0 and grow < 60:
+            lo, hi = hi, 2.0 * hi
+            d_hi, s_hi = deriv(hi)
+            grow += 1
+        if d_hi <= 0.0:
+            return hi
+        alpha, d_a, s_a = hi, d_hi, s_hi
+        for _ in range(self.line_search):
+            if abs(d_a) <= 1e-13 * abs(d0):
+                break
+            if d_a > 0.0:
+                hi = alpha
+            else:
+                lo = alpha
+            newton = alpha - d_a / s_a if s_a > 0.0 else np.nan
+            alpha = newton if lo < newton < hi else 0.5 * (lo + hi)
+            if hi - lo <= 1e-15 * hi:
+                break
+            d_a, s_a = deriv(alpha)
+        return alpha
+
     def solve(self, x: np.ndarray, r_star: float) -> np.ndarray:
-        """Projected Newton from the warm start; returns z."""
+        """Semismooth Newton from the warm start; returns z."""
         dz = self.dz
         f = dz.fx @ x + dz.fr * r_star
         b = dz.b0 - dz.bx @ x + dz.br * r_star
-        z = np.clip(self.z, dz.lo, dz.hi)
+        z = self.z if np.all(np.isfinite(self.z)) else np.zeros(dz.nz)
         phi = self._phi(z, f, b)
+        self.status = "budget"
         it = 0
         for it in range(1, self.max_iter + 1):  # noqa: B007 - it is reported
             s = dz.a @ z - b
-            act = s > 0.0
-            grad = dz.h @ z + f + dz.a[act].T @ (dz.mu[act] * s[act])
+            act = (s > 0.0) & (dz.mu > 0.0)
+            hz = dz.h @ z + f
+            grad = hz + dz.a[act].T @ (dz.mu[act] * s[act])
             hess = dz.h + (dz.a[act].T * dz.mu[act]) @ dz.a[act]
-            eps = 1e-9 * (1.0 + dz.u_lim)
-            fixed = ((z <= dz.lo + eps) & (grad > 0)) | ((z >= dz.hi - eps) & (grad < 0))
-            free = ~fixed
-            d = np.zeros_like(z)
-            if np.any(free):
-                d[free] = -np.linalg.solve(hess[np.ix_(free, free)], grad[free])
-            alpha = 1.0
-            accepted = False
-            for _ in range(20):
-                zn = np.clip(z + alpha * d, dz.lo, dz.hi)
-                pn = self._phi(zn, f, b)
-                if pn <= phi + 1e-4 * float(grad @ (zn - z)):
-                    accepted = True
-                    break
-                alpha *= 0.5
-            if not accepted:
+            d = -np.linalg.solve(hess, grad)
+            if -(grad @ d) <= 1e-13 * max(abs(phi), 1.0):
+                self.status = "converged"
                 break
-            step = np.max(np.abs(zn - z))
-            z, phi = zn, pn
-            if step <= 1e-12 * (1.0 + np.max(np.abs(z))):
+            alpha = self._alpha(s, hz, d)
+            if not alpha > 0.0:
+                self.status = "stalled"
+                break
+            z = z + alpha * d
+            phi = self._phi(z, f, b)
+            if np.max(np.abs(alpha * d)) <= 1e-12 * (1.0 + np.max(np.abs(z))):
+                self.status = "converged"
                 break
         self.iterations = it
         self.z = z
         return z
 
     def step(self, x: np.ndarray, r_star: float) -> float:
-        """The reference r for this sample."""
+        """The reference r [m] for this sample."""
         dz = self.dz
         z = self.solve(np.asarray(x, dtype=float), float(r_star))
+        self.plan = z.copy()
         u0 = float(np.clip(z[0], -dz.u_lim, dz.u_lim))
         # Warm start for the next sample: shift the one-sample blocks by one.
-        nb = len(dz.blocks)
-        ones = next((k for k, bl in enumerate(dz.blocks) if bl != 1), nb)
+        ones = next((k for k, bl in enumerate(dz.blocks) if bl != 1), len(dz.blocks))
         if ones > 1:
+            self.z = z.copy()
             self.z[: ones - 1] = z[1:ones]
         return (u0 - float(dz.l_row @ x)) / dz.d
 
@@ -377,12 +463,17 @@ def simulate_numpy(
     return out
 
 
-def core_governor(design: CommandDesign, max_iter: int = 30, r0: float = 0.0) -> Any:
-    """The Rust ``refgov._core.CommandGovernor`` for a design."""
+def core_governor(
+    design: CommandDesign, max_iter: int = 60, r0: float = 0.0, **solver_kw: Any
+) -> Any:
+    """The Rust ``refgov._core.CommandGovernor`` for a design (``solver_kw``: line_search,
+    deadline_grow, deadline_tol)."""
     from refgov import _core
 
     ones = next((k for k, bl in enumerate(design.blocks) if bl != 1), len(design.blocks))
-    return _core.CommandGovernor(**design.core_kwargs(), max_iter=max_iter, shift=ones, r0=r0)
+    return _core.CommandGovernor(
+        **design.core_kwargs(), max_iter=max_iter, shift=ones, r0=r0, **solver_kw
+    )
 
 
 def simulate_rust(
@@ -390,12 +481,13 @@ def simulate_rust(
     design: CommandDesign,
     w: np.ndarray,
     r_star: float = 0.0,
-    max_iter: int = 30,
+    max_iter: int = 60,
+    **solver_kw: Any,
 ) -> dict[str, np.ndarray]:
     """Closed-loop run in Rust (``refgov._core.simulate_command``); arrays as numpy's."""
     from refgov import _core
 
-    gov = core_governor(design, max_iter=max_iter)
+    gov = core_governor(design, max_iter=max_iter, **solver_kw)
     out = _core.simulate_command(**cl.sim_blocks(), w=w, governor=gov, r_star=r_star)
     return dict(out)
 
@@ -407,7 +499,8 @@ def run_command_governor(
     samples: int = 400,
     *,
     engine: str = "rust",
-    max_iter: int = 30,
+    max_iter: int = 60,
+    solver_kw: dict[str, Any] | None = None,
     **design_kw: Any,
 ) -> dict[str, Any]:
     """Impulse response with the command governor; the study's metrics dict shape.
@@ -423,7 +516,7 @@ def run_command_governor(
     if engine == "numpy":
         trace = simulate_numpy(cl, NumpyCommandGovernor(design, max_iter=max_iter), w)
     elif engine == "rust":
-        trace = simulate_rust(cl, design, w, max_iter=max_iter)
+        trace = simulate_rust(cl, design, w, max_iter=max_iter, **(solver_kw or {}))
     else:
         raise ValueError(f"engine: unknown {engine!r} (expected 'rust' or 'numpy')")
     met = evaluate(cl.plant, trace, w).as_dict()

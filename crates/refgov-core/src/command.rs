@@ -6,17 +6,21 @@
 //!
 //! ```text
 //! minimize   1/2 z' H z + f' z + 1/2 sum_i mu_i max(0, a_i' z - b_i)^2
-//! subject to lo <= z <= hi,      f = Fx x + fr r*,   b = b0 - Bx x + br r*
+//! with  f = Fx x + fr r*,   b = b0 - Bx x + br r*
 //! ```
 //!
 //! where `z` parametrizes the planned reference sequence through the predicted controller
 //! outputs (`z_0 = u_0`, the controller output of this sample; see `python/refgov/command.py`,
 //! which builds every matrix offline). The applied reference is `r = (u_0 - L x) / D`.
 //!
-//! Solver: projected Newton on the box with the active hinge rows. The objective is piecewise
-//! quadratic and convex, so once the active sets settle a full Newton step ends the solve; a
-//! backtracking line search makes every iteration decrease the objective. The work per
-//! sample is bounded by `max_iter` iterations of at most `line_search` trial points each.
+//! Every limit of the plan (|u| <= u_lim at each predicted sample, the terminal admissible
+//! set, the settling band) is a hinge row with a large weight, so the objective is convex,
+//! piecewise quadratic and once differentiable. Solver: semismooth Newton (the Newton matrix
+//! is `H + sum mu_i a_i a_i'` over the rows active at the iterate) with an exact line search
+//! along the Newton direction (the derivative is piecewise linear and increasing, found by
+//! safeguarded Newton steps). Once the active set is the optimal one a full step ends the
+//! solve. The work per sample is bounded by `max_iter` iterations of at most `line_search`
+//! derivative evaluations each, plus a bracket of at most 60 doublings.
 //!
 //! Whatever the solver reached (converged, budget exhausted, stalled), the applied `u_0` is
 //! the iterate's first entry clamped into `[-u_lim, u_lim]`, the current sample's limit: with
@@ -59,6 +63,11 @@ pub struct CommandDecision {
     pub iterations: u32,
     /// How the solve ended.
     pub status: CommandStatus,
+    /// The settling deadline this plan was made for (predicted samples from now; 0 without
+    /// deadline rows).
+    pub deadline: u32,
+    /// Whether the plan meets its deadline (true without deadline rows).
+    pub meets_deadline: bool,
 }
 
 /// Solver settings.
@@ -72,15 +81,25 @@ pub struct CommandOptions {
     pub shift: usize,
     /// The reference held before the first step.
     pub r0: f64,
+    /// Deadline search: samples added to the plan's own settling time after a plan that
+    /// misses its deadline (0: exactly the plan's settling time).
+    pub deadline_grow: u32,
+    /// Deadline search: samples the deadline is held after a failed try of an earlier one.
+    pub deadline_hold: u32,
+    /// Deadline search: largest hinge excess (row units) of a plan that counts as meeting it.
+    pub deadline_tol: f64,
 }
 
 impl Default for CommandOptions {
     fn default() -> Self {
         Self {
-            max_iter: 30,
+            max_iter: 60,
             line_search: 30,
             shift: 0,
             r0: 0.0,
+            deadline_grow: 0,
+            deadline_hold: 4,
+            deadline_tol: 0.2,
         }
     }
 }
@@ -104,10 +123,11 @@ pub struct CommandData<'a> {
     pub br: &'a [f64],
     /// Hinge weights, rows (>= 0).
     pub mu: &'a [f64],
-    /// Lower box, nz (`-inf` allowed).
-    pub lo: &'a [f64],
-    /// Upper box, nz (`inf` allowed).
-    pub hi: &'a [f64],
+    /// Deadline rows: the predicted sample (>= 1) each row belongs to, -1 for rows that are
+    /// not deadline rows; empty slice: no deadline.
+    pub step_of: &'a [i64],
+    /// Weights of the deadline rows at and after the deadline (rows; empty with `step_of`).
+    pub mu_late: &'a [f64],
     /// The controller output limit of the current sample: `u_0` is clamped to `[-u_lim, u_lim]`.
     pub u_lim: f64,
     /// `u = l x + d r`: the loop's constraint output row, n.
@@ -130,8 +150,17 @@ pub struct CommandGovernor {
     bx: Vec<f64>,
     br: Vec<f64>,
     mu: Vec<f64>,
-    lo: Vec<f64>,
-    hi: Vec<f64>,
+    step_of: Vec<i64>,
+    mu_late: Vec<f64>,
+    max_deadline: i64,
+    /// Deadline (predicted samples from now) for the coming step.
+    deadline: i64,
+    /// Whether the last plan met its deadline.
+    last_met: bool,
+    /// Samples to wait before the next try of an earlier deadline.
+    hold: u32,
+    /// Effective weights of this step.
+    w: Vec<f64>,
     l: Vec<f64>,
     d: f64,
     u_lim: f64,
@@ -139,13 +168,13 @@ pub struct CommandGovernor {
     last_r: f64,
     // Workspace.
     z: Vec<f64>,
-    zn: Vec<f64>,
+    hz: Vec<f64>,
+    t: Vec<f64>,
     f: Vec<f64>,
     b: Vec<f64>,
     s: Vec<f64>,
     grad: Vec<f64>,
     dir: Vec<f64>,
-    free: Vec<usize>,
     active: Vec<usize>,
     m: Vec<f64>,
     /// The last solve's plan, kept before the warm-start shift.
@@ -178,8 +207,19 @@ impl CommandGovernor {
         check_len("bx", data.bx, rows * n)?;
         check_len("br", data.br, rows)?;
         check_len("mu", data.mu, rows)?;
-        check_len("lo", data.lo, nz)?;
-        check_len("hi", data.hi, nz)?;
+        if !data.step_of.is_empty() || !data.mu_late.is_empty() {
+            if data.step_of.len() != rows {
+                return Err(Error::Shape("step_of", rows, data.step_of.len()));
+            }
+            check_len("mu_late", data.mu_late, rows)?;
+            check_finite("mu_late", data.mu_late.iter())?;
+            if data.mu_late.iter().any(|&v| v < 0.0) {
+                return Err(Error::Range("mu_late", "must be nonnegative"));
+            }
+            if data.step_of.iter().any(|&j| j < -1 || j > 1 << 30) {
+                return Err(Error::Range("step_of", "must be -1 or a sample index >= 0"));
+            }
+        }
         for (name, v) in [
             ("h", data.h),
             ("fx", data.fx),
@@ -203,14 +243,6 @@ impl CommandGovernor {
         if !(data.u_lim.is_finite() && data.u_lim > 0.0) {
             return Err(Error::Range("u_lim", "must be finite and positive"));
         }
-        if data
-            .lo
-            .iter()
-            .zip(data.hi)
-            .any(|(l, h)| l.is_nan() || h.is_nan() || l > h)
-        {
-            return Err(Error::Range("lo/hi", "need lo <= hi, no NaN"));
-        }
         for i in 0..nz {
             for j in 0..i {
                 let (p, q) = (data.h[i * nz + j], data.h[j * nz + i]);
@@ -226,6 +258,12 @@ impl CommandGovernor {
             return Err(Error::Range("shift", "larger than the number of variables"));
         }
         check_finite("r0", [&options.r0])?;
+        if !(options.deadline_tol.is_finite() && options.deadline_tol >= 0.0) {
+            return Err(Error::Range(
+                "deadline_tol",
+                "must be finite and nonnegative",
+            ));
+        }
         let mut gov = Self {
             n,
             nz,
@@ -238,30 +276,32 @@ impl CommandGovernor {
             bx: data.bx.to_vec(),
             br: data.br.to_vec(),
             mu: data.mu.to_vec(),
-            lo: data.lo.to_vec(),
-            hi: data.hi.to_vec(),
+            step_of: data.step_of.to_vec(),
+            mu_late: data.mu_late.to_vec(),
+            max_deadline: data.step_of.iter().copied().max().unwrap_or(-1) + 1,
+            deadline: 0,
+            last_met: true,
+            hold: 0,
+            w: data.mu.to_vec(),
             l: data.l.to_vec(),
             d: data.d,
             u_lim: data.u_lim,
             options,
             last_r: options.r0,
             z: alloc::vec![0.0; nz],
-            zn: alloc::vec![0.0; nz],
+            hz: alloc::vec![0.0; nz],
+            t: alloc::vec![0.0; rows],
             f: alloc::vec![0.0; nz],
             b: alloc::vec![0.0; rows],
             s: alloc::vec![0.0; rows],
             grad: alloc::vec![0.0; nz],
             dir: alloc::vec![0.0; nz],
-            free: alloc::vec![0; nz],
             active: alloc::vec![0; rows],
             m: alloc::vec![0.0; nz * nz],
             last_plan: alloc::vec![0.0; nz],
         };
         // H must be positive definite: the Newton system relies on it.
         gov.m.copy_from_slice(&gov.h);
-        for (k, slot) in gov.free.iter_mut().enumerate() {
-            *slot = k;
-        }
         if !cholesky(&mut gov.m, nz, nz) {
             return Err(Error::Range("h", "must be positive definite"));
         }
@@ -304,6 +344,9 @@ impl CommandGovernor {
         self.last_r = r0;
         self.z.iter_mut().for_each(|v| *v = 0.0);
         self.last_plan.iter_mut().for_each(|v| *v = 0.0);
+        self.deadline = 0;
+        self.last_met = true;
+        self.hold = 0;
         Ok(())
     }
 
@@ -312,22 +355,27 @@ impl CommandGovernor {
         self.l.iter().zip(x).map(|(a, b)| a * b).sum()
     }
 
-    /// Objective at `z` (uses the `s` buffer).
-    fn objective(&mut self, use_zn: bool) -> f64 {
-        let (nz, z) = (self.nz, if use_zn { &self.zn } else { &self.z });
+    /// Objective at `z`; fills `s` with `a z - b`.
+    fn objective(&mut self) -> f64 {
+        let nz = self.nz;
         let mut quad = 0.0;
         for i in 0..nz {
             let hi = &self.h[i * nz..(i + 1) * nz];
-            let hz: f64 = hi.iter().zip(z.iter()).map(|(a, b)| a * b).sum();
-            quad += z[i] * (0.5 * hz + self.f[i]);
+            let hz: f64 = hi.iter().zip(self.z.iter()).map(|(a, b)| a * b).sum();
+            quad += self.z[i] * (0.5 * hz + self.f[i]);
         }
         let mut pen = 0.0;
         for i in 0..self.rows {
             let ai = &self.a[i * nz..(i + 1) * nz];
-            let v = ai.iter().zip(z.iter()).map(|(a, b)| a * b).sum::<f64>() - self.b[i];
+            let v = ai
+                .iter()
+                .zip(self.z.iter())
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+                - self.b[i];
             self.s[i] = v;
             if v > 0.0 {
-                pen += self.mu[i] * v * v;
+                pen += self.w[i] * v * v;
             }
         }
         quad + 0.5 * pen
@@ -354,115 +402,142 @@ impl CommandGovernor {
             self.b[i] = self.b0[i] - bi.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
                 + self.br[i] * r_star;
         }
-        for k in 0..nz {
-            let v = if self.z[k].is_finite() {
-                self.z[k]
-            } else {
-                0.0
-            };
-            self.z[k] = v.clamp(self.lo[k], self.hi[k]);
+        if !self.z.iter().all(|v| v.is_finite()) {
+            self.z.iter_mut().for_each(|v| *v = 0.0);
         }
-        let mut phi = self.objective(false);
+        let deadline = self.deadline;
+        if !self.step_of.is_empty() {
+            for i in 0..rows {
+                let j = self.step_of[i];
+                self.w[i] = if j >= 0 && j >= deadline {
+                    self.mu_late[i]
+                } else {
+                    self.mu[i]
+                };
+            }
+        }
+        let mut phi = self.objective();
         let mut status = CommandStatus::Budget;
         let mut iterations = 0;
         for it in 1..=self.options.max_iter {
             iterations = it;
-            // s holds a z - b for the current z (from the last objective evaluation).
+            // s = a z - b for the current z (from the last objective evaluation).
             let mut n_act = 0;
             for i in 0..rows {
-                if self.s[i] > 0.0 && self.mu[i] > 0.0 {
+                if self.s[i] > 0.0 && self.w[i] > 0.0 {
                     self.active[n_act] = i;
                     n_act += 1;
                 }
             }
+            // hz = H z + f (the smooth part of the gradient), grad = hz + hinge terms.
             for k in 0..nz {
                 let hk = &self.h[k * nz..(k + 1) * nz];
-                self.grad[k] = hk
+                self.hz[k] = hk
                     .iter()
                     .zip(self.z.iter())
                     .map(|(a, b)| a * b)
                     .sum::<f64>()
                     + self.f[k];
             }
+            self.grad.copy_from_slice(&self.hz);
             for &i in &self.active[..n_act] {
-                let w = self.mu[i] * self.s[i];
+                let w = self.w[i] * self.s[i];
                 let ai = &self.a[i * nz..(i + 1) * nz];
                 for (g, a) in self.grad.iter_mut().zip(ai) {
                     *g += w * a;
                 }
             }
-            // Variables at a bound with the gradient pushing outwards stay there.
-            let mut nf = 0;
-            for k in 0..nz {
-                let eps = 1e-12 * (1.0 + self.z[k].abs());
-                let at_lo = self.z[k] <= self.lo[k] + eps && self.grad[k] > 0.0;
-                let at_hi = self.z[k] >= self.hi[k] - eps && self.grad[k] < 0.0;
-                if !(at_lo || at_hi) {
-                    self.free[nf] = k;
-                    nf += 1;
-                }
+            // Newton matrix H + sum over active rows of mu a a' (lower triangle).
+            for p in 0..nz {
+                let hp = &self.h[p * nz..p * nz + p + 1];
+                self.m[p * nz..p * nz + p + 1].copy_from_slice(hp);
             }
-            if nf == 0 {
-                status = CommandStatus::Converged;
-                break;
-            }
-            // Reduced Newton matrix H_FF + sum mu a_F a_F' (lower triangle, stride nz).
-            for p in 0..nf {
-                let kp = self.free[p];
-                for q in 0..=p {
-                    let kq = self.free[q];
-                    let mut v = self.h[kp * nz + kq];
-                    for &i in &self.active[..n_act] {
-                        v += self.mu[i] * self.a[i * nz + kp] * self.a[i * nz + kq];
+            for &i in &self.active[..n_act] {
+                let ai = &self.a[i * nz..(i + 1) * nz];
+                let mu = self.w[i];
+                for p in 0..nz {
+                    let w = mu * ai[p];
+                    if w != 0.0 {
+                        let row = &mut self.m[p * nz..p * nz + p + 1];
+                        for (mq, aq) in row.iter_mut().zip(&ai[..=p]) {
+                            *mq += w * aq;
+                        }
                     }
-                    self.m[p * nz + q] = v;
                 }
             }
-            if !cholesky(&mut self.m, nf, nz) {
+            if !cholesky(&mut self.m, nz, nz) {
                 status = CommandStatus::Stalled;
                 break;
             }
-            for p in 0..nf {
-                self.dir[p] = -self.grad[self.free[p]];
+            for k in 0..nz {
+                self.dir[k] = -self.grad[k];
             }
-            cholesky_solve(&self.m, nf, nz, &mut self.dir);
-            // Scatter the reduced direction into zn as z + dir (at alpha = 1).
-            let mut alpha = 1.0;
-            let mut accepted = false;
-            for _ in 0..self.options.line_search {
-                self.zn.copy_from_slice(&self.z);
-                for p in 0..nf {
-                    let k = self.free[p];
-                    self.zn[k] = (self.z[k] + alpha * self.dir[p]).clamp(self.lo[k], self.hi[k]);
-                }
-                let slope: f64 = (0..nz)
-                    .map(|k| self.grad[k] * (self.zn[k] - self.z[k]))
-                    .sum();
-                let pn = self.objective(true);
-                if pn.is_finite() && pn <= phi + 1e-4 * slope {
-                    phi = pn;
-                    accepted = true;
-                    break;
-                }
-                alpha *= 0.5;
+            cholesky_solve(&self.m, nz, nz, &mut self.dir);
+            // Newton decrement: at (rounding level of) zero the iterate is the minimizer.
+            let decrement: f64 = -(0..nz).map(|k| self.grad[k] * self.dir[k]).sum::<f64>();
+            if decrement <= 1e-13 * phi.abs().max(1.0) {
+                status = CommandStatus::Converged;
+                break;
             }
-            if !accepted {
-                // Restore s for z (the trials overwrote it) and stop: no decrease at rounding.
-                phi = self.objective(false);
+            let alpha = self.line_search();
+            if !(alpha > 0.0) {
                 status = CommandStatus::Stalled;
                 break;
             }
             let mut step = 0.0f64;
             let mut size = 0.0f64;
             for k in 0..nz {
-                step = step.max((self.zn[k] - self.z[k]).abs());
-                size = size.max(self.zn[k].abs());
+                let dz = alpha * self.dir[k];
+                self.z[k] += dz;
+                step = step.max(dz.abs());
+                size = size.max(self.z[k].abs());
             }
-            core::mem::swap(&mut self.z, &mut self.zn);
+            let new_phi = self.objective();
+            if !new_phi.is_finite() {
+                status = CommandStatus::Stalled;
+                break;
+            }
+            phi = new_phi;
             if step <= 1e-12 * (1.0 + size) {
                 status = CommandStatus::Converged;
                 break;
             }
+        }
+        // Deadline search. `settle` is the first predicted sample from which the plan keeps
+        // every deadline row (its own settling time). A plan that meets its deadline moves
+        // it one sample earlier (besides the sample that passes); a miss right after a met
+        // deadline goes back to that one and holds it for `deadline_hold` samples; repeated
+        // misses take the plan's own settling time, which the shifted plan achieves.
+        let mut met = true;
+        if !self.step_of.is_empty() {
+            let mut settle = 0i64;
+            for i in 0..rows {
+                let j = self.step_of[i];
+                if j >= 0 && self.s[i] > self.options.deadline_tol {
+                    settle = settle.max(j + 1);
+                    if j >= deadline {
+                        met = false;
+                    }
+                }
+            }
+            let next = if met {
+                // After a miss the deadline is held for a few samples before the next try.
+                let tighten = if self.hold > 0 {
+                    self.hold -= 1;
+                    1
+                } else {
+                    2
+                };
+                settle.min(deadline) - tighten
+            } else if self.last_met {
+                // The try one sample earlier failed: back to the deadline that was met.
+                self.hold = self.options.deadline_hold;
+                deadline
+            } else {
+                settle - 1 + i64::from(self.options.deadline_grow)
+            };
+            self.last_met = met;
+            self.deadline = next.clamp(0, self.max_deadline);
         }
         let lx = self.lx(x);
         let u = if self.z[0].is_finite() {
@@ -482,6 +557,8 @@ impl CommandGovernor {
             cost: phi,
             iterations,
             status,
+            deadline: deadline as u32,
+            meets_deadline: met,
         };
         self.last_r = r;
         self.last_plan.copy_from_slice(&self.z);
@@ -491,6 +568,84 @@ impl CommandGovernor {
             self.z.copy_within(1..shift, 0);
         }
         decision
+    }
+
+    /// Exact line search along `dir` from `z`: the root of the derivative of the convex
+    /// piecewise quadratic `phi(z + alpha dir)`, by safeguarded Newton steps on that
+    /// piecewise linear, increasing derivative (at most `line_search` evaluations after the
+    /// bracket). Needs `s` (= a z - b), `hz` (= H z + f) and `dir`; fills `t` (= a dir).
+    /// Returns 0 when `dir` is not a descent direction.
+    fn line_search(&mut self) -> f64 {
+        let nz = self.nz;
+        let mut dhd = 0.0;
+        let mut gd = 0.0;
+        for k in 0..nz {
+            let hk = &self.h[k * nz..(k + 1) * nz];
+            let hdk: f64 = hk.iter().zip(self.dir.iter()).map(|(a, b)| a * b).sum();
+            dhd += self.dir[k] * hdk;
+            gd += self.dir[k] * self.hz[k];
+        }
+        for i in 0..self.rows {
+            let ai = &self.a[i * nz..(i + 1) * nz];
+            self.t[i] = ai.iter().zip(self.dir.iter()).map(|(a, b)| a * b).sum();
+        }
+        // d phi / d alpha and its slope at alpha.
+        let deriv = |me: &Self, alpha: f64| -> (f64, f64) {
+            let (mut d1, mut d2) = (alpha * dhd + gd, dhd);
+            for i in 0..me.rows {
+                let v = me.s[i] + alpha * me.t[i];
+                if v > 0.0 {
+                    d1 += me.w[i] * me.t[i] * v;
+                    d2 += me.w[i] * me.t[i] * me.t[i];
+                }
+            }
+            (d1, d2)
+        };
+        let (d0, _) = deriv(self, 0.0);
+        if !(d0 < 0.0) {
+            return 0.0;
+        }
+        let (mut lo, mut hi) = (0.0, 1.0);
+        let (mut d_hi, mut s_hi) = deriv(self, hi);
+        let mut grow = 0;
+        while d_hi < 0.0 && grow < 60 {
+            lo = hi;
+            hi *= 2.0;
+            (d_hi, s_hi) = deriv(self, hi);
+            grow += 1;
+        }
+        if d_hi <= 0.0 {
+            return hi;
+        }
+        // Newton from the upper end (the full Newton step, alpha = 1, is usually the answer).
+        let mut alpha = hi;
+        let (mut d_a, mut s_a) = (d_hi, s_hi);
+        let scale = d0.abs();
+        for _ in 0..self.options.line_search {
+            if d_a.abs() <= 1e-13 * scale {
+                break;
+            }
+            if d_a > 0.0 {
+                hi = alpha;
+            } else {
+                lo = alpha;
+            }
+            let newton = if s_a > 0.0 {
+                alpha - d_a / s_a
+            } else {
+                f64::NAN
+            };
+            alpha = if newton > lo && newton < hi {
+                newton
+            } else {
+                0.5 * (lo + hi)
+            };
+            if hi - lo <= 1e-15 * hi {
+                break;
+            }
+            (d_a, s_a) = deriv(self, alpha);
+        }
+        alpha
     }
 
     /// Invalid input: hold the last reference, moved into the current sample's limit when
@@ -523,6 +678,8 @@ impl CommandGovernor {
             cost: 0.0,
             iterations: 0,
             status: CommandStatus::InvalidInput,
+            deadline: self.deadline as u32,
+            meets_deadline: false,
         }
     }
 }
@@ -583,6 +740,8 @@ pub struct CommandTrace<'a> {
     pub iterations: &'a mut [u32],
     /// [`CommandStatus`] code.
     pub status: &'a mut [u8],
+    /// The plan's settling deadline (predicted samples).
+    pub deadline: &'a mut [u32],
     /// Closed-loop state `[x_p, x_c]` at the start of each sample (N x n, row-major).
     pub x: &'a mut [f64],
 }
@@ -628,6 +787,7 @@ pub fn simulate_command(
         (out.r_c.len(), "trace r_c"),
         (out.iterations.len(), "trace iterations"),
         (out.status.len(), "trace status"),
+        (out.deadline.len(), "trace deadline"),
     ] {
         if len != steps {
             return Err(Error::Shape(name, steps, len));
@@ -661,6 +821,7 @@ pub fn simulate_command(
         out.r_c[k] = dec.r_c;
         out.iterations[k] = dec.iterations;
         out.status[k] = dec.status as u8;
+        out.deadline[k] = dec.deadline;
     }
     Ok(())
 }
@@ -669,9 +830,9 @@ pub fn simulate_command(
 mod tests {
     use super::*;
 
-    /// One variable u in [-1, 1], cost 1/2 (u - 3)^2, no rows: the answer is the bound.
+    /// One variable, cost 1/2 (u - 3)^2 with r* = 1, no rows: u = 3, clamped to the limit 1.
     #[test]
-    fn box_bound_is_the_answer() {
+    fn current_limit_clamps_the_plan() {
         let data = CommandData {
             h: &[1.0],
             fx: &[0.0],
@@ -681,8 +842,8 @@ mod tests {
             bx: &[],
             br: &[],
             mu: &[],
-            lo: &[-1.0],
-            hi: &[1.0],
+            step_of: &[],
+            mu_late: &[],
             l: &[0.0],
             d: 1.0,
             u_lim: 1.0,
@@ -690,6 +851,7 @@ mod tests {
         let mut g = CommandGovernor::new(data, CommandOptions::default()).unwrap();
         let d = g.step(&[0.0], 1.0);
         assert_eq!(d.status, CommandStatus::Converged);
+        assert!((g.plan()[0] - 3.0).abs() < 1e-12);
         assert!((d.u - 1.0).abs() < 1e-12);
     }
 
@@ -705,8 +867,8 @@ mod tests {
             bx: &[0.0],
             br: &[0.0],
             mu: &[1e6],
-            lo: &[-10.0, -10.0],
-            hi: &[10.0, 10.0],
+            step_of: &[],
+            mu_late: &[],
             l: &[0.0],
             d: 2.0,
             u_lim: 10.0,
@@ -730,8 +892,8 @@ mod tests {
             bx: &[0.0, 0.0],
             br: &[0.0],
             mu: &[1e8],
-            lo: &[f64::NEG_INFINITY, -1.0],
-            hi: &[f64::INFINITY, 1.0],
+            step_of: &[],
+            mu_late: &[],
             l: &[3.0, -1.0],
             d: 0.25,
             u_lim: 0.5,
@@ -762,8 +924,8 @@ mod tests {
             bx: &[],
             br: &[],
             mu: &[],
-            lo: &[-1.0],
-            hi: &[1.0],
+            step_of: &[],
+            mu_late: &[],
             l: &[0.0],
             d: 1.0,
             u_lim: 1.0,
@@ -774,14 +936,6 @@ mod tests {
         assert!(CommandGovernor::new(CommandData { d: 0.0, ..ok }, Default::default()).is_err());
         let no_limit = CommandData { u_lim: 0.0, ..ok };
         assert!(CommandGovernor::new(no_limit, Default::default()).is_err());
-        let crossed = CommandData { lo: &[2.0], ..ok };
-        assert!(CommandGovernor::new(crossed, Default::default()).is_err());
-        let open_box = CommandData {
-            lo: &[f64::NEG_INFINITY],
-            hi: &[f64::INFINITY],
-            ..ok
-        };
-        assert!(CommandGovernor::new(open_box, Default::default()).is_ok());
         assert!(CommandGovernor::new(ok, Default::default()).is_ok());
     }
 }

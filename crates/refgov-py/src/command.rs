@@ -15,13 +15,8 @@ use crate::convert::{finite, row, square, value_error, vector};
 /// Status names, indexed by the core's `CommandStatus` code.
 pub const STATUS: [&str; 4] = ["converged", "budget", "stalled", "invalid_input"];
 
-/// A float array of the given dimension flattened row-major; `allow_inf` admits +-inf (box).
-fn flat(
-    name: &str,
-    obj: &Bound<'_, PyAny>,
-    ndim: usize,
-    allow_inf: bool,
-) -> PyResult<(Vec<f64>, Vec<usize>)> {
+/// A finite float array of the given dimension, flattened row-major, and its shape.
+fn flat(name: &str, obj: &Bound<'_, PyAny>, ndim: usize) -> PyResult<(Vec<f64>, Vec<usize>)> {
     let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj
         .extract()
         .map_err(|_| PyValueError::new_err(format!("{name}: expected an array of floats")))?;
@@ -33,17 +28,9 @@ fn flat(
         )));
     }
     let v = arr.as_array();
-    let ok = v.iter().all(|x| {
-        if allow_inf {
-            !x.is_nan()
-        } else {
-            x.is_finite()
-        }
-    });
-    if !ok {
+    if !v.iter().all(|x| x.is_finite()) {
         return Err(PyValueError::new_err(format!(
-            "{name}: contains {}",
-            if allow_inf { "NaN" } else { "NaN or infinity" }
+            "{name}: contains NaN or infinity"
         )));
     }
     Ok((v.iter().copied().collect(), arr.shape().to_vec()))
@@ -70,6 +57,12 @@ pub struct CommandDecision {
     /// "converged", "budget", "stalled" or "invalid_input".
     #[pyo3(get)]
     status: &'static str,
+    /// The settling deadline of the plan (predicted samples from now).
+    #[pyo3(get)]
+    deadline: u32,
+    /// Whether the plan meets its deadline.
+    #[pyo3(get)]
+    meets_deadline: bool,
 }
 
 #[pymethods]
@@ -91,6 +84,8 @@ impl From<core::command::CommandDecision> for CommandDecision {
             cost: d.cost,
             iterations: d.iterations,
             status: STATUS[d.status as usize],
+            deadline: d.deadline,
+            meets_deadline: d.meets_deadline,
         }
     }
 }
@@ -106,8 +101,9 @@ pub struct CommandGovernor {
 #[pymethods]
 impl CommandGovernor {
     #[new]
-    #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, lo, hi, l_row, d, u_lim, *, max_iter=30,
-                        line_search=30, shift=0, r0=0.0))]
+    #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, l_row, d, u_lim, *, step_of=None,
+                        mu_late=None, max_iter=60, line_search=30, shift=0, r0=0.0,
+                        deadline_grow=0, deadline_hold=4, deadline_tol=0.2))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         h: &Bound<'_, PyAny>,
@@ -118,27 +114,42 @@ impl CommandGovernor {
         bx: &Bound<'_, PyAny>,
         br: &Bound<'_, PyAny>,
         mu: &Bound<'_, PyAny>,
-        lo: &Bound<'_, PyAny>,
-        hi: &Bound<'_, PyAny>,
         l_row: &Bound<'_, PyAny>,
         d: f64,
         u_lim: f64,
+        step_of: Option<&Bound<'_, PyAny>>,
+        mu_late: Option<&Bound<'_, PyAny>>,
         max_iter: i64,
         line_search: i64,
         shift: i64,
         r0: f64,
+        deadline_grow: i64,
+        deadline_hold: i64,
+        deadline_tol: f64,
     ) -> PyResult<Self> {
-        let (h, sh) = flat("h", h, 2, false)?;
-        let (fx, sfx) = flat("fx", fx, 2, false)?;
-        let (fr, _) = flat("fr", fr, 1, false)?;
-        let (a, sa) = flat("a", a, 2, false)?;
-        let (b0, _) = flat("b0", b0, 1, false)?;
-        let (bx, sbx) = flat("bx", bx, 2, false)?;
-        let (br, _) = flat("br", br, 1, false)?;
-        let (mu, _) = flat("mu", mu, 1, false)?;
-        let (lo, _) = flat("lo", lo, 1, true)?;
-        let (hi, _) = flat("hi", hi, 1, true)?;
-        let (l, _) = flat("l_row", l_row, 1, false)?;
+        let (h, sh) = flat("h", h, 2)?;
+        let (fx, sfx) = flat("fx", fx, 2)?;
+        let (fr, _) = flat("fr", fr, 1)?;
+        let (a, sa) = flat("a", a, 2)?;
+        let (b0, _) = flat("b0", b0, 1)?;
+        let (bx, sbx) = flat("bx", bx, 2)?;
+        let (br, _) = flat("br", br, 1)?;
+        let (mu, _) = flat("mu", mu, 1)?;
+        let (l, _) = flat("l_row", l_row, 1)?;
+        let step_of: Vec<i64> = match step_of {
+            None => Vec::new(),
+            Some(obj) => {
+                let (v, _) = flat("step_of", obj, 1)?;
+                if v.iter().any(|j| j.fract() != 0.0) {
+                    return Err(PyValueError::new_err("step_of: must hold integers"));
+                }
+                v.iter().map(|&j| j as i64).collect()
+            }
+        };
+        let mu_late: Vec<f64> = match mu_late {
+            None => Vec::new(),
+            Some(obj) => flat("mu_late", obj, 1)?.0,
+        };
         let (nz, n, rows) = (fr.len(), l.len(), b0.len());
         for (name, shape, want) in [
             ("h", &sh, [nz, nz]),
@@ -165,6 +176,13 @@ impl CommandGovernor {
             shift: usize::try_from(shift)
                 .map_err(|_| PyValueError::new_err(format!("shift: must be >= 0, got {shift}")))?,
             r0: finite("r0", r0)?,
+            deadline_grow: u32::try_from(deadline_grow).map_err(|_| {
+                PyValueError::new_err(format!("deadline_grow: must be >= 0, got {deadline_grow}"))
+            })?,
+            deadline_hold: u32::try_from(deadline_hold).map_err(|_| {
+                PyValueError::new_err(format!("deadline_hold: must be >= 0, got {deadline_hold}"))
+            })?,
+            deadline_tol: finite("deadline_tol", deadline_tol)?,
         };
         let data = CommandData {
             h: &h,
@@ -175,8 +193,8 @@ impl CommandGovernor {
             bx: if rows == 0 { &[] } else { &bx },
             br: &br,
             mu: &mu,
-            lo: &lo,
-            hi: &hi,
+            step_of: &step_of,
+            mu_late: &mu_late,
             l: &l,
             d: finite("d", d)?,
             u_lim: finite("u_lim", u_lim)?,
@@ -249,7 +267,8 @@ impl CommandGovernor {
 
 /// Simulate `len(w)` samples of plant + controller + command governor (a copy, reset to its
 /// r0) and return a dict of arrays: r [m], u [N], y [m], r_c [m], iterations, status (uint8,
-/// index into "converged", "budget", "stalled", "invalid_input"), x (N, n). No clipping.
+/// index into "converged", "budget", "stalled", "invalid_input"), deadline, x (N, n). No
+/// clipping.
 #[pyfunction]
 #[pyo3(signature = (ap, bp, cp, ac, bc, cc, dc, w, governor, *, r_star=0.0, bw=None,
                     xp0=None, xc0=None))]
@@ -309,6 +328,7 @@ pub fn simulate_command<'py>(
         vec![0.0; steps],
     );
     let (mut iterations, mut status) = (vec![0u32; steps], vec![0u8; steps]);
+    let mut deadline = vec![0u32; steps];
     let mut x = vec![0.0; steps * n];
     py.detach(|| {
         core_simulate(
@@ -326,6 +346,7 @@ pub fn simulate_command<'py>(
                 r_c: &mut r_c,
                 iterations: &mut iterations,
                 status: &mut status,
+                deadline: &mut deadline,
                 x: &mut x,
             },
         )
@@ -338,6 +359,7 @@ pub fn simulate_command<'py>(
     out.set_item("r_c", r_c.into_pyarray(py))?;
     out.set_item("iterations", iterations.into_pyarray(py))?;
     out.set_item("status", status.into_pyarray(py))?;
+    out.set_item("deadline", deadline.into_pyarray(py))?;
     let x: Bound<'py, PyArray1<f64>> = x.into_pyarray(py);
     out.set_item("x", x.reshape([steps, n])?)?;
     Ok(out)
