@@ -47,9 +47,11 @@ from refgov.models import ClosedLoop, paper_loop
 __all__ = [
     "CommandDesign",
     "NumpyCommandGovernor",
+    "compare_methods",
     "design_command_governor",
     "run_command_governor",
     "core_governor",
+    "simulate_constant_cg",
     "simulate_numpy",
     "simulate_rust",
 ]
@@ -522,3 +524,87 @@ def run_command_governor(
     met = evaluate(cl.plant, trace, w).as_dict()
     met["trace"] = trace
     return met
+
+
+def simulate_constant_cg(
+    cl: ClosedLoop, aset: Any, w: np.ndarray, r_star: float = 0.0
+) -> dict[str, np.ndarray]:
+    """The classic command governor with one constant reference (numpy loop).
+
+    Each sample it applies the constant reference nearest to ``r*`` that keeps every future
+    sample's limit when held (``clamp(r*, R(x))``, R(x) the admissible interval of the
+    maximal output admissible set); when R(x) is empty (right after the impulse) the one
+    nearest to ``r*`` that keeps the current sample's limit (the contract's "nearest" rule).
+    """
+    from refgov.admissible import interval
+
+    n_s = len(w)
+    x = np.zeros(cl.n)
+    out = {k: np.zeros(n_s) for k in ("r", "u", "y")}
+    out["status"] = np.zeros(n_s, dtype=np.uint8)
+    xs = np.zeros((n_s, cl.n))
+    for k in range(n_s):
+        xs[k] = x
+        lo, hi = interval(aset, x)
+        if lo <= hi:
+            r = min(max(r_star, lo), hi)
+        else:
+            lo, hi = interval(aset, x, rows=aset.q)
+            r = min(max(r_star, lo), hi)
+            out["status"][k] = 1
+        out["r"][k], out["u"][k], out["y"][k] = r, float(cl.l @ x + cl.d * r), float(cl.c @ x)
+        x = cl.a @ x + cl.b * r + cl.bw * w[k]
+    out["x"] = xs
+    return out
+
+
+def _metrics(cl: ClosedLoop, trace: dict[str, Any], w: np.ndarray, bound: float | None) -> dict:
+    from refgov.metrics import evaluate
+
+    met = evaluate(cl.plant, trace, w).as_dict()
+    s = met["settling_s"]
+    met["ratio_to_bound"] = (s / bound) if (s is not None and bound) else None
+    return met
+
+
+def compare_methods(
+    cl: ClosedLoop | None = None,
+    u_lim: float = 6.0,
+    impulse: float = 100.0,
+    samples: int = 600,
+    *,
+    bound: float | None = None,
+    design_kw: dict[str, Any] | None = None,
+    solver_kw: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Settling of the planned command governor beside the paper's Proposed 2, the classic
+    scalar governor (rbar = previous reference) and the single-constant command governor.
+
+    Returns ``{"time_optimal_s", "methods": {key: metrics dict + ratio_to_bound}}``; the bound
+    is computed (:func:`refgov.optimal.time_optimal_settling`) unless given.
+    """
+    from refgov._core import simulate
+    from refgov.design import build_governor
+    from refgov.optimal import time_optimal_settling
+
+    cl = cl or paper_loop()
+    aset = admissible_set(cl, u_lim)[1]
+    w = np.zeros(samples)
+    w[0] = impulse
+    if bound is None:
+        p = cl.plant
+        bound = time_optimal_settling(p.ap, p.bp, p.cp, impulse, u_lim, ts=p.ts)
+    methods: dict[str, Any] = {}
+    design = design_command_governor(cl, u_lim, admissible=aset, **(design_kw or {}))
+    trace = simulate_rust(cl, design, w, **(solver_kw or {}))
+    methods["command"] = _metrics(cl, trace, w, bound)
+    methods["command"]["budget_samples"] = int(np.sum(np.asarray(trace["status"]) == 1))
+    methods["command"]["max_iterations"] = int(np.max(trace["iterations"]))
+    methods["command_constant"] = _metrics(cl, simulate_constant_cg(cl, aset, w), w, bound)
+    for key, kw in (("proposed2", {}), ("proposed2_srg", {"rbar": "previous"})):
+        gov = build_governor(cl, aset, **kw)
+        tr = simulate(**cl.sim_blocks(), w=w, r_star=0.0, governor=gov)
+        methods[key] = _metrics(cl, tr, w, bound)
+    for v in methods.values():
+        v.pop("trace", None)
+    return {"time_optimal_s": bound, "methods": methods}
