@@ -93,3 +93,35 @@ def simulate(
     Returns arrays r, alpha, r_opt, status (uint8), guarantee (uint8), u, u_cmd [N], y [m]
     (each (N,)) and x (N, n), the closed-loop state [x_p, x_c] at the start of each sample.
     """
+
+def run_loop(
+    stage: dict[str, float | int | bool | tuple[float, float]],
+    ac: ArrayLike,
+    bc: ArrayLike,
+    cc: ArrayLike,
+    dc: float,
+    w: ArrayLike,
+    *,
+    r_star: float | ArrayLike | None = None,
+    governor: Governor | None = None,
+    period: float = 1e-3,
+    realtime: bool = False,
+    spin: float = 0.0,
+    u_sat: float | None = None,
+    aw_gain: ArrayLike | None = None,
+    conditional: bool = False,
+    velocity_comp: float = 0.0,
+    est_map: ArrayLike | None = None,
+    fifo_priority: int | None = None,
+    lock_memory: bool = False,
+    cpu: int | None = None,
+    cpu_dma_latency: int | None = None,
+) -> dict[str, np.ndarray | dict[str, object]]:
+    """Run the 1 ms control loop (refgov-rt) for len(w) periods against the simulated stage
+    (stage: SimParams fields, see refgov.stage), in real time or as fast as possible.
+
+    Returns arrays y, v_est, r, alpha, r_opt, u_cmd, u, w, pos_true, vel_true (float64),
+    status, executed (uint8), latency_ns, compute_ns (int64), each (N,); "timing" (statistics,
+    cycles, misses, overruns, late_wakeups, wall_s, mean_period_ns) and "rt" (what the OS
+    granted for each optional real-time setting).
+    """
