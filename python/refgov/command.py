@@ -119,8 +119,8 @@ class CommandDesign:
 
 
 def default_blocks() -> tuple[int, ...]:
-    """30 one-sample moves, then blocks of 2, 4 and 8 samples: a 70-sample horizon."""
-    return tuple([1] * 30 + [2] * 6 + [4] * 3 + [8] * 2)
+    """8 one-sample moves, then 4 blocks each of 2, 4 and 8 samples: a 64-sample horizon."""
+    return tuple([1] * 8 + [2] * 4 + [4] * 4 + [8] * 4)
 
 
 def design_command_governor(
@@ -342,21 +342,39 @@ def design_command_governor(
 
 class NumpyCommandGovernor:
     """The per-sample solve in numpy, step for step the algorithm of the Rust core (slow;
-    for tests and for reading): semismooth Newton with an exact line search."""
+    for tests and for reading): semismooth Newton with an exact line search, and the
+    settling-deadline search (the Newton matrix is rebuilt each iteration here, where Rust
+    updates it by rank-one terms)."""
 
-    def __init__(self, design: CommandDesign, max_iter: int = 60, line_search: int = 30) -> None:
+    def __init__(
+        self,
+        design: CommandDesign,
+        max_iter: int = 60,
+        line_search: int = 30,
+        deadline_grow: int = 0,
+        deadline_hold: int = 4,
+        deadline_tol: float = 0.2,
+    ) -> None:
         self.dz = design
         self.max_iter = max_iter
         self.line_search = line_search
+        self.deadline_grow = deadline_grow
+        self.deadline_hold = deadline_hold
+        self.deadline_tol = deadline_tol
         self.z = np.zeros(design.nz)
         self.plan = np.zeros(design.nz)
         self.iterations = 0
         self.status = "converged"
+        self.deadline = 0
+        self.last_met = True
+        self.hold = 0
+        self.max_deadline = int(design.step_of.max()) + 1 if design.step_of.size else 0
+        self.w = design.mu.copy()
 
     def _phi(self, z: np.ndarray, f: np.ndarray, b: np.ndarray) -> float:
         dz = self.dz
         v = np.maximum(0.0, dz.a @ z - b)
-        return float(0.5 * z @ dz.h @ z + f @ z + 0.5 * np.sum(dz.mu * v * v))
+        return float(0.5 * z @ dz.h @ z + f @ z + 0.5 * np.sum(self.w * v * v))
 
     def _alpha(self, s: np.ndarray, hz: np.ndarray, d: np.ndarray) -> float:
         dz = self.dz
@@ -366,8 +384,8 @@ class NumpyCommandGovernor:
             v = s + alpha * t
             on = v > 0.0
             return (
-                alpha * dhd + gd + float(np.sum(dz.mu[on] * t[on] * v[on])),
-                dhd + float(np.sum(dz.mu[on] * t[on] ** 2)),
+                alpha * dhd + gd + float(np.sum(self.w[on] * t[on] * v[on])),
+                dhd + float(np.sum(self.w[on] * t[on] ** 2)),
             )
 
         d0, _ = deriv(0.0)
@@ -403,15 +421,19 @@ class NumpyCommandGovernor:
         f = dz.fx @ x + dz.fr * r_star
         b = dz.b0 - dz.bx @ x + dz.br * r_star
         z = self.z if np.all(np.isfinite(self.z)) else np.zeros(dz.nz)
+        deadline = self.deadline
+        if dz.step_of.size:
+            late = (dz.step_of >= 0) & (dz.step_of >= deadline)
+            self.w = np.where(late, dz.mu_late, dz.mu)
         phi = self._phi(z, f, b)
         self.status = "budget"
         it = 0
         for it in range(1, self.max_iter + 1):  # noqa: B007 - it is reported
             s = dz.a @ z - b
-            act = (s > 0.0) & (dz.mu > 0.0)
+            act = (s > 0.0) & (self.w > 0.0)
             hz = dz.h @ z + f
-            grad = hz + dz.a[act].T @ (dz.mu[act] * s[act])
-            hess = dz.h + (dz.a[act].T * dz.mu[act]) @ dz.a[act]
+            grad = hz + dz.a[act].T @ (self.w[act] * s[act])
+            hess = dz.h + (dz.a[act].T * self.w[act]) @ dz.a[act]
             d = -np.linalg.solve(hess, grad)
             if -(grad @ d) <= 1e-13 * max(abs(phi), 1.0):
                 self.status = "converged"
@@ -427,6 +449,24 @@ class NumpyCommandGovernor:
                 break
         self.iterations = it
         self.z = z
+        if dz.step_of.size:
+            s = dz.a @ z - b
+            bad = (dz.step_of >= 0) & (s > self.deadline_tol)
+            settle = int(dz.step_of[bad].max()) + 1 if np.any(bad) else 0
+            met = not np.any(bad & (dz.step_of >= deadline))
+            if met:
+                tighten = 2
+                if self.hold > 0:
+                    self.hold -= 1
+                    tighten = 1
+                nxt = min(settle, deadline) - tighten
+            elif self.last_met:
+                self.hold = self.deadline_hold
+                nxt = deadline
+            else:
+                nxt = settle - 1 + self.deadline_grow
+            self.last_met = met
+            self.deadline = int(min(max(nxt, 0), self.max_deadline))
         return z
 
     def step(self, x: np.ndarray, r_star: float) -> float:

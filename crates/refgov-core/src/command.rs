@@ -33,6 +33,10 @@ use nalgebra::ComplexField;
 use crate::error::{check_finite, Error};
 use crate::sim::{Controller, Plant};
 
+/// Rank-one updates of the Newton matrix after which it is recomputed from scratch at the
+/// start of the next step (bounds the rounding the updates accumulate).
+const REBUILD_AFTER: usize = 4096;
+
 /// How the per-sample solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
@@ -179,6 +183,12 @@ pub struct CommandGovernor {
     m: Vec<f64>,
     /// The last solve's plan, kept before the warm-start shift.
     last_plan: Vec<f64>,
+    /// Newton matrix without the factorization: H plus the active rows' terms.
+    mfull: Vec<f64>,
+    /// The weight with which each row is currently included in `mfull`.
+    contrib: Vec<f64>,
+    /// Rank-one updates since `mfull` was last recomputed.
+    updates: usize,
 }
 
 fn check_len(name: &'static str, v: &[f64], want: usize) -> Result<(), Error> {
@@ -216,7 +226,7 @@ impl CommandGovernor {
             if data.mu_late.iter().any(|&v| v < 0.0) {
                 return Err(Error::Range("mu_late", "must be nonnegative"));
             }
-            if data.step_of.iter().any(|&j| j < -1 || j > 1 << 30) {
+            if data.step_of.iter().any(|j| !(-1..=1 << 30).contains(j)) {
                 return Err(Error::Range("step_of", "must be -1 or a sample index >= 0"));
             }
         }
@@ -299,6 +309,9 @@ impl CommandGovernor {
             active: alloc::vec![0; rows],
             m: alloc::vec![0.0; nz * nz],
             last_plan: alloc::vec![0.0; nz],
+            mfull: data.h.to_vec(),
+            contrib: alloc::vec![0.0; rows],
+            updates: 0,
         };
         // H must be positive definite: the Newton system relies on it.
         gov.m.copy_from_slice(&gov.h);
@@ -347,6 +360,7 @@ impl CommandGovernor {
         self.deadline = 0;
         self.last_met = true;
         self.hold = 0;
+        self.rebuild_newton_matrix();
         Ok(())
     }
 
@@ -405,6 +419,9 @@ impl CommandGovernor {
         if !self.z.iter().all(|v| v.is_finite()) {
             self.z.iter_mut().for_each(|v| *v = 0.0);
         }
+        if self.updates > REBUILD_AFTER {
+            self.rebuild_newton_matrix();
+        }
         let deadline = self.deadline;
         if !self.step_of.is_empty() {
             for i in 0..rows {
@@ -447,24 +464,10 @@ impl CommandGovernor {
                     *g += w * a;
                 }
             }
-            // Newton matrix H + sum over active rows of mu a a' (lower triangle).
-            for p in 0..nz {
-                let hp = &self.h[p * nz..p * nz + p + 1];
-                self.m[p * nz..p * nz + p + 1].copy_from_slice(hp);
-            }
-            for &i in &self.active[..n_act] {
-                let ai = &self.a[i * nz..(i + 1) * nz];
-                let mu = self.w[i];
-                for p in 0..nz {
-                    let w = mu * ai[p];
-                    if w != 0.0 {
-                        let row = &mut self.m[p * nz..p * nz + p + 1];
-                        for (mq, aq) in row.iter_mut().zip(&ai[..=p]) {
-                            *mq += w * aq;
-                        }
-                    }
-                }
-            }
+            // Newton matrix H + sum over active rows of w a a' (lower triangle), kept up to
+            // date by rank-one updates of the rows whose activity or weight changed.
+            self.sync_newton_matrix();
+            self.m.copy_from_slice(&self.mfull);
             if !cholesky(&mut self.m, nz, nz) {
                 status = CommandStatus::Stalled;
                 break;
@@ -480,7 +483,7 @@ impl CommandGovernor {
                 break;
             }
             let alpha = self.line_search();
-            if !(alpha > 0.0) {
+            if alpha.is_nan() || alpha <= 0.0 {
                 status = CommandStatus::Stalled;
                 break;
             }
@@ -570,6 +573,37 @@ impl CommandGovernor {
         decision
     }
 
+    /// Brings `mfull` to `H + sum_i contrib_i a_i a_i'` with `contrib_i = w_i` for the rows
+    /// active at the current iterate (`s_i > 0`) and 0 otherwise.
+    fn sync_newton_matrix(&mut self) {
+        let nz = self.nz;
+        for i in 0..self.rows {
+            let want = if self.s[i] > 0.0 { self.w[i] } else { 0.0 };
+            let delta = want - self.contrib[i];
+            if delta != 0.0 {
+                let ai = &self.a[i * nz..(i + 1) * nz];
+                for p in 0..nz {
+                    let wp = delta * ai[p];
+                    if wp != 0.0 {
+                        let row = &mut self.mfull[p * nz..p * nz + p + 1];
+                        for (mq, aq) in row.iter_mut().zip(&ai[..=p]) {
+                            *mq += wp * aq;
+                        }
+                    }
+                }
+                self.contrib[i] = want;
+                self.updates += 1;
+            }
+        }
+    }
+
+    /// Recomputes `mfull = H` with no active rows (drops the rounding of many updates).
+    fn rebuild_newton_matrix(&mut self) {
+        self.mfull.copy_from_slice(&self.h);
+        self.contrib.iter_mut().for_each(|c| *c = 0.0);
+        self.updates = 0;
+    }
+
     /// Exact line search along `dir` from `z`: the root of the derivative of the convex
     /// piecewise quadratic `phi(z + alpha dir)`, by safeguarded Newton steps on that
     /// piecewise linear, increasing derivative (at most `line_search` evaluations after the
@@ -602,7 +636,7 @@ impl CommandGovernor {
             (d1, d2)
         };
         let (d0, _) = deriv(self, 0.0);
-        if !(d0 < 0.0) {
+        if d0.is_nan() || d0 >= 0.0 {
             return 0.0;
         }
         let (mut lo, mut hi) = (0.0, 1.0);
