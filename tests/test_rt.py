@@ -238,3 +238,20 @@ def test_cli_rt_writes_the_json(tmp_path, capsys):
 def test_cli_rt_rejects_a_bad_length(capsys):
     assert main(["rt", "--seconds", "-1"]) == 2
     assert "--seconds" in capsys.readouterr().err
+
+
+def test_refused_settings_are_reported_and_the_loop_still_runs(loop_and_rows):
+    cl, _ = loop_and_rows
+    out = run_loop(
+        StageParams.ideal().as_dict(),
+        *_blocks(cl),
+        np.zeros(20),
+        realtime=True,
+        fifo_priority=100,
+        cpu=100_000,
+    )
+    assert out["rt"]["sched_fifo"]["status"] == "refused"
+    assert "1..=99" in out["rt"]["sched_fifo"]["detail"]
+    assert out["rt"]["cpu_affinity"]["status"] == "refused"
+    assert out["rt"]["mlockall"]["status"] == "not_requested"
+    assert out["timing"]["cycles"] + out["timing"]["misses"] == 20

@@ -300,3 +300,59 @@ fn bad_configuration_is_refused_with_a_name() {
         .unwrap();
     assert!(e.starts_with("governor"));
 }
+
+/// Records every force written and stalls the first read (so the impulse cycle overruns).
+struct Recording {
+    inner: SimStage,
+    forces: Vec<f64>,
+    stalled: bool,
+}
+
+impl Stage for Recording {
+    fn read_position(&mut self) -> f64 {
+        if !self.stalled {
+            self.stalled = true;
+            std::thread::sleep(std::time::Duration::from_micros(2500));
+        }
+        self.inner.read_position()
+    }
+    fn write_force(&mut self, force: f64) {
+        self.forces.push(force);
+        self.inner.write_force(force)
+    }
+    fn elapse(&mut self) {
+        self.inner.elapse()
+    }
+}
+
+#[test]
+fn a_skipped_period_holds_the_control_output_not_the_disturbance() {
+    let n = 10;
+    // A disturbance in every period: an executed cycle writes u + 100 N, a skipped period
+    // re-writes the held u alone.
+    let w = vec![100.0; n];
+    let cfg = LoopConfig {
+        realtime: true,
+        ..LoopConfig::default()
+    };
+    let mut lp = Loop::new(cfg, &pid(), None, w, vec![0.0; n]).unwrap();
+    let mut stage = Recording {
+        inner: SimStage::new(SimParams::ideal(M, TS)).unwrap(),
+        forces: Vec::new(),
+        stalled: false,
+    };
+    let c = lp.run(&mut stage);
+    assert!(c.misses >= 2, "{c:?}");
+    let log = lp.log();
+    assert_eq!(stage.forces.len(), n, "one write per period");
+    let mut held = 0.0;
+    for p in 0..n {
+        if log.executed[p] == 1 {
+            assert_eq!(stage.forces[p], log.u[p] + 100.0, "period {p}");
+            held = log.u[p];
+        } else {
+            assert_eq!(stage.forces[p], held, "period {p}");
+            assert_eq!(log.u[p], held);
+        }
+    }
+}
