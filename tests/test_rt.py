@@ -255,3 +255,16 @@ def test_refused_settings_are_reported_and_the_loop_still_runs(loop_and_rows):
     assert out["rt"]["cpu_affinity"]["status"] == "refused"
     assert out["rt"]["mlockall"]["status"] == "not_requested"
     assert out["timing"]["cycles"] + out["timing"]["misses"] == 20
+
+
+def test_realtime_and_fast_runs_compute_the_same_control():
+    """Timing changes nothing but timing: a real-time run without misses equals the fast run
+    bit for bit (a run that did miss a period is compared up to its first miss)."""
+    stage = StageParams.experiment()
+    fast = run("proposed2", stage, duration=0.3)
+    live = run("proposed2", stage, duration=0.3, realtime=True, spin=100e-6)
+    ran = live.trace["executed"] == 1
+    first_miss = int(np.argmin(ran)) if not np.all(ran) else ran.size
+    assert first_miss > 0 or live.timing["misses"] > 0
+    for key in ("y", "u", "r", "pos_true"):
+        assert np.array_equal(live.trace[key][:first_miss], fast.trace[key][:first_miss]), key
