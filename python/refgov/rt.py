@@ -147,7 +147,7 @@ def control_summary(
     pos = np.asarray(trace["pos_true"])
     u = np.asarray(trace["u"])
     n = y.size
-    starts = [first] if every is None else list(range(first, n, every))
+    starts = [first] if every is None else list(range(first, n, every)) or [first]
     ends = starts[1:] + [n]
     settle = [settling_samples(y[a:b], ts, tol) for a, b in zip(starts, ends, strict=True)]
     settle_true = [settling_samples(pos[a:b], ts, tol) for a, b in zip(starts, ends, strict=True)]
@@ -517,8 +517,29 @@ def _fmt_ns(d: dict[str, Any]) -> str:
 
 def _rt_command(args: argparse.Namespace) -> int:
     prog = "refgov rt"
-    if not (math.isfinite(args.seconds) and args.seconds > 0):
-        print(f"{prog}: error: --seconds: must be positive, got {args.seconds}", file=sys.stderr)
+    for name, value, ok in (
+        ("--every", args.every, math.isfinite(args.every) and args.every >= 1e-3),
+        ("--impulse", args.impulse, math.isfinite(args.impulse)),
+        (
+            "--python-seconds",
+            args.python_seconds,
+            args.python_seconds is None
+            or (math.isfinite(args.python_seconds) and args.python_seconds >= 0),
+        ),
+    ):
+        if not ok:
+            print(f"{prog}: error: {name}: invalid value {value!r}", file=sys.stderr)
+            return 2
+    try:
+        return _rt_run(args, prog)
+    except ValueError as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _rt_run(args: argparse.Namespace, prog: str) -> int:
+    if not (math.isfinite(args.seconds) and args.seconds >= 0.01):
+        print(f"{prog}: error: --seconds: must be >= 0.01, got {args.seconds}", file=sys.stderr)
         return 2
     if not (math.isfinite(args.spin_us) and 0 <= args.spin_us < 1000):
         msg = f"--spin-us: must be in [0, 1000), got {args.spin_us}"
@@ -605,11 +626,14 @@ def _rt_command(args: argparse.Namespace) -> int:
 
 
 def _control_line(c: dict[str, Any]) -> str:
+    def ms(v: float | None) -> str:
+        return "not settled" if v is None else f"{v * 1e3:.1f} ms"
+
     return (
-        f"  settling of the true position: first impulse {_ms(c['settling_true_s'])} ms, "
-        f"median {_ms(c.get('settling_true_median_s'))} ms; encoder samples (skipped periods "
-        f"unsettled): median {_ms(c.get('settling_median_s'))} ms; max |u| "
-        f"{c['max_abs_u']:.3f} N, samples above limit {c['samples_above_limit']}"
+        f"  settling of the true position: first impulse {ms(c['settling_true_s'])}, "
+        f"median {ms(c.get('settling_true_median_s', c['settling_true_s']))}; encoder samples "
+        f"(skipped periods unsettled): median {ms(c.get('settling_median_s', c['settling_s']))}"
+        f"; max |u| {c['max_abs_u']:.3f} N, samples above limit {c['samples_above_limit']}"
     )
 
 
