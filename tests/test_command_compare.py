@@ -1,0 +1,47 @@
+"""The planned command governor beside the paper's Proposed 2, the classic scalar governor
+and the single-constant command governor, on the defaults and other stages, impulses, limits.
+
+Measured (this test's cases, settling [ms] and ratio to the time-optimal bound):
+
+    case              bound   planned CG     Proposed 2     SRG            constant CG
+    default           39.08   39.18 (1.00)   93.79 (2.40)   93.79 (2.40)   172.2 (4.41)
+    impulse 50 N      19.15   19.27 (1.01)   28.27 (1.48)   28.27 (1.48)   160.1 (8.36)
+    impulse 150 N     59.13   63.12 (1.07)  147.92 (2.50)  147.92 (2.50)   158.4 (2.68)
+    u_lim 4 N         58.51   58.78 (1.00)  147.54 (2.52)  147.54 (2.52)   153.7 (2.63)
+    M 28 kg           38.00   38.21 (1.01)   92.92 (2.45)   92.92 (2.45)   156.2 (4.11)
+    PID 20 Hz         39.08   39.19 (1.00)   53.12 (1.36)   53.12 (1.36)    99.1 (2.54)
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from refgov.command import compare_methods
+from refgov.models import paper_loop
+
+CASES = {
+    "default": ({}, {}),
+    "impulse_50N": ({}, {"impulse": 50.0}),
+    "impulse_150N": ({}, {"impulse": 150.0}),
+    "u_lim_4N": ({}, {"u_lim": 4.0}),
+    "mass_28kg": ({"mass": 28.0}, {}),
+    "pid_20Hz": ({"pole_hz": 20.0}, {}),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_planned_governor_is_near_the_bound_and_beats_the_scalar_governors(case):
+    loop_kw, kw = CASES[case]
+    res = compare_methods(paper_loop(**loop_kw), **kw)
+    bound = res["time_optimal_s"]
+    m = res["methods"]
+    u_lim = kw.get("u_lim", 6.0)
+    for key, met in m.items():
+        assert met["max_abs_u"] <= u_lim * (1 + 1e-9), key
+        assert met["settling_s"] is not None, key
+        assert met["settling_s"] >= bound - 1e-6, key  # nobody beats the bound
+    planned = m["command"]["settling_s"]
+    assert m["command"]["ratio_to_bound"] <= 1.2
+    assert planned < m["proposed2"]["settling_s"]
+    assert planned < m["proposed2_srg"]["settling_s"]
+    assert planned < m["command_constant"]["settling_s"]
