@@ -113,9 +113,9 @@ def compare(repeat: int = 7) -> dict[str, float]:
     # The states as a controller would hand them over: one float64 array per sample.
     arr = [np.array(x) for x in inp.states]
     t_rust = best_per_call(lambda: step_all(rgov.step, arr), len(arr), repeat)
-    t_numpy = best_per_call(lambda: step_all(ngov.step, arr), len(arr), max(2, repeat // 2))
+    t_numpy = best_per_call(lambda: step_all(ngov.step, arr), len(arr), max(3, repeat // 2))
     t_sim_rust = best_per_call(lambda: rust_simulate(inp, rgov), 1, repeat * 5)
-    t_sim_numpy = best_per_call(lambda: numpy_simulate(inp, ngov), 1, max(2, repeat // 2))
+    t_sim_numpy = best_per_call(lambda: numpy_simulate(inp, ngov), 1, max(3, repeat // 2))
     return {
         "step_rust_s": t_rust,
         "step_numpy_s": t_numpy,
