@@ -173,6 +173,7 @@ pub struct CommandGovernor {
     // Workspace.
     z: Vec<f64>,
     hz: Vec<f64>,
+    hdir: Vec<f64>,
     t: Vec<f64>,
     f: Vec<f64>,
     b: Vec<f64>,
@@ -300,6 +301,7 @@ impl CommandGovernor {
             last_r: options.r0,
             z: alloc::vec![0.0; nz],
             hz: alloc::vec![0.0; nz],
+            hdir: alloc::vec![0.0; nz],
             t: alloc::vec![0.0; rows],
             f: alloc::vec![0.0; nz],
             b: alloc::vec![0.0; rows],
@@ -366,7 +368,7 @@ impl CommandGovernor {
 
     /// `L x` (x valid, checked by the caller).
     fn lx(&self, x: &[f64]) -> f64 {
-        self.l.iter().zip(x).map(|(a, b)| a * b).sum()
+        dot(&self.l, x)
     }
 
     /// Objective at `z`; fills `s` with `a z - b`.
@@ -375,18 +377,13 @@ impl CommandGovernor {
         let mut quad = 0.0;
         for i in 0..nz {
             let hi = &self.h[i * nz..(i + 1) * nz];
-            let hz: f64 = hi.iter().zip(self.z.iter()).map(|(a, b)| a * b).sum();
+            let hz = dot(hi, &self.z);
             quad += self.z[i] * (0.5 * hz + self.f[i]);
         }
         let mut pen = 0.0;
         for i in 0..self.rows {
             let ai = &self.a[i * nz..(i + 1) * nz];
-            let v = ai
-                .iter()
-                .zip(self.z.iter())
-                .map(|(a, b)| a * b)
-                .sum::<f64>()
-                - self.b[i];
+            let v = dot(ai, &self.z) - self.b[i];
             self.s[i] = v;
             if v > 0.0 {
                 pen += self.w[i] * v * v;
@@ -409,12 +406,11 @@ impl CommandGovernor {
         }
         for i in 0..nz {
             let fi = &self.fx[i * n..(i + 1) * n];
-            self.f[i] = fi.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() + self.fr[i] * r_star;
+            self.f[i] = dot(fi, x) + self.fr[i] * r_star;
         }
         for i in 0..rows {
             let bi = &self.bx[i * n..(i + 1) * n];
-            self.b[i] = self.b0[i] - bi.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
-                + self.br[i] * r_star;
+            self.b[i] = self.b0[i] - dot(bi, x) + self.br[i] * r_star;
         }
         if !self.z.iter().all(|v| v.is_finite()) {
             self.z.iter_mut().for_each(|v| *v = 0.0);
@@ -434,8 +430,15 @@ impl CommandGovernor {
             }
         }
         let mut phi = self.objective();
+        // hz = H z + f (the smooth part of the gradient); kept up to date along the steps,
+        // like s = a z - b, so an iteration needs only the products with the direction.
+        for k in 0..nz {
+            let hk = &self.h[k * nz..(k + 1) * nz];
+            self.hz[k] = dot(hk, &self.z) + self.f[k];
+        }
         let mut status = CommandStatus::Budget;
         let mut iterations = 0;
+        let mut retried = false;
         for it in 1..=self.options.max_iter {
             iterations = it;
             // s = a z - b for the current z (from the last objective evaluation).
@@ -447,15 +450,6 @@ impl CommandGovernor {
                 }
             }
             // hz = H z + f (the smooth part of the gradient), grad = hz + hinge terms.
-            for k in 0..nz {
-                let hk = &self.h[k * nz..(k + 1) * nz];
-                self.hz[k] = hk
-                    .iter()
-                    .zip(self.z.iter())
-                    .map(|(a, b)| a * b)
-                    .sum::<f64>()
-                    + self.f[k];
-            }
             self.grad.copy_from_slice(&self.hz);
             for &i in &self.active[..n_act] {
                 let w = self.w[i] * self.s[i];
@@ -469,6 +463,11 @@ impl CommandGovernor {
             self.sync_newton_matrix();
             self.m.copy_from_slice(&self.mfull);
             if !cholesky(&mut self.m, nz, nz) {
+                if self.updates > 0 && !retried {
+                    retried = true;
+                    self.rebuild_newton_matrix();
+                    continue;
+                }
                 status = CommandStatus::Stalled;
                 break;
             }
@@ -484,6 +483,13 @@ impl CommandGovernor {
             }
             let alpha = self.line_search();
             if alpha.is_nan() || alpha <= 0.0 {
+                if self.updates > 0 && !retried {
+                    // The rank-one updates may have rounded the direction off descent:
+                    // recompute the Newton matrix and try again (once per step).
+                    retried = true;
+                    self.rebuild_newton_matrix();
+                    continue;
+                }
                 status = CommandStatus::Stalled;
                 break;
             }
@@ -492,10 +498,20 @@ impl CommandGovernor {
             for k in 0..nz {
                 let dz = alpha * self.dir[k];
                 self.z[k] += dz;
+                self.hz[k] += alpha * self.hdir[k];
                 step = step.max(dz.abs());
                 size = size.max(self.z[k].abs());
             }
-            let new_phi = self.objective();
+            let mut pen = 0.0;
+            for i in 0..rows {
+                let v = self.s[i] + alpha * self.t[i];
+                self.s[i] = v;
+                if v > 0.0 {
+                    pen += self.w[i] * v * v;
+                }
+            }
+            let quad: f64 = (0..nz).map(|k| self.z[k] * (self.hz[k] + self.f[k])).sum();
+            let new_phi = 0.5 * (quad + pen);
             if !new_phi.is_finite() {
                 status = CommandStatus::Stalled;
                 break;
@@ -607,7 +623,8 @@ impl CommandGovernor {
     /// Exact line search along `dir` from `z`: the root of the derivative of the convex
     /// piecewise quadratic `phi(z + alpha dir)`, by safeguarded Newton steps on that
     /// piecewise linear, increasing derivative (at most `line_search` evaluations after the
-    /// bracket). Needs `s` (= a z - b), `hz` (= H z + f) and `dir`; fills `t` (= a dir).
+    /// bracket). Needs `s` (= a z - b), `hz` (= H z + f) and `dir`; fills `t` (= a dir) and
+    /// `hdir` (= H dir).
     /// Returns 0 when `dir` is not a descent direction.
     fn line_search(&mut self) -> f64 {
         let nz = self.nz;
@@ -615,13 +632,14 @@ impl CommandGovernor {
         let mut gd = 0.0;
         for k in 0..nz {
             let hk = &self.h[k * nz..(k + 1) * nz];
-            let hdk: f64 = hk.iter().zip(self.dir.iter()).map(|(a, b)| a * b).sum();
+            let hdk = dot(hk, &self.dir);
+            self.hdir[k] = hdk;
             dhd += self.dir[k] * hdk;
             gd += self.dir[k] * self.hz[k];
         }
         for i in 0..self.rows {
             let ai = &self.a[i * nz..(i + 1) * nz];
-            self.t[i] = ai.iter().zip(self.dir.iter()).map(|(a, b)| a * b).sum();
+            self.t[i] = dot(ai, &self.dir);
         }
         // d phi / d alpha and its slope at alpha.
         let deriv = |me: &Self, alpha: f64| -> (f64, f64) {
@@ -718,24 +736,44 @@ impl CommandGovernor {
     }
 }
 
+/// Dot product with four independent partial sums: the products of the solve are short
+/// (tens to hundreds of terms), and one running sum would make each wait for the last add.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for t in 0..4 {
+            acc[t] += x[t] * y[t];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 /// In-place Cholesky `M = G G'` of the leading `k x k` block (lower triangle, row stride
 /// `stride`). Returns false if the block is not numerically positive definite.
 fn cholesky(m: &mut [f64], k: usize, stride: usize) -> bool {
     for j in 0..k {
-        let mut diag = m[j * stride + j];
-        for p in 0..j {
-            diag -= m[j * stride + p] * m[j * stride + p];
-        }
+        let rj = &m[j * stride..j * stride + j];
+        let diag = m[j * stride + j] - dot(rj, rj);
         if diag.is_nan() || diag <= 0.0 || !diag.is_finite() {
             return false;
         }
         let gjj = ComplexField::sqrt(diag);
         m[j * stride + j] = gjj;
         for i in j + 1..k {
-            let mut v = m[i * stride + j];
-            for p in 0..j {
-                v -= m[i * stride + p] * m[j * stride + p];
-            }
+            let v = m[i * stride + j]
+                - dot(
+                    &m[i * stride..i * stride + j],
+                    &m[j * stride..j * stride + j],
+                );
             m[i * stride + j] = v / gjj;
         }
     }
@@ -745,10 +783,7 @@ fn cholesky(m: &mut [f64], k: usize, stride: usize) -> bool {
 /// Solves `G G' y = v` in place with the factor from [`cholesky`].
 fn cholesky_solve(m: &[f64], k: usize, stride: usize, v: &mut [f64]) {
     for i in 0..k {
-        let mut s = v[i];
-        for p in 0..i {
-            s -= m[i * stride + p] * v[p];
-        }
+        let s = v[i] - dot(&m[i * stride..i * stride + i], &v[..i]);
         v[i] = s / m[i * stride + i];
     }
     for i in (0..k).rev() {
