@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from refgov.models import rigid_body
 from refgov.optimal import time_optimal, time_optimal_settling
 
