@@ -48,6 +48,10 @@ impl Group {
     /// `(min, max)` over the group's rows of the slack `m' - h' x`; `(inf, -inf)` when empty.
     #[inline]
     fn slack_range(&self, n: usize, x: &[f64]) -> (f64, f64) {
+        // Most sets have no g = 0 rows: skip the empty group's folds.
+        if self.data.is_empty() {
+            return (f64::INFINITY, f64::NEG_INFINITY);
+        }
         let (mn, mx) = slack_kernel(&self.data, n, x);
         (fold_min(&mn), fold_max(&mx))
     }
