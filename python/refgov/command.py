@@ -45,6 +45,7 @@ from refgov.admissible import admissible_set
 from refgov.models import ClosedLoop, paper_loop
 
 __all__ = [
+    "RT_MAX_ITER",
     "CommandDesign",
     "NumpyCommandGovernor",
     "compare_methods",
@@ -116,6 +117,11 @@ class CommandDesign:
             "d": self.d,
             "u_lim": self.u_lim,
         }
+
+
+#: Newton iteration budget of the real-time operating point (``command_rt``): worst-case step
+#: under 100 us on the development machine, settling within 1.2 x the bound on every tested case.
+RT_MAX_ITER = 10
 
 
 def default_blocks() -> tuple[int, ...]:
@@ -620,6 +626,9 @@ def compare_methods(
     """Settling of the planned command governor beside the paper's Proposed 2, the classic
     scalar governor (rbar = previous reference) and the single-constant command governor.
 
+    ``command`` uses the default budget (60 Newton iterations per sample), ``command_rt`` the
+    real-time one (:data:`RT_MAX_ITER`).
+
     Returns ``{"time_optimal_s", "methods": {key: metrics dict + ratio_to_bound}}``; the bound
     is computed (:func:`refgov.optimal.time_optimal_settling`) unless given.
     """
@@ -636,10 +645,11 @@ def compare_methods(
         bound = time_optimal_settling(p.ap, p.bp, p.cp, impulse, u_lim, ts=p.ts)
     methods: dict[str, Any] = {}
     design = design_command_governor(cl, u_lim, admissible=aset, **(design_kw or {}))
-    trace = simulate_rust(cl, design, w, **(solver_kw or {}))
-    methods["command"] = _metrics(cl, trace, w, bound)
-    methods["command"]["budget_samples"] = int(np.sum(np.asarray(trace["status"]) == 1))
-    methods["command"]["max_iterations"] = int(np.max(trace["iterations"]))
+    for key, budget in (("command", {}), ("command_rt", {"max_iter": RT_MAX_ITER})):
+        trace = simulate_rust(cl, design, w, **{**(solver_kw or {}), **budget})
+        methods[key] = _metrics(cl, trace, w, bound)
+        methods[key]["budget_samples"] = int(np.sum(np.asarray(trace["status"]) == 1))
+        methods[key]["max_iterations"] = int(np.max(trace["iterations"]))
     methods["command_constant"] = _metrics(cl, simulate_constant_cg(cl, aset, w), w, bound)
     for key, kw in (("proposed2", {}), ("proposed2_srg", {"rbar": "previous"})):
         gov = build_governor(cl, aset, **kw)
