@@ -49,6 +49,7 @@ __all__ = [
     "CommandDesign",
     "NumpyCommandGovernor",
     "compare_methods",
+    "plot_comparison",
     "design_command_governor",
     "run_command_governor",
     "core_governor",
@@ -141,7 +142,7 @@ def design_command_governor(
     band_tol: float = 0.5e-6,
     band_weight: float = 1e3,
     terminal_weight: float = 1e4,
-    move_weight: float = 1e-6,
+    move_weight: float = 1e-2,
     error_weight: float = 1.0,
     smooth_weight: float = 0.0,
     rc_weight: float = 1.0,
@@ -658,3 +659,65 @@ def compare_methods(
     for v in methods.values():
         v.pop("trace", None)
     return {"time_optimal_s": bound, "methods": methods}
+
+
+def plot_comparison(
+    path: str, u_lim: float = 6.0, impulse: float = 100.0, samples: int = 200
+) -> None:
+    """Writes a PNG of error and controller output after the impulse for the time-optimal
+    witness, the planned command governor (60 and 10 iterations) and the paper's Proposed 2."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from refgov._core import simulate
+    from refgov.design import build_governor
+    from refgov.optimal import time_optimal
+
+    cl = paper_loop()
+    p = cl.plant
+    aset = admissible_set(cl, u_lim)[1]
+    w = np.zeros(samples)
+    w[0] = impulse
+    opt = time_optimal(p.ap, p.bp, p.cp, impulse, u_lim, ts=p.ts)
+    design = design_command_governor(cl, u_lim, admissible=aset)
+    full = simulate_rust(cl, design, w)
+    rt = simulate_rust(cl, design, w, max_iter=RT_MAX_ITER)
+    runs = {
+        f"planned CG ({_ms(cl, full, w)})": full,
+        f"planned CG, {RT_MAX_ITER} it ({_ms(cl, rt, w)})": rt,
+    }
+    p2 = simulate(**cl.sim_blocks(), w=w, r_star=0.0, governor=build_governor(cl, aset))
+    runs[f"Proposed 2 ({_ms(cl, p2, w)})"] = p2
+    t = np.arange(samples) * p.ts * 1e3
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    uo = np.zeros(samples)
+    uo[: min(samples, len(opt.u))] = opt.u[:samples]
+    yo = np.zeros(samples)
+    yo[: min(samples, len(opt.y))] = opt.y[:samples]
+    label = f"time-optimal bound ({opt.settling_s * 1e3:.1f} ms; an LP feasible input)"
+    ax1.plot(t, -yo * 1e6, "k--", lw=1, label=label)
+    ax2.step(t, uo, "k--", lw=1, where="post", label=label)
+    for name, tr in runs.items():
+        ax1.plot(t, -np.asarray(tr["y"]) * 1e6, lw=1.2, label=name)
+        ax2.step(t, tr["u"], lw=1.2, where="post", label=name)
+    for ax in (ax1,):
+        ax.axhspan(-1, 1, color="0.85", lw=0)
+    ax1.set_ylabel("error r* - y [um]")
+    ax1.set_ylim(-70, 10)
+    ax1.legend(fontsize=8)
+    ax2.set_ylabel("controller output u [N]")
+    ax2.set_xlabel("time after the impulse [ms]")
+    ax2.set_ylim(-1.2 * u_lim, 1.2 * u_lim)
+    ax1.set_title(f"{impulse:g} N impulse, |u| <= {u_lim:g} N, rigid body 14 kg, PID 10 Hz")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _ms(cl: ClosedLoop, trace: dict[str, Any], w: np.ndarray) -> str:
+    from refgov.metrics import evaluate
+
+    s = evaluate(cl.plant, trace, w).settling_s
+    return "not settled" if s is None else f"{s * 1e3:.1f} ms"
