@@ -438,13 +438,14 @@ fn main() {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
         let doc = format!(
-            "{{\n  \"cpu\": {},\n  \"cpus_allowed\": {},\n  \"sched_policy\": {},\n  \"unix_time\": {unix},\n  \"target_avx2\": {},\n  \"clock\": \"std::time::Instant (CLOCK_MONOTONIC), timings include the clock read\",\n  \"timer_overhead_median_ns\": {},\n  \"timer_overhead_p9999_ns\": {},\n  \"quick\": {},\n  \"total_wall_s\": {},\n  \"cases\": [\n{}\n  ]\n}}\n",
+            "{{\n  \"cpu\": {},\n  \"cpus_allowed\": {},\n  \"sched_policy\": {},\n  \"unix_time\": {unix},\n  \"target_avx2\": {},\n  \"clock\": \"std::time::Instant (CLOCK_MONOTONIC), timings include the clock read\",\n  \"timer_overhead_median_ns\": {},\n  \"timer_overhead_p9999_ns\": {},\n  \"timer_overhead_above_2us_fraction\": {},\n  \"quick\": {},\n  \"total_wall_s\": {},\n  \"cases\": [\n{}\n  ]\n}}\n",
             json_str(&cpu_model()),
             json_str(&proc_self("status", "Cpus_allowed_list")),
             json_str(&proc_self("sched", "policy")),
             cfg!(target_feature = "avx2"),
             json_num(timer_ns),
             json_num(overhead.quantile(0.9999)),
+            json_num(overhead.fraction_above(2000)),
             args.quick,
             json_num(total),
             records.join(",\n")
