@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from refgov import _core
+from refgov.admissible import admissible_set
 from refgov.command import (
     NumpyCommandGovernor,
     core_governor,
@@ -27,8 +28,13 @@ def loop():
 
 
 @pytest.fixture(scope="module")
-def design(loop):
-    return design_command_governor(loop, U_LIM)
+def aset(loop):
+    return admissible_set(loop, U_LIM)[1]
+
+
+@pytest.fixture(scope="module")
+def design(loop, aset):
+    return design_command_governor(loop, U_LIM, admissible=aset)
 
 
 @pytest.fixture(scope="module")
@@ -130,3 +136,25 @@ def test_constant_terminal_variant_still_keeps_the_limit(loop):
     tr = simulate_rust(loop, d, _impulse())
     assert np.max(np.abs(tr["u"])) <= LIMIT
     assert abs(tr["y"][-1]) < 2e-6
+
+
+@pytest.mark.parametrize("mass,gain", [(15.4, 1.0), (14.0, 0.9), (12.6, 1.0)])
+def test_model_mismatch_degrades_gracefully(loop, aset, design, mass, gain):
+    # Governor designed for the nominal 14 kg; the simulated stage has another mass or force
+    # constant. Measured: 46.1 / 51.3 / 40.2 ms (Proposed 2 on the same stages: 99 / 116 / 96).
+    from refgov.design import build_governor
+    from refgov.metrics import evaluate
+    from refgov.models import rigid_body
+
+    p = rigid_body(mass, 1e-3)
+    k = loop.controller
+    blocks = dict(ap=p.ap, bp=p.bp * gain, cp=p.cp, ac=k.ac, bc=k.bc, cc=k.cc, dc=k.dc)
+    w = _impulse(600)
+    tr = _core.simulate_command(**blocks, w=w, governor=core_governor(design), bw=p.bp)
+    assert np.max(np.abs(tr["u"])) <= LIMIT
+    mine = evaluate(p, {"x": tr["x"], "u": np.asarray(tr["u"]) * gain}, w).settling_s
+    p2 = _core.simulate(**blocks, w=w, governor=build_governor(loop, aset), bw=p.bp)
+    theirs = evaluate(p, {"x": p2["x"], "u": np.asarray(p2["u"]) * gain}, w).settling_s
+    assert mine is not None and theirs is not None
+    assert mine < 0.06
+    assert mine < 0.6 * theirs
