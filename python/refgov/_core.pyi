@@ -125,3 +125,94 @@ def run_loop(
     cycles, misses, overruns, late_wakeups, wall_s, mean_period_ns) and "rt" (what the OS
     granted for each optional real-time setting).
     """
+
+CommandStatus = Literal["converged", "budget", "stalled", "invalid_input"]
+
+class CommandDecision:
+    """The result of one command-governor step (refgov.command, docs/beyond.md)."""
+
+    @property
+    def r(self) -> float:
+        """Applied reference [m]."""
+    @property
+    def u(self) -> float:
+        """Controller output this reference gives under the model, L x + D r [N]."""
+    @property
+    def r_c(self) -> float:
+        """Last decision variable of the plan (the constant reference of a "constant" design)."""
+    @property
+    def cost(self) -> float:
+        """Objective of the plan used."""
+    @property
+    def iterations(self) -> int:
+        """Newton iterations used."""
+    @property
+    def status(self) -> CommandStatus:
+        """How the solve ended."""
+    @property
+    def deadline(self) -> int:
+        """Settling deadline of the plan (predicted samples from now)."""
+    @property
+    def meets_deadline(self) -> bool:
+        """Whether the plan meets its deadline."""
+
+class CommandGovernor:
+    """The planned command governor; matrices from
+    ``refgov.command.design_command_governor(...).core_kwargs()``."""
+
+    def __init__(
+        self,
+        h: ArrayLike,
+        fx: ArrayLike,
+        fr: ArrayLike,
+        a: ArrayLike,
+        b0: ArrayLike,
+        bx: ArrayLike,
+        br: ArrayLike,
+        mu: ArrayLike,
+        l_row: ArrayLike,
+        d: float,
+        u_lim: float,
+        *,
+        step_of: ArrayLike | None = None,
+        mu_late: ArrayLike | None = None,
+        max_iter: int = 60,
+        line_search: int = 30,
+        shift: int = 0,
+        r0: float = 0.0,
+        deadline_grow: int = 0,
+        deadline_hold: int = 4,
+        deadline_tol: float = 0.2,
+    ) -> None: ...
+    def step(self, x: ArrayLike, r_star: float) -> CommandDecision:
+        """One step for closed-loop state x (n,) and original reference r_star [m]."""
+    def plan(self) -> np.ndarray:
+        """The last plan (u blocks [N], then r_c [m] for a "constant" design)."""
+    def reset(self, r0: float = 0.0) -> None:
+        """Forget the past: plan zeroed, deadline 0, held reference r0 [m]."""
+    @property
+    def n(self) -> int: ...
+    @property
+    def nz(self) -> int: ...
+    @property
+    def rows(self) -> int: ...
+
+def simulate_command(
+    ap: ArrayLike,
+    bp: ArrayLike,
+    cp: ArrayLike,
+    ac: ArrayLike,
+    bc: ArrayLike,
+    cc: ArrayLike,
+    dc: float,
+    w: ArrayLike,
+    governor: CommandGovernor,
+    *,
+    r_star: float = 0.0,
+    bw: ArrayLike | None = None,
+    xp0: ArrayLike | None = None,
+    xc0: ArrayLike | None = None,
+) -> dict[str, np.ndarray]:
+    """Run len(w) samples of plant + controller + command governor (a copy, reset) in Rust,
+    no clipping. Returns arrays r, u, y, r_c, iterations, status (uint8 index into
+    CommandStatus), deadline, each (N,), and x (N, n)."""
