@@ -9,8 +9,8 @@ states of the 100 N impulse response from ``benches/data/paper.json``):
    ``refgov._core.simulate`` (one batched call) against a Python loop over the NumPy step.
 
 Usage: ``python bench/python_compare.py [--repeat 7] [--json FILE]``. Prints per-call times
-(best of ``--repeat`` timed batches, in us) and the ratios NumPy / Rust. Targets (issue 4):
-step >= 10x, batched simulation >= 100x.
+(best of ``--repeat`` rounds, the four timed in turn in each round) and the ratios NumPy / Rust.
+Targets (issue 4): step >= 10x, batched simulation >= 100x.
 """
 
 from __future__ import annotations
@@ -96,13 +96,21 @@ def step_all(step, states: list[np.ndarray]) -> None:
         step(x, 0.0)
 
 
-def best_per_call(fn, calls: int, repeat: int) -> float:
-    """Best over ``repeat`` batches of the time per call in seconds (``fn`` runs ``calls``)."""
-    best = np.inf
+def best_per_call(fns: dict, calls: dict, repeat: int) -> dict[str, float]:
+    """Best time per call (s) of each function over ``repeat`` rounds.
+
+    The functions are timed in turn within each round, so that a change in the machine's load
+    (it is shared) hits both sides of a ratio alike; each is run once untimed right before its
+    timed run, so that it meets warm caches rather than the other side's leftovers.
+    ``fns[k]()`` makes ``calls[k]`` calls.
+    """
+    best = dict.fromkeys(fns, np.inf)
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, (time.perf_counter() - t0) / calls)
+        for key, fn in fns.items():
+            fn()
+            t0 = time.perf_counter()
+            fn()
+            best[key] = min(best[key], (time.perf_counter() - t0) / calls[key])
     return best
 
 
@@ -112,20 +120,27 @@ def compare(repeat: int = 7) -> dict[str, float]:
     rgov, ngov = rust_governor(inp), numpy_governor(inp)
     # The states as a controller would hand them over: one float64 array per sample.
     arr = [np.array(x) for x in inp.states]
-    t_rust = best_per_call(lambda: step_all(rgov.step, arr), len(arr), repeat)
-    t_numpy = best_per_call(lambda: step_all(ngov.step, arr), len(arr), max(3, repeat // 2))
-    t_sim_rust = best_per_call(lambda: rust_simulate(inp, rgov), 1, repeat * 5)
-    t_sim_numpy = best_per_call(lambda: numpy_simulate(inp, ngov), 1, max(3, repeat // 2))
+    t = best_per_call(
+        {
+            "step_rust": lambda: step_all(rgov.step, arr),
+            "step_numpy": lambda: step_all(ngov.step, arr),
+            "sim_rust": lambda: [rust_simulate(inp, rgov) for _ in range(10)],
+            "sim_numpy": lambda: numpy_simulate(inp, ngov),
+        },
+        {"step_rust": len(arr), "step_numpy": len(arr), "sim_rust": 10, "sim_numpy": 1},
+        repeat,
+    )
     return {
-        "step_rust_s": t_rust,
-        "step_numpy_s": t_numpy,
-        "step_ratio": t_numpy / t_rust,
-        "sim_rust_s": t_sim_rust,
-        "sim_numpy_s": t_sim_numpy,
-        "sim_ratio": t_sim_numpy / t_sim_rust,
+        "step_rust_s": t["step_rust"],
+        "step_numpy_s": t["step_numpy"],
+        "step_ratio": t["step_numpy"] / t["step_rust"],
+        "sim_rust_s": t["sim_rust"],
+        "sim_numpy_s": t["sim_numpy"],
+        "sim_ratio": t["sim_numpy"] / t["sim_rust"],
         "states": len(arr),
         "sim_samples": SIM_SAMPLES,
         "rows": len(inp.g),
+        "repeat": repeat,
     }
 
 
