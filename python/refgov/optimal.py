@@ -44,7 +44,8 @@ class OptimalResult:
         samples: smallest whole number of samples N with the band kept from ``N Ts`` on.
         inner_settling_s: settling time [s] certified by the inner (sufficient) problem, or
             ``None`` when not computed (not a polynomial intersample path).
-        u: (K,) a witness input sequence [N] for ``samples`` (relaxed problem), ``|u| <= u_lim``.
+        u: (K,) a witness input sequence [N] for ``samples`` (relaxed problem), ``|u| <= u_lim``,
+            the one of least ``sum |u|`` among the feasible ones.
         y: (K + 1,) its sampled output [m].
     """
 
@@ -125,7 +126,9 @@ class _Problem:
             g[j + 1, :, j] += self.bp
         return f, g
 
-    def feasible(self, n_settle: int, frac: float, inner: bool) -> np.ndarray | None:
+    def feasible(
+        self, n_settle: int, frac: float, inner: bool, least_effort: bool = False
+    ) -> np.ndarray | None:
         """Witness u (length K) if the band can hold from ``(n_settle - 1 + frac) Ts`` on.
 
         ``frac`` in [0, 1]: 1 means from sample ``n_settle`` on; smaller values add the part
@@ -190,14 +193,28 @@ class _Problem:
         eq_b = -(self.ap - np.eye(self.n)) @ f[k]
         scale = 1.0 / np.maximum(np.max(np.abs(eq_a), axis=1), 1e-300)
         eq_a, eq_b = eq_a * scale[:, None], eq_b * scale
+        bounds = [(0.0, 0.0) if j < self.delay else (-self.u_lim, self.u_lim) for j in range(k)]
+        bounds.append((-self.u_lim, self.u_lim))
+        a_ub, b_ub = np.array(rows_a), np.array(rows_b)
+        cost = np.zeros(k + 1)
+        if least_effort:
+            # A readable witness: among the feasible inputs the one of least sum |u_j|
+            # (t_j >= +-u_j), which removes the arbitrary chatter a pure feasibility LP leaves.
+            eye = np.hstack([np.eye(k), np.zeros((k, 1))])
+            a_ub = np.block(
+                [[a_ub, np.zeros((a_ub.shape[0], k))], [eye, -np.eye(k)], [-eye, -np.eye(k)]]
+            )
+            b_ub = np.concatenate([b_ub, np.zeros(2 * k)])
+            eq_a = np.hstack([eq_a, np.zeros((eq_a.shape[0], k))])
+            bounds += [(0.0, self.u_lim)] * k
+            cost = np.concatenate([cost, np.ones(k)])
         res = linprog(
-            np.zeros(k + 1),
-            A_ub=np.array(rows_a),
-            b_ub=np.array(rows_b),
+            cost,
+            A_ub=a_ub,
+            b_ub=b_ub,
             A_eq=eq_a,
             b_eq=eq_b,
-            bounds=[(0.0, 0.0) if j < self.delay else (-self.u_lim, self.u_lim) for j in range(k)]
-            + [(-self.u_lim, self.u_lim)],
+            bounds=bounds,
             method="highs",
             options={"primal_feasibility_tolerance": 1e-9},
         )
@@ -287,7 +304,7 @@ def time_optimal(
         return f_hi
 
     frac = frac_search(False, n_settle)
-    u = prob.feasible(n_settle, 1.0, inner=False)
+    u = prob.feasible(n_settle, 1.0, inner=False, least_effort=True)
     assert u is not None
     f, g = prob.matrices(len(u))
     y = np.array([cp @ (f[j] + g[j] @ u) for j in range(len(u) + 1)])
