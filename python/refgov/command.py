@@ -694,7 +694,8 @@ def plot_comparison(
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     uo = np.zeros(samples)
     uo[: min(samples, len(opt.u))] = opt.u[:samples]
-    yo = np.zeros(samples)
+    # After the witness horizon the stage rests where the witness left it.
+    yo = np.full(samples, opt.y[-1])
     yo[: min(samples, len(opt.y))] = opt.y[:samples]
     label = f"time-optimal bound ({opt.settling_s * 1e3:.1f} ms; an LP feasible input)"
     ax1.plot(t, -yo * 1e6, "k--", lw=1, label=label)
