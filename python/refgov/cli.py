@@ -89,7 +89,7 @@ def add_reproduce_parser(subparsers: Any) -> None:
 
 
 def _ms(v: float | None) -> str:
-    return "not settled" if v is None else f"{v * 1e3:.1f}"
+    return "not settled" if v is None else f"{v * 1e3:.2f}"
 
 
 def _num(v: float | None, scale: float = 1.0, fmt: str = ".2f") -> str:
@@ -100,10 +100,11 @@ def _num(v: float | None, scale: float = 1.0, fmt: str = ".2f") -> str:
 
 
 def format_table(study: Any) -> str:
-    """The printed table: every method beside the paper's figures."""
-    from refgov.study import LABELS, PAPER
+    """The printed table: every method beside the paper's figures and the time-optimal bound."""
+    from refgov.study import BOUND_LABEL, LABELS, PAPER
 
     p = study.params
+    w = 38  # method column
     bw = study.loop.bandwidth_hz()
     lines = [
         f"refgov reproduce: M = {p.mass:g} kg, PID poles at {p.pole_hz:g} Hz "
@@ -115,15 +116,24 @@ def format_table(study: Any) -> str:
         f"A_p^-1 b_p w: {study.kappa_paper['kappa']}), rows {study.raw.raw_count} raw -> "
         f"{study.rows.rows} after pruning",
         "",
-        f"{'method':36s} {'settling':>11s} {'paper sim':>9s} {'paper exp':>9s} "
-        f"{'peak |e|':>9s} {'max |u|':>9s}",
-        f"{'':36s} {'[ms]':>11s} {'[ms]':>9s} {'[ms]':>9s} {'[um]':>9s} {'[N]':>9s}",
+        f"{'method':{w}s} {'settling':>11s} {'/ bound':>7s} {'paper sim':>9s} "
+        f"{'paper exp':>9s} {'peak |e|':>9s} {'max |u|':>9s}",
+        f"{'':{w}s} {'[ms]':>11s} {'[-]':>7s} {'[ms]':>9s} {'[ms]':>9s} {'[um]':>9s} {'[N]':>9s}",
     ]
+    bound = study.time_optimal_s
+    if bound is not None:
+        wit = study.witness_metrics()
+        lines.append(
+            f"{BOUND_LABEL:{w}s} {_ms(bound):>11s} {'1':>7s} {'':>9s} {'':>9s} "
+            f"{_num(wit.peak_error_m, 1e6, '.1f'):>9s} {_num(wit.max_abs_u):>9s}"
+        )
     for key, res in study.methods.items():
         sim, exp = PAPER.get(key, (None, None))
         m = res.metrics
+        ratio = study.ratio_to_bound(key)
         lines.append(
-            f"{LABELS.get(key, key):36s} {_ms(m.settling_s):>11s} "
+            f"{LABELS.get(key, key):{w}s} {_ms(m.settling_s):>11s} "
+            f"{'' if ratio is None else f'{ratio:.3f}':>7s} "
             f"{'' if sim is None else f'{sim * 1e3:.3g}':>9s} "
             f"{'' if exp is None else f'{exp * 1e3:.3g}':>9s} "
             f"{_num(m.peak_error_m, 1e6, '.1f'):>9s} {_num(m.max_abs_u):>9s}"
@@ -133,8 +143,25 @@ def format_table(study: Any) -> str:
         "",
         f"Proposed 2: {prop2.extra['samples_over_limit']} samples with |u| > u_lim, "
         f"{prop2.extra['fallback_samples']} fallback samples, no clipping in the loop.",
-        "Settling: last instant with |r* - y(t)| >= tol, y(t) evaluated between samples.",
     ]
+    if "command" in study.methods:
+        c, c_rt = study.methods["command"], study.methods["command_rt"]
+        lines += [
+            f"Planned command governor: {c.extra['samples_over_limit']} samples with "
+            f"|u| > u_lim, no clipping, at most {c.extra['max_iterations']} Newton iterations",
+            f"  per sample; the RT setting hit its {c_rt.extra['max_iterations']}-iteration "
+            f"budget in {c_rt.extra['budget_samples']} samples.",
+        ]
+    if bound is not None:
+        lines += [
+            "Bound: no input sequence with |u| <= u_lim settles faster (LP over every input "
+            "from sample 1 on,",
+            "  no controller structure; peak |e| and max |u| of one witness). A ratio below 1 "
+            "needs |u| > u_lim.",
+        ]
+    elif study.bound_note:
+        lines.append(study.bound_note)
+    lines.append("Settling: last instant with |r* - y(t)| >= tol, y(t) evaluated between samples.")
     return "\n".join(lines)
 
 

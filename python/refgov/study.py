@@ -16,7 +16,16 @@ proposed2_positive_only    only positive denominators of eq. (22) count
 proposed2_fallback_hold    sign-aware, hold the last reference when no alpha is admissible
 proposed2_fallback_rbar    sign-aware, apply alpha = 0 (r = rbar) when none is admissible
 proposed2_srg              classic scalar governor: rbar = last applied reference
+command                    planned command governor (issue 6, docs/beyond.md), 60 iterations
+command_rt                 ... real-time budget, :data:`refgov.command.RT_MAX_ITER` iterations
+command_constant           command governor with one constant reference (``clamp(r*, R(x))``)
 ========================== ============================================================
+
+Besides the methods, :attr:`Study.bound` holds the time-optimal bound
+(:func:`refgov.optimal.time_optimal`): the smallest settling time any input sequence with
+``|u| <= u_lim`` can reach after the impulse (no controller structure), the yardstick of the
+``ratio_to_bound`` of every method. ``run_study(..., beyond=False)`` skips the bound and the
+three command governors (``variants=False`` keeps them).
 """
 
 from __future__ import annotations
@@ -27,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from refgov import command as cg
 from refgov._core import simulate
 from refgov.admissible import (
     AdmissibleSet,
@@ -37,6 +47,7 @@ from refgov.admissible import (
 from refgov.design import build_governor
 from refgov.metrics import Metrics, evaluate, settling_time
 from refgov.models import ClosedLoop, ParameterError, paper_loop
+from refgov.optimal import OptimalResult, time_optimal
 
 __all__ = [
     "PAPER",
@@ -67,7 +78,13 @@ LABELS: dict[str, str] = {
     "proposed2_fallback_hold": "RG, fallback hold",
     "proposed2_fallback_rbar": "RG, fallback rbar",
     "proposed2_srg": "RG, rbar = previous r (SRG)",
+    "command": "Planned command governor",
+    "command_rt": f"Planned CG, {cg.RT_MAX_ITER} iterations (RT)",
+    "command_constant": "CG, one constant reference",
 }
+
+#: Label of the time-optimal bound in the table and the figures.
+BOUND_LABEL = "time-optimal bound (LP), |u| <= u_lim"
 
 
 @dataclass(frozen=True)
@@ -152,9 +169,54 @@ class Study:
     kappa_paper: dict[str, Any]
     methods: dict[str, MethodResult]
     w: np.ndarray
+    bound: OptimalResult | None = None
+    bound_note: str | None = None
+
+    @property
+    def time_optimal_s(self) -> float | None:
+        """The time-optimal bound [s], or None when not computed."""
+        return None if self.bound is None else float(self.bound.settling_s)
+
+    def ratio_to_bound(self, key: str) -> float | None:
+        """Settling time of method ``key`` over the bound (None if either is missing or 0)."""
+        s, b = self.methods[key].metrics.settling_s, self.time_optimal_s
+        return None if s is None or not b else float(s / b)
+
+    def bound_trace(self, samples: int | None = None) -> dict[str, np.ndarray] | None:
+        """The bound's witness input (least ``sum |u|`` among the inputs that settle in
+        ``bound.samples`` samples) as a run of the plant alone, padded with ``u = 0`` (the
+        stage is at rest after the witness's horizon): ``u`` [N], ``x`` (plant states), ``y``
+        [m], ``samples`` long (default: the study's). None without a bound."""
+        if self.bound is None:
+            return None
+        n_s = self.params.steps if samples is None else int(samples)
+        p = self.loop.plant
+        u = np.zeros(n_s)
+        k = min(n_s, len(self.bound.u))
+        u[:k] = self.bound.u[:k]
+        w = np.zeros(n_s)
+        m = min(n_s, len(self.w))
+        w[:m] = self.w[:m]
+        x = np.zeros((n_s, p.n))
+        for j in range(n_s - 1):
+            x[j + 1] = p.ap @ x[j] + p.bp * (u[j] + w[j])
+        return {"u": u, "x": x, "y": x @ np.asarray(p.cp), "w": w}
+
+    def witness_metrics(self) -> Metrics:
+        """Settling, peak error and max |u| of the bound's witness (its settling is up to one
+        sample above the bound: the witness is for whole samples)."""
+        tr = self.bound_trace()
+        if tr is None:
+            raise ValueError("bound: not computed")
+        return evaluate(self.loop.plant, tr, tr["w"], 0.0, tol=self.params.tol)
 
     def to_json(self) -> dict[str, Any]:
         """The ``--json`` document (schema in docs/reproduce.md)."""
+        methods = {}
+        for k, r in self.methods.items():
+            methods[k] = r.summary()
+            methods[k]["ratio_to_bound"] = self.ratio_to_bound(k)
+        bound = self.bound
         return {
             "parameters": asdict(self.params),
             "kappa": self.raw.kappa,
@@ -170,7 +232,19 @@ class Study:
             "paper_settling_s": {
                 k: {"simulation": v[0], "experiment": v[1]} for k, v in PAPER.items()
             },
-            "methods": {k: r.summary() for k, r in self.methods.items()},
+            "time_optimal_s": self.time_optimal_s,
+            "time_optimal": None
+            if bound is None
+            else {
+                "settling_s": float(bound.settling_s),
+                "samples": int(bound.samples),
+                "inner_settling_s": bound.inner_settling_s,
+                "witness": self.witness_metrics().as_dict(),
+                "delay_samples": _BOUND_DELAY,
+                "tail_samples": _BOUND_TAIL,
+            },
+            "time_optimal_note": self.bound_note,
+            "methods": methods,
         }
 
 
@@ -204,14 +278,86 @@ def _run(
     return MethodResult(key=key, label=LABELS.get(key, key), metrics=m, trace=trace, extra=extra)
 
 
+def _run_traced(
+    key: str, cl: ClosedLoop, w: np.ndarray, params: StudyParams, trace: dict[str, Any]
+) -> MethodResult:
+    """Metrics of a run simulated outside ``simulate`` (the command governors; no clipping,
+    so the plant input is the controller output ``u``)."""
+    trace = {k: np.asarray(v) for k, v in trace.items()}
+    m = evaluate(cl.plant, trace, w, 0.0, tol=params.tol)
+    u = trace["u"]
+    xp = trace["x"][:, : cl.plant.n]
+    status = trace["status"]
+    extra: dict[str, Any] = {
+        "settling_sample_resolution_s": settling_time(
+            cl.plant, xp, u + w, 0.0, params.tol, intersample=False
+        ),
+        "max_abs_u_cmd": float(np.max(np.abs(u))),
+        "samples_over_limit": int(np.sum(np.abs(u) > params.u_lim * (1.0 + 1e-9))),
+        "clipped": False,
+    }
+    if "iterations" in trace:  # planned command governor: Newton iterations, CommandStatus
+        it = trace["iterations"]
+        extra["max_iterations"] = int(np.max(it))
+        extra["mean_iterations"] = float(np.mean(it))
+        extra["budget_samples"] = int(np.sum(status == 1))
+        extra["stalled_samples"] = int(np.sum(status == 2))
+        extra["invalid_samples"] = int(np.sum(status == 3))
+    else:  # constant-reference CG: 1 = no constant reference admissible, current-sample rule
+        extra["fallback_samples"] = int(np.sum(status == 1))
+    return MethodResult(key=key, label=LABELS.get(key, key), metrics=m, trace=trace, extra=extra)
+
+
+# Settings of the bound (those of refgov.optimal's defaults, reported in the JSON).
+_BOUND_DELAY = 1
+_BOUND_TAIL = 40
+_BOUND_CACHE: dict[tuple[Any, ...], OptimalResult] = {}
+
+
+def _time_optimal(cl: ClosedLoop, params: StudyParams) -> OptimalResult:
+    """:func:`refgov.optimal.time_optimal` for the study's plant, cached per process (it is
+    the slowest part of the study, about 1-3 s of LPs, and depends only on the plant and on
+    impulse, u_lim, tol, ts)."""
+    p = cl.plant
+    key = (
+        np.asarray(p.ap).tobytes(),
+        np.asarray(p.bp).tobytes(),
+        np.asarray(p.cp).tobytes(),
+        float(params.impulse),
+        float(params.u_lim),
+        float(params.tol),
+        float(params.ts),
+    )
+    if key not in _BOUND_CACHE:
+        if len(_BOUND_CACHE) > 64:
+            _BOUND_CACHE.clear()
+        _BOUND_CACHE[key] = time_optimal(
+            p.ap,
+            p.bp,
+            p.cp,
+            params.impulse,
+            params.u_lim,
+            params.tol,
+            params.ts,
+            tail=_BOUND_TAIL,
+            delay=_BOUND_DELAY,
+        )
+    return _BOUND_CACHE[key]
+
+
 def run_study(
-    params: StudyParams | None = None, variants: bool = True, loop: ClosedLoop | None = None
+    params: StudyParams | None = None,
+    variants: bool = True,
+    loop: ClosedLoop | None = None,
+    beyond: bool = True,
 ) -> Study:
     """Runs every method for ``params`` (default: the paper's setting).
 
     ``loop`` replaces the paper's rigid-body loop by any closed loop (for example a stage model
     with a resonance, :meth:`refgov.models.Plant.from_continuous`); ``params.mass`` and
     ``params.pole_hz`` are then not used and ``params.ts`` must equal the loop's sample period.
+    ``beyond`` adds the time-optimal bound and the command governors of issue 6 (``command``,
+    ``command_rt``, ``command_constant``); ``variants`` the open variants of Table I.
     """
     params = (params or StudyParams()).validate()
     if loop is None:
@@ -248,4 +394,28 @@ def run_study(
         add("proposed2_fallback_hold", governor=build_governor(cl, rows, fallback="hold", **gov))
         add("proposed2_fallback_rbar", governor=build_governor(cl, rows, fallback="rbar", **gov))
         add("proposed2_srg", governor=build_governor(cl, rows, rbar="previous", **gov))
-    return Study(params=params, loop=cl, raw=raw, rows=rows, kappa_paper=kp, methods=methods, w=w)
+    bound: OptimalResult | None = None
+    note: str | None = None
+    if beyond:
+        design = cg.design_command_governor(cl, params.u_lim, admissible=rows)
+        for key, budget in (("command", 60), ("command_rt", cg.RT_MAX_ITER)):
+            trace = cg.simulate_rust(cl, design, w, max_iter=budget)
+            methods[key] = _run_traced(key, cl, w, params, trace)
+        methods["command_constant"] = _run_traced(
+            "command_constant", cl, w, params, cg.simulate_constant_cg(cl, rows, w)
+        )
+        try:
+            bound = _time_optimal(cl, params)
+        except ValueError as err:  # e.g. no real logarithm of the sample map: report, go on
+            note = f"time-optimal bound not computed: {err}"
+    return Study(
+        params=params,
+        loop=cl,
+        raw=raw,
+        rows=rows,
+        kappa_paper=kp,
+        methods=methods,
+        w=w,
+        bound=bound,
+        bound_note=note,
+    )
