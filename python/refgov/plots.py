@@ -3,7 +3,9 @@
 Fig. 3: Conventional 1 vs Proposed 1; Fig. 5: Conventional 2 vs Proposed 2. Panels: (a) the
 reference applied to the loop [um], (b) the position error ``r* - y`` [um] on the continuous
 time axis (intersample path), with the settling band, (c) the controller output [N] (ZOH
-stairs) with the limit, (d, Fig. 5 only) alpha of Proposed 2.
+stairs) with the limit, (d, Fig. 5 only) alpha of Proposed 2. Fig. 5 also marks the
+time-optimal bound (and the error of one input that reaches it, thin grey) in panel (b).
+:func:`figure_beyond` compares Proposed 2, the planned command governor and the bound.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np  # noqa: E402
 from refgov.metrics import intersample_error  # noqa: E402
 from refgov.study import MethodResult, Study  # noqa: E402
 
-__all__ = ["figure3", "figure5", "save_figures"]
+__all__ = ["figure3", "figure5", "figure_beyond", "save_figures"]
 
 _STYLE = {
     "conventional": {"color": "tab:blue", "ls": "-", "lw": 1.2},
@@ -43,6 +45,33 @@ def _label(res: MethodResult) -> str:
     s = res.metrics.settling_s
     settle = "not settled" if s is None else f"{s * 1e3:.1f} ms"
     return f"{res.label.split(' (')[0]} (settling {settle})"
+
+
+_BOUND_STYLE = {"color": "0.45", "lw": 0.9, "ls": "--"}
+
+
+def _witness_error(study: Study, n_show: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Intersample error path of the bound's witness over ``n_show`` samples."""
+    tr = study.bound_trace(n_show)
+    if tr is None:
+        return None
+    return intersample_error(study.loop.plant, tr["x"], tr["u"] + tr["w"], 0.0, sub=20)
+
+
+def _draw_bound(study: Study, ax: plt.Axes, n_show: int, path: bool = True) -> None:
+    """The bound on an error panel: a vertical marker at its settling time and (``path``) the
+    error of one input that reaches it, thin grey."""
+    b = study.time_optimal_s
+    if b is None:
+        return
+    if path:
+        te, e = _witness_error(study, n_show)
+        ax.plot(
+            te * 1e3, e * 1e6, color="0.55", lw=0.8, zorder=1, label="an input at the bound (LP)"
+        )
+    ax.axvline(
+        b * 1e3, **_BOUND_STYLE, label=f"time-optimal bound, |u| <= u_lim ({b * 1e3:.1f} ms)"
+    )
 
 
 def _figure(
@@ -80,6 +109,8 @@ def _figure(
                     ms=4.5,
                     label="fallback (no admissible alpha)",
                 )
+    if keys[1] == "proposed2":
+        _draw_bound(study, axes[1], n_show)
     tol_um = study.params.tol * 1e6
     axes[1].axhspan(-tol_um, tol_um, color="0.85", zorder=0, label=f"+-{tol_um:g} um band")
     limited = keys[1] != "proposed1"
@@ -127,13 +158,105 @@ def figure5(study: Study, t_end: float = 0.25) -> plt.Figure:
     return _figure(study, ("conventional2", "proposed2"), t_end, title, with_alpha=True)
 
 
+def figure_beyond(study: Study, t_end: float | None = None) -> plt.Figure:
+    """Proposed 2 vs the planned command governor vs the time-optimal bound (issue 6).
+
+    Panels: (a) reference, (b) position error, (c) the same error near the band, (d)
+    controller output with the limit. The bound is drawn as one input sequence that reaches it
+    (the LP's least-effort witness; not a governor, so it has no reference) and a vertical
+    marker at the bound's settling time.
+    """
+    p = study.params
+    ts = p.ts
+    keys = [k for k in ("proposed2", "command") if k in study.methods]
+    if t_end is None:
+        s = [study.methods[k].metrics.settling_s for k in keys] + [study.time_optimal_s]
+        longest = max([v for v in s if v is not None] + [0.0])
+        t_end = float(min(p.duration, max(0.1, 1.2 * longest)))
+    n_show = min(p.steps, int(round(t_end / ts)))
+    t_ms = np.arange(n_show) * ts * 1e3
+    fig, axes = plt.subplots(4, 1, figsize=(7.0, 8.6), sharex=True)
+    styles = {
+        "proposed2": {"color": "tab:red", "ls": "-", "lw": 1.2},
+        "command": {"color": "tab:green", "ls": "-", "lw": 1.3},
+    }
+    b = study.time_optimal_s
+    if b is not None:
+        tr = study.bound_trace(n_show)
+        te, e = _witness_error(study, n_show)
+        lab = f"time-optimal bound ({b * 1e3:.1f} ms): an input that reaches it (LP)"
+        wit = {"color": "0.3", "lw": 1.0, "ls": "--"}
+        # The witness is a plant input, not a governor: it has no reference (panel a).
+        axes[1].plot(te * 1e3, e * 1e6, **wit, label=lab)
+        axes[2].plot(te * 1e3, e * 1e6, **wit)
+        _stairs(axes[3], t_ms, tr["u"], ts * 1e3, **wit)
+        for ax in axes[1:3]:
+            ax.axvline(b * 1e3, color="0.3", lw=0.8, ls=":")
+    for key in keys:
+        res = study.methods[key]
+        st = styles[key]
+        ratio = study.ratio_to_bound(key)
+        lab = _label(res).replace(")", "" if ratio is None else f", {ratio:.3f} x bound)")
+        _stairs(axes[0], t_ms, np.asarray(res.trace["r"])[:n_show] * 1e6, ts * 1e3, **st, label=lab)
+        te, e = _error_path(study, res)
+        sel = te < n_show * ts
+        axes[1].plot(te[sel] * 1e3, e[sel] * 1e6, **st, label=lab)
+        axes[2].plot(te[sel] * 1e3, e[sel] * 1e6, **st, label=lab)
+        _stairs(axes[3], t_ms, np.asarray(res.trace["u"])[:n_show], ts * 1e3, **st, label=lab)
+        s = res.metrics.settling_s
+        if s is not None and s < t_end:
+            for ax in axes[1:3]:
+                ax.axvline(s * 1e3, color=st["color"], lw=0.8, ls=":")
+    tol_um = p.tol * 1e6
+    for ax in axes[1:3]:
+        ax.axhspan(-tol_um, tol_um, color="0.85", zorder=0, label=f"+-{tol_um:g} um band")
+    axes[2].set_ylim(-5 * tol_um, 5 * tol_um)
+    lim_kw = {"color": "k", "lw": 0.8, "ls": "-."}
+    axes[3].axhline(p.u_lim, **lim_kw, label=f"u_lim = +-{p.u_lim:g} N")
+    axes[3].axhline(-p.u_lim, **lim_kw)
+    axes[3].set_ylim(-1.35 * p.u_lim, 1.35 * p.u_lim)
+    axes[0].set_ylabel("(a) reference r\n[um]")
+    axes[1].set_ylabel("(b) position error\nr* - y [um]")
+    axes[2].set_ylabel(f"(c) error near the\nband [um] (+-{5 * tol_um:g})")
+    axes[3].set_ylabel("(d) controller\noutput u [N]")
+    # One legend for the runs, in the empty lower right of panel (b); (c), (d) name only the
+    # band and the limit, so that no legend covers the saturated stretches of u.
+    axes[1].legend(loc="lower right", fontsize=7, framealpha=0.9)
+    for ax, word, loc in ((axes[2], "band", "lower right"), (axes[3], "u_lim", "center left")):
+        handles, labels = ax.get_legend_handles_labels()
+        keep = [i for i, lab in enumerate(labels) if word in lab][:1]
+        ax.legend(
+            [handles[i] for i in keep],
+            [labels[i] for i in keep],
+            loc=loc,
+            fontsize=7,
+            framealpha=0.9,
+        )
+    for ax in axes:
+        ax.grid(True, lw=0.4, alpha=0.6)
+    axes[-1].set_xlabel("time [ms] (impulse at 0)")
+    axes[-1].set_xlim(0, t_end * 1e3)
+    fig.suptitle(
+        "Beyond the paper: Proposed 2, planned command governor, time-optimal bound\n"
+        f"impulse {p.impulse:g} N, M = {p.mass:g} kg, PID poles {p.pole_hz:g} Hz, "
+        f"u_lim = {p.u_lim:g} N",
+        fontsize=9.5,
+    )
+    fig.tight_layout()
+    return fig
+
+
 def save_figures(study: Study, out_dir: str | Path, dpi: int = 130) -> list[Path]:
-    """Writes ``fig3_conv1_vs_prop1.png`` and ``fig5_conv2_vs_prop2.png``; returns the paths."""
+    """Writes ``fig3_conv1_vs_prop1.png``, ``fig5_conv2_vs_prop2.png`` and (when the study has
+    the command governor) ``fig_beyond.png``; returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_end = _t_end(study)
     paths = []
-    for name, fn in (("fig3_conv1_vs_prop1.png", figure3), ("fig5_conv2_vs_prop2.png", figure5)):
+    figs = [("fig3_conv1_vs_prop1.png", figure3), ("fig5_conv2_vs_prop2.png", figure5)]
+    if "command" in study.methods:
+        figs.append(("fig_beyond.png", lambda st, _t: figure_beyond(st)))
+    for name, fn in figs:
         fig = fn(study, t_end)
         path = out / name
         fig.savefig(path, dpi=dpi)
