@@ -22,6 +22,9 @@ METHOD_KEYS = {
     "proposed2_fallback_hold",
     "proposed2_fallback_rbar",
     "proposed2_srg",
+    "command",
+    "command_rt",
+    "command_constant",
 }
 
 
@@ -53,8 +56,19 @@ def test_reproduce_json_schema(reproduced) -> None:
     assert set(doc["rows"]) == {"raw", "pruned"}
     assert 0 < doc["rows"]["pruned"] <= doc["rows"]["raw"] == 2 * (doc["kappa"] + 1)
     assert set(doc["methods"]) == METHOD_KEYS
+    b = doc["time_optimal_s"]
+    assert isinstance(b, float) and b > 0.0
     for key, m in doc["methods"].items():
-        assert {"settling_s", "max_abs_u", "peak_error_m"} <= set(m), key
+        assert {"settling_s", "max_abs_u", "peak_error_m", "ratio_to_bound"} <= set(m), key
+        if m["settling_s"] is None:
+            assert m["ratio_to_bound"] is None, key
+        else:
+            assert m["ratio_to_bound"] == pytest.approx(m["settling_s"] / b, rel=1e-12), key
+    for key in ("command", "command_rt"):
+        assert doc["methods"][key]["max_abs_u"] <= 6.0 * (1 + 1e-9)
+        assert doc["methods"][key]["samples_over_limit"] == 0
+        assert doc["methods"][key]["ratio_to_bound"] <= 1.2
+    assert doc["methods"]["command_constant"]["max_abs_u"] <= 6.0 * (1 + 1e-9)
     assert doc["methods"]["proposed2"]["settling_s"] <= 0.100
     assert doc["methods"]["proposed2"]["max_abs_u"] <= 6.0 * (1 + 1e-9)
     assert doc["methods"]["proposed2_literal"]["settling_s"] is None  # null, not a number
@@ -63,7 +77,7 @@ def test_reproduce_json_schema(reproduced) -> None:
 def test_reproduce_writes_figures(reproduced) -> None:
     _, out = reproduced
     pngs = sorted(p.name for p in (out / "img").glob("*.png"))
-    assert pngs == ["fig3_conv1_vs_prop1.png", "fig5_conv2_vs_prop2.png"]
+    assert pngs == ["fig3_conv1_vs_prop1.png", "fig5_conv2_vs_prop2.png", "fig_beyond.png"]
     for p in (out / "img").glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
 
@@ -73,6 +87,17 @@ def test_reproduce_prints_the_table(capsys) -> None:
     text = capsys.readouterr().out
     for needle in ("Conventional 1", "Proposed 2", "paper sim", "paper exp", "kappa = ", "89.2"):
         assert needle in text
+    # The bound has a row (ratio 1) and every method a ratio to it.
+    lines = text.splitlines()
+    (row,) = [ln for ln in lines if ln.startswith("time-optimal bound (LP), |u| <= u_lim")]
+    bound_ms = float(row.split()[6])
+    assert 30.0 < bound_ms < 45.0 and row.split()[7] == "1"
+    assert "/ bound" in text
+    (cg,) = [ln for ln in lines if ln.startswith("Planned command governor ")]
+    settle_ms, ratio = float(cg.split()[3]), float(cg.split()[4])
+    assert ratio == pytest.approx(settle_ms / bound_ms, abs=2e-3) and ratio <= 1.2
+    for label in ("Planned CG, 10 iterations (RT)", "CG, one constant reference"):
+        assert label in text
 
 
 @pytest.mark.parametrize(

@@ -10,6 +10,7 @@ import pytest
 from refgov import simulate
 from refgov.metrics import evaluate, intersample_error, settling_time
 from refgov.models import Controller, Plant, build_closed_loop, paper_loop
+from refgov.optimal import time_optimal_settling
 from refgov.study import StudyParams, run_study
 
 TOL_U = 1 + 1e-9
@@ -86,8 +87,84 @@ def test_variants_are_reported(study) -> None:
     assert j["rows"] == {"raw": study.raw.raw_count, "pruned": study.rows.rows}
 
 
+# --- issue 6: the time-optimal bound and the command governors --------------------------------
+
+COMMAND_KEYS = ("command", "command_rt", "command_constant")
+
+
+def _assert_governed_within_limit(st, key: str) -> None:
+    """|u| <= u_lim (1 + 1e-9) at every sample, and u is the PID's own output L x + D r (the
+    governor only chose r: nothing clipped the loop)."""
+    res, cl = st.methods[key], st.loop
+    u, x, r = (np.asarray(res.trace[k]) for k in ("u", "x", "r"))
+    assert np.all(np.abs(u) <= st.params.u_lim * TOL_U), key
+    np.testing.assert_allclose(u, x @ cl.l + cl.d * r, rtol=1e-12, atol=1e-9)
+    assert res.extra["samples_over_limit"] == 0 and res.extra["clipped"] is False
+
+
+def test_time_optimal_bound_is_reported_and_is_a_lower_bound(study) -> None:
+    b = study.time_optimal_s
+    assert b is not None and b > 0.0 and study.bound_note is None
+    p = study.loop.plant
+    assert b == time_optimal_settling(p.ap, p.bp, p.cp, 100.0, 6.0, 1e-6, 1e-3)
+    assert 0.035 <= b <= 0.042  # docs/beyond.md: 39.08 ms; FACTS.md's 42 ms asks for rest
+    # The witness keeps the limit and settles within one sample above the bound.
+    wit = study.witness_metrics()
+    assert wit.max_abs_u <= 6.0 * TOL_U
+    assert wit.settling_s is not None and b <= wit.settling_s <= b + study.params.ts
+    # No method that keeps the limit settles faster than the bound.
+    for key, res in study.methods.items():
+        m = res.metrics
+        if m.settling_s is not None and m.max_abs_u <= 6.0 * TOL_U:
+            assert m.settling_s >= b * (1 - 1e-9), key
+    # Proposed 1 ignores the limit and is faster than any limited input could be.
+    assert _settle(study, "proposed1") < b
+
+
+def test_command_governor_keeps_the_limit_and_settles_near_the_bound(study) -> None:
+    b = study.time_optimal_s
+    for key in COMMAND_KEYS:
+        _assert_governed_within_limit(study, key)
+    for key in ("command", "command_rt"):
+        s = _settle(study, key)
+        assert s is not None and s <= 1.2 * b, key
+        assert s < _settle(study, "proposed2")
+        assert study.methods[key].extra["max_iterations"] <= (60 if key == "command" else 10)
+    # The real-time budget is actually binding somewhere (otherwise the two would be one).
+    assert study.methods["command_rt"].extra["budget_samples"] > 0
+    # One constant reference: within the limit, but slow (the paper's governor class).
+    s_const = _settle(study, "command_constant")
+    assert s_const is not None and s_const > 2.0 * b
+    assert study.methods["command_constant"].extra["fallback_samples"] >= 1
+
+
+def test_ratio_to_bound_is_consistent(study) -> None:
+    j = study.to_json()
+    b = j["time_optimal_s"]
+    assert b == study.time_optimal_s and j["time_optimal"]["settling_s"] == b
+    assert j["time_optimal"]["samples"] == study.bound.samples
+    assert set(COMMAND_KEYS) <= set(j["methods"])
+    for key, m in j["methods"].items():
+        if m["settling_s"] is None:
+            assert m["ratio_to_bound"] is None, key
+        else:
+            assert m["ratio_to_bound"] == pytest.approx(m["settling_s"] / b, rel=1e-12), key
+            assert m["ratio_to_bound"] == study.ratio_to_bound(key)
+    # The classic scalar governor appears once, under its study key.
+    assert "proposed2_srg" in j["methods"] and "srg" not in j["methods"]
+
+
+def test_beyond_false_skips_bound_and_command_governors() -> None:
+    st = run_study(StudyParams(duration=0.3), variants=False, beyond=False)
+    assert not set(COMMAND_KEYS) & set(st.methods)
+    j = st.to_json()
+    assert j["time_optimal_s"] is None and j["time_optimal"] is None
+    assert all(m["ratio_to_bound"] is None for m in j["methods"].values())
+
+
 # Other stages, loops, impulses and limits: Proposed 2 never exceeds u_lim and beats
-# Conventional 2 whenever the limit is active.
+# Conventional 2 whenever the limit is active; the command governors keep the limit and the
+# planned one settles within 1.2 x that case's own bound (measured: at most 1.15).
 PARAMS = [
     {"mass": 50.0},
     {"mass": 3.0},
@@ -115,6 +192,13 @@ def test_other_parameter_sets(kw: dict) -> None:
     if limit_active:
         c2s = math.inf if c2.metrics.settling_s is None else c2.metrics.settling_s
         assert p2.metrics.settling_s < c2s
+    b = st.time_optimal_s
+    assert b is not None and b > 0.0
+    for key in COMMAND_KEYS:
+        _assert_governed_within_limit(st, key)
+    for key in ("command", "command_rt"):
+        s = st.methods[key].metrics.settling_s
+        assert s is not None and b * (1 - 1e-9) <= s <= 1.2 * b, key
 
 
 # --- metrics ---------------------------------------------------------------------------------
@@ -181,3 +265,12 @@ def test_a_stage_with_a_resonance_goes_through_the_same_path() -> None:
     assert np.all(np.abs(p2.trace["u"]) <= 6.0 * TOL_U)
     assert p2.metrics.settling_s is not None and c2.metrics.settling_s is not None
     assert p2.metrics.settling_s < c2.metrics.settling_s
+    # The command governors keep the limit on this stage too. The planned one (60 iterations)
+    # settles within 1.2 x the bound (measured 1.05); the 10-iteration real-time setting settles only
+    # after 2.6 s here (budget exhausted in most samples, bursts at the limit; docs/reproduce.md).
+    b = st.time_optimal_s
+    assert b is not None and b > 0.0
+    for key in COMMAND_KEYS:
+        _assert_governed_within_limit(st, key)
+    s = st.methods["command"].metrics.settling_s
+    assert s is not None and s <= 1.2 * b
