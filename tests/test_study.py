@@ -266,8 +266,9 @@ def test_a_stage_with_a_resonance_goes_through_the_same_path() -> None:
     assert p2.metrics.settling_s is not None and c2.metrics.settling_s is not None
     assert p2.metrics.settling_s < c2.metrics.settling_s
     # The command governors keep the limit on this stage too. The planned one (60 iterations)
-    # settles within 1.2 x the bound (measured 1.05); the 10-iteration real-time setting settles only
-    # after 2.6 s here (budget exhausted in most samples, bursts at the limit; docs/reproduce.md).
+    # settles within 1.2 x the bound (measured 1.05); the 10-iteration real-time setting
+    # settles only after 2.6 s here (budget exhausted in most samples, bursts at the limit;
+    # docs/reproduce.md).
     b = st.time_optimal_s
     assert b is not None and b > 0.0
     for key in COMMAND_KEYS:
