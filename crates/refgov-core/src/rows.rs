@@ -174,8 +174,63 @@ fn gt(a: f64, b: f64) -> f64 {
 }
 
 /// `(min, max)` of the g > 0 slacks and of the g < 0 slacks over the blocks of a [`PairGroup`].
+/// Small state dimensions (the usual stage + PID loops) get a copy with the state loop unrolled
+/// at compile time, which removes the per-block loop overhead of the general version.
 #[inline]
 fn pair_kernel(data: &[f64], n: usize, x: &[f64]) -> (f64, f64, f64, f64) {
+    macro_rules! fixed {
+        ($($k:literal)*) => {
+            match n {
+                $($k => {
+                    if let Ok(x) = <&[f64; $k]>::try_from(&x[..n]) {
+                        return pair_kernel_fixed::<$k>(data, x);
+                    }
+                })*
+                _ => {}
+            }
+        };
+    }
+    fixed!(1 2 3 4 5 6 7 8);
+    pair_kernel_dyn(data, n, x)
+}
+
+#[inline(always)]
+fn pair_kernel_fixed<const N: usize>(data: &[f64], x: &[f64; N]) -> (f64, f64, f64, f64) {
+    let mut pmn = [f64::INFINITY; LANES];
+    let mut pmx = [f64::NEG_INFINITY; LANES];
+    let mut nmn = [f64::INFINITY; LANES];
+    let mut nmx = [f64::NEG_INFINITY; LANES];
+    for block in data.chunks_exact((N + 2) * BLOCK) {
+        let mut ap = [0.0; BLOCK];
+        let mut an = [0.0; BLOCK];
+        ap.copy_from_slice(&block[N * BLOCK..(N + 1) * BLOCK]);
+        an.copy_from_slice(&block[(N + 1) * BLOCK..(N + 2) * BLOCK]);
+        for (j, &xj) in x.iter().enumerate() {
+            let hj = &block[j * BLOCK..(j + 1) * BLOCK];
+            for t in 0..BLOCK {
+                let p = hj[t] * xj;
+                ap[t] -= p;
+                an[t] += p;
+            }
+        }
+        for t in 0..LANES {
+            let (a, b) = (&ap, &an);
+            pmn[t] = lt(lt(lt(a[t], a[t + 2]), lt(a[t + 4], a[t + 6])), pmn[t]);
+            pmx[t] = gt(gt(gt(a[t], a[t + 2]), gt(a[t + 4], a[t + 6])), pmx[t]);
+            nmn[t] = lt(lt(lt(b[t], b[t + 2]), lt(b[t + 4], b[t + 6])), nmn[t]);
+            nmx[t] = gt(gt(gt(b[t], b[t + 2]), gt(b[t + 4], b[t + 6])), nmx[t]);
+        }
+    }
+    (
+        pmn[0].min(pmn[1]),
+        pmx[0].max(pmx[1]),
+        nmn[0].min(nmn[1]),
+        nmx[0].max(nmx[1]),
+    )
+}
+
+#[inline]
+fn pair_kernel_dyn(data: &[f64], n: usize, x: &[f64]) -> (f64, f64, f64, f64) {
     let x = &x[..n];
     let mut pmn = [f64::INFINITY; LANES];
     let mut pmx = [f64::NEG_INFINITY; LANES];

@@ -93,6 +93,16 @@ fn check_block(
     Ok(n)
 }
 
+fn row_major(a: &DMatrix<f64>) -> Vec<f64> {
+    let (rows, cols) = a.shape();
+    (0..rows * cols).map(|k| a[(k / cols, k % cols)]).collect()
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(a, b)| a * b).sum()
+}
+
 /// Runs `w.len()` samples from `x_p0`, `x_c0`. `r_star` has one entry per sample.
 #[allow(clippy::too_many_arguments)]
 pub fn simulate(
@@ -162,16 +172,21 @@ pub fn simulate(
         return Err(Error::Shape("trace x", steps * n, out.x.len()));
     }
 
-    let mut xp = xp0.clone();
-    let mut xc = xc0.clone();
-    let (mut xp_next, mut xc_next) = (xp.clone(), xc.clone());
-    let mut x: Vec<f64> = Vec::with_capacity(n);
-    x.resize(n, 0.0);
+    // Row-major copies of the blocks: the per-sample loop is then plain slice arithmetic on a
+    // few numbers (general matrix-vector calls cost more than the 2x2 products themselves).
+    let ap = row_major(&plant.a);
+    let ac = row_major(&ctrl.a);
+    let zeros = DVector::zeros(nc);
+    let kaw = opts.aw_gain.as_ref().unwrap_or(&zeros);
+    let (bp, bw, cp) = (plant.b.as_slice(), plant.bw.as_slice(), plant.c.as_slice());
+    let (bc, cc, dc) = (ctrl.b.as_slice(), ctrl.c.as_slice(), ctrl.d);
+    let kaw = kaw.as_slice();
+    let mut x: Vec<f64> = xp0.iter().chain(xc0.iter()).copied().collect();
+    let mut next = x.clone();
     for k in 0..steps {
-        x[..np].copy_from_slice(xp.as_slice());
-        x[np..].copy_from_slice(xc.as_slice());
         out.x[k * n..(k + 1) * n].copy_from_slice(&x);
-        let y = plant.c.dot(&xp.transpose());
+        let (xp, xc) = x.split_at(np);
+        let y = dot(cp, xp);
         let (r, alpha, r_opt, status, guarantee) = match governor.as_deref_mut() {
             Some(gov) => {
                 let d = gov.step(&x, r_star[k]);
@@ -180,26 +195,30 @@ pub fn simulate(
             None => (r_star[k], 1.0, r_star[k], 0, 0),
         };
         let e = r - y;
-        let u_cmd = ctrl.c.dot(&xc.transpose()) + ctrl.d * e;
+        let u_cmd = dot(cc, xc) + dc * e;
         let u = match opts.u_sat {
             Some(lim) => u_cmd.clamp(-lim, lim),
             None => u_cmd,
         };
-        let saturated = u != u_cmd;
-        if opts.conditional && saturated && e * u_cmd > 0.0 {
-            xc_next.copy_from(&xc);
+        let freeze = opts.conditional && u != u_cmd && e * u_cmd > 0.0;
+        // Without anti-windup the term is exactly zero, whatever u - u_cmd is.
+        let windup = if opts.aw_gain.is_some() {
+            u - u_cmd
         } else {
-            xc_next.gemv(1.0, &ctrl.a, &xc, 0.0);
-            xc_next.axpy(e, &ctrl.b, 1.0);
-            if let Some(kaw) = &opts.aw_gain {
-                xc_next.axpy(u - u_cmd, kaw, 1.0);
-            }
+            0.0
+        };
+        let (xp_next, xc_next) = next.split_at_mut(np);
+        for (i, v) in xp_next.iter_mut().enumerate() {
+            *v = dot(&ap[i * np..(i + 1) * np], xp) + bp[i] * u + bw[i] * w[k];
         }
-        xp_next.gemv(1.0, &plant.a, &xp, 0.0);
-        xp_next.axpy(u, &plant.b, 1.0);
-        xp_next.axpy(w[k], &plant.bw, 1.0);
-        core::mem::swap(&mut xp, &mut xp_next);
-        core::mem::swap(&mut xc, &mut xc_next);
+        for (i, v) in xc_next.iter_mut().enumerate() {
+            *v = if freeze {
+                xc[i]
+            } else {
+                dot(&ac[i * nc..(i + 1) * nc], xc) + bc[i] * e + kaw[i] * windup
+            };
+        }
+        core::mem::swap(&mut x, &mut next);
         out.r[k] = r;
         out.alpha[k] = alpha;
         out.r_opt[k] = r_opt;
