@@ -124,8 +124,9 @@ def format_table(study: Any) -> str:
     if bound is not None:
         wit = study.witness_metrics()
         lines.append(
-            f"{BOUND_LABEL:{w}s} {_ms(bound):>11s} {'1':>7s} {'':>9s} {'':>9s} "
-            f"{_num(wit.peak_error_m, 1e6, '.1f'):>9s} {_num(wit.max_abs_u):>9s}"
+            f"{BOUND_LABEL:{w}s} {_ms(bound):>11s} {'1' if bound > 0 else '':>7s} "
+            f"{'':>9s} {'':>9s} {_num(wit.peak_error_m, 1e6, '.1f'):>9s} "
+            f"{_num(wit.max_abs_u):>9s}"
         )
     for key, res in study.methods.items():
         sim, exp = PAPER.get(key, (None, None))
