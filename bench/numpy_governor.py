@@ -1,142 +1,38 @@
-"""Pure-NumPy model of the paper's closed loop and of one governor step.
+"""The NumPy baseline of the speed comparison: one governor step and a Python closed loop.
 
-This is what a user without the Rust core would write: the same closed loop as
-``refgov._core.simulate`` (plant and PID as separate discrete blocks) and the same governor step
-as ``refgov._core.Governor.step`` (sign-aware alpha, ``fallback="nearest"``, ``rbar="scaled"``),
-vectorized over the constraint rows. It serves two purposes: the baseline of the Python
-speed comparison, and the generator of the benchmark data when ``refgov.admissible`` is absent.
+This is what a user without the Rust core would write: the same governor step as
+``refgov._core.Governor.step`` (sign-aware alpha, ``fallback="nearest"``, ``rbar="scaled"``),
+vectorized over the constraint rows, and the same closed loop as ``refgov._core.simulate``
+(plant and PID as separate discrete blocks) as a Python loop. The models and rows come from
+``refgov.models`` and ``refgov.admissible``; the independent verification twin of the step
+(all policies) is ``tests/reference_step.py``.
 
 Units: SI (m, s, N, kg). Closed-loop state ``x = [position, velocity, x_c1, x_c2]``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-import scipy.signal as sig
-from scipy.optimize import linprog
 
-MASS_KG = 14.0
-TS_S = 1e-3
-BANDWIDTH_HZ = 10.0
-U_LIM_N = 6.0
-IMPULSE_N = 100.0
-
-
-@dataclass
-class PaperLoop:
-    """Discrete plant, Tustin PID and the closed loop ``x+ = A x + B r``, ``u = L x + D r``."""
-
-    ap: np.ndarray
-    bp: np.ndarray
-    cp: np.ndarray
-    ac: np.ndarray
-    bc: np.ndarray
-    cc: np.ndarray
-    dc: float
-    a: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
-    l: np.ndarray  # noqa: E741 - the paper's name for the controller-output row
-    d: float
-
-
-def paper_loop(mass: float = MASS_KG, ts: float = TS_S, bw_hz: float = BANDWIDTH_HZ) -> PaperLoop:
-    """The paper's rigid-body stage (ZOH) with the lab's PID (all four poles at -w, Tustin).
-
-    ``mass`` in kg, ``ts`` in s, ``bw_hz`` the design frequency w / (2 pi) in Hz.
-    """
-    w = 2 * np.pi * bw_hz
-    ap, bp, cp, _, _ = sig.cont2discrete(
-        (
-            np.array([[0.0, 1.0], [0.0, 0.0]]),
-            np.array([[0.0], [1 / mass]]),
-            np.array([[1.0, 0.0]]),
-            np.zeros((1, 1)),
-        ),
-        ts,
-        method="zoh",
-    )
-    num = [6 * mass * w**2, 4 * mass * w**3, mass * w**4]
-    ac, bc, cc, dc = sig.tf2ss(num, [1.0, 4 * w, 0.0])
-    ac, bc, cc, dc, _ = sig.cont2discrete((ac, bc, cc, dc), ts, method="bilinear")
-    dcf = float(dc.item())
-    lrow = np.hstack([-dcf * cp, cc]).ravel()
-    a = np.block([[ap - dcf * bp @ cp, bp @ cc], [-bc @ cp, ac]])
-    b = np.vstack([bp * dcf, bc]).ravel()
-    c = np.hstack([cp, np.zeros((1, 2))]).ravel()
-    return PaperLoop(
-        ap, bp.ravel(), cp.ravel(), ac, bc.ravel(), cc.ravel(), dcf, a, b, c, lrow, dcf
-    )
-
-
-def constraint_rows(
-    a: np.ndarray, b: np.ndarray, lrow: np.ndarray, d: float, u_lim: float, kappa: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rows ``h x + g r <= m`` of ``|u[k+i]| <= u_lim`` for i = 0..kappa (eq. (18)), q = 2.
-
-    Row ``2 i`` is ``+u``, row ``2 i + 1`` is ``-u``; ``u_lim`` in N.
-    """
-    n = a.shape[0]
-    h, g = [], []
-    ai = np.eye(n)
-    s = np.zeros(n)
-    for _ in range(kappa + 1):
-        hi = lrow @ ai
-        gi = lrow @ s + d
-        h += [hi, -hi]
-        g += [gi, -gi]
-        s = s + ai @ b
-        ai = ai @ a
-    h = np.array(h)
-    g = np.array(g)
-    return h, g, np.full(len(g), u_lim)
-
-
-def prune_rows(
-    h: np.ndarray, g: np.ndarray, m: np.ndarray, keep_first: int = 2, tol: float = 1e-9
-) -> np.ndarray:
-    """Indices of the rows that are not implied by the others (LP redundancy test in (x, r)).
-
-    The first ``keep_first`` rows (the current sample's) are always kept so that the governor's
-    current-sample fallback still sees them. Order is preserved.
-    """
-    z = np.hstack([h, g[:, None]])
-    keep = np.ones(len(m), dtype=bool)
-    for idx in range(len(m) - 1, keep_first - 1, -1):
-        others = keep.copy()
-        others[idx] = False
-        # Row idx relaxed by 1 keeps the LP bounded without changing the redundancy verdict.
-        a_ub = np.vstack([z[others], z[idx]])
-        b_ub = np.hstack([m[others], m[idx] + 1.0])
-        res = linprog(
-            -z[idx], A_ub=a_ub, b_ub=b_ub, bounds=[(None, None)] * z.shape[1], method="highs"
-        )
-        if res.status == 0 and -res.fun <= m[idx] + tol * max(1.0, abs(m[idx])):
-            keep[idx] = False
-    return np.flatnonzero(keep)
+from refgov.models import ClosedLoop
 
 
 def mpc_gains(
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, horizon: int = 3
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, horizon: int
 ) -> tuple[float, np.ndarray]:
-    """``(a_gain, k)`` of the one-step MPC reference ``r_opt = a_gain r* - k . x``.
-
-    Eq. (7) with the cost (10): unit weights on the predicted errors e[k+1..k+horizon].
-    """
+    """``(a_gain, k)`` of ``r_opt = a_gain r* - k . x`` (paper eq. (7), unit weights)."""
     n = a.shape[0]
+    num_k = np.zeros(n)
+    num_a = den = 0.0
     ca = c.copy()
     s = np.zeros(n)
     apb = b.copy()
-    num_k = np.zeros(n)
-    num_a = den = 0.0
     for _ in range(horizon):
         ca = ca @ a
         s = s + apb
         apb = a @ apb
-        gj = c @ s
-        num_k += ca * gj
+        gj = float(c @ s)
+        num_k += gj * ca
         num_a += gj
         den += gj * gj
     return num_a / den, num_k / den
@@ -217,27 +113,30 @@ class NumpyGovernor:
 
 
 def simulate_numpy(
-    loop: PaperLoop, w: np.ndarray, governor: NumpyGovernor | None = None, r_star: float = 0.0
+    loop: ClosedLoop, w: np.ndarray, governor: NumpyGovernor | None = None, r_star: float = 0.0
 ) -> dict[str, np.ndarray]:
     """Closed loop with separate plant and PID blocks, as ``refgov._core.simulate``.
 
     ``w``: disturbance force on the plant input per sample (N). Returns ``x`` (N, 4) before each
     step, ``r`` (m), ``u`` (N), ``y`` (m).
     """
+    blk = loop.sim_blocks()
+    ap, bp, cp = blk["ap"], blk["bp"], blk["cp"]
+    ac, bc, cc, dc = blk["ac"], blk["bc"], blk["cc"], blk["dc"]
     nsteps = len(w)
     xp = np.zeros(2)
-    xc = np.zeros(len(loop.bc))
+    xc = np.zeros(len(bc))
     xs = np.empty((nsteps, 2 + len(xc)))
     rs = np.empty(nsteps)
     us = np.empty(nsteps)
     ys = np.empty(nsteps)
     for k in range(nsteps):
         x = np.concatenate([xp, xc])
-        y = loop.cp @ xp
+        y = cp @ xp
         r = r_star if governor is None else governor.step(x, r_star)
         e = r - y
-        u = loop.cc @ xc + loop.dc * e
+        u = cc @ xc + dc * e
         xs[k], rs[k], us[k], ys[k] = x, r, u, y
-        xp = loop.ap @ xp + loop.bp * (u + w[k])
-        xc = loop.ac @ xc + loop.bc * e
+        xp = ap @ xp + bp * (u + w[k])
+        xc = ac @ xc + bc * e
     return {"x": xs, "r": rs, "u": us, "y": ys}

@@ -30,6 +30,8 @@ sys.path.insert(0, str(HERE))
 
 import numpy_governor as ng  # noqa: E402
 
+from refgov.models import ClosedLoop, paper_loop  # noqa: E402
+
 DATA = HERE.parent / "benches" / "data" / "paper.json"
 SIM_SAMPLES = 3000
 
@@ -38,7 +40,7 @@ SIM_SAMPLES = 3000
 class Inputs:
     """Everything both implementations get."""
 
-    loop: ng.PaperLoop
+    loop: ClosedLoop
     h: np.ndarray
     g: np.ndarray
     m: np.ndarray
@@ -50,9 +52,9 @@ def inputs() -> Inputs:
     """The paper's loop with the benchmark rows and states."""
     data = json.loads(DATA.read_text())
     w = np.zeros(SIM_SAMPLES)
-    w[0] = ng.IMPULSE_N
+    w[0] = data["impulse"]
     return Inputs(
-        loop=ng.paper_loop(),
+        loop=paper_loop(),
         h=np.array(data["h"]),
         g=np.array(data["g"]),
         m=np.array(data["m"]),
@@ -79,9 +81,8 @@ def rust_simulate(inp: Inputs, gov) -> dict[str, np.ndarray]:
     """One batched call of ``refgov._core.simulate`` (governor in the loop)."""
     from refgov import _core
 
-    lp = inp.loop
     gov.reset(0.0)
-    return _core.simulate(lp.ap, lp.bp, lp.cp, lp.ac, lp.bc, lp.cc, lp.dc, inp.w, governor=gov)
+    return _core.simulate(**inp.loop.sim_blocks(), w=inp.w, governor=gov)
 
 
 def numpy_simulate(inp: Inputs, gov: ng.NumpyGovernor) -> dict[str, np.ndarray]:

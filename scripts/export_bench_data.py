@@ -7,46 +7,36 @@ rows ``h_pruned``, ``g_pruned``, ``m_pruned`` (redundant rows removed, i = 0 row
 ``states``: closed-loop states of the 100 N impulse response, first without a governor (PID,
 r = r* = 0) and then with the governor in the loop, concatenated.
 
-Usage: ``python scripts/export_bench_data.py [--out benches/data/paper.json] [--samples 2000]``.
+Usage: ``python scripts/export_bench_data.py [--out benches/data/paper.json] [--samples 1000]``.
 The loop, rows and trajectories come from ``refgov`` (``models``, ``admissible`` and the Rust
-``_core.simulate``) when importable, otherwise (or with ``--prototype``) from the NumPy
-prototype in ``bench/numpy_governor.py``. Pruning is an exact LP redundancy test in (x, r);
-for the paper's kappa = 75 set it removes no row (every row is a facet), so the two paper
-cases carry the same 152 rows.
+``_core.simulate``). Pruning is an exact LP redundancy test in (x, r); for the paper's
+kappa = 75 set it removes no row (every row is a facet), so the two paper cases carry the same
+152 rows.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
+from refgov import _core, admissible, models
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
-sys.path.insert(0, str(ROOT / "python"))
-
-import numpy_governor as ng  # noqa: E402
-
 KAPPA = 75  # FACTS.md: determination index of the constant-reference set for |u| <= 6 N
+U_LIM_N = 6.0
+IMPULSE_N = 100.0
 
 
-def from_refgov(samples: int) -> dict | None:
+def from_refgov(samples: int) -> dict:
     """Loop, rows and trajectories from ``refgov`` (models, admissible, the Rust core)."""
-    if not (ROOT / "python" / "refgov" / "admissible.py").exists():
-        return None
-    try:
-        from refgov import _core, admissible, models
-    except Exception as exc:  # the compiled core or a module may be mid-rewrite
-        print(f"refgov not importable ({exc}); using the NumPy prototype")
-        return None
     cl = models.paper_loop()
-    raw, pruned = admissible.admissible_set(cl, ng.U_LIM_N, kappa=KAPPA)
+    raw, pruned = admissible.admissible_set(cl, U_LIM_N, kappa=KAPPA)
     a, b, c = cl.a, np.ravel(cl.b), np.ravel(cl.c)
     w = np.zeros(samples)
-    w[0] = ng.IMPULSE_N
+    w[0] = IMPULSE_N
     blocks = cl.sim_blocks()
     free = _core.simulate(**blocks, w=w)
     gov = _core.Governor(a, b, c, raw.h, raw.g, raw.m, current_rows=raw.q)
@@ -69,42 +59,14 @@ def from_refgov(samples: int) -> dict | None:
     }
 
 
-def from_prototype(samples: int) -> dict:
-    """The same from the NumPy prototype in ``bench/numpy_governor.py``."""
-    loop = ng.paper_loop()
-    h, g, m = ng.constraint_rows(loop.a, loop.b, loop.l, loop.d, ng.U_LIM_N, KAPPA)
-    keep = ng.prune_rows(h, g, m, keep_first=2)
-    w = np.zeros(samples)
-    w[0] = ng.IMPULSE_N
-    gov = ng.NumpyGovernor(loop.a, loop.b, loop.c, h, g, m)
-    return {
-        "source": "bench/numpy_governor.py",
-        "a": loop.a,
-        "b": loop.b,
-        "c": loop.c,
-        "h": h,
-        "g": g,
-        "m": m,
-        "pruned_index": keep,
-        "h_pruned": h[keep],
-        "g_pruned": g[keep],
-        "m_pruned": m[keep],
-        "free": ng.simulate_numpy(loop, w),
-        "governed": ng.simulate_numpy(loop, w, gov),
-    }
-
-
 def main() -> None:
     """Build the data and write the JSON file."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benches" / "data" / "paper.json")
     ap.add_argument("--samples", type=int, default=1000, help="samples per trajectory (1 ms each)")
-    ap.add_argument("--prototype", action="store_true", help="ignore refgov, use the prototype")
     args = ap.parse_args()
 
-    src = None if args.prototype else from_refgov(args.samples)
-    if src is None:
-        src = from_prototype(args.samples)
+    src = from_refgov(args.samples)
     free, governed = src.pop("free"), src.pop("governed")
     umax_free = float(np.abs(free["u"]).max())
     umax_gov = float(np.abs(governed["u"]).max())
@@ -115,7 +77,8 @@ def main() -> None:
         "without and with the governor",
         "kappa": KAPPA,
         "q": 2,
-        "u_lim": ng.U_LIM_N,
+        "u_lim": U_LIM_N,
+        "impulse": IMPULSE_N,
         "horizon": 3,
         "beta": 10.0,
         "samples_per_trajectory": args.samples,
