@@ -101,9 +101,12 @@ def _num(v: float | None, scale: float = 1.0, fmt: str = ".2f") -> str:
 
 def format_table(study: Any) -> str:
     """The printed table: every method beside the paper's figures and the time-optimal bound."""
-    from refgov.study import BOUND_LABEL, LABELS, PAPER
+    from refgov.study import BOUND_LABEL, LABELS, PAPER, StudyParams
 
     p = study.params
+    # The paper's figures only stand beside a run of the paper's own setting.
+    paper_fields = ("mass", "pole_hz", "ts", "impulse", "u_lim", "horizon", "beta", "tol")
+    is_paper = all(getattr(p, f) == getattr(StudyParams(), f) for f in paper_fields)
     w = 38  # method column
     bw = study.loop.bandwidth_hz()
     lines = [
@@ -129,7 +132,7 @@ def format_table(study: Any) -> str:
             f"{_num(wit.max_abs_u):>9s}"
         )
     for key, res in study.methods.items():
-        sim, exp = PAPER.get(key, (None, None))
+        sim, exp = PAPER.get(key, (None, None)) if is_paper else (None, None)
         m = res.metrics
         ratio = study.ratio_to_bound(key)
         lines.append(

@@ -676,7 +676,7 @@ def experiment_table(duration: float = 3.0) -> list[dict[str, Any]]:
     from refgov.stage import NONIDEALITIES
     from refgov.study import run_study
 
-    study = run_study(variants=False)
+    study = run_study(variants=False, beyond=False)
     rows = [
         {
             "stage": "simulation: true state, no loop (refgov.study)",
