@@ -7,11 +7,22 @@ rows ``h_pruned``, ``g_pruned``, ``m_pruned`` (redundant rows removed, i = 0 row
 ``states``: closed-loop states of the 100 N impulse response, first without a governor (PID,
 r = r* = 0) and then with the governor in the loop, concatenated.
 
-Usage: ``python scripts/export_bench_data.py [--out benches/data/paper.json] [--samples 1000]``.
+Usage: ``python scripts/export_bench_data.py [--out benches/data/paper.json] [--samples 1000]
+[--command-out benches/data/command.json] [--what all|paper|command]``.
 The loop, rows and trajectories come from ``refgov`` (``models``, ``admissible`` and the Rust
 ``_core.simulate``). Pruning is an exact LP redundancy test in (x, r); for the paper's
 kappa = 75 set it removes no row (every row is a facet), so the two paper cases carry the same
 152 rows.
+
+``benches/data/command.json`` (``--what command``): the command governor of issue 6 for the same
+loop and limit, ``refgov.command.design_command_governor(paper_loop(), 6.0)`` with the default
+settings: every argument of the Rust ``CommandGovernor::new`` (``h``, ``fx``, ``fr``, ``a``,
+``b0``, ``bx``, ``br``, ``mu``, ``step_of``, ``mu_late``, ``l_row``, ``d``, ``u_lim``, and the
+warm-start ``shift`` that ``refgov.command.core_governor`` passes), and for each iteration
+budget (``RT_MAX_ITER`` = 10 and the default 60) the governed 100 N impulse response it produces
+itself, in sample order (``states``, ``r``, ``u``, ``iterations``, ``status``), from
+``refgov.command.simulate_rust``. Its states depend on the budget (warm starts, deadline search),
+so each budget's case replays its own trajectory.
 """
 
 from __future__ import annotations
@@ -22,12 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
-from refgov import _core, admissible, models
+from refgov import _core, admissible, command, models
 
 ROOT = Path(__file__).resolve().parents[1]
 KAPPA = 75  # FACTS.md: determination index of the constant-reference set for |u| <= 6 N
 U_LIM_N = 6.0
 IMPULSE_N = 100.0
+COMMAND_SAMPLES = 600  # as refgov.command.compare_methods (refgov reproduce)
+COMMAND_BUDGETS = {"rt": command.RT_MAX_ITER, "full": 60}  # 60: CommandOptions::default()
 
 
 def from_refgov(samples: int) -> dict:
@@ -59,13 +72,77 @@ def from_refgov(samples: int) -> dict:
     }
 
 
+def command_data(samples: int = COMMAND_SAMPLES) -> dict:
+    """The command governor's design and its own governed impulse responses (SI units)."""
+    cl = models.paper_loop()
+    design = command.design_command_governor(cl, U_LIM_N)
+    kw = design.core_kwargs()
+    # core_governor's warm start: the leading one-sample blocks shift by one sample.
+    shift = next((k for k, bl in enumerate(design.blocks) if bl != 1), len(design.blocks))
+    w = np.zeros(samples)
+    w[0] = IMPULSE_N
+    data: dict = {
+        "description": "command governor (issue 6) of the paper loop, |u| <= 6 N, default "
+        "design; per budget the states of its own governed 100 N impulse response, in order",
+        "source": "refgov.command.design_command_governor(paper_loop(), 6.0), "
+        "refgov.command.simulate_rust",
+        "u_lim": U_LIM_N,
+        "impulse": IMPULSE_N,
+        "samples_per_trajectory": samples,
+        "blocks": list(design.blocks),
+        "shift": shift,
+        "nz": design.nz,
+        "rows": int(design.a.shape[0]),
+        "info": {
+            k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+            for k, v in design.info.items()
+        },
+    }
+    for key in ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late", "l_row"):
+        data[key] = np.asarray(kw[key] if kw[key] is not None else [], dtype=float).tolist()
+    data["d"] = float(kw["d"])
+    data["budgets"] = {}
+    for name, max_iter in COMMAND_BUDGETS.items():
+        tr = command.simulate_rust(cl, design, w, max_iter=max_iter)
+        data["budgets"][name] = {
+            "max_iter": max_iter,
+            "states": np.asarray(tr["x"]).tolist(),
+            "r": np.asarray(tr["r"]).tolist(),
+            "u": np.asarray(tr["u"]).tolist(),
+            "iterations": np.asarray(tr["iterations"]).astype(int).tolist(),
+            "status": np.asarray(tr["status"]).astype(int).tolist(),
+            "u_peak": float(np.abs(tr["u"]).max()),
+        }
+    return data
+
+
+def write_command(out: Path, samples: int = COMMAND_SAMPLES) -> None:
+    """Writes the command governor's benchmark data to ``out``."""
+    data = command_data(samples)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(data, separators=(",", ":")) + "\n")
+    runs = ", ".join(
+        f"{k}: max_iter {v['max_iter']}, {max(v['iterations'])} iterations at most, "
+        f"peak |u| {v['u_peak']:.6f} N"
+        for k, v in data["budgets"].items()
+    )
+    print(f"wrote {out}: nz {data['nz']}, {data['rows']} rows, {samples} states per run ({runs})")
+
+
 def main() -> None:
-    """Build the data and write the JSON file."""
+    """Build the data and write the JSON file(s)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benches" / "data" / "paper.json")
     ap.add_argument("--samples", type=int, default=1000, help="samples per trajectory (1 ms each)")
+    ap.add_argument("--command-out", type=Path, default=ROOT / "benches" / "data" / "command.json")
+    ap.add_argument("--command-samples", type=int, default=COMMAND_SAMPLES)
+    ap.add_argument("--what", choices=("all", "paper", "command"), default="all")
     args = ap.parse_args()
 
+    if args.what in ("all", "command"):
+        write_command(args.command_out, args.command_samples)
+    if args.what == "command":
+        return
     src = from_refgov(args.samples)
     free, governed = src.pop("free"), src.pop("governed")
     umax_free = float(np.abs(free["u"]).max())

@@ -17,16 +17,32 @@
 //! `callgrind_steps`, so `valgrind --tool=callgrind --toggle-collect='*callgrind_steps*'` counts
 //! exactly those steps; instructions per step = Ir / N. `--state K` repeats state K instead of
 //! replaying the trajectory.
+//!
+//! The command governor cases (issue 6; `paper_command_rt`: `max_iter` = 10, the real-time
+//! budget; `paper_command_full`: the default 60) time `CommandGovernor::step` the same way, on
+//! the states of the governor's own governed impulse response (`benches/data/command.json`, one
+//! trajectory per budget) replayed in order, cyclically, with `reset` (untimed) at the start of
+//! every cycle, as a real run would see them: the warm start and the deadline search carry
+//! over from sample to sample. `--command-steps N` sets their step count (default 600,000: a
+//! step costs 1-300 us). `--callgrind-one N --case paper_command_rt` counts them too (resets at
+//! cycle starts included; use N = 600, one cycle, to have none).
 
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector, RowDVector};
-use refgov_benches::{json_num, json_str, synthetic, AllRowsFloor, Histogram, Json, System};
+use refgov_benches::{
+    json_num, json_str, synthetic, AllRowsFloor, CommandBench, CommandRun, Histogram, Json, System,
+};
+use refgov_core::command::{CommandGovernor, CommandStatus};
 use refgov_core::{Governor, Options, Status};
 
 const PAPER_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/paper.json");
+const COMMAND_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/command.json");
+/// Command cases: name and the exported run (budget) they replay.
+const COMMAND_CASES: [(&str, &str); 2] =
+    [("paper_command_rt", "rt"), ("paper_command_full", "full")];
 
 struct Case {
     name: String,
@@ -39,6 +55,7 @@ struct Args {
     quick: bool,
     steps: Option<u64>,
     floor_steps: Option<u64>,
+    command_steps: Option<u64>,
     only: Option<String>,
     callgrind: Option<u64>,
     case: String,
@@ -51,6 +68,7 @@ fn parse_args() -> Args {
         quick: false,
         steps: None,
         floor_steps: None,
+        command_steps: None,
         only: None,
         callgrind: None,
         case: "paper_raw".into(),
@@ -67,6 +85,7 @@ fn parse_args() -> Args {
             "--quick" => a.quick = true,
             "--steps" => a.steps = Some(num(it.next(), "--steps")),
             "--floor-steps" => a.floor_steps = Some(num(it.next(), "--floor-steps")),
+            "--command-steps" => a.command_steps = Some(num(it.next(), "--command-steps")),
             "--only" => a.only = it.next(),
             "--callgrind-one" => a.callgrind = Some(num(it.next(), "--callgrind-one")),
             "--case" => a.case = it.next().expect("--case needs a name"),
@@ -251,6 +270,222 @@ fn callgrind_steps(
     acc
 }
 
+fn load_command() -> CommandBench {
+    let text = std::fs::read_to_string(COMMAND_JSON).unwrap_or_else(|e| {
+        panic!("{COMMAND_JSON}: {e} (run scripts/export_bench_data.py --what command)")
+    });
+    CommandBench::parse(&text).unwrap_or_else(|e| panic!("{COMMAND_JSON}: {e}"))
+}
+
+fn command_run<'a>(bench: &'a CommandBench, key: &str) -> &'a CommandRun {
+    bench
+        .runs
+        .iter()
+        .find(|r| r.name == key)
+        .unwrap_or_else(|| panic!("{COMMAND_JSON}: no budget {key}"))
+}
+
+/// What a command case's timed loop saw besides the times.
+#[derive(Default)]
+struct CommandTally {
+    status: [u64; 4],
+    iterations_max: u32,
+    iterations_sum: u64,
+    /// Largest |r - exported r| over the replay (0 when the replay is the exported run).
+    r_diff_max: f64,
+    cycles: u64,
+}
+
+/// Times `steps` command-governor steps on the run's states in order, cyclically; the
+/// governor is reset (untimed) at the start of every cycle, as a fresh run would start.
+#[inline(never)]
+fn time_command_steps(
+    gov: &mut CommandGovernor,
+    run: &CommandRun,
+    n: usize,
+    steps: u64,
+    hist: &mut Histogram,
+) -> CommandTally {
+    let len = run.states.len() / n;
+    let mut tally = CommandTally::default();
+    let mut k = 0;
+    for _ in 0..steps {
+        if k == 0 {
+            gov.reset(0.0).expect("finite");
+            tally.cycles += 1;
+        }
+        let x = black_box(&run.states[k * n..(k + 1) * n]);
+        let t0 = Instant::now();
+        let d = black_box(gov.step(x, 0.0));
+        let t1 = Instant::now();
+        hist.record((t1 - t0).as_nanos() as u64);
+        tally.status[d.status as usize] += 1;
+        tally.iterations_max = tally.iterations_max.max(d.iterations);
+        tally.iterations_sum += u64::from(d.iterations);
+        tally.r_diff_max = tally.r_diff_max.max((d.r - run.r[k]).abs());
+        k = if k + 1 == len { 0 } else { k + 1 };
+    }
+    tally
+}
+
+/// Times `steps` passes of the command floor (`f` and `b` from the state) on the same states.
+#[inline(never)]
+fn time_command_floor(bench: &CommandBench, states: &[f64], steps: u64, hist: &mut Histogram) {
+    let n = bench.n;
+    let len = states.len() / n;
+    let mut out = vec![0.0; bench.nz + bench.rows];
+    let mut k = 0;
+    for _ in 0..steps {
+        let x = black_box(&states[k * n..(k + 1) * n]);
+        k = if k + 1 == len { 0 } else { k + 1 };
+        let t0 = Instant::now();
+        black_box(bench.floor(x, 0.0, &mut out));
+        let t1 = Instant::now();
+        hist.record((t1 - t0).as_nanos() as u64);
+    }
+}
+
+/// The command steps counted by callgrind (resets at cycle starts included).
+#[inline(never)]
+fn callgrind_command_steps(
+    gov: &mut CommandGovernor,
+    run: &CommandRun,
+    n: usize,
+    steps: u64,
+) -> f64 {
+    let len = run.states.len() / n;
+    let mut acc = 0.0;
+    for i in 0..steps as usize {
+        let k = i % len;
+        if k == 0 && i > 0 {
+            gov.reset(0.0).expect("finite");
+        }
+        acc += callgrind_one_step(gov, black_box(&run.states[k * n..(k + 1) * n]));
+    }
+    acc
+}
+
+/// One command step in its own frame, so that `--toggle-collect='*callgrind_one_step*'
+/// --dump-after='*callgrind_one_step*'` writes one profile per step (per-step counts).
+#[inline(never)]
+fn callgrind_one_step(gov: &mut CommandGovernor, x: &[f64]) -> f64 {
+    gov.step(x, 0.0).r
+}
+
+/// Runs one command case, prints its line and returns its JSON record.
+fn command_case(bench: &CommandBench, name: &str, key: &str, steps: u64) -> String {
+    let run = command_run(bench, key);
+    let n = bench.n;
+    let len = run.states.len() / n;
+    let mut gov = bench.governor(run.max_iter);
+    // Warm-up: one cycle (caches, branch predictors, CPU frequency).
+    time_command_steps(&mut gov, run, n, len as u64, &mut Histogram::new());
+    let mut hist = Histogram::new();
+    let t_case = Instant::now();
+    let tally = time_command_steps(&mut gov, run, n, steps, &mut hist);
+    let floor_steps = steps.max(100_000);
+    let mut floor = Histogram::new();
+    time_command_floor(bench, &run.states, floor_steps, &mut floor);
+    let wall = t_case.elapsed().as_secs_f64();
+    let med = hist.quantile(0.5);
+    let fmed = floor.quantile(0.5);
+    let frac = |s: CommandStatus| tally.status[s as usize] as f64 / steps as f64;
+    println!(
+        "{:<26} {:>6} {:>8} {:>7} {:>8.0} {:>8.0} {:>8.0} {:>9.0} {:>9} {:>7.3} {:>8.0} {:>6.1} {:>8} {:>6} {:>6}  (nz {}, {} steps = {} cycles of {}, it. max {} mean {:.2}, budget {:.4}, |r - export| <= {:.1e})",
+        name,
+        n,
+        bench.rows,
+        hist.min(),
+        med,
+        hist.quantile(0.99),
+        hist.quantile(0.999),
+        hist.quantile(0.9999),
+        hist.max(),
+        med / bench.rows as f64,
+        fmed,
+        med / fmed,
+        "-",
+        "-",
+        "-",
+        bench.nz,
+        steps,
+        tally.cycles,
+        len,
+        tally.iterations_max,
+        tally.iterations_sum as f64 / steps as f64,
+        frac(CommandStatus::Budget),
+        tally.r_diff_max
+    );
+    let fields: Vec<(&str, String)> = vec![
+        ("name", json_str(name)),
+        ("governor", json_str("command")),
+        ("n", n.to_string()),
+        ("rows", bench.rows.to_string()),
+        ("nz", bench.nz.to_string()),
+        ("max_iter", run.max_iter.to_string()),
+        ("states", len.to_string()),
+        ("steps", steps.to_string()),
+        ("cycles", tally.cycles.to_string()),
+        ("min_ns", hist.min().to_string()),
+        ("median_ns", json_num(med)),
+        ("p99_ns", json_num(hist.quantile(0.99))),
+        ("p999_ns", json_num(hist.quantile(0.999))),
+        ("p9999_ns", json_num(hist.quantile(0.9999))),
+        ("max_ns", hist.max().to_string()),
+        ("above_2us_fraction", json_num(hist.fraction_above(2000))),
+        (
+            "above_100us_fraction",
+            json_num(hist.fraction_above(100_000)),
+        ),
+        ("median_ns_per_row", json_num(med / bench.rows as f64)),
+        (
+            "p9999_ns_per_row",
+            json_num(hist.quantile(0.9999) / bench.rows as f64),
+        ),
+        (
+            "floor_kind",
+            json_str("f = Fx x + fr r*, b = b0 - Bx x + br r* (one pass over Fx and Bx)"),
+        ),
+        ("floor_steps", floor_steps.to_string()),
+        ("floor_min_ns", floor.min().to_string()),
+        ("floor_median_ns", json_num(fmed)),
+        ("floor_p99_ns", json_num(floor.quantile(0.99))),
+        ("floor_p9999_ns", json_num(floor.quantile(0.9999))),
+        ("floor_max_ns", floor.max().to_string()),
+        ("median_over_floor", json_num(med / fmed)),
+        // No row pairing here: the all-rows floor is the same pass.
+        ("floor_all_rows_median_ns", json_num(fmed)),
+        ("floor_all_rows_p9999_ns", json_num(floor.quantile(0.9999))),
+        ("median_over_floor_all_rows", json_num(med / fmed)),
+        (
+            "converged_fraction",
+            json_num(frac(CommandStatus::Converged)),
+        ),
+        ("budget_fraction", json_num(frac(CommandStatus::Budget))),
+        ("stalled_fraction", json_num(frac(CommandStatus::Stalled))),
+        (
+            "invalid_fraction",
+            json_num(frac(CommandStatus::InvalidInput)),
+        ),
+        ("iterations_max", tally.iterations_max.to_string()),
+        (
+            "iterations_mean",
+            json_num(tally.iterations_sum as f64 / steps as f64),
+        ),
+        ("r_max_abs_diff_vs_export", json_num(tally.r_diff_max)),
+        (
+            "state_max_abs",
+            json_num(run.states.iter().fold(0.0f64, |a, v| a.max(v.abs()))),
+        ),
+        ("wall_s", json_num(wall)),
+    ];
+    let body: Vec<String> = fields
+        .iter()
+        .map(|(k, v)| format!("{}: {v}", json_str(k)))
+        .collect();
+    format!("    {{{}}}", body.join(", "))
+}
+
 fn cpu_model() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -279,6 +514,17 @@ fn proc_self(file: &str, key: &str) -> String {
 fn main() {
     let args = parse_args();
     if let Some(steps) = args.callgrind {
+        if let Some(&(name, key)) = COMMAND_CASES.iter().find(|(c, _)| *c == args.case) {
+            let bench = load_command();
+            let run = command_run(&bench, key);
+            let mut gov = bench.governor(run.max_iter);
+            let acc = callgrind_command_steps(&mut gov, run, bench.n, steps);
+            println!(
+                "{name}: {steps} steps (nz {}, {} rows, max_iter {}), checksum {acc:e}",
+                bench.nz, bench.rows, run.max_iter
+            );
+            return;
+        }
         let case = load_paper()
             .into_iter()
             .find(|c| c.name == args.case)
@@ -430,6 +676,20 @@ fn main() {
             .map(|(k, v)| format!("{}: {v}", json_str(k)))
             .collect();
         records.push(format!("    {{{}}}", body.join(", ")));
+    }
+    // Command governor cases: ~1-300 us a step, so fewer steps (whole cycles of 600 states).
+    let command_steps = args
+        .command_steps
+        .unwrap_or(if args.quick { 1_200 } else { 600_000 });
+    let wanted: Vec<_> = COMMAND_CASES
+        .iter()
+        .filter(|(name, _)| args.only.as_deref().is_none_or(|s| name.contains(s)))
+        .collect();
+    if !wanted.is_empty() {
+        let bench = load_command();
+        for &&(name, key) in &wanted {
+            records.push(command_case(&bench, name, key, command_steps));
+        }
     }
     let total = t_start.elapsed().as_secs_f64();
     println!("total wall time {total:.1} s");

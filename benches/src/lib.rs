@@ -365,6 +365,175 @@ impl AllRowsFloor {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Command governor (issue 6)
+// ---------------------------------------------------------------------------------------------
+
+/// One iteration budget's governed impulse response, as exported.
+#[derive(Debug, Clone)]
+pub struct CommandRun {
+    /// Key in the file ("rt", "full").
+    pub name: String,
+    /// Newton iterations per sample the run used.
+    pub max_iter: u32,
+    /// Closed-loop states in sample order, row-major (samples x n).
+    pub states: Vec<f64>,
+    /// The reference the governor applied at each sample [m].
+    pub r: Vec<f64>,
+    /// Newton iterations used at each sample.
+    pub iterations: Vec<u32>,
+}
+
+/// The command governor's design (the arguments of `CommandGovernor::new`) and its own
+/// governed trajectories, from `benches/data/command.json` (`scripts/export_bench_data.py`).
+#[derive(Debug, Clone)]
+pub struct CommandBench {
+    /// Closed-loop states.
+    pub n: usize,
+    /// Decision variables.
+    pub nz: usize,
+    /// Hinge rows.
+    pub rows: usize,
+    /// Row-major matrices, as `CommandData` names them.
+    pub h: Vec<f64>,
+    /// nz x n.
+    pub fx: Vec<f64>,
+    /// nz.
+    pub fr: Vec<f64>,
+    /// rows x nz.
+    pub a: Vec<f64>,
+    /// rows.
+    pub b0: Vec<f64>,
+    /// rows x n.
+    pub bx: Vec<f64>,
+    /// rows.
+    pub br: Vec<f64>,
+    /// rows.
+    pub mu: Vec<f64>,
+    /// rows (or empty).
+    pub step_of: Vec<i64>,
+    /// rows (or empty).
+    pub mu_late: Vec<f64>,
+    /// n.
+    pub l: Vec<f64>,
+    /// Feedthrough of `u = l x + d r`.
+    pub d: f64,
+    /// Controller output limit [N].
+    pub u_lim: f64,
+    /// Warm-start shift (leading one-sample blocks), as `refgov.command.core_governor` sets it.
+    pub shift: usize,
+    /// The exported runs.
+    pub runs: Vec<CommandRun>,
+}
+
+impl CommandBench {
+    /// Parses the exported file.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let doc = Json::parse(text)?;
+        let field = |k: &str| doc.get(k).ok_or_else(|| format!("no field {k}"));
+        let vec = |k: &str| field(k)?.vec().ok_or_else(|| format!("{k}: not a vector"));
+        let flat = |j: &Json, k: &str| {
+            j.matrix()
+                .map(|(_, _, d)| d)
+                .ok_or_else(|| format!("{k}: not a matrix"))
+        };
+        let num = |k: &str| field(k)?.num().ok_or_else(|| format!("{k}: not a number"));
+        let fr = vec("fr")?;
+        let l = vec("l_row")?;
+        let b0 = vec("b0")?;
+        let (nz, n, rows) = (fr.len(), l.len(), b0.len());
+        let Json::Obj(budgets) = field("budgets")? else {
+            return Err("budgets: not an object".into());
+        };
+        let mut runs = Vec::new();
+        for (name, run) in budgets {
+            let get = |k: &str| run.get(k).ok_or_else(|| format!("budgets.{name}: no {k}"));
+            runs.push(CommandRun {
+                name: name.clone(),
+                max_iter: get("max_iter")?.num().ok_or("max_iter")? as u32,
+                states: flat(get("states")?, "states")?,
+                r: get("r")?.vec().ok_or("r")?,
+                iterations: get("iterations")?
+                    .vec()
+                    .ok_or("iterations")?
+                    .iter()
+                    .map(|&v| v as u32)
+                    .collect(),
+            });
+        }
+        Ok(Self {
+            n,
+            nz,
+            rows,
+            h: flat(field("h")?, "h")?,
+            fx: flat(field("fx")?, "fx")?,
+            fr,
+            a: flat(field("a")?, "a")?,
+            b0,
+            bx: flat(field("bx")?, "bx")?,
+            br: vec("br")?,
+            mu: vec("mu")?,
+            step_of: vec("step_of")?.iter().map(|&v| v as i64).collect(),
+            mu_late: vec("mu_late")?,
+            l,
+            d: num("d")?,
+            u_lim: num("u_lim")?,
+            shift: num("shift")? as usize,
+            runs,
+        })
+    }
+
+    /// The constructor's view of the matrices.
+    pub fn data(&self) -> refgov_core::command::CommandData<'_> {
+        refgov_core::command::CommandData {
+            h: &self.h,
+            fx: &self.fx,
+            fr: &self.fr,
+            a: &self.a,
+            b0: &self.b0,
+            bx: &self.bx,
+            br: &self.br,
+            mu: &self.mu,
+            step_of: &self.step_of,
+            mu_late: &self.mu_late,
+            u_lim: self.u_lim,
+            l: &self.l,
+            d: self.d,
+        }
+    }
+
+    /// The governor `refgov.command.core_governor(design, max_iter)` builds (other options
+    /// at their defaults, as in the Python binding).
+    pub fn governor(&self, max_iter: u32) -> refgov_core::command::CommandGovernor {
+        let options = refgov_core::command::CommandOptions {
+            max_iter,
+            shift: self.shift,
+            ..Default::default()
+        };
+        refgov_core::command::CommandGovernor::new(self.data(), options)
+            .expect("exported command design is valid")
+    }
+
+    /// The per-sample affine data every step starts from, `f = Fx x + fr r*` and
+    /// `b = b0 - Bx x + br r*` (the work no solver can skip: one pass over Fx and Bx).
+    /// Writes into `out` (nz + rows, allocated by the caller) and returns its sum.
+    #[inline]
+    pub fn floor(&self, x: &[f64], r_star: f64, out: &mut [f64]) -> f64 {
+        let n = self.n;
+        let (f, b) = out.split_at_mut(self.nz);
+        for (i, fi) in f.iter_mut().enumerate() {
+            let row = &self.fx[i * n..(i + 1) * n];
+            *fi = row.iter().zip(x).map(|(p, q)| p * q).sum::<f64>() + self.fr[i] * r_star;
+        }
+        for (i, bi) in b.iter_mut().enumerate() {
+            let row = &self.bx[i * n..(i + 1) * n];
+            *bi = self.b0[i] - row.iter().zip(x).map(|(p, q)| p * q).sum::<f64>()
+                + self.br[i] * r_star;
+        }
+        out.iter().sum()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
 // JSON
 // ---------------------------------------------------------------------------------------------
 

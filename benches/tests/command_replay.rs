@@ -1,0 +1,80 @@
+//! The command cases of the latency benchmark replay `benches/data/command.json`: the Rust
+//! governor built from the exported design (`CommandBench::governor`, as
+//! `refgov.command.core_governor` builds it) must reproduce the exported run on its own states,
+//! in order, cycle after cycle (reset at each cycle start). If the core's solver or the export
+//! changes, this fails until `python scripts/export_bench_data.py --what command` is rerun, so
+//! the benchmark never times states that the governor would not have produced.
+
+use refgov_benches::CommandBench;
+
+fn bench() -> CommandBench {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/data/command.json");
+    let text = std::fs::read_to_string(path).expect("benches/data/command.json");
+    CommandBench::parse(&text).expect("valid export")
+}
+
+#[test]
+fn export_has_both_budgets_and_consistent_sizes() {
+    let b = bench();
+    assert_eq!((b.n, b.nz), (4, 20));
+    assert_eq!(b.h.len(), b.nz * b.nz);
+    assert_eq!(b.a.len(), b.rows * b.nz);
+    assert_eq!(b.bx.len(), b.rows * b.n);
+    let budgets: Vec<(&str, u32)> = b
+        .runs
+        .iter()
+        .map(|r| (r.name.as_str(), r.max_iter))
+        .collect();
+    assert_eq!(budgets, vec![("rt", 10), ("full", 60)]);
+    for run in &b.runs {
+        let len = run.r.len();
+        assert_eq!(run.states.len(), len * b.n);
+        assert_eq!(run.iterations.len(), len);
+        // The impulse response starts at rest.
+        assert!(run.states[..b.n].iter().all(|&v| v == 0.0));
+    }
+}
+
+#[test]
+fn rust_governor_reproduces_the_exported_runs_cyclically() {
+    let b = bench();
+    let n = b.n;
+    for run in &b.runs {
+        let mut gov = b.governor(run.max_iter);
+        let len = run.r.len();
+        for cycle in 0..2 {
+            gov.reset(0.0).unwrap();
+            for k in 0..len {
+                let d = gov.step(&run.states[k * n..(k + 1) * n], 0.0);
+                assert!(
+                    (d.r - run.r[k]).abs() <= 1e-9,
+                    "{} cycle {cycle} sample {k}: r {} vs exported {}",
+                    run.name,
+                    d.r,
+                    run.r[k]
+                );
+                assert_eq!(d.iterations, run.iterations[k], "{} sample {k}", run.name);
+                assert!(d.u.abs() <= b.u_lim * (1.0 + 1e-9));
+            }
+        }
+    }
+}
+
+#[test]
+fn floor_is_the_affine_per_sample_data() {
+    let b = bench();
+    let x = [1e-4, -2e-3, 3e-5, 0.5];
+    let r_star = 1e-3;
+    let mut out = vec![0.0; b.nz + b.rows];
+    b.floor(&x, r_star, &mut out);
+    let dot = |row: &[f64]| row.iter().zip(&x).map(|(p, q)| p * q).sum::<f64>();
+    let (f, rhs) = out.split_at(b.nz);
+    for (i, &fi) in f.iter().enumerate() {
+        let want = dot(&b.fx[i * b.n..(i + 1) * b.n]) + b.fr[i] * r_star;
+        assert!((fi - want).abs() <= 1e-12 * want.abs().max(1.0));
+    }
+    for (i, &bi) in rhs.iter().enumerate() {
+        let want = b.b0[i] - dot(&b.bx[i * b.n..(i + 1) * b.n]) + b.br[i] * r_star;
+        assert!((bi - want).abs() <= 1e-12 * want.abs().max(1.0));
+    }
+}
