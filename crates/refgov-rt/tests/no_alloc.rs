@@ -2,24 +2,35 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use common::*;
 use refgov_rt::{Loop, LoopConfig, SimParams, SimStage};
 
 struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Per thread, so the test harness's own threads cannot disturb the count.
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(ptr, layout, new) }
     }
 }
@@ -47,9 +58,9 @@ fn the_loop_does_not_allocate() {
         p.coulomb = 0.05;
         p.flex_hz = 300.0;
         let mut stage = SimStage::new(p).unwrap();
-        let before = ALLOCS.load(Ordering::SeqCst);
+        let before = allocations();
         let c = lp.run(&mut stage);
-        let after = ALLOCS.load(Ordering::SeqCst);
+        let after = allocations();
         assert_eq!(
             after - before,
             0,
@@ -59,6 +70,6 @@ fn the_loop_does_not_allocate() {
         assert_eq!(c.cycles + c.misses, n);
         // The counter works: summary() allocates.
         let _ = lp.summary();
-        assert!(ALLOCS.load(Ordering::SeqCst) > after);
+        assert!(allocations() > after);
     }
 }
