@@ -10,7 +10,7 @@ use refgov_core::command::{
     simulate_command as core_simulate, CommandData, CommandOptions, CommandTrace,
 };
 
-use crate::convert::{finite, row, square, value_error, vector};
+use crate::convert::{controller, finite, initial, plant as plant_block, value_error, vector};
 
 /// Status names, indexed by the core's `CommandStatus` code.
 pub const STATUS: [&str; 4] = ["converged", "budget", "stalled", "invalid_input"];
@@ -289,34 +289,14 @@ pub fn simulate_command<'py>(
     xp0: Option<&Bound<'py, PyAny>>,
     xc0: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let plant_b = vector("bp", bp)?;
-    let plant = core::Plant {
-        a: square("ap", ap)?,
-        bw: match &bw {
-            Some(v) => vector("bw", v)?,
-            None => plant_b.clone(),
-        },
-        b: plant_b,
-        c: row("cp", cp)?,
-    };
-    let ctrl = core::Controller {
-        a: square("ac", ac)?,
-        b: vector("bc", bc)?,
-        c: row("cc", cc)?,
-        d: finite("dc", dc)?,
-    };
+    let plant = plant_block(ap, bp, cp, bw)?;
+    let ctrl = controller(ac, bc, cc, dc)?;
     let (np, nc) = (plant.a.nrows(), ctrl.a.nrows());
     let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
     let steps = w.len();
     let r_star = vec![finite("r_star", r_star)?; steps];
-    let xp0: Vec<f64> = match xp0 {
-        Some(v) => vector("xp0", v)?.iter().copied().collect(),
-        None => vec![0.0; np],
-    };
-    let xc0: Vec<f64> = match xc0 {
-        Some(v) => vector("xc0", v)?.iter().copied().collect(),
-        None => vec![0.0; nc],
-    };
+    let xp0: Vec<f64> = initial("xp0", xp0, np)?.as_slice().to_vec();
+    let xc0: Vec<f64> = initial("xc0", xc0, nc)?.as_slice().to_vec();
     let mut gov = governor.inner.clone();
     let r0 = gov.options().r0;
     gov.reset(r0).map_err(value_error)?;

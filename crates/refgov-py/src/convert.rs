@@ -77,3 +77,45 @@ pub fn finite(name: &str, v: f64) -> PyResult<f64> {
         Err(err(format!("{name}: must be finite, got {v}")))
     }
 }
+
+/// The discrete plant block `(ap, bp, cp)`; the disturbance column `bw` defaults to `bp`.
+pub fn plant(
+    ap: &Bound<'_, PyAny>,
+    bp: &Bound<'_, PyAny>,
+    cp: &Bound<'_, PyAny>,
+    bw: Option<&Bound<'_, PyAny>>,
+) -> PyResult<refgov_core::Plant> {
+    let b = vector("bp", bp)?;
+    Ok(refgov_core::Plant {
+        a: square("ap", ap)?,
+        bw: match bw {
+            Some(v) => vector("bw", v)?,
+            None => b.clone(),
+        },
+        b,
+        c: row("cp", cp)?,
+    })
+}
+
+/// The discrete controller block `(ac, bc, cc, dc)`.
+pub fn controller(
+    ac: &Bound<'_, PyAny>,
+    bc: &Bound<'_, PyAny>,
+    cc: &Bound<'_, PyAny>,
+    dc: f64,
+) -> PyResult<refgov_core::Controller> {
+    Ok(refgov_core::Controller {
+        a: square("ac", ac)?,
+        b: vector("bc", bc)?,
+        c: row("cc", cc)?,
+        d: finite("dc", dc)?,
+    })
+}
+
+/// An optional initial state of `n` entries, zero when not given.
+pub fn initial(name: &str, obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult<DVector<f64>> {
+    match obj {
+        Some(v) => vector(name, v),
+        None => Ok(DVector::zeros(n)),
+    }
+}

@@ -3,10 +3,9 @@ use numpy::IntoPyArray;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use refgov_core as core;
 use refgov_rt as rt;
 
-use crate::convert::{finite, matrix, row, square, vector};
+use crate::convert::{controller, finite, matrix, vector};
 use crate::governor::Governor;
 
 /// The stage parameters from a dict whose keys are the `SimParams` field names.
@@ -128,12 +127,7 @@ pub fn run_loop<'py>(
     }
     let params = stage_params(stage, period)?;
     let sim = rt::SimStage::new(params).map_err(PyValueError::new_err)?;
-    let ctrl = core::Controller {
-        a: square("ac", ac)?,
-        b: vector("bc", bc)?,
-        c: row("cc", cc)?,
-        d: finite("dc", dc)?,
-    };
+    let ctrl = controller(ac, bc, cc, dc)?;
     let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
     let n = w.len();
     let r_star: Vec<f64> = match r_star {

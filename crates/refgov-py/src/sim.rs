@@ -1,12 +1,11 @@
 //! `refgov._core.simulate`: a whole closed-loop run inside Rust.
-use nalgebra::DVector;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use refgov_core as core;
 
-use crate::convert::{finite, row, square, value_error, vector};
+use crate::convert::{controller, finite, initial, plant as plant_block, value_error, vector};
 use crate::governor::Governor;
 
 /// Simulate `len(w)` samples of plant + controller (+ governor) and return a dict of arrays:
@@ -39,22 +38,8 @@ pub fn simulate<'py>(
     xp0: Option<&Bound<'py, PyAny>>,
     xc0: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let plant_b = vector("bp", bp)?;
-    let plant = core::Plant {
-        a: square("ap", ap)?,
-        bw: match &bw {
-            Some(v) => vector("bw", v)?,
-            None => plant_b.clone(),
-        },
-        b: plant_b,
-        c: row("cp", cp)?,
-    };
-    let ctrl = core::Controller {
-        a: square("ac", ac)?,
-        b: vector("bc", bc)?,
-        c: row("cc", cc)?,
-        d: finite("dc", dc)?,
-    };
+    let plant = plant_block(ap, bp, cp, bw)?;
+    let ctrl = controller(ac, bc, cc, dc)?;
     let (np, nc) = (plant.a.nrows(), ctrl.a.nrows());
     let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
     let steps = w.len();
@@ -80,14 +65,8 @@ pub fn simulate<'py>(
         aw_gain: aw_gain.map(|k| vector("aw_gain", k)).transpose()?,
         conditional,
     };
-    let xp0 = match xp0 {
-        Some(v) => vector("xp0", v)?,
-        None => DVector::zeros(np),
-    };
-    let xc0 = match xc0 {
-        Some(v) => vector("xc0", v)?,
-        None => DVector::zeros(nc),
-    };
+    let xp0 = initial("xp0", xp0, np)?;
+    let xc0 = initial("xc0", xc0, nc)?;
     let mut gov = governor.map(|g| {
         let mut inner = g.inner.clone();
         let r0 = inner.options().r0;
