@@ -298,6 +298,7 @@ struct CommandTally {
 
 /// Times `steps` command-governor steps on the run's states in order, cyclically; the
 /// governor is reset (untimed) at the start of every cycle, as a fresh run would start.
+/// `times` (preallocated, empty to skip) receives every step's time in order.
 #[inline(never)]
 fn time_command_steps(
     gov: &mut CommandGovernor,
@@ -305,11 +306,12 @@ fn time_command_steps(
     n: usize,
     steps: u64,
     hist: &mut Histogram,
+    times: &mut [u32],
 ) -> CommandTally {
     let len = run.states.len() / n;
     let mut tally = CommandTally::default();
     let mut k = 0;
-    for _ in 0..steps {
+    for i in 0..steps as usize {
         if k == 0 {
             gov.reset(0.0).expect("finite");
             tally.cycles += 1;
@@ -318,7 +320,11 @@ fn time_command_steps(
         let t0 = Instant::now();
         let d = black_box(gov.step(x, 0.0));
         let t1 = Instant::now();
-        hist.record((t1 - t0).as_nanos() as u64);
+        let ns = (t1 - t0).as_nanos() as u64;
+        hist.record(ns);
+        if let Some(t) = times.get_mut(i) {
+            *t = ns.min(u64::from(u32::MAX)) as u32;
+        }
         tally.status[d.status as usize] += 1;
         tally.iterations_max = tally.iterations_max.max(d.iterations);
         tally.iterations_sum += u64::from(d.iterations);
@@ -379,19 +385,31 @@ fn command_case(bench: &CommandBench, name: &str, key: &str, steps: u64) -> Stri
     let len = run.states.len() / n;
     let mut gov = bench.governor(run.max_iter);
     // Warm-up: one cycle (caches, branch predictors, CPU frequency).
-    time_command_steps(&mut gov, run, n, len as u64, &mut Histogram::new());
+    time_command_steps(&mut gov, run, n, len as u64, &mut Histogram::new(), &mut []);
     let mut hist = Histogram::new();
+    let mut times = vec![0u32; steps as usize];
     let t_case = Instant::now();
-    let tally = time_command_steps(&mut gov, run, n, steps, &mut hist);
+    let tally = time_command_steps(&mut gov, run, n, steps, &mut hist, &mut times);
     let floor_steps = steps.max(100_000);
     let mut floor = Histogram::new();
     time_command_floor(bench, &run.states, floor_steps, &mut floor);
     let wall = t_case.elapsed().as_secs_f64();
+    // Per trajectory sample, over the cycles: the minimum is the step's own cost with the
+    // least interference, so the worst sample's minimum is its intrinsic worst case.
+    let (mut worst_min, mut worst_med) = ((0u32, 0usize), (0u32, 0usize));
+    let mut column = Vec::with_capacity(times.len() / len + 1);
+    for k in 0..len.min(times.len()) {
+        column.clear();
+        column.extend(times.iter().skip(k).step_by(len));
+        column.sort_unstable();
+        worst_min = worst_min.max((column[0], k));
+        worst_med = worst_med.max((column[column.len() / 2], k));
+    }
     let med = hist.quantile(0.5);
     let fmed = floor.quantile(0.5);
     let frac = |s: CommandStatus| tally.status[s as usize] as f64 / steps as f64;
     println!(
-        "{:<26} {:>6} {:>8} {:>7} {:>8.0} {:>8.0} {:>8.0} {:>9.0} {:>9} {:>7.3} {:>8.0} {:>6.1} {:>8} {:>6} {:>6}  (nz {}, {} steps = {} cycles of {}, it. max {} mean {:.2}, budget {:.4}, |r - export| <= {:.1e})",
+        "{:<26} {:>6} {:>8} {:>7} {:>8.0} {:>8.0} {:>8.0} {:>9.0} {:>9} {:>7.3} {:>8.0} {:>6.1} {:>8} {:>6} {:>6}  (nz {}, {} steps = {} cycles of {}, it. max {} mean {:.2}, budget {:.4}, |r - export| <= {:.1e}; worst sample over cycles: min {} ns (k = {}), median {} ns (k = {}))",
         name,
         n,
         bench.rows,
@@ -414,7 +432,11 @@ fn command_case(bench: &CommandBench, name: &str, key: &str, steps: u64) -> Stri
         tally.iterations_max,
         tally.iterations_sum as f64 / steps as f64,
         frac(CommandStatus::Budget),
-        tally.r_diff_max
+        tally.r_diff_max,
+        worst_min.0,
+        worst_min.1,
+        worst_med.0,
+        worst_med.1
     );
     let fields: Vec<(&str, String)> = vec![
         ("name", json_str(name)),
@@ -473,6 +495,19 @@ fn command_case(bench: &CommandBench, name: &str, key: &str, steps: u64) -> Stri
             json_num(tally.iterations_sum as f64 / steps as f64),
         ),
         ("r_max_abs_diff_vs_export", json_num(tally.r_diff_max)),
+        ("worst_sample_min_over_cycles_ns", worst_min.0.to_string()),
+        (
+            "worst_sample_min_over_cycles_index",
+            worst_min.1.to_string(),
+        ),
+        (
+            "worst_sample_median_over_cycles_ns",
+            worst_med.0.to_string(),
+        ),
+        (
+            "worst_sample_median_over_cycles_index",
+            worst_med.1.to_string(),
+        ),
         (
             "state_max_abs",
             json_num(run.states.iter().fold(0.0f64, |a, v| a.max(v.abs()))),
