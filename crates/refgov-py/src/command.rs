@@ -10,7 +10,9 @@ use refgov_core::command::{
     simulate_command as core_simulate, CommandData, CommandOptions, CommandTrace,
 };
 
-use crate::convert::{controller, finite, initial, plant as plant_block, value_error, vector};
+use crate::convert::{
+    controller, finite, initial, plant as plant_block, state_into, value_error, vector,
+};
 
 /// Status names, indexed by the core's `CommandStatus` code.
 pub const STATUS: [&str; 4] = ["converged", "budget", "stalled", "invalid_input"];
@@ -209,20 +211,7 @@ impl CommandGovernor {
     /// One step for the closed-loop state x (n,) and the original reference r_star [m].
     /// Bad values give status "invalid_input"; a wrong shape raises ValueError.
     fn step(&mut self, x: &Bound<'_, PyAny>, r_star: f64) -> PyResult<CommandDecision> {
-        let n = self.inner.n();
-        let arr: numpy::PyArrayLike1<'_, f64, AllowTypeChange> = x
-            .extract()
-            .map_err(|_| PyValueError::new_err(format!("x: expected a 1-D array of {n} floats")))?;
-        let v = arr.as_array();
-        if v.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "x: expected shape ({n},), got ({},)",
-                v.len()
-            )));
-        }
-        for (dst, src) in self.scratch.iter_mut().zip(v.iter()) {
-            *dst = *src;
-        }
+        state_into(x, &mut self.scratch)?;
         Ok(self.inner.step(&self.scratch, r_star).into())
     }
 

@@ -119,3 +119,20 @@ pub fn initial(name: &str, obj: Option<&Bound<'_, PyAny>>, n: usize) -> PyResult
         None => Ok(DVector::zeros(n)),
     }
 }
+
+/// Copies a state array of exactly `scratch.len()` entries into `scratch` (no allocation for a
+/// float64 array). Non-finite values are copied as they are: the core step reports them.
+pub fn state_into(x: &Bound<'_, PyAny>, scratch: &mut [f64]) -> PyResult<()> {
+    let n = scratch.len();
+    let arr: numpy::PyArrayLike1<'_, f64, AllowTypeChange> = x
+        .extract()
+        .map_err(|_| err(format!("x: expected a 1-D array of {n} floats")))?;
+    let v = arr.as_array();
+    if v.len() != n {
+        return Err(err(format!("x: expected shape ({n},), got ({},)", v.len())));
+    }
+    for (dst, src) in scratch.iter_mut().zip(v.iter()) {
+        *dst = *src;
+    }
+    Ok(())
+}

@@ -4,7 +4,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use refgov_core as core;
 
-use crate::convert::{finite, matrix, row, square, value_error, vector};
+use crate::convert::{finite, matrix, row, square, state_into, value_error, vector};
 
 /// Status names, indexed by the core's `Status` code.
 pub const STATUS: [&str; 4] = ["admissible", "fallback", "invalid_input", "inadmissible"];
@@ -78,21 +78,7 @@ fn parse<T: Copy>(name: &str, value: &str, table: &[(&str, T)]) -> PyResult<T> {
 impl Governor {
     /// Copies x into the scratch buffer; non-finite values are kept (the step reports them).
     fn load(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
-        let n = self.inner.n();
-        let arr: numpy::PyArrayLike1<'_, f64, numpy::AllowTypeChange> = x
-            .extract()
-            .map_err(|_| PyValueError::new_err(format!("x: expected a 1-D array of {n} floats")))?;
-        let v = arr.as_array();
-        if v.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "x: expected shape ({n},), got ({},)",
-                v.len()
-            )));
-        }
-        for (dst, src) in self.scratch.iter_mut().zip(v.iter()) {
-            *dst = *src;
-        }
-        Ok(())
+        state_into(x, &mut self.scratch)
     }
 
     fn load_finite(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
