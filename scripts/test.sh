@@ -14,4 +14,5 @@ cargo test --workspace
 cargo test --quiet -p refgov-core --release --test no_alloc --test command_no_alloc
 cargo test --quiet -p refgov-rt --release --test no_alloc
 python3 -m ruff check python tests bench scripts
+python3 -m ruff format --check python tests bench scripts
 python3 -m pytest
