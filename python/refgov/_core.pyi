@@ -103,7 +103,7 @@ def run_loop(
     w: ArrayLike,
     *,
     r_star: float | ArrayLike | None = None,
-    governor: Governor | None = None,
+    governor: Governor | CommandGovernor | None = None,
     period: float = 1e-3,
     realtime: bool = False,
     spin: float = 0.0,
@@ -123,7 +123,10 @@ def run_loop(
     Returns arrays y, v_est, r, alpha, r_opt, u_cmd, u, w, pos_true, vel_true (float64),
     status, executed (uint8), latency_ns, compute_ns (int64), each (N,); "timing" (statistics,
     cycles, misses, overruns, late_wakeups, wall_s, mean_period_ns) and "rt" (what the OS
-    granted for each optional real-time setting).
+    granted for each optional real-time setting). governor: a Governor or a CommandGovernor
+    (a copy reset to its r0 is stepped); with a CommandGovernor, alpha holds the Newton
+    iterations, r_opt the plan's r_c and status its code (0 converged, 1 budget, 2 stalled,
+    3 invalid input).
     """
 
 CommandStatus = Literal["converged", "budget", "stalled", "invalid_input"]

@@ -38,9 +38,11 @@ from refgov.models import ClosedLoop, paper_loop
 from refgov.stage import StageParams
 
 __all__ = [
+    "COMMAND_METHODS",
     "METHODS",
     "RunResult",
     "add_parser",
+    "command_on_stages",
     "control_summary",
     "design",
     "impulse_train",
@@ -58,7 +60,29 @@ METHODS: tuple[str, ...] = (
     "conventional2",
     "proposed2",
     "conventional2_backcalc",
+    "command_rt",
+    "command",
 )
+
+
+#: The planned command governor (``refgov.command``, issue 6): real-time budget
+#: (``RT_MAX_ITER`` Newton iterations per sample) and the default 60.
+COMMAND_METHODS: tuple[str, ...] = ("command_rt", "command")
+
+
+def _command_design(cl: ClosedLoop, u_lim: float, rows: AdmissibleSet | None) -> Any:
+    """The command governor's matrices for ``cl`` (cached per loop and limit: ~1 s)."""
+    key = (id(cl), float(u_lim), id(rows))
+    hit = _COMMAND_DESIGNS.get(key)
+    if hit is None or hit[0] is not cl:
+        from refgov.command import design_command_governor
+
+        hit = (cl, design_command_governor(cl, u_lim, admissible=rows))
+        _COMMAND_DESIGNS[key] = hit
+    return hit[1]
+
+
+_COMMAND_DESIGNS: dict[tuple[int, float, int], tuple[ClosedLoop, Any]] = {}
 
 
 @functools.lru_cache(maxsize=32)
@@ -100,6 +124,11 @@ def method_options(
         if rows is None:
             raise ValueError("rows: proposed2 needs the admissible-set rows")
         return {"governor": build_governor(cl, rows, **gov)}
+    if method in COMMAND_METHODS:
+        from refgov.command import RT_MAX_ITER, core_governor
+
+        budget = RT_MAX_ITER if method == "command_rt" else 60
+        return {"governor": core_governor(_command_design(cl, u_lim, rows), max_iter=budget)}
     raise ValueError(f"method: unknown {method!r}, expected one of {METHODS}")
 
 
@@ -666,6 +695,64 @@ PAPER_EXPERIMENT: dict[str, float] = {
 
 TABLE_METHODS: tuple[str, ...] = ("conventional1", "proposed1", "conventional2", "proposed2")
 
+#: Extra columns of the experiment table (not in the paper): the planned command governor with
+#: the real-time budget.
+TABLE_EXTRA: tuple[str, ...] = ("command_rt",)
+
+
+def _command_sim_settling(cl: ClosedLoop, rows: AdmissibleSet, u_lim: float, n: int) -> dict:
+    """The command governor (real-time budget) in ``refgov.command.simulate_rust`` (true
+    state, no loop): encoder-style settling [s] and max |u| [N]."""
+    from refgov.command import RT_MAX_ITER, simulate_rust
+
+    w = impulse_train(n, 100.0)
+    tr = simulate_rust(cl, _command_design(cl, u_lim, rows), w, max_iter=RT_MAX_ITER)
+    return {
+        "settling_s": settling_samples(tr["y"], cl.plant.ts),
+        "max_abs_u": float(np.max(np.abs(tr["u"]))),
+    }
+
+
+def command_on_stages(duration: float = 1.0, u_lim: float = 6.0) -> dict[str, Any]:
+    """The planned command governor (issue 6) in the 1 ms loop, as fast as possible, after a
+    100 N, 1 ms impulse, on the ideal stage (lag-compensated and position-difference
+    velocity), the ideal stage with the 1 nm encoder, and the emulated experiment's stage
+    (:meth:`StageParams.experiment`), for the real-time budget (``command_rt``) and the
+    default 60 iterations (``command``); Proposed 2 alongside.
+
+    Returns ``{"time_optimal_s": bound [s], "stages": {label: {method: control summary +
+    ratio_to_bound, budget_samples, max_iterations}}}``; settling as in the experiment table
+    (encoder samples, 1 um band), the bound from :func:`refgov.optimal.time_optimal_settling`
+    on the nominal plant.
+    """
+    from refgov.optimal import time_optimal_settling
+
+    cl, _ = design(u_lim=u_lim)
+    p = cl.plant
+    bound = time_optimal_settling(p.ap, p.bp, p.cp, 100.0, u_lim, ts=p.ts)
+    exp = StageParams.experiment()
+    stages = [
+        ("ideal stage, lag-compensated velocity", StageParams.ideal(), "compensated"),
+        ("ideal stage, position-difference velocity", StageParams.ideal(), "difference"),
+        ("ideal stage + 1 nm encoder", exp.only("quantization"), "difference"),
+        ("emulated experiment (all)", exp, "difference"),
+    ]
+    out: dict[str, Any] = {}
+    for label, st, vel in stages:
+        row: dict[str, Any] = {}
+        for m in (*COMMAND_METHODS, "proposed2"):
+            res = run(m, st, duration=duration, velocity=vel, u_lim=u_lim)
+            c = dict(res.control)
+            s = c["settling_s"]
+            c["ratio_to_bound"] = None if s is None else s / bound
+            if m in COMMAND_METHODS:
+                c.pop("fallback_samples")
+                c["budget_samples"] = int(np.sum(res.trace["status"] == 1))
+                c["max_iterations"] = int(np.nanmax(res.trace["alpha"]))
+            row[m] = c
+        out[label] = row
+    return {"time_optimal_s": bound, "stages": out}
+
 
 def experiment_table(duration: float = 3.0) -> list[dict[str, Any]]:
     """Settling times [s] (encoder samples) of the four methods, one row per stage variant:
@@ -677,11 +764,15 @@ def experiment_table(duration: float = 3.0) -> list[dict[str, Any]]:
     from refgov.study import run_study
 
     study = run_study(variants=False, beyond=False)
+    cl, aset = design()
+    cg = _command_sim_settling(cl, aset, 6.0, int(round(duration / 1e-3)))
     rows = [
         {
             "stage": "simulation: true state, no loop (refgov.study)",
             **{m: study.methods[m].extra["settling_sample_resolution_s"] for m in TABLE_METHODS},
             **{f"{m}_max_abs_u": study.methods[m].metrics.max_abs_u for m in TABLE_METHODS},
+            "command_rt": cg["settling_s"],
+            "command_rt_max_abs_u": cg["max_abs_u"],
         }
     ]
     exp = StageParams.experiment()
@@ -694,7 +785,7 @@ def experiment_table(duration: float = 3.0) -> list[dict[str, Any]]:
     variants.append(("emulated experiment (all)", exp, "difference"))
     for label, st, vel in variants:
         row: dict[str, Any] = {"stage": label}
-        for m in TABLE_METHODS:
+        for m in TABLE_METHODS + TABLE_EXTRA:
             c = run(m, st, duration=duration, velocity=vel).control
             row[m] = c["settling_s"]
             row[f"{m}_max_abs_u"] = c["max_abs_u"]
@@ -758,13 +849,14 @@ def _experiment_main(argv: list[str]) -> int:
     outdir = Path(argv[0]) if argv else Path("rt_experiment")
     outdir.mkdir(parents=True, exist_ok=True)
     table = experiment_table()
-    head = "| stage | " + " | ".join(TABLE_METHODS) + " |"
+    cols = TABLE_METHODS + TABLE_EXTRA
+    head = "| stage | " + " | ".join(cols) + " |"
     print(head)
-    print("|" + "---|" * (len(TABLE_METHODS) + 1))
+    print("|" + "---|" * (len(cols) + 1))
     for row in table:
-        cells = [_ms(row[m]) for m in TABLE_METHODS]
+        cells = [_ms(row[m]) for m in cols]
         print(f"| {row['stage']} | " + " | ".join(cells) + " |")
-    paper = [f"{PAPER_EXPERIMENT[m] * 1e3:.1f}" for m in TABLE_METHODS]
+    paper = [f"{PAPER_EXPERIMENT[m] * 1e3:.1f}" for m in TABLE_METHODS] + ["-"] * len(TABLE_EXTRA)
     print("| paper, experiment | " + " | ".join(paper) + " |")
     (outdir / "rt_experiment.json").write_text(json.dumps(_jsonable(table), indent=1) + "\n")
     for p in experiment_figures(outdir):

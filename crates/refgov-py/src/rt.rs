@@ -1,10 +1,11 @@
 //! `refgov._core.run_loop`: the 1 ms loop of `refgov-rt` against its simulated stage.
 use numpy::IntoPyArray;
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use refgov_rt as rt;
 
+use crate::command::CommandGovernor;
 use crate::convert::{controller, finite, matrix, vector};
 use crate::governor::Governor;
 
@@ -81,7 +82,9 @@ fn stats<'py>(py: Python<'py>, s: &rt::Stats) -> PyResult<Bound<'py, PyDict>> {
 /// stage: dict of SimParams fields (mass [kg], viscous [N s/m], coulomb [N], ... see
 /// refgov.stage). ac, bc, cc, dc: the discrete controller. w: software disturbance [N] per
 /// period, added to the actuator command. r_star: scalar or (N,) [m]. governor: a Governor
-/// (a copy from its r0 is stepped) or None (r = r_star). period [s]; realtime: wall-clock
+/// or a CommandGovernor (a copy reset to its r0 is stepped) or None (r = r_star); with a
+/// CommandGovernor, alpha logs the Newton iterations, r_opt the plan's r_c and status its
+/// code (0 converged, 1 budget, 2 stalled, 3 invalid input). period [s]; realtime: wall-clock
 /// periods or as fast as possible; spin [s] busy-wait before each deadline; u_sat [N],
 /// aw_gain (n_c,), conditional: software saturation and anti-windup; velocity_comp [s/kg]:
 /// v = dy/dt + velocity_comp * u_prev; est_map (n_p, 2): x_p = est_map @ [y, v];
@@ -101,7 +104,7 @@ pub fn run_loop<'py>(
     dc: f64,
     w: &Bound<'py, PyAny>,
     r_star: Option<&Bound<'py, PyAny>>,
-    governor: Option<PyRef<'py, Governor>>,
+    governor: Option<&Bound<'py, PyAny>>,
     period: f64,
     realtime: bool,
     spin: f64,
@@ -163,14 +166,28 @@ pub fn run_loop<'py>(
         velocity_comp,
         est_map,
     };
-    let gov = governor.map(|g| {
-        let mut inner = g.inner.clone();
-        let r0 = inner.options().r0;
-        // r0 was validated at construction, so the reset cannot fail.
-        let _ = inner.reset(r0);
-        inner
-    });
-    let lp = rt::Loop::new(cfg, &ctrl, gov, w, r_star).map_err(PyValueError::new_err)?;
+    // r0 was validated at construction, so the resets cannot fail.
+    let gov = match governor {
+        None => None,
+        Some(obj) => {
+            if let Ok(g) = obj.extract::<PyRef<'py, Governor>>() {
+                let mut inner = g.inner.clone();
+                let r0 = inner.options().r0;
+                let _ = inner.reset(r0);
+                Some(rt::Shaper::Scalar(inner))
+            } else if let Ok(g) = obj.extract::<PyRef<'py, CommandGovernor>>() {
+                let mut inner = g.inner.clone();
+                let r0 = inner.options().r0;
+                let _ = inner.reset(r0);
+                Some(rt::Shaper::from(inner))
+            } else {
+                return Err(PyTypeError::new_err(
+                    "governor: expected a Governor, a CommandGovernor or None",
+                ));
+            }
+        }
+    };
+    let lp = rt::Loop::with_shaper(cfg, &ctrl, gov, w, r_star).map_err(PyValueError::new_err)?;
     let req = rt::RtRequest {
         fifo_priority,
         lock_memory,

@@ -30,6 +30,7 @@
 //! [`Loop::new`] allocates and touches every buffer; [`Loop::run`] does not allocate (tested
 //! with a counting allocator).
 
+use refgov_core::command::CommandGovernor;
 use refgov_core::{Controller, Governor};
 
 use crate::os;
@@ -81,11 +82,14 @@ pub struct Log {
     pub v_est: Vec<f64>,
     /// Applied reference [m] (NaN when skipped).
     pub r: Vec<f64>,
-    /// Governor alpha (1 without a governor; NaN when skipped).
+    /// Governor alpha (1 without a governor; the Newton iterations used for the command
+    /// governor; NaN when skipped).
     pub alpha: Vec<f64>,
-    /// Unconstrained MPC reference [m] (r* without a governor; NaN when skipped).
+    /// Unconstrained MPC reference [m] (r* without a governor; the plan's terminal reference
+    /// r_c for the command governor; NaN when skipped).
     pub r_opt: Vec<f64>,
-    /// Governor status code (0 admissible, 1 fallback, 2 invalid input, 3 inadmissible;
+    /// Governor status code (scalar: 0 admissible, 1 fallback, 2 invalid input,
+    /// 3 inadmissible; command: 0 converged, 1 budget, 2 stalled, 3 invalid input;
     /// 255 when skipped).
     pub status: Vec<u8>,
     /// Controller output before the software saturation [N] (held value when skipped).
@@ -238,11 +242,61 @@ impl Pid {
     }
 }
 
+/// The reference shaper the loop steps each cycle: either governor of `refgov-core`.
+/// An enum rather than a trait object so the loop stays monomorphic and allocation-free.
+// One instance per loop, so the variants' size difference costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum Shaper {
+    /// The paper's scalar reference governor.
+    Scalar(Governor),
+    /// The planned command governor (`refgov_core::command`).
+    Command(CommandGovernor),
+}
+
+impl From<Governor> for Shaper {
+    fn from(g: Governor) -> Self {
+        Self::Scalar(g)
+    }
+}
+
+impl From<CommandGovernor> for Shaper {
+    fn from(g: CommandGovernor) -> Self {
+        Self::Command(g)
+    }
+}
+
+impl Shaper {
+    /// Closed-loop state dimension the governor expects.
+    pub fn n(&self) -> usize {
+        match self {
+            Self::Scalar(g) => g.n(),
+            Self::Command(g) => g.n(),
+        }
+    }
+
+    /// One step: `(r, alpha, r_opt, status)` as logged (see [`Log`] for the command
+    /// governor's meaning of alpha, r_opt and status).
+    #[inline]
+    pub fn step(&mut self, x: &[f64], r_star: f64) -> (f64, f64, f64, u8) {
+        match self {
+            Self::Scalar(g) => {
+                let d = g.step(x, r_star);
+                (d.r, d.alpha, d.r_opt, d.status as u8)
+            }
+            Self::Command(g) => {
+                let d = g.step(x, r_star);
+                (d.r, f64::from(d.iterations), d.r_c, d.status as u8)
+            }
+        }
+    }
+}
+
 /// A prepared run: configuration, controller, optional governor, inputs and the log.
 pub struct Loop {
     cfg: LoopConfig,
     pid: Pid,
-    governor: Option<Governor>,
+    governor: Option<Shaper>,
     np: usize,
     est: Vec<f64>,
     w: Vec<f64>,
@@ -260,6 +314,17 @@ impl Loop {
         cfg: LoopConfig,
         controller: &Controller,
         governor: Option<Governor>,
+        w: Vec<f64>,
+        r_star: Vec<f64>,
+    ) -> Result<Self, String> {
+        Self::with_shaper(cfg, controller, governor.map(Shaper::Scalar), w, r_star)
+    }
+
+    /// As [`Loop::new`], with either governor (`Shaper::Scalar` or `Shaper::Command`).
+    pub fn with_shaper(
+        cfg: LoopConfig,
+        controller: &Controller,
+        governor: Option<Shaper>,
         w: Vec<f64>,
         r_star: Vec<f64>,
     ) -> Result<Self, String> {
@@ -437,10 +502,7 @@ impl Loop {
             self.x[np..].copy_from_slice(&self.pid.x);
             let r_star = self.r_star[k];
             let (r, alpha, r_opt, status) = match self.governor.as_mut() {
-                Some(g) => {
-                    let d = g.step(&self.x, r_star);
-                    (d.r, d.alpha, d.r_opt, d.status as u8)
-                }
+                Some(g) => g.step(&self.x, r_star),
                 None => (r_star, 1.0, r_star, 0),
             };
             let e = r - y;

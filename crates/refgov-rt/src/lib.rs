@@ -18,7 +18,7 @@ pub mod os;
 pub mod stage;
 pub mod stats;
 
-pub use control::{run_on_thread, Counters, Log, Loop, LoopConfig, Summary};
+pub use control::{run_on_thread, Counters, Log, Loop, LoopConfig, Shaper, Summary};
 pub use os::{Grant, RtReport, RtRequest};
 pub use stage::{Prng, SimParams, SimStage, Stage};
 pub use stats::Stats;

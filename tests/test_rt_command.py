@@ -1,0 +1,67 @@
+"""The planned command governor (issue 6) in the 1 ms loop of issue 5 (fast mode only)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from refgov._core import run_loop
+from refgov.command import RT_MAX_ITER, core_governor, design_command_governor, simulate_rust
+from refgov.rt import design, run
+from refgov.stage import StageParams
+
+U_LIM = 6.0
+
+
+@pytest.fixture(scope="module")
+def setup():
+    cl, rows = design()
+    return cl, rows, design_command_governor(cl, U_LIM, admissible=rows)
+
+
+def test_ideal_stage_matches_simulate_command(setup):
+    """Ideal stage, lag-compensated velocity (exact for the rigid body): the loop computes
+    what the closed-loop simulation computes, sample by sample."""
+    cl, _, cg = setup
+    w = np.zeros(400)
+    w[0] = 100.0
+    want = simulate_rust(cl, cg, w, max_iter=RT_MAX_ITER)
+    k = cl.controller
+    got = run_loop(
+        StageParams.ideal().as_dict(),
+        k.ac,
+        k.bc,
+        k.cc,
+        k.dc,
+        w,
+        governor=core_governor(cg, max_iter=RT_MAX_ITER),
+        velocity_comp=cl.plant.ts / (2 * 14.0),
+    )
+    np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got["r"], want["r"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(got["u"], want["u"], rtol=0, atol=1e-5)
+    np.testing.assert_array_equal(got["alpha"], want["iterations"])  # iterations logged
+    np.testing.assert_array_equal(got["status"], want["status"])
+    assert np.all(np.abs(got["u"]) <= U_LIM * (1 + 1e-9))
+    assert np.array_equal(got["u"], got["u_cmd"])  # nothing clipped in the loop
+
+
+@pytest.mark.parametrize("method", ["command_rt", "command"])
+def test_experiment_stage_never_exceeds_the_limit_and_beats_proposed2(method):
+    """Emulated experiment's stage (friction, ripple, gain 0.97, flexible mode, 1 nm encoder,
+    noise, 100 us delay): |u| within the limit at every sample, settled, faster than the
+    paper's Proposed 2 on the same stage."""
+    exp = StageParams.experiment()
+    c = run(method, exp, duration=1.0).control
+    assert c["samples_above_limit"] == 0
+    assert c["max_abs_u"] <= U_LIM * (1 + 1e-9)
+    assert c["settling_s"] is not None
+    p2 = run("proposed2", exp, duration=1.0).control
+    assert c["settling_s"] < 0.75 * p2["settling_s"], (c["settling_s"], p2["settling_s"])
+
+
+def test_run_loop_rejects_another_governor_type(setup):
+    cl, _, _ = setup
+    k = cl.controller
+    with pytest.raises(TypeError, match="governor"):
+        run_loop({}, k.ac, k.bc, k.cc, k.dc, np.zeros(3), governor=object())
