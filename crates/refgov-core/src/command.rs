@@ -31,7 +31,7 @@ use alloc::vec::Vec;
 use nalgebra::ComplexField;
 
 use crate::error::{check_finite, Error};
-use crate::sim::{Controller, Plant};
+use crate::sim::{check_loop, run_loop, Controller, Plant, SimOptions};
 
 /// Rank-one updates of the Newton matrix after which it is recomputed from scratch at the
 /// start of the next step (bounds the rounding the updates accumulate).
@@ -829,26 +829,12 @@ pub fn simulate_command(
     xc0: &[f64],
     out: CommandTrace<'_>,
 ) -> Result<(), Error> {
-    let np = plant.a.nrows();
-    let nc = ctrl.a.nrows();
+    let (np, nc) = check_loop(plant, ctrl, w, r_star, &SimOptions::default(), xp0, xc0)?;
     let n = np + nc;
     let steps = w.len();
-    if plant.a.ncols() != np || plant.b.len() != np || plant.c.len() != np || plant.bw.len() != np {
-        return Err(Error::Range("ap/bp/cp/bw", "inconsistent plant sizes"));
-    }
-    if ctrl.a.ncols() != nc || ctrl.b.len() != nc || ctrl.c.len() != nc {
-        return Err(Error::Range("ac/bc/cc", "inconsistent controller sizes"));
-    }
     if gov.n() != n {
         return Err(Error::Shape("governor (states)", n, gov.n()));
     }
-    check_len("r_star", r_star, steps)?;
-    check_len("xp0", xp0, np)?;
-    check_len("xc0", xc0, nc)?;
-    check_finite("w", w.iter())?;
-    check_finite("r_star", r_star.iter())?;
-    check_finite("xp0", xp0.iter())?;
-    check_finite("xc0", xc0.iter())?;
     for (len, name) in [
         (out.r.len(), "trace r"),
         (out.u.len(), "trace u"),
@@ -863,35 +849,41 @@ pub fn simulate_command(
         }
     }
     check_len("trace x", out.x, steps * n)?;
-    let mut x: Vec<f64> = alloc::vec![0.0; n];
-    let mut next: Vec<f64> = alloc::vec![0.0; n];
-    x[..np].copy_from_slice(xp0);
-    x[np..].copy_from_slice(xc0);
-    for k in 0..steps {
-        out.x[k * n..(k + 1) * n].copy_from_slice(&x);
-        let (xp, xc) = x.split_at(np);
-        let y: f64 = (0..np).map(|j| plant.c[j] * xp[j]).sum();
-        let dec = gov.step(&x, r_star[k]);
-        let e = dec.r - y;
-        let u = (0..nc).map(|j| ctrl.c[j] * xc[j]).sum::<f64>() + ctrl.d * e;
-        let (next_p, next_c) = next.split_at_mut(np);
-        for (i, v) in next_p.iter_mut().enumerate() {
-            let row: f64 = (0..np).map(|j| plant.a[(i, j)] * xp[j]).sum();
-            *v = row + plant.b[i] * u + plant.bw[i] * w[k];
-        }
-        for (i, v) in next_c.iter_mut().enumerate() {
-            let row: f64 = (0..nc).map(|j| ctrl.a[(i, j)] * xc[j]).sum();
-            *v = row + ctrl.b[i] * e;
-        }
-        core::mem::swap(&mut x, &mut next);
-        out.r[k] = dec.r;
-        out.u[k] = u;
-        out.y[k] = y;
-        out.r_c[k] = dec.r_c;
-        out.iterations[k] = dec.iterations;
-        out.status[k] = dec.status as u8;
-        out.deadline[k] = dec.deadline;
-    }
+    let CommandTrace {
+        r: r_out,
+        u: u_out,
+        y: y_out,
+        r_c: r_c_out,
+        iterations: iterations_out,
+        status: status_out,
+        deadline: deadline_out,
+        x: x_out,
+    } = out;
+    // No saturation in the loop: the plant input is the controller output itself.
+    let choose = |k: usize, x: &[f64]| {
+        let dec = gov.step(x, r_star[k]);
+        r_out[k] = dec.r;
+        r_c_out[k] = dec.r_c;
+        iterations_out[k] = dec.iterations;
+        status_out[k] = dec.status as u8;
+        deadline_out[k] = dec.deadline;
+        dec.r
+    };
+    let record = |k: usize, y: f64, _u_cmd: f64, u: f64| {
+        y_out[k] = y;
+        u_out[k] = u;
+    };
+    run_loop(
+        plant,
+        ctrl,
+        w,
+        &SimOptions::default(),
+        xp0,
+        xc0,
+        x_out,
+        choose,
+        record,
+    );
     Ok(())
 }
 

@@ -103,23 +103,19 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(a, b)| a * b).sum()
 }
 
-/// Runs `w.len()` samples from `x_p0`, `x_c0`. `r_star` has one entry per sample.
-#[allow(clippy::too_many_arguments)]
-pub fn simulate(
+/// Checks what every batched run needs: the two blocks, the options, `w`, `r_star` (one entry
+/// per sample) and the initial states. Returns `(np, nc)`.
+pub(crate) fn check_loop(
     plant: &Plant,
     ctrl: &Controller,
     w: &[f64],
     r_star: &[f64],
-    mut governor: Option<&mut Governor>,
     opts: &SimOptions,
-    xp0: &DVector<f64>,
-    xc0: &DVector<f64>,
-    out: Trace<'_>,
-) -> Result<(), Error> {
+    xp0: &[f64],
+    xc0: &[f64],
+) -> Result<(usize, usize), Error> {
     let np = check_block(["ap", "bp", "cp"], &plant.a, &plant.b, &plant.c)?;
     let nc = check_block(["ac", "bc", "cc"], &ctrl.a, &ctrl.b, &ctrl.c)?;
-    let n = np + nc;
-    let steps = w.len();
     if plant.bw.len() != np {
         return Err(Error::Shape("bw", np, plant.bw.len()));
     }
@@ -127,8 +123,8 @@ pub fn simulate(
     check_finite("dc", [&ctrl.d])?;
     check_finite("w", w.iter())?;
     check_finite("r_star", r_star.iter())?;
-    if r_star.len() != steps {
-        return Err(Error::Shape("r_star", steps, r_star.len()));
+    if r_star.len() != w.len() {
+        return Err(Error::Shape("r_star", w.len(), r_star.len()));
     }
     if xp0.len() != np {
         return Err(Error::Shape("xp0", np, xp0.len()));
@@ -149,6 +145,90 @@ pub fn simulate(
         }
         check_finite("aw_gain", k.iter())?;
     }
+    Ok((np, nc))
+}
+
+/// The per-sample closed loop every batched run shares (arguments checked by [`check_loop`];
+/// `x_out` holds `w.len() * n` entries). Each sample: y, then `choose(k, x)` gives the
+/// reference for the state `x = [x_p, x_c]` (and records what the reference shaper reports),
+/// then the controller output, the optional saturation and anti-windup, both blocks advance,
+/// and `record(k, y, u_cmd, u)`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn run_loop(
+    plant: &Plant,
+    ctrl: &Controller,
+    w: &[f64],
+    opts: &SimOptions,
+    xp0: &[f64],
+    xc0: &[f64],
+    x_out: &mut [f64],
+    mut choose: impl FnMut(usize, &[f64]) -> f64,
+    mut record: impl FnMut(usize, f64, f64, f64),
+) {
+    let (np, nc) = (xp0.len(), xc0.len());
+    let n = np + nc;
+    // Row-major copies of the blocks: the per-sample loop is then plain slice arithmetic on a
+    // few numbers (general matrix-vector calls cost more than the 2x2 products themselves).
+    let ap = row_major(&plant.a);
+    let ac = row_major(&ctrl.a);
+    let zeros = DVector::zeros(nc);
+    let kaw = opts.aw_gain.as_ref().unwrap_or(&zeros);
+    let (bp, bw, cp) = (plant.b.as_slice(), plant.bw.as_slice(), plant.c.as_slice());
+    let (bc, cc, dc) = (ctrl.b.as_slice(), ctrl.c.as_slice(), ctrl.d);
+    let kaw = kaw.as_slice();
+    let mut x: Vec<f64> = xp0.iter().chain(xc0.iter()).copied().collect();
+    let mut next = x.clone();
+    for (k, &wk) in w.iter().enumerate() {
+        x_out[k * n..(k + 1) * n].copy_from_slice(&x);
+        let (xp, xc) = x.split_at(np);
+        let y = dot(cp, xp);
+        let r = choose(k, &x);
+        let e = r - y;
+        let u_cmd = dot(cc, xc) + dc * e;
+        let u = match opts.u_sat {
+            Some(lim) => u_cmd.clamp(-lim, lim),
+            None => u_cmd,
+        };
+        let freeze = opts.conditional && u != u_cmd && e * u_cmd > 0.0;
+        // Without anti-windup the term is exactly zero, whatever u - u_cmd is.
+        let windup = if opts.aw_gain.is_some() {
+            u - u_cmd
+        } else {
+            0.0
+        };
+        let (xp_next, xc_next) = next.split_at_mut(np);
+        for (i, v) in xp_next.iter_mut().enumerate() {
+            *v = dot(&ap[i * np..(i + 1) * np], xp) + bp[i] * u + bw[i] * wk;
+        }
+        for (i, v) in xc_next.iter_mut().enumerate() {
+            *v = if freeze {
+                xc[i]
+            } else {
+                dot(&ac[i * nc..(i + 1) * nc], xc) + bc[i] * e + kaw[i] * windup
+            };
+        }
+        core::mem::swap(&mut x, &mut next);
+        record(k, y, u_cmd, u);
+    }
+}
+
+/// Runs `w.len()` samples from `x_p0`, `x_c0`. `r_star` has one entry per sample.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate(
+    plant: &Plant,
+    ctrl: &Controller,
+    w: &[f64],
+    r_star: &[f64],
+    mut governor: Option<&mut Governor>,
+    opts: &SimOptions,
+    xp0: &DVector<f64>,
+    xc0: &DVector<f64>,
+    out: Trace<'_>,
+) -> Result<(), Error> {
+    let (xp0, xc0) = (xp0.as_slice(), xc0.as_slice());
+    let (np, nc) = check_loop(plant, ctrl, w, r_star, opts, xp0, xc0)?;
+    let n = np + nc;
+    let steps = w.len();
     if let Some(gov) = governor.as_deref() {
         if gov.n() != n {
             return Err(Error::Shape("governor (states)", n, gov.n()));
@@ -171,62 +251,37 @@ pub fn simulate(
     if out.x.len() != steps * n {
         return Err(Error::Shape("trace x", steps * n, out.x.len()));
     }
-
-    // Row-major copies of the blocks: the per-sample loop is then plain slice arithmetic on a
-    // few numbers (general matrix-vector calls cost more than the 2x2 products themselves).
-    let ap = row_major(&plant.a);
-    let ac = row_major(&ctrl.a);
-    let zeros = DVector::zeros(nc);
-    let kaw = opts.aw_gain.as_ref().unwrap_or(&zeros);
-    let (bp, bw, cp) = (plant.b.as_slice(), plant.bw.as_slice(), plant.c.as_slice());
-    let (bc, cc, dc) = (ctrl.b.as_slice(), ctrl.c.as_slice(), ctrl.d);
-    let kaw = kaw.as_slice();
-    let mut x: Vec<f64> = xp0.iter().chain(xc0.iter()).copied().collect();
-    let mut next = x.clone();
-    for k in 0..steps {
-        out.x[k * n..(k + 1) * n].copy_from_slice(&x);
-        let (xp, xc) = x.split_at(np);
-        let y = dot(cp, xp);
+    let Trace {
+        r: r_out,
+        alpha: alpha_out,
+        r_opt: r_opt_out,
+        status: status_out,
+        guarantee: guarantee_out,
+        u: u_out,
+        u_cmd: u_cmd_out,
+        y: y_out,
+        x: x_out,
+    } = out;
+    let choose = |k: usize, x: &[f64]| {
         let (r, alpha, r_opt, status, guarantee) = match governor.as_deref_mut() {
             Some(gov) => {
-                let d = gov.step(&x, r_star[k]);
+                let d = gov.step(x, r_star[k]);
                 (d.r, d.alpha, d.r_opt, d.status as u8, d.guarantee as u8)
             }
             None => (r_star[k], 1.0, r_star[k], 0, 0),
         };
-        let e = r - y;
-        let u_cmd = dot(cc, xc) + dc * e;
-        let u = match opts.u_sat {
-            Some(lim) => u_cmd.clamp(-lim, lim),
-            None => u_cmd,
-        };
-        let freeze = opts.conditional && u != u_cmd && e * u_cmd > 0.0;
-        // Without anti-windup the term is exactly zero, whatever u - u_cmd is.
-        let windup = if opts.aw_gain.is_some() {
-            u - u_cmd
-        } else {
-            0.0
-        };
-        let (xp_next, xc_next) = next.split_at_mut(np);
-        for (i, v) in xp_next.iter_mut().enumerate() {
-            *v = dot(&ap[i * np..(i + 1) * np], xp) + bp[i] * u + bw[i] * w[k];
-        }
-        for (i, v) in xc_next.iter_mut().enumerate() {
-            *v = if freeze {
-                xc[i]
-            } else {
-                dot(&ac[i * nc..(i + 1) * nc], xc) + bc[i] * e + kaw[i] * windup
-            };
-        }
-        core::mem::swap(&mut x, &mut next);
-        out.r[k] = r;
-        out.alpha[k] = alpha;
-        out.r_opt[k] = r_opt;
-        out.status[k] = status;
-        out.guarantee[k] = guarantee;
-        out.u[k] = u;
-        out.u_cmd[k] = u_cmd;
-        out.y[k] = y;
-    }
+        r_out[k] = r;
+        alpha_out[k] = alpha;
+        r_opt_out[k] = r_opt;
+        status_out[k] = status;
+        guarantee_out[k] = guarantee;
+        r
+    };
+    let record = |k: usize, y: f64, u_cmd: f64, u: f64| {
+        y_out[k] = y;
+        u_cmd_out[k] = u_cmd;
+        u_out[k] = u;
+    };
+    run_loop(plant, ctrl, w, opts, xp0, xc0, x_out, choose, record);
     Ok(())
 }
