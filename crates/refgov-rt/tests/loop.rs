@@ -217,7 +217,9 @@ fn overrun_skips_periods_and_counts_them() {
     let mut lp = Loop::new(cfg, &pid(), None, vec![0.0; n], vec![0.0; n]).unwrap();
     let mut stage = Stalling {
         inner: SimStage::new(SimParams::ideal(M, TS)).unwrap(),
-        stall_at: 20,
+        // Early, so that the stall happens even when a loaded machine makes the loop miss many
+        // periods (a late stall at read 20 was never reached in a 60-period run at load 13).
+        stall_at: 3,
         stall_ns: 2_500_000,
         reads: 0,
         elapsed: 0,
