@@ -1,0 +1,223 @@
+"""``refgov rt``: the loop in real time, its timing, and the plain-Python baseline."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from refgov.rt.methods import METHODS
+from refgov.rt.pyloop import python_loop
+from refgov.rt.runner import run
+from refgov.rt.summary import _jsonable
+from refgov.stage import StageParams
+
+
+def add_parser(subparsers: Any) -> None:
+    """``refgov rt``: the loop in real time, its timing, and the plain-Python baseline."""
+    p = subparsers.add_parser(
+        "rt",
+        help="run the 1 ms real-time loop (Proposed 2 on the simulated stage) and time it",
+        description=(
+            "Runs the paper's Proposed 2 in the Rust 1 ms loop against the simulated "
+            "linear-motor stage in real time (an impulse every --every s), then the same cycle "
+            "as a plain Python loop, and reports wake-up latency, compute time, misses and the "
+            "control summary of both. SI units."
+        ),
+    )
+    p.add_argument("--seconds", type=float, default=10.0, help="real-time run length [s] (10)")
+    p.add_argument("--json", type=Path, default=None, help="write the summary as JSON here")
+    p.add_argument(
+        "--method", choices=METHODS, default="proposed2", help="control method (proposed2)"
+    )
+    p.add_argument(
+        "--stage",
+        choices=("experiment", "ideal"),
+        default="experiment",
+        help="simulated stage: the emulated experiment's non-idealities, or ideal",
+    )
+    p.add_argument("--impulse", type=float, default=100.0, help="impulse force [N] (100)")
+    p.add_argument("--every", type=float, default=1.0, help="impulse interval [s] (1)")
+    p.add_argument(
+        "--spin-us", type=float, default=200.0, help="busy-wait before each deadline [us] (200)"
+    )
+    p.add_argument(
+        "--dma-latency-us",
+        type=int,
+        default=0,
+        help="PM QoS request on /dev/cpu_dma_latency during the run [us], -1 = none (0)",
+    )
+    p.add_argument(
+        "--fifo", type=int, default=80, help="SCHED_FIFO priority to request, 0 = none (80)"
+    )
+    p.add_argument("--no-mlock", action="store_true", help="do not request mlockall")
+    p.add_argument(
+        "--cpu", type=int, default=None, help="CPU to pin the loop to (default: the last one)"
+    )
+    p.add_argument("--no-pin", action="store_true", help="do not pin the loop thread")
+    p.add_argument(
+        "--python-seconds",
+        type=float,
+        default=None,
+        help="length of the plain-Python baseline [s] (default: --seconds; 0 = skip)",
+    )
+    p.add_argument("--fast", action="store_true", help="also time a 60 s run as fast as possible")
+    p.set_defaults(func=_rt_command)
+
+
+def _steal_ticks() -> dict[str, int]:
+    """Steal time per CPU from /proc/stat (ticks): time the hypervisor ran something else
+    while this virtual CPU wanted to run."""
+    out: dict[str, int] = {}
+    try:
+        with open("/proc/stat") as f:
+            for line in f:
+                if line.startswith("cpu"):
+                    parts = line.split()
+                    if len(parts) > 8:
+                        out[parts[0]] = int(parts[8])
+    except OSError:
+        pass
+    return out
+
+
+def _steal_ms(before: dict[str, int], after: dict[str, int]) -> dict[str, float]:
+    tick_ms = 1000.0 / os.sysconf("SC_CLK_TCK")
+    return {k: (after[k] - before[k]) * tick_ms for k in after if k in before}
+
+
+def _fmt_ns(d: dict[str, Any]) -> str:
+    return "  ".join(
+        f"{k} {d[k] / 1e3:8.2f}" for k in ("min", "median", "p99", "p999", "max") if k in d
+    )
+
+
+def _rt_command(args: argparse.Namespace) -> int:
+    prog = "refgov rt"
+    for name, value, ok in (
+        ("--every", args.every, math.isfinite(args.every) and args.every >= 1e-3),
+        ("--impulse", args.impulse, math.isfinite(args.impulse)),
+        (
+            "--python-seconds",
+            args.python_seconds,
+            args.python_seconds is None
+            or (math.isfinite(args.python_seconds) and args.python_seconds >= 0),
+        ),
+    ):
+        if not ok:
+            print(f"{prog}: error: {name}: invalid value {value!r}", file=sys.stderr)
+            return 2
+    try:
+        return _rt_run(args, prog)
+    except ValueError as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _rt_run(args: argparse.Namespace, prog: str) -> int:
+    if not (math.isfinite(args.seconds) and args.seconds >= 0.01):
+        print(f"{prog}: error: --seconds: must be >= 0.01, got {args.seconds}", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.spin_us) and 0 <= args.spin_us < 1000):
+        msg = f"--spin-us: must be in [0, 1000), got {args.spin_us}"
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 2
+    stage = StageParams.experiment() if args.stage == "experiment" else StageParams.ideal()
+    cpu = None if args.no_pin else (args.cpu if args.cpu is not None else (os.cpu_count() or 1) - 1)
+    steal0 = _steal_ticks()
+    res = run(
+        args.method,
+        stage,
+        duration=args.seconds,
+        impulse=args.impulse,
+        every=args.every,
+        realtime=True,
+        spin=args.spin_us * 1e-6,
+        fifo_priority=args.fifo or None,
+        lock_memory=not args.no_mlock,
+        cpu=cpu,
+        cpu_dma_latency=None if args.dma_latency_us < 0 else args.dma_latency_us,
+    )
+    steal = _steal_ms(steal0, _steal_ticks())
+    t = res.timing
+    report: dict[str, Any] = {
+        "method": args.method,
+        "stage": args.stage,
+        "seconds": args.seconds,
+        "period_s": 1e-3,
+        "spin_us": args.spin_us,
+        "wake_latency_ns": t["wake_latency_ns"],
+        "compute_ns": t["compute_ns"],
+        "cycles": t["cycles"],
+        "periods": t["periods"],
+        "misses": t["misses"],
+        "overruns": t["overruns"],
+        "late_wakeups": t["late_wakeups"],
+        "mean_period_ns": t["mean_period_ns"],
+        "wall_s": t["wall_s"],
+        "rt_settings": res.rt,
+        "steal_ms": steal,
+        "control": res.control,
+        "load_average": list(os.getloadavg()),
+    }
+    print(f"Rust loop, {args.seconds:g} s at 1 ms, {args.method} on the {args.stage} stage")
+    for name, g in res.rt.items():
+        extra = f" ({g['detail']})" if g["detail"] else ""
+        print(f"  {name:13s} {g['status']}{extra}")
+    print(f"  wake-up latency [us]  {_fmt_ns(t['wake_latency_ns'])}")
+    print(f"  compute time    [us]  {_fmt_ns(t['compute_ns'])}")
+    print(
+        f"  cycles {t['cycles']} of {t['periods']}, misses {t['misses']}, "
+        f"mean period {t['mean_period_ns']:.1f} ns"
+    )
+    if steal:
+        print(f"  hypervisor steal during the run: {steal.get('cpu', 0.0):.0f} ms (all CPUs)")
+    c = res.control
+    print(_control_line(c))
+    py_secs = args.seconds if args.python_seconds is None else args.python_seconds
+    if py_secs > 0:
+        steal0 = _steal_ticks()
+        base = python_loop(py_secs, impulse=args.impulse, every=args.every)
+        base["steal_ms"] = _steal_ms(steal0, _steal_ticks())
+        report["python_loop"] = base
+        print(f"Plain Python loop, {py_secs:g} s at 1 ms (time.sleep to absolute deadlines)")
+        print(f"  wake-up latency [us]  {_fmt_ns(base['wake_latency_ns'])}")
+        print(f"  compute time    [us]  {_fmt_ns(base['compute_ns'])}")
+        print(f"  cycles {base['cycles']} of {base['periods']}, misses {base['misses']}")
+        print(_control_line(base["control"]))
+    if args.fast:
+        t0 = time.perf_counter()
+        fast = run(args.method, stage, duration=60.0, impulse=args.impulse, every=args.every)
+        wall = time.perf_counter() - t0
+        report["fast_60s"] = {"wall_s": wall, "loop_wall_s": fast.timing["wall_s"]}
+        print(f"As fast as possible: 60 s simulated in {fast.timing['wall_s']:.3f} s (loop), ")
+        print(f"  {wall:.3f} s including the Python side")
+    if args.json is not None:
+        try:
+            args.json.write_text(json.dumps(_jsonable(report), indent=2) + "\n")
+        except OSError as err:
+            print(f"{prog}: error: --json: {err}", file=sys.stderr)
+            return 2
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _control_line(c: dict[str, Any]) -> str:
+    def ms(v: float | None) -> str:
+        return "not settled" if v is None else f"{v * 1e3:.1f} ms"
+
+    return (
+        f"  settling of the true position: first impulse {ms(c['settling_true_s'])}, "
+        f"median {ms(c.get('settling_true_median_s', c['settling_true_s']))}; encoder samples "
+        f"(skipped periods unsettled): median {ms(c.get('settling_median_s', c['settling_s']))}"
+        f"; max |u| {c['max_abs_u']:.3f} N, samples above limit {c['samples_above_limit']}"
+    )
+
+
+def _ms(v: float | None) -> str:
+    return "not settled" if v is None else f"{v * 1e3:.1f}"

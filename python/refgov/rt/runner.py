@@ -1,0 +1,118 @@
+"""One run of the Rust 1 ms loop (``refgov._core.run_loop``) against the simulated stage:
+the disturbance, the method's governor, and the evaluated result (SI units)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from refgov._core import run_loop
+from refgov.admissible import AdmissibleSet
+from refgov.rt.methods import design, method_options
+from refgov.rt.summary import control_summary
+from refgov.stage import StageParams
+
+
+def impulse_train(
+    periods: int, amplitude: float = 100.0, every: int | None = None, first: int = 0
+) -> np.ndarray:
+    """Software disturbance [N]: ``amplitude`` during period ``first`` and then every
+    ``every`` periods (None: once)."""
+    w = np.zeros(int(periods))
+    if every is None:
+        if 0 <= first < periods:
+            w[first] = amplitude
+    else:
+        w[first::every] = amplitude
+    return w
+
+
+@dataclass
+class RunResult:
+    """One loop run: the trace (numpy arrays), timing, what the OS granted, control summary."""
+
+    method: str
+    trace: dict[str, np.ndarray]
+    timing: dict[str, Any]
+    rt: dict[str, Any]
+    control: dict[str, Any]
+    stage: StageParams
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def run(
+    method: str = "proposed2",
+    stage: StageParams | None = None,
+    *,
+    duration: float = 3.0,
+    impulse: float = 100.0,
+    every: float | None = None,
+    u_lim: float = 6.0,
+    horizon: int = 3,
+    beta: float = 10.0,
+    kappa: int | str = "auto",
+    model_mass: float = 14.0,
+    pole_hz: float = 10.0,
+    ts: float = 1e-3,
+    tol: float = 1e-6,
+    velocity: str = "difference",
+    realtime: bool = False,
+    spin: float = 0.0,
+    fifo_priority: int | None = None,
+    lock_memory: bool = False,
+    cpu: int | None = None,
+    cpu_dma_latency: int | None = None,
+    rows: AdmissibleSet | None = None,
+) -> RunResult:
+    """Runs ``method`` on the simulated ``stage`` (default: ideal) for ``duration`` s.
+
+    Args:
+        impulse: software disturbance [N] during the first period (and every ``every`` s).
+        model_mass, pole_hz, ts: the controller's model and PID design (the paper's).
+        kappa: admissible-set depth (``"auto"``: Gilbert-Tan); ``rows`` overrides the rows.
+        velocity: ``"difference"`` (the paper: position difference) or ``"compensated"``
+            (adds ``Ts u_prev / (2 M)``, exact for the ideal rigid body).
+        realtime: 1 ms wall-clock periods (else as fast as possible, simulated time).
+        spin: busy-wait before each deadline [s]; fifo_priority, lock_memory, cpu,
+            cpu_dma_latency [us] (PM QoS request): optional real-time settings, each reported
+            as granted or refused in :attr:`RunResult.rt`.
+    """
+    stage = stage or StageParams.ideal()
+    cl, auto_rows = design(model_mass, pole_hz, ts, u_lim, kappa)
+    rows = rows if rows is not None else auto_rows
+    periods = int(round(duration / ts))
+    step = None if every is None else int(round(every / ts))
+    w = impulse_train(periods, impulse, step)
+    if velocity == "difference":
+        comp = 0.0
+    elif velocity == "compensated":
+        comp = ts / (2.0 * model_mass)
+    else:
+        raise ValueError(f"velocity: expected 'difference' or 'compensated', got {velocity!r}")
+    opts = method_options(method, cl, rows, u_lim=u_lim, horizon=horizon, beta=beta)
+    k = cl.controller
+    out = run_loop(
+        stage.as_dict(),
+        k.ac,
+        k.bc,
+        k.cc,
+        k.dc,
+        w,
+        r_star=0.0,
+        period=ts,
+        realtime=realtime,
+        spin=spin,
+        velocity_comp=comp,
+        fifo_priority=fifo_priority,
+        lock_memory=lock_memory,
+        cpu=cpu,
+        cpu_dma_latency=cpu_dma_latency,
+        **opts,
+    )
+    timing = out.pop("timing")
+    grants = out.pop("rt")
+    control = control_summary(out, ts, u_lim=u_lim, tol=tol, every=step)
+    info = {"kappa": rows.kappa, "rows": rows.rows, "velocity": velocity}
+    return RunResult(method, out, timing, grants, control, stage, info)
