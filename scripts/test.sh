@@ -11,7 +11,7 @@ cargo fmt --all --check
 cargo clippy --quiet --workspace --all-targets -- -D warnings
 cargo test --workspace
 # The no-allocation proof must hold in release builds too (the optimizer changes the code).
-cargo test --quiet -p refgov-core --release --test no_alloc --test command_no_alloc
+cargo test --quiet -p refgov-core --release --test no_alloc --test command_no_alloc --test bundle_no_alloc
 cargo test --quiet -p refgov-rt --release --test no_alloc
 python3 -m ruff check python tests bench scripts
 python3 -m ruff format --check python tests bench scripts

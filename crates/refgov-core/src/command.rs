@@ -343,6 +343,11 @@ impl CommandGovernor {
         &self.options
     }
 
+    /// The controller output limit of the current sample [N].
+    pub fn u_lim(&self) -> f64 {
+        self.u_lim
+    }
+
     /// The last applied reference.
     pub fn last_reference(&self) -> f64 {
         self.last_r

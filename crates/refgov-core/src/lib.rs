@@ -27,6 +27,9 @@
 //! assert!((-0.5..=1.5).contains(&d.r)); // |u| = |-0.5 + r| <= 1
 //! ```
 //!
+//! [`bundle`] is the design bundle: one binary file carrying a designed governor (either kind)
+//! to any runtime, validated before a governor is built from it.
+//!
 //! [`sim`] runs whole closed-loop simulations (plant and controller as separate discrete blocks)
 //! for the Python studies. The crate is `no_std` (with `alloc`) when built without the default
 //! `std` feature, so it can go into firmware.
@@ -35,6 +38,7 @@
 
 extern crate alloc;
 
+pub mod bundle;
 pub mod command;
 pub mod error;
 pub mod governor;

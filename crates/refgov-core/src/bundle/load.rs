@@ -1,0 +1,310 @@
+//! Loading bundles: every check of [`parse`] plus a stable closed loop, then the governor.
+//! Allocates once (the governor's buffers); the step of the result does not allocate.
+
+use alloc::vec::Vec;
+use nalgebra::{ComplexField, DMatrix, DVector, RowDVector};
+
+use super::{code, parse, tag, BundleError, DesignId, Kind, Precision, Reals, View};
+use crate::command::{CommandData, CommandGovernor, CommandOptions, CommandStatus};
+use crate::governor::{AlphaRule, Fallback, Governor, Options, RbarRule};
+
+/// Spectral radius above which a closed loop is refused. Slightly below 1 so that a loop
+/// whose stability rests on the last digits of the eigenvalue computation is refused too.
+pub const MAX_SPECTRAL_RADIUS: f64 = 1.0 - 1e-9;
+
+/// One step's answer, the same shape for every governor kind (what the C ABI returns).
+///
+/// Scalar governor: exactly [`crate::Decision`] with `status = Status as i32` (admissible 0,
+/// fallback 1, invalid input 2, inadmissible 3) and `guarantee = Guarantee as i32`
+/// (all future 0, current sample 1, none 2).
+///
+/// Command governor (see docs/CONTRACT.md):
+/// - `r`: the applied reference [m];
+/// - `alpha = u / u_lim`: the share of the limit the controller output uses under the model,
+///   in [-1, 1] (0 for invalid input without a usable state);
+/// - `r_opt`: the plan's terminal constant reference `r_c` [m] (the held reference for
+///   invalid input);
+/// - `status`: converged 0, iteration budget exhausted 1, invalid input 2, line search
+///   stalled 4 (3 is never used: the command governor has no inadmissible answer);
+/// - `guarantee`: current sample 1 whenever the state is valid (the applied `u` is clamped
+///   into `[-u_lim, u_lim]`; the plan's later limits are penalties, so no all-future claim),
+///   none 2 when the state itself is invalid.
+///
+/// Every field is finite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// The reference to apply [m].
+    pub r: f64,
+    /// Scalar: the blend factor; command: `u / u_lim`.
+    pub alpha: f64,
+    /// Scalar: the unconstrained MPC reference; command: the plan's terminal reference.
+    pub r_opt: f64,
+    /// Status code (see the type's documentation).
+    pub status: i32,
+    /// Guarantee code (see the type's documentation).
+    pub guarantee: i32,
+}
+
+/// Command-governor status codes in [`Step::status`].
+pub mod command_status {
+    /// The plan is optimal (to rounding).
+    pub const CONVERGED: i32 = 0;
+    /// The iteration budget ran out; the best iterate so far was used.
+    pub const BUDGET: i32 = 1;
+    /// Non-finite or out-of-range input; the held reference, moved into the current limit.
+    pub const INVALID_INPUT: i32 = 2;
+    /// The line search found no decrease (rounding level); the current iterate was used.
+    pub const STALLED: i32 = 4;
+}
+
+/// A governor built from a bundle, either kind.
+// Built once and stepped in place, so the size difference costs nothing; unboxed variants
+// keep `AnyGovernor::Command(gov)` plain for the C ABI and runtimes.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum AnyGovernor {
+    /// The scalar reference governor.
+    Scalar(Governor),
+    /// The planned command governor.
+    Command(CommandGovernor),
+}
+
+impl AnyGovernor {
+    /// Which kind it is.
+    pub fn kind(&self) -> Kind {
+        match self {
+            AnyGovernor::Scalar(_) => Kind::Scalar,
+            AnyGovernor::Command(_) => Kind::Command,
+        }
+    }
+
+    /// The precision its step computes in.
+    pub fn precision(&self) -> Precision {
+        match self {
+            AnyGovernor::Scalar(_) | AnyGovernor::Command(_) => Precision::F64,
+        }
+    }
+
+    /// The state length the step expects.
+    pub fn n(&self) -> usize {
+        match self {
+            AnyGovernor::Scalar(g) => g.n(),
+            AnyGovernor::Command(g) => g.n(),
+        }
+    }
+
+    /// One f64 step. Never panics, never allocates, never returns a non-finite value. A
+    /// wrong `x` length or non-finite input gives the held reference with status invalid
+    /// input (2).
+    pub fn step(&mut self, x: &[f64], r_star: f64) -> Step {
+        match self {
+            AnyGovernor::Scalar(g) => {
+                let d = g.step(x, r_star);
+                Step {
+                    r: d.r,
+                    alpha: d.alpha,
+                    r_opt: d.r_opt,
+                    status: d.status as i32,
+                    guarantee: d.guarantee as i32,
+                }
+            }
+            AnyGovernor::Command(g) => {
+                let d = g.step(x, r_star);
+                let state_ok = x.len() == g.n()
+                    && x.iter()
+                        .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT);
+                let status = match d.status {
+                    CommandStatus::Converged => command_status::CONVERGED,
+                    CommandStatus::Budget => command_status::BUDGET,
+                    CommandStatus::InvalidInput => command_status::INVALID_INPUT,
+                    CommandStatus::Stalled => command_status::STALLED,
+                };
+                let alpha = d.u / g.u_lim();
+                Step {
+                    r: d.r,
+                    alpha: if alpha.is_finite() { alpha } else { 0.0 },
+                    r_opt: if d.r_c.is_finite() { d.r_c } else { d.r },
+                    status,
+                    guarantee: if state_ok { 1 } else { 2 },
+                }
+            }
+        }
+    }
+
+    /// Forgets the past: the held reference becomes `r0` (must be finite).
+    pub fn reset(&mut self, r0: f64) -> Result<(), crate::Error> {
+        match self {
+            AnyGovernor::Scalar(g) => g.reset(r0),
+            AnyGovernor::Command(g) => g.reset(r0),
+        }
+    }
+}
+
+/// A governor built from a valid bundle and the bundle's design ID.
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    /// The design ID of the bundle.
+    pub id: DesignId,
+    /// The governor.
+    pub governor: AnyGovernor,
+}
+
+fn vec_of(r: Option<Reals<'_>>) -> Vec<f64> {
+    r.map(|r| r.iter().collect()).unwrap_or_default()
+}
+
+/// Spectral radius of the n x n row-major matrix (NaN if the Schur iteration fails).
+pub fn spectral_radius(a: &[f64], n: usize) -> f64 {
+    if a.len() != n * n || n == 0 {
+        return f64::NAN;
+    }
+    let m = DMatrix::from_fn(n, n, |i, j| a[i * n + j]);
+    // A bounded iteration count: a pathological matrix gives "could not be computed".
+    match nalgebra::linalg::Schur::try_new(m, 1e-14, 10_000) {
+        Some(schur) => schur
+            .complex_eigenvalues()
+            .iter()
+            .map(|z| ComplexField::sqrt(z.re * z.re + z.im * z.im))
+            .fold(0.0, f64::max),
+        None => f64::NAN,
+    }
+}
+
+/// Everything [`parse`] checks plus a stable closed loop (spectral radius of A below
+/// [`MAX_SPECTRAL_RADIUS`]). Allocates (the eigenvalue computation); builds nothing.
+pub fn check(bytes: &[u8]) -> Result<View<'_>, BundleError> {
+    let view = parse(bytes)?;
+    let a = vec_of(view.reals(tag::A));
+    let radius = spectral_radius(&a, view.n());
+    // NaN (not computed) is refused too.
+    if radius.is_nan() || radius >= MAX_SPECTRAL_RADIUS {
+        return Err(BundleError::Unstable { radius });
+    }
+    Ok(view)
+}
+
+/// Validates everything [`check`] does, then builds the governor. A governor is never built
+/// from a bad bundle.
+pub fn load(bytes: &[u8]) -> Result<Loaded, BundleError> {
+    let view = check(bytes)?;
+    if view.precision() != Precision::F64 {
+        return Err(BundleError::Unsupported(
+            "an f32 bundle needs the single-precision step, not in this build",
+        ));
+    }
+    let governor = match view.kind() {
+        Kind::Scalar => AnyGovernor::Scalar(build_scalar(&view)?),
+        Kind::Command => AnyGovernor::Command(build_command(&view)?),
+    };
+    Ok(Loaded {
+        id: view.design_id(),
+        governor,
+    })
+}
+
+/// The scalar governor's [`Options`] stored in a (parsed) bundle.
+pub fn scalar_options(view: &View<'_>) -> Options {
+    Options {
+        horizon: view.horizon(),
+        weights: view.reals(tag::WEIGHTS).map(|w| w.iter().collect()),
+        rbar: if view.rbar_rule() == code::RBAR_PREVIOUS {
+            RbarRule::Previous
+        } else {
+            RbarRule::Scaled(view.beta())
+        },
+        alpha_rule: match view.alpha_rule() {
+            code::ALPHA_LITERAL => AlphaRule::Literal,
+            code::ALPHA_POSITIVE_ONLY => AlphaRule::PositiveOnly,
+            _ => AlphaRule::SignAware,
+        },
+        fallback: match view.fallback() {
+            code::FALLBACK_HOLD => Fallback::Hold,
+            code::FALLBACK_RBAR => Fallback::Rbar,
+            _ => Fallback::Nearest,
+        },
+        current_rows: view.current_rows(),
+        r0: view.r0(),
+    }
+}
+
+fn build_scalar(view: &View<'_>) -> Result<Governor, BundleError> {
+    let (n, rows) = (view.n(), view.rows());
+    let a = vec_of(view.reals(tag::A));
+    let h = vec_of(view.reals(tag::H));
+    let gov = Governor::new(
+        &DMatrix::from_fn(n, n, |i, j| a[i * n + j]),
+        &DVector::from_vec(vec_of(view.reals(tag::B))),
+        &RowDVector::from_vec(vec_of(view.reals(tag::C))),
+        &DMatrix::from_fn(rows, n, |i, j| h[i * n + j]),
+        &DVector::from_vec(vec_of(view.reals(tag::G))),
+        &DVector::from_vec(vec_of(view.reals(tag::M))),
+        scalar_options(view),
+    )?;
+    Ok(gov)
+}
+
+/// The command governor's [`CommandOptions`] stored in a (parsed) bundle.
+pub fn command_options(view: &View<'_>) -> CommandOptions {
+    let int = |i: usize| {
+        view.ints(tag::CMD_OPTIONS)
+            .and_then(|s| s.get(i))
+            .unwrap_or(0)
+    };
+    let real = |i: usize| {
+        view.reals(tag::CMD_REAL)
+            .and_then(|s| s.get(i))
+            .unwrap_or(f64::NAN)
+    };
+    CommandOptions {
+        max_iter: int(0) as u32,
+        line_search: int(1) as u32,
+        shift: int(2) as usize,
+        r0: real(1),
+        deadline_grow: int(3) as u32,
+        deadline_hold: int(4) as u32,
+        deadline_tol: real(2),
+    }
+}
+
+fn build_command(view: &View<'_>) -> Result<CommandGovernor, BundleError> {
+    let step_of: Vec<i64> = view
+        .ints(tag::STEP_OF)
+        .map(|s| s.iter().collect())
+        .unwrap_or_default();
+    let (h, fx, fr) = (
+        vec_of(view.reals(tag::CMD_H)),
+        vec_of(view.reals(tag::FX)),
+        vec_of(view.reals(tag::FR)),
+    );
+    let (a, b0, bx, br) = (
+        vec_of(view.reals(tag::CMD_A)),
+        vec_of(view.reals(tag::B0)),
+        vec_of(view.reals(tag::BX)),
+        vec_of(view.reals(tag::BR)),
+    );
+    let (mu, mu_late, l) = (
+        vec_of(view.reals(tag::MU)),
+        vec_of(view.reals(tag::MU_LATE)),
+        vec_of(view.reals(tag::L)),
+    );
+    let d = view
+        .reals(tag::CMD_REAL)
+        .and_then(|s| s.get(0))
+        .unwrap_or(f64::NAN);
+    let data = CommandData {
+        h: &h,
+        fx: &fx,
+        fr: &fr,
+        a: &a,
+        b0: &b0,
+        bx: &bx,
+        br: &br,
+        mu: &mu,
+        step_of: &step_of,
+        mu_late: &mu_late,
+        u_lim: view.u_lim(),
+        l: &l,
+        d,
+    };
+    Ok(CommandGovernor::new(data, command_options(view))?)
+}

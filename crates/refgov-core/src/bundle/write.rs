@@ -1,0 +1,313 @@
+//! Writing bundles (allocates; offline). The only writer of the format: Python calls it
+//! through the binding. A written bundle is checked by [`super::load`] (or [`super::check`]
+//! for a precision this build cannot step yet) before it is returned, so a bundle this code
+//! hands out always loads.
+
+use alloc::vec::Vec;
+
+use super::{code, crc32c, id_of, tag, ty, valid_key, BundleError, Kind, Precision};
+use super::{FORMAT_VERSION, HEADER_LEN, MAGIC};
+use crate::command::{CommandData, CommandOptions};
+use crate::governor::{AlphaRule, Fallback, Options, RbarRule};
+
+/// Everything a scalar-governor bundle holds (f64, as designed; the writer rounds to the
+/// bundle's precision).
+#[derive(Debug, Clone, Copy)]
+pub struct ScalarDesign<'a> {
+    /// Closed-loop A, n x n row-major.
+    pub a: &'a [f64],
+    /// Closed-loop B (n).
+    pub b: &'a [f64],
+    /// Output row C (n).
+    pub c: &'a [f64],
+    /// Admissible-set rows h, rows x n row-major; the first `options.current_rows` rows are
+    /// the current sample's.
+    pub h: &'a [f64],
+    /// g (rows).
+    pub g: &'a [f64],
+    /// m (rows), positive.
+    pub m: &'a [f64],
+    /// Governor settings.
+    pub options: &'a Options,
+    /// The controller output limit the rows encode [N].
+    pub u_lim: f64,
+    /// Sample period [s].
+    pub ts: f64,
+    /// Provenance `(key, value)` pairs: keys `[a-z0-9_]+`, values without newlines.
+    pub provenance: &'a [(&'a str, &'a str)],
+}
+
+/// Everything a command-governor bundle holds.
+#[derive(Debug, Clone, Copy)]
+pub struct CommandDesign<'a> {
+    /// The per-sample matrices (`data.u_lim` is the bundle's limit).
+    pub data: CommandData<'a>,
+    /// Solver settings.
+    pub options: CommandOptions,
+    /// Closed-loop A, n x n row-major (for the stability check).
+    pub a: &'a [f64],
+    /// Closed-loop B (n), optional (empty slice: not stored).
+    pub b: &'a [f64],
+    /// Output row C (n), optional (empty slice: not stored).
+    pub c: &'a [f64],
+    /// Sample period [s].
+    pub ts: f64,
+    /// Provenance `(key, value)` pairs.
+    pub provenance: &'a [(&'a str, &'a str)],
+}
+
+struct Writer {
+    out: Vec<u8>,
+    precision: Precision,
+    sections: u32,
+}
+
+impl Writer {
+    fn new(kind: Kind, precision: Precision, dims: [usize; 4]) -> Result<Self, BundleError> {
+        let mut out = Vec::with_capacity(1024);
+        out.extend_from_slice(&MAGIC);
+        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        out.push(precision as u8);
+        out.push(kind as u8);
+        out.extend_from_slice(&0u32.to_le_bytes()); // total length, set at the end
+        for (d, name) in dims.iter().zip(["n", "rows", "nz", "horizon"]) {
+            out.extend_from_slice(&u32_of(*d, name)?.to_le_bytes());
+        }
+        out.extend_from_slice(&0u32.to_le_bytes()); // section count, set at the end
+        out.extend_from_slice(&0u32.to_le_bytes()); // reserved
+        out.extend_from_slice(&[0u8; 16]); // design ID, set at the end
+        debug_assert_eq!(out.len(), HEADER_LEN);
+        Ok(Self {
+            out,
+            precision,
+            sections: 0,
+        })
+    }
+
+    fn header(&mut self, t: u16, ty: u8, count: usize) -> Result<(), BundleError> {
+        self.out.extend_from_slice(&t.to_le_bytes());
+        self.out.push(ty);
+        self.out.push(0);
+        self.out
+            .extend_from_slice(&u32_of(count, super::tag_name(t))?.to_le_bytes());
+        self.sections += 1;
+        Ok(())
+    }
+
+    fn pad(&mut self) {
+        while self.out.len() % 8 != 0 {
+            self.out.push(0);
+        }
+    }
+
+    fn reals(&mut self, t: u16, values: &[f64]) -> Result<(), BundleError> {
+        self.header(t, ty::REAL, values.len())?;
+        for &v in values {
+            match self.precision {
+                Precision::F64 => self.out.extend_from_slice(&v.to_le_bytes()),
+                // Round to nearest: the f32 design's tightening accounts for this rounding.
+                Precision::F32 => self.out.extend_from_slice(&(v as f32).to_le_bytes()),
+            }
+        }
+        self.pad();
+        Ok(())
+    }
+
+    fn u32s(&mut self, t: u16, values: &[u32]) -> Result<(), BundleError> {
+        self.header(t, ty::U32, values.len())?;
+        for v in values {
+            self.out.extend_from_slice(&v.to_le_bytes());
+        }
+        self.pad();
+        Ok(())
+    }
+
+    fn i64s(&mut self, t: u16, values: &[i64]) -> Result<(), BundleError> {
+        self.header(t, ty::I64, values.len())?;
+        for v in values {
+            self.out.extend_from_slice(&v.to_le_bytes());
+        }
+        self.pad();
+        Ok(())
+    }
+
+    fn provenance(&mut self, entries: &[(&str, &str)]) -> Result<(), BundleError> {
+        if entries.is_empty() {
+            return Ok(());
+        }
+        let mut text = Vec::new();
+        for (k, v) in entries {
+            if !valid_key(k) {
+                return Err(BundleError::Provenance(
+                    "a key that is not [a-z0-9_]+ (lowercase)",
+                ));
+            }
+            if v.contains(['\n', '\r']) {
+                return Err(BundleError::Provenance("a value with a line break"));
+            }
+            text.extend_from_slice(k.as_bytes());
+            text.push(b'=');
+            text.extend_from_slice(v.as_bytes());
+            text.push(b'\n');
+        }
+        self.header(tag::PROVENANCE, ty::TEXT, text.len())?;
+        self.out.extend_from_slice(&text);
+        self.pad();
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<Vec<u8>, BundleError> {
+        let total = self.out.len() + super::TRAILER_LEN;
+        let total32 = u32_of(total, "bundle length")?;
+        self.out[12..16].copy_from_slice(&total32.to_le_bytes());
+        self.out[32..36].copy_from_slice(&self.sections.to_le_bytes());
+        let id = id_of(&self.out, self.sections as usize);
+        self.out[40..56].copy_from_slice(&id.0);
+        let crc = crc32c(&self.out);
+        self.out.extend_from_slice(&crc.to_le_bytes());
+        Ok(self.out)
+    }
+}
+
+fn u32_of(v: usize, name: &'static str) -> Result<u32, BundleError> {
+    u32::try_from(v).map_err(|_| BundleError::Dimension(name))
+}
+
+fn need(name: &'static str, v: &[f64], want: usize) -> Result<(), BundleError> {
+    if v.len() == want {
+        Ok(())
+    } else {
+        Err(BundleError::Dimension(name))
+    }
+}
+
+/// Checks a freshly written bundle the way a runtime will (so a written bundle always loads).
+fn verified(bytes: Vec<u8>) -> Result<Vec<u8>, BundleError> {
+    match super::load(&bytes) {
+        Ok(_) => Ok(bytes),
+        // A precision this build cannot step: still everything but building is checked.
+        Err(BundleError::Unsupported(_)) => super::check(&bytes).map(|_| ()).map(|()| bytes),
+        Err(err) => Err(err),
+    }
+}
+
+/// Writes a scalar-governor bundle in `precision`. Validates the result with
+/// [`super::load`] before returning it.
+pub fn write_scalar(
+    design: &ScalarDesign<'_>,
+    precision: Precision,
+) -> Result<Vec<u8>, BundleError> {
+    let n = design.b.len();
+    let rows = design.m.len();
+    let o = design.options;
+    need("a", design.a, n * n)?;
+    need("c", design.c, n)?;
+    need("h", design.h, rows * n)?;
+    need("g", design.g, rows)?;
+    let mut w = Writer::new(Kind::Scalar, precision, [n, rows, 0, o.horizon])?;
+    w.reals(tag::A, design.a)?;
+    w.reals(tag::B, design.b)?;
+    w.reals(tag::C, design.c)?;
+    w.reals(tag::LIMITS, &[design.u_lim])?;
+    w.reals(tag::SAMPLE, &[design.ts])?;
+    w.reals(tag::H, design.h)?;
+    w.reals(tag::G, design.g)?;
+    w.reals(tag::M, design.m)?;
+    if let Some(weights) = &o.weights {
+        w.reals(tag::WEIGHTS, weights)?;
+    }
+    let (rbar, beta) = match o.rbar {
+        RbarRule::Scaled(beta) => (code::RBAR_SCALED, beta),
+        RbarRule::Previous => (code::RBAR_PREVIOUS, 0.0),
+    };
+    let alpha = match o.alpha_rule {
+        AlphaRule::SignAware => code::ALPHA_SIGN_AWARE,
+        AlphaRule::Literal => code::ALPHA_LITERAL,
+        AlphaRule::PositiveOnly => code::ALPHA_POSITIVE_ONLY,
+    };
+    let fallback = match o.fallback {
+        Fallback::Nearest => code::FALLBACK_NEAREST,
+        Fallback::Hold => code::FALLBACK_HOLD,
+        Fallback::Rbar => code::FALLBACK_RBAR,
+    };
+    w.u32s(
+        tag::OPTIONS,
+        &[
+            u32_of(o.horizon, "horizon")?,
+            rbar,
+            alpha,
+            fallback,
+            u32_of(o.current_rows, "current_rows")?,
+        ],
+    )?;
+    w.reals(tag::OPTIONS_REAL, &[beta, o.r0])?;
+    w.provenance(design.provenance)?;
+    verified(w.finish()?)
+}
+
+/// Writes a command-governor bundle in `precision`. Validates the result with
+/// [`super::load`] before returning it.
+pub fn write_command(
+    design: &CommandDesign<'_>,
+    precision: Precision,
+) -> Result<Vec<u8>, BundleError> {
+    let d = &design.data;
+    let (n, nz, rows) = (d.l.len(), d.fr.len(), d.b0.len());
+    need("a", design.a, n * n)?;
+    if !design.b.is_empty() {
+        need("b", design.b, n)?;
+    }
+    if !design.c.is_empty() {
+        need("c", design.c, n)?;
+    }
+    need("cmd_h", d.h, nz * nz)?;
+    need("fx", d.fx, nz * n)?;
+    need("cmd_a", d.a, rows * nz)?;
+    need("bx", d.bx, rows * n)?;
+    need("br", d.br, rows)?;
+    need("mu", d.mu, rows)?;
+    let deadline = !d.step_of.is_empty() || !d.mu_late.is_empty();
+    if deadline {
+        if d.step_of.len() != rows {
+            return Err(BundleError::Dimension("step_of"));
+        }
+        need("mu_late", d.mu_late, rows)?;
+    }
+    let o = &design.options;
+    let mut w = Writer::new(Kind::Command, precision, [n, rows, nz, 0])?;
+    w.reals(tag::A, design.a)?;
+    if !design.b.is_empty() {
+        w.reals(tag::B, design.b)?;
+    }
+    if !design.c.is_empty() {
+        w.reals(tag::C, design.c)?;
+    }
+    w.reals(tag::LIMITS, &[d.u_lim])?;
+    w.reals(tag::SAMPLE, &[design.ts])?;
+    w.reals(tag::CMD_H, d.h)?;
+    w.reals(tag::FX, d.fx)?;
+    w.reals(tag::FR, d.fr)?;
+    w.reals(tag::CMD_A, d.a)?;
+    w.reals(tag::B0, d.b0)?;
+    w.reals(tag::BX, d.bx)?;
+    w.reals(tag::BR, d.br)?;
+    w.reals(tag::MU, d.mu)?;
+    if deadline {
+        w.i64s(tag::STEP_OF, d.step_of)?;
+        w.reals(tag::MU_LATE, d.mu_late)?;
+    }
+    w.reals(tag::L, d.l)?;
+    w.reals(tag::CMD_REAL, &[d.d, o.r0, o.deadline_tol])?;
+    w.u32s(
+        tag::CMD_OPTIONS,
+        &[
+            o.max_iter,
+            o.line_search,
+            u32_of(o.shift, "shift")?,
+            o.deadline_grow,
+            o.deadline_hold,
+        ],
+    )?;
+    w.provenance(design.provenance)?;
+    verified(w.finish()?)
+}

@@ -1,0 +1,631 @@
+//! The design bundle: round trips, bit-identical decisions, and every kind of corruption
+//! giving a named error (never a governor).
+mod common;
+
+use refgov_core::bundle::{
+    self, check, load, parse, seal, tag, write_command, write_scalar, AnyGovernor, BundleError,
+    CommandDesign, Kind, Precision, ScalarDesign, HEADER_LEN,
+};
+use refgov_core::command::{CommandData, CommandGovernor, CommandOptions};
+use refgov_core::{Governor, Options};
+
+use common::{all_options, governor, system, Rng, System};
+
+const PROV: &[(&str, &str)] = &[("refgov_version", "0.1.0"), ("mass", "14"), ("units", "SI")];
+
+struct Flat {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    c: Vec<f64>,
+    h: Vec<f64>,
+    g: Vec<f64>,
+    m: Vec<f64>,
+}
+
+fn flat(sys: &System) -> Flat {
+    let n = sys.a.nrows();
+    let rows = sys.h.nrows();
+    Flat {
+        a: (0..n * n).map(|k| sys.a[(k / n, k % n)]).collect(),
+        b: sys.b.iter().copied().collect(),
+        c: sys.c.iter().copied().collect(),
+        h: (0..rows * n).map(|k| sys.h[(k / n, k % n)]).collect(),
+        g: sys.g.iter().copied().collect(),
+        m: sys.m.iter().copied().collect(),
+    }
+}
+
+fn scalar_bytes(f: &Flat, options: &Options, precision: Precision) -> Vec<u8> {
+    write_scalar(
+        &ScalarDesign {
+            a: &f.a,
+            b: &f.b,
+            c: &f.c,
+            h: &f.h,
+            g: &f.g,
+            m: &f.m,
+            options,
+            u_lim: 1.0,
+            ts: 1e-3,
+            provenance: PROV,
+        },
+        precision,
+    )
+    .unwrap()
+}
+
+fn paper_like() -> (System, Vec<u8>) {
+    let sys = system(4, 12, 3);
+    let bytes = scalar_bytes(&flat(&sys), &Options::default(), Precision::F64);
+    (sys, bytes)
+}
+
+/// A small command design on a stable loop: H = G'G + I, dense rows, deadline rows.
+struct Cmd {
+    a_loop: Vec<f64>,
+    h: Vec<f64>,
+    fx: Vec<f64>,
+    fr: Vec<f64>,
+    a: Vec<f64>,
+    b0: Vec<f64>,
+    bx: Vec<f64>,
+    br: Vec<f64>,
+    mu: Vec<f64>,
+    step_of: Vec<i64>,
+    mu_late: Vec<f64>,
+    l: Vec<f64>,
+}
+
+fn cmd() -> Cmd {
+    let (n, nz, rows) = (4, 8, 40);
+    let mut rng = Rng(11);
+    let g: Vec<f64> = (0..nz * nz).map(|_| rng.sym()).collect();
+    let mut h = vec![0.0; nz * nz];
+    for i in 0..nz {
+        for j in 0..nz {
+            h[i * nz + j] = (0..nz).map(|k| g[k * nz + i] * g[k * nz + j]).sum::<f64>()
+                + if i == j { 1.0 } else { 0.0 };
+        }
+    }
+    let sys = system(n, 1, 5);
+    Cmd {
+        a_loop: flat(&sys).a,
+        h,
+        fx: (0..nz * n).map(|_| 10.0 * rng.sym()).collect(),
+        fr: (0..nz).map(|_| rng.sym()).collect(),
+        a: (0..rows * nz).map(|_| rng.sym()).collect(),
+        b0: (0..rows).map(|_| 1.0 + rng.sym().abs()).collect(),
+        bx: (0..rows * n).map(|_| rng.sym()).collect(),
+        br: (0..rows).map(|_| 0.1 * rng.sym()).collect(),
+        mu: vec![1e3; rows],
+        step_of: (0..rows)
+            .map(|i| if i % 2 == 0 { (i / 2) as i64 } else { -1 })
+            .collect(),
+        mu_late: vec![1e6; rows],
+        l: vec![1.0, -2.0, 0.5, 3.0],
+    }
+}
+
+fn cmd_data(c: &Cmd) -> CommandData<'_> {
+    CommandData {
+        h: &c.h,
+        fx: &c.fx,
+        fr: &c.fr,
+        a: &c.a,
+        b0: &c.b0,
+        bx: &c.bx,
+        br: &c.br,
+        mu: &c.mu,
+        step_of: &c.step_of,
+        mu_late: &c.mu_late,
+        l: &c.l,
+        d: 2.5,
+        u_lim: 6.0,
+    }
+}
+
+fn cmd_options() -> CommandOptions {
+    CommandOptions {
+        max_iter: 20,
+        shift: 3,
+        r0: 1e-4,
+        ..Default::default()
+    }
+}
+
+fn command_bytes(c: &Cmd) -> Vec<u8> {
+    write_command(
+        &CommandDesign {
+            data: cmd_data(c),
+            options: cmd_options(),
+            a: &c.a_loop,
+            b: &[],
+            c: &[],
+            ts: 1e-3,
+            provenance: PROV,
+        },
+        Precision::F64,
+    )
+    .unwrap()
+}
+
+fn states(n: usize, count: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = Rng(seed);
+    let mut out: Vec<Vec<f64>> = (0..count)
+        .map(|k| {
+            let scale = [1e-4, 0.1, 10.0][k % 3];
+            (0..n).map(|_| scale * rng.sym()).collect()
+        })
+        .collect();
+    out.push(vec![f64::NAN; n]);
+    out.push(vec![0.0; n + 1]);
+    out
+}
+
+fn same_bits(a: f64, b: f64) -> bool {
+    a.to_bits() == b.to_bits()
+}
+
+#[test]
+fn scalar_round_trip_reads_back_every_field() {
+    let (sys, bytes) = paper_like();
+    let view = parse(&bytes).unwrap();
+    assert_eq!(view.kind(), Kind::Scalar);
+    assert_eq!(view.precision(), Precision::F64);
+    assert_eq!((view.n(), view.rows(), view.horizon()), (4, 26, 3));
+    assert_eq!(view.len(), bytes.len());
+    assert_eq!(view.u_lim(), 1.0);
+    assert_eq!(view.ts(), 1e-3);
+    assert_eq!(view.provenance_value("mass"), Some("14"));
+    assert_eq!(view.provenance().count(), 3);
+    let f = flat(&sys);
+    for (t, want) in [(tag::A, &f.a), (tag::H, &f.h), (tag::M, &f.m)] {
+        let got: Vec<f64> = view.reals(t).unwrap().iter().collect();
+        assert_eq!(&got, want);
+    }
+    assert_eq!(
+        bundle::scalar_options(&view),
+        Options::default(),
+        "options survive the trip"
+    );
+    let listed: Vec<u16> = view.section_list().map(|(t, _, _)| t).collect();
+    assert_eq!(listed.len(), view.sections());
+    assert!(listed.contains(&tag::PROVENANCE));
+    // The ID is 32 lowercase hex digits and a NUL.
+    let hex = view.design_id().hex();
+    assert_eq!(hex[32], 0);
+    assert!(hex[..32]
+        .iter()
+        .all(|c| c.is_ascii_digit() || (b'a'..=b'f').contains(c)));
+    assert_eq!(view.design_id().to_string().len(), 32);
+}
+
+#[test]
+fn loaded_scalar_governor_decides_bit_for_bit_like_a_direct_one() {
+    let sys = system(4, 12, 3);
+    let f = flat(&sys);
+    for options in all_options() {
+        let bytes = scalar_bytes(&f, &options, Precision::F64);
+        let loaded = load(&bytes).unwrap();
+        assert_eq!(loaded.id, parse(&bytes).unwrap().design_id());
+        let mut from_bundle = loaded.governor;
+        assert_eq!(from_bundle.kind(), Kind::Scalar);
+        assert_eq!(from_bundle.precision(), Precision::F64);
+        assert_eq!(from_bundle.n(), 4);
+        let mut direct: Governor = governor(&sys, options.clone());
+        for (k, x) in states(4, 300, 9).iter().enumerate() {
+            let r_star = [0.0, 1e-3, -0.5][k % 3];
+            let a = from_bundle.step(x, r_star);
+            let b = direct.step(x, r_star);
+            assert!(same_bits(a.r, b.r) && same_bits(a.alpha, b.alpha));
+            assert!(same_bits(a.r_opt, b.r_opt));
+            assert_eq!(a.status, b.status as i32);
+            assert_eq!(a.guarantee, b.guarantee as i32);
+        }
+        from_bundle.reset(0.25).unwrap();
+        direct.reset(0.25).unwrap();
+        let x = [f64::NAN; 4];
+        assert_eq!(from_bundle.step(&x, 0.0).r, direct.step(&x, 0.0).r);
+        assert!(from_bundle.reset(f64::NAN).is_err());
+    }
+}
+
+#[test]
+fn loaded_command_governor_decides_bit_for_bit_like_a_direct_one() {
+    let c = cmd();
+    let bytes = command_bytes(&c);
+    let view = parse(&bytes).unwrap();
+    assert_eq!(view.kind(), Kind::Command);
+    assert_eq!((view.n(), view.nz(), view.rows()), (4, 8, 40));
+    assert_eq!(bundle::command_options(&view), cmd_options());
+    assert_eq!(view.r0(), 1e-4);
+    let mut from_bundle = load(&bytes).unwrap().governor;
+    assert!(matches!(from_bundle, AnyGovernor::Command(_)));
+    let mut direct = CommandGovernor::new(cmd_data(&c), cmd_options()).unwrap();
+    let mut statuses = [0usize; 5];
+    for (k, x) in states(4, 300, 21).iter().enumerate() {
+        let r_star = [0.0, 1e-3, -0.5][k % 3];
+        let a = from_bundle.step(x, r_star);
+        let b = direct.step(x, r_star);
+        assert!(same_bits(a.r, b.r), "{a:?} {b:?}");
+        assert!(same_bits(a.r_opt, b.r_c));
+        assert!(same_bits(a.alpha, b.u / 6.0));
+        assert!(a.alpha.abs() <= 1.0 + 1e-12);
+        statuses[a.status as usize] += 1;
+        let state_ok = x.len() == 4 && x.iter().all(|v| v.is_finite());
+        assert_eq!(a.guarantee, if state_ok { 1 } else { 2 });
+    }
+    assert_eq!(statuses[2], 2, "the two bad states are invalid input");
+    assert_eq!(
+        statuses[3], 0,
+        "the command governor never reports inadmissible"
+    );
+    assert!(statuses[0] > 0);
+}
+
+#[test]
+fn design_id_names_the_decisions_not_the_provenance() {
+    let sys = system(4, 12, 3);
+    let f = flat(&sys);
+    let o = Options::default();
+    let base = ScalarDesign {
+        a: &f.a,
+        b: &f.b,
+        c: &f.c,
+        h: &f.h,
+        g: &f.g,
+        m: &f.m,
+        options: &o,
+        u_lim: 1.0,
+        ts: 1e-3,
+        provenance: PROV,
+    };
+    let id = |d: &ScalarDesign<'_>| {
+        let bytes = write_scalar(d, Precision::F64).unwrap();
+        parse(&bytes).unwrap().design_id()
+    };
+    let other_prov = ScalarDesign {
+        provenance: &[("note", "same design")],
+        ..base
+    };
+    assert_eq!(id(&base), id(&other_prov));
+    let mut m2 = f.m.clone();
+    m2[5] *= 1.0 + f64::EPSILON;
+    assert_ne!(id(&base), id(&ScalarDesign { m: &m2, ..base }));
+    let o2 = Options {
+        r0: 1e-9,
+        ..Options::default()
+    };
+    assert_ne!(
+        id(&base),
+        id(&ScalarDesign {
+            options: &o2,
+            ..base
+        })
+    );
+    let bytes32 = write_scalar(&base, Precision::F32).unwrap();
+    assert_ne!(id(&base), parse(&bytes32).unwrap().design_id());
+}
+
+#[test]
+fn every_flipped_byte_is_refused() {
+    for bytes in [paper_like().1, command_bytes(&cmd())] {
+        for i in 0..bytes.len() {
+            for mask in [0x01u8, 0x80, 0xff] {
+                let mut bad = bytes.clone();
+                bad[i] ^= mask;
+                let err = load(&bad).expect_err("a corrupted bundle loaded");
+                let named = match i {
+                    0..=7 => matches!(err, BundleError::BadMagic),
+                    8..=9 => matches!(err, BundleError::Version { .. }),
+                    12..=15 => matches!(err, BundleError::Length { .. } | BundleError::Crc { .. }),
+                    _ => matches!(err, BundleError::Crc { .. }),
+                };
+                assert!(named, "byte {i} ^ {mask:#x}: {err}");
+            }
+        }
+    }
+}
+
+#[test]
+fn every_truncation_is_refused() {
+    let (_, bytes) = paper_like();
+    for len in 0..bytes.len() {
+        let err = parse(&bytes[..len]).expect_err("a truncated bundle parsed");
+        assert!(
+            matches!(
+                err,
+                BundleError::TooShort { .. } | BundleError::Length { .. }
+            ),
+            "len {len}: {err}"
+        );
+    }
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert!(matches!(parse(&longer), Err(BundleError::Length { .. })));
+    assert_eq!(
+        parse(b"not a bundle at all").unwrap_err(),
+        BundleError::BadMagic
+    );
+}
+
+/// `bytes` with `edit` applied and the ID and CRC recomputed, so the named check must find it.
+fn forged(bytes: &[u8], edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
+    let mut out = bytes.to_vec();
+    edit(&mut out);
+    seal(&mut out).unwrap();
+    out
+}
+
+/// Byte offset of the first entry of section `t` in a parsed bundle.
+fn section_at(bytes: &[u8], t: u16) -> usize {
+    let view = parse(bytes).unwrap();
+    let mut at = HEADER_LEN;
+    let size = view.precision().size();
+    for (tg, ty, count) in view.section_list() {
+        if tg == t {
+            return at + 8;
+        }
+        let elem = match ty {
+            1 => size,
+            2 => 4,
+            3 => 8,
+            _ => 1,
+        };
+        at += 8 + (count * elem).div_ceil(8) * 8;
+    }
+    panic!("no section {t}");
+}
+
+fn put(bytes: &mut [u8], at: usize, v: f64) {
+    bytes[at..at + 8].copy_from_slice(&v.to_le_bytes());
+}
+
+#[test]
+fn forged_header_codes_are_named() {
+    let (_, bytes) = paper_like();
+    type Named = fn(&BundleError) -> bool;
+    let cases: [(usize, u8, Named); 4] = [
+        (0, b'X', |e| *e == BundleError::BadMagic),
+        (8, 2, |e| *e == BundleError::Version { found: 2 }),
+        (10, 3, |e| *e == BundleError::Precision(3)),
+        (11, 7, |e| *e == BundleError::Kind(7)),
+    ];
+    for (at, v, ok) in cases {
+        let bad = forged(&bytes, |b| b[at] = v);
+        let err = load(&bad).unwrap_err();
+        assert!(ok(&err), "byte {at} = {v}: {err}");
+    }
+    // The kind says command but the sections are a scalar governor's.
+    let bad = forged(&bytes, |b| b[11] = Kind::Command as u8);
+    assert!(matches!(load(&bad), Err(BundleError::Dimension(_))));
+    // Precision says f32 but the arrays are f64: the section sizes no longer add up.
+    let bad = forged(&bytes, |b| b[10] = Precision::F32 as u8);
+    assert!(matches!(load(&bad), Err(BundleError::Section(_))));
+    // A dimension that disagrees with the arrays.
+    let bad = forged(&bytes, |b| b[16] = 5);
+    assert_eq!(load(&bad).unwrap_err(), BundleError::Dimension("a"));
+    let bad = forged(&bytes, |b| b[16..20].copy_from_slice(&0u32.to_le_bytes()));
+    assert_eq!(load(&bad).unwrap_err(), BundleError::Dimension("n"));
+    // An edit after sealing without re-sealing the ID is caught by the ID.
+    let mut bad = bytes.clone();
+    let at = section_at(&bytes, tag::G);
+    put(&mut bad, at, 0.5);
+    let body = bad.len() - 4;
+    let crc = bundle::crc32c(&bad[..body]);
+    bad[body..].copy_from_slice(&crc.to_le_bytes());
+    assert_eq!(load(&bad).unwrap_err(), BundleError::DesignId);
+}
+
+#[test]
+fn non_finite_entries_are_named() {
+    let (_, bytes) = paper_like();
+    for (t, name) in [
+        (tag::A, "a"),
+        (tag::B, "b"),
+        (tag::C, "c"),
+        (tag::H, "h"),
+        (tag::G, "g"),
+        (tag::M, "m"),
+        (tag::LIMITS, "limits"),
+        (tag::OPTIONS_REAL, "options_real"),
+    ] {
+        for v in [f64::NAN, f64::INFINITY, -1e200] {
+            let at = section_at(&bytes, t);
+            let bad = forged(&bytes, |b| put(b, at, v));
+            assert_eq!(load(&bad).unwrap_err(), BundleError::NonFinite(name));
+        }
+    }
+    let c = command_bytes(&cmd());
+    for (t, name) in [
+        (tag::CMD_H, "cmd_h"),
+        (tag::BX, "bx"),
+        (tag::MU_LATE, "mu_late"),
+    ] {
+        let at = section_at(&c, t);
+        let bad = forged(&c, |b| put(b, at + 8, f64::NAN));
+        assert_eq!(load(&bad).unwrap_err(), BundleError::NonFinite(name));
+    }
+}
+
+#[test]
+fn unstable_loop_is_refused_and_never_built() {
+    let (_, bytes) = paper_like();
+    let at = section_at(&bytes, tag::A);
+    // A = 1.5 I is unstable whatever the rows say.
+    let bad = forged(&bytes, |b| {
+        for i in 0..4 {
+            for j in 0..4 {
+                put(b, at + 8 * (4 * i + j), if i == j { 1.5 } else { 0.0 });
+            }
+        }
+    });
+    assert!(
+        parse(&bad).is_ok(),
+        "the no-alloc parse cannot see stability"
+    );
+    match check(&bad).unwrap_err() {
+        BundleError::Unstable { radius } => assert!((radius - 1.5).abs() < 1e-12),
+        err => panic!("{err}"),
+    }
+    assert!(matches!(load(&bad), Err(BundleError::Unstable { .. })));
+    // A marginal loop (an integrator left in) too.
+    let marginal = forged(&bytes, |b| {
+        for i in 0..4 {
+            for j in 0..4 {
+                put(b, at + 8 * (4 * i + j), if i == j { 1.0 } else { 0.0 });
+            }
+        }
+    });
+    assert!(matches!(load(&marginal), Err(BundleError::Unstable { .. })));
+    let c = cmd();
+    let mut unstable = c.a_loop.clone();
+    unstable[0] += 3.0;
+    let err = write_command(
+        &CommandDesign {
+            data: cmd_data(&c),
+            options: cmd_options(),
+            a: &unstable,
+            b: &[],
+            c: &[],
+            ts: 1e-3,
+            provenance: &[],
+        },
+        Precision::F64,
+    )
+    .unwrap_err();
+    assert!(matches!(err, BundleError::Unstable { .. }), "{err}");
+}
+
+#[test]
+fn limits_must_be_positive() {
+    let (_, bytes) = paper_like();
+    for (t, name) in [(tag::LIMITS, "u_lim"), (tag::SAMPLE, "ts"), (tag::M, "m")] {
+        for v in [0.0, -1.0] {
+            let at = section_at(&bytes, t);
+            let bad = forged(&bytes, |b| put(b, at, v));
+            assert_eq!(load(&bad).unwrap_err(), BundleError::Limit(name));
+        }
+    }
+    let c = cmd();
+    let data = CommandData {
+        u_lim: -6.0,
+        ..cmd_data(&c)
+    };
+    let err = write_command(
+        &CommandDesign {
+            data,
+            options: cmd_options(),
+            a: &c.a_loop,
+            b: &[],
+            c: &[],
+            ts: 1e-3,
+            provenance: &[],
+        },
+        Precision::F64,
+    )
+    .unwrap_err();
+    assert_eq!(err, BundleError::Limit("u_lim"));
+}
+
+#[test]
+fn options_and_layout_are_checked() {
+    let (_, bytes) = paper_like();
+    let at = section_at(&bytes, tag::OPTIONS);
+    for (k, v, name) in [
+        (1, 2u32, "rbar rule"),
+        (2, 3, "alpha rule"),
+        (3, 3, "fallback"),
+        (4, 27, "current_rows"),
+    ] {
+        let bad = forged(&bytes, |b| {
+            b[at + 4 * k..at + 4 * k + 4].copy_from_slice(&v.to_le_bytes())
+        });
+        assert_eq!(load(&bad).unwrap_err(), BundleError::Option(name));
+    }
+    // An unknown section tag, and a section's type changed.
+    let first = HEADER_LEN;
+    let bad = forged(&bytes, |b| b[first] = 99);
+    assert!(matches!(load(&bad), Err(BundleError::Section(_))));
+    let bad = forged(&bytes, |b| b[first + 2] = 2);
+    assert!(matches!(load(&bad), Err(BundleError::Section(_))));
+    // Provenance must be key=value lines.
+    let p = section_at(&bytes, tag::PROVENANCE);
+    let bad = forged(&bytes, |b| b[p] = b'R');
+    assert!(matches!(load(&bad), Err(BundleError::Provenance(_))));
+    let bad = forged(&bytes, |b| b[p] = 0xff);
+    assert!(matches!(load(&bad), Err(BundleError::Provenance(_))));
+}
+
+#[test]
+fn writer_refuses_what_the_loader_would() {
+    let sys = system(4, 12, 3);
+    let mut f = flat(&sys);
+    let o = Options::default();
+    let mk = |f: &Flat, prov: &[(&str, &str)]| {
+        write_scalar(
+            &ScalarDesign {
+                a: &f.a,
+                b: &f.b,
+                c: &f.c,
+                h: &f.h,
+                g: &f.g,
+                m: &f.m,
+                options: &o,
+                u_lim: 1.0,
+                ts: 1e-3,
+                provenance: prov,
+            },
+            Precision::F64,
+        )
+    };
+    assert_eq!(
+        mk(&f, &[("Bad Key", "x")]).unwrap_err(),
+        BundleError::Provenance("a key that is not [a-z0-9_]+ (lowercase)")
+    );
+    assert!(matches!(
+        mk(&f, &[("k", "two\nlines")]),
+        Err(BundleError::Provenance(_))
+    ));
+    f.g[3] = f64::NAN;
+    assert_eq!(mk(&f, &[]).unwrap_err(), BundleError::NonFinite("g"));
+    f.g.pop();
+    assert_eq!(mk(&f, &[]).unwrap_err(), BundleError::Dimension("g"));
+}
+
+#[test]
+fn f32_bundles_parse_rounded_and_say_they_need_the_f32_step() {
+    let sys = system(4, 12, 3);
+    let f = flat(&sys);
+    let bytes = scalar_bytes(&f, &Options::default(), Precision::F32);
+    let view = parse(&bytes).unwrap();
+    assert_eq!(view.precision(), Precision::F32);
+    let h = view.reals(tag::H).unwrap();
+    for (i, want) in f.h.iter().enumerate() {
+        assert_eq!(h.get_f32(i).unwrap(), *want as f32);
+        assert_eq!(h.get(i).unwrap(), f64::from(*want as f32));
+    }
+    assert!(bytes.len() < scalar_bytes(&f, &Options::default(), Precision::F64).len());
+    assert!(matches!(load(&bytes), Err(BundleError::Unsupported(_))));
+    check(&bytes).unwrap();
+}
+
+#[test]
+fn errors_display_what_is_wrong() {
+    let msgs = [
+        BundleError::BadMagic.to_string(),
+        BundleError::Crc {
+            stored: 1,
+            computed: 2,
+        }
+        .to_string(),
+        BundleError::NonFinite("h").to_string(),
+        BundleError::Unstable { radius: 1.5 }.to_string(),
+        BundleError::Limit("u_lim").to_string(),
+    ];
+    assert!(msgs[0].contains("magic"));
+    assert!(msgs[1].contains("CRC-32C"));
+    assert!(msgs[2].starts_with("h:"));
+    assert!(msgs[3].contains("1.5"));
+    assert!(msgs[4].starts_with("u_lim"));
+}
