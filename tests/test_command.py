@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from reference_command import NumpyCommandGovernor, simulate_numpy
 
 from refgov import _core
 from refgov.admissible import admissible_set
 from refgov.command import (
-    NumpyCommandGovernor,
     core_governor,
     design_command_governor,
     run_command_governor,
-    simulate_numpy,
     simulate_rust,
 )
 from refgov.models import paper_loop

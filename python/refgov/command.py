@@ -1,4 +1,4 @@
-"""A command governor that plans a short reference sequence (offline design + numpy reference).
+"""A command governor that plans a short reference sequence (offline design, comparison).
 
 Architecture (unchanged from the paper): the PID loop ``x+ = A x + B r``, ``u = L x + D r`` is
 left as designed; the governor only chooses the reference r each sample. Unlike the scalar
@@ -31,7 +31,8 @@ quadratic, so it ends in a few iterations when the active sets settle), with a f
 budget and a backtracking line search; the first block is applied. The answer is always a
 reference that keeps the current sample's limit, because the applied ``u_0`` is clamped into
 the box, whatever the solver reached. The Rust core (``refgov._core.CommandGovernor``) runs the
-same algorithm with the same matrices; this module builds them and holds the numpy reference.
+per-sample solve on these matrices; this module builds them. The independent NumPy twin the
+tests check the core against is ``tests/reference_command.py``.
 """
 
 from __future__ import annotations
@@ -47,14 +48,12 @@ from refgov.models import ClosedLoop, paper_loop
 __all__ = [
     "RT_MAX_ITER",
     "CommandDesign",
-    "NumpyCommandGovernor",
     "compare_methods",
     "plot_comparison",
     "design_command_governor",
     "run_command_governor",
     "core_governor",
     "simulate_constant_cg",
-    "simulate_numpy",
     "simulate_rust",
 ]
 
@@ -347,171 +346,6 @@ def design_command_governor(
     )
 
 
-class NumpyCommandGovernor:
-    """The per-sample solve in numpy, step for step the algorithm of the Rust core (slow;
-    for tests and for reading): semismooth Newton with an exact line search, and the
-    settling-deadline search (the Newton matrix is rebuilt each iteration here, where Rust
-    updates it by rank-one terms)."""
-
-    def __init__(
-        self,
-        design: CommandDesign,
-        max_iter: int = 60,
-        line_search: int = 30,
-        deadline_grow: int = 0,
-        deadline_hold: int = 4,
-        deadline_tol: float = 0.2,
-    ) -> None:
-        self.dz = design
-        self.max_iter = max_iter
-        self.line_search = line_search
-        self.deadline_grow = deadline_grow
-        self.deadline_hold = deadline_hold
-        self.deadline_tol = deadline_tol
-        self.z = np.zeros(design.nz)
-        self.plan = np.zeros(design.nz)
-        self.iterations = 0
-        self.status = "converged"
-        self.deadline = 0
-        self.last_met = True
-        self.hold = 0
-        self.max_deadline = int(design.step_of.max()) + 1 if design.step_of.size else 0
-        self.w = design.mu.copy()
-
-    def _phi(self, z: np.ndarray, f: np.ndarray, b: np.ndarray) -> float:
-        dz = self.dz
-        v = np.maximum(0.0, dz.a @ z - b)
-        return float(0.5 * z @ dz.h @ z + f @ z + 0.5 * np.sum(self.w * v * v))
-
-    def _alpha(self, s: np.ndarray, hz: np.ndarray, d: np.ndarray) -> float:
-        dz = self.dz
-        dhd, gd, t = float(d @ dz.h @ d), float(d @ hz), dz.a @ d
-
-        def deriv(alpha: float) -> tuple[float, float]:
-            v = s + alpha * t
-            on = v > 0.0
-            return (
-                alpha * dhd + gd + float(np.sum(self.w[on] * t[on] * v[on])),
-                dhd + float(np.sum(self.w[on] * t[on] ** 2)),
-            )
-
-        d0, _ = deriv(0.0)
-        if not d0 < 0.0:
-            return 0.0
-        lo, hi = 0.0, 1.0
-        d_hi, s_hi = deriv(hi)
-        grow = 0
-        while d_hi < 0.0 and grow < 60:
-            lo, hi = hi, 2.0 * hi
-            d_hi, s_hi = deriv(hi)
-            grow += 1
-        if d_hi <= 0.0:
-            return hi
-        alpha, d_a, s_a = hi, d_hi, s_hi
-        for _ in range(self.line_search):
-            if abs(d_a) <= 1e-13 * abs(d0):
-                break
-            if d_a > 0.0:
-                hi = alpha
-            else:
-                lo = alpha
-            newton = alpha - d_a / s_a if s_a > 0.0 else np.nan
-            alpha = newton if lo < newton < hi else 0.5 * (lo + hi)
-            if hi - lo <= 1e-15 * hi:
-                break
-            d_a, s_a = deriv(alpha)
-        return alpha
-
-    def solve(self, x: np.ndarray, r_star: float) -> np.ndarray:
-        """Semismooth Newton from the warm start; returns z."""
-        dz = self.dz
-        f = dz.fx @ x + dz.fr * r_star
-        b = dz.b0 - dz.bx @ x + dz.br * r_star
-        z = self.z if np.all(np.isfinite(self.z)) else np.zeros(dz.nz)
-        deadline = self.deadline
-        if dz.step_of.size:
-            late = (dz.step_of >= 0) & (dz.step_of >= deadline)
-            self.w = np.where(late, dz.mu_late, dz.mu)
-        phi = self._phi(z, f, b)
-        self.status = "budget"
-        it = 0
-        for it in range(1, self.max_iter + 1):  # noqa: B007 - it is reported
-            s = dz.a @ z - b
-            act = (s > 0.0) & (self.w > 0.0)
-            hz = dz.h @ z + f
-            grad = hz + dz.a[act].T @ (self.w[act] * s[act])
-            hess = dz.h + (dz.a[act].T * self.w[act]) @ dz.a[act]
-            d = -np.linalg.solve(hess, grad)
-            if -(grad @ d) <= 1e-13 * max(abs(phi), 1.0):
-                self.status = "converged"
-                break
-            alpha = self._alpha(s, hz, d)
-            if not alpha > 0.0:
-                self.status = "stalled"
-                break
-            z = z + alpha * d
-            phi = self._phi(z, f, b)
-            if np.max(np.abs(alpha * d)) <= 1e-12 * (1.0 + np.max(np.abs(z))):
-                self.status = "converged"
-                break
-        self.iterations = it
-        self.z = z
-        if dz.step_of.size:
-            s = dz.a @ z - b
-            bad = (dz.step_of >= 0) & (s > self.deadline_tol)
-            settle = int(dz.step_of[bad].max()) + 1 if np.any(bad) else 0
-            met = not np.any(bad & (dz.step_of >= deadline))
-            if met:
-                tighten = 2
-                if self.hold > 0:
-                    self.hold -= 1
-                    tighten = 1
-                nxt = min(settle, deadline) - tighten
-            elif self.last_met:
-                self.hold = self.deadline_hold
-                nxt = deadline
-            else:
-                nxt = settle - 1 + self.deadline_grow
-            self.last_met = met
-            self.deadline = int(min(max(nxt, 0), self.max_deadline))
-        return z
-
-    def step(self, x: np.ndarray, r_star: float) -> float:
-        """The reference r [m] for this sample."""
-        dz = self.dz
-        z = self.solve(np.asarray(x, dtype=float), float(r_star))
-        self.plan = z.copy()
-        u0 = float(np.clip(z[0], -dz.u_lim, dz.u_lim))
-        # Warm start for the next sample: shift the one-sample blocks by one.
-        ones = next((k for k, bl in enumerate(dz.blocks) if bl != 1), len(dz.blocks))
-        if ones > 1:
-            self.z = z.copy()
-            self.z[: ones - 1] = z[1:ones]
-        return (u0 - float(dz.l_row @ x)) / dz.d
-
-
-def simulate_numpy(
-    cl: ClosedLoop,
-    gov: NumpyCommandGovernor,
-    w: np.ndarray,
-    r_star: float = 0.0,
-) -> dict[str, np.ndarray]:
-    """Closed-loop run of the numpy governor (same dict keys as ``refgov._core.simulate``)."""
-    n_s = len(w)
-    x = np.zeros(cl.n)
-    out = {k: np.zeros(n_s) for k in ("r", "u", "y", "iterations")}
-    xs = np.zeros((n_s, cl.n))
-    for k in range(n_s):
-        xs[k] = x
-        r = gov.step(x, r_star)
-        u = float(cl.l @ x + cl.d * r)
-        out["r"][k], out["u"][k], out["y"][k] = r, u, float(cl.c @ x)
-        out["iterations"][k] = gov.iterations
-        x = cl.a @ x + cl.b * r + cl.bw * w[k]
-    out["x"] = xs
-    return out
-
-
 def core_governor(
     design: CommandDesign, max_iter: int = 60, r0: float = 0.0, **solver_kw: Any
 ) -> Any:
@@ -547,7 +381,6 @@ def run_command_governor(
     impulse: float = 100.0,
     samples: int = 400,
     *,
-    engine: str = "rust",
     max_iter: int = 60,
     solver_kw: dict[str, Any] | None = None,
     **design_kw: Any,
@@ -562,12 +395,7 @@ def run_command_governor(
     design = design_command_governor(cl, u_lim, **design_kw)
     w = np.zeros(samples)
     w[0] = impulse
-    if engine == "numpy":
-        trace = simulate_numpy(cl, NumpyCommandGovernor(design, max_iter=max_iter), w)
-    elif engine == "rust":
-        trace = simulate_rust(cl, design, w, max_iter=max_iter, **(solver_kw or {}))
-    else:
-        raise ValueError(f"engine: unknown {engine!r} (expected 'rust' or 'numpy')")
+    trace = simulate_rust(cl, design, w, max_iter=max_iter, **(solver_kw or {}))
     met = evaluate(cl.plant, trace, w).as_dict()
     met["trace"] = trace
     return met

@@ -1,0 +1,208 @@
+//! `CommandGovernor`: the per-sample step (affine data from the state, solve, deadline, the
+//! defined answer that keeps the current sample's limit) and its invalid-input path.
+
+use alloc::vec::Vec;
+
+use super::data::CommandData;
+use super::deadline::DeadlineSearch;
+use super::linalg::dot;
+use super::newton::Newton;
+use super::{CommandDecision, CommandOptions, CommandStatus};
+use crate::error::{check_finite, Error};
+
+/// The command governor: built once, then stepped every sample without allocating.
+#[derive(Debug, Clone)]
+pub struct CommandGovernor {
+    n: usize,
+    fx: Vec<f64>,
+    fr: Vec<f64>,
+    b0: Vec<f64>,
+    bx: Vec<f64>,
+    br: Vec<f64>,
+    l: Vec<f64>,
+    d: f64,
+    u_lim: f64,
+    options: CommandOptions,
+    last_r: f64,
+    solver: Newton,
+    deadline: DeadlineSearch,
+    /// The last solve's plan, kept before the warm-start shift.
+    last_plan: Vec<f64>,
+}
+
+impl CommandGovernor {
+    /// Validates the matrices (sizes from `nz = fr.len()`, `n = l.len()`,
+    /// `rows = b0.len()`) and allocates every buffer the step needs.
+    pub fn new(data: CommandData<'_>, options: CommandOptions) -> Result<Self, Error> {
+        let (n, nz, _rows) = data.validate()?;
+        if options.max_iter == 0 || options.line_search == 0 {
+            return Err(Error::Range("max_iter/line_search", "must be at least 1"));
+        }
+        if options.shift > nz {
+            return Err(Error::Range("shift", "larger than the number of variables"));
+        }
+        check_finite("r0", [&options.r0])?;
+        if !(options.deadline_tol.is_finite() && options.deadline_tol >= 0.0) {
+            return Err(Error::Range(
+                "deadline_tol",
+                "must be finite and nonnegative",
+            ));
+        }
+        Ok(Self {
+            n,
+            fx: data.fx.to_vec(),
+            fr: data.fr.to_vec(),
+            b0: data.b0.to_vec(),
+            bx: data.bx.to_vec(),
+            br: data.br.to_vec(),
+            l: data.l.to_vec(),
+            d: data.d,
+            u_lim: data.u_lim,
+            options,
+            last_r: options.r0,
+            solver: Newton::new(data.h, data.a, data.mu, nz)?,
+            deadline: DeadlineSearch::new(data.step_of, data.mu, data.mu_late),
+            last_plan: alloc::vec![0.0; nz],
+        })
+    }
+
+    /// Number of closed-loop states.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Number of decision variables.
+    pub fn nz(&self) -> usize {
+        self.solver.nz
+    }
+
+    /// Number of hinge rows.
+    pub fn rows(&self) -> usize {
+        self.solver.rows
+    }
+
+    /// The settings.
+    pub fn options(&self) -> &CommandOptions {
+        &self.options
+    }
+
+    /// The controller output limit of the current sample [N].
+    pub fn u_lim(&self) -> f64 {
+        self.u_lim
+    }
+
+    /// The last applied reference.
+    pub fn last_reference(&self) -> f64 {
+        self.last_r
+    }
+
+    /// The current plan (decision variables of the last solve, before the warm-start shift).
+    pub fn plan(&self) -> &[f64] {
+        &self.last_plan
+    }
+
+    /// Forgets the past: plan zeroed, held reference `r0`.
+    pub fn reset(&mut self, r0: f64) -> Result<(), Error> {
+        check_finite("r0", [&r0])?;
+        self.last_r = r0;
+        self.solver.reset();
+        self.last_plan.iter_mut().for_each(|v| *v = 0.0);
+        self.deadline.reset();
+        Ok(())
+    }
+
+    /// `L x` (x valid, checked by the caller).
+    fn lx(&self, x: &[f64]) -> f64 {
+        dot(&self.l, x)
+    }
+
+    /// One step for the closed-loop state `x` and the original reference `r_star`.
+    /// Never panics, never allocates, never returns a non-finite value.
+    pub fn step(&mut self, x: &[f64], r_star: f64) -> CommandDecision {
+        let n = self.n;
+        let valid = x.len() == n
+            && r_star.is_finite()
+            && r_star.abs() <= crate::INPUT_LIMIT
+            && x.iter()
+                .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT);
+        if !valid {
+            return self.invalid(x);
+        }
+        let nz = self.solver.nz;
+        for i in 0..nz {
+            let fi = &self.fx[i * n..(i + 1) * n];
+            self.solver.f[i] = dot(fi, x) + self.fr[i] * r_star;
+        }
+        for i in 0..self.solver.rows {
+            let bi = &self.bx[i * n..(i + 1) * n];
+            self.solver.b[i] = self.b0[i] - dot(bi, x) + self.br[i] * r_star;
+        }
+        let deadline = self.deadline.deadline;
+        self.deadline.weights(&mut self.solver.w);
+        let (phi, iterations, status) = self
+            .solver
+            .solve(self.options.max_iter, self.options.line_search);
+        let met = self.deadline.update(&self.solver.s, &self.options);
+        let z = &self.solver.z;
+        let lx = self.lx(x);
+        let u = if z[0].is_finite() { z[0] } else { 0.0 };
+        let u = u.clamp(-self.u_lim, self.u_lim);
+        let r = (u - lx) / self.d;
+        if !(r.is_finite() && phi.is_finite()) {
+            return self.invalid(x);
+        }
+        let decision = CommandDecision {
+            r,
+            u: lx + self.d * r,
+            r_c: z[nz - 1],
+            cost: phi,
+            iterations,
+            status,
+            deadline: deadline as u32,
+            meets_deadline: met,
+        };
+        self.last_r = r;
+        self.last_plan.copy_from_slice(&self.solver.z);
+        // Warm start for the next sample: the leading one-sample blocks move up by one.
+        let shift = self.options.shift;
+        if shift > 1 {
+            self.solver.z.copy_within(1..shift, 0);
+        }
+        decision
+    }
+
+    /// Invalid input: hold the last reference, moved into the current sample's limit when
+    /// the state is usable; the plan is forgotten.
+    fn invalid(&mut self, x: &[f64]) -> CommandDecision {
+        self.solver.z.iter_mut().for_each(|v| *v = 0.0);
+        let mut r = self.last_r;
+        let mut u = f64::NAN;
+        if x.len() == self.n
+            && x.iter()
+                .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT)
+        {
+            let lx = self.lx(x);
+            let ulim = ((-self.u_lim - lx) / self.d, (self.u_lim - lx) / self.d);
+            let (a, b) = if ulim.0 <= ulim.1 {
+                ulim
+            } else {
+                (ulim.1, ulim.0)
+            };
+            if a.is_finite() && b.is_finite() {
+                r = r.clamp(a, b);
+                u = lx + self.d * r;
+            }
+        }
+        self.last_r = r;
+        CommandDecision {
+            r,
+            u: if u.is_finite() { u } else { 0.0 },
+            r_c: r,
+            cost: 0.0,
+            iterations: 0,
+            status: CommandStatus::InvalidInput,
+            deadline: self.deadline.deadline as u32,
+            meets_deadline: false,
+        }
+    }
+}

@@ -1,0 +1,116 @@
+//! A command governor that plans a reference sequence each sample (beyond the paper).
+//!
+//! The loop is unchanged (`x+ = A x + B r`, `u = L x + D r`, the PID as designed); the
+//! governor only chooses `r`. Each sample it solves, for the state `x` and the original
+//! reference `r*`,
+//!
+//! ```text
+//! minimize   1/2 z' H z + f' z + 1/2 sum_i mu_i max(0, a_i' z - b_i)^2
+//! with  f = Fx x + fr r*,   b = b0 - Bx x + br r*
+//! ```
+//!
+//! where `z` parametrizes the planned reference sequence through the predicted controller
+//! outputs (`z_0 = u_0`, the controller output of this sample; see `python/refgov/command.py`,
+//! which builds every matrix offline). The applied reference is `r = (u_0 - L x) / D`.
+//!
+//! Every limit of the plan (|u| <= u_lim at each predicted sample, the terminal admissible
+//! set, the settling band) is a hinge row with a large weight, so the objective is convex,
+//! piecewise quadratic and once differentiable. Solver: semismooth Newton (the Newton matrix
+//! is `H + sum mu_i a_i a_i'` over the rows active at the iterate) with an exact line search
+//! along the Newton direction (the derivative is piecewise linear and increasing, found by
+//! safeguarded Newton steps). Once the active set is the optimal one a full step ends the
+//! solve. The work per sample is bounded by `max_iter` iterations of at most `line_search`
+//! derivative evaluations each, plus a bracket of at most 60 doublings.
+//!
+//! Whatever the solver reached (converged, budget exhausted, stalled), the applied `u_0` is
+//! the iterate's first entry clamped into `[-u_lim, u_lim]`, the current sample's limit: with
+//! `D != 0` that limit always admits a reference, and the governor always returns one that
+//! keeps it. Nothing is allocated per step: every buffer is sized at construction.
+//!
+//! Parts: [`data`] (the problem data and its checks), `newton` (the solver), `deadline` (the
+//! settling-deadline search), `governor` (the step and its defined answer), [`simulate`]
+//! (closed-loop runs), `linalg` (the small dense kernels).
+
+pub mod data;
+mod deadline;
+mod governor;
+mod linalg;
+mod newton;
+pub mod simulate;
+#[cfg(test)]
+mod tests;
+
+pub use data::CommandData;
+pub use governor::CommandGovernor;
+pub use simulate::{simulate_command, CommandTrace};
+
+/// How the per-sample solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum CommandStatus {
+    /// The Newton step stopped moving the iterate: the plan is optimal (to rounding).
+    Converged = 0,
+    /// The iteration budget ran out; the best iterate so far was used.
+    Budget = 1,
+    /// The line search found no decrease (rounding level); the current iterate was used.
+    Stalled = 2,
+    /// The state or reference was non-finite or out of range; the last reference was held,
+    /// moved into the current sample's limit when the state allows computing it.
+    InvalidInput = 3,
+}
+
+/// The result of one command-governor step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandDecision {
+    /// The reference to apply [m].
+    pub r: f64,
+    /// The controller output this reference gives under the model, `L x + D r` [N].
+    pub u: f64,
+    /// The plan's terminal constant reference [m] (last decision variable).
+    pub r_c: f64,
+    /// The objective of the plan used.
+    pub cost: f64,
+    /// Newton iterations used.
+    pub iterations: u32,
+    /// How the solve ended.
+    pub status: CommandStatus,
+    /// The settling deadline this plan was made for (predicted samples from now; 0 without
+    /// deadline rows).
+    pub deadline: u32,
+    /// Whether the plan meets its deadline (true without deadline rows).
+    pub meets_deadline: bool,
+}
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandOptions {
+    /// Newton iterations per sample (>= 1).
+    pub max_iter: u32,
+    /// Step halvings per line search (>= 1).
+    pub line_search: u32,
+    /// Leading one-sample blocks of the plan: the warm start shifts them by one sample.
+    pub shift: usize,
+    /// The reference held before the first step.
+    pub r0: f64,
+    /// Deadline search: samples added to the plan's own settling time after a plan that
+    /// misses its deadline (0: exactly the plan's settling time).
+    pub deadline_grow: u32,
+    /// Deadline search: samples the deadline is held after a failed try of an earlier one.
+    pub deadline_hold: u32,
+    /// Deadline search: largest hinge excess (row units) of a plan that counts as meeting it.
+    pub deadline_tol: f64,
+}
+
+impl Default for CommandOptions {
+    fn default() -> Self {
+        Self {
+            max_iter: 60,
+            line_search: 30,
+            shift: 0,
+            r0: 0.0,
+            deadline_grow: 0,
+            deadline_hold: 4,
+            deadline_tol: 0.2,
+        }
+    }
+}
