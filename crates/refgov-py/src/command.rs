@@ -100,14 +100,27 @@ pub struct CommandGovernor {
     scratch: Vec<f64>,
 }
 
-#[pymethods]
-impl CommandGovernor {
-    #[new]
-    #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, l_row, d, u_lim, *, step_of=None,
-                        mu_late=None, max_iter=60, line_search=30, shift=0, r0=0.0,
-                        deadline_grow=0, deadline_hold=4, deadline_tol=0.2))]
+/// The validated arguments of `CommandGovernor(...)`, shared with the bundle writer.
+pub struct CommandParts {
+    pub h: Vec<f64>,
+    pub fx: Vec<f64>,
+    pub fr: Vec<f64>,
+    pub a: Vec<f64>,
+    pub b0: Vec<f64>,
+    pub bx: Vec<f64>,
+    pub br: Vec<f64>,
+    pub mu: Vec<f64>,
+    pub step_of: Vec<i64>,
+    pub mu_late: Vec<f64>,
+    pub l: Vec<f64>,
+    pub d: f64,
+    pub u_lim: f64,
+    pub options: CommandOptions,
+}
+
+impl CommandParts {
     #[allow(clippy::too_many_arguments)]
-    fn new(
+    pub fn new(
         h: &Bound<'_, PyAny>,
         fx: &Bound<'_, PyAny>,
         fr: &Bound<'_, PyAny>,
@@ -186,26 +199,112 @@ impl CommandGovernor {
             })?,
             deadline_tol: finite("deadline_tol", deadline_tol)?,
         };
-        let data = CommandData {
-            h: &h,
-            fx: &fx,
-            fr: &fr,
-            a: if rows == 0 { &[] } else { &a },
-            b0: &b0,
-            bx: if rows == 0 { &[] } else { &bx },
-            br: &br,
-            mu: &mu,
-            step_of: &step_of,
-            mu_late: &mu_late,
-            l: &l,
+        Ok(Self {
+            h,
+            fx,
+            fr,
+            a: if rows == 0 { Vec::new() } else { a },
+            b0,
+            bx: if rows == 0 { Vec::new() } else { bx },
+            br,
+            mu,
+            step_of,
+            mu_late,
+            l,
             d: finite("d", d)?,
             u_lim: finite("u_lim", u_lim)?,
-        };
-        let inner = core::command::CommandGovernor::new(data, options).map_err(value_error)?;
-        Ok(Self {
+            options,
+        })
+    }
+
+    /// The matrices as the core takes them.
+    pub fn data(&self) -> CommandData<'_> {
+        CommandData {
+            h: &self.h,
+            fx: &self.fx,
+            fr: &self.fr,
+            a: &self.a,
+            b0: &self.b0,
+            bx: &self.bx,
+            br: &self.br,
+            mu: &self.mu,
+            step_of: &self.step_of,
+            mu_late: &self.mu_late,
+            l: &self.l,
+            d: self.d,
+            u_lim: self.u_lim,
+        }
+    }
+
+    /// The core governor.
+    pub fn build(&self) -> PyResult<core::command::CommandGovernor> {
+        core::command::CommandGovernor::new(self.data(), self.options).map_err(value_error)
+    }
+}
+
+impl CommandGovernor {
+    /// Wraps a core command governor (built here or loaded from a bundle).
+    pub fn from_core(inner: core::command::CommandGovernor) -> Self {
+        let n = inner.n();
+        Self {
             inner,
             scratch: vec![0.0; n],
-        })
+        }
+    }
+}
+
+#[pymethods]
+impl CommandGovernor {
+    #[new]
+    #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, l_row, d, u_lim, *, step_of=None,
+                        mu_late=None, max_iter=60, line_search=30, shift=0, r0=0.0,
+                        deadline_grow=0, deadline_hold=4, deadline_tol=0.2))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        h: &Bound<'_, PyAny>,
+        fx: &Bound<'_, PyAny>,
+        fr: &Bound<'_, PyAny>,
+        a: &Bound<'_, PyAny>,
+        b0: &Bound<'_, PyAny>,
+        bx: &Bound<'_, PyAny>,
+        br: &Bound<'_, PyAny>,
+        mu: &Bound<'_, PyAny>,
+        l_row: &Bound<'_, PyAny>,
+        d: f64,
+        u_lim: f64,
+        step_of: Option<&Bound<'_, PyAny>>,
+        mu_late: Option<&Bound<'_, PyAny>>,
+        max_iter: i64,
+        line_search: i64,
+        shift: i64,
+        r0: f64,
+        deadline_grow: i64,
+        deadline_hold: i64,
+        deadline_tol: f64,
+    ) -> PyResult<Self> {
+        let parts = CommandParts::new(
+            h,
+            fx,
+            fr,
+            a,
+            b0,
+            bx,
+            br,
+            mu,
+            l_row,
+            d,
+            u_lim,
+            step_of,
+            mu_late,
+            max_iter,
+            line_search,
+            shift,
+            r0,
+            deadline_grow,
+            deadline_hold,
+            deadline_tol,
+        )?;
+        Ok(Self::from_core(parts.build()?))
     }
 
     /// One step for the closed-loop state x (n,) and the original reference r_star [m].

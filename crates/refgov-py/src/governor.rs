@@ -75,30 +75,21 @@ fn parse<T: Copy>(name: &str, value: &str, table: &[(&str, T)]) -> PyResult<T> {
         })
 }
 
-impl Governor {
-    /// Copies x into the scratch buffer; non-finite values are kept (the step reports them).
-    fn load(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
-        state_into(x, &mut self.scratch)
-    }
-
-    fn load_finite(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.load(x)?;
-        if self.scratch.iter().all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(PyValueError::new_err("x: contains NaN or infinity"))
-        }
-    }
+/// The validated arguments of `Governor(...)`, shared with the bundle writer so that a
+/// bundle and an in-memory governor come from the same conversion.
+pub struct ScalarParts {
+    pub a: nalgebra::DMatrix<f64>,
+    pub b: nalgebra::DVector<f64>,
+    pub c: nalgebra::RowDVector<f64>,
+    pub h: nalgebra::DMatrix<f64>,
+    pub g: nalgebra::DVector<f64>,
+    pub m: nalgebra::DVector<f64>,
+    pub options: core::Options,
 }
 
-#[pymethods]
-impl Governor {
-    #[new]
-    #[pyo3(signature = (a, b, c, h, g, m, *, horizon=3, weights=None, beta=10.0,
-                        rbar="scaled", alpha_rule="sign_aware", fallback="nearest",
-                        current_rows=None, r0=0.0))]
+impl ScalarParts {
     #[allow(clippy::too_many_arguments)]
-    fn new(
+    pub fn new(
         a: &Bound<'_, PyAny>,
         b: &Bound<'_, PyAny>,
         c: &Bound<'_, PyAny>,
@@ -176,20 +167,97 @@ impl Governor {
             current_rows,
             r0,
         };
-        let inner = core::Governor::new(
-            &a,
-            &vector("b", b)?,
-            &row("c", c)?,
-            &h,
-            &vector("g", g)?,
-            &vector("m", m)?,
-            options,
-        )
-        .map_err(value_error)?;
         Ok(Self {
+            a,
+            b: vector("b", b)?,
+            c: row("c", c)?,
+            h,
+            g: vector("g", g)?,
+            m: vector("m", m)?,
+            options,
+        })
+    }
+
+    /// The core governor (its constructor checks what the conversion does not).
+    pub fn build(&self) -> PyResult<core::Governor> {
+        core::Governor::new(
+            &self.a,
+            &self.b,
+            &self.c,
+            &self.h,
+            &self.g,
+            &self.m,
+            self.options.clone(),
+        )
+        .map_err(value_error)
+    }
+}
+
+impl Governor {
+    /// Wraps a core governor (built here or loaded from a bundle).
+    pub fn from_core(inner: core::Governor) -> Self {
+        let n = inner.n();
+        Self {
             inner,
             scratch: vec![0.0; n],
-        })
+        }
+    }
+
+    /// Copies x into the scratch buffer; non-finite values are kept (the step reports them).
+    fn load(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
+        state_into(x, &mut self.scratch)
+    }
+
+    fn load_finite(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.load(x)?;
+        if self.scratch.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(PyValueError::new_err("x: contains NaN or infinity"))
+        }
+    }
+}
+
+#[pymethods]
+impl Governor {
+    #[new]
+    #[pyo3(signature = (a, b, c, h, g, m, *, horizon=3, weights=None, beta=10.0,
+                        rbar="scaled", alpha_rule="sign_aware", fallback="nearest",
+                        current_rows=None, r0=0.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        a: &Bound<'_, PyAny>,
+        b: &Bound<'_, PyAny>,
+        c: &Bound<'_, PyAny>,
+        h: &Bound<'_, PyAny>,
+        g: &Bound<'_, PyAny>,
+        m: &Bound<'_, PyAny>,
+        horizon: i64,
+        weights: Option<&Bound<'_, PyAny>>,
+        beta: f64,
+        rbar: &str,
+        alpha_rule: &str,
+        fallback: &str,
+        current_rows: Option<i64>,
+        r0: f64,
+    ) -> PyResult<Self> {
+        let parts = ScalarParts::new(
+            a,
+            b,
+            c,
+            h,
+            g,
+            m,
+            horizon,
+            weights,
+            beta,
+            rbar,
+            alpha_rule,
+            fallback,
+            current_rows,
+            r0,
+        )?;
+        Ok(Self::from_core(parts.build()?))
     }
 
     /// One governor step for the closed-loop state x (shape (n,)) and original reference

@@ -4,6 +4,7 @@
 //! numpy arrays out; core errors become `ValueError`s that name the argument.
 use pyo3::prelude::*;
 
+mod bundle;
 mod command;
 mod convert;
 mod governor;
@@ -12,6 +13,10 @@ mod sim;
 
 #[pymodule]
 mod _core {
+    #[pymodule_export]
+    use super::bundle::{
+        load_bundle, read_bundle, replay_bundle, write_command_bundle, write_scalar_bundle,
+    };
     #[pymodule_export]
     use super::command::{simulate_command, CommandDecision, CommandGovernor};
     #[pymodule_export]
