@@ -17,12 +17,14 @@ from refgov._core import (
     simulate,
     simulate_command,
 )
+from refgov.deploy import load_design
 
 __all__ = [
     "CommandDecision",
     "CommandGovernor",
     "Decision",
     "Governor",
+    "load_design",
     "run_loop",
     "simulate",
     "simulate_command",

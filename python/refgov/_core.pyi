@@ -219,3 +219,79 @@ def simulate_command(
     """Run len(w) samples of plant + controller + command governor (a copy, reset) in Rust,
     no clipping. Returns arrays r, u, y, r_c, iterations, status (uint8 index into
     CommandStatus), deadline, each (N,), and x (N, n)."""
+
+# Design bundles (format: docs/deploy.md; defined once in refgov_core::bundle).
+
+def write_scalar_bundle(
+    a: ArrayLike,
+    b: ArrayLike,
+    c: ArrayLike,
+    h: ArrayLike,
+    g: ArrayLike,
+    m: ArrayLike,
+    *,
+    u_lim: float,
+    ts: float,
+    horizon: int = 3,
+    weights: ArrayLike | None = None,
+    beta: float = 10.0,
+    rbar: Literal["scaled", "previous"] = "scaled",
+    alpha_rule: Literal["sign_aware", "literal", "positive_only"] = "sign_aware",
+    fallback: Literal["nearest", "hold", "rbar"] = "nearest",
+    current_rows: int | None = None,
+    r0: float = 0.0,
+    provenance: dict[str, object] | None = None,
+    precision: Literal["f64", "f32"] = "f64",
+) -> bytes:
+    """A scalar-governor bundle: the arguments of Governor(...) plus the limit u_lim [N] the
+    rows encode, the sample period ts [s], provenance (str keys [a-z0-9_]+, values str()'d)
+    and the precision of the stored reals. Validated by loading before it is returned;
+    ValueError names what is wrong."""
+
+def write_command_bundle(
+    h: ArrayLike,
+    fx: ArrayLike,
+    fr: ArrayLike,
+    a: ArrayLike,
+    b0: ArrayLike,
+    bx: ArrayLike,
+    br: ArrayLike,
+    mu: ArrayLike,
+    l_row: ArrayLike,
+    d: float,
+    u_lim: float,
+    *,
+    a_loop: ArrayLike,
+    ts: float,
+    b_loop: ArrayLike | None = None,
+    c_loop: ArrayLike | None = None,
+    step_of: ArrayLike | None = None,
+    mu_late: ArrayLike | None = None,
+    max_iter: int = 60,
+    line_search: int = 30,
+    shift: int = 0,
+    r0: float = 0.0,
+    deadline_grow: int = 0,
+    deadline_hold: int = 4,
+    deadline_tol: float = 0.2,
+    provenance: dict[str, object] | None = None,
+    precision: Literal["f64", "f32"] = "f64",
+) -> bytes:
+    """A command-governor bundle: the arguments of CommandGovernor(...) plus the closed
+    loop's a_loop (n, n) (its stability is checked), the sample period ts [s], provenance
+    and precision."""
+
+def load_bundle(data: bytes) -> Governor | CommandGovernor:
+    """Validates a bundle (magic, version, length, CRC-32C, sections, dimensions, options,
+    finiteness, positive limits, design ID, stable closed loop) and builds its governor.
+    ValueError names what is wrong; no governor is built from a bad bundle."""
+
+def read_bundle(data: bytes) -> dict[str, object]:
+    """Validates a bundle like load_bundle and returns what it holds: kind, precision,
+    version, length, crc32c, design_id, spectral_radius, n, rows, nz, horizon, u_lim, ts,
+    options, provenance, sections [(name, type, count)], arrays {name: ndarray}."""
+
+def replay_bundle(data: bytes, x: ArrayLike, r_star: ArrayLike) -> dict[str, np.ndarray]:
+    """Loads a bundle and steps a fresh governor through x (N, n) with r_star (N,), in
+    order, as a runtime does (the step behind the C ABI; non-finite entries allowed).
+    Returns r, alpha, r_opt (float64) and status, guarantee (int32), each (N,)."""

@@ -20,7 +20,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-__all__ = ["SUBCOMMANDS", "Parser", "main", "add_reproduce_parser"]
+__all__ = [
+    "SUBCOMMANDS",
+    "Parser",
+    "add_model_flags",
+    "add_reproduce_parser",
+    "design_error",
+    "main",
+]
 
 
 class Parser(argparse.ArgumentParser):
@@ -57,16 +64,9 @@ def _kappa(text: str) -> int | str:
     return k
 
 
-def add_reproduce_parser(subparsers: Any) -> None:
-    """``refgov reproduce``: the paper's simulation study, table, figures and JSON."""
-    p = subparsers.add_parser(
-        "reproduce",
-        help="reproduce the paper's simulation study (Table I, Fig. 3, Fig. 5)",
-        description=(
-            "Impulse-disturbance study of the paper (rigid-body stage, PID, MPC reference, "
-            "reference governor). Defaults reproduce the paper. SI units."
-        ),
-    )
+def add_model_flags(p: argparse.ArgumentParser) -> None:
+    """The model and design flags of ``refgov reproduce`` (shared with ``refgov design``);
+    they map one to one onto :class:`refgov.study.StudyParams` fields."""
     p.add_argument("--mass", type=float, default=14.0, help="stage mass M [kg] (14)")
     p.add_argument(
         "--pole-hz", type=float, default=10.0, help="PID design pole frequency f [Hz] (10)"
@@ -82,6 +82,37 @@ def add_reproduce_parser(subparsers: Any) -> None:
         "--kappa", type=_kappa, default="auto", help="admissible-set depth: auto or integer"
     )
     p.add_argument("--tol", type=float, default=1e-6, help="settling band on |r* - y| [m] (1e-6)")
+
+
+def design_error(prog: str, err: Exception) -> int:
+    """A one-line message (exit 2) for an error raised while designing from the model flags:
+    :class:`refgov.models.ParameterError` and the Rust core's ``ValueError`` name the flag."""
+    from refgov.admissible import AdmissibleSetError
+    from refgov.models import ParameterError
+    from refgov.study import StudyParams
+
+    if isinstance(err, ParameterError):
+        return _fail(prog, f"{_flag(err.param)}: {str(err).split(': ', 1)[-1]}")
+    if isinstance(err, AdmissibleSetError):
+        return _fail(prog, f"--kappa: {str(err).split(': ', 1)[-1]}")
+    msg = str(err).splitlines()[0] if str(err) else type(err).__name__
+    name, sep, rest = msg.partition(": ")
+    if sep and name in StudyParams.__dataclass_fields__:
+        msg = f"{_flag(name)}: {rest}"
+    return _fail(prog, msg)
+
+
+def add_reproduce_parser(subparsers: Any) -> None:
+    """``refgov reproduce``: the paper's simulation study, table, figures and JSON."""
+    p = subparsers.add_parser(
+        "reproduce",
+        help="reproduce the paper's simulation study (Table I, Fig. 3, Fig. 5)",
+        description=(
+            "Impulse-disturbance study of the paper (rigid-body stage, PID, MPC reference, "
+            "reference governor). Defaults reproduce the paper. SI units."
+        ),
+    )
+    add_model_flags(p)
     p.add_argument("--duration", type=float, default=3.0, help="simulated time [s] (3)")
     p.add_argument("--out", type=Path, default=None, help="directory for the PNG figures")
     p.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
@@ -189,17 +220,9 @@ def _reproduce(args: argparse.Namespace) -> int:
             duration=args.duration,
         ).validate()
         study = run_study(params)
-    except ParameterError as err:
-        msg = str(err).split(": ", 1)[-1]
-        return _fail(prog, f"{_flag(err.param)}: {msg}")
-    except AdmissibleSetError as err:
-        return _fail(prog, f"--kappa: {str(err).split(': ', 1)[-1]}")
-    except ValueError as err:  # from the Rust core: the message names the argument
-        msg = str(err).splitlines()[0]
-        name, sep, rest = msg.partition(": ")
-        if sep and name in StudyParams.__dataclass_fields__:
-            msg = f"{_flag(name)}: {rest}"
-        return _fail(prog, msg)
+    except (ParameterError, AdmissibleSetError, ValueError) as err:
+        # ValueError from the Rust core: the message names the argument.
+        return design_error(prog, err)
     print(format_table(study))
     if args.out is not None:
         from refgov.plots import save_figures
@@ -229,6 +252,8 @@ AddParser = Callable[[Any], None]
 SUBCOMMANDS: list[tuple[str, AddParser | str]] = [
     ("reproduce", add_reproduce_parser),
     ("rt", "refgov.rt:add_parser"),
+    ("design", "refgov.deploy:add_design_parser"),
+    ("inspect", "refgov.deploy:add_inspect_parser"),
 ]
 
 

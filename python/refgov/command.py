@@ -53,6 +53,7 @@ __all__ = [
     "design_command_governor",
     "run_command_governor",
     "core_governor",
+    "core_governor_kwargs",
     "simulate_constant_cg",
     "simulate_rust",
 ]
@@ -346,6 +347,15 @@ def design_command_governor(
     )
 
 
+def core_governor_kwargs(
+    design: CommandDesign, max_iter: int = 60, r0: float = 0.0, **solver_kw: Any
+) -> dict[str, Any]:
+    """Keyword arguments of ``refgov._core.CommandGovernor`` for a design: its matrices plus
+    the solver settings (the warm-start shift is the design's leading one-sample blocks)."""
+    ones = next((k for k, bl in enumerate(design.blocks) if bl != 1), len(design.blocks))
+    return {**design.core_kwargs(), "max_iter": max_iter, "shift": ones, "r0": r0, **solver_kw}
+
+
 def core_governor(
     design: CommandDesign, max_iter: int = 60, r0: float = 0.0, **solver_kw: Any
 ) -> Any:
@@ -353,10 +363,7 @@ def core_governor(
     deadline_grow, deadline_tol)."""
     from refgov import _core
 
-    ones = next((k for k, bl in enumerate(design.blocks) if bl != 1), len(design.blocks))
-    return _core.CommandGovernor(
-        **design.core_kwargs(), max_iter=max_iter, shift=ones, r0=r0, **solver_kw
-    )
+    return _core.CommandGovernor(**core_governor_kwargs(design, max_iter, r0, **solver_kw))
 
 
 def simulate_rust(

@@ -15,7 +15,48 @@ from refgov._core import Governor
 from refgov.admissible import AdmissibleSet
 from refgov.models import ClosedLoop
 
-__all__ = ["build_governor"]
+__all__ = ["build_governor", "governor_kwargs"]
+
+
+def governor_kwargs(
+    cl: ClosedLoop,
+    rows: AdmissibleSet | None = None,
+    *,
+    horizon: int = 3,
+    weights: Any | None = None,
+    beta: float = 10.0,
+    rbar: str = "scaled",
+    alpha_rule: str = "sign_aware",
+    fallback: str = "nearest",
+    r0: float = 0.0,
+) -> dict[str, Any]:
+    """Keyword arguments of :class:`refgov._core.Governor` (and of the bundle writer
+    ``refgov._core.write_scalar_bundle``) for closed loop ``cl`` and rows ``rows``; the
+    arguments are those of :func:`build_governor`."""
+    if rows is None:
+        h = np.zeros((0, cl.n))
+        g = np.zeros(0)
+        m = np.zeros(0)
+        q = 0
+    else:
+        h, g, m = rows.governor_rows()
+        q = rows.q
+    return {
+        "a": cl.a,
+        "b": cl.b,
+        "c": cl.c,
+        "h": h,
+        "g": g,
+        "m": m,
+        "horizon": int(horizon),
+        "weights": weights,
+        "beta": float(beta),
+        "rbar": rbar,
+        "alpha_rule": alpha_rule,
+        "fallback": fallback,
+        "current_rows": q,
+        "r0": float(r0),
+    }
 
 
 def build_governor(
@@ -44,27 +85,16 @@ def build_governor(
         fallback: ``"nearest"`` | ``"hold"`` | ``"rbar"`` when no alpha in [0, 1] is admissible.
         r0: reference held before the first step [m].
     """
-    if rows is None:
-        h = np.zeros((0, cl.n))
-        g = np.zeros(0)
-        m = np.zeros(0)
-        q = 0
-    else:
-        h, g, m = rows.governor_rows()
-        q = rows.q
     return Governor(
-        cl.a,
-        cl.b,
-        cl.c,
-        h,
-        g,
-        m,
-        horizon=int(horizon),
-        weights=weights,
-        beta=float(beta),
-        rbar=rbar,
-        alpha_rule=alpha_rule,
-        fallback=fallback,
-        current_rows=q,
-        r0=float(r0),
+        **governor_kwargs(
+            cl,
+            rows,
+            horizon=horizon,
+            weights=weights,
+            beta=beta,
+            rbar=rbar,
+            alpha_rule=alpha_rule,
+            fallback=fallback,
+            r0=r0,
+        )
     )

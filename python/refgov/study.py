@@ -54,6 +54,7 @@ __all__ = [
     "MethodResult",
     "Study",
     "StudyParams",
+    "design_loop",
     "run_study",
 ]
 
@@ -345,6 +346,23 @@ def _time_optimal(cl: ClosedLoop, params: StudyParams) -> OptimalResult:
     return _BOUND_CACHE[key]
 
 
+def design_loop(
+    params: StudyParams, loop: ClosedLoop | None = None
+) -> tuple[ClosedLoop, AdmissibleSet, AdmissibleSet]:
+    """The study's design: the closed loop (the paper's rigid body and PID unless ``loop`` is
+    given) and its admissible set ``(raw, pruned)`` for ``|u| <= params.u_lim``. The pruned
+    rows are the ones the governor (Proposed 2) and the design bundles use."""
+    params = params.validate()
+    if loop is None:
+        cl = paper_loop(params.mass, params.pole_hz, params.ts)
+    else:
+        if abs(loop.ts - params.ts) > 1e-12 * params.ts:
+            raise ParameterError("ts", f"the loop samples at {loop.ts} s, params.ts = {params.ts}")
+        cl = loop
+    raw, rows = admissible_set(cl, params.u_lim, kappa=params.kappa)
+    return cl, raw, rows
+
+
 def run_study(
     params: StudyParams | None = None,
     variants: bool = True,
@@ -360,13 +378,7 @@ def run_study(
     ``command_rt``, ``command_constant``); ``variants`` the open variants of Table I.
     """
     params = (params or StudyParams()).validate()
-    if loop is None:
-        cl = paper_loop(params.mass, params.pole_hz, params.ts)
-    else:
-        if abs(loop.ts - params.ts) > 1e-12 * params.ts:
-            raise ParameterError("ts", f"the loop samples at {loop.ts} s, params.ts = {params.ts}")
-        cl = loop
-    raw, rows = admissible_set(cl, params.u_lim, kappa=params.kappa)
+    cl, raw, rows = design_loop(params, loop)
     kp = kappa_at_state(raw, paper_initial_state(cl, params.impulse))
     w = np.zeros(params.steps)
     w[0] = params.impulse
