@@ -208,7 +208,14 @@ def design_pid(mass: float, pole_hz: float) -> PidDesign:
 
 @dataclass(frozen=True)
 class Controller:
-    """Discrete controller ``x_c+ = ac x_c + bc e``, ``u = cc x_c + dc e``, ``e = r - y``."""
+    """Discrete controller ``x_c+ = ac x_c + bc e + bf r``, ``u = cc x_c + dc e + df r``,
+    ``e = r - y``.
+
+    ``bf``/``df`` are an optional feedforward path from the reference alone (a controller that
+    sees r and y separately, such as LinuxCNC's ``pid`` with FF gains or
+    ``error-previous-target``; :mod:`refgov.linuxcnc`); ``None``/0 for an error-only
+    controller, the only kind ``refgov._core.simulate`` takes (:meth:`ClosedLoop.sim_blocks`).
+    """
 
     ac: np.ndarray
     bc: np.ndarray
@@ -216,11 +223,18 @@ class Controller:
     dc: float
     ts: float
     design: PidDesign | None = None
+    bf: np.ndarray | None = None
+    df: float = 0.0
 
     @property
     def n(self) -> int:
         """Number of controller states."""
         return self.ac.shape[0]
+
+    @property
+    def has_feedforward(self) -> bool:
+        """True when the reference enters other than through the error."""
+        return self.df != 0.0 or (self.bf is not None and bool(np.any(self.bf != 0.0)))
 
     @classmethod
     def tustin(cls, num: Any, den: Any, ts: float, design: PidDesign | None = None) -> Controller:
@@ -301,8 +315,17 @@ class ClosedLoop:
         return float(opt.brentq(gap, f[k - 1], f[k], xtol=1e-9))
 
     def sim_blocks(self) -> dict[str, Any]:
-        """The discrete blocks exactly as ``refgov._core.simulate`` takes them."""
+        """The discrete blocks exactly as ``refgov._core.simulate`` takes them.
+
+        Raises:
+            ParameterError: the controller has a feedforward path (simulate takes error-only
+                controllers); simulate the closed loop ``(a, b, l, d)`` instead.
+        """
         p, k = self.plant, self.controller
+        if k.has_feedforward:
+            raise ParameterError(
+                "controller", "has a reference feedforward (bf/df): not an error-only block"
+            )
         return {
             "ap": p.ap,
             "bp": p.bp,
@@ -338,7 +361,7 @@ class ClosedLoop:
 def build_closed_loop(
     plant: Plant, controller: Controller, check_stable: bool = True
 ) -> ClosedLoop:
-    """Assembles ``x = [x_p, x_c]`` with ``u = cc x_c + dc (r - cp x_p)``.
+    """Assembles ``x = [x_p, x_c]`` with ``u = cc x_c + dc (r - cp x_p) + df r``.
 
     Raises:
         ParameterError: sample periods differ, or (``check_stable``) the loop is not stable.
@@ -350,7 +373,9 @@ def build_closed_loop(
     npl, nc = plant.n, controller.n
     l_row = np.hstack([-dc * cp, cc])
     a = np.block([[ap + bp @ (-dc * cp), bp @ cc], [-bc @ cp, ac]])
-    b = np.concatenate([plant.bp * dc, controller.bc])
+    bf = np.zeros(nc) if controller.bf is None else np.asarray(controller.bf, dtype=float)
+    d_total = float(dc + controller.df)
+    b = np.concatenate([plant.bp * d_total, controller.bc + bf])
     c = np.concatenate([plant.cp, np.zeros(nc)])
     bw = np.concatenate([plant.bw, np.zeros(nc)])
     cl = ClosedLoop(
@@ -360,7 +385,7 @@ def build_closed_loop(
         b=b,
         c=c,
         l=l_row.ravel(),
-        d=float(dc),
+        d=d_total,
         bw=bw,
         extra={"n_plant": npl, "n_controller": nc},
     )
