@@ -29,7 +29,8 @@ refgov: $(MODULES)/refgov.so
 
 $(MODULES)/refgov.so: $(HERE)/refgov.comp $(HERE)/module.mk $(REFGOV_LIB) $(REFGOV_INCLUDE)/refgov.h
 	mkdir -p $(BUILD)
-	halcompile --preprocess -o $(BUILD)/refgov_impl.c $(HERE)/refgov.comp > /dev/null
+	halcompile --preprocess -o $(BUILD)/refgov.c $(HERE)/refgov.comp > /dev/null
+	mv $(BUILD)/refgov.c $(BUILD)/refgov_impl.c
 	cp $(HERE)/module.mk $(BUILD)/Makefile
 	$(MAKE) -s -C $(BUILD) modules MODINC=$(MODINC) REFGOV_LIB=$(REFGOV_LIB) \
 		REFGOV_INCLUDE=$(REFGOV_INCLUDE)

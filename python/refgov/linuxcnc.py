@@ -565,3 +565,276 @@ def read_sampler(path: str, columns: int) -> np.ndarray:
                 raise RuntimeError(f"{path}: expected {columns} columns, got {len(parts)}")
             rows.append([int(v) for v in parts])
     return np.array(rows, dtype=np.int64).reshape(-1, columns)
+
+
+# ---------------------------------------------------------------------------------------------
+# The example's governor design and the analysis of a run (examples/linuxcnc/run.sh).
+
+#: The example's scenario (the paper's): 100 N for one period, |u| <= 6 N, horizon 3, beta 10.
+IMPULSE_N = 100.0
+U_LIM = 6.0
+CONFIGS = ("conv2", "conv1", "governed")
+#: halsampler columns of examples/linuxcnc/record.hal: five doubles as (hi, lo) u32 pairs,
+#: then pid.0.saturated, refgov's status and guarantee.
+RECORD_COLUMNS = 13
+
+
+def design_governor(
+    pid: PidParams | None = None,
+    mass: float = 14.0,
+    u_lim: float = U_LIM,
+    horizon: int = 3,
+    beta: float = 10.0,
+) -> tuple[ClosedLoop, Any, dict[str, Any]]:
+    """The paper's scalar governor (Proposed 2, sign-aware alpha, nearest fallback) for the
+    rigid body under LinuxCNC's pid: ``(closed loop, governor kwargs, info)``."""
+    from refgov.admissible import admissible_set
+
+    p = (pid or STAGE_PID).validate()
+    cl = linuxcnc_loop(p, mass)
+    raw, rows = admissible_set(cl, u_lim)
+    h, g, m = rows.governor_rows()
+    kwargs = {
+        "a": cl.a,
+        "b": cl.b,
+        "c": cl.c,
+        "h": h,
+        "g": g,
+        "m": m,
+        "horizon": int(horizon),
+        "beta": float(beta),
+        "current_rows": int(rows.q),
+    }
+    info = {"kappa": int(raw.kappa), "rows": int(h.shape[0]), "state": state_layout(p)}
+    return cl, kwargs, info
+
+
+def design_bundle(pid: PidParams | None = None, mass: float = 14.0, u_lim: float = U_LIM) -> bytes:
+    """The design bundle ``loadrt refgov bundle=FILE`` reads (written by refgov's one bundle
+    writer, ``refgov._core.write_scalar_bundle``)."""
+    from refgov import _core
+
+    writer = getattr(_core, "write_scalar_bundle", None)
+    if writer is None:
+        raise RuntimeError(
+            "this refgov build has no bundle writer (refgov._core.write_scalar_bundle)"
+        )
+    p = (pid or STAGE_PID).validate()
+    cl, kwargs, info = design_governor(p, mass, u_lim)
+    import refgov
+
+    prov = {
+        "refgov_version": refgov.__version__,
+        "governor": "scalar",
+        "loop": "rigid body 1/(M s^2) under LinuxCNC pid (refgov.linuxcnc)",
+        "mass": repr(float(mass)),
+        "ts": repr(cl.ts),
+        "u_lim": repr(float(u_lim)),
+        "pid": repr({k: v for k, v in asdict(p).items() if v}),
+        "state": ",".join(("position", "velocity", *info["state"])),
+        "kappa": str(info["kappa"]),
+        "units": "SI: m, s, N, kg; x = [position, velocity, pid state]",
+    }
+    return bytes(writer(**kwargs, u_lim=float(u_lim), ts=cl.ts, provenance=prov))
+
+
+def governor_from_bundle(data: bytes) -> Any:
+    """The governor a bundle holds, through refgov's loader when the build has it (else the
+    same design rebuilt in memory)."""
+    from refgov import _core
+
+    loader = getattr(_core, "load_bundle", None)
+    if loader is not None:
+        return loader(data)
+    _, kwargs, _ = design_governor()
+    return _core.Governor(**kwargs)
+
+
+def read_record(path: str) -> dict[str, np.ndarray]:
+    """A record.hal log: ``position``, ``velocity``, ``u``, ``r``, ``w`` (exact doubles),
+    ``saturated``, ``status``, ``guarantee``."""
+    raw = read_sampler(path, RECORD_COLUMNS)
+    vals = join_bits(raw[:, 0:10:2], raw[:, 1:10:2])
+    out = {
+        name: vals[:, i].copy() for i, name in enumerate(("position", "velocity", "u", "r", "w"))
+    }
+    out["saturated"] = raw[:, 10].astype(bool)
+    out["status"] = raw[:, 11].astype(np.int32)
+    out["guarantee"] = raw[:, 12].astype(np.int32)
+    return out
+
+
+def _settling(plant: Any, pos: np.ndarray, vel: np.ndarray, force: np.ndarray) -> float | None:
+    from refgov.metrics import settling_time
+
+    return settling_time(plant, np.column_stack([pos, vel]), force, 0.0)
+
+
+def model_run(config: str, n: int, bundle: bytes | None = None) -> dict[str, Any]:
+    """refgov's own simulation of a configuration, ``n`` samples from the impulse: conv1 and
+    governed through ``refgov._core.simulate`` (the linear loop of :func:`linuxcnc_loop`, the
+    governor from the bundle), conv2 through :func:`simulate_exact` (pid.c's clipping and
+    anti-windup, which the batched simulation does not model)."""
+    from refgov import simulate
+
+    w = np.zeros(n)
+    w[0] = IMPULSE_N
+    cl = linuxcnc_loop(STAGE_PID)
+    if config == "conv2":
+        tr = simulate_exact(with_limit(STAGE_PID, U_LIM), w)
+    elif config == "conv1":
+        tr = simulate(**cl.sim_blocks(), w=w, r_star=0.0)
+    elif config == "governed":
+        if bundle is None:
+            raise ParameterError("bundle", "the governed model needs the bundle")
+        tr = simulate(**cl.sim_blocks(), w=w, r_star=0.0, governor=governor_from_bundle(bundle))
+    else:
+        raise ParameterError("config", f"must be one of {CONFIGS}, got {config!r}")
+    x = np.asarray(tr["x"])
+    u = np.asarray(tr["u"], dtype=float)
+    return {
+        "settling_s": _settling(cl.plant, x[:, 0], x[:, 1], u + w),
+        "max_abs_u": float(np.max(np.abs(u))),
+        "u": u,
+        "r": np.asarray(tr["r"], dtype=float),
+    }
+
+
+def parse_timing(log: str) -> dict[str, int]:
+    """``show thread`` and ``show param *.tmax`` of a halrun log: the servo thread's last and
+    max time and each function's tmax, in rtapi_get_clocks() units."""
+    out: dict[str, int] = {}
+    m = re_search(r"^\s*\d+\s+YES\s+servo\s+\(\s*(-?\d+),\s*(-?\d+)\s*\)", log)
+    if m:
+        out["servo.time"] = int(m[0])
+        out["servo.tmax"] = int(m[1])
+    for name, value in re_findall(r"^\s*\d+\s+s32\s+RW\s+(-?\d+)\s+(\S+)\.tmax\s*$", log):
+        out[f"{value}.tmax"] = int(name)
+    return out
+
+
+def re_search(pattern: str, text: str) -> tuple[str, ...] | None:
+    import re
+
+    m = re.search(pattern, text, flags=re.M)
+    return None if m is None else m.groups()
+
+
+def re_findall(pattern: str, text: str) -> list[tuple[str, ...]]:
+    import re
+
+    return re.findall(pattern, text, flags=re.M)
+
+
+def analyze(outdir: str, tsc_hz: float) -> dict[str, Any]:
+    """Writes ``OUTDIR/<config>.tsv`` (``t position u r``, one row per servo period, t = 0 at
+    the impulse) from each ``<config>.raw`` halsampler log and returns result.json's content.
+
+    ``tsc_hz`` converts LinuxCNC's thread times (TSC clocks on x86 uspace) to ns.
+    """
+    import os
+
+    plant = rigid_body(14.0, STAGE_PID.periodfp)
+    ts = STAGE_PID.periodfp
+    limit = U_LIM * (1.0 + 1e-9)
+    bundle_path = os.path.join(outdir, "governed.rgb")
+    bundle = open(bundle_path, "rb").read() if os.path.exists(bundle_path) else None
+    result: dict[str, Any] = {}
+    for config in CONFIGS:
+        raw_path = os.path.join(outdir, f"{config}.raw")
+        if not os.path.exists(raw_path):
+            continue
+        rec = read_record(raw_path)
+        hits = np.nonzero(rec["w"] != 0.0)[0]
+        if hits.size != 1 or rec["w"][hits[0]] != IMPULSE_N:
+            raise RuntimeError(f"{raw_path}: expected one {IMPULSE_N} N impulse sample")
+        k0 = int(hits[0])
+        n = rec["u"].size
+        t = (np.arange(n) - k0) * ts
+        with open(os.path.join(outdir, f"{config}.tsv"), "w", encoding="ascii") as f:
+            f.write("t\tposition\tu\tr\n")
+            for row in zip(t, rec["position"], rec["u"], rec["r"], strict=True):
+                f.write("\t".join(repr(float(v)) for v in row) + "\n")
+        sl = slice(k0, None)
+        force = rec["u"][sl] + rec["w"][sl]
+        settle = _settling(plant, rec["position"][sl], rec["velocity"][sl], force)
+        model = model_run(config, n - k0, bundle)
+        log_path = os.path.join(outdir, f"{config}.halrun.log")
+        timing = parse_timing(open(log_path).read()) if os.path.exists(log_path) else {}
+        ns = 1e9 / tsc_hz
+        entry: dict[str, Any] = {
+            "settling_s": settle,
+            "max_abs_u": float(np.max(np.abs(rec["u"]))),
+            "samples_over_limit": int(np.sum(np.abs(rec["u"]) > limit)),
+            "servo_max_time_ns": None
+            if "servo.tmax" not in timing
+            else float(timing["servo.tmax"] * ns),
+            "model_settling_s": model["settling_s"],
+            "model_max_abs_u": model["max_abs_u"],
+            "settling_vs_model": None
+            if settle is None or not model["settling_s"]
+            else float(settle / model["settling_s"] - 1.0),
+            "pid_saturated_samples": int(np.sum(rec["saturated"])),
+            "samples": int(n - k0),
+            "impulse_sample": k0,
+            "max_abs_du_vs_model": float(np.max(np.abs(rec["u"][sl] - model["u"]))),
+            "servo_time_ns": None
+            if "servo.time" not in timing
+            else float(timing["servo.time"] * ns),
+            "function_tmax_ns": {
+                k[: -len(".tmax")]: float(v * ns)
+                for k, v in timing.items()
+                if k.endswith(".tmax") and k != "servo.tmax"
+            },
+        }
+        if config == "governed":
+            st = rec["status"][sl]
+            entry["status_counts"] = {str(int(s)): int(np.sum(st == s)) for s in np.unique(st)}
+            entry["max_abs_dr_vs_model"] = float(np.max(np.abs(rec["r"][sl] - model["r"])))
+        result[config] = entry
+    result["tsc_hz"] = float(tsc_hz)
+    result["limit_N"] = U_LIM
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m refgov.linuxcnc design --out FILE`` | ``analyze OUTDIR --tsc-hz HZ``."""
+    import argparse
+    import json
+    import sys
+
+    ap = argparse.ArgumentParser(prog="refgov.linuxcnc", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    d = sub.add_parser("design", help="write the governor bundle for the example's pid loop")
+    d.add_argument("--out", required=True, help="bundle file to write")
+    a = sub.add_parser("analyze", help="tsv files and result.json from a run.sh output folder")
+    a.add_argument("outdir")
+    a.add_argument("--tsc-hz", type=float, default=1e9, help="rtapi clock rate [Hz]")
+    args = ap.parse_args(argv)
+    if args.cmd == "design":
+        try:
+            data = design_bundle()
+        except (ValueError, RuntimeError) as err:
+            print(f"refgov.linuxcnc design: error: {err}", file=sys.stderr)
+            return 2
+        with open(args.out, "wb") as f:
+            f.write(data)
+        print(f"refgov.linuxcnc design: {args.out} ({len(data)} bytes)")
+        return 0
+    res = analyze(args.outdir, args.tsc_hz)
+    with open(f"{args.outdir}/result.json", "w", encoding="ascii") as f:
+        json.dump(res, f, indent=2)
+    for config in CONFIGS:
+        if config in res:
+            e = res[config]
+            print(
+                f"{config:9s} settling {e['settling_s']} s (model {e['model_settling_s']} s), "
+                f"max|u| {e['max_abs_u']:.6f} N (model {e['model_max_abs_u']:.6f}), "
+                f"over limit {e['samples_over_limit']}, pid saturated "
+                f"{e['pid_saturated_samples']}, servo max {e['servo_max_time_ns']} ns"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
