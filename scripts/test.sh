@@ -15,4 +15,8 @@ cargo test --quiet -p refgov-core --release --test no_alloc --test command_no_al
 cargo test --quiet -p refgov-rt --release --test no_alloc
 python3 -m ruff check python tests bench scripts
 python3 -m ruff format --check python tests bench scripts
+if ! command -v halrun > /dev/null; then
+    echo "test.sh: LinuxCNC (halrun) is not installed: SKIPPING the LinuxCNC tests" \
+        "(tests/test_linuxcnc*.py: pid identification in halrun, examples/linuxcnc/run.sh)"
+fi
 python3 -m pytest

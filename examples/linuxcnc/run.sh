@@ -58,6 +58,7 @@ for config in conv2 conv1 governed; do
         if [ "$config" = governed ]; then
             echo "net refgov-status refgov.0.status => sampler.0.pin.11"
             echo "net refgov-guarantee refgov.0.guarantee => sampler.0.pin.12"
+            echo "net refgov-time refgov.0.time => sampler.0.pin.15"
         fi
         echo "start"
         echo "loadusr -w halsampler -n $SAMPLES $OUT/$config.raw"

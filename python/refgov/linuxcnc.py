@@ -575,8 +575,9 @@ IMPULSE_N = 100.0
 U_LIM = 6.0
 CONFIGS = ("conv2", "conv1", "governed")
 #: halsampler columns of examples/linuxcnc/record.hal: five doubles as (hi, lo) u32 pairs,
-#: then pid.0.saturated, refgov's status and guarantee.
-RECORD_COLUMNS = 13
+#: then pid.0.saturated, refgov's status and guarantee, the servo thread's, the pid's and the
+#: governor's time (rtapi clocks).
+RECORD_COLUMNS = 16
 
 
 def design_governor(
@@ -661,7 +662,22 @@ def read_record(path: str) -> dict[str, np.ndarray]:
     out["saturated"] = raw[:, 10].astype(bool)
     out["status"] = raw[:, 11].astype(np.int32)
     out["guarantee"] = raw[:, 12].astype(np.int32)
+    out["servo_time"] = raw[:, 13]
+    out["pid_time"] = raw[:, 14]
+    out["refgov_time"] = raw[:, 15]
     return out
+
+
+def _time_stats(clocks: np.ndarray, ns_per_clock: float) -> dict[str, float]:
+    """Median, p99, p99.9 and max [ns] of per-period times (the first 20 periods, the start-up
+    with its page faults, left out)."""
+    c = np.asarray(clocks[20:], dtype=float) * ns_per_clock
+    return {
+        "median_ns": float(np.median(c)),
+        "p99_ns": float(np.percentile(c, 99)),
+        "p999_ns": float(np.percentile(c, 99.9)),
+        "max_ns": float(np.max(c)),
+    }
 
 
 def _settling(plant: Any, pos: np.ndarray, vel: np.ndarray, force: np.ndarray) -> float | None:
@@ -787,7 +803,10 @@ def analyze(outdir: str, tsc_hz: float) -> dict[str, Any]:
                 if k.endswith(".tmax") and k != "servo.tmax"
             },
         }
+        entry["servo_time"] = _time_stats(rec["servo_time"], ns)
+        entry["pid_time"] = _time_stats(rec["pid_time"], ns)
         if config == "governed":
+            entry["refgov_time"] = _time_stats(rec["refgov_time"], ns)
             st = rec["status"][sl]
             entry["status_counts"] = {str(int(s)): int(np.sum(st == s)) for s in np.unique(st)}
             entry["max_abs_dr_vs_model"] = float(np.max(np.abs(rec["r"][sl] - model["r"])))
