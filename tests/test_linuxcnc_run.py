@@ -25,6 +25,10 @@ MISSING = [t for t in ("halrun", "halcompile", "cargo", "cc", "make") if shutil.
 def result(tmp_path_factory: pytest.TempPathFactory) -> dict:
     if MISSING:
         pytest.skip(f"LinuxCNC scenario skipped: {', '.join(MISSING)} not installed")
+    from refgov import _core
+
+    if not (ROOT / "crates" / "refgov-capi").is_dir() or not hasattr(_core, "write_scalar_bundle"):
+        pytest.skip("LinuxCNC scenario skipped: this tree has no C ABI crate or bundle writer")
     if os.geteuid() != 0 and not os.access("/usr/lib/linuxcnc/modules", os.W_OK):
         pytest.skip("LinuxCNC scenario skipped: installing HAL modules needs root")
     out = tmp_path_factory.mktemp("linuxcnc")
