@@ -12,7 +12,6 @@ import pytest
 
 import refgov
 from refgov import _core, cli, deploy
-from refgov.study import StudyParams
 
 # Status codes of a runtime step (refgov_core::bundle::Step), from the Python names.
 SCALAR_STATUS = {"admissible": 0, "fallback": 1, "invalid_input": 2, "inadmissible": 3}
@@ -227,7 +226,9 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return code, out, err
 
 
-def test_cli_design_inspect_and_outputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_design_inspect_and_outputs(
+    scalar: deploy.Design, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out_file = tmp_path / "d" / "p2.rgb"
     code, out, err = _run(
         [
@@ -247,7 +248,7 @@ def test_cli_design_inspect_and_outputs(tmp_path: Path, capsys: pytest.CaptureFi
     assert (tmp_path / "c" / "refgov_design.h").exists()
     assert deploy.read_golden(tmp_path / "p2.gold")["design_id"] == d["design_id"]
     # Same parameters, same design ID (the ID names the decisions).
-    assert d["design_id"] == deploy.design(StudyParams()).design_id
+    assert d["design_id"] == scalar.design_id
     code, out, err = _run(["inspect", str(out_file)], capsys)
     assert code == 0, err
     for text in ("scalar governor", d["design_id"], f"{d['crc32c']:08x}", "mass = 14.0", "h "):

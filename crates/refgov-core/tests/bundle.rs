@@ -629,3 +629,9 @@ fn errors_display_what_is_wrong() {
     assert!(msgs[3].contains("1.5"));
     assert!(msgs[4].starts_with("u_lim"));
 }
+
+#[test]
+fn crc_is_the_standard_crc32c() {
+    // The published check value of CRC-32C (iSCSI), so other implementations can match it.
+    assert_eq!(bundle::crc32c(b"123456789"), 0xE306_9283);
+}
