@@ -27,6 +27,7 @@ __all__ = [
     "add_reproduce_parser",
     "design_error",
     "main",
+    "study_params",
 ]
 
 
@@ -82,6 +83,25 @@ def add_model_flags(p: argparse.ArgumentParser) -> None:
         "--kappa", type=_kappa, default="auto", help="admissible-set depth: auto or integer"
     )
     p.add_argument("--tol", type=float, default=1e-6, help="settling band on |r* - y| [m] (1e-6)")
+
+
+def study_params(args: argparse.Namespace) -> Any:
+    """The validated :class:`refgov.study.StudyParams` of the flags of :func:`add_model_flags`
+    plus ``--duration`` (raises :class:`refgov.models.ParameterError`)."""
+    from refgov.study import StudyParams
+
+    return StudyParams(
+        mass=args.mass,
+        pole_hz=args.pole_hz,
+        ts=args.ts,
+        impulse=args.impulse,
+        u_lim=args.u_lim,
+        horizon=args.horizon,
+        beta=args.beta,
+        kappa=args.kappa,
+        tol=args.tol,
+        duration=args.duration,
+    ).validate()
 
 
 def design_error(prog: str, err: Exception) -> int:
@@ -203,22 +223,11 @@ def format_table(study: Any) -> str:
 def _reproduce(args: argparse.Namespace) -> int:
     from refgov.admissible import AdmissibleSetError
     from refgov.models import ParameterError
-    from refgov.study import StudyParams, run_study
+    from refgov.study import run_study
 
     prog = "refgov reproduce"
     try:
-        params = StudyParams(
-            mass=args.mass,
-            pole_hz=args.pole_hz,
-            ts=args.ts,
-            impulse=args.impulse,
-            u_lim=args.u_lim,
-            horizon=args.horizon,
-            beta=args.beta,
-            kappa=args.kappa,
-            tol=args.tol,
-            duration=args.duration,
-        ).validate()
+        params = study_params(args)
         study = run_study(params)
     except (ParameterError, AdmissibleSetError, ValueError) as err:
         # ValueError from the Rust core: the message names the argument.

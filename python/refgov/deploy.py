@@ -494,24 +494,12 @@ def summary(d: Design) -> str:
 
 def _design_cmd(args: argparse.Namespace) -> int:
     from refgov.admissible import AdmissibleSetError
-    from refgov.cli import design_error
+    from refgov.cli import design_error, study_params
     from refgov.models import ParameterError
-    from refgov.study import StudyParams
 
     prog = "refgov design"
     try:
-        params = StudyParams(
-            mass=args.mass,
-            pole_hz=args.pole_hz,
-            ts=args.ts,
-            impulse=args.impulse,
-            u_lim=args.u_lim,
-            horizon=args.horizon,
-            beta=args.beta,
-            kappa=args.kappa,
-            tol=args.tol,
-            duration=args.duration,
-        ).validate()
+        params = study_params(args)
         d = design(params, args.governor, max_iter=args.max_iter)
         text = summary(d)
     except (ParameterError, AdmissibleSetError, ValueError) as err:
