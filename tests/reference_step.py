@@ -31,6 +31,7 @@ class ReferenceGovernor:
     weights: np.ndarray | None = None
     beta: float = 10.0
     rbar: str = "scaled"
+    target: str = "r_opt"
     alpha_rule: str = "sign_aware"
     fallback: str = "nearest"
     current_rows: int = 2
@@ -91,10 +92,12 @@ class ReferenceGovernor:
             return self.last_r, 0.0, self.last_r, "invalid_input", "none"
         r_opt = self.r_opt(x, r_star)
         rbar = -self.beta * r_opt if self.rbar == "scaled" else self.last_r
-        delta = r_opt - rbar
+        # The blend's alpha = 1 end: the paper's r_opt or (classic governor) r* itself.
+        t = r_opt if self.target == "r_opt" else float(r_star)
+        delta = t - rbar
         lo, hi, fixed_ok = self.interval(x)
         if self.alpha_rule == "sign_aware":
-            out = self._sign_aware(x, r_opt, rbar, delta, lo, hi, fixed_ok)
+            out = self._sign_aware(x, t, rbar, delta, lo, hi, fixed_ok)
         else:
             # Per-row ratios of eq. (22): (m - h x - g rbar) / (g delta), zero denominators skipped.
             num = self.m - self.h @ x - self.g * rbar
@@ -104,14 +107,16 @@ class ReferenceGovernor:
             alpha = min(1.0, ratio)
             if self.alpha_rule == "positive_only":
                 alpha = max(0.0, alpha)
-            r = r_opt if alpha == 1.0 else rbar + alpha * delta
+            r = t if alpha == 1.0 else rbar + alpha * delta
             guarantee = self._guarantee(x, r)
             status = "admissible" if guarantee == "all_future" else "inadmissible"
-            out = (r, alpha, r_opt, status, guarantee)
+            out = (r, alpha, t, status, guarantee)
+        out = (out[0], out[1], r_opt, out[3], out[4])
         self.last_r = out[0]
         return out
 
     def _sign_aware(self, x, r_opt, rbar, delta, lo, hi, fixed_ok):
+        # r_opt here is the blend's alpha = 1 end (r_opt or r*).
         if fixed_ok and lo <= hi:
             if delta > 0:
                 a_lo, a_hi = (lo - rbar) / delta, (hi - rbar) / delta

@@ -12,13 +12,15 @@ from refgov._core import Governor
 from reference_step import ReferenceGovernor
 from systems import random_loop
 
-POLICIES = list(
-    itertools.product(
-        ["scaled", "previous"],
+POLICIES = [
+    (rbar, target, rule, fallback)
+    for (rbar, target), rule, fallback in itertools.product(
+        # The paper's governor, its rbar = previous variant, the classic scalar governor.
+        [("scaled", "r_opt"), ("previous", "r_opt"), ("previous", "r_star")],
         ["sign_aware", "literal", "positive_only"],
         ["nearest", "hold", "rbar"],
     )
-)
+]
 
 
 def close(a: float, b: float, scale: float) -> bool:
@@ -30,14 +32,15 @@ def on_boundary(ref: ReferenceGovernor, x: np.ndarray, r: float) -> bool:
     return any(np.isfinite(e) and abs(r - e) <= 1e-9 * max(1.0, abs(e)) for e in ends)
 
 
-@pytest.mark.parametrize(("rbar", "alpha_rule", "fallback"), POLICIES)
-def test_parity_every_policy(rbar: str, alpha_rule: str, fallback: str) -> None:
+@pytest.mark.parametrize(("rbar", "target", "alpha_rule", "fallback"), POLICIES)
+def test_parity_every_policy(rbar: str, target: str, alpha_rule: str, fallback: str) -> None:
     sys_ = random_loop(n=5, kappa=30, seed=42)
     kw = dict(
         horizon=3,
         weights=np.array([1.0, 0.5, 2.0]),
         beta=7.0,
         rbar=rbar,
+        target=target,
         alpha_rule=alpha_rule,
         fallback=fallback,
     )
@@ -57,7 +60,7 @@ def test_parity_every_policy(rbar: str, alpha_rule: str, fallback: str) -> None:
         d = core.step(x, r_star)
         r, alpha, r_opt, status, guarantee = ref.step(x, r_star)
         rbar_ = -kw["beta"] * r_opt if rbar == "scaled" else prev
-        delta = r_opt - rbar_
+        delta = (r_opt if target == "r_opt" else r_star) - rbar_
         # alpha = (r - rbar) / delta is as well conditioned as that quotient, no better.
         alpha_scale = (abs(r) + abs(rbar_) + 10 * mag) / abs(delta) if delta else 1.0
         if (status, guarantee) != (d.status, d.guarantee):

@@ -26,6 +26,7 @@ def governor_kwargs(
     weights: Any | None = None,
     beta: float = 10.0,
     rbar: str = "scaled",
+    target: str = "r_opt",
     alpha_rule: str = "sign_aware",
     fallback: str = "nearest",
     r0: float = 0.0,
@@ -52,6 +53,7 @@ def governor_kwargs(
         "weights": weights,
         "beta": float(beta),
         "rbar": rbar,
+        "target": target,
         "alpha_rule": alpha_rule,
         "fallback": fallback,
         "current_rows": q,
@@ -67,6 +69,7 @@ def build_governor(
     weights: Any | None = None,
     beta: float = 10.0,
     rbar: str = "scaled",
+    target: str = "r_opt",
     alpha_rule: str = "sign_aware",
     fallback: str = "nearest",
     r0: float = 0.0,
@@ -80,7 +83,12 @@ def build_governor(
         horizon: prediction horizon i >= 1 (samples).
         weights: (horizon,) nonnegative weights on the predicted errors (default ones).
         beta: ``rbar = -beta r_opt`` for ``rbar="scaled"`` (the paper: 10).
-        rbar: ``"scaled"`` (the paper) or ``"previous"`` (classic scalar reference governor).
+        rbar: ``"scaled"`` (the paper) or ``"previous"`` (the last applied reference).
+        target: the alpha = 1 end of the blend: ``"r_opt"`` (the paper's MPC reference) or
+            ``"r_star"`` (the requested reference itself). ``target="r_star",
+            rbar="previous"`` is the classic scalar reference governor of Gilbert and
+            Kolmanovsky, ``v_k = v_{k-1} + kappa_k (r* - v_{k-1})`` with the largest admissible
+            ``kappa_k`` in [0, 1] (reported as ``alpha``); see docs/governors.md.
         alpha_rule: ``"sign_aware"`` | ``"literal"`` (eq. (22) as printed) | ``"positive_only"``.
         fallback: ``"nearest"`` | ``"hold"`` | ``"rbar"`` when no alpha in [0, 1] is admissible.
         r0: reference held before the first step [m].
@@ -93,6 +101,7 @@ def build_governor(
             weights=weights,
             beta=beta,
             rbar=rbar,
+            target=target,
             alpha_rule=alpha_rule,
             fallback=fallback,
             r0=r0,

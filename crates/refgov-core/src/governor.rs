@@ -17,6 +17,11 @@
 //! otherwise, when no constant reference keeps all future samples (right after a large
 //! impulse), the reference nearest to `r_opt` that keeps the *current* sample's constraint
 //! rows. That brakes at the limit, never commands beyond it, and needs no clipping.
+//!
+//! [`Target`] picks the alpha = 1 end of the blend: the paper's `r_opt` (default) or the
+//! requested `r*` itself. `Target::RStar` with [`RbarRule::Previous`] is the classic scalar
+//! reference governor of Gilbert and Kolmanovsky, `v_k = v_{k-1} + kappa_k (r* - v_{k-1})` with
+//! the largest admissible `kappa_k` in [0, 1] (reported as `alpha`).
 
 use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector, RowDVector};
@@ -32,6 +37,15 @@ pub enum RbarRule {
     Scaled(f64),
     /// The classic scalar governor: `rbar` is the last applied reference.
     Previous,
+}
+
+/// Where the blend goes at alpha = 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// The paper's one-step MPC reference `r_opt`.
+    ROpt,
+    /// The requested reference `r*` itself (the classic scalar reference governor).
+    RStar,
 }
 
 /// How alpha is computed from the rows.
@@ -109,6 +123,8 @@ pub struct Options {
     pub weights: Option<Vec<f64>>,
     /// The alpha = 0 end of the blend.
     pub rbar: RbarRule,
+    /// The alpha = 1 end of the blend.
+    pub target: Target,
     /// How alpha is computed.
     pub alpha_rule: AlphaRule,
     /// What happens when no alpha in [0, 1] is admissible.
@@ -125,6 +141,7 @@ impl Default for Options {
             horizon: 3,
             weights: None,
             rbar: RbarRule::Scaled(10.0),
+            target: Target::ROpt,
             alpha_rule: AlphaRule::SignAware,
             fallback: Fallback::Nearest,
             current_rows: 2,
@@ -231,14 +248,19 @@ impl Governor {
             return self.invalid();
         }
         let r_opt = self.prediction.r_opt(x, r_star);
+        // The blend, the rules and the fallback all aim at `t`; `Decision::r_opt` stays r_opt.
+        let t = match self.options.target {
+            Target::ROpt => r_opt,
+            Target::RStar => r_star,
+        };
         let rbar = match self.options.rbar {
             RbarRule::Scaled(beta) => -beta * r_opt,
             RbarRule::Previous => self.last_r,
         };
         let set = self.rows.scan(x);
-        let delta = r_opt - rbar;
-        let decision = match self.options.alpha_rule {
-            AlphaRule::SignAware => self.sign_aware(x, &set, r_opt, rbar, delta),
+        let delta = t - rbar;
+        let mut decision = match self.options.alpha_rule {
+            AlphaRule::SignAware => self.sign_aware(x, &set, t, rbar, delta),
             AlphaRule::Literal => {
                 // min over rows of (bound - rbar) / delta; a zero denominator row is skipped.
                 let ratio = if delta > 0.0 {
@@ -248,7 +270,7 @@ impl Governor {
                 } else {
                     f64::INFINITY
                 };
-                self.rule_result(x, &set, r_opt, rbar, ratio.min(1.0))
+                self.rule_result(x, &set, t, rbar, ratio.min(1.0))
             }
             AlphaRule::PositiveOnly => {
                 let ratio = if delta > 0.0 {
@@ -258,9 +280,10 @@ impl Governor {
                 } else {
                     f64::INFINITY
                 };
-                self.rule_result(x, &set, r_opt, rbar, ratio.clamp(0.0, 1.0))
+                self.rule_result(x, &set, t, rbar, ratio.clamp(0.0, 1.0))
             }
         };
+        decision.r_opt = r_opt;
         if !(decision.r.is_finite() && decision.alpha.is_finite() && decision.r_opt.is_finite()) {
             return self.invalid();
         }
@@ -279,6 +302,7 @@ impl Governor {
     }
 
     /// A literal rule's result: apply alpha as computed and report whether it is admissible.
+    /// Here and in `sign_aware`, `r_opt` is the blend's alpha = 1 end (see [`Target`]).
     fn rule_result(
         &self,
         x: &[f64],

@@ -47,7 +47,9 @@ pub mod rows;
 pub mod sim;
 
 pub use error::Error;
-pub use governor::{AlphaRule, Decision, Fallback, Governor, Guarantee, Options, RbarRule, Status};
+pub use governor::{
+    AlphaRule, Decision, Fallback, Governor, Guarantee, Options, RbarRule, Status, Target,
+};
 pub use prediction::Prediction;
 pub use rows::{ConstraintRows, Interval};
 pub use sim::{simulate, Controller, Plant, SimOptions, Trace};

@@ -2,7 +2,9 @@
 mod common;
 
 use nalgebra::{DMatrix, DVector};
-use refgov_core::{AlphaRule, Error, Fallback, Governor, Guarantee, Options, Status};
+use refgov_core::{
+    AlphaRule, Error, Fallback, Governor, Guarantee, Options, RbarRule, Status, Target,
+};
 
 fn row_ok(sys: &common::System, x: &[f64], r: f64, rows: usize) -> bool {
     (0..rows).all(|l| {
@@ -231,4 +233,93 @@ fn step_never_panics_or_returns_non_finite_on_garbage() {
             assert!(d.r.is_finite() && d.alpha.is_finite() && d.r_opt.is_finite());
         }
     }
+}
+
+/// The classic scalar reference governor (Gilbert and Kolmanovsky) on a one-state loop worked
+/// out by hand.
+///
+/// Plant `x+ = 0.8 x + 0.2 u`, `y = x`; P controller `u = 1.5 (r - y)`. Closed loop
+/// `x+ = 0.5 x + 0.3 r`, steady state `x_ss = 0.6 r`, `u_ss = 0.6 r`. Constraint `|u| <= 1`.
+/// Holding r constant, `u_i = 0.6 r - 1.5 0.5^i (x - 0.6 r) = 0.5^i u_0 + (1 - 0.5^i) u_ss`, a
+/// convex combination of the i = 0 row and the steady-state row: with the steady-state row
+/// tightened to `|0.6 r| <= 1 - eps` every i >= 1 row is implied (Gilbert-Tan kappa = 0) and the
+/// rows are `|1.5 (r - x)| <= 1`, `|0.6 r| <= 1 - eps`.
+///
+/// From `x_0 = 0`, `v_{-1} = 0`, `r* = 2` (not admissible: `u_ss = 1.2`), the largest kappa puts
+/// `u` on its limit, `v_k = x_k + 2/3`, so `x_{k+1} = 0.5 x_k + 0.3 (x_k + 2/3) = 0.8 x_k + 0.2`:
+/// `x_k = 1 - 0.8^k`, `v_k = 5/3 - 0.8^k`, `kappa_0 = (2/3) / 2 = 1/3`,
+/// `kappa_k = (v_k - v_{k-1}) / (r* - v_{k-1}) = 0.2 0.8^(k-1) / (1/3 + 0.8^(k-1))` for k >= 1,
+/// until `5/3 - 0.8^k` exceeds `(1 - eps) / 0.6` (eps = 1e-3: 0.8^k < 1/600, k >= 29). From
+/// k = 29 the steady-state row binds: `v = 0.999 / 0.6 = 1.665` and kappa = 0 after it.
+#[test]
+fn classic_governor_reproduces_the_worked_example() {
+    let eps = 1e-3;
+    let a = DMatrix::from_element(1, 1, 0.5);
+    let b = DVector::from_element(1, 0.3);
+    let c = nalgebra::RowDVector::from_element(1, 1.0);
+    let h = DMatrix::from_row_slice(4, 1, &[-1.5, 1.5, 0.0, 0.0]);
+    let g = DVector::from_row_slice(&[1.5, -1.5, 0.6, -0.6]);
+    let m = DVector::from_row_slice(&[1.0, 1.0, 1.0 - eps, 1.0 - eps]);
+    let options = Options {
+        rbar: RbarRule::Previous,
+        target: Target::RStar,
+        ..Options::default()
+    };
+    let mut gov = Governor::new(&a, &b, &c, &h, &g, &m, options).unwrap();
+    let (r_star, v_ss) = (2.0, (1.0 - eps) / 0.6);
+    let (mut x, mut v_prev) = (0.0_f64, 0.0_f64);
+    for k in 0..60 {
+        let d = gov.step(&[x], r_star);
+        assert_eq!(d.status, Status::Admissible, "k={k}");
+        let p = 0.8_f64.powi(k);
+        let (v, kappa) = if k < 29 {
+            let kappa = if k == 0 {
+                1.0 / 3.0
+            } else {
+                0.2 * 0.8_f64.powi(k - 1) / (1.0 / 3.0 + 0.8_f64.powi(k - 1))
+            };
+            assert!((x - (1.0 - p)).abs() <= 1e-14, "x_{k} = {x}");
+            (5.0 / 3.0 - p, kappa)
+        } else {
+            (
+                v_ss,
+                if k == 29 {
+                    (v_ss - v_prev) / (r_star - v_prev)
+                } else {
+                    0.0
+                },
+            )
+        };
+        assert!((d.r - v).abs() <= 1e-14, "v_{k} = {} vs {v}", d.r);
+        assert!(
+            (d.alpha - kappa).abs() <= 1e-12,
+            "kappa_{k} = {} vs {kappa}",
+            d.alpha
+        );
+        // The applied reference is the previous one moved toward r* by kappa.
+        assert!((d.r - (v_prev + d.alpha * (r_star - v_prev))).abs() <= 1e-14);
+        assert!((1.5 * (d.r - x)).abs() <= 1.0 + 1e-15, "|u_{k}| > 1");
+        v_prev = d.r;
+        x = 0.5 * x + 0.3 * d.r;
+    }
+    // The loop settles at the tightened steady state: x = u = 0.6 v = 1 - eps.
+    assert!((x - (1.0 - eps)).abs() <= 1e-9);
+}
+
+#[test]
+fn target_r_star_with_nothing_binding_applies_r_star() {
+    // Inside the admissible set the classic governor applies r* itself (kappa = 1).
+    let sys = common::system(4, 20, 31);
+    let mut gov = common::governor(
+        &sys,
+        Options {
+            rbar: RbarRule::Previous,
+            target: Target::RStar,
+            ..Options::default()
+        },
+    );
+    let d = gov.step(&[0.0; 4], 0.01);
+    assert_eq!(d.status, Status::Admissible);
+    assert_eq!((d.r, d.alpha), (0.01, 1.0));
+    assert_eq!(d.r_opt, gov.r_opt(&[0.0; 4], 0.01).unwrap());
 }

@@ -54,8 +54,9 @@ fn flat_f64(v: &nalgebra::DMatrix<f64>) -> Vec<f64> {
 /// precision ("f64"; "f32" stores every real rounded to binary32). Returns the bytes.
 #[pyfunction]
 #[pyo3(signature = (a, b, c, h, g, m, *, u_lim, ts, horizon=3, weights=None, beta=10.0,
-                    rbar="scaled", alpha_rule="sign_aware", fallback="nearest",
-                    current_rows=None, r0=0.0, provenance=None, precision="f64"))]
+                    rbar="scaled", target="r_opt", alpha_rule="sign_aware",
+                    fallback="nearest", current_rows=None, r0=0.0, provenance=None,
+                    precision="f64"))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_scalar_bundle<'py>(
     py: Python<'py>,
@@ -71,6 +72,7 @@ pub fn write_scalar_bundle<'py>(
     weights: Option<&Bound<'py, PyAny>>,
     beta: f64,
     rbar: &str,
+    target: &str,
     alpha_rule: &str,
     fallback: &str,
     current_rows: Option<i64>,
@@ -89,6 +91,7 @@ pub fn write_scalar_bundle<'py>(
         weights,
         beta,
         rbar,
+        target,
         alpha_rule,
         fallback,
         current_rows,

@@ -100,6 +100,7 @@ impl ScalarParts {
         weights: Option<&Bound<'_, PyAny>>,
         beta: f64,
         rbar: &str,
+        target: &str,
         alpha_rule: &str,
         fallback: &str,
         current_rows: Option<i64>,
@@ -146,6 +147,14 @@ impl ScalarParts {
                 0 => core::RbarRule::Scaled(beta),
                 _ => core::RbarRule::Previous,
             },
+            target: parse(
+                "target",
+                target,
+                &[
+                    ("r_opt", core::Target::ROpt),
+                    ("r_star", core::Target::RStar),
+                ],
+            )?,
             alpha_rule: parse(
                 "alpha_rule",
                 alpha_rule,
@@ -222,8 +231,8 @@ impl Governor {
 impl Governor {
     #[new]
     #[pyo3(signature = (a, b, c, h, g, m, *, horizon=3, weights=None, beta=10.0,
-                        rbar="scaled", alpha_rule="sign_aware", fallback="nearest",
-                        current_rows=None, r0=0.0))]
+                        rbar="scaled", target="r_opt", alpha_rule="sign_aware",
+                        fallback="nearest", current_rows=None, r0=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         a: &Bound<'_, PyAny>,
@@ -236,6 +245,7 @@ impl Governor {
         weights: Option<&Bound<'_, PyAny>>,
         beta: f64,
         rbar: &str,
+        target: &str,
         alpha_rule: &str,
         fallback: &str,
         current_rows: Option<i64>,
@@ -252,6 +262,7 @@ impl Governor {
             weights,
             beta,
             rbar,
+            target,
             alpha_rule,
             fallback,
             current_rows,

@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use nalgebra::{DMatrix, DVector, RowDVector};
-use refgov_core::{AlphaRule, Fallback, Governor, Options, RbarRule};
+use refgov_core::{AlphaRule, Fallback, Governor, Options, RbarRule, Target};
 
 /// xorshift64*: deterministic, no dependency.
 pub struct Rng(pub u64);
@@ -64,7 +64,11 @@ pub fn system(n: usize, kappa: usize, seed: u64) -> System {
 
 pub fn all_options() -> Vec<Options> {
     let mut out = Vec::new();
-    for rbar in [RbarRule::Scaled(10.0), RbarRule::Previous] {
+    for (rbar, target) in [
+        (RbarRule::Scaled(10.0), Target::ROpt),
+        (RbarRule::Previous, Target::ROpt),
+        (RbarRule::Previous, Target::RStar),
+    ] {
         for alpha_rule in [
             AlphaRule::SignAware,
             AlphaRule::Literal,
@@ -73,6 +77,7 @@ pub fn all_options() -> Vec<Options> {
             for fallback in [Fallback::Nearest, Fallback::Hold, Fallback::Rbar] {
                 out.push(Options {
                     rbar,
+                    target,
                     alpha_rule,
                     fallback,
                     weights: Some(vec![1.0, 0.5, 2.0]),
