@@ -6,7 +6,7 @@ use nalgebra::{ComplexField, DMatrix, DVector, RowDVector};
 
 use super::{code, parse, tag, BundleError, DesignId, Kind, Precision, Reals, View};
 use crate::command::{CommandData, CommandGovernor, CommandOptions, CommandStatus};
-use crate::governor::{AlphaRule, Fallback, Governor, Options, RbarRule};
+use crate::governor::{AlphaRule, Fallback, Governor, Options, RbarRule, Target};
 
 /// Spectral radius above which a closed loop is refused. Slightly below 1 so that a loop
 /// whose stability rests on the last digits of the eigenvalue computation is refused too.
@@ -212,6 +212,8 @@ pub fn scalar_options(view: &View<'_>) -> Options {
         } else {
             RbarRule::Scaled(view.beta())
         },
+        // Format version 1 stores the paper's target only (write_scalar refuses the other).
+        target: Target::ROpt,
         alpha_rule: match view.alpha_rule() {
             code::ALPHA_LITERAL => AlphaRule::Literal,
             code::ALPHA_POSITIVE_ONLY => AlphaRule::PositiveOnly,

@@ -8,7 +8,7 @@ use alloc::vec::Vec;
 use super::{code, crc32c, id_of, tag, ty, valid_key, BundleError, Kind, Precision};
 use super::{FORMAT_VERSION, HEADER_LEN, MAGIC};
 use crate::command::{CommandData, CommandOptions};
-use crate::governor::{AlphaRule, Fallback, Options, RbarRule};
+use crate::governor::{AlphaRule, Fallback, Options, RbarRule, Target};
 
 /// Everything a scalar-governor bundle holds (f64, as designed; the writer rounds to the
 /// bundle's precision).
@@ -215,6 +215,12 @@ pub fn write_scalar(
     w.reals(tag::M, design.m)?;
     if let Some(weights) = &o.weights {
         w.reals(tag::WEIGHTS, weights)?;
+    }
+    if o.target != Target::ROpt {
+        // The OPTIONS section has no target code: refuse rather than load as the paper's.
+        return Err(BundleError::Unsupported(
+            "the classic governor (target r_star) is not in this bundle format",
+        ));
     }
     let (rbar, beta) = match o.rbar {
         RbarRule::Scaled(beta) => (code::RBAR_SCALED, beta),
