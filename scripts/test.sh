@@ -13,8 +13,8 @@ cargo test --workspace
 # The no-allocation proof must hold in release builds too (the optimizer changes the code).
 cargo test --quiet -p refgov-core --release --test no_alloc --test command_no_alloc --test bundle_no_alloc
 cargo test --quiet -p refgov-rt --release --test no_alloc
-python3 -m ruff check python tests bench scripts
-python3 -m ruff format --check python tests bench scripts
+python3 -m ruff check python tests benches scripts
+python3 -m ruff format --check python tests benches scripts
 if ! command -v halrun > /dev/null; then
     echo "test.sh: LinuxCNC (halrun) is not installed: SKIPPING the LinuxCNC tests" \
         "(tests/test_linuxcnc*.py: pid identification in halrun, examples/linuxcnc/run.sh)"

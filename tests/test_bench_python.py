@@ -3,7 +3,7 @@
 CI runs these with ``--benchmark-disable`` (each benchmarked function runs once), so they are
 quick; ``pytest tests/test_bench_python.py --benchmark-enable`` gives the timings. No test
 asserts a wall-clock time: the assertions check that both sides compute the same thing, so a
-benchmark of a wrong implementation fails. ``bench/python_compare.py`` prints the ratios.
+benchmark of a wrong implementation fails. ``benches/python/python_compare.py`` prints the ratios.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benches" / "python"))
 
 import python_compare as pc  # noqa: E402
 

@@ -89,6 +89,23 @@ def test_classic_governor_reproduces_the_worked_example() -> None:
     assert x == pytest.approx(1.0 - EPS, abs=1e-9)
 
 
+def test_classic_governor_in_the_batched_simulation() -> None:
+    # The P controller has no states: the simulation takes a (0, 0) controller block.
+    cl = one_state_loop()
+    _, rows = admissible_set(cl, u_lim=1.0, epsilon=EPS)
+    x_hand, v_hand, kappa_hand = hand_trajectory(60)
+    out = cl.simulate(
+        np.zeros(60),
+        r_star=R_STAR,
+        governor=build_governor(cl, rows, target="r_star", rbar="previous"),
+    )
+    np.testing.assert_allclose(out["r"], v_hand, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(out["alpha"], kappa_hand, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out["x"][:, 0], x_hand, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(out["u"], 1.5 * (v_hand - x_hand), rtol=0, atol=1e-14)
+    assert np.max(np.abs(out["u"])) <= 1.0 + 1e-15
+
+
 def test_numpy_twin_reproduces_the_worked_example() -> None:
     cl = one_state_loop()
     _, rows = admissible_set(cl, u_lim=1.0, epsilon=EPS)

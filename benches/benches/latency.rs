@@ -99,7 +99,7 @@ fn parse_args() -> Args {
 
 fn load_paper() -> Vec<Case> {
     let text = std::fs::read_to_string(PAPER_JSON)
-        .unwrap_or_else(|e| panic!("{PAPER_JSON}: {e} (run scripts/export_bench_data.py)"));
+        .unwrap_or_else(|e| panic!("{PAPER_JSON}: {e} (run benches/python/export_bench_data.py)"));
     let doc = Json::parse(&text).unwrap_or_else(|e| panic!("{PAPER_JSON}: {e}"));
     let field = |k: &str| {
         doc.get(k)
@@ -272,7 +272,7 @@ fn callgrind_steps(
 
 fn load_command() -> CommandBench {
     let text = std::fs::read_to_string(COMMAND_JSON).unwrap_or_else(|e| {
-        panic!("{COMMAND_JSON}: {e} (run scripts/export_bench_data.py --what command)")
+        panic!("{COMMAND_JSON}: {e} (run benches/python/export_bench_data.py --what command)")
     });
     CommandBench::parse(&text).unwrap_or_else(|e| panic!("{COMMAND_JSON}: {e}"))
 }

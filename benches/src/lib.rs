@@ -384,7 +384,7 @@ pub struct CommandRun {
 }
 
 /// The command governor's design (the arguments of `CommandGovernor::new`) and its own
-/// governed trajectories, from `benches/data/command.json` (`scripts/export_bench_data.py`).
+/// governed trajectories, from `benches/data/command.json` (`benches/python/export_bench_data.py`).
 #[derive(Debug, Clone)]
 pub struct CommandBench {
     /// Closed-loop states.

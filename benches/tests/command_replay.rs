@@ -2,7 +2,7 @@
 //! governor built from the exported design (`CommandBench::governor`, as
 //! `refgov.command.core_governor` builds it) must reproduce the exported run on its own states,
 //! in order, cycle after cycle (reset at each cycle start). If the core's solver or the export
-//! changes, this fails until `python scripts/export_bench_data.py --what command` is rerun, so
+//! changes, this fails until `python benches/python/export_bench_data.py --what command` is rerun, so
 //! the benchmark never times states that the governor would not have produced.
 
 use refgov_benches::CommandBench;

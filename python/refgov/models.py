@@ -16,6 +16,10 @@ discretized by Tustin (``scipy.signal.cont2discrete(..., method="bilinear")``).
 The closed loop uses the state ordering ``x = [x_p, x_c]`` of ``docs/CONTRACT.md``::
 
     x+ = A x + B r + B_w w,   y = C x,   u = L x + D r.
+
+Models made elsewhere come in through :meth:`Plant.from_lti` and :meth:`Controller.from_lti`
+(python-control ``StateSpace``/``TransferFunction``, SciPy ``lti``/``dlti`` in any of its three
+forms), and a closed loop refgov did not build through :meth:`ClosedLoop.from_matrices`.
 """
 
 from __future__ import annotations
@@ -63,6 +67,126 @@ def _as_matrix(name: str, value: Any, shape: tuple[int | None, int | None]) -> n
     if not np.all(np.isfinite(arr)):
         raise ParameterError(name, "must be finite")
     return arr
+
+
+def _lti_data(
+    name: str, sys: Any, observable: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float | bool | None]:
+    """``(a, b, c, d, dt)`` of a SISO python-control or SciPy LTI model; dt = 0 continuous.
+
+    State-space models keep their own coordinates. Transfer functions and zero-pole-gain models
+    are realized by ``scipy.signal.tf2ss`` (the controllable canonical form, as
+    :meth:`Controller.tustin` does), or with ``observable`` in the observability canonical form
+    ``x = [y, y' - h_1 u, ...]``: for a plant without zeros the states are position, velocity,
+    ..., so ``1/(M s^2)`` gives exactly :func:`rigid_body`'s model.
+    """
+    kind = type(sys).__module__.split(".")[0]
+    if kind == "control":
+        if sys.ninputs != 1 or sys.noutputs != 1:
+            raise ParameterError(
+                name, f"must be SISO, got {sys.noutputs} outputs x {sys.ninputs} inputs"
+            )
+        dt = sys.dt
+        if hasattr(sys, "A"):
+            a, b, c, d = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+        elif hasattr(sys, "num") and hasattr(sys, "den"):
+            num = np.atleast_1d(np.asarray(sys.num[0][0], dtype=float))
+            den = np.atleast_1d(np.asarray(sys.den[0][0], dtype=float))
+            a, b, c, d = _tf_realization(name, num, den, observable)
+        else:
+            raise ParameterError(name, f"unsupported python-control model {type(sys).__name__}")
+    elif kind == "scipy" and isinstance(sys, sig.lti | sig.dlti):
+        dt = 0.0 if isinstance(sys, sig.lti) else sys.dt
+        if isinstance(sys, sig.StateSpace):
+            a, b, c, d = (
+                np.atleast_2d(np.asarray(m, dtype=float)) for m in (sys.A, sys.B, sys.C, sys.D)
+            )
+            if b.shape[1] != 1 or c.shape[0] != 1:
+                raise ParameterError(
+                    name, f"must be SISO, got {c.shape[0]} outputs x {b.shape[1]} inputs"
+                )
+        else:
+            tf = sys.to_tf() if isinstance(sys, sig.ZerosPolesGain) else sys
+            num = np.atleast_1d(np.asarray(tf.num, dtype=float))
+            if num.ndim > 1:
+                raise ParameterError(name, f"must be SISO, got numerator shape {num.shape}")
+            den = np.atleast_1d(np.asarray(tf.den, dtype=float))
+            a, b, c, d = _tf_realization(name, num, den, observable)
+    else:
+        raise ParameterError(
+            name,
+            "expected a python-control StateSpace/TransferFunction or a scipy.signal lti/dlti "
+            f"(StateSpace, TransferFunction, ZerosPolesGain), got {type(sys).__name__}",
+        )
+    if a.ndim != 2 or a.shape[0] != a.shape[1]:
+        raise ParameterError(name, f"state matrix must be square, got {a.shape}")
+    for m in (a, b, c, d):
+        if not np.all(np.isfinite(m)):
+            raise ParameterError(name, "contains NaN or infinity")
+    return a, b.reshape(-1, 1), c.reshape(1, -1), d.reshape(1, 1), dt
+
+
+def _tf_realization(
+    name: str, num: np.ndarray, den: np.ndarray, observable: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    num = np.trim_zeros(num, "f")
+    den = np.trim_zeros(den, "f")
+    if den.size == 0:
+        raise ParameterError(name, "the denominator is zero")
+    if num.size > den.size:
+        raise ParameterError(
+            name,
+            f"is improper (numerator degree {num.size - 1} > denominator degree {den.size - 1})",
+        )
+    if num.size == 0:
+        num = np.zeros(1)
+    if den.size == 1:
+        # A static gain: no states.
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[-1] / den[0]]])
+    if not observable:
+        a, b, c, d = sig.tf2ss(num, den)
+        return a, b, c, d
+    # Observability canonical form: x_i' = x_{i+1} + h_i u, y = x_1 + h_0 u, with the Markov
+    # parameters h_k of num/den (den made monic): num_k = sum_{j<=k} den_j h_{k-j}.
+    n = den.size - 1
+    dn = den / den[0]
+    nm = np.concatenate([np.zeros(n + 1 - num.size), num]) / den[0]
+    h = np.zeros(n + 1)
+    for k in range(n + 1):
+        h[k] = nm[k] - float(np.dot(dn[1 : k + 1], h[k - 1 :: -1][:k])) if k else nm[0]
+    a = np.zeros((n, n))
+    a[:-1, 1:] = np.eye(n - 1)
+    a[-1, :] = -dn[:0:-1]
+    c = np.zeros((1, n))
+    c[0, 0] = 1.0
+    return a, h[1:].reshape(n, 1), c, np.array([[h[0]]])
+
+
+def _lti_timebase(
+    name: str, dt: float | bool | None, ts: float | None, static: bool = False
+) -> tuple[bool, float]:
+    """``(continuous, ts)``: a continuous model needs ``ts``; a discrete one brings its own dt,
+    which must agree with ``ts`` when both are given. A static gain (python-control gives it
+    ``dt=None``) fits any timebase."""
+    if dt is None and static:
+        if ts is None:
+            raise ParameterError("ts", f"required for the static gain {name}")
+        return False, _positive_finite("ts", ts)
+    if dt is None:
+        raise ParameterError(name, "has an unspecified timebase (dt=None); give it dt=0 or dt=Ts")
+    if dt is True:
+        if ts is None:
+            raise ParameterError("ts", f"{name} is discrete with an unspecified period: give ts")
+        return False, _positive_finite("ts", ts)
+    dt = float(dt)
+    if dt == 0.0:
+        if ts is None:
+            raise ParameterError("ts", f"required to discretize the continuous model {name}")
+        return True, _positive_finite("ts", ts)
+    dt = _positive_finite(f"{name}.dt", dt)
+    if ts is not None and abs(_positive_finite("ts", ts) - dt) > 1e-12 * dt:
+        raise ParameterError("ts", f"{ts!r} differs from the discrete model's dt = {dt!r}")
+    return False, dt
 
 
 @dataclass(frozen=True)
@@ -138,6 +262,31 @@ class Plant:
         cp_ = _as_matrix("cp", np.ravel(cp)[None, :], (1, n)).ravel()
         bw_ = bp_.copy() if bw is None else _as_matrix("bw", np.ravel(bw)[None, :], (1, n)).ravel()
         return cls(ap=ap, bp=bp_, cp=cp_, ts=ts, bw=bw_)
+
+    @classmethod
+    def from_lti(cls, sys: Any, ts: float | None = None) -> Plant:
+        """A plant from a python-control ``StateSpace``/``TransferFunction`` or a SciPy
+        ``signal.lti``/``dlti`` (``StateSpace``, ``TransferFunction``, ``ZerosPolesGain``):
+        force [N] in, position [m] out, SISO and strictly proper.
+
+        A continuous model is ZOH-discretized at ``ts`` [s] (as :meth:`from_continuous`); a
+        discrete one keeps its dt, which must equal ``ts`` if given. A transfer function is
+        realized with the states ``[y, y', ...]`` (observability canonical form; position and
+        velocity for ``1/(M s^2)``, which thus gives :func:`rigid_body`'s model exactly).
+
+        Raises:
+            ParameterError: not SISO, not strictly proper, improper, bad timebase (names
+                ``sys`` or ``ts``).
+        """
+        a, b, c, d, dt = _lti_data("sys", sys, observable=True)
+        continuous, ts_ = _lti_timebase("sys", dt, ts)
+        if a.shape[0] == 0:
+            raise ParameterError("sys", "a plant without states (a static gain) cannot be a stage")
+        if float(d[0, 0]) != 0.0:
+            raise ParameterError("sys", "the plant must be strictly proper (no feedthrough)")
+        if continuous:
+            return cls.from_continuous(a, b, c, ts_)
+        return cls.from_discrete(a, b, c, ts_)
 
     @classmethod
     def from_transfer_function(cls, num: Any, den: Any, ts: float) -> Plant:
@@ -245,6 +394,35 @@ class Controller:
         return cls(ac=ad, bc=bd.ravel(), cc=cd.ravel(), dc=float(dd[0, 0]), ts=ts, design=design)
 
     @classmethod
+    def from_lti(cls, sys: Any, ts: float | None = None, method: str = "tustin") -> Controller:
+        """A controller ``e = r - y`` [m] to ``u`` [N] from a python-control
+        ``StateSpace``/``TransferFunction`` or a SciPy ``signal.lti``/``dlti`` (``StateSpace``,
+        ``TransferFunction``, ``ZerosPolesGain``), SISO and proper.
+
+        A continuous model is discretized at ``ts`` [s] by ``method``: ``"tustin"`` (bilinear,
+        as :meth:`tustin`) or ``"zoh"``; a discrete one keeps its dt, which must equal ``ts`` if
+        given. A static gain gives a controller without states.
+
+        Raises:
+            ParameterError: not SISO, improper, unknown method, bad timebase (names ``sys``,
+                ``method`` or ``ts``).
+        """
+        methods = {"tustin": "bilinear", "zoh": "zoh"}
+        if method not in methods:
+            raise ParameterError("method", f"must be 'tustin' or 'zoh', got {method!r}")
+        a, b, c, d, dt = _lti_data("sys", sys)
+        continuous, ts_ = _lti_timebase("sys", dt, ts, static=a.shape[0] == 0)
+        if continuous and a.shape[0] > 0:
+            a, b, c, d, _ = sig.cont2discrete((a, b, c, d), ts_, method=methods[method])
+        return cls(
+            ac=np.asarray(a, dtype=float).reshape(a.shape[0], a.shape[0]),
+            bc=np.asarray(b, dtype=float).ravel(),
+            cc=np.asarray(c, dtype=float).ravel(),
+            dc=float(np.asarray(d)[0, 0]),
+            ts=ts_,
+        )
+
+    @classmethod
     def pid(cls, mass: float, pole_hz: float, ts: float) -> Controller:
         """The paper's PID (:func:`design_pid`), discretized by Tustin."""
         d = design_pid(mass, pole_hz)
@@ -272,6 +450,80 @@ class ClosedLoop:
     def n(self) -> int:
         """Number of closed-loop states."""
         return self.a.shape[0]
+
+    @classmethod
+    def from_matrices(
+        cls,
+        a: Any,
+        b: Any,
+        c: Any,
+        l: Any,  # noqa: E741 - the paper's name for the constraint-output matrix
+        d: float,
+        ts: float,
+        bw: Any | None = None,
+    ) -> ClosedLoop:
+        """A closed loop refgov did not build: ``x+ = a x + b r (+ bw w)``, ``y = c x``,
+        ``u = l x + d r`` (u: the constrained controller output [N], r [m], ts [s]).
+
+        It works with :func:`refgov.admissible.admissible_set`, both governors and the
+        batched simulations (:meth:`simulate`, ``refgov._core.simulate(**cl.sim_blocks())``):
+        for those the loop is realized exactly as a plant holding the n states driven by a
+        static controller, ``u = d (r - y_s)`` with ``y_s = -(l x) / d``, which needs
+        ``d != 0``; the raw simulation's ``"y"`` is then ``y_s``, and :meth:`simulate` returns
+        ``y = c x``. There is no physical plant, so the plant-based metrics
+        (:mod:`refgov.metrics`) and the paper's initial state do not apply.
+
+        Args:
+            bw: (n,) disturbance input column [per N]; default zero (no disturbance path).
+
+        Raises:
+            ParameterError: a shape, a non-finite entry, ``ts``, or an unstable ``a`` (names
+                the argument).
+        """
+        ts = _positive_finite("ts", ts)
+        a_ = _as_matrix("a", a, (None, None))
+        n = a_.shape[0]
+        if a_.shape != (n, n) or n == 0:
+            raise ParameterError("a", f"must be a nonempty square matrix, got shape {a_.shape}")
+
+        def vec(name: str, v: Any) -> np.ndarray:
+            arr = np.asarray(v, dtype=float)
+            if arr.size != n or arr.ndim > 2 or (arr.ndim == 2 and 1 not in arr.shape):
+                raise ParameterError(name, f"expected {n} entries (one per state), got {arr.shape}")
+            arr = arr.ravel()
+            if not np.all(np.isfinite(arr)):
+                raise ParameterError(name, "must be finite")
+            return arr
+
+        b_, c_, l_ = vec("b", b), vec("c", c), vec("l", l)
+        bw_ = np.zeros(n) if bw is None else vec("bw", bw)
+        d_arr = np.asarray(d, dtype=float)
+        if d_arr.size != 1:
+            raise ParameterError("d", f"must be a scalar, got shape {d_arr.shape}")
+        d_ = float(d_arr.ravel()[0])
+        if not np.isfinite(d_):
+            raise ParameterError("d", "must be finite")
+        rho = float(np.max(np.abs(np.linalg.eigvals(a_))))
+        if not rho < 1.0:
+            raise ParameterError(
+                "a", f"the closed loop is unstable (spectral radius {rho:.6g} >= 1)"
+            )
+        if d_ != 0.0:
+            plant = Plant(ap=a_ - np.outer(b_, l_) / d_, bp=b_ / d_, cp=-l_ / d_, ts=ts, bw=bw_)
+        else:
+            plant = Plant(ap=a_, bp=b_, cp=c_, ts=ts, bw=bw_)  # no realization: sim_blocks refuses
+        controller = Controller(ac=np.zeros((0, 0)), bc=np.zeros(0), cc=np.zeros(0), dc=d_, ts=ts)
+        return cls(
+            plant=plant,
+            controller=controller,
+            a=a_,
+            b=b_,
+            c=c_,
+            l=l_,
+            d=d_,
+            bw=bw_,
+            extra={"n_plant": n, "n_controller": 0, "from_matrices": True},
+        )
 
     @property
     def ts(self) -> float:
@@ -322,6 +574,10 @@ class ClosedLoop:
                 controllers); simulate the closed loop ``(a, b, l, d)`` instead.
         """
         p, k = self.plant, self.controller
+        if self.extra.get("from_matrices") and self.d == 0.0:
+            raise ParameterError(
+                "d", "a closed loop from matrices needs d != 0 to run in the batched simulation"
+            )
         if k.has_feedforward:
             raise ParameterError(
                 "controller", "has a reference feedforward (bf/df): not an error-only block"
@@ -334,7 +590,20 @@ class ClosedLoop:
             "bc": k.bc,
             "cc": k.cc,
             "dc": k.dc,
+            "bw": p.bw,
         }
+
+    def simulate(
+        self, w: Any, *, r_star: Any = 0.0, governor: Any = None, **kwargs: Any
+    ) -> dict[str, np.ndarray]:
+        """``refgov._core.simulate`` of this loop for disturbance ``w`` [N] per sample, with
+        ``y = c x`` [m] (also for a loop from :meth:`from_matrices`); ``kwargs`` go to it."""
+        from refgov._core import simulate
+
+        out = simulate(**self.sim_blocks(), w=w, r_star=r_star, governor=governor, **kwargs)
+        if self.extra.get("from_matrices"):
+            out["y"] = np.asarray(out["x"]) @ self.c
+        return out
 
     def report(self) -> dict[str, Any]:
         """Gains, poles and bandwidth as plain JSON-friendly values."""

@@ -71,15 +71,24 @@ pub struct Trace<'a> {
     pub x: &'a mut [f64],
 }
 
+/// `empty_ok`: a block without states (a static gain, e.g. a P controller) is allowed.
 fn check_block(
     name: [&'static str; 3],
     a: &DMatrix<f64>,
     b: &DVector<f64>,
     c: &RowDVector<f64>,
+    empty_ok: bool,
 ) -> Result<usize, Error> {
     let n = a.nrows();
-    if n == 0 || a.ncols() != n {
-        return Err(Error::Range(name[0], "must be a nonempty square matrix"));
+    if (n == 0 && !empty_ok) || a.ncols() != n {
+        return Err(Error::Range(
+            name[0],
+            if empty_ok {
+                "must be a square matrix"
+            } else {
+                "must be a nonempty square matrix"
+            },
+        ));
     }
     if b.len() != n {
         return Err(Error::Shape(name[1], n, b.len()));
@@ -114,8 +123,8 @@ pub(crate) fn check_loop(
     xp0: &[f64],
     xc0: &[f64],
 ) -> Result<(usize, usize), Error> {
-    let np = check_block(["ap", "bp", "cp"], &plant.a, &plant.b, &plant.c)?;
-    let nc = check_block(["ac", "bc", "cc"], &ctrl.a, &ctrl.b, &ctrl.c)?;
+    let np = check_block(["ap", "bp", "cp"], &plant.a, &plant.b, &plant.c, false)?;
+    let nc = check_block(["ac", "bc", "cc"], &ctrl.a, &ctrl.b, &ctrl.c, true)?;
     if plant.bw.len() != np {
         return Err(Error::Shape("bw", np, plant.bw.len()));
     }

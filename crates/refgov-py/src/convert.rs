@@ -104,8 +104,17 @@ pub fn controller(
     cc: &Bound<'_, PyAny>,
     dc: f64,
 ) -> PyResult<refgov_core::Controller> {
+    // A controller without states (a static gain) has a (0, 0) ac.
+    let a = matrix("ac", ac)?;
+    if a.nrows() != a.ncols() {
+        return Err(err(format!(
+            "ac: must be a square matrix, got shape ({}, {})",
+            a.nrows(),
+            a.ncols()
+        )));
+    }
     Ok(refgov_core::Controller {
-        a: square("ac", ac)?,
+        a,
         b: vector("bc", bc)?,
         c: row("cc", cc)?,
         d: finite("dc", dc)?,

@@ -8,7 +8,7 @@ states of the 100 N impulse response from ``benches/data/paper.json``):
 2. a 3000-sample closed-loop simulation with the governor in the loop:
    ``refgov._core.simulate`` (one batched call) against a Python loop over the NumPy step.
 
-Usage: ``python bench/python_compare.py [--repeat 7] [--json FILE]``. Prints per-call times
+Usage: ``python benches/python/python_compare.py [--repeat 7] [--json FILE]``. Prints per-call times
 (best of ``--repeat`` rounds, the four timed in turn in each round) and the ratios NumPy / Rust.
 Targets (issue 4): step >= 10x, batched simulation >= 100x.
 """
@@ -32,7 +32,7 @@ import numpy_governor as ng  # noqa: E402
 
 from refgov.models import ClosedLoop, paper_loop  # noqa: E402
 
-DATA = HERE.parent / "benches" / "data" / "paper.json"
+DATA = HERE.parent / "data" / "paper.json"
 SIM_SAMPLES = 3000
 
 

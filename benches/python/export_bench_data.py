@@ -7,7 +7,7 @@ rows ``h_pruned``, ``g_pruned``, ``m_pruned`` (redundant rows removed, i = 0 row
 ``states``: closed-loop states of the 100 N impulse response, first without a governor (PID,
 r = r* = 0) and then with the governor in the loop, concatenated.
 
-Usage: ``python scripts/export_bench_data.py [--out benches/data/paper.json] [--samples 1000]
+Usage: ``python benches/python/export_bench_data.py [--out benches/data/paper.json] [--samples 1000]
 [--command-out benches/data/command.json] [--what all|paper|command]``.
 The loop, rows and trajectories come from ``refgov`` (``models``, ``admissible`` and the Rust
 ``_core.simulate``). Pruning is an exact LP redundancy test in (x, r); for the paper's
@@ -35,7 +35,7 @@ import numpy as np
 
 from refgov import _core, admissible, command, models
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 KAPPA = 75  # FACTS.md: determination index of the constant-reference set for |u| <= 6 N
 U_LIM_N = 6.0
 IMPULSE_N = 100.0

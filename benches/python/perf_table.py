@@ -1,7 +1,7 @@
 """Render the latency benchmark's JSON (``cargo bench ... -- --json FILE``) as a Markdown table.
 
-Usage: ``python bench/perf_table.py FILE [FILE_NATIVE]``. With a second file (the same run built
-with ``-C target-cpu=native``) a column with its median is added. Times in ns.
+Usage: ``python benches/python/perf_table.py FILE [FILE_NATIVE]``. With a second file (the same
+run built with ``-C target-cpu=native``) a column with its median is added. Times in ns.
 """
 
 from __future__ import annotations
