@@ -114,3 +114,135 @@ def test_check_feasible_refuses_with_the_figure() -> None:
     assert err.value.flag == "--v-max" and err.value.least == pytest.approx(7.142857e-3, rel=1e-5)
     peaks = check_feasible(PAPER.plant, Constraints(stroke=72e-6, v_max=7.5e-3, du_max=2.0), 100.0)
     assert all(p.feasible for p in peaks.values())
+
+
+# ---------------------------------------------------------------------------------------------
+# The scalar governor keeps every limit (forward simulation), the bound, the CLI
+
+
+from refgov import cli  # noqa: E402
+from refgov.admissible import interval  # noqa: E402
+from refgov.design import build_governor  # noqa: E402
+from refgov.optimal import time_optimal  # noqa: E402
+from refgov.study import StudyParams, _admissible, limit_report  # noqa: E402
+
+COMBINED = {"stroke": 72e-6, "v_max": 7.5e-3, "du_max": 2.0}
+
+
+def _violations(cl, tr, w, cons) -> dict:
+    rep = limit_report(cl, np.asarray(tr["x"]), np.asarray(tr["u"]), w, cons)
+    return {k: v for k, v in rep.items() if k.startswith("samples_over") and v}
+
+
+@pytest.mark.parametrize(
+    "kw", [COMBINED, {"v_max": 7.5e-3}, {"du_max": 2.0}, {"stroke": 72e-6}], ids=str
+)
+def test_scalar_governor_keeps_every_limit(kw: dict) -> None:
+    """The paper's case (impulse 100 N, 1 ms): Proposed 2 keeps every limit at every sample and
+    the stroke between samples; and from random admissible states (w = 0) for kappa + 200
+    samples."""
+    params = StudyParams(**kw)
+    cons = params.constraints()
+    cl = augment(PAPER, cons)
+    raw, rows = _admissible(cl, params)
+    w = np.zeros(1000)
+    w[0] = 100.0
+    gov = build_governor(cl, rows)
+    tr = simulate(**cl.sim_blocks(), w=w, r_star=0.0, governor=gov)
+    assert _violations(cl, tr, w, cons) == {}
+    rng = np.random.default_rng(7)
+    n_s = raw.kappa + 200
+    found = 0
+    for _ in range(400):
+        x0 = rng.uniform(-1, 1, cl.n) * np.array([70e-6, 7e-3, 3e-5, 3e-5, 6.0][: cl.n])
+        lo, hi = interval(rows, x0)
+        if lo > hi:
+            continue
+        found += 1
+        gov = build_governor(cl, rows, r0=float(np.clip(0.0, lo, hi)))
+        tr = simulate(
+            **cl.sim_blocks(),
+            w=np.zeros(n_s),
+            r_star=0.0,
+            governor=gov,
+            xp0=x0[:2],
+            xc0=x0[2:],
+        )
+        cons_u = cons
+        v = _violations(cl, tr, np.zeros(n_s), cons_u)
+        # the du of the first sample is against u_{-1} = x0[-1] (the state), not 0
+        if cons.du_max is not None:
+            q = trace_quantities(
+                cl.plant, np.asarray(tr["x"])[:, :2], tr["u"], np.zeros(n_s), u_prev0=float(x0[-1])
+            )
+            assert np.max(np.abs(q["du"])) <= cons.du_max * (1 + 1e-9)
+            v.pop("samples_over_du_max", None)
+        assert v == {}, (x0, v)
+        if found >= 25:
+            break
+    assert found >= 10
+
+
+def test_bound_with_limits_matches_facts() -> None:
+    """FACTS.md: |u| <= 6, stroke 72 um, 7.5 mm/s, 2 N/sample: between 41 and 42 ms."""
+    p = PAPER.plant
+    cons = Constraints(**COMBINED)
+    res = time_optimal(p.ap, p.bp, p.cp, 100.0, 6.0, 1e-6, 1e-3, constraints=cons)
+    assert 0.041 <= res.settling_s <= 0.042
+    # its witness keeps every limit
+    xp = np.zeros((len(res.u) + 1, 2))
+    w = np.zeros(len(res.u))
+    w[0] = 100.0
+    for k in range(len(res.u)):
+        xp[k + 1] = p.ap @ xp[k] + p.bp * (res.u[k] + w[k])
+    q = trace_quantities(p, xp[:-1], res.u, w)
+    assert np.max(q["stroke_between"]) <= 72e-6 * (1 + 1e-6)
+    assert np.max(np.abs(q["v"])) <= 7.5e-3 * (1 + 1e-6)
+    assert np.max(np.abs(q["du"])) <= 2.0 * (1 + 1e-6)
+
+
+@pytest.mark.parametrize(
+    "argv, flag, figure",
+    [
+        (["--stroke", "60e-6"], "--stroke", "63.1"),
+        (["--v-max", "5e-3"], "--v-max", "7.14"),
+        (["--stroke", "72e-6", "--du-max", "0.5"], "--stroke", None),
+    ],
+)
+def test_reproduce_refuses_impossible_limits(argv, flag, figure, capsys) -> None:
+    assert cli.main(["reproduce", *argv]) == 2
+    err = capsys.readouterr().err
+    assert f"error: {flag}:" in err and "cannot be kept" in err
+    if figure is not None:
+        assert figure in err
+
+
+def test_reproduce_bad_flags_exit_2(capsys) -> None:
+    for argv in (["--stroke", "-1"], ["--du-max", "nan"], ["--impulse-width", "1.5e-3"]):
+        assert cli.main(["reproduce", *argv]) == 2
+        assert "error: --" in capsys.readouterr().err
+
+
+def test_reproduce_combined_json_and_traces(tmp_path) -> None:
+    """`refgov reproduce --stroke 72e-6 --v-max 7.5e-3 --du-max 2`: the JSON reports every
+    method's constrained maxima and counts; the traces hold every method's u and r."""
+    import json
+
+    js, npz = tmp_path / "r.json", tmp_path / "t.npz"
+    argv = ["reproduce", "--stroke", "72e-6", "--v-max", "7.5e-3", "--du-max", "2"]
+    assert cli.main([*argv, "--duration", "1", "--json", str(js), "--traces", str(npz)]) == 0
+    doc = json.loads(js.read_text())
+    assert 0.041 <= doc["time_optimal_s"] <= 0.042
+    assert doc["least_peaks"]["stroke"]["peak"] == pytest.approx(70.1e-6, abs=0.1e-6)
+    tr = np.load(npz)
+    for key, m in doc["methods"].items():
+        for q in ("max_abs_u", "max_abs_stroke", "max_abs_v", "max_abs_du"):
+            assert q in m
+        u = tr[f"{key}_u"]
+        assert u.shape == (1000,) and tr[f"{key}_r"].shape == (1000,)
+        if m["max_abs_u"] is not None:
+            assert m["max_abs_u"] == pytest.approx(float(np.max(np.abs(u))))
+    p2 = doc["methods"]["proposed2"]
+    assert p2["samples_over_u_lim"] == 0 and p2["samples_over_stroke"] == 0
+    assert p2["samples_over_v_max"] == 0 and p2["samples_over_du_max"] == 0
+    assert p2["max_abs_stroke"] <= 72e-6

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linprog
 
+from refgov.constraints import Constraints, outputs
 from refgov.models import ClosedLoop, ParameterError
 
 __all__ = [
@@ -100,12 +101,20 @@ class AdmissibleSet:
 
 def _constraint_spec(
     cl: ClosedLoop,
-    u_lim: float | None,
+    u_lim: float | Constraints | None,
     l_mat: Any | None,
     d_vec: Any | None,
     m_mat: Any | None,
     m_vec: Any | None,
+    r_star: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    if isinstance(u_lim, Constraints):
+        if m_mat is not None or l_mat is not None:
+            raise ParameterError("M", "give either a Constraints or the polytope (L, D, M, m)")
+        l_, d_, mm, mv = outputs(cl, u_lim).polytope(r_star)
+        if not (np.all(np.isfinite(mv)) and np.all(mv > 0.0)):
+            raise ParameterError("stroke", f"r* = {r_star!r} m is outside the stroke")
+        return l_, d_, mm, mv
     l_ = np.atleast_2d(np.asarray(cl.l if l_mat is None else l_mat, dtype=float))
     d_ = np.atleast_1d(np.asarray(cl.d if d_vec is None else d_vec, dtype=float))
     if m_mat is None:
@@ -128,17 +137,31 @@ def _constraint_spec(
     return l_, d_, mm, mv
 
 
+def _row_names(cl: ClosedLoop, u_lim: Any, q: int) -> list[str]:
+    """Names of the q rows of one step: "+u", "-u", "+stroke", ... (M = [I; -I] order)."""
+    if isinstance(u_lim, Constraints):
+        names = outputs(cl, u_lim).names
+        return [f"+{n}" for n in names] + [f"-{n}" for n in names]
+    if q == 2:
+        return ["+u", "-u"]
+    return [f"row{j}" for j in range(q)]
+
+
 def constraint_rows(
     cl: ClosedLoop,
     steps: int,
-    u_lim: float | None = None,
+    u_lim: float | Constraints | None = None,
     *,
     l_mat: Any | None = None,
     d_vec: Any | None = None,
     m_mat: Any | None = None,
     m_vec: Any | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The rows of eq. (18) for i = 0..steps, ordered i-major: ``(h, g, m)``."""
+    """The rows of eq. (18) for i = 0..steps, ordered i-major: ``(h, g, m)``.
+
+    ``u_lim`` is a force limit [N] or a :class:`~refgov.constraints.Constraints` (its
+    :func:`~refgov.constraints.outputs` at ``r* = 0``; ``cl`` augmented for a force rate).
+    """
     l_, d_, mm, mv = _constraint_spec(cl, u_lim, l_mat, d_vec, m_mat, m_vec)
     q = mm.shape[0]
     h = np.empty(((steps + 1) * q, cl.n))
@@ -201,9 +224,24 @@ def _steady_state(cl: ClosedLoop, l_: np.ndarray, d_: np.ndarray) -> tuple[np.nd
     return x_ss, l_ @ x_ss + d_
 
 
+def _ss_needed(
+    gt: np.ndarray,
+    l_: np.ndarray,
+    d_: np.ndarray,
+    mm: np.ndarray,
+    mv: np.ndarray,
+    x_ss: np.ndarray,
+) -> np.ndarray:
+    """Rows whose steady-state term ``gt r`` is real (not the rounding of a true 0): relative
+    to the terms it is made of, and binding for some |r| below 1e6 m (a zero steady-state
+    velocity computes as ~1e-14, which would bind only at ~1e11 m)."""
+    gscale = np.abs(mm) @ (np.abs(d_) + np.abs(l_) @ np.abs(x_ss)) + 1e-300
+    return (np.abs(gt) > 1e-9 * gscale) & (np.abs(gt) * 1e6 > mv)
+
+
 def determine_kappa(
     cl: ClosedLoop,
-    u_lim: float | None = None,
+    u_lim: float | Constraints | None = None,
     *,
     kappa_max: int = 1000,
     lp_tol: float = 1e-9,
@@ -212,13 +250,18 @@ def determine_kappa(
     d_vec: Any | None = None,
     m_mat: Any | None = None,
     m_vec: Any | None = None,
+    r_star: float = 0.0,
 ) -> AdmissibleSet:
     """Gilbert-Tan: the raw rows for i = 0..kappa (plus an epsilon-tightened steady-state row
     where one is needed).
 
     Args:
         cl: the closed loop (must be stable).
-        u_lim: force limit [N] for ``|u| <= u_lim`` (or give ``m_mat``/``m_vec``).
+        u_lim: force limit [N] for ``|u| <= u_lim``, or a
+            :class:`~refgov.constraints.Constraints` (every constrained output of
+            :func:`~refgov.constraints.outputs`, the stroke relative to ``r_star``), or give
+            ``m_mat``/``m_vec``.
+        r_star: the original reference [m] the stroke rows are taken about (folded into m).
         kappa_max: hard cap on kappa; exceeding it raises :class:`KappaNotConverged`.
         lp_tol: a row is implied when its normalized LP maximum is <= 1 + lp_tol.
         epsilon: tightening of the steady-state row, ``(1 - epsilon) m``.
@@ -227,15 +270,14 @@ def determine_kappa(
         KappaNotConverged: no kappa <= kappa_max.
         ParameterError: bad limit or unstable loop.
     """
-    l_, d_, mm, mv = _constraint_spec(cl, u_lim, l_mat, d_vec, m_mat, m_vec)
+    l_, d_, mm, mv = _constraint_spec(cl, u_lim, l_mat, d_vec, m_mat, m_vec, r_star)
     if not cl.spectral_radius() < 1.0:
         raise ParameterError("pole_hz", "the closed loop is unstable")
     q = mm.shape[0]
     x_ss, z_ss = _steady_state(cl, l_, d_)
     gt = mm @ z_ss  # deviation-system r coefficient, the same for every i
     # A steady-state row matters only if it can bind; tiny |gt| is rounding of a true 0.
-    gscale = np.abs(mm) @ np.abs(d_) + 1e-300
-    ss_needed = np.abs(gt) > 1e-9 * gscale
+    ss_needed = _ss_needed(gt, l_, d_, mm, mv, x_ss)
     gt = np.where(ss_needed, gt, 0.0)
     h_all, g_all, m_all = constraint_rows(
         cl, min(kappa_max + 1, 2 * cl.n + 1), l_mat=l_, d_vec=d_, m_mat=mm, m_vec=mv
@@ -273,6 +315,8 @@ def determine_kappa(
         m = np.concatenate([m, (1.0 - epsilon) * mv[ss_needed]])
         index = np.concatenate([index, -np.ones(int(ss_needed.sum()), dtype=int)])
     info = {
+        "names": _row_names(cl, u_lim, mm.shape[0]),
+        "r_star": float(r_star),
         "lp_tol": lp_tol,
         "epsilon": epsilon,
         "kappa_max": kappa_max,
@@ -309,7 +353,19 @@ def prune(aset: AdmissibleSet, tol: float = 1e-9) -> AdmissibleSet:
     a = _deviation_rows(aset)
     keep = np.ones(aset.rows, dtype=bool)
     start = lp.lp_count
+    # A row strictly below 1 on the bounding box of the polytope is inactive on the whole
+    # polytope, hence redundant (a row that is a facet reaches 1 on it): 2 LPs per variable
+    # spare one LP per such row (most of the deep rows of a stroke or speed limit).
+    nv = a.shape[1]
+    ext = np.array([[lp.maximize(s * e, a) for e in np.eye(nv)] for s in (1.0, -1.0)])
+    if np.all(np.isfinite(ext)):
+        box_max = np.maximum(a * ext[0], -a * ext[1]).sum(axis=1)
+        inactive = box_max < 1.0 - 1e-9
+        inactive[: aset.q] = False
+        keep &= ~inactive
     for j in range(aset.rows - 1, aset.q - 1, -1):
+        if not keep[j]:
+            continue
         keep[j] = False
         if lp.maximize(a[j], a[keep]) > 1.0 + tol:
             keep[j] = True
@@ -328,14 +384,20 @@ def prune(aset: AdmissibleSet, tol: float = 1e-9) -> AdmissibleSet:
 
 def admissible_set(
     cl: ClosedLoop,
-    u_lim: float,
+    u_lim: float | Constraints,
     *,
     kappa: int | str = "auto",
     prune_rows: bool = True,
     **kwargs: Any,
 ) -> tuple[AdmissibleSet, AdmissibleSet]:
-    """``(raw, pruned)`` rows for ``|u| <= u_lim``; ``kappa="auto"`` runs Gilbert-Tan, an int
-    uses rows i = 0..kappa as given (no determination test; the caller vouches for it)."""
+    """``(raw, pruned)`` rows for ``|u| <= u_lim`` or for every limit of a
+    :class:`~refgov.constraints.Constraints` (``cl`` augmented by
+    :func:`~refgov.constraints.augment` when it has a force rate; ``r_star=`` [m] the stroke's
+    centre, default 0); ``kappa="auto"`` runs Gilbert-Tan, an int uses rows i = 0..kappa as
+    given (no determination test; the caller vouches for it).
+
+    ``info["names"]`` names the constrained output of every row (its ``index % q`` position);
+    the first ``q`` rows are the current sample's."""
     if kappa == "auto":
         raw = determine_kappa(cl, u_lim, **kwargs)
     else:
@@ -347,20 +409,24 @@ def admissible_set(
             ) from None
         if k < 0 or k != kappa:
             raise ParameterError("kappa", f"must be 'auto' or an integer >= 0, got {kappa!r}")
-        raw = _fixed_kappa(cl, u_lim, k, kwargs.get("lp_tol", 1e-9))
+        raw = _fixed_kappa(cl, u_lim, k, kwargs.get("lp_tol", 1e-9), kwargs.get("r_star", 0.0))
     pruned = prune(raw) if prune_rows else raw
     return raw, pruned
 
 
-def _fixed_kappa(cl: ClosedLoop, u_lim: float, k: int, lp_tol: float) -> AdmissibleSet:
+def _fixed_kappa(
+    cl: ClosedLoop, u_lim: float | Constraints, k: int, lp_tol: float, r_star: float = 0.0
+) -> AdmissibleSet:
     """Rows i = 0..k as given, with the LP data prune() needs (no determination test)."""
-    l_, d_, mm, mv = _constraint_spec(cl, u_lim, None, None, None, None)
+    l_, d_, mm, mv = _constraint_spec(cl, u_lim, None, None, None, None, r_star)
     h, g, m = constraint_rows(cl, k, l_mat=l_, d_vec=d_, m_mat=mm, m_vec=mv)
     x_ss, z_ss = _steady_state(cl, l_, d_)
     gt = mm @ z_ss
-    gt = np.where(np.abs(gt) > 1e-9 * (np.abs(mm) @ np.abs(d_) + 1e-300), gt, 0.0)
+    gt = np.where(_ss_needed(gt, l_, d_, mm, mv, x_ss), gt, 0.0)
     lp = _Lp(cl, h, np.tile(gt, k + 1), m)
     info = {
+        "names": _row_names(cl, u_lim, mm.shape[0]),
+        "r_star": float(r_star),
         "lp_tol": lp_tol,
         "fixed_kappa": True,
         "z_ss_per_unit_r": z_ss.tolist(),

@@ -76,7 +76,12 @@ def add_model_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--impulse", type=float, default=100.0, help="disturbance force in sample 0 [N] (100)"
     )
-    p.add_argument("--u-lim", type=float, default=6.0, help="controller output limit [N] (6)")
+    p.add_argument(
+        "--u-lim",
+        type=_u_lim,
+        default=6.0,
+        help="controller output limit |u| <= U [N] (6), or --u-lim=U_MIN,U_MAX (asymmetric)",
+    )
     p.add_argument("--horizon", type=int, default=3, help="MPC prediction horizon [samples] (3)")
     p.add_argument("--beta", type=float, default=10.0, help="rbar = -beta r_opt (10)")
     p.add_argument(
@@ -90,17 +95,23 @@ def study_params(args: argparse.Namespace) -> Any:
     plus ``--duration`` (raises :class:`refgov.models.ParameterError`)."""
     from refgov.study import StudyParams
 
+    u_lim, u_min = split_u_lim(args.u_lim)
     return StudyParams(
         mass=args.mass,
         pole_hz=args.pole_hz,
         ts=args.ts,
         impulse=args.impulse,
-        u_lim=args.u_lim,
+        u_lim=u_lim,
         horizon=args.horizon,
         beta=args.beta,
         kappa=args.kappa,
         tol=args.tol,
         duration=args.duration,
+        stroke=getattr(args, "stroke", None),
+        v_max=getattr(args, "v_max", None),
+        du_max=getattr(args, "du_max", None),
+        impulse_width=getattr(args, "impulse_width", None),
+        u_min=u_min,
     ).validate()
 
 
@@ -112,7 +123,8 @@ def design_error(prog: str, err: Exception) -> int:
     from refgov.study import StudyParams
 
     if isinstance(err, ParameterError):
-        return _fail(prog, f"{_flag(err.param)}: {str(err).split(': ', 1)[-1]}")
+        param = "u_lim" if err.param == "u_min" else err.param
+        return _fail(prog, f"{_flag(param)}: {str(err).split(': ', 1)[-1]}")
     if isinstance(err, AdmissibleSetError):
         return _fail(prog, f"--kappa: {str(err).split(': ', 1)[-1]}")
     msg = str(err).splitlines()[0] if str(err) else type(err).__name__
@@ -134,9 +146,61 @@ def add_reproduce_parser(subparsers: Any) -> None:
     )
     add_model_flags(p)
     p.add_argument("--duration", type=float, default=3.0, help="simulated time [s] (3)")
+    add_limit_flags(p)
+    p.add_argument(
+        "--impulse-width",
+        type=float,
+        default=None,
+        help="the disturbance's duration [s], a whole number of samples (default one sample)",
+    )
     p.add_argument("--out", type=Path, default=None, help="directory for the PNG figures")
     p.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
+    p.add_argument(
+        "--traces",
+        type=Path,
+        default=None,
+        help="write every method's per-sample <method>_u [N] and <method>_r [m] (.npz)",
+    )
     p.set_defaults(func=_reproduce)
+
+
+def _u_lim(text: str) -> float | tuple[float, float]:
+    """``U`` or ``U_MIN,U_MAX`` [N]."""
+    parts = text.split(",")
+    try:
+        vals = [float(v) for v in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number or U_MIN,U_MAX, got {text!r}") from None
+    if len(vals) == 1:
+        return vals[0]
+    if len(vals) == 2:
+        return (vals[0], vals[1])
+    raise argparse.ArgumentTypeError(f"must be a number or U_MIN,U_MAX, got {text!r}")
+
+
+def add_limit_flags(p: argparse.ArgumentParser) -> None:
+    """``--stroke``, ``--v-max``, ``--du-max`` (off unless given; ``refgov reproduce`` and
+    ``refgov rt``); ``--u-lim`` is each command's own."""
+    p.add_argument(
+        "--stroke",
+        type=float,
+        default=None,
+        help="stroke limit |y - r*| <= S [m], kept between samples too (off)",
+    )
+    p.add_argument("--v-max", type=float, default=None, help="speed limit |v| <= V [m/s] (off)")
+    p.add_argument(
+        "--du-max",
+        type=float,
+        default=None,
+        help="force-rate limit |u_k - u_{k-1}| <= D [N per sample] (off)",
+    )
+
+
+def split_u_lim(value: float | tuple[float, float]) -> tuple[float, float | None]:
+    """``(u_lim, u_min)`` of a ``--u-lim`` value (u_min None when symmetric)."""
+    if isinstance(value, tuple):
+        return value[1], value[0]
+    return value, None
 
 
 def _ms(v: float | None) -> str:
@@ -157,7 +221,9 @@ def format_table(study: Any) -> str:
     p = study.params
     # The paper's figures only stand beside a run of the paper's own setting.
     paper_fields = ("mass", "pole_hz", "ts", "impulse", "u_lim", "horizon", "beta", "tol")
+    paper_fields += ("stroke", "v_max", "du_max", "u_min")
     is_paper = all(getattr(p, f) == getattr(StudyParams(), f) for f in paper_fields)
+    is_paper = is_paper and p.impulse_samples == 1
     w = 38  # method column
     bw = study.loop.bandwidth_hz()
     lines = [
@@ -177,8 +243,13 @@ def format_table(study: Any) -> str:
     bound = study.time_optimal_s
     if bound is not None:
         wit = study.witness_metrics()
+        label = (
+            BOUND_LABEL
+            if study.constraints.active() == ["u"]
+            else "time-optimal bound (LP), limits"
+        )
         lines.append(
-            f"{BOUND_LABEL:{w}s} {_ms(bound):>11s} {'1' if bound > 0 else '':>7s} "
+            f"{label:{w}s} {_ms(bound):>11s} {'1' if bound > 0 else '':>7s} "
             f"{'':>9s} {'':>9s} {_num(wit.peak_error_m, 1e6, '.1f'):>9s} "
             f"{_num(wit.max_abs_u):>9s}"
         )
@@ -193,12 +264,17 @@ def format_table(study: Any) -> str:
             f"{'' if exp is None else f'{exp * 1e3:.3g}':>9s} "
             f"{_num(m.peak_error_m, 1e6, '.1f'):>9s} {_num(m.max_abs_u):>9s}"
         )
+    cons = study.constraints
+    if cons.active() != ["u"] or not cons.symmetric_u:
+        lines += ["", *format_limits(study)]
     prop2 = study.methods["proposed2"]
     lines += [
         "",
         f"Proposed 2: {prop2.extra['samples_over_limit']} samples with |u| > u_lim, "
         f"{prop2.extra['fallback_samples']} fallback samples, no clipping in the loop.",
     ]
+    if study.command_note:
+        lines.append(study.command_note)
     if "command" in study.methods:
         c, c_rt = study.methods["command"], study.methods["command_rt"]
         lines += [
@@ -207,7 +283,13 @@ def format_table(study: Any) -> str:
             f"  per sample; the RT setting hit its {c_rt.extra['max_iterations']}-iteration "
             f"budget in {c_rt.extra['budget_samples']} samples.",
         ]
-    if bound is not None:
+    if bound is not None and study.constraints.active() != ["u"]:
+        lines += [
+            "Bound: no input sequence keeping every limit above settles faster (LP over every "
+            "input from sample 1 on,",
+            "  the stroke between samples too; peak |e| and max |u| of one witness).",
+        ]
+    elif bound is not None:
         lines += [
             "Bound: no input sequence with |u| <= u_lim settles faster (LP over every input "
             "from sample 1 on,",
@@ -218,6 +300,42 @@ def format_table(study: Any) -> str:
         lines.append(study.bound_note)
     lines.append("Settling: last instant with |r* - y(t)| >= tol, y(t) evaluated between samples.")
     return "\n".join(lines)
+
+
+def format_limits(study: Any) -> list[str]:
+    """The constrained quantities of every method beside the limits and the least peaks."""
+    from refgov.study import LABELS
+
+    cons = study.constraints
+    w = 38
+    lines = [f"limits: {cons.describe()} (the stroke at and between samples)"]
+    if study.least_peaks:
+        scale = {"u": (1.0, "N"), "stroke": (1e6, "um"), "v": (1e3, "mm/s"), "du": (1.0, "N")}
+        figs = [
+            f"{k} {v.peak * scale[k][0]:.4g} {scale[k][1]}"
+            for k, v in study.least_peaks.items()
+            if v.peak is not None
+        ]
+        lines.append("least achievable peaks after the disturbance (LP): " + ", ".join(figs))
+    lines += [
+        f"{'method':{w}s} {'max|u|':>8s} {'stroke':>8s} {'max|v|':>8s} {'max|du|':>8s}  "
+        "samples over u / stroke / v / du",
+        f"{'':{w}s} {'[N]':>8s} {'[um]':>8s} {'[mm/s]':>8s} {'[N]':>8s}",
+    ]
+
+    def cnt(v: int | None) -> str:
+        return "-" if v is None else str(v)
+
+    for key, res in study.methods.items():
+        e = res.extra
+        lines.append(
+            f"{LABELS.get(key, key):{w}s} {_num(e['max_abs_u']):>8s} "
+            f"{_num(e['max_abs_stroke'], 1e6, '.1f'):>8s} {_num(e['max_abs_v'], 1e3):>8s} "
+            f"{_num(e['max_abs_du']):>8s}  {cnt(e['samples_over_u_lim'])} / "
+            f"{cnt(e['samples_over_stroke'])} / {cnt(e['samples_over_v_max'])} / "
+            f"{cnt(e['samples_over_du_max'])}"
+        )
+    return lines
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -249,6 +367,16 @@ def _reproduce(args: argparse.Namespace) -> int:
         except OSError as err:
             return _fail(prog, f"--json: {err}")
         print(f"wrote {args.json}")
+    if args.traces is not None:
+        import numpy as np
+
+        try:
+            args.traces.parent.mkdir(parents=True, exist_ok=True)
+            with args.traces.open("wb") as fh:
+                np.savez_compressed(fh, **study.traces())
+        except OSError as err:
+            return _fail(prog, f"--traces: {err}")
+        print(f"wrote {args.traces}")
     return 0
 
 

@@ -539,8 +539,10 @@ class ClosedLoop:
         return float(np.max(np.abs(self.poles())))
 
     def poles_s(self) -> np.ndarray:
-        """Closed-loop poles mapped back to continuous time, ``log(z)/Ts`` [rad/s]."""
-        return np.log(self.poles().astype(complex)) / self.ts
+        """Closed-loop poles mapped back to continuous time, ``log(z)/Ts`` [rad/s] (a pole at
+        z = 0 maps to -inf)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log(self.poles().astype(complex)) / self.ts
 
     def frequency_response(self, f_hz: np.ndarray) -> np.ndarray:
         """Complementary sensitivity ``T(e^{j 2 pi f Ts}) = C (zI - A)^-1 B`` (r to y)."""
@@ -612,7 +614,10 @@ class ClosedLoop:
             "n_states": self.n,
             "spectral_radius": self.spectral_radius(),
             "poles_z": [[float(p.real), float(p.imag)] for p in self.poles()],
-            "poles_s_rad_s": [[float(p.real), float(p.imag)] for p in self.poles_s()],
+            # A pole at z = 0 (the u_{k-1} state of a force-rate limit) has no s: None.
+            "poles_s_rad_s": [
+                [float(p.real), float(p.imag)] if np.isfinite(p) else None for p in self.poles_s()
+            ],
             "bandwidth_hz": self.bandwidth_hz(),
         }
         d = self.controller.design

@@ -29,8 +29,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from scipy.optimize import linprog
+
+from refgov.constraints import Constraints, PlantRows, intersample_map, plant_rows
+from refgov.models import Plant
 
 __all__ = ["OptimalResult", "time_optimal", "time_optimal_settling"]
 
@@ -58,17 +60,7 @@ class OptimalResult:
 
 def _phi(ap: np.ndarray, bp: np.ndarray, thetas: np.ndarray) -> np.ndarray:
     """``Phi(th)`` for each th: (len, n+1, n+1) maps ``[x_k; u_k]`` to ``x(k Ts + th Ts)``."""
-    n = ap.shape[0]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n] = ap
-    big[:n, n] = bp
-    big[n, n] = 1.0
-    log = sla.logm(big)
-    if np.iscomplexobj(log):
-        if np.max(np.abs(log.imag)) > 1e-9 * max(1.0, np.max(np.abs(log.real))):
-            raise ValueError("ap: the ZOH sample map has no real logarithm (no intersample model)")
-        log = log.real
-    return np.array([sla.expm(t * log) for t in thetas])
+    return intersample_map(ap, bp, thetas)
 
 
 class _Problem:
@@ -85,8 +77,13 @@ class _Problem:
         intersample: int,
         tail: int,
         delay: int,
+        cons: Constraints | None = None,
+        rows: PlantRows | None = None,
     ) -> None:
         self.ap, self.bp, self.cp = ap, bp, cp
+        self.cons = cons if cons is not None else Constraints(u_lim=u_lim)
+        self.u_lo, self.u_hi = self.cons.u_bounds
+        self.rows = rows
         self.n = ap.shape[0]
         self.w = w
         self.u_lim = u_lim
@@ -125,6 +122,51 @@ class _Problem:
             g[j + 1] = self.ap @ g[j]
             g[j + 1, :, j] += self.bp
         return f, g
+
+    def _limits(
+        self,
+        k: int,
+        f: np.ndarray,
+        g: np.ndarray,
+        rows_a: list[np.ndarray],
+        rows_b: list[float],
+    ) -> None:
+        """Rows of the stroke, speed and force-rate limits on ``[u_0..u_{k-1}, u_eq]`` (the
+        same outputs as :func:`refgov.constraints.outputs`; the stroke between samples by the
+        Bernstein row, r* = 0)."""
+        c = self.cons
+
+        def both(coef: np.ndarray, const: float, lim: float) -> None:
+            row = coef / lim
+            rows_a.append(row)
+            rows_b.append(1.0 - const / lim)
+            rows_a.append(-row)
+            rows_b.append(1.0 + const / lim)
+
+        def on_u(j: int) -> np.ndarray:
+            e = np.zeros(k + 1)
+            e[j] = 1.0
+            return e
+
+        if c.du_max is not None:
+            for j in range(k + 1):  # u_{-1} = 0; row k: u_eq - u_{k-1}
+                both(on_u(j) - (on_u(j - 1) if j > 0 else 0.0), 0.0, c.du_max)
+        pad = np.zeros((self.n, 1))
+        if c.v_max is not None:
+            assert self.rows is not None and self.rows.vel is not None
+            for j in range(k + 1):
+                gj = np.hstack([g[j], pad])
+                both(self.rows.vel @ gj, float(self.rows.vel @ f[j]), c.v_max)
+        if c.stroke is not None:
+            assert self.rows is not None
+            for j in range(k + 1):
+                gj = np.hstack([g[j], pad])
+                both(self.cp @ gj, float(self.cp @ f[j]), c.stroke)
+                if j == k:
+                    break
+                wj = self.w[j] if j < len(self.w) else 0.0
+                for mx, mf in zip(self.rows.mid_x, self.rows.mid_f, strict=True):
+                    both(mx @ gj + mf * on_u(j), float(mx @ f[j] + mf * wj), c.stroke)
 
     def feasible(
         self, n_settle: int, frac: float, inner: bool, least_effort: bool = False
@@ -188,13 +230,14 @@ class _Problem:
             interval(n_settle - 1, frac)
         for j in range(n_settle, k):
             interval(j, 0.0)
+        self._limits(k, f, g, rows_a, rows_b)
         # Terminal equilibrium: (ap - I) x_K + bp u_eq = 0.
         eq_a = np.hstack([(self.ap - np.eye(self.n)) @ g[k], self.bp[:, None]])
         eq_b = -(self.ap - np.eye(self.n)) @ f[k]
         scale = 1.0 / np.maximum(np.max(np.abs(eq_a), axis=1), 1e-300)
         eq_a, eq_b = eq_a * scale[:, None], eq_b * scale
-        bounds = [(0.0, 0.0) if j < self.delay else (-self.u_lim, self.u_lim) for j in range(k)]
-        bounds.append((-self.u_lim, self.u_lim))
+        bounds = [(0.0, 0.0) if j < self.delay else (self.u_lo, self.u_hi) for j in range(k)]
+        bounds.append((self.u_lo, self.u_hi))
         a_ub, b_ub = np.array(rows_a), np.array(rows_b)
         cost = np.zeros(k + 1)
         if least_effort:
@@ -206,7 +249,7 @@ class _Problem:
             )
             b_ub = np.concatenate([b_ub, np.zeros(2 * k)])
             eq_a = np.hstack([eq_a, np.zeros((eq_a.shape[0], k))])
-            bounds += [(0.0, self.u_lim)] * k
+            bounds += [(0.0, max(-self.u_lo, self.u_hi))] * k
             cost = np.concatenate([cost, np.ones(k)])
         res = linprog(
             cost,
@@ -238,6 +281,8 @@ def time_optimal(
     max_samples: int = 20000,
     frac_iters: int = 10,
     inner: bool = True,
+    constraints: Constraints | None = None,
+    vel: np.ndarray | None = None,
 ) -> OptimalResult:
     """Smallest settling time [s] of the sampled plant after the impulse, ``|u| <= u_lim``.
 
@@ -258,6 +303,12 @@ def time_optimal(
         max_samples: give up above this many samples (ValueError).
         frac_iters: bisection steps on the fraction of the last interval (Ts / 1024 default).
         inner: also solve the inner (sufficient) problem when the path is a parabola.
+        constraints: every limit of a :class:`~refgov.constraints.Constraints` (its ``u_lim``
+            replaces ``u_lim``; the stroke about r* = 0 at and between samples, the speed with
+            ``vel``, the force rate with ``u_{-1} = 0``); all hold until the terminal
+            equilibrium, which keeps them for ever.
+        vel: (n,) velocity row of the plant state [m/s per state unit], for ``v_max``
+            (default: :func:`refgov.constraints.plant_rows`, the rigid body's ``[0, 1]``).
 
     Returns:
         :class:`OptimalResult`; ``settling_s`` is the bound.
@@ -272,7 +323,26 @@ def time_optimal(
             raise ValueError(f"{name}: must be positive and finite, got {v!r}")
     if not np.all(np.isfinite(w)):
         raise ValueError("impulse: must be finite")
-    prob = _Problem(ap, bp, cp, w, float(u_lim), float(tol), intersample, tail, delay)
+    rows: PlantRows | None = None
+    if constraints is not None:
+        u_lim = constraints.u_abs
+        rows = plant_rows(Plant.from_discrete(ap, bp, cp, ts))
+        if vel is None and n == 2 and np.allclose(ap, [[1.0, ts], [0.0, 1.0]], rtol=1e-12):
+            vel = np.array([0.0, 1.0])  # the rigid body's ZOH model, states [y, v]
+        if constraints.v_max is not None:
+            if vel is None:
+                raise ValueError("vel: give the plant's velocity row for v_max")
+            rows = PlantRows(
+                rows.pos,
+                np.asarray(vel, dtype=float).reshape(n),
+                rows.mid_x,
+                rows.mid_f,
+                rows.parabolic,
+                rows.margin_per_newton,
+            )
+    prob = _Problem(
+        ap, bp, cp, w, float(u_lim), float(tol), intersample, tail, delay, constraints, rows
+    )
 
     def ok(nn: int) -> bool:
         return prob.feasible(nn, 1.0, inner=False) is not None
@@ -283,7 +353,10 @@ def time_optimal(
     while not ok(hi):
         lo, hi = hi, 2 * hi
         if hi > max_samples:
-            raise ValueError("u_lim: the stage cannot be settled within max_samples")
+            raise ValueError(
+                "u_lim: the stage cannot be settled within max_samples"
+                + ("" if constraints is None else f" with {constraints.describe()}")
+            )
     while hi - lo > 1:
         mid = (lo + hi) // 2
         if ok(mid):
@@ -328,6 +401,9 @@ def time_optimal_settling(
     *,
     tail: int = 40,
     delay: int = 1,
+    constraints: Constraints | None = None,
 ) -> float:
     """The time-optimal bound [s]: see :func:`time_optimal` (this returns ``settling_s``)."""
-    return time_optimal(ap, bp, cp, impulse, u_lim, tol, ts, tail=tail, delay=delay).settling_s
+    return time_optimal(
+        ap, bp, cp, impulse, u_lim, tol, ts, tail=tail, delay=delay, constraints=constraints
+    ).settling_s

@@ -44,6 +44,13 @@ from refgov.admissible import (
     kappa_at_state,
     paper_initial_state,
 )
+from refgov.constraints import (
+    Constraints,
+    LeastPeak,
+    augment,
+    check_feasible,
+    trace_quantities,
+)
 from refgov.design import build_governor
 from refgov.metrics import Metrics, evaluate, settling_time
 from refgov.models import ClosedLoop, ParameterError, paper_loop
@@ -102,9 +109,40 @@ class StudyParams:
     kappa: int | str = "auto"
     tol: float = 1e-6  # m, settling band
     duration: float = 3.0  # s
+    stroke: float | None = None  # m, |y - r*| <= stroke (at and between samples)
+    v_max: float | None = None  # m/s
+    du_max: float | None = None  # N per sample
+    impulse_width: float | None = None  # s, the disturbance's duration (None: one sample)
+    u_min: float | None = None  # N, asymmetric force limit u_min <= u <= u_lim (None: -u_lim)
+
+    def constraints(self) -> Constraints:
+        """The limits as one :class:`~refgov.constraints.Constraints`."""
+        u_lim: float | tuple[float, float] = self.u_lim
+        if self.u_min is not None:
+            u_lim = (self.u_min, self.u_lim)
+        return Constraints(u_lim=u_lim, stroke=self.stroke, v_max=self.v_max, du_max=self.du_max)
+
+    @property
+    def impulse_samples(self) -> int:
+        """Samples the disturbance lasts (``impulse_width / ts``, at least 1)."""
+        if self.impulse_width is None:
+            return 1
+        return max(1, int(round(self.impulse_width / self.ts)))
 
     def validate(self) -> StudyParams:
         """Checks every value; raises :class:`ParameterError` naming the first bad one."""
+        self.constraints()  # names a bad stroke, v_max, du_max or (u_min, u_lim)
+        if self.impulse_width is not None:
+            iw = self.impulse_width
+            if not isinstance(iw, (int, float)) or not math.isfinite(iw) or iw <= 0:
+                raise ParameterError(
+                    "impulse_width", f"must be a positive finite number, got {iw!r}"
+                )
+            k = iw / self.ts if isinstance(self.ts, (int, float)) and self.ts > 0 else 1.0
+            if round(k) < 1 or abs(k - round(k)) > 1e-6 * max(1.0, k):
+                raise ParameterError(
+                    "impulse_width", f"must be a whole number of samples of ts, got {iw!r} s"
+                )
         for name in ("mass", "pole_hz", "ts", "u_lim", "beta", "tol", "duration"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -172,6 +210,9 @@ class Study:
     w: np.ndarray
     bound: OptimalResult | None = None
     bound_note: str | None = None
+    constraints: Constraints = field(default_factory=Constraints)
+    least_peaks: dict[str, LeastPeak] | None = None
+    command_note: str | None = None
 
     @property
     def time_optimal_s(self) -> float | None:
@@ -245,8 +286,65 @@ class Study:
                 "tail_samples": _BOUND_TAIL,
             },
             "time_optimal_note": self.bound_note,
+            "constraints": self.constraints.as_dict(),
+            "least_peaks": None
+            if self.least_peaks is None
+            else {
+                k: {"peak": v.peak, "limit": v.limit, "scale": v.scale}
+                for k, v in self.least_peaks.items()
+            },
+            "command_note": self.command_note,
             "methods": methods,
         }
+
+    def traces(self) -> dict[str, np.ndarray]:
+        """Every method's per-sample ``<method>_u`` (controller output [N]) and ``<method>_r``
+        (reference [m]), plus ``t`` [s] and ``w`` (disturbance [N]): the ``--traces`` file."""
+        out: dict[str, np.ndarray] = {
+            "t": np.arange(self.params.steps) * self.params.ts,
+            "w": np.asarray(self.w, dtype=float),
+        }
+        for k, r in self.methods.items():
+            out[f"{k}_u"] = np.asarray(r.trace["u"], dtype=float)
+            out[f"{k}_r"] = np.asarray(r.trace["r"], dtype=float)
+        return out
+
+
+def limit_report(
+    cl: ClosedLoop, x: np.ndarray, u: np.ndarray, w: np.ndarray, cons: Constraints
+) -> dict[str, Any]:
+    """The constrained quantities of a run: ``max_abs_u`` [N], ``max_abs_stroke`` [m] (the
+    largest ``|y(t) - r*|`` at and between samples), ``max_abs_stroke_samples`` [m],
+    ``max_abs_v`` [m/s], ``max_abs_du`` [N per sample] and, for each active limit, the samples
+    over it: ``samples_over_u_lim``, ``samples_over_stroke`` (intervals whose path leaves the
+    stroke), ``samples_over_v_max``, ``samples_over_du_max`` (None for an inactive limit)."""
+    xp = np.asarray(x)[:, : cl.plant.n]
+    q = trace_quantities(cl.plant, xp, u, w, 0.0)
+    finite = all(np.all(np.isfinite(v)) for v in q.values())
+
+    def mx(v: np.ndarray) -> float:
+        return float(np.max(np.abs(v))) if finite else float("inf")
+
+    rel = 1.0 + 1e-9
+    lo, hi = cons.u_bounds
+    out: dict[str, Any] = {
+        "max_abs_u": mx(q["u"]),
+        "max_abs_stroke": mx(q["stroke_between"]),
+        "max_abs_stroke_samples": mx(q["stroke"]),
+        "max_abs_v": mx(q["v"]),
+        "max_abs_du": mx(q["du"]),
+        "samples_over_u_lim": int(np.sum((q["u"] > hi * rel) | (q["u"] < lo * rel))),
+        "samples_over_stroke": None,
+        "samples_over_v_max": None,
+        "samples_over_du_max": None,
+    }
+    if cons.stroke is not None:
+        out["samples_over_stroke"] = int(np.sum(q["stroke_between"] > cons.stroke * rel))
+    if cons.v_max is not None:
+        out["samples_over_v_max"] = int(np.sum(np.abs(q["v"]) > cons.v_max * rel))
+    if cons.du_max is not None:
+        out["samples_over_du_max"] = int(np.sum(np.abs(q["du"]) > cons.du_max * rel))
+    return out
 
 
 def _run(
@@ -272,6 +370,7 @@ def _run(
         "samples_over_limit": int(np.sum(np.abs(u) > limit)),
         "clipped": bool(sim_kwargs.get("u_sat") is not None),
     }
+    extra.update(limit_report(cl, xp, u, w, params.constraints()))
     if governor is not None:
         extra["fallback_samples"] = int(np.sum(status == 1))
         extra["invalid_samples"] = int(np.sum(status == 2))
@@ -297,6 +396,7 @@ def _run_traced(
         "samples_over_limit": int(np.sum(np.abs(u) > params.u_lim * (1.0 + 1e-9))),
         "clipped": False,
     }
+    extra.update(limit_report(cl, xp, u, w, params.constraints()))
     if "iterations" in trace:  # planned command governor: Newton iterations, CommandStatus
         it = trace["iterations"]
         extra["max_iterations"] = int(np.max(it))
@@ -316,16 +416,18 @@ _BOUND_CACHE: dict[tuple[Any, ...], OptimalResult] = {}
 
 
 def _time_optimal(cl: ClosedLoop, params: StudyParams) -> OptimalResult:
-    """:func:`refgov.optimal.time_optimal` for the study's plant, cached per process (it is
-    the slowest part of the study, about 1-3 s of LPs, and depends only on the plant and on
-    impulse, u_lim, tol, ts)."""
+    """:func:`refgov.optimal.time_optimal` for the study's plant, disturbance and limits,
+    cached per process (it is the slowest part of the study, about 1-3 s of LPs at 1 ms, and
+    depends only on the plant and on impulse, its width, the limits, tol, ts)."""
     p = cl.plant
+    cons = params.constraints()
+    w = np.full(params.impulse_samples, float(params.impulse))
     key = (
         np.asarray(p.ap).tobytes(),
         np.asarray(p.bp).tobytes(),
         np.asarray(p.cp).tobytes(),
-        float(params.impulse),
-        float(params.u_lim),
+        w.tobytes(),
+        cons,
         float(params.tol),
         float(params.ts),
     )
@@ -336,22 +438,41 @@ def _time_optimal(cl: ClosedLoop, params: StudyParams) -> OptimalResult:
             p.ap,
             p.bp,
             p.cp,
-            params.impulse,
+            w if w.size > 1 else float(params.impulse),
             params.u_lim,
             params.tol,
             params.ts,
             tail=_BOUND_TAIL,
             delay=_BOUND_DELAY,
+            constraints=None if _paper_limits(params) else cons,
         )
     return _BOUND_CACHE[key]
 
 
-def design_loop(
+def _paper_limits(params: StudyParams) -> bool:
+    """Only ``|u| <= u_lim`` (the paper's kind of limit, whatever its value)."""
+    return params.constraints() == Constraints(u_lim=params.u_lim)
+
+
+_SET_CACHE: dict[tuple[Any, ...], tuple[AdmissibleSet, AdmissibleSet]] = {}
+
+
+def _admissible(cl: ClosedLoop, params: StudyParams) -> tuple[AdmissibleSet, AdmissibleSet]:
+    """The admissible set of every limit, cached per process (a stroke limit needs about 180
+    steps and some 1,800 LPs)."""
+    limits: float | Constraints = params.u_lim if _paper_limits(params) else params.constraints()
+    key = (cl.a.tobytes(), cl.b.tobytes(), cl.l.tobytes(), float(cl.d), limits, params.kappa)
+    if key not in _SET_CACHE:
+        if len(_SET_CACHE) > 32:
+            _SET_CACHE.clear()
+        _SET_CACHE[key] = admissible_set(cl, limits, kappa=params.kappa)
+    return _SET_CACHE[key]
+
+
+def _design(
     params: StudyParams, loop: ClosedLoop | None = None
-) -> tuple[ClosedLoop, AdmissibleSet, AdmissibleSet]:
-    """The study's design: the closed loop (the paper's rigid body and PID unless ``loop`` is
-    given) and its admissible set ``(raw, pruned)`` for ``|u| <= params.u_lim``. The pruned
-    rows are the ones the governor (Proposed 2) and the design bundles use."""
+) -> tuple[ClosedLoop, AdmissibleSet, AdmissibleSet, dict[str, LeastPeak] | None]:
+    """:func:`design_loop` plus the least achievable peaks (None for ``|u|`` alone)."""
     params = params.validate()
     if loop is None:
         cl = paper_loop(params.mass, params.pole_hz, params.ts)
@@ -359,7 +480,26 @@ def design_loop(
         if abs(loop.ts - params.ts) > 1e-12 * params.ts:
             raise ParameterError("ts", f"the loop samples at {loop.ts} s, params.ts = {params.ts}")
         cl = loop
-    raw, rows = admissible_set(cl, params.u_lim, kappa=params.kappa)
+    least = None
+    cons = params.constraints()
+    if not _paper_limits(params):
+        # Refused up front (InfeasibleConstraint names the limit and the least figure).
+        w = np.full(params.impulse_samples, float(params.impulse))
+        least = check_feasible(cl.plant, cons, w)
+    cl = augment(cl, cons)  # du_max: u_{k-1} becomes the controller's last state
+    raw, rows = _admissible(cl, params)
+    return cl, raw, rows, least
+
+
+def design_loop(
+    params: StudyParams, loop: ClosedLoop | None = None
+) -> tuple[ClosedLoop, AdmissibleSet, AdmissibleSet]:
+    """The study's design: the closed loop (the paper's rigid body and PID unless ``loop`` is
+    given; augmented by the ``u_{k-1}`` state with a force-rate limit) and its admissible set
+    ``(raw, pruned)`` for every limit of ``params.constraints()``. Limits no input can keep
+    after the disturbance raise :class:`refgov.constraints.InfeasibleConstraint`. The pruned
+    rows are the ones the governor (Proposed 2) and the design bundles use."""
+    cl, raw, rows, _ = _design(params, loop)
     return cl, raw, rows
 
 
@@ -378,26 +518,30 @@ def run_study(
     ``command_rt``, ``command_constant``); ``variants`` the open variants of Table I.
     """
     params = (params or StudyParams()).validate()
-    cl, raw, rows = design_loop(params, loop)
-    kp = kappa_at_state(raw, paper_initial_state(cl, params.impulse))
+    cons = params.constraints()
+    cl, raw, rows, least = _design(params, loop)
     w = np.zeros(params.steps)
-    w[0] = params.impulse
+    w[: params.impulse_samples] = params.impulse
+    kp = kappa_at_state(raw, paper_initial_state(cl, params.impulse))
     gov = {"horizon": params.horizon, "beta": params.beta}
     methods: dict[str, MethodResult] = {}
+    # Clipping is symmetric in the core: an asymmetric limit clips at the smaller magnitude.
+    u_sat = min(-cons.u_bounds[0], cons.u_bounds[1])
 
     def add(key: str, **kw: Any) -> None:
         methods[key] = _run(key, cl, w, params, **kw)
 
     add("conventional1")
     add("proposed1", governor=build_governor(cl, None, **gov))
-    add("conventional2", u_sat=params.u_lim)
+    add("conventional2", u_sat=u_sat)
     add("proposed2", governor=build_governor(cl, rows, **gov))
     if variants:
         # Hanus conditioning: the controller state moves as if fed the error that would have
-        # produced the applied (clipped) output, e' = e + (u - u_cmd)/D_c.
+        # produced the applied (clipped) output, e' = e + (u - u_cmd)/D_c (for the u_{k-1}
+        # state this stores the applied output).
         k = cl.controller
-        add("conventional2_backcalc", u_sat=params.u_lim, aw_gain=k.bc / k.dc)
-        add("conventional2_conditional", u_sat=params.u_lim, conditional=True)
+        add("conventional2_backcalc", u_sat=u_sat, aw_gain=k.bc / k.dc)
+        add("conventional2_conditional", u_sat=u_sat, conditional=True)
         add("proposed2_literal", governor=build_governor(cl, rows, alpha_rule="literal", **gov))
         add(
             "proposed2_positive_only",
@@ -408,11 +552,26 @@ def run_study(
         add("proposed2_srg", governor=build_governor(cl, rows, rbar="previous", **gov))
     bound: OptimalResult | None = None
     note: str | None = None
+    cmd_note: str | None = None
     if beyond:
-        design = cg.design_command_governor(cl, params.u_lim, admissible=rows)
-        for key, budget in (("command", 60), ("command_rt", cg.RT_MAX_ITER)):
-            trace = cg.simulate_rust(cl, design, w, max_iter=budget)
-            methods[key] = _run_traced(key, cl, w, params, trace)
+        design = None
+        if _paper_limits(params):
+            design = cg.design_command_governor(cl, params.u_lim, admissible=rows)
+        else:
+            try:
+                design = cg.design_command_governor(cl, cons, admissible=rows)
+            except (TypeError, ValueError) as err:
+                if isinstance(err, ParameterError):
+                    raise
+                # A command.py that knows only |u| <= u_lim: report, do not run it unguarded.
+                cmd_note = (
+                    "command governor not run: this refgov.command designs for |u| <= u_lim "
+                    f"only ({type(err).__name__})"
+                )
+        if design is not None:
+            for key, budget in (("command", 60), ("command_rt", cg.RT_MAX_ITER)):
+                trace = cg.simulate_rust(cl, design, w, max_iter=budget)
+                methods[key] = _run_traced(key, cl, w, params, trace)
         methods["command_constant"] = _run_traced(
             "command_constant", cl, w, params, cg.simulate_constant_cg(cl, rows, w)
         )
@@ -430,4 +589,7 @@ def run_study(
         w=w,
         bound=bound,
         bound_note=note,
+        constraints=cons,
+        least_peaks=least,
+        command_note=cmd_note,
     )
