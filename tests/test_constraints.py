@@ -150,17 +150,24 @@ def test_scalar_governor_keeps_every_limit(kw: dict) -> None:
     gov = build_governor(cl, rows)
     tr = simulate(**cl.sim_blocks(), w=w, r_star=0.0, governor=gov)
     assert _violations(cl, tr, w, cons) == {}
+    # Random states in the admissible set: the set is convex and symmetric about the origin,
+    # so lambda x_k (|lambda| <= 1) of the response's admissible states, plus noise, accepted
+    # when R(x) is not empty.
+    xs = np.asarray(tr["x"])
+    pool = [x for x in xs if interval(rows, x)[0] <= interval(rows, x)[1]]
+    assert len(pool) > 100
     rng = np.random.default_rng(7)
     n_s = raw.kappa + 200
     found = 0
     for _ in range(400):
-        x0 = rng.uniform(-1, 1, cl.n) * np.array([70e-6, 7e-3, 3e-5, 3e-5, 6.0][: cl.n])
+        x0 = pool[rng.integers(len(pool))] * rng.uniform(-1.0, 1.0)
+        x0 = x0 * (1.0 + 0.2 * rng.standard_normal(cl.n))
         lo, hi = interval(rows, x0)
         if lo > hi:
             continue
         found += 1
         gov = build_governor(cl, rows, r0=float(np.clip(0.0, lo, hi)))
-        tr = simulate(
+        tr0 = simulate(
             **cl.sim_blocks(),
             w=np.zeros(n_s),
             r_star=0.0,
@@ -168,19 +175,19 @@ def test_scalar_governor_keeps_every_limit(kw: dict) -> None:
             xp0=x0[:2],
             xc0=x0[2:],
         )
-        cons_u = cons
-        v = _violations(cl, tr, np.zeros(n_s), cons_u)
-        # the du of the first sample is against u_{-1} = x0[-1] (the state), not 0
+        v = _violations(cl, tr0, np.zeros(n_s), cons)
         if cons.du_max is not None:
+            # the first sample's rate is against u_{-1} = x0[-1] (the state), not 0
             q = trace_quantities(
-                cl.plant, np.asarray(tr["x"])[:, :2], tr["u"], np.zeros(n_s), u_prev0=float(x0[-1])
+                cl.plant, np.asarray(tr0["x"])[:, :2], tr0["u"], np.zeros(n_s), float(x0[-1])
             )
             assert np.max(np.abs(q["du"])) <= cons.du_max * (1 + 1e-9)
             v.pop("samples_over_du_max", None)
         assert v == {}, (x0, v)
-        if found >= 25:
+        assert np.all(np.asarray(tr0["status"]) == 0)  # admissible at every sample
+        if found >= 30:
             break
-    assert found >= 10
+    assert found >= 20
 
 
 def test_bound_with_limits_matches_facts() -> None:
