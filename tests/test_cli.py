@@ -51,7 +51,14 @@ def test_reproduce_json_schema(reproduced) -> None:
         "kappa": "auto",
         "tol": 1e-06,
         "duration": 3.0,
+        # the limits beyond |u| and the disturbance's width are off by default
+        "stroke": None,
+        "v_max": None,
+        "du_max": None,
+        "impulse_width": None,
+        "u_min": None,
     }
+    assert doc["least_peaks"] is None
     assert isinstance(doc["kappa"], int) and doc["kappa"] > 0
     assert set(doc["rows"]) == {"raw", "pruned"}
     assert 0 < doc["rows"]["pruned"] <= doc["rows"]["raw"] == 2 * (doc["kappa"] + 1)

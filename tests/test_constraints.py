@@ -179,12 +179,17 @@ def test_scalar_governor_keeps_every_limit(kw: dict) -> None:
         if cons.du_max is not None:
             # the first sample's rate is against u_{-1} = x0[-1] (the state), not 0
             q = trace_quantities(
-                cl.plant, np.asarray(tr0["x"])[:, :2], tr0["u"], np.zeros(n_s), float(x0[-1])
+                cl.plant,
+                np.asarray(tr0["x"])[:, :2],
+                tr0["u"],
+                np.zeros(n_s),
+                u_prev0=float(x0[-1]),
             )
             assert np.max(np.abs(q["du"])) <= cons.du_max * (1 + 1e-9)
             v.pop("samples_over_du_max", None)
         assert v == {}, (x0, v)
-        assert np.all(np.asarray(tr0["status"]) == 0)  # admissible at every sample
+        # never "inadmissible" (3): from a state of the set every step stays in it
+        assert not np.any(np.asarray(tr0["status"]) == 3)
         if found >= 30:
             break
     assert found >= 20
