@@ -7,7 +7,7 @@ use refgov_core::bundle::{
     CommandDesign, Kind, Precision, ScalarDesign, HEADER_LEN,
 };
 use refgov_core::command::{CommandData, CommandGovernor, CommandOptions};
-use refgov_core::{Governor, Options, Target};
+use refgov_core::{Governor, Options};
 
 use common::{all_options, governor, system, Rng, System};
 
@@ -205,24 +205,6 @@ fn loaded_scalar_governor_decides_bit_for_bit_like_a_direct_one() {
     let sys = system(4, 12, 3);
     let f = flat(&sys);
     for options in all_options() {
-        if options.target == Target::RStar {
-            // Not in this format version: refused, never written as the paper's governor.
-            let design = ScalarDesign {
-                a: &f.a,
-                b: &f.b,
-                c: &f.c,
-                h: &f.h,
-                g: &f.g,
-                m: &f.m,
-                options: &options,
-                u_lim: 1.0,
-                ts: 1e-3,
-                provenance: PROV,
-            };
-            let e = write_scalar(&design, Precision::F64).unwrap_err();
-            assert!(matches!(e, BundleError::Unsupported(_)), "{e}");
-            continue;
-        }
         let bytes = scalar_bytes(&f, &options, Precision::F64);
         let loaded = load(&bytes).unwrap();
         assert_eq!(loaded.id, parse(&bytes).unwrap().design_id());
@@ -230,6 +212,8 @@ fn loaded_scalar_governor_decides_bit_for_bit_like_a_direct_one() {
         assert_eq!(from_bundle.kind(), Kind::Scalar);
         assert_eq!(from_bundle.precision(), Precision::F64);
         assert_eq!(from_bundle.n(), 4);
+        // Every option survives the round trip, the classic governor's target included.
+        assert_eq!(&bundle::scalar_options(&parse(&bytes).unwrap()), &options);
         let mut direct: Governor = governor(&sys, options.clone());
         for (k, x) in states(4, 300, 9).iter().enumerate() {
             let r_star = [0.0, 1e-3, -0.5][k % 3];

@@ -212,8 +212,11 @@ pub fn scalar_options(view: &View<'_>) -> Options {
         } else {
             RbarRule::Scaled(view.beta())
         },
-        // Format version 1 stores the paper's target only (write_scalar refuses the other).
-        target: Target::ROpt,
+        target: if view.target() == code::TARGET_R_STAR {
+            Target::RStar
+        } else {
+            Target::ROpt
+        },
         alpha_rule: match view.alpha_rule() {
             code::ALPHA_LITERAL => AlphaRule::Literal,
             code::ALPHA_POSITIVE_ONLY => AlphaRule::PositiveOnly,

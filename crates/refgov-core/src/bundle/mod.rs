@@ -406,6 +406,10 @@ pub mod code {
     pub const FALLBACK_HOLD: u32 = 1;
     /// `r = rbar`.
     pub const FALLBACK_RBAR: u32 = 2;
+    /// The blend moves toward the one-step MPC reference `r_opt` (the paper, default).
+    pub const TARGET_R_OPT: u32 = 0;
+    /// The blend moves toward `r*` itself (the classic scalar reference governor).
+    pub const TARGET_R_STAR: u32 = 1;
 }
 
 fn u16_at(b: &[u8], at: usize) -> u16 {
@@ -746,6 +750,11 @@ impl<'a> View<'a> {
         self.int(tag::OPTIONS, 4) as usize
     }
 
+    /// Scalar: target code ([`code`]): what the blend moves toward.
+    pub fn target(&self) -> u32 {
+        self.int(tag::OPTIONS, 5) as u32
+    }
+
     /// Scalar: beta of `rbar = -beta r_opt`.
     pub fn beta(&self) -> f64 {
         self.real(tag::OPTIONS_REAL, 0)
@@ -933,7 +942,8 @@ fn expected_count(view: &View<'_>, t: u16) -> usize {
         tag::H => rows * n,
         tag::G | tag::M => rows,
         tag::WEIGHTS => view.horizon,
-        tag::OPTIONS | tag::CMD_OPTIONS => 5,
+        tag::OPTIONS => 6,
+        tag::CMD_OPTIONS => 5,
         tag::OPTIONS_REAL => 2,
         tag::CMD_H => nz * nz,
         tag::FX => nz * n,
@@ -999,6 +1009,9 @@ fn validate(view: &View<'_>) -> Result<(), BundleError> {
             }
             if view.fallback() > code::FALLBACK_RBAR {
                 return Err(BundleError::Option("fallback"));
+            }
+            if view.target() > code::TARGET_R_STAR {
+                return Err(BundleError::Option("target"));
             }
             if view.current_rows() > view.rows {
                 return Err(BundleError::Option("current_rows"));

@@ -216,12 +216,10 @@ pub fn write_scalar(
     if let Some(weights) = &o.weights {
         w.reals(tag::WEIGHTS, weights)?;
     }
-    if o.target != Target::ROpt {
-        // The OPTIONS section has no target code: refuse rather than load as the paper's.
-        return Err(BundleError::Unsupported(
-            "the classic governor (target r_star) is not in this bundle format",
-        ));
-    }
+    let target = match o.target {
+        Target::ROpt => code::TARGET_R_OPT,
+        Target::RStar => code::TARGET_R_STAR,
+    };
     let (rbar, beta) = match o.rbar {
         RbarRule::Scaled(beta) => (code::RBAR_SCALED, beta),
         RbarRule::Previous => (code::RBAR_PREVIOUS, 0.0),
@@ -244,6 +242,7 @@ pub fn write_scalar(
             alpha,
             fallback,
             u32_of(o.current_rows, "current_rows")?,
+            target,
         ],
     )?;
     w.reals(tag::OPTIONS_REAL, &[beta, o.r0])?;
