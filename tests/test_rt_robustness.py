@@ -66,7 +66,26 @@ def test_default_process_pool_and_progress(capsys):
     cases = [Case("beta", 10.0), Case("horizon", 3.0, horizon=3)]
     results = sweep(cases)
     assert results[0]["settling_s"] == results[1]["settling_s"]
-    assert "2/2 cases" in capsys.readouterr().err
+    assert "2/2" in capsys.readouterr().err
+
+
+def test_dask_cluster_gives_the_process_pool_results():
+    """Two local Dask workers (processes), through the Client itself and its executor."""
+    distributed = pytest.importorskip("distributed")
+    cases = [
+        Case("beta", 10.0),
+        Case("horizon", 5.0, horizon=5),
+        Case("impulse", 200.0, impulse=200.0),
+    ]
+    local = sweep(cases, progress=False)
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    with cluster, distributed.Client(cluster) as client:
+        on_client = sweep(cases, executor=client, progress=False)
+        on_executor = sweep(cases, executor=client.get_executor(), progress=False)
+        assert len(client.scheduler_info()["workers"]) == 2
+    assert on_client == local and on_executor == local
 
 
 def test_run_case_with_a_fixed_depth():

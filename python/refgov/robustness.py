@@ -16,7 +16,8 @@ Sweeps (:func:`default_cases`):
 
 Each result has the settling time (encoder samples, 1 um band), ``max|u| / u_lim`` and the
 number of samples above the limit. :func:`sweep` takes any :class:`concurrent.futures.Executor`
-(default: a process pool) and prints progress; :func:`plot` draws the figures of
+(default: a process pool) or a Dask ``distributed.Client`` and shows tqdm progress;
+:func:`plot` draws the figures of
 ``docs/robustness.md``. ``python -m refgov.robustness OUTDIR`` runs everything.
 """
 
@@ -26,12 +27,12 @@ import concurrent.futures as cf
 import json
 import math
 import sys
-import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from refgov.admissible import admissible_set, kappa_at_state, paper_initial_state
 from refgov.rt import design, run
@@ -146,27 +147,31 @@ def default_cases(quick: bool = False) -> list[Case]:
 
 def sweep(
     cases: list[Case],
-    executor: cf.Executor | None = None,
+    executor: Any | None = None,
     progress: bool = True,
 ) -> list[dict[str, Any]]:
     """Runs every case on ``executor`` (default: a process pool over all CPUs), in order.
 
-    Any :class:`concurrent.futures.Executor` works (a thread pool, a distributed engine's
-    executor); progress goes to stderr."""
+    Any :class:`concurrent.futures.Executor` works (a thread pool, a Dask cluster's
+    ``Client(...).get_executor()``); a Dask ``distributed.Client`` itself is used through its
+    executor. Progress: a tqdm bar on stderr."""
     own = executor is None
+    if executor is not None and not isinstance(executor, cf.Executor):
+        if not hasattr(executor, "get_executor"):
+            raise TypeError(
+                "executor: expected a concurrent.futures.Executor or a dask.distributed.Client, "
+                f"got {type(executor).__name__}"
+            )
+        executor = executor.get_executor()
     ex = executor or cf.ProcessPoolExecutor()
-    t0 = time.perf_counter()
     try:
         futures = {ex.submit(run_case, c): i for i, c in enumerate(cases)}
         results: list[dict[str, Any] | None] = [None] * len(cases)
-        for done, fut in enumerate(cf.as_completed(futures), 1):
-            results[futures[fut]] = fut.result()
-            if progress and (done % 10 == 0 or done == len(cases)):
-                el = time.perf_counter() - t0
-                msg = f"\rrobustness: {done}/{len(cases)} cases, {el:.1f} s"
-                print(msg, end="", file=sys.stderr)
-        if progress:
-            print(file=sys.stderr)
+        bar = tqdm(total=len(cases), desc="robustness", unit="case", disable=not progress)
+        with bar:
+            for fut in cf.as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update(1)
     finally:
         if own:
             ex.shutdown()
