@@ -20,3 +20,5 @@ if ! command -v halrun > /dev/null; then
         "(tests/test_linuxcnc*.py: pid identification in halrun, examples/linuxcnc/run.sh)"
 fi
 python3 -m pytest
+# The abi3 wheel, installed into a fresh venv outside the tree, imports and runs (~8 min here).
+bash scripts/wheel_smoke.sh
