@@ -32,7 +32,8 @@ static ALLOCATOR: arena::Allocator = arena::Allocator;
 pub const REFGOV_ABI_VERSION: u32 = 1;
 
 /// Required alignment of the memory given to `refgov_open_in` [bytes] (64 is fine too).
-pub const REFGOV_WORKSPACE_ALIGN: usize = arena::ALIGN;
+pub const REFGOV_WORKSPACE_ALIGN: usize = 16;
+const _: () = assert!(REFGOV_WORKSPACE_ALIGN == arena::ALIGN);
 
 /// Governor kind codes (`refgov_kind`).
 pub const REFGOV_KIND_SCALAR: i32 = 1;
