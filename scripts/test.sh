@@ -13,6 +13,11 @@ cargo test --workspace
 # The no-allocation proof must hold in release builds too (the optimizer changes the code).
 cargo test --quiet -p refgov-core --release --test no_alloc --test command_no_alloc --test bundle_no_alloc
 cargo test --quiet -p refgov-rt --release --test no_alloc
+# C ABI: the release static library, its no-allocation and status tests in release, and the C
+# test (header as C90/C99, golden vectors of both governors bit for bit, every status, the
+# --emit-c export opened heap-free, all under valgrind). The header check is tests/header.rs.
+cargo test --quiet -p refgov-capi --release --test capi
+bash tests/c/run.sh
 python3 -m ruff check python tests benches scripts
 python3 -m ruff format --check python tests benches scripts
 if ! command -v halrun > /dev/null; then

@@ -38,7 +38,10 @@ fn sections(b: &[u8]) -> Vec<(usize, usize, u16, usize)> {
 }
 
 fn payload_at(b: &[u8], t: u16) -> usize {
-    let s = sections(b).into_iter().find(|s| s.2 == t).expect("section present");
+    let s = sections(b)
+        .into_iter()
+        .find(|s| s.2 == t)
+        .expect("section present");
     s.0 + 8
 }
 
@@ -77,7 +80,11 @@ pub fn cases(scalar: &[u8], command: &[u8]) -> Vec<(refgov_status, &'static str,
             b[8] = 99;
             b
         }),
-        (REFGOV_ERR_BUNDLE_LENGTH, "truncated", s[..s.len() - 8].to_vec()),
+        (
+            REFGOV_ERR_BUNDLE_LENGTH,
+            "truncated",
+            s[..s.len() - 8].to_vec(),
+        ),
         (REFGOV_ERR_BUNDLE_LENGTH, "padded", {
             let mut b = s.clone();
             b.extend_from_slice(&[0; 8]);
@@ -93,34 +100,74 @@ pub fn cases(scalar: &[u8], command: &[u8]) -> Vec<(refgov_status, &'static str,
             b[body] ^= 0x80;
             b
         }),
-        (REFGOV_ERR_BUNDLE_KIND, "kind", resealed(s.clone(), |b| b[11] = 7)),
-        (REFGOV_ERR_BUNDLE_PRECISION, "precision", resealed(s.clone(), |b| b[10] = 9)),
-        (REFGOV_ERR_BUNDLE_SECTION, "reserved", resealed(s.clone(), |b| b[36] = 1)),
-        (REFGOV_ERR_BUNDLE_MISSING, "missing", drop_section(s.clone(), tag::M)),
-        (REFGOV_ERR_BUNDLE_DIMENSION, "dimension", resealed(s.clone(), |b| {
-            let n = u32_at(b, 16);
-            put_u32(b, 16, n + 1);
-        })),
-        (REFGOV_ERR_BUNDLE_NON_FINITE, "nan", resealed(s.clone(), |b| {
-            let at = payload_at(b, tag::H);
-            b[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
-        })),
-        (REFGOV_ERR_BUNDLE_NON_FINITE, "infinity", resealed(s.clone(), |b| {
-            let at = payload_at(b, tag::A);
-            b[at..at + 8].copy_from_slice(&f64::INFINITY.to_le_bytes());
-        })),
-        (REFGOV_ERR_BUNDLE_LIMIT, "limit", resealed(s.clone(), |b| {
-            let at = payload_at(b, tag::LIMITS);
-            b[at..at + 8].copy_from_slice(&(-1.0f64).to_le_bytes());
-        })),
-        (REFGOV_ERR_BUNDLE_OPTION, "option", resealed(s.clone(), |b| {
-            let at = payload_at(b, tag::OPTIONS) + 8; // the alpha rule code
-            put_u32(b, at, 99);
-        })),
-        (REFGOV_ERR_BUNDLE_PROVENANCE, "provenance", resealed(s.clone(), |b| {
-            let at = payload_at(b, tag::PROVENANCE);
-            b[at] = 0xff;
-        })),
+        (
+            REFGOV_ERR_BUNDLE_KIND,
+            "kind",
+            resealed(s.clone(), |b| b[11] = 7),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_PRECISION,
+            "precision",
+            resealed(s.clone(), |b| b[10] = 9),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_SECTION,
+            "reserved",
+            resealed(s.clone(), |b| b[36] = 1),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_MISSING,
+            "missing",
+            drop_section(s.clone(), tag::M),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_DIMENSION,
+            "dimension",
+            resealed(s.clone(), |b| {
+                let n = u32_at(b, 16);
+                put_u32(b, 16, n + 1);
+            }),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_NON_FINITE,
+            "nan",
+            resealed(s.clone(), |b| {
+                let at = payload_at(b, tag::H);
+                b[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+            }),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_NON_FINITE,
+            "infinity",
+            resealed(s.clone(), |b| {
+                let at = payload_at(b, tag::A);
+                b[at..at + 8].copy_from_slice(&f64::INFINITY.to_le_bytes());
+            }),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_LIMIT,
+            "limit",
+            resealed(s.clone(), |b| {
+                let at = payload_at(b, tag::LIMITS);
+                b[at..at + 8].copy_from_slice(&(-1.0f64).to_le_bytes());
+            }),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_OPTION,
+            "option",
+            resealed(s.clone(), |b| {
+                let at = payload_at(b, tag::OPTIONS) + 8; // the alpha rule code
+                put_u32(b, at, 99);
+            }),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_PROVENANCE,
+            "provenance",
+            resealed(s.clone(), |b| {
+                let at = payload_at(b, tag::PROVENANCE);
+                b[at] = 0xff;
+            }),
+        ),
         (REFGOV_ERR_BUNDLE_DESIGN_ID, "design_id", {
             let mut b = s.clone();
             b[40] ^= 0x01;
@@ -128,25 +175,33 @@ pub fn cases(scalar: &[u8], command: &[u8]) -> Vec<(refgov_status, &'static str,
             b[body..].copy_from_slice(&crc.to_le_bytes());
             b
         }),
-        (REFGOV_ERR_BUNDLE_UNSTABLE, "unstable", resealed(s.clone(), |b| {
-            let at = payload_at(b, tag::A);
-            let n = u32_at(b, 16) as usize;
-            for k in 0..n * n {
-                let p = at + 8 * k;
-                let v = f64::from_le_bytes(b[p..p + 8].try_into().unwrap());
-                b[p..p + 8].copy_from_slice(&(v * 100.0).to_le_bytes());
-            }
-        })),
-        (REFGOV_ERR_BUNDLE_DESIGN, "design", resealed(c.clone(), |b| {
-            // Negative definite cost Hessian: the command governor's constructor refuses it.
-            let at = payload_at(b, tag::CMD_H);
-            let nz = u32_at(b, 24) as usize;
-            for k in 0..nz * nz {
-                let p = at + 8 * k;
-                let v = f64::from_le_bytes(b[p..p + 8].try_into().unwrap());
-                b[p..p + 8].copy_from_slice(&(-v).to_le_bytes());
-            }
-        })),
+        (
+            REFGOV_ERR_BUNDLE_UNSTABLE,
+            "unstable",
+            resealed(s.clone(), |b| {
+                let at = payload_at(b, tag::A);
+                let n = u32_at(b, 16) as usize;
+                for k in 0..n * n {
+                    let p = at + 8 * k;
+                    let v = f64::from_le_bytes(b[p..p + 8].try_into().unwrap());
+                    b[p..p + 8].copy_from_slice(&(v * 100.0).to_le_bytes());
+                }
+            }),
+        ),
+        (
+            REFGOV_ERR_BUNDLE_DESIGN,
+            "design",
+            resealed(c.clone(), |b| {
+                // Negative definite cost Hessian: the command governor's constructor refuses it.
+                let at = payload_at(b, tag::CMD_H);
+                let nz = u32_at(b, 24) as usize;
+                for k in 0..nz * nz {
+                    let p = at + 8 * k;
+                    let v = f64::from_le_bytes(b[p..p + 8].try_into().unwrap());
+                    b[p..p + 8].copy_from_slice(&(-v).to_le_bytes());
+                }
+            }),
+        ),
         (REFGOV_ERR_BUNDLE_CRC, "command_bit_flip", {
             let mut b = c.clone();
             let at = payload_at(&b, tag::CMD_A);

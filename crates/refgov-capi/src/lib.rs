@@ -178,7 +178,9 @@ unsafe fn handle<'a>(g: *const refgov_governor) -> Result<&'a refgov_governor, r
 
 /// # Safety
 /// As [`handle`].
-unsafe fn handle_mut<'a>(g: *mut refgov_governor) -> Result<&'a mut refgov_governor, refgov_status> {
+unsafe fn handle_mut<'a>(
+    g: *mut refgov_governor,
+) -> Result<&'a mut refgov_governor, refgov_status> {
     // SAFETY: as handle(); the C contract gives exclusive access during the call.
     unsafe { handle(g) }?;
     Ok(unsafe { &mut *g })

@@ -135,16 +135,26 @@ pub extern "C" fn refgov_status_str(s: refgov_status) -> *const c_char {
         REFGOV_ERR_NULL => c"a required pointer argument is NULL",
         REFGOV_ERR_BAD_HANDLE => c"the governor handle is not an open governor",
         REFGOV_ERR_LENGTH => c"the state length n differs from refgov_state_len",
-        REFGOV_ERR_INVALID_INPUT => c"a state entry, r_star or r0 is non-finite or huge; the held reference was kept",
-        REFGOV_ERR_PRECISION => c"wrong precision: use refgov_step for f64 bundles, refgov_step_f32 for f32 bundles",
-        REFGOV_ERR_WORKSPACE_TOO_SMALL => c"the memory given to refgov_open_in is smaller than refgov_workspace_size",
-        REFGOV_ERR_MISALIGNED => c"the memory given to refgov_open_in is not aligned to REFGOV_WORKSPACE_ALIGN",
+        REFGOV_ERR_INVALID_INPUT => {
+            c"a state entry, r_star or r0 is non-finite or huge; the held reference was kept"
+        }
+        REFGOV_ERR_PRECISION => {
+            c"wrong precision: use refgov_step for f64 bundles, refgov_step_f32 for f32 bundles"
+        }
+        REFGOV_ERR_WORKSPACE_TOO_SMALL => {
+            c"the memory given to refgov_open_in is smaller than refgov_workspace_size"
+        }
+        REFGOV_ERR_MISALIGNED => {
+            c"the memory given to refgov_open_in is not aligned to REFGOV_WORKSPACE_ALIGN"
+        }
         REFGOV_ERR_ABI => c"the program was built against another ABI version of refgov.h",
         REFGOV_ERR_PANIC => c"internal error: a panic was caught at the C boundary",
         REFGOV_ERR_BUNDLE_TOO_SHORT => c"bundle too short: fewer bytes than the header and trailer",
         REFGOV_ERR_BUNDLE_MAGIC => c"not a refgov design bundle (bad magic number)",
         REFGOV_ERR_BUNDLE_VERSION => c"bundle format version not supported by this library",
-        REFGOV_ERR_BUNDLE_LENGTH => c"bundle length differs from the length in its header (truncated or padded)",
+        REFGOV_ERR_BUNDLE_LENGTH => {
+            c"bundle length differs from the length in its header (truncated or padded)"
+        }
         REFGOV_ERR_BUNDLE_CRC => c"bundle CRC-32C mismatch (corrupted)",
         REFGOV_ERR_BUNDLE_KIND => c"bundle: unknown governor kind",
         REFGOV_ERR_BUNDLE_PRECISION => c"bundle: unknown precision code",

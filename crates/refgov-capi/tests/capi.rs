@@ -113,7 +113,9 @@ fn decisions_equal_the_core_bit_for_bit() {
             assert_eq!(d.r_opt.to_bits(), want.r_opt.to_bits());
             assert_eq!((d.status, d.guarantee), (want.status, want.guarantee));
         }
-        let id = unsafe { CStr::from_ptr(refgov_design_id(g)) }.to_str().unwrap();
+        let id = unsafe { CStr::from_ptr(refgov_design_id(g)) }
+            .to_str()
+            .unwrap();
         assert_eq!(id, load(&bytes).unwrap().id.to_string());
         assert_eq!(id.len(), 32);
         unsafe { refgov_close(g) };
@@ -126,16 +128,24 @@ fn open_in_builds_the_same_governor_and_allocates_nothing() {
         let need = unsafe { refgov_workspace_size(bytes.as_ptr(), bytes.len()) };
         assert!(need > 0);
         // Deterministic: measured again, the same figure.
-        assert_eq!(need, unsafe { refgov_workspace_size(bytes.as_ptr(), bytes.len()) });
+        assert_eq!(need, unsafe {
+            refgov_workspace_size(bytes.as_ptr(), bytes.len())
+        });
         let reference = open(&bytes);
         for offset in [0, 16, 32, 48] {
             let mut buf = Buffer::new(need, offset);
             let mut g = null_mut();
             let before = system_calls();
-            let s = unsafe { refgov_open_in(buf.base().cast(), need, bytes.as_ptr(), bytes.len(), &mut g) };
+            let s = unsafe {
+                refgov_open_in(buf.base().cast(), need, bytes.as_ptr(), bytes.len(), &mut g)
+            };
             let after = system_calls();
             assert_eq!(s, REFGOV_OK, "{}", status_text(s));
-            assert_eq!(after - before, 0, "refgov_open_in called the system allocator");
+            assert_eq!(
+                after - before,
+                0,
+                "refgov_open_in called the system allocator"
+            );
             assert_eq!(g.cast::<u8>(), buf.base());
             assert!(buf.canary_intact(), "refgov_open_in wrote past mem_len");
             let n = unsafe { refgov_state_len(g) };
@@ -143,7 +153,10 @@ fn open_in_builds_the_same_governor_and_allocates_nothing() {
                 let r = [0.1, -0.2][k % 2];
                 let (s1, d1) = step(g, x, r);
                 let (s2, d2) = step(reference, x, r);
-                assert_eq!((s1, d1.r.to_bits(), d1.alpha.to_bits()), (s2, d2.r.to_bits(), d2.alpha.to_bits()));
+                assert_eq!(
+                    (s1, d1.r.to_bits(), d1.alpha.to_bits()),
+                    (s2, d2.r.to_bits(), d2.alpha.to_bits())
+                );
             }
             // Closing an open_in governor is ignored (the caller owns the memory).
             unsafe { refgov_close(g) };
@@ -162,7 +175,8 @@ fn open_in_refuses_small_or_misaligned_memory_with_a_status() {
     let mut buf = Buffer::new(need, 0);
     let mut g = null_mut();
     for len in [0, 8, 64, need / 2, need - 16, need - 1] {
-        let s = unsafe { refgov_open_in(buf.base().cast(), len, bytes.as_ptr(), bytes.len(), &mut g) };
+        let s =
+            unsafe { refgov_open_in(buf.base().cast(), len, bytes.as_ptr(), bytes.len(), &mut g) };
         assert_eq!(s, REFGOV_ERR_WORKSPACE_TOO_SMALL, "len {len}");
         assert!(g.is_null());
     }
@@ -174,7 +188,15 @@ fn open_in_refuses_small_or_misaligned_memory_with_a_status() {
     let mut buf = Buffer::new(need, 0);
     let s = unsafe { refgov_open_in(buf.base().cast(), need, null(), bytes.len(), &mut g) };
     assert_eq!(s, REFGOV_ERR_NULL);
-    let s = unsafe { refgov_open_in(buf.base().cast(), need, bytes.as_ptr(), bytes.len(), null_mut()) };
+    let s = unsafe {
+        refgov_open_in(
+            buf.base().cast(),
+            need,
+            bytes.as_ptr(),
+            bytes.len(),
+            null_mut(),
+        )
+    };
     assert_eq!(s, REFGOV_ERR_NULL);
     // The spills of the too-small attempts were freed and the memory still works.
     let s = unsafe { refgov_open_in(buf.base().cast(), need, bytes.as_ptr(), bytes.len(), &mut g) };
@@ -250,22 +272,49 @@ fn bad_inputs_give_their_status_and_the_held_reference() {
             assert!(d.r.is_finite());
         }
         let mut d = decision();
-        assert_eq!(unsafe { refgov_step(g, null(), n, 0.2, &mut d) }, REFGOV_ERR_NULL);
+        assert_eq!(
+            unsafe { refgov_step(g, null(), n, 0.2, &mut d) },
+            REFGOV_ERR_NULL
+        );
         assert_eq!(d.status, 2);
-        assert_eq!(unsafe { refgov_step(g, x.as_ptr(), n, 0.2, null_mut()) }, REFGOV_ERR_NULL);
-        assert_eq!(unsafe { refgov_step(null_mut(), x.as_ptr(), n, 0.2, &mut d) }, REFGOV_ERR_NULL);
+        assert_eq!(
+            unsafe { refgov_step(g, x.as_ptr(), n, 0.2, null_mut()) },
+            REFGOV_ERR_NULL
+        );
+        assert_eq!(
+            unsafe { refgov_step(null_mut(), x.as_ptr(), n, 0.2, &mut d) },
+            REFGOV_ERR_NULL
+        );
         // Precision: an f64 governor stepped with the f32 function.
         let xf = vec![0.001f32; n];
-        let mut df = refgov_decision_f32 { r: 0.0, alpha: 0.0, r_opt: 0.0, status: -7, guarantee: -7 };
+        let mut df = refgov_decision_f32 {
+            r: 0.0,
+            alpha: 0.0,
+            r_opt: 0.0,
+            status: -7,
+            guarantee: -7,
+        };
         let s = unsafe { refgov_step_f32(g, xf.as_ptr(), n, 0.2, &mut df) };
         assert_eq!(s, REFGOV_ERR_PRECISION);
         assert_eq!(df.status, -7, "out is untouched");
-        assert_eq!(unsafe { refgov_step_f32(null_mut(), xf.as_ptr(), n, 0.2, &mut df) }, REFGOV_ERR_NULL);
-        assert_eq!(unsafe { refgov_step_f32(g, xf.as_ptr(), n, 0.2, null_mut()) }, REFGOV_ERR_NULL);
+        assert_eq!(
+            unsafe { refgov_step_f32(null_mut(), xf.as_ptr(), n, 0.2, &mut df) },
+            REFGOV_ERR_NULL
+        );
+        assert_eq!(
+            unsafe { refgov_step_f32(g, xf.as_ptr(), n, 0.2, null_mut()) },
+            REFGOV_ERR_NULL
+        );
         assert_eq!(unsafe { refgov_precision(g) }, REFGOV_PRECISION_F64);
         // Reset.
-        assert_eq!(unsafe { refgov_reset(g, f64::NAN) }, REFGOV_ERR_INVALID_INPUT);
-        assert_eq!(unsafe { refgov_reset(g, f64::INFINITY) }, REFGOV_ERR_INVALID_INPUT);
+        assert_eq!(
+            unsafe { refgov_reset(g, f64::NAN) },
+            REFGOV_ERR_INVALID_INPUT
+        );
+        assert_eq!(
+            unsafe { refgov_reset(g, f64::INFINITY) },
+            REFGOV_ERR_INVALID_INPUT
+        );
         assert_eq!(unsafe { refgov_reset(g, 0.5) }, REFGOV_OK);
         assert_eq!(unsafe { refgov_reset(null_mut(), 0.5) }, REFGOV_ERR_NULL);
         unsafe { refgov_close(g) };
@@ -278,13 +327,19 @@ fn null_and_bad_handles_give_a_status() {
     let mut g = null_mut();
     assert_eq!(unsafe { refgov_open(null(), 10, &mut g) }, REFGOV_ERR_NULL);
     assert!(g.is_null());
-    assert_eq!(unsafe { refgov_open(bytes.as_ptr(), bytes.len(), null_mut()) }, REFGOV_ERR_NULL);
+    assert_eq!(
+        unsafe { refgov_open(bytes.as_ptr(), bytes.len(), null_mut()) },
+        REFGOV_ERR_NULL
+    );
     assert_eq!(unsafe { refgov_workspace_size(null(), 10) }, 0);
     unsafe { refgov_close(null_mut()) };
     assert_eq!(unsafe { refgov_state_len(null()) }, 0);
     assert_eq!(unsafe { refgov_kind(null()) }, 0);
     assert_eq!(unsafe { refgov_precision(null()) }, 0);
-    assert_eq!(unsafe { CStr::from_ptr(refgov_design_id(null())) }.to_bytes(), b"");
+    assert_eq!(
+        unsafe { CStr::from_ptr(refgov_design_id(null())) }.to_bytes(),
+        b""
+    );
     // Zeroed memory is not a governor.
     let mut zero = Buffer::new(4096, 0);
     for k in 0..4096 {
@@ -293,7 +348,10 @@ fn null_and_bad_handles_give_a_status() {
     let z = zero.base().cast::<refgov_governor>();
     let mut d = decision();
     let x = [0.0; 4];
-    assert_eq!(unsafe { refgov_step(z, x.as_ptr(), 4, 0.0, &mut d) }, REFGOV_ERR_BAD_HANDLE);
+    assert_eq!(
+        unsafe { refgov_step(z, x.as_ptr(), 4, 0.0, &mut d) },
+        REFGOV_ERR_BAD_HANDLE
+    );
     assert_eq!(d.status, -7);
     assert_eq!(unsafe { refgov_reset(z, 0.0) }, REFGOV_ERR_BAD_HANDLE);
     assert_eq!(unsafe { refgov_state_len(z) }, 0);
@@ -317,10 +375,22 @@ fn every_broken_bundle_gives_its_own_status_and_no_governor() {
         let why = load(bytes).err().map(|e| e.to_string()).unwrap_or_default();
         assert_eq!(s, *want, "{name}: got {} ({why})", status_text(s));
         assert!(g.is_null(), "{name}");
-        assert_eq!(unsafe { refgov_workspace_size(bytes.as_ptr(), bytes.len()) }, 0, "{name}");
+        assert_eq!(
+            unsafe { refgov_workspace_size(bytes.as_ptr(), bytes.len()) },
+            0,
+            "{name}"
+        );
         let mut buf = Buffer::new(1 << 16, 0);
         let before = system_calls();
-        let s = unsafe { refgov_open_in(buf.base().cast(), 1 << 16, bytes.as_ptr(), bytes.len(), &mut g) };
+        let s = unsafe {
+            refgov_open_in(
+                buf.base().cast(),
+                1 << 16,
+                bytes.as_ptr(),
+                bytes.len(),
+                &mut g,
+            )
+        };
         assert_eq!(s, *want, "{name} (open_in)");
         assert_eq!(system_calls(), before, "{name}: open_in allocated");
         assert!(g.is_null());
@@ -335,7 +405,10 @@ fn every_broken_bundle_gives_its_own_status_and_no_governor() {
         assert_eq!(unsafe { refgov_precision(g) }, REFGOV_PRECISION_F32);
         let x = [0.0; 4];
         let mut d = decision();
-        assert_eq!(unsafe { refgov_step(g, x.as_ptr(), 4, 0.0, &mut d) }, REFGOV_ERR_PRECISION);
+        assert_eq!(
+            unsafe { refgov_step(g, x.as_ptr(), 4, 0.0, &mut d) },
+            REFGOV_ERR_PRECISION
+        );
         assert_eq!(d.status, -7, "out is untouched");
         unsafe { refgov_close(g) };
     } else {

@@ -6,7 +6,9 @@
 mod core_common;
 
 pub use core_common::{system, Rng};
-use refgov_core::bundle::{BundleError, write_command, write_scalar, CommandDesign, Precision, ScalarDesign};
+use refgov_core::bundle::{
+    write_command, write_scalar, BundleError, CommandDesign, Precision, ScalarDesign,
+};
 use refgov_core::command::{CommandData, CommandOptions};
 use refgov_core::Options;
 
@@ -31,8 +33,14 @@ pub fn scalar_bundle_in(
 ) -> Result<Vec<u8>, BundleError> {
     let sys = system(n, kappa, seed);
     let (a, h) = (row_major(&sys.a), row_major(&sys.h));
-    let (b, c): (Vec<f64>, Vec<f64>) = (sys.b.iter().copied().collect(), sys.c.iter().copied().collect());
-    let (g, m): (Vec<f64>, Vec<f64>) = (sys.g.iter().copied().collect(), sys.m.iter().copied().collect());
+    let (b, c): (Vec<f64>, Vec<f64>) = (
+        sys.b.iter().copied().collect(),
+        sys.c.iter().copied().collect(),
+    );
+    let (g, m): (Vec<f64>, Vec<f64>) = (
+        sys.g.iter().copied().collect(),
+        sys.m.iter().copied().collect(),
+    );
     write_scalar(
         &ScalarDesign {
             a: &a,
@@ -58,7 +66,9 @@ pub fn command_bundle(seed: u64) -> Vec<u8> {
     let mut h = vec![0.0; nz * nz];
     for i in 0..nz {
         for j in 0..nz {
-            h[i * nz + j] = (0..nz).map(|k| gm[k * nz + i] * gm[k * nz + j]).sum::<f64>()
+            h[i * nz + j] = (0..nz)
+                .map(|k| gm[k * nz + i] * gm[k * nz + j])
+                .sum::<f64>()
                 + if i == j { 1.0 } else { 0.0 };
         }
     }
