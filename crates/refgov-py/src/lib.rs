@@ -22,7 +22,7 @@ mod _core {
     #[pymodule_export]
     use super::governor::{Decision, Governor};
     #[pymodule_export]
-    use super::rt::run_loop;
+    use super::rt::{run_loop, stage_preset};
     #[pymodule_export]
     use super::sim::simulate;
 }

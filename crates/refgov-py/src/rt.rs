@@ -40,6 +40,10 @@ fn stage_params(d: &Bound<'_, PyDict>, period: f64) -> PyResult<rt::SimParams> {
             "delay" => p.delay = value.extract()?,
             "substeps" => p.substeps = value.extract()?,
             "initial" => p.initial = value.extract()?,
+            "lost_frame_every" => p.lost_frame_every = value.extract()?,
+            "glitch_every" => p.glitch_every = value.extract()?,
+            "glitch_counts" => p.glitch_counts = f()?,
+            "nonfinite_every" => p.nonfinite_every = value.extract()?,
             _ => {
                 return Err(PyValueError::new_err(format!(
                     "stage: unknown parameter {key:?}"
@@ -48,6 +52,52 @@ fn stage_params(d: &Bound<'_, PyDict>, period: f64) -> PyResult<rt::SimParams> {
         }
     }
     Ok(p)
+}
+
+/// The named stage's parameters as a dict of `SimParams` fields (`"ideal"` or `"experiment"`,
+/// defined once in `refgov-rt`; `refgov.stage.StageParams` builds from it). mass [kg].
+#[pyfunction]
+#[pyo3(signature = (name, mass=14.0))]
+pub fn stage_preset<'py>(py: Python<'py>, name: &str, mass: f64) -> PyResult<Bound<'py, PyDict>> {
+    let p = match name {
+        "ideal" => rt::SimParams::ideal(mass, 1e-3),
+        "experiment" => rt::SimParams::experiment(mass, 1e-3),
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "name: expected 'ideal' or 'experiment', got {name:?}"
+            )))
+        }
+    };
+    let d = PyDict::new(py);
+    for (k, v) in [
+        ("mass", p.mass),
+        ("viscous", p.viscous),
+        ("coulomb", p.coulomb),
+        ("coulomb_velocity", p.coulomb_velocity),
+        ("gain", p.gain),
+        ("thrust_limit", p.thrust_limit),
+        ("ripple", p.ripple),
+        ("cogging", p.cogging),
+        ("pitch", p.pitch),
+        ("ripple_phase", p.ripple_phase),
+        ("cogging_phase", p.cogging_phase),
+        ("flex_hz", p.flex_hz),
+        ("flex_damping", p.flex_damping),
+        ("flex_gain", p.flex_gain),
+        ("resolution", p.resolution),
+        ("noise", p.noise),
+        ("delay", p.delay),
+        ("glitch_counts", p.glitch_counts),
+    ] {
+        d.set_item(k, v)?;
+    }
+    d.set_item("seed", p.seed)?;
+    d.set_item("substeps", p.substeps)?;
+    d.set_item("initial", p.initial)?;
+    d.set_item("lost_frame_every", p.lost_frame_every)?;
+    d.set_item("glitch_every", p.glitch_every)?;
+    d.set_item("nonfinite_every", p.nonfinite_every)?;
+    Ok(d)
 }
 
 fn grant<'py>(py: Python<'py>, g: &rt::Grant) -> PyResult<Bound<'py, PyDict>> {
@@ -89,11 +139,17 @@ fn stats<'py>(py: Python<'py>, s: &rt::Stats) -> PyResult<Bound<'py, PyDict>> {
 /// aw_gain (n_c,), conditional: software saturation and anti-windup; velocity_comp [s/kg]:
 /// v = dy/dt + velocity_comp * u_prev; est_map (n_p, 2): x_p = est_map @ [y, v];
 /// fifo_priority, lock_memory, cpu, cpu_dma_latency [us] (PM QoS): optional real-time settings.
+/// max_jump [m]: reject a measurement further from the constant-velocity prediction;
+/// overrun_every, overrun [s]: inject a computation overrun every that many cycles; floor:
+/// measure the machine's floor interleaved at t_k + T/2 (real time). The arrays also hold
+/// fault (uint8 flags) and floor_latency_ns (int64, -1 when not measured); "timing" also
+/// "floor" (wake_latency_ns, misses, late_wakeups, samples, skipped) and "faults" (counts).
 #[pyfunction]
 #[pyo3(signature = (stage, ac, bc, cc, dc, w, *, r_star=None, governor=None, period=1e-3,
                     realtime=false, spin=0.0, u_sat=None, aw_gain=None, conditional=false,
                     velocity_comp=0.0, est_map=None, fifo_priority=None, lock_memory=false,
-                    cpu=None, cpu_dma_latency=None))]
+                    cpu=None, cpu_dma_latency=None, max_jump=None, overrun_every=0,
+                    overrun=0.0, floor=false))]
 #[allow(clippy::too_many_arguments)]
 pub fn run_loop<'py>(
     py: Python<'py>,
@@ -117,7 +173,16 @@ pub fn run_loop<'py>(
     lock_memory: bool,
     cpu: Option<usize>,
     cpu_dma_latency: Option<i32>,
+    max_jump: Option<f64>,
+    overrun_every: usize,
+    overrun: f64,
+    floor: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
+    if !(overrun.is_finite() && (0.0..=10.0).contains(&overrun)) {
+        return Err(PyValueError::new_err(format!(
+            "overrun: must be in [0, 10] s, got {overrun}"
+        )));
+    }
     if !(period.is_finite() && period > 0.0 && period <= 10.0) {
         return Err(PyValueError::new_err(format!(
             "period: must be in (0, 10] s, got {period}"
@@ -165,6 +230,10 @@ pub fn run_loop<'py>(
         conditional,
         velocity_comp,
         est_map,
+        max_jump,
+        overrun_every,
+        overrun_ns: (overrun * 1e9).round() as i64,
+        floor,
     };
     // r0 was validated at construction, so the resets cannot fail.
     let gov = match governor {
@@ -214,6 +283,9 @@ pub fn run_loop<'py>(
     out.set_item("latency_ns", log.latency_ns.into_pyarray(py))?;
     out.set_item("compute_ns", log.compute_ns.into_pyarray(py))?;
     out.set_item("executed", log.executed.into_pyarray(py))?;
+    let faults = fault_counts(py, &log.fault, &summary.counters)?;
+    out.set_item("fault", log.fault.into_pyarray(py))?;
+    out.set_item("floor_latency_ns", log.floor_latency_ns.into_pyarray(py))?;
     let c = summary.counters;
     let timing = PyDict::new(py);
     timing.set_item("wake_latency_ns", stats(py, &summary.wake_latency_ns)?)?;
@@ -228,6 +300,14 @@ pub fn run_loop<'py>(
     timing.set_item("realtime", realtime)?;
     timing.set_item("period_s", period)?;
     timing.set_item("spin_s", spin)?;
+    let fl = PyDict::new(py);
+    fl.set_item("wake_latency_ns", stats(py, &summary.floor_latency_ns)?)?;
+    fl.set_item("misses", c.floor_misses)?;
+    fl.set_item("late_wakeups", c.floor_late_wakeups)?;
+    fl.set_item("samples", c.floor_samples)?;
+    fl.set_item("skipped", c.floor_skipped)?;
+    timing.set_item("floor", fl)?;
+    timing.set_item("faults", faults)?;
     out.set_item("timing", timing)?;
     let grants = PyDict::new(py);
     grants.set_item("sched_fifo", grant(py, &report.fifo)?)?;
@@ -237,4 +317,24 @@ pub fn run_loop<'py>(
     grants.set_item("cpu_dma_latency", grant(py, &report.cpu_dma_latency)?)?;
     out.set_item("rt", grants)?;
     Ok(out)
+}
+
+/// The fault counts of a run: injected by the stage (from the log's flags) and handled by the
+/// loop (its counters).
+fn fault_counts<'py>(
+    py: Python<'py>,
+    flags: &[u8],
+    c: &rt::Counters,
+) -> PyResult<Bound<'py, PyDict>> {
+    use rt::control::fault;
+    let count = |bit: u8| flags.iter().filter(|&&f| f & bit != 0).count();
+    let d = PyDict::new(py);
+    d.set_item("lost_frames", count(fault::LOST_FRAME))?;
+    d.set_item("glitches", count(fault::GLITCH))?;
+    d.set_item("nonfinite", count(fault::STAGE_NONFINITE))?;
+    d.set_item("injected_overruns", c.injected_overruns)?;
+    d.set_item("rejected_nonfinite", c.rejected_nonfinite)?;
+    d.set_item("rejected_jumps", c.rejected_jumps)?;
+    d.set_item("resyncs", c.resyncs)?;
+    Ok(d)
 }

@@ -26,6 +26,27 @@
 //! `c_v = T / (2 M)` removes its half-sample lag for a rigid body under ZOH). A plant model
 //! whose states are not `[position, velocity]` maps them with `est_map` (`x_p = E [y, v]`).
 //!
+//! # Faults (docs/realtime.md)
+//! - A measurement that is not finite, or (with [`LoopConfig::max_jump`]) that jumps further
+//!   from the constant-velocity prediction than any motion can in one period, is *rejected*:
+//!   the cycle uses the prediction `y_last + v_last dt` and the last velocity estimate instead,
+//!   so the governor and the controller always get a finite, plausible state. The raw value is
+//!   logged in `y`, the flag in `fault`, and the next valid measurement's velocity is taken
+//!   over the whole time since the last valid one. After [`MAX_REJECTED`] rejections in a row
+//!   the next finite measurement is accepted whatever its jump (the stage really moved).
+//! - [`LoopConfig::overrun_every`] injects a cycle whose computation takes
+//!   [`LoopConfig::overrun_ns`] (busy-wait before the actuator write; in simulated time the
+//!   periods it covers are skipped as a real-time run would). The overrun policy above handles
+//!   it: the period grid is kept, every skipped period is logged.
+//! - A lost sensor frame (the stage repeats the last position) cannot be told from a stage at
+//!   rest; the velocity estimate is 0 for that sample and catches up at the next one.
+//!
+//! # The machine's floor
+//! With [`LoopConfig::floor`] (real time only), the same thread also measures the timing
+//! loop with no work, interleaved: after each cycle it sleeps (the same sleep and spin) to the
+//! half-period instant `t_k + T/2` and logs that wake-up's latency. The floor and the loop thus
+//! see the same CPU, scheduler and host at the same time, 0.5 ms apart.
+//!
 //! # Allocation
 //! [`Loop::new`] allocates and touches every buffer; [`Loop::run`] does not allocate (tested
 //! with a counting allocator).
@@ -56,6 +77,36 @@ pub struct LoopConfig {
     pub velocity_comp: f64,
     /// `E` (n_p x 2, row-major): `x_p = E [y, v]`. `None` = identity (n_p = 2).
     pub est_map: Option<Vec<f64>>,
+    /// Plausibility gate [m]: a measurement further than this from the constant-velocity
+    /// prediction is rejected (a glitch). `None` = only non-finite values are rejected.
+    pub max_jump: Option<f64>,
+    /// Inject a computation overrun every this many executed cycles (0 = never).
+    pub overrun_every: usize,
+    /// Length of an injected overrun's computation [ns].
+    pub overrun_ns: i64,
+    /// Measure the machine's floor interleaved with the loop (real time only).
+    pub floor: bool,
+}
+
+/// Rejections in a row after which the next finite measurement is accepted.
+pub const MAX_REJECTED: u32 = 3;
+
+/// Bits of [`Log::fault`].
+pub mod fault {
+    /// The loop rejected a non-finite measurement.
+    pub const NONFINITE: u8 = 1;
+    /// The loop rejected a measurement that jumped further than `max_jump`.
+    pub const JUMP: u8 = 2;
+    /// The loop accepted a measurement after [`super::MAX_REJECTED`] rejections in a row.
+    pub const RESYNC: u8 = 4;
+    /// This cycle's computation was made to overrun (injected).
+    pub const OVERRUN: u8 = 8;
+    /// The stage repeated the last position (lost frame, injected by the stage).
+    pub const LOST_FRAME: u8 = 16;
+    /// The stage added a glitch to the position (injected by the stage).
+    pub const GLITCH: u8 = 32;
+    /// The stage returned a non-finite position (injected by the stage).
+    pub const STAGE_NONFINITE: u8 = 64;
 }
 
 impl Default for LoopConfig {
@@ -69,6 +120,10 @@ impl Default for LoopConfig {
             conditional: false,
             velocity_comp: 0.0,
             est_map: None,
+            max_jump: None,
+            overrun_every: 0,
+            overrun_ns: 0,
+            floor: false,
         }
     }
 }
@@ -108,6 +163,10 @@ pub struct Log {
     pub compute_ns: Vec<i64>,
     /// 1 if the period's cycle ran, 0 if it was skipped.
     pub executed: Vec<u8>,
+    /// Fault flags of the period (bits of [`fault`]; 0 = none).
+    pub fault: Vec<u8>,
+    /// The floor's wake-up latency at `t_k + T/2` [ns] (-1 when not measured).
+    pub floor_latency_ns: Vec<i64>,
 }
 
 impl Log {
@@ -142,6 +201,8 @@ impl Log {
             latency_ns: i(-1),
             compute_ns: i(-1),
             executed: u(0),
+            fault: u(0),
+            floor_latency_ns: i(-1),
         }
     }
 }
@@ -163,6 +224,23 @@ pub struct Counters {
     pub wall_ns: i64,
     /// Scheduled start `t_0` [ns, CLOCK_MONOTONIC] (real time), else the start time.
     pub t0_ns: i64,
+    /// Non-finite measurements the loop rejected.
+    pub rejected_nonfinite: usize,
+    /// Measurements the loop rejected for jumping further than `max_jump`.
+    pub rejected_jumps: usize,
+    /// Measurements accepted after `MAX_REJECTED` rejections in a row.
+    pub resyncs: usize,
+    /// Injected computation overruns.
+    pub injected_overruns: usize,
+    /// Floor samples taken.
+    pub floor_samples: usize,
+    /// Floor periods missed: a floor wake-up later than a whole period counts the periods it
+    /// passed, as a late wake-up of the loop does.
+    pub floor_misses: usize,
+    /// Floor wake-ups later than one whole period.
+    pub floor_late_wakeups: usize,
+    /// Floor samples not taken because an injected overrun covered them.
+    pub floor_skipped: usize,
 }
 
 /// The timing summary.
@@ -176,6 +254,8 @@ pub struct Summary {
     pub compute_ns: Stats,
     /// Mean period between the first and last executed wake-ups [ns] (drift check).
     pub mean_period_ns: f64,
+    /// The floor's wake-up latency [ns] (count 0 without a floor).
+    pub floor_latency_ns: Stats,
 }
 
 /// The discrete controller block, laid out for the loop (row-major, no allocation per step).
@@ -358,6 +438,17 @@ impl Loop {
         if !cfg.velocity_comp.is_finite() {
             return Err("velocity_comp: must be finite".into());
         }
+        if let Some(j) = cfg.max_jump {
+            if !(j.is_finite() && j > 0.0) {
+                return Err(format!("max_jump: must be finite and positive, got {j}"));
+            }
+        }
+        if cfg.overrun_every > 0 && !(0..=10_000_000_000).contains(&cfg.overrun_ns) {
+            return Err(format!(
+                "overrun: must last 0 to 10 s, got {} ns",
+                cfg.overrun_ns
+            ));
+        }
         let pid = Pid::new(controller)?;
         if let Some(k) = &cfg.aw_gain {
             if k.len() != pid.n || !k.iter().all(|v| v.is_finite()) {
@@ -447,6 +538,7 @@ impl Loop {
         let period = self.cfg.period_ns;
         let spin = self.cfg.spin_ns;
         let realtime = self.cfg.realtime;
+        let floor = self.cfg.floor && realtime;
         let np = self.np;
         let start = os::now_ns();
         // Two periods of lead-in so that the first deadline is in the future.
@@ -456,20 +548,16 @@ impl Loop {
             t0_ns: t0,
             ..Counters::default()
         };
-        let mut prev: Option<(usize, f64)> = None; // (period, measured y) of the last cycle
+        // (period, y, v) of the last valid measurement.
+        let mut prev: Option<(usize, f64, f64)> = None;
+        let mut rejected_in_a_row = 0u32;
         let mut held = (0.0, 0.0); // (u_cmd, u) last written
         let aw = self.cfg.aw_gain.take();
         let mut k = 0usize;
         while k < n {
             let wake = if realtime {
                 let deadline = t0 + k as i64 * period;
-                let wake = if spin > 0 {
-                    os::sleep_until(deadline - spin);
-                    os::spin_until(deadline)
-                } else {
-                    os::sleep_until(deadline);
-                    os::now_ns()
-                };
+                let wake = wait_until(deadline, spin);
                 let j = ((wake - t0) / period) as usize;
                 if j > k {
                     self.counters.late_wakeups += 1;
@@ -488,14 +576,48 @@ impl Loop {
             };
 
             // --- the cycle: what a real controller does ---
-            let y = stage.read_position();
-            let v = match prev {
-                Some((kp, yp)) => {
+            let raw = stage.read_position();
+            let mut flags = stage.fault();
+            // Check the measurement; a rejected one is replaced by the prediction.
+            let (y, v) = match prev {
+                Some((kp, yp, vp)) => {
                     let dt = (k - kp) as f64 * period as f64 * 1e-9;
-                    (y - yp) / dt + self.cfg.velocity_comp * held.1
+                    let predicted = yp + vp * dt;
+                    let bad = if !raw.is_finite() {
+                        fault::NONFINITE
+                    } else {
+                        match self.cfg.max_jump {
+                            Some(j) if (raw - predicted).abs() > j => fault::JUMP,
+                            _ => 0,
+                        }
+                    };
+                    if bad == fault::JUMP && rejected_in_a_row >= MAX_REJECTED {
+                        // The stage really moved: follow it.
+                        flags |= fault::RESYNC;
+                        self.counters.resyncs += 1;
+                        rejected_in_a_row = 0;
+                        (raw, (raw - yp) / dt + self.cfg.velocity_comp * held.1)
+                    } else if bad != 0 {
+                        flags |= bad;
+                        rejected_in_a_row += 1;
+                        (predicted, vp)
+                    } else {
+                        rejected_in_a_row = 0;
+                        (raw, (raw - yp) / dt + self.cfg.velocity_comp * held.1)
+                    }
                 }
-                None => 0.0,
+                None if raw.is_finite() => (raw, 0.0),
+                None => {
+                    // No valid measurement yet: the stage is where the loop starts it.
+                    flags |= fault::NONFINITE;
+                    (0.0, 0.0)
+                }
             };
+            if flags & fault::NONFINITE != 0 {
+                self.counters.rejected_nonfinite += 1;
+            } else if flags & fault::JUMP != 0 {
+                self.counters.rejected_jumps += 1;
+            }
             for i in 0..np {
                 self.x[i] = self.est[2 * i] * y + self.est[2 * i + 1] * v;
             }
@@ -517,13 +639,25 @@ impl Loop {
             } else {
                 self.pid.update(e, aw.as_deref().map(|k| (k, u - u_cmd)));
             }
+            let overrun = self.cfg.overrun_every > 0
+                && (self.counters.cycles + 1) % self.cfg.overrun_every == 0;
+            if overrun {
+                flags |= fault::OVERRUN;
+                self.counters.injected_overruns += 1;
+                if realtime {
+                    os::spin_until(wake + self.cfg.overrun_ns);
+                }
+            }
             let wk = self.w[k];
             stage.write_force(u + wk);
             let done = os::now_ns();
             // --- end of the cycle ---
 
+            if flags & (fault::NONFINITE | fault::JUMP) == 0 {
+                prev = Some((k, y, v));
+            }
             let log = &mut self.log;
-            log.y[k] = y;
+            log.y[k] = raw;
             log.v_est[k] = v;
             log.r[k] = r;
             log.alpha[k] = alpha;
@@ -532,6 +666,7 @@ impl Loop {
             log.u_cmd[k] = u_cmd;
             log.u[k] = u;
             log.w[k] = wk;
+            log.fault[k] = flags;
             if let Some((pos, vel)) = stage.truth() {
                 log.pos_true[k] = pos;
                 log.vel_true[k] = vel;
@@ -545,8 +680,8 @@ impl Loop {
             log.executed[k] = 1;
             self.counters.cycles += 1;
             held = (u_cmd, u);
-            prev = Some((k, y));
             stage.elapse();
+            let this = k;
             k += 1;
 
             if realtime && k < n {
@@ -560,11 +695,45 @@ impl Loop {
                     }
                     k = j;
                 }
+            } else if overrun && k < n {
+                // Simulated time: the periods the computation covers are skipped, as the
+                // real-time overrun policy does.
+                self.counters.overruns += 1;
+                let j = (k + (self.cfg.overrun_ns / period) as usize).min(n);
+                for p in k..j {
+                    self.skip(p, stage, held);
+                }
+                k = j;
+            }
+            if floor {
+                self.floor_sample(this, t0, overrun);
             }
         }
         self.cfg.aw_gain = aw;
         self.counters.wall_ns = os::now_ns() - start;
         self.counters
+    }
+
+    /// The floor's sample of period `k`: the same wait, with no work, to `t_k + T/2`.
+    #[inline]
+    fn floor_sample(&mut self, k: usize, t0: i64, overrun: bool) {
+        let period = self.cfg.period_ns;
+        let deadline = t0 + k as i64 * period + period / 2;
+        if overrun {
+            // The injected computation covered the instant: not a measurement of the machine.
+            self.counters.floor_skipped += 1;
+            return;
+        }
+        // A deadline already passed (the thread was kept off the CPU) is a late wake-up
+        // like any other; the cycle's own work (microseconds) cannot reach T/2.
+        let wake = wait_until(deadline, self.cfg.spin_ns);
+        let late = wake - deadline;
+        self.log.floor_latency_ns[k] = late;
+        self.counters.floor_samples += 1;
+        if late >= period {
+            self.counters.floor_late_wakeups += 1;
+            self.counters.floor_misses += (late / period) as usize;
+        }
     }
 
     /// The timing summary of the last run (allocates).
@@ -582,12 +751,31 @@ impl Loop {
             }
             _ => f64::NAN,
         };
+        let floor = Stats::of(
+            log.floor_latency_ns
+                .iter()
+                .filter(|&&v| v >= 0)
+                .map(|&v| v as f64),
+        );
         Summary {
             counters: self.counters,
             wake_latency_ns: wake,
             compute_ns: compute,
             mean_period_ns,
+            floor_latency_ns: floor,
         }
+    }
+}
+
+/// Sleeps until `deadline - spin`, busy-waits the rest; returns the wake-up time.
+#[inline]
+fn wait_until(deadline: i64, spin: i64) -> i64 {
+    if spin > 0 {
+        os::sleep_until(deadline - spin);
+        os::spin_until(deadline)
+    } else {
+        os::sleep_until(deadline);
+        os::now_ns()
     }
 }
 

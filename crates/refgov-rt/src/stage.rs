@@ -17,6 +17,11 @@
 //!   `d T` (0 <= d <= 1): the force written in period k acts from `t_k + d T`, the previous
 //!   one before (d = 1: a whole sample late).
 //!
+//! Faults (each off by default, each counted): every `lost_frame_every`-th read repeats the
+//! last position returned (a lost fieldbus frame), every `glitch_every`-th read is off by
+//! `glitch_counts` encoder counts for that one sample, every `nonfinite_every`-th read is NaN.
+//! [`Stage::fault`] tells the loop which one the last read carried (for its log only).
+//!
 //! Integration: the linear part (mass, viscous friction, flexible mode) is propagated exactly
 //! by its zero-order-hold matrices over the two segments of a period (before and after the
 //! delayed write); the nonlinear forces are evaluated at the start of each of `substeps`
@@ -40,6 +45,11 @@ pub trait Stage: Send {
     /// [m/s], when known (simulation).
     fn truth(&self) -> Option<(f64, f64)> {
         None
+    }
+    /// For logging only, never fed to the controller: the fault a simulation injected into
+    /// the last [`Stage::read_position`] (a bit of `control::fault`, 0 = none).
+    fn fault(&self) -> u8 {
+        0
     }
 }
 
@@ -90,6 +100,14 @@ pub struct SimParams {
     pub substeps: usize,
     /// Initial position [m] and velocity [m/s] of the rigid body.
     pub initial: (f64, f64),
+    /// Every this many reads, the last position is repeated (lost frame; 0 = never).
+    pub lost_frame_every: u64,
+    /// Every this many reads, the position is off by `glitch_counts` counts (0 = never).
+    pub glitch_every: u64,
+    /// Size of a glitch in encoder counts (of `resolution`, or of 1 nm without quantization).
+    pub glitch_counts: f64,
+    /// Every this many reads, the position is NaN (0 = never).
+    pub nonfinite_every: u64,
 }
 
 impl SimParams {
@@ -117,6 +135,34 @@ impl SimParams {
             delay: 0.0,
             substeps: 0,
             initial: (0.0, 0.0),
+            lost_frame_every: 0,
+            glitch_every: 0,
+            glitch_counts: 1000.0,
+            nonfinite_every: 0,
+        }
+    }
+
+    /// The emulated experiment's stage (docs/realtime.md): a plausible 14 kg air-guided
+    /// linear-motor stage with a 1 nm encoder (`refgov.stage.StageParams.experiment` reads
+    /// these values from here).
+    pub fn experiment(mass: f64, period: f64) -> Self {
+        Self {
+            viscous: 2.0,
+            coulomb: 0.02,
+            gain: 0.97,
+            thrust_limit: 300.0,
+            ripple: 0.01,
+            cogging: 0.05,
+            pitch: 0.032,
+            ripple_phase: 0.3,
+            cogging_phase: 1.1,
+            flex_hz: 320.0,
+            flex_damping: 0.03,
+            flex_gain: 0.03,
+            resolution: 1e-9,
+            noise: 0.5e-9,
+            delay: 0.1,
+            ..Self::ideal(mass, period)
         }
     }
 
@@ -168,6 +214,7 @@ impl SimParams {
             ("ripple_phase", self.ripple_phase),
             ("cogging_phase", self.cogging_phase),
             ("flex_gain", self.flex_gain),
+            ("glitch_counts", self.glitch_counts),
             ("initial position", self.initial.0),
             ("initial velocity", self.initial.1),
         ] {
@@ -278,6 +325,10 @@ pub struct SimStage {
     /// Command written in this period (acts from `d T`); held when nothing is written.
     current: f64,
     prng: Prng,
+    /// Reads so far, the last position returned and the fault of the last read.
+    reads: u64,
+    last_read: f64,
+    last_fault: u8,
 }
 
 impl SimStage {
@@ -321,6 +372,9 @@ impl SimStage {
             previous: 0.0,
             current: 0.0,
             prng: Prng::new(params.seed),
+            reads: 0,
+            last_read: params.initial.0,
+            last_fault: 0,
             params,
         })
     }
@@ -397,17 +451,46 @@ impl SimStage {
     }
 }
 
+/// Whether read number `k` (1-based) is one of every `every`-th.
+#[inline]
+fn due(k: u64, every: u64) -> bool {
+    every > 0 && k % every == 0
+}
+
 impl Stage for SimStage {
     fn read_position(&mut self) -> f64 {
-        let mut y = self.true_position();
-        if self.params.noise > 0.0 {
-            y += self.params.noise * self.prng.normal();
-        }
-        let res = self.params.resolution;
-        if res > 0.0 {
-            y = (y / res).round() * res;
+        self.reads += 1;
+        let k = self.reads;
+        // The sensor is always sampled (the noise sequence does not depend on the faults).
+        let measured = self.measure();
+        let p = &self.params;
+        // One fault per read at most: non-finite before a glitch before a lost frame.
+        let (y, fault) = if due(k, p.nonfinite_every) {
+            (f64::NAN, crate::control::fault::STAGE_NONFINITE)
+        } else if due(k, p.glitch_every) {
+            let count = if p.resolution > 0.0 {
+                p.resolution
+            } else {
+                1e-9
+            };
+            (
+                measured + p.glitch_counts * count,
+                crate::control::fault::GLITCH,
+            )
+        } else if due(k, p.lost_frame_every) {
+            (self.last_read, crate::control::fault::LOST_FRAME)
+        } else {
+            (measured, 0)
+        };
+        self.last_fault = fault;
+        if y.is_finite() && fault != crate::control::fault::GLITCH {
+            self.last_read = y;
         }
         y
+    }
+
+    fn fault(&self) -> u8 {
+        self.last_fault
     }
 
     fn write_force(&mut self, force: f64) {
@@ -423,6 +506,21 @@ impl Stage for SimStage {
 
     fn truth(&self) -> Option<(f64, f64)> {
         Some((self.true_position(), self.state[1]))
+    }
+}
+
+impl SimStage {
+    /// The encoder reading without injected faults: noise, then quantization.
+    fn measure(&mut self) -> f64 {
+        let mut y = self.true_position();
+        if self.params.noise > 0.0 {
+            y += self.params.noise * self.prng.normal();
+        }
+        let res = self.params.resolution;
+        if res > 0.0 {
+            y = (y / res).round() * res;
+        }
+        y
     }
 }
 
