@@ -11,10 +11,15 @@
 //! - [`os`]: clock, sleeps and the optional real-time settings (SCHED_FIFO, mlockall, CPU
 //!   pinning), each reported as granted or refused.
 //! - [`stats`]: min / median / p99 / p99.9 / max.
+//! - [`report`]: settling and the control summary of a run.
+//! - [`runner`]: the standalone runner (`target/release/refgov-rt --design FILE`): a design
+//!   bundle's governor in the loop, and the report `refgov rt` writes.
 #![deny(unsafe_op_in_unsafe_fn)]
 
 pub mod control;
 pub mod os;
+pub mod report;
+pub mod runner;
 pub mod stage;
 pub mod stats;
 

@@ -137,7 +137,7 @@ impl SimParams {
             initial: (0.0, 0.0),
             lost_frame_every: 0,
             glitch_every: 0,
-            glitch_counts: 1000.0,
+            glitch_counts: 65536.0,
             nonfinite_every: 0,
         }
     }

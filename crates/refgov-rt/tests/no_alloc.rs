@@ -4,63 +4,10 @@ mod common;
 
 use alloc_count::{allocations, Counting};
 use common::*;
-use refgov_core::command::{CommandData, CommandGovernor, CommandOptions};
 use refgov_rt::{Loop, LoopConfig, Shaper, SimParams, SimStage};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-/// A command governor of the default design's size (20 variables, 232 rows) with
-/// pseudo-random matrices and the loop's real `u = L x + D r`, so its clamp keeps the stage
-/// input within 6 N whatever the plan.
-fn command_governor(max_iter: u32) -> CommandGovernor {
-    let (n, nz, rows) = (4, 20, 232);
-    let mut seed = 7u64;
-    let mut sym = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    };
-    let g: Vec<f64> = (0..nz * nz).map(|_| sym()).collect();
-    let mut h = vec![0.0; nz * nz];
-    for i in 0..nz {
-        for j in 0..nz {
-            h[i * nz + j] = (0..nz).map(|k| g[k * nz + i] * g[k * nz + j]).sum::<f64>()
-                + if i == j { 1.0 } else { 0.0 };
-        }
-    }
-    let fx: Vec<f64> = (0..nz * n).map(|_| 1e6 * sym()).collect();
-    let fr: Vec<f64> = (0..nz).map(|_| sym()).collect();
-    let a: Vec<f64> = (0..rows * nz).map(|_| sym()).collect();
-    let b0: Vec<f64> = (0..rows).map(|_| 1.0 + sym().abs()).collect();
-    let bx: Vec<f64> = (0..rows * n).map(|_| 1e6 * sym()).collect();
-    let step_of: Vec<i64> = (0..rows)
-        .map(|i| if i % 2 == 0 { (i / 2) as i64 } else { -1 })
-        .collect();
-    let c = pid();
-    let l = [-c.d, 0.0, c.c[0], c.c[1]];
-    let data = CommandData {
-        h: &h,
-        fx: &fx,
-        fr: &fr,
-        a: &a,
-        b0: &b0,
-        bx: &bx,
-        br: &vec![0.0; rows],
-        mu: &vec![1e3; rows],
-        step_of: &step_of,
-        mu_late: &vec![1e6; rows],
-        l: &l,
-        d: c.d,
-        u_lim: 6.0,
-    };
-    let opts = CommandOptions {
-        max_iter,
-        ..Default::default()
-    };
-    CommandGovernor::new(data, opts).unwrap()
-}
 
 #[test]
 fn the_loop_does_not_allocate_with_the_command_governor() {
@@ -128,5 +75,45 @@ fn the_loop_does_not_allocate() {
         // The counter works: summary() allocates.
         let _ = lp.summary();
         assert!(allocations() > after);
+    }
+}
+
+#[test]
+fn the_fault_paths_and_the_floor_do_not_allocate() {
+    for realtime in [false, true] {
+        let n = if realtime { 120 } else { 3000 };
+        let mut w = vec![0.0; n];
+        w[0] = 100.0;
+        let cfg = LoopConfig {
+            realtime,
+            spin_ns: 10_000,
+            max_jump: Some(20e-6),
+            overrun_every: 37,
+            overrun_ns: 1_500_000,
+            floor: true,
+            ..LoopConfig::default()
+        };
+        for gov in [
+            Shaper::from(governor(Some(80))),
+            Shaper::from(command_governor(10)),
+        ] {
+            let mut lp =
+                Loop::with_shaper(cfg.clone(), &pid(), Some(gov), w.clone(), vec![0.0; n]).unwrap();
+            let mut p = SimParams::experiment(M, TS);
+            p.lost_frame_every = 7;
+            p.glitch_every = 11;
+            p.nonfinite_every = 13;
+            let mut stage = SimStage::new(p).unwrap();
+            let before = allocations();
+            let c = lp.run(&mut stage);
+            let after = allocations();
+            assert_eq!(after - before, 0, "realtime {realtime}");
+            // Every fault path ran.
+            assert!(c.rejected_nonfinite > 0 && c.rejected_jumps > 0, "{c:?}");
+            assert!(c.injected_overruns > 0 && c.misses > 0, "{c:?}");
+            if realtime {
+                assert!(c.floor_samples > 0 && c.floor_skipped > 0, "{c:?}");
+            }
+        }
     }
 }
