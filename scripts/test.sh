@@ -18,6 +18,8 @@ cargo test --quiet -p refgov-rt --release --test no_alloc
 # --emit-c export opened heap-free, all under valgrind). The header check is tests/header.rs.
 cargo test --quiet -p refgov-capi --release --test capi
 bash tests/c/run.sh
+# The standalone runner binary (tests/test_rt_runner.py runs it against refgov rt).
+cargo build --quiet --release -p refgov-rt --bin refgov-rt
 python3 -m ruff check python tests benches scripts
 python3 -m ruff format --check python tests benches scripts
 if ! command -v halrun > /dev/null; then

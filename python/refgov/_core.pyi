@@ -117,6 +117,10 @@ def run_loop(
     lock_memory: bool = False,
     cpu: int | None = None,
     cpu_dma_latency: int | None = None,
+    max_jump: float | None = None,
+    overrun_every: int = 0,
+    overrun: float = 0.0,
+    floor: bool = False,
 ) -> dict[str, np.ndarray | dict[str, object]]:
     """Run the 1 ms control loop (refgov-rt) for len(w) periods against the simulated stage
     (stage: SimParams fields, see refgov.stage), in real time or as fast as possible.
@@ -127,8 +131,37 @@ def run_loop(
     granted for each optional real-time setting). governor: a Governor or a CommandGovernor
     (a copy reset to its r0 is stepped); with a CommandGovernor, alpha holds the Newton
     iterations, r_opt the plan's r_c and status its code (0 converged, 1 budget, 2 stalled,
-    3 invalid input).
+    3 invalid input). Faults: max_jump [m] rejects a measurement further from the
+    constant-velocity prediction, overrun_every / overrun [s] inject a computation overrun;
+    stage faults are SimParams fields (lost_frame_every, glitch_every, glitch_counts,
+    nonfinite_every). floor: the machine's floor interleaved at t_k + T/2 (real time). Also
+    returns fault (uint8 flags) and floor_latency_ns (int64, -1 when not measured); "timing"
+    also "floor" and "faults".
     """
+
+def stage_preset(name: str, mass: float = 14.0) -> dict[str, float | int | tuple[float, float]]:
+    """The named simulated stage ("ideal" or "experiment") as SimParams fields (SI units),
+    defined once in refgov-rt."""
+
+def settling_samples(
+    y: np.ndarray, ts: float, tol: float = 1e-6, r_star: float = 0.0
+) -> float | None:
+    """Settling time [s] at sample resolution (refgov_rt::report::settling)."""
+
+def control_summary(
+    y: np.ndarray,
+    pos_true: np.ndarray,
+    u: np.ndarray,
+    status: np.ndarray,
+    ts: float,
+    *,
+    u_lim: float = 6.0,
+    tol: float = 1e-6,
+    every: int | None = None,
+    first: int = 0,
+) -> dict[str, float | int | None]:
+    """The control summary of a run (refgov_rt::report::control; keys as
+    refgov.rt.control_summary)."""
 
 CommandStatus = Literal["converged", "budget", "stalled", "invalid_input"]
 

@@ -28,6 +28,8 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+from refgov import _core
+
 __all__ = ["NONIDEALITIES", "StageParams"]
 
 
@@ -55,6 +57,11 @@ class StageParams:
         delay: computation delay as a fraction of the period (0..1).
         substeps: integration sub-steps per period for the nonlinear forces (0 = automatic).
         initial: initial (position [m], velocity [m/s]).
+        lost_frame_every: every this many reads the last position is repeated (0 = never).
+        glitch_every: every this many reads the position is off by ``glitch_counts`` encoder
+            counts for that one read (0 = never).
+        glitch_counts: glitch size in counts (of ``resolution``, or of 1 nm without one).
+        nonfinite_every: every this many reads the position is NaN (0 = never).
     """
 
     mass: float = 14.0
@@ -77,6 +84,10 @@ class StageParams:
     delay: float = 0.0
     substeps: int = 0
     initial: tuple[float, float] = (0.0, 0.0)
+    lost_frame_every: int = 0
+    glitch_every: int = 0
+    glitch_counts: float = 65536.0
+    nonfinite_every: int = 0
 
     @classmethod
     def ideal(cls, mass: float = 14.0) -> StageParams:
@@ -94,24 +105,11 @@ class StageParams:
         100 us (0.1 Ts) after the sampling instant (A/D, computation and D/A latency); the
         actual force constant 3 % below the model's.
         """
-        return cls(
-            mass=float(mass),
-            viscous=2.0,
-            coulomb=0.02,
-            gain=0.97,
-            thrust_limit=300.0,
-            ripple=0.01,
-            cogging=0.05,
-            pitch=0.032,
-            ripple_phase=0.3,
-            cogging_phase=1.1,
-            flex_hz=320.0,
-            flex_damping=0.03,
-            flex_gain=0.03,
-            resolution=1e-9,
-            noise=0.5e-9,
-            delay=0.1,
-        )
+        # The values are defined once, in crates/refgov-rt (SimParams::experiment), so the
+        # standalone runner's --stage experiment is this same stage.
+        d = dict(_core.stage_preset("experiment", float(mass)))
+        d["initial"] = tuple(d["initial"])
+        return cls(**d)
 
     def with_mass_mismatch(self, fraction: float, nominal: float = 14.0) -> StageParams:
         """The same stage with true mass ``nominal (1 + fraction)`` [kg]."""
@@ -137,6 +135,8 @@ class StageParams:
         d["initial"] = tuple(float(v) for v in self.initial)
         d["seed"] = int(self.seed)
         d["substeps"] = int(self.substeps)
+        for k in ("lost_frame_every", "glitch_every", "nonfinite_every"):
+            d[k] = int(d[k])
         d["delay"] = float(self.delay)
         return d
 

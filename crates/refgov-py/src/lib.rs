@@ -22,7 +22,7 @@ mod _core {
     #[pymodule_export]
     use super::governor::{Decision, Governor};
     #[pymodule_export]
-    use super::rt::{run_loop, stage_preset};
+    use super::rt::{control_summary, run_loop, settling_samples, stage_preset};
     #[pymodule_export]
     use super::sim::simulate;
 }

@@ -1,5 +1,5 @@
 //! `refgov._core.run_loop`: the 1 ms loop of `refgov-rt` against its simulated stage.
-use numpy::IntoPyArray;
+use numpy::{IntoPyArray, PyReadonlyArray1};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -336,5 +336,70 @@ fn fault_counts<'py>(
     d.set_item("rejected_nonfinite", c.rejected_nonfinite)?;
     d.set_item("rejected_jumps", c.rejected_jumps)?;
     d.set_item("resyncs", c.resyncs)?;
+    Ok(d)
+}
+
+/// Settling time [s] at sample resolution of y [m] to r_star [m] within tol [m]: from the
+/// start of sample 0 to the sample after the last one outside the band; 0.0 if never, None if
+/// not settled by the end; NaN samples count as unsettled (refgov_rt::report::settling).
+#[pyfunction]
+#[pyo3(signature = (y, ts, tol=1e-6, r_star=0.0))]
+pub fn settling_samples(
+    y: PyReadonlyArray1<'_, f64>,
+    ts: f64,
+    tol: f64,
+    r_star: f64,
+) -> PyResult<Option<f64>> {
+    let y: Vec<f64> = y.as_array().iter().copied().collect();
+    Ok(rt::report::settling(&y, ts, tol, r_star))
+}
+
+/// The control summary of a run (refgov_rt::report::control): y (encoder) and pos_true [m],
+/// u [N] (float64), status (uint8), each (N,); ts [s], u_lim [N], tol [m]; impulses at
+/// first, first + every, ... periods (every None: one). Keys as refgov.rt.control_summary.
+#[pyfunction]
+#[pyo3(signature = (y, pos_true, u, status, ts, *, u_lim=6.0, tol=1e-6, every=None, first=0))]
+#[allow(clippy::too_many_arguments)]
+pub fn control_summary<'py>(
+    py: Python<'py>,
+    y: PyReadonlyArray1<'py, f64>,
+    pos_true: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray1<'py, f64>,
+    status: PyReadonlyArray1<'py, u8>,
+    ts: f64,
+    u_lim: f64,
+    tol: f64,
+    every: Option<usize>,
+    first: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let vec = |a: &PyReadonlyArray1<'py, f64>| a.as_array().iter().copied().collect::<Vec<f64>>();
+    let (y, pos, u) = (vec(&y), vec(&pos_true), vec(&u));
+    let status: Vec<u8> = status.as_array().iter().copied().collect();
+    if pos.len() != y.len() || u.len() != y.len() || status.len() != y.len() {
+        return Err(PyValueError::new_err(
+            "y, pos_true, u, status: must have the same length",
+        ));
+    }
+    if every == Some(0) {
+        return Err(PyValueError::new_err("every: must be >= 1 period"));
+    }
+    let c = rt::report::control(&y, &pos, &u, &status, ts, u_lim, tol, every, first);
+    let d = PyDict::new(py);
+    d.set_item("settling_s", c.settling_s)?;
+    d.set_item("settling_true_s", c.settling_true_s)?;
+    d.set_item("max_abs_u", c.max_abs_u)?;
+    d.set_item("max_abs_u_over_limit", c.max_abs_u_over_limit)?;
+    d.set_item("samples_above_limit", c.samples_above_limit)?;
+    d.set_item("fallback_samples", c.fallback_samples)?;
+    d.set_item("tol_m", c.tol_m)?;
+    d.set_item("u_lim_N", c.u_lim_n)?;
+    if let Some(i) = c.impulses {
+        d.set_item("impulses", i.impulses)?;
+        d.set_item("settled_impulses", i.settled)?;
+        d.set_item("settling_median_s", i.settling_median_s)?;
+        d.set_item("settling_max_s", i.settling_max_s)?;
+        d.set_item("settling_true_median_s", i.settling_true_median_s)?;
+        d.set_item("settling_true_max_s", i.settling_true_max_s)?;
+    }
     Ok(d)
 }

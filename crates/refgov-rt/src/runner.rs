@@ -12,7 +12,8 @@
 //!
 //! so `Ac`, `Bc`, `Cc`, `Dc` are read off `A` and `L, D` (the command governor stores them;
 //! the scalar governor's first admissible-set row is `L` with `g = D`), `Bp` follows from
-//! `Bp Cc` and the model mass from `Bp = [T^2 / (2 M), T / M]`. Every block is checked
+//! `Bp Cc` and the model mass from `Bp = [T^2 / (2 M), T / M]` (the provenance's `mass`
+//! when it agrees to 1e-9, since it is exact). Every block is checked
 //! against that structure to 1e-9 (relative) and a bundle that does not fit is refused with
 //! the block that does not.
 
@@ -151,6 +152,15 @@ pub fn controller_of(view: &View<'_>) -> Result<(Controller, f64), String> {
     if !consistent {
         return Err("design: A's plant-controller block is not Bp Cc".into());
     }
+    // The design parameters' mass, when the provenance names one that agrees, is the exact
+    // figure (Bp's is rounded by the products that formed A).
+    let mass = match view
+        .provenance_value("mass")
+        .and_then(|v| v.parse::<f64>().ok())
+    {
+        Some(m) if close(m, mass, mass) => m,
+        _ => mass,
+    };
     let ctrl = Controller {
         a: DMatrix::from_row_slice(nc, nc, &ac),
         b: DVector::from_row_slice(&bc),

@@ -1,4 +1,7 @@
-"""``refgov rt``: the loop in real time, its timing, and the plain-Python baseline."""
+"""``refgov rt``: the loop in real time, its timing, the machine's floor measured in the same
+run, faults, and the plain-Python baseline. ``refgov rt --design FILE`` runs a design bundle in
+the standalone runner ``target/release/refgov-rt`` (no Python in the loop's process) and writes
+the same report."""
 
 from __future__ import annotations
 
@@ -6,8 +9,12 @@ import argparse
 import json
 import math
 import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +74,72 @@ def add_parser(subparsers: Any) -> None:
         help="length of the plain-Python baseline [s] (default: --seconds; 0 = skip)",
     )
     p.add_argument("--fast", action="store_true", help="also time a 60 s run as fast as possible")
+    p.add_argument(
+        "--design",
+        type=Path,
+        default=None,
+        help="run this design bundle (refgov design --out FILE) in the standalone runner "
+        "target/release/refgov-rt instead of --method",
+    )
+    p.add_argument(
+        "--no-floor", action="store_true", help="do not measure the machine's floor (t_k + T/2)"
+    )
+    g = p.add_argument_group("faults (each counted in the report; 0 = never)")
+    g.add_argument("--lose-frame-every", type=int, default=0, help="repeat the last position")
+    g.add_argument("--glitch-every", type=int, default=0, help="a one-read encoder jump")
+    g.add_argument(
+        "--glitch-counts", type=float, default=65536.0, help="glitch size [counts] (65536)"
+    )
+    g.add_argument("--nan-every", type=int, default=0, help="a NaN position")
+    g.add_argument("--overrun-every", type=int, default=0, help="a cycle that overruns")
+    g.add_argument(
+        "--overrun-us", type=float, default=2500.0, help="injected overrun length [us] (2500)"
+    )
+    g.add_argument(
+        "--max-jump-m",
+        type=float,
+        default=None,
+        help="reject a measurement further than this from the prediction [m]",
+    )
     p.set_defaults(func=_rt_command)
+
+
+#: Environment variable naming the standalone runner binary (default: the build tree's
+#: target/release/refgov-rt, then refgov-rt on PATH).
+RUNNER_ENV = "REFGOV_RT"
+
+
+def runner_binary() -> Path | None:
+    """The standalone runner ``refgov-rt``: ``$REFGOV_RT``, the source tree's
+    ``target/release/refgov-rt``, or ``refgov-rt`` on PATH (None if none exists)."""
+    env = os.environ.get(RUNNER_ENV)
+    if env:
+        return Path(env)
+    tree = Path(__file__).resolve().parents[3] / "target" / "release" / "refgov-rt"
+    if tree.is_file():
+        return tree
+    found = shutil.which("refgov-rt")
+    return Path(found) if found else None
+
+
+def floor_ratio(loop: dict[str, Any], floor: dict[str, Any], misses: int) -> dict[str, Any]:
+    """Loop over floor, per wake-up latency statistic and for the misses (None where the
+    floor's figure is 0 or missing)."""
+
+    def ratio(a: Any, b: Any) -> float | None:
+        try:
+            r = float(a) / float(b)
+        except (TypeError, ValueError, ZeroDivisionError):
+            return None
+        return r if math.isfinite(r) and float(b) > 0 else None
+
+    wl = loop["wake_latency_ns"]
+    fl = floor["wake_latency_ns"]
+    keys = ("min", "median", "p99", "p999", "max", "mean")
+    return {
+        "wake_latency_ns": {k: ratio(wl.get(k), fl.get(k)) for k in keys},
+        "misses": ratio(misses, floor["misses"]),
+    }
 
 
 def _steal_ticks() -> dict[str, int]:
@@ -112,6 +184,17 @@ def _rt_command(args: argparse.Namespace) -> int:
         if not ok:
             print(f"{prog}: error: {name}: invalid value {value!r}", file=sys.stderr)
             return 2
+    for name, value in (
+        ("--lose-frame-every", args.lose_frame_every),
+        ("--glitch-every", args.glitch_every),
+        ("--nan-every", args.nan_every),
+        ("--overrun-every", args.overrun_every),
+    ):
+        if value < 0:
+            print(f"{prog}: error: {name}: must be >= 0, got {value}", file=sys.stderr)
+            return 2
+    if args.design is not None:
+        return _rt_design(args, prog)
     try:
         return _rt_run(args, prog)
     except ValueError as err:
@@ -128,6 +211,13 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         print(f"{prog}: error: {msg}", file=sys.stderr)
         return 2
     stage = StageParams.experiment() if args.stage == "experiment" else StageParams.ideal()
+    stage = replace(
+        stage,
+        lost_frame_every=args.lose_frame_every,
+        glitch_every=args.glitch_every,
+        glitch_counts=args.glitch_counts,
+        nonfinite_every=args.nan_every,
+    )
     cpu = None if args.no_pin else (args.cpu if args.cpu is not None else (os.cpu_count() or 1) - 1)
     steal0 = _steal_ticks()
     res = run(
@@ -142,6 +232,10 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         lock_memory=not args.no_mlock,
         cpu=cpu,
         cpu_dma_latency=None if args.dma_latency_us < 0 else args.dma_latency_us,
+        floor=not args.no_floor,
+        max_jump=args.max_jump_m,
+        overrun_every=args.overrun_every,
+        overrun=args.overrun_us * 1e-6,
     )
     steal = _steal_ms(steal0, _steal_ticks())
     t = res.timing
@@ -164,21 +258,40 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         "steal_ms": steal,
         "control": res.control,
         "load_average": list(os.getloadavg()),
+        "design": None,
+        "floor": t["floor"],
+        "floor_ratio": floor_ratio(t, t["floor"], t["misses"]),
+        "faults": t["faults"],
     }
     print(f"Rust loop, {args.seconds:g} s at 1 ms, {args.method} on the {args.stage} stage")
     for name, g in res.rt.items():
         extra = f" ({g['detail']})" if g["detail"] else ""
         print(f"  {name:13s} {g['status']}{extra}")
     print(f"  wake-up latency [us]  {_fmt_ns(t['wake_latency_ns'])}")
+    if t["floor"]["samples"]:
+        print(f"  floor latency   [us]  {_fmt_ns(t['floor']['wake_latency_ns'])}")
     print(f"  compute time    [us]  {_fmt_ns(t['compute_ns'])}")
     print(
-        f"  cycles {t['cycles']} of {t['periods']}, misses {t['misses']}, "
+        f"  cycles {t['cycles']} of {t['periods']}, misses {t['misses']} "
+        f"(floor {t['floor']['misses']}), "
         f"mean period {t['mean_period_ns']:.1f} ns"
     )
     if steal:
         print(f"  hypervisor steal during the run: {steal.get('cpu', 0.0):.0f} ms (all CPUs)")
     c = res.control
     print(_control_line(c))
+    if args.fast:
+        t0 = time.perf_counter()
+        fast = run(args.method, stage, duration=60.0, impulse=args.impulse, every=args.every)
+        wall = time.perf_counter() - t0
+        report["fast_60s"] = {"wall_s": wall, "loop_wall_s": fast.timing["wall_s"]}
+        print(f"As fast as possible: 60 s simulated in {fast.timing['wall_s']:.3f} s (loop), ")
+        print(f"  {wall:.3f} s including the Python side")
+    return _baseline_and_write(args, prog, report)
+
+
+def _baseline_and_write(args: argparse.Namespace, prog: str, report: dict[str, Any]) -> int:
+    """The plain-Python baseline (unless --python-seconds 0) and the JSON file."""
     py_secs = args.seconds if args.python_seconds is None else args.python_seconds
     if py_secs > 0:
         steal0 = _steal_ticks()
@@ -190,13 +303,6 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         print(f"  compute time    [us]  {_fmt_ns(base['compute_ns'])}")
         print(f"  cycles {base['cycles']} of {base['periods']}, misses {base['misses']}")
         print(_control_line(base["control"]))
-    if args.fast:
-        t0 = time.perf_counter()
-        fast = run(args.method, stage, duration=60.0, impulse=args.impulse, every=args.every)
-        wall = time.perf_counter() - t0
-        report["fast_60s"] = {"wall_s": wall, "loop_wall_s": fast.timing["wall_s"]}
-        print(f"As fast as possible: 60 s simulated in {fast.timing['wall_s']:.3f} s (loop), ")
-        print(f"  {wall:.3f} s including the Python side")
     if args.json is not None:
         try:
             args.json.write_text(json.dumps(_jsonable(report), indent=2) + "\n")
@@ -205,6 +311,54 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
             return 2
         print(f"wrote {args.json}")
     return 0
+
+
+def _runner_argv(args: argparse.Namespace, json_out: Path) -> list[str]:
+    """The standalone runner's flags for these ``refgov rt`` arguments."""
+    argv = ["--design", str(args.design), "--seconds", repr(args.seconds), "--json", str(json_out)]
+    argv += ["--stage", args.stage, "--impulse", repr(args.impulse), "--every", repr(args.every)]
+    argv += ["--spin-us", repr(args.spin_us), "--dma-latency-us", str(args.dma_latency_us)]
+    argv += ["--fifo", str(args.fifo)]
+    if args.no_mlock:
+        argv.append("--no-mlock")
+    if args.no_pin:
+        argv.append("--no-pin")
+    elif args.cpu is not None:
+        argv += ["--cpu", str(args.cpu)]
+    if args.no_floor:
+        argv.append("--no-floor")
+    if args.fast:
+        argv.append("--fast")
+    argv += ["--lose-frame-every", str(args.lose_frame_every)]
+    argv += ["--glitch-every", str(args.glitch_every), "--glitch-counts", repr(args.glitch_counts)]
+    argv += ["--nan-every", str(args.nan_every), "--overrun-every", str(args.overrun_every)]
+    argv += ["--overrun-us", repr(args.overrun_us)]
+    if args.max_jump_m is not None:
+        argv += ["--max-jump-m", repr(args.max_jump_m)]
+    return argv
+
+
+def _rt_design(args: argparse.Namespace, prog: str) -> int:
+    """``refgov rt --design FILE``: the standalone runner, then the Python baseline."""
+    exe = runner_binary()
+    if exe is None or not exe.is_file():
+        msg = "--design: the standalone runner is not built (cargo build --release -p refgov-rt)"
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "runner.json"
+        proc = subprocess.run(
+            [str(exe), *_runner_argv(args, out)], capture_output=True, text=True, check=False
+        )
+        if proc.returncode != 0:
+            lines = proc.stderr.strip().splitlines() or ["the runner failed"]
+            print(f"{prog}: error: {lines[-1].removeprefix('refgov-rt: error: ')}", file=sys.stderr)
+            return 2
+        for line in proc.stdout.splitlines():
+            if not line.startswith("wrote "):
+                print(line)
+        report = json.loads(out.read_text())
+    return _baseline_and_write(args, prog, report)
 
 
 def _control_line(c: dict[str, Any]) -> str:

@@ -65,6 +65,10 @@ def run(
     cpu: int | None = None,
     cpu_dma_latency: int | None = None,
     rows: AdmissibleSet | None = None,
+    floor: bool = False,
+    max_jump: float | None = None,
+    overrun_every: int = 0,
+    overrun: float = 2.5e-3,
 ) -> RunResult:
     """Runs ``method`` on the simulated ``stage`` (default: ideal) for ``duration`` s.
 
@@ -78,6 +82,13 @@ def run(
         spin: busy-wait before each deadline [s]; fifo_priority, lock_memory, cpu,
             cpu_dma_latency [us] (PM QoS request): optional real-time settings, each reported
             as granted or refused in :attr:`RunResult.rt`.
+        floor: measure the machine's floor interleaved with the loop (real time; timing
+            ``"floor"``: the wake-up latency at ``t_k + T/2`` of the same thread, no work).
+        max_jump: reject a measurement further than this from the constant-velocity
+            prediction [m] (an encoder glitch); non-finite measurements are always rejected.
+        overrun_every, overrun: make every ``overrun_every``-th cycle's computation take
+            ``overrun`` s (0 = never). Stage faults are :class:`StageParams` fields; every
+            fault is counted in timing ``"faults"`` and flagged in the trace's ``fault``.
     """
     stage = stage or StageParams.ideal()
     cl, auto_rows = design(model_mass, pole_hz, ts, u_lim, kappa)
@@ -109,6 +120,10 @@ def run(
         lock_memory=lock_memory,
         cpu=cpu,
         cpu_dma_latency=cpu_dma_latency,
+        floor=floor,
+        max_jump=max_jump,
+        overrun_every=overrun_every,
+        overrun=overrun,
         **opts,
     )
     timing = out.pop("timing")

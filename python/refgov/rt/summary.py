@@ -8,20 +8,18 @@ from typing import Any
 
 import numpy as np
 
+from refgov import _core
+
 
 def settling_samples(
     y: np.ndarray, ts: float, tol: float = 1e-6, r_star: float = 0.0
 ) -> float | None:
     """Settling time [s] at sample resolution: from the start of sample 0 to the sample after
     the last one with ``|r* - y| >= tol`` (what an encoder log shows); 0 if never, None if not
-    settled by the end. NaN samples (skipped periods) count as unsettled."""
-    e = np.abs(r_star - np.asarray(y, dtype=float))
-    bad = np.nonzero(~(e < tol))[0]
-    if bad.size == 0:
-        return 0.0
-    if bad[-1] == e.size - 1:
-        return None
-    return float((bad[-1] + 1) * ts)
+    settled by the end. NaN samples (skipped periods) count as unsettled.
+
+    Computed by ``refgov_rt::report::settling`` (the standalone runner's, too)."""
+    return _core.settling_samples(np.ascontiguousarray(y, dtype=float), ts, tol, r_star)
 
 
 def control_summary(
@@ -34,37 +32,28 @@ def control_summary(
     first: int = 0,
 ) -> dict[str, Any]:
     """Settling (encoder samples and true position), max |u| / u_lim and samples above the
-    limit; with an impulse train, per impulse (first, median, max)."""
-    y = np.asarray(trace["y"])
-    pos = np.asarray(trace["pos_true"])
-    u = np.asarray(trace["u"])
-    n = y.size
-    starts = [first] if every is None else list(range(first, n, every)) or [first]
-    ends = starts[1:] + [n]
-    settle = [settling_samples(y[a:b], ts, tol) for a, b in zip(starts, ends, strict=True)]
-    settle_true = [settling_samples(pos[a:b], ts, tol) for a, b in zip(starts, ends, strict=True)]
-    finite_u = u[np.isfinite(u)]
-    max_u = float(np.max(np.abs(finite_u))) if finite_u.size else math.nan
-    out: dict[str, Any] = {
-        "settling_s": settle[0],
-        "settling_true_s": settle_true[0],
-        "max_abs_u": max_u,
-        "max_abs_u_over_limit": max_u / u_lim,
-        "samples_above_limit": int(np.sum(np.abs(finite_u) > u_lim * (1.0 + 1e-9))),
-        "fallback_samples": int(np.sum(np.asarray(trace["status"]) == 1)),
-        "tol_m": tol,
-        "u_lim_N": u_lim,
-    }
-    if len(starts) > 1:
-        ok = [s for s in settle if s is not None]
-        out["impulses"] = len(starts)
-        out["settled_impulses"] = len(ok)
-        out["settling_median_s"] = float(np.median(ok)) if ok else None
-        out["settling_max_s"] = float(np.max(ok)) if ok else None
-        ok_true = [s for s in settle_true if s is not None]
-        out["settling_true_median_s"] = float(np.median(ok_true)) if ok_true else None
-        out["settling_true_max_s"] = float(np.max(ok_true)) if ok_true else None
-    return out
+    limit; with an impulse train, per impulse (first, median, max).
+
+    Computed by ``refgov_rt::report::control``, the one definition the standalone runner
+    (``target/release/refgov-rt``) writes into its JSON too."""
+
+    def arr(key: str) -> np.ndarray:
+        return np.ascontiguousarray(trace[key], dtype=float)
+
+    status = np.ascontiguousarray(trace["status"], dtype=np.uint8)
+    return dict(
+        _core.control_summary(
+            arr("y"),
+            arr("pos_true"),
+            arr("u"),
+            status,
+            ts,
+            u_lim=u_lim,
+            tol=tol,
+            every=every,
+            first=first,
+        )
+    )
 
 
 def timing_summary(latency_ns: np.ndarray, compute_ns: np.ndarray) -> dict[str, Any]:

@@ -1,0 +1,218 @@
+"""The standalone runner ``target/release/refgov-rt`` (built by scripts/test.sh): no Python in
+its process, the same report as ``refgov rt``, the same decisions as the Python-driven loop,
+the floor and the faults, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from refgov import _core
+from refgov.cli import main
+from refgov.command import RT_MAX_ITER, core_governor_kwargs
+from refgov.design import governor_kwargs
+from refgov.rt import design, run
+from refgov.rt.cli import runner_binary
+from refgov.rt.methods import _command_design
+from refgov.stage import StageParams
+
+
+@pytest.fixture(scope="module")
+def exe() -> Path:
+    path = runner_binary()
+    assert path is not None and path.is_file(), (
+        "target/release/refgov-rt is not built: cargo build --release -p refgov-rt"
+    )
+    return path
+
+
+@pytest.fixture(scope="module")
+def bundles(tmp_path_factory) -> dict[str, Path]:
+    """The paper's Proposed 2 and the command governor (real-time budget) exactly as
+    ``refgov rt --method proposed2 / command_rt`` builds them, as bundles."""
+    cl, rows = design()
+    out = tmp_path_factory.mktemp("bundles")
+    prov = {"mass": "14.0"}
+    scalar = _core.write_scalar_bundle(
+        **governor_kwargs(cl, rows), u_lim=6.0, ts=cl.ts, provenance=prov
+    )
+    cmd = core_governor_kwargs(_command_design(cl, 6.0, rows), max_iter=RT_MAX_ITER)
+    command = _core.write_command_bundle(
+        **cmd, a_loop=cl.a, b_loop=cl.b, c_loop=cl.c, ts=cl.ts, provenance=prov
+    )
+    paths = {"scalar": out / "scalar.rgb", "command": out / "command.rgb"}
+    paths["scalar"].write_bytes(bytes(scalar))
+    paths["command"].write_bytes(bytes(command))
+    return paths
+
+
+def _run(exe: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(exe), *args], capture_output=True, text=True, check=False)
+
+
+def test_the_runner_links_no_python(exe):
+    ldd = shutil.which("ldd")
+    if ldd is None:
+        pytest.skip("ldd not available")
+    libs = subprocess.run([ldd, str(exe)], capture_output=True, text=True, check=True).stdout
+    assert "libc.so" in libs  # ldd did list the dependencies
+    assert "python" not in libs.lower()
+
+
+def _keys(d: object, prefix: str = "") -> set[str]:
+    """Every key path of a JSON object (the contents of the machine-dependent dicts excluded)."""
+    if not isinstance(d, dict):
+        return set()
+    out = set()
+    for k, v in d.items():
+        out.add(prefix + k)
+        if k not in ("steal_ms", "provenance"):
+            out |= _keys(v, prefix + k + ".")
+    return out
+
+
+def test_refgov_rt_and_the_runner_write_the_same_report(exe, bundles, tmp_path):
+    """Same settings, same design: the same key set, and (one short real-time run each) the
+    same values where the machine does not enter."""
+    a, b = tmp_path / "python.json", tmp_path / "runner.json"
+    common = ["--seconds", "0.3", "--spin-us", "20", "--fifo", "0", "--no-mlock"]
+    common += ["--dma-latency-us", "-1", "--no-pin"]
+    assert main(["rt", *common, "--python-seconds", "0", "--json", str(a)]) == 0
+    assert main(["rt", *common, "--design", str(bundles["scalar"]), "--json", str(b)]) == 0
+    ra, rb = json.loads(a.read_text()), json.loads(b.read_text())
+    assert _keys(ra) - {"design"} == _keys(rb) - {k for k in _keys(rb) if k.startswith("design")}
+    assert ra["design"] is None
+    assert rb["design"]["kind"] == "scalar" and len(rb["design"]["id"]) == 32
+    assert rb["design"]["model_mass_kg"] == 14.0
+    for k in ("stage", "seconds", "period_s", "spin_us", "periods"):
+        assert ra[k] == rb[k], k
+    assert set(ra["rt_settings"]) == set(rb["rt_settings"])
+    assert set(ra["floor"]) == set(rb["floor"])
+    assert set(ra["faults"]) == set(rb["faults"])
+    assert ra["faults"] == rb["faults"]  # all zero: no faults asked for
+    # The floor was measured in both: one sample per executed cycle.
+    for r in (ra, rb):
+        assert r["floor"]["samples"] == r["cycles"]
+        assert r["floor"]["wake_latency_ns"]["count"] == r["cycles"]
+    # The control summary's limit figures are machine-independent when nothing was missed.
+    if ra["misses"] == 0 and rb["misses"] == 0:
+        assert ra["control"] == rb["control"]
+
+
+@pytest.mark.parametrize(
+    ("kind", "method"), [("scalar", "proposed2"), ("command", "command_rt")]
+)
+def test_the_runner_makes_the_python_loops_decisions(exe, bundles, tmp_path, kind, method):
+    """In simulated time (no machine in the figures) the runner's control summary equals the
+    Python-driven loop's for the same design, stage and impulses, to the last bit."""
+    out = tmp_path / "r.json"
+    p = _run(
+        exe,
+        "--design",
+        str(bundles[kind]),
+        "--seconds",
+        "2",
+        "--simulated",
+        "--json",
+        str(out),
+        "--stage",
+        "experiment",
+    )
+    assert p.returncode == 0, p.stderr
+    got = json.loads(out.read_text())["control"]
+    want = run(method, StageParams.experiment(), duration=2.0, every=1.0).control
+    want = json.loads(json.dumps(want, allow_nan=True).replace("NaN", "null"))
+    assert got == want
+    assert got["samples_above_limit"] == 0
+
+
+def test_faults_are_counted_and_survived(exe, bundles, tmp_path):
+    out = tmp_path / "f.json"
+    p = _run(
+        exe,
+        "--design",
+        str(bundles["scalar"]),
+        "--seconds",
+        "3",
+        "--simulated",
+        "--lose-frame-every",
+        "7",
+        "--glitch-every",
+        "13",
+        "--nan-every",
+        "17",
+        "--overrun-every",
+        "101",
+        "--max-jump-m",
+        "2e-5",
+        "--json",
+        str(out),
+    )
+    assert p.returncode == 0, p.stderr
+    r = json.loads(out.read_text())
+    f = r["faults"]
+    assert f["nonfinite"] == f["rejected_nonfinite"] > 0
+    assert f["glitches"] == f["rejected_jumps"] > 0
+    assert f["lost_frames"] > 0
+    assert f["injected_overruns"] == r["overruns"] > 0
+    # Nothing lost: every period ran or was logged as skipped; the limit held.
+    assert r["cycles"] + r["misses"] == r["periods"] == 3000
+    assert r["control"]["samples_above_limit"] == 0
+    assert r["control"]["settled_impulses"] == r["control"]["impulses"] == 3
+
+
+def test_python_run_counts_the_same_faults():
+    stage = StageParams.experiment()
+    from dataclasses import replace
+
+    stage = replace(stage, lost_frame_every=7, glitch_every=13, nonfinite_every=17)
+    res = run("proposed2", stage, duration=1.0, max_jump=2e-5, overrun_every=101)
+    f = res.timing["faults"]
+    assert f["nonfinite"] == f["rejected_nonfinite"] == 1000 // 17
+    assert f["rejected_jumps"] == f["glitches"]
+    assert res.control["samples_above_limit"] == 0
+    assert np.all(np.isfinite(res.trace["r"][res.trace["executed"] == 1]))
+
+
+def test_stage_presets_come_from_rust():
+    exp = StageParams.experiment()
+    assert exp.resolution == 1e-9 and exp.flex_hz == 320.0 and exp.delay == 0.1
+    assert StageParams.ideal().as_dict() == {
+        **dict(_core.stage_preset("ideal")),
+        "initial": (0.0, 0.0),
+    }
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--seconds", "1"], "--design"),
+        (["--design", "/nonexistent.rgb"], "--design"),
+        (["--bogus"], "--bogus"),
+        (["--design", "X", "--seconds", "abc"], "--seconds"),
+        (["--design", "X", "--velocity", "up"], "--velocity"),
+    ],
+)
+def test_bad_flags_are_one_line_exit_2(exe, args, needle):
+    p = _run(exe, *args)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("refgov-rt: error:") and needle in lines[0]
+
+
+def test_a_bad_bundle_is_one_line_exit_2(exe, bundles, tmp_path):
+    data = bytearray(bundles["scalar"].read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    bad = tmp_path / "bad.rgb"
+    bad.write_bytes(bytes(data))
+    p = _run(exe, "--design", str(bad), "--simulated")
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "design:" in lines[0], p.stderr
+    # Through refgov rt: the same one line, exit 2.
+    assert main(["rt", "--design", str(bad), "--seconds", "0.1"]) == 2
