@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -81,8 +82,8 @@ def test_refgov_rt_and_the_runner_write_the_same_report(exe, bundles, tmp_path):
     same values where the machine does not enter."""
     a, b = tmp_path / "python.json", tmp_path / "runner.json"
     common = ["--seconds", "0.3", "--spin-us", "20", "--fifo", "0", "--no-mlock"]
-    common += ["--dma-latency-us", "-1", "--no-pin"]
-    assert main(["rt", *common, "--python-seconds", "0", "--json", str(a)]) == 0
+    common += ["--dma-latency-us", "-1", "--no-pin", "--python-seconds", "0"]
+    assert main(["rt", *common, "--json", str(a)]) == 0
     assert main(["rt", *common, "--design", str(bundles["scalar"]), "--json", str(b)]) == 0
     ra, rb = json.loads(a.read_text()), json.loads(b.read_text())
     assert _keys(ra) - {"design"} == _keys(rb) - {k for k in _keys(rb) if k.startswith("design")}
@@ -104,9 +105,7 @@ def test_refgov_rt_and_the_runner_write_the_same_report(exe, bundles, tmp_path):
         assert ra["control"] == rb["control"]
 
 
-@pytest.mark.parametrize(
-    ("kind", "method"), [("scalar", "proposed2"), ("command", "command_rt")]
-)
+@pytest.mark.parametrize(("kind", "method"), [("scalar", "proposed2"), ("command", "command_rt")])
 def test_the_runner_makes_the_python_loops_decisions(exe, bundles, tmp_path, kind, method):
     """In simulated time (no machine in the figures) the runner's control summary equals the
     Python-driven loop's for the same design, stage and impulses, to the last bit."""
@@ -157,7 +156,9 @@ def test_faults_are_counted_and_survived(exe, bundles, tmp_path):
     r = json.loads(out.read_text())
     f = r["faults"]
     assert f["nonfinite"] == f["rejected_nonfinite"] > 0
-    assert f["glitches"] == f["rejected_jumps"] > 0
+    # Every glitch is rejected; with lost frames and overruns in the same run the gate may also
+    # reject a real sample whose prediction rests on a lost frame's zero velocity.
+    assert f["rejected_jumps"] >= f["glitches"] > 0
     assert f["lost_frames"] > 0
     assert f["injected_overruns"] == r["overruns"] > 0
     # Nothing lost: every period ran or was logged as skipped; the limit held.
@@ -167,14 +168,14 @@ def test_faults_are_counted_and_survived(exe, bundles, tmp_path):
 
 
 def test_python_run_counts_the_same_faults():
-    stage = StageParams.experiment()
-    from dataclasses import replace
-
-    stage = replace(stage, lost_frame_every=7, glitch_every=13, nonfinite_every=17)
+    stage = replace(
+        StageParams.experiment(), lost_frame_every=7, glitch_every=13, nonfinite_every=17
+    )
     res = run("proposed2", stage, duration=1.0, max_jump=2e-5, overrun_every=101)
     f = res.timing["faults"]
-    assert f["nonfinite"] == f["rejected_nonfinite"] == 1000 // 17
-    assert f["rejected_jumps"] == f["glitches"]
+    # Every 17th read (one read per executed cycle; the overruns skip periods).
+    assert f["nonfinite"] == f["rejected_nonfinite"] == res.timing["cycles"] // 17 > 0
+    assert f["rejected_jumps"] >= f["glitches"] > 0
     assert res.control["samples_above_limit"] == 0
     assert np.all(np.isfinite(res.trace["r"][res.trace["executed"] == 1]))
 
