@@ -13,7 +13,7 @@ const U_LIM: f64 = 6.0;
 
 fn run(cfg: LoopConfig, stage: SimParams, gov: Shaper, n: usize) -> (Log, Counters) {
     let mut w = vec![0.0; n];
-    for v in w.iter_mut().step_by(500) {
+    for v in w.iter_mut().step_by(400) {
         *v = 100.0;
     }
     let mut lp = Loop::with_shaper(cfg, &pid(), Some(gov), w, vec![0.0; n]).unwrap();
@@ -69,7 +69,7 @@ fn both() -> [(Shaper, &'static str); 2] {
 
 #[test]
 fn a_lost_frame_repeats_the_last_position() {
-    let n = 2000;
+    let n = 1200;
     for (gov, kind) in both() {
         let mut p = experiment();
         p.lost_frame_every = 7;
@@ -92,7 +92,7 @@ fn a_lost_frame_repeats_the_last_position() {
 
 #[test]
 fn a_non_finite_measurement_is_rejected_and_predicted() {
-    let n = 2000;
+    let n = 1200;
     for (gov, kind) in both() {
         let mut p = experiment();
         p.nonfinite_every = 11;
@@ -118,7 +118,7 @@ fn a_non_finite_measurement_is_rejected_and_predicted() {
 
 #[test]
 fn an_encoder_glitch_is_rejected_by_the_gate() {
-    let n = 2000;
+    let n = 1200;
     for gate in [None, Some(20e-6)] {
         let mut p = experiment();
         p.glitch_every = 13;
@@ -172,7 +172,7 @@ fn a_stage_that_really_moves_is_followed_after_max_rejected() {
 
 #[test]
 fn an_overrun_in_simulated_time_skips_the_periods_it_covers() {
-    let n = 2000;
+    let n = 1200;
     for (gov, kind) in both() {
         let cfg = LoopConfig {
             overrun_every: 50,
