@@ -44,8 +44,14 @@ if [ "$(id -u)" = 0 ]; then
     chmod 755 "$RTDIR"
     chown nobody "$RTDIR"
     export RTAPI_UID="$(id -u nobody)" RTAPI_FIFO_PATH="$RTDIR/rtapi_fifo"
+    trap 'rm -rf "$RTDIR"' EXIT
+    # rtapi_app loads the component (and reads the bundle) as that uid: OUTDIR may be private
+    # to root (pytest's tmp folders are 0700), so the component reads a copy it can reach.
+    install -m 644 "$OUT/governed.rgb" "$RTDIR/governed.rgb"
+    export REFGOV_BUNDLE="$RTDIR/governed.rgb"
+else
+    export REFGOV_BUNDLE="$OUT/governed.rgb"
 fi
-export REFGOV_BUNDLE="$OUT/governed.rgb"
 
 # 20 quiet periods before the impulse (stage.hal), then SECONDS_AFTER seconds.
 SAMPLES=$((20 + SECONDS_AFTER * 1000))
