@@ -28,6 +28,7 @@ use nalgebra::{DMatrix, DVector, RowDVector};
 
 use crate::error::{check_finite, Error};
 use crate::prediction::Prediction;
+use crate::real::Real;
 use crate::rows::{ConstraintRows, Interval};
 
 /// How `rbar`, the alpha = 0 end of the blend, is chosen.
@@ -100,14 +101,14 @@ pub enum Guarantee {
 
 /// The result of one governor step.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Decision {
+pub struct Decision<T = f64> {
     /// The reference to apply to the closed loop.
-    pub r: f64,
+    pub r: T,
     /// The blend factor; for a fallback the alpha the applied r corresponds to (may lie outside
     /// [0, 1]); 0 for invalid input. Always finite.
-    pub alpha: f64,
+    pub alpha: T,
     /// The unconstrained MPC reference (the held reference for invalid input).
-    pub r_opt: f64,
+    pub r_opt: T,
     /// What the step did.
     pub status: Status,
     /// What the applied reference guarantees.
@@ -152,7 +153,7 @@ impl Default for Options {
 
 /// What r guarantees given the full interval and the current sample's interval.
 #[inline]
-fn guarantee(set: &Interval, now: &Interval, r: f64) -> Guarantee {
+fn guarantee<T: Real>(set: &Interval<T>, now: &Interval<T>, r: T) -> Guarantee {
     if set.contains(r) {
         Guarantee::AllFuture
     } else if now.contains(r) {
@@ -164,14 +165,14 @@ fn guarantee(set: &Interval, now: &Interval, r: f64) -> Guarantee {
 
 /// `v` limited to `[lo, hi]` (callers ensure lo <= hi). Unlike `f64::clamp` this cannot panic.
 #[inline]
-fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
+fn clamp<T: Real>(v: T, lo: T, hi: T) -> T {
     v.max(lo).min(hi)
 }
 
 /// `r(alpha) = rbar + alpha (r_opt - rbar)`, exactly `r_opt` at alpha = 1.
 #[inline]
-fn blend(rbar: f64, r_opt: f64, alpha: f64) -> f64 {
-    if alpha == 1.0 {
+fn blend<T: Real>(rbar: T, r_opt: T, alpha: T) -> T {
+    if alpha == T::ONE {
         r_opt
     } else {
         rbar + alpha * (r_opt - rbar)
@@ -179,17 +180,22 @@ fn blend(rbar: f64, r_opt: f64, alpha: f64) -> f64 {
 }
 
 /// The reference governor: built once, then stepped every sample without allocating.
+///
+/// `Governor` (= `Governor<f64>`) steps in double precision; `Governor<f32>` runs the same
+/// step in single precision on certified rows ([`Governor::new_f32`], docs/precision.md).
 #[derive(Debug, Clone)]
-pub struct Governor {
-    prediction: Prediction,
-    rows: ConstraintRows,
+pub struct Governor<T = f64> {
+    prediction: Prediction<T>,
+    rows: ConstraintRows<T>,
     /// The current sample's (i = 0) rows, scanned only when the fallback needs them.
-    current: ConstraintRows,
+    current: ConstraintRows<T>,
     options: Options,
-    last_r: f64,
+    last_r: T,
+    /// Per-state bound on |x| the rows are certified for (f32); empty: only `T::INPUT_LIMIT`.
+    x_box: Vec<T>,
 }
 
-impl Governor {
+impl Governor<f64> {
     /// Builds the governor from the closed loop `x+ = A x + B r`, `y = C x` and the rows
     /// `h x + g r <= m` (`h`: rows x n). The first `options.current_rows` rows must be the
     /// i = 0 rows (the constraint on the current sample).
@@ -202,8 +208,26 @@ impl Governor {
         m: &DVector<f64>,
         options: Options,
     ) -> Result<Self, Error> {
-        let prediction = Prediction::new(a, b, c, options.horizon, options.weights.as_deref())?;
-        let rows = ConstraintRows::new(h, g, m)?;
+        Self::build(a, b, c, h, g, m, options, Vec::new())
+    }
+}
+
+impl<T: Real> Governor<T> {
+    /// The constructor of either precision: gains and rows computed in f64, stored in `T`.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn build(
+        a: &DMatrix<f64>,
+        b: &DVector<f64>,
+        c: &RowDVector<f64>,
+        h: &DMatrix<f64>,
+        g: &DVector<f64>,
+        m: &DVector<f64>,
+        options: Options,
+        x_box: Vec<T>,
+    ) -> Result<Self, Error> {
+        let prediction =
+            Prediction::build(a, b, c, options.horizon, options.weights.as_deref())?;
+        let rows = ConstraintRows::build(h, g, m)?;
         if rows.n() != prediction.n() && !rows.is_empty() {
             return Err(Error::Shape("h (columns)", prediction.n(), rows.n()));
         }
@@ -221,29 +245,44 @@ impl Governor {
         check_finite("r0", [&options.r0])?;
         let q = options.current_rows;
         let n = prediction.n();
-        let current = ConstraintRows::new(
+        let current = ConstraintRows::build(
             &DMatrix::from_fn(q, n, |i, j| h[(i, j)]),
             &DVector::from_fn(q, |i, _| g[i]),
             &DVector::from_fn(q, |i, _| m[i]),
         )?;
-        let last_r = options.r0;
+        let last_r = T::from_f64(options.r0);
+        if !(last_r.is_finite() && last_r.abs() <= T::INPUT_LIMIT) {
+            return Err(Error::NonFinite("r0 (out of range for the step's precision)"));
+        }
+        if !x_box.is_empty() && x_box.len() != n {
+            return Err(Error::Shape("x_box", n, x_box.len()));
+        }
+        if !x_box
+            .iter()
+            .all(|v| v.is_finite() && *v > T::ZERO && *v <= T::INPUT_LIMIT)
+        {
+            return Err(Error::Range("x_box", "every bound must be positive and finite"));
+        }
         Ok(Self {
             prediction,
             rows,
             current,
             options,
             last_r,
+            x_box,
         })
     }
 
     /// One governor step for the closed-loop state `x` and the original reference `r_star`.
     /// Never panics, never allocates, never returns a non-finite value.
-    pub fn step(&mut self, x: &[f64], r_star: f64) -> Decision {
+    /// For a `Governor<f32>` a state outside its certified box is invalid input too.
+    pub fn step(&mut self, x: &[T], r_star: T) -> Decision<T> {
         let valid = x.len() == self.prediction.n()
             && r_star.is_finite()
-            && r_star.abs() <= crate::INPUT_LIMIT
+            && r_star.abs() <= T::INPUT_LIMIT
             && x.iter()
-                .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT);
+                .all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT)
+            && (self.x_box.is_empty() || x.iter().zip(&self.x_box).all(|(v, b)| v.abs() <= *b));
         if !valid {
             return self.invalid();
         }
@@ -254,7 +293,7 @@ impl Governor {
             Target::RStar => r_star,
         };
         let rbar = match self.options.rbar {
-            RbarRule::Scaled(beta) => -beta * r_opt,
+            RbarRule::Scaled(beta) => -T::from_f64(beta) * r_opt,
             RbarRule::Previous => self.last_r,
         };
         let set = self.rows.scan(x);
@@ -263,24 +302,24 @@ impl Governor {
             AlphaRule::SignAware => self.sign_aware(x, &set, t, rbar, delta),
             AlphaRule::Literal => {
                 // min over rows of (bound - rbar) / delta; a zero denominator row is skipped.
-                let ratio = if delta > 0.0 {
+                let ratio = if delta > T::ZERO {
                     (set.min_bound - rbar) / delta
-                } else if delta < 0.0 {
+                } else if delta < T::ZERO {
                     (set.max_bound - rbar) / delta
                 } else {
-                    f64::INFINITY
+                    T::INFINITY
                 };
-                self.rule_result(x, &set, t, rbar, ratio.min(1.0))
+                self.rule_result(x, &set, t, rbar, ratio.min(T::ONE))
             }
             AlphaRule::PositiveOnly => {
-                let ratio = if delta > 0.0 {
+                let ratio = if delta > T::ZERO {
                     (set.hi - rbar) / delta
-                } else if delta < 0.0 {
+                } else if delta < T::ZERO {
                     (set.lo - rbar) / delta
                 } else {
-                    f64::INFINITY
+                    T::INFINITY
                 };
-                self.rule_result(x, &set, t, rbar, ratio.clamp(0.0, 1.0))
+                self.rule_result(x, &set, t, rbar, Real::clamp(ratio, T::ZERO, T::ONE))
             }
         };
         decision.r_opt = r_opt;
@@ -291,10 +330,10 @@ impl Governor {
         decision
     }
 
-    fn invalid(&self) -> Decision {
+    fn invalid(&self) -> Decision<T> {
         Decision {
             r: self.last_r,
-            alpha: 0.0,
+            alpha: T::ZERO,
             r_opt: self.last_r,
             status: Status::InvalidInput,
             guarantee: Guarantee::None,
@@ -305,12 +344,12 @@ impl Governor {
     /// Here and in `sign_aware`, `r_opt` is the blend's alpha = 1 end (see [`Target`]).
     fn rule_result(
         &self,
-        x: &[f64],
-        set: &Interval,
-        r_opt: f64,
-        rbar: f64,
-        alpha: f64,
-    ) -> Decision {
+        x: &[T],
+        set: &Interval<T>,
+        r_opt: T,
+        rbar: T,
+        alpha: T,
+    ) -> Decision<T> {
         let r = blend(rbar, r_opt, alpha);
         let guarantee = if set.contains(r) {
             Guarantee::AllFuture
@@ -331,19 +370,26 @@ impl Governor {
         }
     }
 
-    fn sign_aware(&self, x: &[f64], set: &Interval, r_opt: f64, rbar: f64, delta: f64) -> Decision {
+    fn sign_aware(
+        &self,
+        x: &[T],
+        set: &Interval<T>,
+        r_opt: T,
+        rbar: T,
+        delta: T,
+    ) -> Decision<T> {
         if set.nonempty() {
             // alpha range from lo <= rbar + alpha delta <= hi, intersected with [0, 1].
-            let (a_lo, a_hi) = if delta > 0.0 {
+            let (a_lo, a_hi) = if delta > T::ZERO {
                 ((set.lo - rbar) / delta, (set.hi - rbar) / delta)
-            } else if delta < 0.0 {
+            } else if delta < T::ZERO {
                 ((set.hi - rbar) / delta, (set.lo - rbar) / delta)
             } else if set.contains(rbar) {
-                (f64::NEG_INFINITY, f64::INFINITY)
+                (T::NEG_INFINITY, T::INFINITY)
             } else {
-                (f64::INFINITY, f64::NEG_INFINITY)
+                (T::INFINITY, T::NEG_INFINITY)
             };
-            let (a_lo, a_hi) = (a_lo.max(0.0), a_hi.min(1.0));
+            let (a_lo, a_hi) = (a_lo.max(T::ZERO), a_hi.min(T::ONE));
             if a_lo <= a_hi {
                 // Clamping guards the last rounding of the blend; it moves r by ulps at most.
                 let r = clamp(blend(rbar, r_opt, a_hi), set.lo, set.hi);
@@ -364,14 +410,14 @@ impl Governor {
             Fallback::Nearest | Fallback::Hold => self.last_r,
             Fallback::Rbar => rbar,
         };
-        let alpha = if delta != 0.0 {
+        let alpha = if delta != T::ZERO {
             (r - rbar) / delta
         } else {
-            0.0
+            T::ZERO
         };
         Decision {
             r,
-            alpha: if alpha.is_finite() { alpha } else { 0.0 },
+            alpha: if alpha.is_finite() { alpha } else { T::ZERO },
             r_opt,
             status: Status::Fallback,
             guarantee: guarantee(set, &now, r),
@@ -379,28 +425,35 @@ impl Governor {
     }
 
     /// The unconstrained MPC reference only (`None` for a bad state).
-    pub fn r_opt(&self, x: &[f64], r_star: f64) -> Option<f64> {
+    pub fn r_opt(&self, x: &[T], r_star: T) -> Option<T> {
         (x.len() == self.n() && x.iter().chain([&r_star]).all(|v| v.is_finite()))
             .then(|| self.prediction.r_opt(x, r_star))
     }
 
     /// The admissible interval of constant references at x (`None` for a bad state).
-    pub fn interval(&self, x: &[f64]) -> Option<Interval> {
+    pub fn interval(&self, x: &[T]) -> Option<Interval<T>> {
         (x.len() == self.n()
             && x.iter()
-                .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT))
+                .all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT))
         .then(|| self.rows.scan(x))
     }
 
     /// Forgets the past: the held reference becomes `r0` (must be finite).
-    pub fn reset(&mut self, r0: f64) -> Result<(), Error> {
-        check_finite("r0", [&r0])?;
+    pub fn reset(&mut self, r0: T) -> Result<(), Error> {
+        if !(r0.is_finite() && r0.abs() <= T::INPUT_LIMIT) {
+            return Err(Error::NonFinite("r0"));
+        }
         self.last_r = r0;
         Ok(())
     }
 
+    /// The per-state bound on |x| (empty: none beyond `T::INPUT_LIMIT`).
+    pub fn state_box(&self) -> &[T] {
+        &self.x_box
+    }
+
     /// The last applied reference.
-    pub fn last_reference(&self) -> f64 {
+    pub fn last_reference(&self) -> T {
         self.last_r
     }
 
@@ -410,12 +463,12 @@ impl Governor {
     }
 
     /// Number of admissible-set rows.
-    pub fn rows(&self) -> &ConstraintRows {
+    pub fn rows(&self) -> &ConstraintRows<T> {
         &self.rows
     }
 
     /// The prediction gains.
-    pub fn prediction(&self) -> &Prediction {
+    pub fn prediction(&self) -> &Prediction<T> {
         &self.prediction
     }
 

@@ -42,7 +42,9 @@ pub mod bundle;
 pub mod command;
 pub mod error;
 pub mod governor;
+pub mod precision;
 pub mod prediction;
+pub mod real;
 pub mod rows;
 pub mod sim;
 
@@ -50,7 +52,9 @@ pub use error::Error;
 pub use governor::{
     AlphaRule, Decision, Fallback, Governor, Guarantee, Options, RbarRule, Status, Target,
 };
+pub use precision::{certify_f32, CertifiedRows};
 pub use prediction::Prediction;
+pub use real::Real;
 pub use rows::{ConstraintRows, Interval};
 pub use sim::{simulate, Controller, Plant, SimOptions, Trace};
 

@@ -10,19 +10,34 @@ use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector, RowDVector};
 
 use crate::error::{check_finite, Error};
+use crate::real::Real;
 
 /// Precomputed gains of the closed-form MPC reference `r_opt = a r* - k . x`.
 #[derive(Debug, Clone)]
-pub struct Prediction {
-    k: Vec<f64>,
-    a: f64,
+pub struct Prediction<T = f64> {
+    k: Vec<T>,
+    a: T,
     horizon: usize,
 }
 
-impl Prediction {
+impl Prediction<f64> {
     /// Builds the gains from the closed loop `x+ = A x + B r`, `y = C x`, horizon `i >= 1` and
     /// weights `w_1..w_i` (nonnegative, `None` = all ones as in eq. (10)).
     pub fn new(
+        a: &DMatrix<f64>,
+        b: &DVector<f64>,
+        c: &RowDVector<f64>,
+        horizon: usize,
+        weights: Option<&[f64]>,
+    ) -> Result<Self, Error> {
+        Self::build(a, b, c, horizon, weights)
+    }
+}
+
+impl<T: Real> Prediction<T> {
+    /// [`Prediction::new`] in either precision: the gains are computed in f64 and rounded to
+    /// `T` (exact for f64); a gain that does not fit `T` is an error.
+    pub fn build(
         a: &DMatrix<f64>,
         b: &DVector<f64>,
         c: &RowDVector<f64>,
@@ -85,6 +100,16 @@ impl Prediction {
             "prediction gains (a, b, c badly scaled)",
             k.iter().chain([&a_gain]),
         )?;
+        let (k, a_gain): (Vec<T>, T) = (k.iter().map(|&v| T::from_f64(v)).collect(), T::from_f64(a_gain));
+        if !k
+            .iter()
+            .chain([&a_gain])
+            .all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT)
+        {
+            return Err(Error::NonFinite(
+                "prediction gains (out of range for the step's precision)",
+            ));
+        }
         Ok(Self {
             k,
             a: a_gain,
@@ -94,8 +119,8 @@ impl Prediction {
 
     /// `r_opt = a r* - k . x`; `x.len()` must equal [`Self::n`] (checked by the caller).
     #[inline]
-    pub fn r_opt(&self, x: &[f64], r_star: f64) -> f64 {
-        let kx: f64 = self.k.iter().zip(x).map(|(k, x)| k * x).sum();
+    pub fn r_opt(&self, x: &[T], r_star: T) -> T {
+        let kx: T = self.k.iter().zip(x).map(|(&k, &x)| k * x).sum();
         self.a * r_star - kx
     }
 
@@ -110,12 +135,12 @@ impl Prediction {
     }
 
     /// The state gain k of `r_opt = a r* - k . x`.
-    pub fn state_gain(&self) -> &[f64] {
+    pub fn state_gain(&self) -> &[T] {
         &self.k
     }
 
     /// The reference gain a of `r_opt = a r* - k . x`.
-    pub fn reference_gain(&self) -> f64 {
+    pub fn reference_gain(&self) -> T {
         self.a
     }
 }

@@ -21,18 +21,19 @@ use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{check_finite, Error};
+use crate::real::Real;
 
 /// Rows per block of the scan layout.
 pub const BLOCK: usize = 8;
 
 /// One group of rows in block layout: the slacks `m' - h' x` are what the scan reduces.
 #[derive(Debug, Clone, Default)]
-struct Group {
-    data: Vec<f64>,
+struct Group<T> {
+    data: Vec<T>,
 }
 
-impl Group {
-    fn new(n: usize, rows: &[(Vec<f64>, f64)]) -> Self {
+impl<T: Real> Group<T> {
+    fn new(n: usize, rows: &[(Vec<T>, T)]) -> Self {
         let blocks = rows.len().div_ceil(BLOCK);
         let mut data = Vec::with_capacity(blocks * (n + 1) * BLOCK);
         for b in 0..blocks {
@@ -47,10 +48,10 @@ impl Group {
 
     /// `(min, max)` over the group's rows of the slack `m' - h' x`; `(inf, -inf)` when empty.
     #[inline]
-    fn slack_range(&self, n: usize, x: &[f64]) -> (f64, f64) {
+    fn slack_range(&self, n: usize, x: &[T]) -> (T, T) {
         // Most sets have no g = 0 rows: skip the empty group's folds.
         if self.data.is_empty() {
-            return (f64::INFINITY, f64::NEG_INFINITY);
+            return (T::INFINITY, T::NEG_INFINITY);
         }
         let (mn, mx) = slack_kernel(&self.data, n, x);
         (fold_min(&mn), fold_max(&mx))
@@ -59,7 +60,7 @@ impl Group {
     /// The benchmark floor: `h' x` for every row and nothing else (the minimum is returned so
     /// the work cannot be optimized away).
     #[inline]
-    fn floor(&self, n: usize, x: &[f64]) -> f64 {
+    fn floor(&self, n: usize, x: &[T]) -> T {
         fold_min(&floor_kernel(&self.data, n, 1, x))
     }
 }
@@ -72,20 +73,20 @@ impl Group {
 /// so an entry may be +0 in one row and +0 rather than -0 in the other: only the sign of an
 /// exactly zero slack could differ, and min/max never specified which zero they return).
 #[derive(Debug, Clone, Default)]
-struct PairGroup {
-    data: Vec<f64>,
+struct PairGroup<T> {
+    data: Vec<T>,
 }
 
-impl PairGroup {
+impl<T: Real> PairGroup<T> {
     /// Pairs `pos[k]` with `neg[k]` if every such pair is an exact negation; `None` otherwise
     /// (then the rows stay in separate groups).
-    fn new(n: usize, pos: &[(Vec<f64>, f64)], neg: &[(Vec<f64>, f64)]) -> Option<Self> {
+    fn new(n: usize, pos: &[(Vec<T>, T)], neg: &[(Vec<T>, T)]) -> Option<Self> {
         let paired = !pos.is_empty()
             && pos.len() == neg.len()
             && pos
                 .iter()
                 .zip(neg)
-                .all(|(p, q)| p.0.iter().zip(&q.0).all(|(a, b)| -a == *b));
+                .all(|(p, q)| p.0.iter().zip(&q.0).all(|(&a, &b)| -a == b));
         if !paired {
             return None;
         }
@@ -105,37 +106,37 @@ impl PairGroup {
 
     /// `((min, max) of the g > 0 slacks, (min, max) of the g < 0 slacks)`.
     #[inline]
-    fn slack_ranges(&self, n: usize, x: &[f64]) -> ((f64, f64), (f64, f64)) {
+    fn slack_ranges(&self, n: usize, x: &[T]) -> ((T, T), (T, T)) {
         let (pmn, pmx, nmn, nmx) = pair_kernel(&self.data, n, x);
         ((pmn, pmx), (nmn, nmx))
     }
 
     /// The floor on this layout: `h' x` once per pair (the product both rows share).
     #[inline]
-    fn floor(&self, n: usize, x: &[f64]) -> f64 {
+    fn floor(&self, n: usize, x: &[T]) -> T {
         fold_min(&floor_kernel(&self.data, n, 2, x))
     }
 }
 
 #[inline]
-fn fold_min(v: &[f64; BLOCK]) -> f64 {
-    v.iter().fold(f64::INFINITY, |a, &b| a.min(b))
+fn fold_min<T: Real>(v: &[T; BLOCK]) -> T {
+    v.iter().fold(T::INFINITY, |a, &b| a.min(b))
 }
 
 #[inline]
-fn fold_max(v: &[f64; BLOCK]) -> f64 {
-    v.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b))
+fn fold_max<T: Real>(v: &[T; BLOCK]) -> T {
+    v.iter().fold(T::NEG_INFINITY, |a, &b| a.max(b))
 }
 
 /// Per-lane `(min, max)` of `m' - h' x` over the blocks of a [`Group`].
 #[inline]
-fn slack_kernel(data: &[f64], n: usize, x: &[f64]) -> ([f64; BLOCK], [f64; BLOCK]) {
+fn slack_kernel<T: Real>(data: &[T], n: usize, x: &[T]) -> ([T; BLOCK], [T; BLOCK]) {
     let x = &x[..n];
-    let mut mn = [f64::INFINITY; BLOCK];
-    let mut mx = [f64::NEG_INFINITY; BLOCK];
+    let mut mn = [T::INFINITY; BLOCK];
+    let mut mx = [T::NEG_INFINITY; BLOCK];
     for block in data.chunks_exact((n + 1) * BLOCK) {
         let (h, m) = block.split_at(n * BLOCK);
-        let mut acc = [0.0; BLOCK];
+        let mut acc = [T::ZERO; BLOCK];
         acc.copy_from_slice(m);
         for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
             for t in 0..BLOCK {
@@ -156,7 +157,7 @@ fn slack_kernel(data: &[f64], n: usize, x: &[f64]) -> ([f64; BLOCK], [f64; BLOCK
 const LANES: usize = 2;
 
 #[inline(always)]
-fn lt(a: f64, b: f64) -> f64 {
+fn lt<T: Real>(a: T, b: T) -> T {
     if a < b {
         a
     } else {
@@ -165,7 +166,7 @@ fn lt(a: f64, b: f64) -> f64 {
 }
 
 #[inline(always)]
-fn gt(a: f64, b: f64) -> f64 {
+fn gt<T: Real>(a: T, b: T) -> T {
     if a > b {
         a
     } else {
@@ -177,13 +178,13 @@ fn gt(a: f64, b: f64) -> f64 {
 /// Small state dimensions (the usual stage + PID loops) get a copy with the state loop unrolled
 /// at compile time, which removes the per-block loop overhead of the general version.
 #[inline]
-fn pair_kernel(data: &[f64], n: usize, x: &[f64]) -> (f64, f64, f64, f64) {
+fn pair_kernel<T: Real>(data: &[T], n: usize, x: &[T]) -> (T, T, T, T) {
     macro_rules! fixed {
         ($($k:literal)*) => {
             match n {
                 $($k => {
-                    if let Ok(x) = <&[f64; $k]>::try_from(&x[..n]) {
-                        return pair_kernel_fixed::<$k>(data, x);
+                    if let Ok(x) = <&[T; $k]>::try_from(&x[..n]) {
+                        return pair_kernel_fixed::<T, $k>(data, x);
                     }
                 })*
                 _ => {}
@@ -195,14 +196,14 @@ fn pair_kernel(data: &[f64], n: usize, x: &[f64]) -> (f64, f64, f64, f64) {
 }
 
 #[inline(always)]
-fn pair_kernel_fixed<const N: usize>(data: &[f64], x: &[f64; N]) -> (f64, f64, f64, f64) {
-    let mut pmn = [f64::INFINITY; LANES];
-    let mut pmx = [f64::NEG_INFINITY; LANES];
-    let mut nmn = [f64::INFINITY; LANES];
-    let mut nmx = [f64::NEG_INFINITY; LANES];
+fn pair_kernel_fixed<T: Real, const N: usize>(data: &[T], x: &[T; N]) -> (T, T, T, T) {
+    let mut pmn = [T::INFINITY; LANES];
+    let mut pmx = [T::NEG_INFINITY; LANES];
+    let mut nmn = [T::INFINITY; LANES];
+    let mut nmx = [T::NEG_INFINITY; LANES];
     for block in data.chunks_exact((N + 2) * BLOCK) {
-        let mut ap = [0.0; BLOCK];
-        let mut an = [0.0; BLOCK];
+        let mut ap = [T::ZERO; BLOCK];
+        let mut an = [T::ZERO; BLOCK];
         ap.copy_from_slice(&block[N * BLOCK..(N + 1) * BLOCK]);
         an.copy_from_slice(&block[(N + 1) * BLOCK..(N + 2) * BLOCK]);
         for (j, &xj) in x.iter().enumerate() {
@@ -230,17 +231,17 @@ fn pair_kernel_fixed<const N: usize>(data: &[f64], x: &[f64; N]) -> (f64, f64, f
 }
 
 #[inline]
-fn pair_kernel_dyn(data: &[f64], n: usize, x: &[f64]) -> (f64, f64, f64, f64) {
+fn pair_kernel_dyn<T: Real>(data: &[T], n: usize, x: &[T]) -> (T, T, T, T) {
     let x = &x[..n];
-    let mut pmn = [f64::INFINITY; LANES];
-    let mut pmx = [f64::NEG_INFINITY; LANES];
-    let mut nmn = [f64::INFINITY; LANES];
-    let mut nmx = [f64::NEG_INFINITY; LANES];
+    let mut pmn = [T::INFINITY; LANES];
+    let mut pmx = [T::NEG_INFINITY; LANES];
+    let mut nmn = [T::INFINITY; LANES];
+    let mut nmx = [T::NEG_INFINITY; LANES];
     for block in data.chunks_exact((n + 2) * BLOCK) {
         let (h, m) = block.split_at(n * BLOCK);
         let (mp, mneg) = m.split_at(BLOCK);
-        let mut ap = [0.0; BLOCK];
-        let mut an = [0.0; BLOCK];
+        let mut ap = [T::ZERO; BLOCK];
+        let mut an = [T::ZERO; BLOCK];
         ap.copy_from_slice(mp);
         an.copy_from_slice(mneg);
         for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
@@ -268,11 +269,11 @@ fn pair_kernel_dyn(data: &[f64], n: usize, x: &[f64]) -> (f64, f64, f64, f64) {
 
 /// Per-lane minimum of `h' x` over blocks of `n` h-columns followed by `extra` m-columns.
 #[inline]
-fn floor_kernel(data: &[f64], n: usize, extra: usize, x: &[f64]) -> [f64; BLOCK] {
+fn floor_kernel<T: Real>(data: &[T], n: usize, extra: usize, x: &[T]) -> [T; BLOCK] {
     let x = &x[..n];
-    let mut mn = [f64::INFINITY; BLOCK];
+    let mut mn = [T::INFINITY; BLOCK];
     for block in data.chunks_exact((n + extra) * BLOCK) {
-        let mut acc = [0.0; BLOCK];
+        let mut acc = [T::ZERO; BLOCK];
         for (hj, &xj) in block[..n * BLOCK].chunks_exact(BLOCK).zip(x) {
             for t in 0..BLOCK {
                 acc[t] += hj[t] * xj;
@@ -287,20 +288,20 @@ fn floor_kernel(data: &[f64], n: usize, extra: usize, x: &[f64]) -> [f64; BLOCK]
 
 /// What one pass over the rows says about the state x.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Interval {
+pub struct Interval<T = f64> {
     /// Largest lower bound on r (from the rows with `g < 0`); `-inf` if none.
-    pub lo: f64,
+    pub lo: T,
     /// Smallest upper bound on r (from the rows with `g > 0`); `inf` if none.
-    pub hi: f64,
+    pub hi: T,
     /// Smallest of the per-row bounds `(m - h x)/g` over all rows with `g != 0`.
-    pub min_bound: f64,
+    pub min_bound: T,
     /// Largest of the per-row bounds `(m - h x)/g` over all rows with `g != 0`.
-    pub max_bound: f64,
+    pub max_bound: T,
     /// Whether every `g = 0` row holds (`h x <= m`).
     pub fixed_ok: bool,
 }
 
-impl Interval {
+impl<T: Real> Interval<T> {
     /// Whether some constant reference keeps every row: `R(x)` is nonempty.
     #[inline]
     pub fn nonempty(&self) -> bool {
@@ -309,30 +310,40 @@ impl Interval {
 
     /// Whether the reference r keeps every row.
     #[inline]
-    pub fn contains(&self, r: f64) -> bool {
+    pub fn contains(&self, r: T) -> bool {
         self.fixed_ok && self.lo <= r && r <= self.hi
     }
 }
 
 /// The admissible-set rows, validated and laid out for the scan.
 #[derive(Debug, Clone)]
-pub struct ConstraintRows {
+pub struct ConstraintRows<T = f64> {
     n: usize,
     rows: usize,
     /// Exact (g > 0, g < 0) pairs, normalized; when present, `pos` and `neg` are empty.
-    pair: Option<PairGroup>,
+    pair: Option<PairGroup<T>>,
     /// Rows with g > 0, normalized by g: slack = upper bound on r.
-    pos: Group,
+    pos: Group<T>,
     /// Rows with g < 0, normalized by |g|: slack = minus a lower bound on r.
-    neg: Group,
+    neg: Group<T>,
     /// Rows with g = 0, unnormalized: slack must be >= 0.
-    fixed: Group,
+    fixed: Group<T>,
 }
 
-impl ConstraintRows {
+impl ConstraintRows<f64> {
     /// Builds the layout from `h` (rows x n), `g` (rows) and `m` (rows). Zero rows are allowed
     /// (an unconstrained governor). Errors name the argument and, for bad rows, the row index.
     pub fn new(h: &DMatrix<f64>, g: &DVector<f64>, m: &DVector<f64>) -> Result<Self, Error> {
+        Self::build(h, g, m)
+    }
+}
+
+impl<T: Real> ConstraintRows<T> {
+    /// [`ConstraintRows::new`] in either precision: the rows are normalized in f64 and the
+    /// normalized rows rounded to `T` (exact for f64, and for f32 rows whose `|g|` is 1 and
+    /// whose entries are f32 values, which is how certified f32 rows are given, see
+    /// [`crate::precision`]). A normalized entry that does not fit `T` is an error.
+    pub fn build(h: &DMatrix<f64>, g: &DVector<f64>, m: &DVector<f64>) -> Result<Self, Error> {
         let (rows, n) = h.shape();
         if g.len() != rows {
             return Err(Error::Shape("g", rows, g.len()));
@@ -356,6 +367,14 @@ impl ConstraintRows {
                 "h/|g| (a row with tiny g; drop it or scale it)",
                 hl.iter().chain([&ml]),
             )?;
+            let (hl, ml): (Vec<T>, T) = (hl.iter().map(|&v| T::from_f64(v)).collect(), T::from_f64(ml));
+            if !hl
+                .iter()
+                .chain([&ml])
+                .all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT)
+            {
+                return Err(Error::NonFinite("h/|g| (out of range for the step's precision)"));
+            }
             match gl {
                 v if v > 0.0 => pos.push((hl, ml)),
                 v if v < 0.0 => neg.push((hl, ml)),
@@ -394,7 +413,7 @@ impl ConstraintRows {
 
     /// One pass over all rows for the state x (`x.len() == n`, checked by the caller).
     #[inline]
-    pub fn scan(&self, x: &[f64]) -> Interval {
+    pub fn scan(&self, x: &[T]) -> Interval<T> {
         let ((pos_min, pos_max), (neg_min, neg_max)) = match &self.pair {
             Some(pair) => pair.slack_ranges(self.n, x),
             None => (
@@ -410,18 +429,18 @@ impl ConstraintRows {
             hi: pos_min,
             min_bound: pos_min.min(neg_bound_min),
             max_bound: pos_max.max(lo),
-            fixed_ok: fixed_min >= 0.0,
+            fixed_ok: fixed_min >= T::ZERO,
         }
     }
 
     /// The benchmark floor on the same rows and layout: only `h x` for every stored row (once
     /// per exact +- pair, since one product serves both rows of a pair).
     #[inline]
-    pub fn floor(&self, x: &[f64]) -> f64 {
+    pub fn floor(&self, x: &[T]) -> T {
         let pair = self
             .pair
             .as_ref()
-            .map_or(f64::INFINITY, |p| p.floor(self.n, x));
+            .map_or(T::INFINITY, |p| p.floor(self.n, x));
         self.pos
             .floor(self.n, x)
             .min(pair)
