@@ -225,8 +225,7 @@ impl<T: Real> Governor<T> {
         options: Options,
         x_box: Vec<T>,
     ) -> Result<Self, Error> {
-        let prediction =
-            Prediction::build(a, b, c, options.horizon, options.weights.as_deref())?;
+        let prediction = Prediction::build(a, b, c, options.horizon, options.weights.as_deref())?;
         let rows = ConstraintRows::build(h, g, m)?;
         if rows.n() != prediction.n() && !rows.is_empty() {
             return Err(Error::Shape("h (columns)", prediction.n(), rows.n()));
@@ -252,7 +251,9 @@ impl<T: Real> Governor<T> {
         )?;
         let last_r = T::from_f64(options.r0);
         if !(last_r.is_finite() && last_r.abs() <= T::INPUT_LIMIT) {
-            return Err(Error::NonFinite("r0 (out of range for the step's precision)"));
+            return Err(Error::NonFinite(
+                "r0 (out of range for the step's precision)",
+            ));
         }
         if !x_box.is_empty() && x_box.len() != n {
             return Err(Error::Shape("x_box", n, x_box.len()));
@@ -261,7 +262,10 @@ impl<T: Real> Governor<T> {
             .iter()
             .all(|v| v.is_finite() && *v > T::ZERO && *v <= T::INPUT_LIMIT)
         {
-            return Err(Error::Range("x_box", "every bound must be positive and finite"));
+            return Err(Error::Range(
+                "x_box",
+                "every bound must be positive and finite",
+            ));
         }
         Ok(Self {
             prediction,
@@ -280,8 +284,7 @@ impl<T: Real> Governor<T> {
         let valid = x.len() == self.prediction.n()
             && r_star.is_finite()
             && r_star.abs() <= T::INPUT_LIMIT
-            && x.iter()
-                .all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT)
+            && x.iter().all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT)
             && (self.x_box.is_empty() || x.iter().zip(&self.x_box).all(|(v, b)| v.abs() <= *b));
         if !valid {
             return self.invalid();
@@ -370,14 +373,7 @@ impl<T: Real> Governor<T> {
         }
     }
 
-    fn sign_aware(
-        &self,
-        x: &[T],
-        set: &Interval<T>,
-        r_opt: T,
-        rbar: T,
-        delta: T,
-    ) -> Decision<T> {
+    fn sign_aware(&self, x: &[T], set: &Interval<T>, r_opt: T, rbar: T, delta: T) -> Decision<T> {
         if set.nonempty() {
             // alpha range from lo <= rbar + alpha delta <= hi, intersected with [0, 1].
             let (a_lo, a_hi) = if delta > T::ZERO {
@@ -432,10 +428,8 @@ impl<T: Real> Governor<T> {
 
     /// The admissible interval of constant references at x (`None` for a bad state).
     pub fn interval(&self, x: &[T]) -> Option<Interval<T>> {
-        (x.len() == self.n()
-            && x.iter()
-                .all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT))
-        .then(|| self.rows.scan(x))
+        (x.len() == self.n() && x.iter().all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT))
+            .then(|| self.rows.scan(x))
     }
 
     /// Forgets the past: the held reference becomes `r0` (must be finite).

@@ -80,11 +80,26 @@ fn gamma32(k: usize) -> f64 {
     ku / (1.0 - ku)
 }
 
+/// The next f32 after the finite `r` towards +inf (`up`) or -inf (`f32::next_up` needs 1.86).
+fn f32_step(r: f32, up: bool) -> f32 {
+    if r == 0.0 {
+        let tiny = f32::from_bits(1);
+        return if up { tiny } else { -tiny };
+    }
+    let bits = r.to_bits();
+    // Away from zero increments the magnitude bits, towards zero decrements them.
+    if (r > 0.0) == up {
+        f32::from_bits(bits + 1)
+    } else {
+        f32::from_bits(bits - 1)
+    }
+}
+
 /// The smallest f32 >= v (v finite, in f32 range).
 fn f32_up(v: f64) -> f32 {
     let r = v as f32;
     if (r as f64) < v {
-        r.next_up()
+        f32_step(r, true)
     } else {
         r
     }
@@ -94,7 +109,7 @@ fn f32_up(v: f64) -> f32 {
 fn f32_down(v: f64) -> f32 {
     let r = v as f32;
     if (r as f64) > v {
-        r.next_down()
+        f32_step(r, false)
     } else {
         r
     }
@@ -229,7 +244,11 @@ impl Governor<f32> {
             || rows.m.len() != rows.len()
             || rows.x_box.len() != rows.n
         {
-            return Err(Error::Shape("certified rows", rows.len() * rows.n, rows.h.len()));
+            return Err(Error::Shape(
+                "certified rows",
+                rows.len() * rows.n,
+                rows.h.len(),
+            ));
         }
         if !rows.g.iter().all(|&v| v == 1.0 || v == -1.0 || v == 0.0) {
             return Err(Error::Range("certified rows", "g must be +1, -1 or 0"));
@@ -258,6 +277,9 @@ mod tests {
         assert!(f32_up(v) as f64 >= v && f32_down(v) as f64 <= v);
         assert_eq!(f32_up(0.5), 0.5);
         assert_eq!(f32_down(0.5), 0.5);
-        assert!(f32_up(v).next_down() as f64 <= v);
+        assert!((f32_step(f32_up(v), false) as f64) < v);
+        assert!((f32_step(f32_down(v), true) as f64) > v);
+        assert!((f32_down(-v) as f64) <= -v && (f32_step(f32_down(-v), true) as f64) > -v);
+        assert_eq!(f32_step(0.0, true), f32::from_bits(1));
     }
 }

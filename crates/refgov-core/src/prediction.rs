@@ -100,7 +100,10 @@ impl<T: Real> Prediction<T> {
             "prediction gains (a, b, c badly scaled)",
             k.iter().chain([&a_gain]),
         )?;
-        let (k, a_gain): (Vec<T>, T) = (k.iter().map(|&v| T::from_f64(v)).collect(), T::from_f64(a_gain));
+        let (k, a_gain): (Vec<T>, T) = (
+            k.iter().map(|&v| T::from_f64(v)).collect(),
+            T::from_f64(a_gain),
+        );
         if !k
             .iter()
             .chain([&a_gain])

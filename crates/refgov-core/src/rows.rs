@@ -367,13 +367,18 @@ impl<T: Real> ConstraintRows<T> {
                 "h/|g| (a row with tiny g; drop it or scale it)",
                 hl.iter().chain([&ml]),
             )?;
-            let (hl, ml): (Vec<T>, T) = (hl.iter().map(|&v| T::from_f64(v)).collect(), T::from_f64(ml));
+            let (hl, ml): (Vec<T>, T) = (
+                hl.iter().map(|&v| T::from_f64(v)).collect(),
+                T::from_f64(ml),
+            );
             if !hl
                 .iter()
                 .chain([&ml])
                 .all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT)
             {
-                return Err(Error::NonFinite("h/|g| (out of range for the step's precision)"));
+                return Err(Error::NonFinite(
+                    "h/|g| (out of range for the step's precision)",
+                ));
             }
             match gl {
                 v if v > 0.0 => pos.push((hl, ml)),

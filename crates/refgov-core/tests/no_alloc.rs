@@ -52,8 +52,8 @@ fn f32_step_never_allocates() {
     states.push(vec![f32::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0]);
     states.push(vec![0.0; 5]);
     for options in common::all_options() {
-        let mut gov = refgov_core::Governor::new_f32(&sys.a, &sys.b, &sys.c, &rows, options)
-            .unwrap();
+        let mut gov =
+            refgov_core::Governor::new_f32(&sys.a, &sys.b, &sys.c, &rows, options).unwrap();
         let before = allocations();
         let mut sink = 0.0f32;
         for (k, x) in states.iter().enumerate() {
@@ -62,7 +62,12 @@ fn f32_step_never_allocates() {
         }
         let after = allocations();
         assert!(sink.is_finite());
-        assert_eq!(after - before, 0, "f32 step allocated {} times", after - before);
+        assert_eq!(
+            after - before,
+            0,
+            "f32 step allocated {} times",
+            after - before
+        );
     }
 }
 

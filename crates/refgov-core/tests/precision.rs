@@ -3,9 +3,7 @@
 mod common;
 
 use nalgebra::DMatrix;
-use refgov_core::{
-    certify_f32, Decision, Error, Governor, Guarantee, Options, RbarRule, Status,
-};
+use refgov_core::{certify_f32, Decision, Error, Governor, Guarantee, Options, RbarRule, Status};
 
 /// Exact-enough f64 slack of row l at x (error ~1e-16 relative, far below the f32 margins).
 fn slack64(sys: &common::System, l: usize, x: &[f64], r: f64) -> f64 {
@@ -15,7 +13,9 @@ fn slack64(sys: &common::System, l: usize, x: &[f64], r: f64) -> f64 {
 
 /// A tolerance for the f64 evaluation of `slack64` itself.
 fn tol64(sys: &common::System, l: usize, x: &[f64], r: f64) -> f64 {
-    let s: f64 = (0..x.len()).map(|j| (sys.h[(l, j)] * x[j]).abs()).sum::<f64>()
+    let s: f64 = (0..x.len())
+        .map(|j| (sys.h[(l, j)] * x[j]).abs())
+        .sum::<f64>()
         + (sys.g[l] * r).abs()
         + sys.m[l].abs();
     1e-14 * s
@@ -36,7 +36,10 @@ fn certified_rows_are_normalized_tightened_and_paired() {
         // Tightened, by a margin that is small against the limit but not zero.
         let tight = rows.m[l] as f64 * s;
         assert!(tight < sys.m[l], "row {l}");
-        assert!(rows.margin[l] > 0.0 && rows.margin[l] < 1e-3 * sys.m[l], "row {l}");
+        assert!(
+            rows.margin[l] > 0.0 && rows.margin[l] < 1e-3 * sys.m[l],
+            "row {l}"
+        );
         assert_eq!(rows.margin[l], sys.m[l] - tight);
         for j in 0..4 {
             let hn = sys.h[(l, j)] / s;
@@ -108,10 +111,16 @@ fn f32_decisions_keep_the_f64_rows_at_the_true_state() {
                 }
                 for l in 0..checked {
                     let s = slack64(&sys, l, &x, r);
-                    assert!(s >= -tol64(&sys, l, &x, r), "seed {seed} row {l} slack {s:e}");
+                    assert!(
+                        s >= -tol64(&sys, l, &x, r),
+                        "seed {seed} row {l} slack {s:e}"
+                    );
                 }
             }
-            assert!(admissible > 100 && fallback > 100, "{admissible} {fallback}");
+            assert!(
+                admissible > 100 && fallback > 100,
+                "{admissible} {fallback}"
+            );
         }
     }
 }
@@ -129,8 +138,8 @@ fn f32_scan_is_the_direct_f32_formula_bit_for_bit() {
         let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
         for l in 0..rows.len() {
             let mut acc = rows.m[l];
-            for j in 0..5 {
-                acc -= rows.h[l * 5 + j] * x[j];
+            for (hj, xj) in rows.h[l * 5..(l + 1) * 5].iter().zip(&x) {
+                acc -= hj * xj;
             }
             if rows.g[l] > 0.0 {
                 hi = hi.min(acc);
@@ -170,7 +179,10 @@ fn f32_step_tracks_the_f64_step() {
         if d64.status == d32.status {
             same_status += 1;
             let scale = d64.r.abs().max(d64.r_opt.abs()).max(1e-3);
-            assert!((d64.r - d32.r as f64).abs() <= 1e-4 * scale, "{d64:?} {d32:?}");
+            assert!(
+                (d64.r - d32.r as f64).abs() <= 1e-4 * scale,
+                "{d64:?} {d32:?}"
+            );
         }
         g64.reset(d32.r as f64).unwrap();
     }
@@ -199,9 +211,10 @@ fn invalid_input_holds_the_last_reference_in_f32() {
     held(gov.step(&[0.0, 0.0, 0.0], f32::NAN), 0.125);
     held(gov.step(&[0.0, 0.0, 0.0], 1e20), 0.125);
     // Outside the certified box (each entry just beyond its own bound) is invalid input.
-    held(gov.step(&[1.0f32.next_up(), 0.0, 0.0], 0.0), 0.125);
-    held(gov.step(&[0.0, -2.0f32.next_up(), 0.0], 0.0), 0.125);
-    held(gov.step(&[0.0, 0.0, 0.5f32.next_up()], 0.0), 0.125);
+    let above = |v: f32| f32::from_bits(v.to_bits() + 1);
+    held(gov.step(&[above(1.0), 0.0, 0.0], 0.0), 0.125);
+    held(gov.step(&[0.0, -above(2.0), 0.0], 0.0), 0.125);
+    held(gov.step(&[0.0, 0.0, above(0.5)], 0.0), 0.125);
     // On the box edge it is valid.
     let d = gov.step(&[1.0, -2.0, 0.5], 0.0);
     assert_ne!(d.status, Status::InvalidInput);
@@ -232,9 +245,8 @@ fn f32_construction_errors() {
 #[test]
 fn f32_step_never_panics_or_returns_non_finite_on_garbage() {
     let sys = common::system(4, 12, 13);
-    let rows = certify_f32(&sys.h, &sys.g, &sys.m, &x_box(4, 1e6)).unwrap_or_else(|_| {
-        certify_f32(&sys.h, &sys.g, &sys.m, &x_box(4, 10.0)).unwrap()
-    });
+    let rows = certify_f32(&sys.h, &sys.g, &sys.m, &x_box(4, 1e6))
+        .unwrap_or_else(|_| certify_f32(&sys.h, &sys.g, &sys.m, &x_box(4, 10.0)).unwrap());
     let mut rng = common::Rng(1);
     let specials = [
         0.0f32,
