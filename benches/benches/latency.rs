@@ -26,6 +26,9 @@
 //! over from sample to sample. `--command-steps N` sets their step count (default 600,000: a
 //! step costs 1-300 us). `--callgrind-one N --case paper_command_rt` counts them too (resets at
 //! cycle starts included; use N = 600, one cycle, to have none).
+//! `--callgrind-one N --precision f32` counts the single-precision step of the paper case
+//! instead (`callgrind_steps_f32`: rows certified for a box of 10 x the trajectory's largest
+//! |x_j|, states rounded to f32 beforehand).
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -36,7 +39,7 @@ use refgov_benches::{
     json_num, json_str, synthetic, AllRowsFloor, CommandBench, CommandRun, Histogram, Json, System,
 };
 use refgov_core::command::{CommandGovernor, CommandStatus};
-use refgov_core::{Governor, Options, Status};
+use refgov_core::{certify_f32, Governor, Options, Status};
 
 const PAPER_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/paper.json");
 const COMMAND_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/command.json");
@@ -60,6 +63,7 @@ struct Args {
     callgrind: Option<u64>,
     case: String,
     state: Option<usize>,
+    f32: bool,
 }
 
 fn parse_args() -> Args {
@@ -73,6 +77,7 @@ fn parse_args() -> Args {
         callgrind: None,
         case: "paper_raw".into(),
         state: None,
+        f32: false,
     };
     let mut it = std::env::args().skip(1);
     let num = |v: Option<String>, flag: &str| -> u64 {
@@ -90,6 +95,13 @@ fn parse_args() -> Args {
             "--callgrind-one" => a.callgrind = Some(num(it.next(), "--callgrind-one")),
             "--case" => a.case = it.next().expect("--case needs a name"),
             "--state" => a.state = Some(num(it.next(), "--state") as usize),
+            "--precision" => {
+                a.f32 = match it.next().as_deref() {
+                    Some("f32") => true,
+                    Some("f64") => false,
+                    _ => panic!("--precision needs f32 or f64"),
+                }
+            }
             // cargo bench passes --bench; libtest-style filters are not used.
             _ => {}
         }
@@ -261,6 +273,24 @@ fn callgrind_steps(
     steps: u64,
     fixed: Option<usize>,
 ) -> f64 {
+    let len = states.len() / n;
+    let mut acc = 0.0;
+    for i in 0..steps as usize {
+        let k = fixed.unwrap_or(i % len);
+        acc += gov.step(black_box(&states[k * n..(k + 1) * n]), 0.0).r;
+    }
+    acc
+}
+
+/// The single-precision steps counted by callgrind (`--toggle-collect='*callgrind_steps_f32*'`).
+#[inline(never)]
+fn callgrind_steps_f32(
+    gov: &mut Governor<f32>,
+    states: &[f32],
+    n: usize,
+    steps: u64,
+    fixed: Option<usize>,
+) -> f32 {
     let len = states.len() / n;
     let mut acc = 0.0;
     for i in 0..steps as usize {
@@ -564,8 +594,28 @@ fn main() {
             .into_iter()
             .find(|c| c.name == args.case)
             .unwrap_or_else(|| panic!("no paper case {}", args.case));
-        let mut gov = governor(&case.system);
         let n = case.system.a.nrows();
+        if args.f32 {
+            let s = &case.system;
+            let mut x_box = vec![0.0f64; n];
+            for x in s.states.chunks_exact(n) {
+                for (b, v) in x_box.iter_mut().zip(x) {
+                    *b = b.max(10.0 * v.abs());
+                }
+            }
+            let rows = certify_f32(&s.h, &s.g, &s.m, &x_box).expect("certifiable");
+            let mut gov = Governor::new_f32(&s.a, &s.b, &s.c, &rows, Options::default())
+                .expect("benchmark system is valid");
+            let states: Vec<f32> = s.states.iter().map(|&v| v as f32).collect();
+            let acc = callgrind_steps_f32(&mut gov, &states, n, steps, args.state);
+            println!(
+                "{} (f32): {steps} steps ({} rows), checksum {acc:e}",
+                case.name,
+                s.g.len()
+            );
+            return;
+        }
+        let mut gov = governor(&case.system);
         let acc = callgrind_steps(&mut gov, &case.system.states, n, steps, args.state);
         println!(
             "{}: {steps} steps ({} rows), checksum {acc:e}",

@@ -8,6 +8,7 @@ mod bundle;
 mod command;
 mod convert;
 mod governor;
+mod governor_f32;
 mod rt;
 mod sim;
 
@@ -21,6 +22,8 @@ mod _core {
     use super::command::{simulate_command, CommandDecision, CommandGovernor};
     #[pymodule_export]
     use super::governor::{Decision, Governor};
+    #[pymodule_export]
+    use super::governor_f32::GovernorF32;
     #[pymodule_export]
     use super::rt::{control_summary, run_loop, settling_samples, stage_preset};
     #[pymodule_export]
