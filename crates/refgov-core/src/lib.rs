@@ -56,7 +56,7 @@ pub use precision::{certify_f32, CertifiedRows};
 pub use prediction::Prediction;
 pub use real::Real;
 pub use rows::{ConstraintRows, Interval};
-pub use sim::{simulate, Controller, Plant, SimOptions, Trace};
+pub use sim::{simulate, simulate_in, Controller, Plant, SimOptions, Trace};
 
 /// Largest magnitude accepted for a state or reference entry. Bounding inputs (checked in O(n))
 /// guarantees that no row product can overflow, so the row scan needs no per-row NaN guard.

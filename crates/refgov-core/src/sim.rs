@@ -11,6 +11,7 @@ use nalgebra::{DMatrix, DVector, RowDVector};
 
 use crate::error::{check_finite, Error};
 use crate::governor::Governor;
+use crate::real::Real;
 
 /// Discrete plant `x_p+ = A_p x_p + B_p u + B_w w`, `y = C_p x_p`.
 #[derive(Debug, Clone)]
@@ -228,7 +229,26 @@ pub fn simulate(
     ctrl: &Controller,
     w: &[f64],
     r_star: &[f64],
-    mut governor: Option<&mut Governor>,
+    governor: Option<&mut Governor>,
+    opts: &SimOptions,
+    xp0: &DVector<f64>,
+    xc0: &DVector<f64>,
+    out: Trace<'_>,
+) -> Result<(), Error> {
+    simulate_in(plant, ctrl, w, r_star, governor, opts, xp0, xc0, out)
+}
+
+/// [`simulate`] with a governor of either precision: the loop itself runs in f64 (the true
+/// loop), the governor is given the state and r* rounded to its precision, and its reference
+/// is applied exactly (widened). With `Governor<f32>` this is the forward simulation that checks
+/// the certified single-precision step (docs/precision.md).
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_in<T: Real>(
+    plant: &Plant,
+    ctrl: &Controller,
+    w: &[f64],
+    r_star: &[f64],
+    mut governor: Option<&mut Governor<T>>,
     opts: &SimOptions,
     xp0: &DVector<f64>,
     xc0: &DVector<f64>,
@@ -271,11 +291,21 @@ pub fn simulate(
         y: y_out,
         x: x_out,
     } = out;
+    // The state in the governor's precision (a copy, exact for f64).
+    let mut xt: Vec<T> = Vec::with_capacity(n);
     let choose = |k: usize, x: &[f64]| {
         let (r, alpha, r_opt, status, guarantee) = match governor.as_deref_mut() {
             Some(gov) => {
-                let d = gov.step(x, r_star[k]);
-                (d.r, d.alpha, d.r_opt, d.status as u8, d.guarantee as u8)
+                xt.clear();
+                xt.extend(x.iter().map(|&v| T::from_f64(v)));
+                let d = gov.step(&xt, T::from_f64(r_star[k]));
+                (
+                    d.r.to_f64(),
+                    d.alpha.to_f64(),
+                    d.r_opt.to_f64(),
+                    d.status as u8,
+                    d.guarantee as u8,
+                )
             }
             None => (r_star[k], 1.0, r_star[k], 0, 0),
         };

@@ -12,7 +12,7 @@ use crate::governor::{Decision, ScalarParts};
 /// state box the rows are certified for, then stepped with f32 arithmetic.
 #[pyclass(module = "refgov._core")]
 pub struct GovernorF32 {
-    inner: core::Governor<f32>,
+    pub inner: core::Governor<f32>,
     rows: core::CertifiedRows,
     /// The f64 state as given (scratch for non-contiguous arrays).
     scratch: Vec<f64>,
