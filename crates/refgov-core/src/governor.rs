@@ -191,7 +191,8 @@ pub struct Governor<T = f64> {
     current: ConstraintRows<T>,
     options: Options,
     last_r: T,
-    /// Per-state bound on |x| the rows are certified for (f32); empty: only `T::INPUT_LIMIT`.
+    /// Per-state bound on |x| the rows are certified for (f32, checked when `T::CHECKS_BOX`);
+    /// empty for f64.
     x_box: Vec<T>,
 }
 
@@ -255,8 +256,9 @@ impl<T: Real> Governor<T> {
                 "r0 (out of range for the step's precision)",
             ));
         }
-        if !x_box.is_empty() && x_box.len() != n {
-            return Err(Error::Shape("x_box", n, x_box.len()));
+        let want = if T::CHECKS_BOX { n } else { 0 };
+        if x_box.len() != want {
+            return Err(Error::Shape("x_box", want, x_box.len()));
         }
         if !x_box
             .iter()
@@ -285,7 +287,7 @@ impl<T: Real> Governor<T> {
             && r_star.is_finite()
             && r_star.abs() <= T::INPUT_LIMIT
             && x.iter().all(|v| v.is_finite() && v.abs() <= T::INPUT_LIMIT)
-            && (self.x_box.is_empty() || x.iter().zip(&self.x_box).all(|(v, b)| v.abs() <= *b));
+            && (!T::CHECKS_BOX || x.iter().zip(&self.x_box).all(|(v, b)| v.abs() <= *b));
         if !valid {
             return self.invalid();
         }

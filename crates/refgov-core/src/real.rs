@@ -43,6 +43,10 @@ pub trait Real:
     const INPUT_LIMIT: Self;
     /// Unit roundoff `2^-p` (p = 53 for f64, 24 for f32).
     const UNIT_ROUNDOFF: f64;
+    /// Whether the step checks the state against a certified box: f32 rows are certified for
+    /// one (docs/precision.md); f64 rows are the design itself and need none (so the f64 step
+    /// does not pay for the check).
+    const CHECKS_BOX: bool;
     /// Absolute value.
     fn abs(self) -> Self;
     /// The smaller of two values (the other one if one is NaN).
@@ -60,7 +64,7 @@ pub trait Real:
 }
 
 macro_rules! real {
-    ($t:ident, $limit:expr, $u:expr) => {
+    ($t:ident, $limit:expr, $u:expr, $box:expr) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -68,6 +72,7 @@ macro_rules! real {
             const NEG_INFINITY: Self = $t::NEG_INFINITY;
             const INPUT_LIMIT: Self = $limit;
             const UNIT_ROUNDOFF: f64 = $u;
+            const CHECKS_BOX: bool = $box;
             #[inline(always)]
             fn abs(self) -> Self {
                 $t::abs(self)
@@ -102,5 +107,5 @@ macro_rules! real {
 
 // f64: 1e150 squared stays below f64::MAX, so products of a bounded state and a bounded row do
 // not overflow. f32: 1e15 (1e30 < f32::MAX / 1e8 leaves room for sums of many products).
-real!(f64, 1e150, 1.1102230246251565e-16);
-real!(f32, 1e15, 5.960464477539063e-8);
+real!(f64, 1e150, 1.1102230246251565e-16, false);
+real!(f32, 1e15, 5.960464477539063e-8, true);

@@ -77,8 +77,7 @@ impl GovernorF32 {
             r0,
         )?;
         let x_box = vector("x_box", x_box)?;
-        let rows =
-            core::certify_f32(&d.h, &d.g, &d.m, x_box.as_slice()).map_err(value_error)?;
+        let rows = core::certify_f32(&d.h, &d.g, &d.m, x_box.as_slice()).map_err(value_error)?;
         let inner =
             core::Governor::new_f32(&d.a, &d.b, &d.c, &rows, d.options).map_err(value_error)?;
         let n = inner.n();
@@ -154,8 +153,7 @@ impl GovernorF32 {
         Bound<'py, PyArray1<f32>>,
         Bound<'py, PyArray1<f32>>,
     )> {
-        let h = PyArray1::from_slice(py, &self.rows.h)
-            .reshape([self.rows.len(), self.rows.n])?;
+        let h = PyArray1::from_slice(py, &self.rows.h).reshape([self.rows.len(), self.rows.n])?;
         Ok((
             h,
             PyArray1::from_slice(py, &self.rows.g),
