@@ -231,7 +231,8 @@ impl Governor<f32> {
     /// The single-precision governor of the closed loop `x+ = A x + B r`, `y = C x` on
     /// certified rows ([`certify_f32`]). A, B and C are rounded to f32 first (so a design
     /// stored in f32 rebuilds the same gains); the prediction gains are computed from them in
-    /// f64 and rounded to f32 (they do not enter the guarantee). States outside
+    /// f64 and rounded to f32 (they do not enter the guarantee); the weights are rounded to f32
+    /// the same way. States outside
     /// `rows.x_box` are invalid input for [`Governor::step`].
     pub fn new_f32(
         a: &DMatrix<f64>,
@@ -254,6 +255,11 @@ impl Governor<f32> {
             return Err(Error::Range("certified rows", "g must be +1, -1 or 0"));
         }
         let (h, g, m) = rows.blocks();
+        // Weights rounded like A, B, C: an f32 bundle stores them in f32.
+        let mut options = options;
+        if let Some(w) = options.weights.as_mut() {
+            w.iter_mut().for_each(|v| *v = *v as f32 as f64);
+        }
         Self::build(
             &round32(a),
             &round32(b),

@@ -305,7 +305,7 @@ fn design_id_names_the_decisions_not_the_provenance() {
             ..base
         })
     );
-    let bytes32 = write_scalar(&base, Precision::F32).unwrap();
+    let bytes32 = bundle::write_scalar_f32(&base, &[2.0; 4]).unwrap().0;
     assert_ne!(id(&base), parse(&bytes32).unwrap().design_id());
 }
 
@@ -596,20 +596,37 @@ fn writer_refuses_what_the_loader_would() {
 }
 
 #[test]
-fn f32_bundles_parse_rounded_and_say_they_need_the_f32_step() {
+fn f32_bundles_hold_certified_rows_and_plain_rounding_is_refused() {
+    // Rounding the design's rows to f32 would break the promise: the writer refuses it, and an
+    // f32 bundle holds the certified rows (tests/precision.rs checks them and their loading).
     let sys = system(4, 12, 3);
     let f = flat(&sys);
-    let bytes = scalar_bytes(&f, &Options::default(), Precision::F32);
+    let o = Options::default();
+    let design = ScalarDesign {
+        a: &f.a,
+        b: &f.b,
+        c: &f.c,
+        h: &f.h,
+        g: &f.g,
+        m: &f.m,
+        options: &o,
+        u_lim: 1.0,
+        ts: 1e-3,
+        provenance: PROV,
+    };
+    assert!(matches!(
+        write_scalar(&design, Precision::F32),
+        Err(BundleError::Unsupported(_))
+    ));
+    let (bytes, rows) = bundle::write_scalar_f32(&design, &[2.0; 4]).unwrap();
     let view = parse(&bytes).unwrap();
     assert_eq!(view.precision(), Precision::F32);
     let h = view.reals(tag::H).unwrap();
-    for (i, want) in f.h.iter().enumerate() {
-        assert_eq!(h.get_f32(i).unwrap(), *want as f32);
-        assert_eq!(h.get(i).unwrap(), f64::from(*want as f32));
+    for (i, want) in rows.h.iter().enumerate() {
+        assert_eq!(h.get_f32(i).unwrap(), *want);
     }
-    assert!(bytes.len() < scalar_bytes(&f, &Options::default(), Precision::F64).len());
-    assert!(matches!(load(&bytes), Err(BundleError::Unsupported(_))));
-    check(&bytes).unwrap();
+    assert!(bytes.len() < scalar_bytes(&f, &o, Precision::F64).len());
+    assert_eq!(load(&bytes).unwrap().governor.precision(), Precision::F32);
 }
 
 #[test]

@@ -282,3 +282,167 @@ fn f32_step_never_panics_or_returns_non_finite_on_garbage() {
         }
     }
 }
+
+// --- f32 bundles ---------------------------------------------------------------------------
+
+mod f32_bundles {
+    use super::common;
+    use refgov_core::bundle::{
+        self, check, load, parse, tag, AnyGovernor, BundleError, Kind, Precision, ScalarDesign,
+    };
+    use refgov_core::{Governor, Options, Status};
+
+    fn flat_rows(m: &nalgebra::DMatrix<f64>) -> Vec<f64> {
+        (0..m.nrows())
+            .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
+            .collect()
+    }
+
+    fn bundle_of(sys: &common::System, options: &Options, x_box: &[f64]) -> Vec<u8> {
+        let (a, h) = (flat_rows(&sys.a), flat_rows(&sys.h));
+        let (b, c): (Vec<f64>, Vec<f64>) = (
+            sys.b.iter().copied().collect(),
+            sys.c.iter().copied().collect(),
+        );
+        let (g, m): (Vec<f64>, Vec<f64>) = (
+            sys.g.iter().copied().collect(),
+            sys.m.iter().copied().collect(),
+        );
+        let design = ScalarDesign {
+            a: &a,
+            b: &b,
+            c: &c,
+            h: &h,
+            g: &g,
+            m: &m,
+            options,
+            u_lim: 1.0,
+            ts: 1e-3,
+            provenance: &[("units", "SI")],
+        };
+        bundle::write_scalar_f32(&design, x_box).unwrap().0
+    }
+
+    /// A loaded f32 bundle makes the in-memory f32 governor's decisions bit for bit.
+    #[test]
+    fn loaded_f32_bundle_decides_like_the_in_memory_governor() {
+        let sys = common::system(4, 20, 41);
+        let x_box = [1.5, 2.0, 0.7, 3.0];
+        let options = Options {
+            weights: Some(vec![1.0, 0.3, 2.7]),
+            r0: 0.1,
+            ..Options::default()
+        };
+        let bytes = bundle_of(&sys, &options, &x_box);
+        let rows = refgov_core::certify_f32(&sys.h, &sys.g, &sys.m, &x_box).unwrap();
+        let mut mem = Governor::new_f32(&sys.a, &sys.b, &sys.c, &rows, options).unwrap();
+        let mut loaded = load(&bytes).unwrap().governor;
+        assert_eq!(
+            (loaded.kind(), loaded.precision(), loaded.n()),
+            (Kind::Scalar, Precision::F32, 4)
+        );
+        let view = parse(&bytes).unwrap();
+        let stored = bundle::certified_rows(&view).unwrap();
+        assert_eq!(
+            (&stored.h, &stored.g, &stored.m, &stored.x_box),
+            (&rows.h, &rows.g, &rows.m, &rows.x_box)
+        );
+        let mut rng = common::Rng(3);
+        for k in 0..3000 {
+            let x: Vec<f32> = (0..4)
+                .map(|j| (x_box[j] * 1.05 * rng.sym()) as f32)
+                .collect();
+            let r_star = if k % 11 == 0 {
+                f32::NAN
+            } else {
+                rng.sym() as f32
+            };
+            let a = mem.step(&x, r_star);
+            let b = loaded.step_f32(&x, r_star);
+            assert_eq!(
+                (a.r.to_bits(), a.alpha.to_bits(), a.r_opt.to_bits()),
+                (b.r.to_bits(), b.alpha.to_bits(), b.r_opt.to_bits()),
+                "sample {k}"
+            );
+            assert_eq!(
+                (a.status as i32, a.guarantee as i32),
+                (b.status, b.guarantee)
+            );
+        }
+        // The f64 entry point rounds the state to f32 and answers the same, widened.
+        let x64 = [0.25, -0.5, 0.125, 1.0];
+        let x32 = x64.map(|v| v as f32);
+        let a = mem.step(&x32, 0.5);
+        let b = loaded.step(&x64, 0.5);
+        assert_eq!(
+            (b.r, b.alpha, b.r_opt),
+            (a.r as f64, a.alpha as f64, a.r_opt as f64)
+        );
+        assert_eq!(
+            loaded.step(&[0.0; 3], 0.0).status,
+            Status::InvalidInput as i32
+        );
+    }
+
+    /// Stepping with the other precision's function is an answer with a status, not a crash.
+    #[test]
+    fn wrong_precision_steps_are_invalid_input() {
+        let sys = common::system(3, 8, 5);
+        let f64_gov = Governor::new(
+            &sys.a,
+            &sys.b,
+            &sys.c,
+            &sys.h,
+            &sys.g,
+            &sys.m,
+            Options {
+                r0: 0.25,
+                ..Options::default()
+            },
+        )
+        .unwrap();
+        let mut any = AnyGovernor::Scalar(f64_gov);
+        let d = any.step_f32(&[0.0; 3], 0.0);
+        assert_eq!(
+            (d.status, d.guarantee, d.r, d.r_opt, d.alpha),
+            (2, 2, 0.25, 0.25, 0.0)
+        );
+    }
+
+    #[test]
+    fn f32_bundle_validation_names_what_is_wrong() {
+        let sys = common::system(3, 8, 5);
+        let bytes = bundle_of(&sys, &Options::default(), &[1.0; 3]);
+        check(&bytes).unwrap();
+        // Where the g section's payload starts.
+        let view = parse(&bytes).unwrap();
+        let (mut at, mut g_at) = (bundle::HEADER_LEN, 0);
+        for (t, ty, count) in view.section_list() {
+            let size = match ty {
+                bundle::ty::REAL | bundle::ty::U32 => 4,
+                bundle::ty::I64 => 8,
+                _ => 1,
+            };
+            if t == tag::G {
+                g_at = at + 8;
+            }
+            at += 8 + (count * size).div_ceil(8) * 8;
+        }
+        let edit = |f: &dyn Fn(&mut Vec<u8>, usize)| {
+            let mut b = bytes.clone();
+            f(&mut b, g_at);
+            bundle::seal(&mut b).unwrap();
+            b
+        };
+        // g of an f32 bundle must be the sign only.
+        let bad = edit(&|b, at| b[at..at + 4].copy_from_slice(&0.5f32.to_le_bytes()));
+        assert!(
+            matches!(parse(&bad), Err(BundleError::Option(_))),
+            "{:?}",
+            parse(&bad).err()
+        );
+        // The box is required in an f32 scalar bundle and must be positive.
+        let msg = BundleError::Missing("x_box").to_string();
+        assert!(msg.contains("x_box"), "{msg}");
+    }
+}

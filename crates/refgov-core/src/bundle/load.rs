@@ -7,6 +7,7 @@ use nalgebra::{ComplexField, DMatrix, DVector, RowDVector};
 use super::{code, parse, tag, BundleError, DesignId, Kind, Precision, Reals, View};
 use crate::command::{CommandData, CommandGovernor, CommandOptions, CommandStatus};
 use crate::governor::{AlphaRule, Fallback, Governor, Options, RbarRule, Target};
+use crate::precision::CertifiedRows;
 
 /// Spectral radius above which a closed loop is refused. Slightly below 1 so that a loop
 /// whose stability rests on the last digits of the eigenvalue computation is refused too.
@@ -45,6 +46,22 @@ pub struct Step {
     pub guarantee: i32,
 }
 
+/// One single-precision step's answer ([`AnyGovernor::step_f32`]): the fields of [`Step`] in
+/// f32, with the same meanings and codes. Every field is finite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepF32 {
+    /// The reference to apply [m].
+    pub r: f32,
+    /// The blend factor.
+    pub alpha: f32,
+    /// The unconstrained MPC reference.
+    pub r_opt: f32,
+    /// Status code (scalar governor's).
+    pub status: i32,
+    /// Guarantee code.
+    pub guarantee: i32,
+}
+
 /// Command-governor status codes in [`Step::status`].
 pub mod command_status {
     /// The plan is optimal (to rounding).
@@ -67,13 +84,16 @@ pub enum AnyGovernor {
     Scalar(Governor),
     /// The planned command governor.
     Command(CommandGovernor),
+    /// The scalar governor in single precision on certified rows (an f32 bundle), with a
+    /// buffer for the f32 rounding of an f64 state ([`AnyGovernor::step`]).
+    ScalarF32(Governor<f32>, Vec<f32>),
 }
 
 impl AnyGovernor {
     /// Which kind it is.
     pub fn kind(&self) -> Kind {
         match self {
-            AnyGovernor::Scalar(_) => Kind::Scalar,
+            AnyGovernor::Scalar(_) | AnyGovernor::ScalarF32(..) => Kind::Scalar,
             AnyGovernor::Command(_) => Kind::Command,
         }
     }
@@ -82,6 +102,7 @@ impl AnyGovernor {
     pub fn precision(&self) -> Precision {
         match self {
             AnyGovernor::Scalar(_) | AnyGovernor::Command(_) => Precision::F64,
+            AnyGovernor::ScalarF32(..) => Precision::F32,
         }
     }
 
@@ -90,14 +111,27 @@ impl AnyGovernor {
         match self {
             AnyGovernor::Scalar(g) => g.n(),
             AnyGovernor::Command(g) => g.n(),
+            AnyGovernor::ScalarF32(g, _) => g.n(),
         }
     }
 
     /// One f64 step. Never panics, never allocates, never returns a non-finite value. A
     /// wrong `x` length or non-finite input gives the held reference with status invalid
-    /// input (2).
+    /// input (2). An f32 governor ([`AnyGovernor::ScalarF32`]) is stepped on `x` and `r_star`
+    /// rounded to f32 (the rounding its certification covers) and answers in f64 (exact
+    /// widening); a C caller that must not mix precisions checks [`AnyGovernor::precision`].
     pub fn step(&mut self, x: &[f64], r_star: f64) -> Step {
         match self {
+            AnyGovernor::ScalarF32(g, buf) => {
+                if x.len() != buf.len() {
+                    let d = g.step(&[], 0.0);
+                    return widen(step_f32_of(d));
+                }
+                for (dst, &v) in buf.iter_mut().zip(x) {
+                    *dst = v as f32;
+                }
+                widen(step_f32_of(g.step(buf, r_star as f32)))
+            }
             AnyGovernor::Scalar(g) => {
                 let d = g.step(x, r_star);
                 Step {
@@ -131,13 +165,81 @@ impl AnyGovernor {
         }
     }
 
-    /// Forgets the past: the held reference becomes `r0` (must be finite).
+    /// One f32 step of an f32 governor. Never panics, never allocates, never returns a
+    /// non-finite value; a state outside the certified box is invalid input (2). A governor of
+    /// another precision is not stepped: the answer is its held reference (rounded) with status
+    /// invalid input (2) and guarantee none (2); check [`AnyGovernor::precision`] first.
+    pub fn step_f32(&mut self, x: &[f32], r_star: f32) -> StepF32 {
+        match self {
+            AnyGovernor::ScalarF32(g, _) => step_f32_of(g.step(x, r_star)),
+            AnyGovernor::Scalar(g) => held_f32(g.last_reference()),
+            AnyGovernor::Command(g) => held_f32(g.last_reference()),
+        }
+    }
+
+    /// Forgets the past: the held reference becomes `r0` (must be finite; rounded to f32 for
+    /// an f32 governor).
     pub fn reset(&mut self, r0: f64) -> Result<(), crate::Error> {
         match self {
             AnyGovernor::Scalar(g) => g.reset(r0),
             AnyGovernor::Command(g) => g.reset(r0),
+            AnyGovernor::ScalarF32(g, _) => g.reset(r0 as f32),
         }
     }
+}
+
+fn step_f32_of(d: crate::Decision<f32>) -> StepF32 {
+    StepF32 {
+        r: d.r,
+        alpha: d.alpha,
+        r_opt: d.r_opt,
+        status: d.status as i32,
+        guarantee: d.guarantee as i32,
+    }
+}
+
+fn widen(d: StepF32) -> Step {
+    Step {
+        r: f64::from(d.r),
+        alpha: f64::from(d.alpha),
+        r_opt: f64::from(d.r_opt),
+        status: d.status,
+        guarantee: d.guarantee,
+    }
+}
+
+/// The answer to a step of the wrong precision: the held reference, invalid input.
+fn held_f32(r: f64) -> StepF32 {
+    let r = r as f32;
+    let r = if r.is_finite() { r } else { 0.0 };
+    StepF32 {
+        r,
+        alpha: 0.0,
+        r_opt: r,
+        status: crate::Status::InvalidInput as i32,
+        guarantee: crate::Guarantee::None as i32,
+    }
+}
+
+/// The certified rows of an f32 scalar bundle, as stored (`margin` is not stored: empty);
+/// `None` for any other bundle.
+pub fn certified_rows(view: &View<'_>) -> Option<CertifiedRows> {
+    if view.precision() != Precision::F32 || view.kind() != Kind::Scalar {
+        return None;
+    }
+    let f32s = |t: u16| -> Vec<f32> {
+        view.reals(t)
+            .map(|r| (0..r.len()).filter_map(|i| r.get_f32(i)).collect())
+            .unwrap_or_default()
+    };
+    Some(CertifiedRows {
+        n: view.n(),
+        h: f32s(tag::H),
+        g: f32s(tag::G),
+        m: f32s(tag::M),
+        margin: Vec::new(),
+        x_box: f32s(tag::X_BOX),
+    })
 }
 
 /// A governor built from a valid bundle and the bundle's design ID.
@@ -187,14 +289,19 @@ pub fn check(bytes: &[u8]) -> Result<View<'_>, BundleError> {
 /// from a bad bundle.
 pub fn load(bytes: &[u8]) -> Result<Loaded, BundleError> {
     let view = check(bytes)?;
-    if view.precision() != Precision::F64 {
-        return Err(BundleError::Unsupported(
-            "an f32 bundle needs the single-precision step, not in this build",
-        ));
-    }
-    let governor = match view.kind() {
-        Kind::Scalar => AnyGovernor::Scalar(build_scalar(&view)?),
-        Kind::Command => AnyGovernor::Command(build_command(&view)?),
+    let governor = match (view.kind(), view.precision()) {
+        (Kind::Scalar, Precision::F64) => AnyGovernor::Scalar(build_scalar(&view)?),
+        (Kind::Command, Precision::F64) => AnyGovernor::Command(build_command(&view)?),
+        (Kind::Scalar, Precision::F32) => {
+            let gov = build_scalar_f32(&view)?;
+            let buf = alloc::vec![0.0f32; gov.n()];
+            AnyGovernor::ScalarF32(gov, buf)
+        }
+        (Kind::Command, Precision::F32) => {
+            return Err(BundleError::Unsupported(
+                "the command governor has no single-precision step (docs/precision.md)",
+            ))
+        }
     };
     Ok(Loaded {
         id: view.design_id(),
@@ -243,6 +350,20 @@ fn build_scalar(view: &View<'_>) -> Result<Governor, BundleError> {
         &DMatrix::from_fn(rows, n, |i, j| h[i * n + j]),
         &DVector::from_vec(vec_of(view.reals(tag::G))),
         &DVector::from_vec(vec_of(view.reals(tag::M))),
+        scalar_options(view),
+    )?;
+    Ok(gov)
+}
+
+fn build_scalar_f32(view: &View<'_>) -> Result<Governor<f32>, BundleError> {
+    let n = view.n();
+    let a = vec_of(view.reals(tag::A));
+    let rows = certified_rows(view).ok_or(BundleError::Unsupported("not an f32 scalar bundle"))?;
+    let gov = Governor::new_f32(
+        &DMatrix::from_fn(n, n, |i, j| a[i * n + j]),
+        &DVector::from_vec(vec_of(view.reals(tag::B))),
+        &RowDVector::from_vec(vec_of(view.reals(tag::C))),
+        &rows,
         scalar_options(view),
     )?;
     Ok(gov)

@@ -37,10 +37,10 @@ mod load;
 mod write;
 
 pub use load::{
-    check, command_options, command_status, load, scalar_options, spectral_radius, AnyGovernor,
-    Loaded, Step, MAX_SPECTRAL_RADIUS,
+    certified_rows, check, command_options, command_status, load, scalar_options, spectral_radius,
+    AnyGovernor, Loaded, Step, StepF32, MAX_SPECTRAL_RADIUS,
 };
-pub use write::{write_command, write_scalar, CommandDesign, ScalarDesign};
+pub use write::{write_command, write_scalar, write_scalar_f32, CommandDesign, ScalarDesign};
 
 use core::fmt;
 
@@ -292,6 +292,10 @@ pub mod tag {
     pub const OPTIONS: u16 = 14;
     /// Scalar: `[beta, r0]` (reals).
     pub const OPTIONS_REAL: u16 = 15;
+    /// Scalar, f32 bundles (required there, refused in f64 ones): the certified state box
+    /// `|x_j| <= X_j` (n), positive. The rows of an f32 bundle are the certified ones
+    /// (normalized: g = +-1 or 0, m tightened; docs/precision.md).
+    pub const X_BOX: u16 = 16;
     /// Command: cost Hessian (nz x nz).
     pub const CMD_H: u16 = 20;
     /// Command: cost gradient state gain (nz x n).
@@ -339,7 +343,7 @@ enum Use {
     Required,
 }
 
-const SPECS: [Spec; 25] = {
+const SPECS: [Spec; 26] = {
     use Use::{No, Optional as Opt, Required as Req};
     const fn s(tag: u16, name: &'static str, ty: u8, scalar: Use, command: Use) -> Spec {
         Spec {
@@ -363,6 +367,7 @@ const SPECS: [Spec; 25] = {
         s(tag::WEIGHTS, "weights", ty::REAL, Opt, No),
         s(tag::OPTIONS, "options", ty::U32, Req, No),
         s(tag::OPTIONS_REAL, "options_real", ty::REAL, Req, No),
+        s(tag::X_BOX, "x_box", ty::REAL, Opt, No),
         s(tag::CMD_H, "cmd_h", ty::REAL, No, Req),
         s(tag::FX, "fx", ty::REAL, No, Req),
         s(tag::FR, "fr", ty::REAL, No, Req),
@@ -937,7 +942,7 @@ fn expected_count(view: &View<'_>, t: u16) -> usize {
     let (n, rows, nz) = (view.n, view.rows, view.nz);
     match t {
         tag::A => n * n,
-        tag::B | tag::C | tag::L => n,
+        tag::B | tag::C | tag::L | tag::X_BOX => n,
         tag::LIMITS | tag::SAMPLE => 1,
         tag::H => rows * n,
         tag::G | tag::M => rows,
@@ -997,6 +1002,25 @@ fn validate(view: &View<'_>) -> Result<(), BundleError> {
         Kind::Scalar => {
             if !view.reals(tag::M).is_some_and(|m| m.iter().all(positive)) {
                 return Err(BundleError::Limit("m"));
+            }
+            // An f32 bundle carries certified rows and the box they are certified for.
+            match (view.precision, view.reals(tag::X_BOX)) {
+                (Precision::F32, None) => return Err(BundleError::Missing("x_box")),
+                (Precision::F64, Some(_)) => {
+                    return Err(BundleError::Section("x_box in an f64 bundle"))
+                }
+                (Precision::F32, Some(b)) if !b.iter().all(positive) => {
+                    return Err(BundleError::Limit("x_box"))
+                }
+                (Precision::F32, Some(_)) => {
+                    let unit = |v: f64| v == 1.0 || v == -1.0 || v == 0.0;
+                    if !view.reals(tag::G).is_some_and(|g| g.iter().all(unit)) {
+                        return Err(BundleError::Option(
+                            "g (an f32 bundle's rows are normalized: +-1 or 0)",
+                        ));
+                    }
+                }
+                _ => {}
             }
             if view.int(tag::OPTIONS, 0) as usize != view.horizon {
                 return Err(BundleError::Dimension("options horizon"));

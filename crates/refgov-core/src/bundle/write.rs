@@ -4,11 +4,13 @@
 //! hands out always loads.
 
 use alloc::vec::Vec;
+use nalgebra::{DMatrix, DVector};
 
 use super::{code, crc32c, id_of, tag, ty, valid_key, BundleError, Kind, Precision};
 use super::{FORMAT_VERSION, HEADER_LEN, MAGIC};
 use crate::command::{CommandData, CommandOptions};
 use crate::governor::{AlphaRule, Fallback, Options, RbarRule, Target};
+use crate::precision::{certify_f32, CertifiedRows};
 
 /// Everything a scalar-governor bundle holds (f64, as designed; the writer rounds to the
 /// bundle's precision).
@@ -192,27 +194,76 @@ fn verified(bytes: Vec<u8>) -> Result<Vec<u8>, BundleError> {
 }
 
 /// Writes a scalar-governor bundle in `precision`. Validates the result with
-/// [`super::load`] before returning it.
+/// [`super::load`] before returning it. An f32 scalar bundle carries certified rows and needs
+/// the state box they are certified for: [`write_scalar_f32`].
 pub fn write_scalar(
     design: &ScalarDesign<'_>,
     precision: Precision,
 ) -> Result<Vec<u8>, BundleError> {
+    if precision == Precision::F32 {
+        return Err(BundleError::Unsupported(
+            "an f32 scalar bundle needs certified rows and their state box (write_scalar_f32)",
+        ));
+    }
+    write_scalar_rows(design, precision, design.h, design.g, design.m, None)
+}
+
+/// Writes an f32 scalar-governor bundle: the design's rows certified for single precision on
+/// states with `|x_j| <= x_box[j]` ([`crate::precision::certify_f32`], docs/precision.md),
+/// every other real rounded to binary32. Returns the bundle and the certified rows (with each
+/// row's tightening). Validated with [`super::load`] before it is returned.
+pub fn write_scalar_f32(
+    design: &ScalarDesign<'_>,
+    x_box: &[f64],
+) -> Result<(Vec<u8>, CertifiedRows), BundleError> {
     let n = design.b.len();
     let rows = design.m.len();
+    need("h", design.h, rows * n)?;
+    need("g", design.g, rows)?;
+    let certified = certify_f32(
+        &DMatrix::from_fn(rows, n, |i, j| design.h[i * n + j]),
+        &DVector::from_column_slice(design.g),
+        &DVector::from_column_slice(design.m),
+        x_box,
+    )?;
+    let wide = |v: &[f32]| v.iter().map(|&e| f64::from(e)).collect::<Vec<f64>>();
+    let (h, g, m, xb) = (
+        wide(&certified.h),
+        wide(&certified.g),
+        wide(&certified.m),
+        wide(&certified.x_box),
+    );
+    let bytes = write_scalar_rows(design, Precision::F32, &h, &g, &m, Some(&xb))?;
+    Ok((bytes, certified))
+}
+
+fn write_scalar_rows(
+    design: &ScalarDesign<'_>,
+    precision: Precision,
+    h: &[f64],
+    g: &[f64],
+    m: &[f64],
+    x_box: Option<&[f64]>,
+) -> Result<Vec<u8>, BundleError> {
+    let n = design.b.len();
+    let rows = m.len();
     let o = design.options;
     need("a", design.a, n * n)?;
     need("c", design.c, n)?;
-    need("h", design.h, rows * n)?;
-    need("g", design.g, rows)?;
+    need("h", h, rows * n)?;
+    need("g", g, rows)?;
     let mut w = Writer::new(Kind::Scalar, precision, [n, rows, 0, o.horizon])?;
     w.reals(tag::A, design.a)?;
     w.reals(tag::B, design.b)?;
     w.reals(tag::C, design.c)?;
     w.reals(tag::LIMITS, &[design.u_lim])?;
     w.reals(tag::SAMPLE, &[design.ts])?;
-    w.reals(tag::H, design.h)?;
-    w.reals(tag::G, design.g)?;
-    w.reals(tag::M, design.m)?;
+    w.reals(tag::H, h)?;
+    w.reals(tag::G, g)?;
+    w.reals(tag::M, m)?;
+    if let Some(b) = x_box {
+        w.reals(tag::X_BOX, b)?;
+    }
     if let Some(weights) = &o.weights {
         w.reals(tag::WEIGHTS, weights)?;
     }
