@@ -137,15 +137,26 @@ def test_bundle_writer_refuses_bad_designs(scalar: deploy.Design) -> None:
         _core.write_scalar_bundle(**kw, u_lim=6.0, ts=1e-3, precision="f16")
 
 
-def test_f32_bundle_is_read_but_not_stepped_in_f64(scalar: deploy.Design) -> None:
-    data = _core.write_scalar_bundle(**scalar.kwargs, u_lim=6.0, ts=1e-3, precision="f32")
+def test_f32_bundle_holds_certified_rows_and_loads_as_the_f32_governor(
+    scalar: deploy.Design,
+) -> None:
+    # Rounding the f64 rows to f32 would break the promise: an f32 bundle needs the state box
+    # its rows are certified for (docs/precision.md; tests/test_precision.py has the rest).
+    with pytest.raises(ValueError, match="x_box"):
+        _core.write_scalar_bundle(**scalar.kwargs, u_lim=6.0, ts=1e-3, precision="f32")
+    box = np.array([1e-3, 0.1, 1e-5, 1e-7])
+    data = _core.write_scalar_bundle(
+        **scalar.kwargs, u_lim=6.0, ts=1e-3, precision="f32", x_box=box
+    )
     info = _core.read_bundle(data)
     assert info["precision"] == "f32"
     assert info["design_id"] != scalar.design_id
-    h = info["arrays"]["h"]
-    assert np.array_equal(h, scalar.kwargs["h"].reshape(-1).astype(np.float32))
-    with pytest.raises(ValueError, match="f32"):
-        _core.load_bundle(data)
+    gov = _core.load_bundle(data)
+    assert isinstance(gov, _core.GovernorF32)
+    h32, g32, _ = gov.rows_f32()
+    assert np.array_equal(info["arrays"]["h"], h32.reshape(-1))
+    assert set(np.unique(g32)) <= {-1.0, 1.0}
+    assert np.all(np.asarray(gov.x_box) >= box.astype(np.float32))
 
 
 def test_corrupted_bundles_are_refused_with_a_named_error(scalar: deploy.Design) -> None:

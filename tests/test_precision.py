@@ -223,3 +223,61 @@ def test_verify_f32_catches_an_untightened_design() -> None:
 
     res = verify_f32(rows, Swapped())  # type: ignore[arg-type]
     assert not res["ok"] and res["failures"] > 0 and res["min_spare"] < 0
+
+
+# --- refgov design --precision f32 -----------------------------------------------------------
+
+
+def test_cli_design_f32_bundle_loads_and_decides_like_the_design(
+    tmp_path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from refgov import cli, deploy
+
+    out_file = tmp_path / "p2_f32.rgb"
+    gold = tmp_path / "p2_f32.gold"
+    code = cli.main(["design", "--precision", "f32", "--out", str(out_file), "--golden", str(gold)])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    info = deploy.read_design(out_file)
+    assert info["precision"] == "f32" and info["design_id"] in out
+    assert "f32: rows certified" in out and "exact re-check ok" in out
+    assert "0 samples over u_lim" in out
+    # Every real is binary32 in the file; the f32 bundle is about half the f64 one.
+    types = {name: ty for name, ty, _ in info["sections"]}
+    assert types["h"] == types["a"] == types["x_box"] == "f32" and "f64" not in types.values()
+    f64_len = len(deploy.design().bundle)
+    assert info["length"] < 0.6 * f64_len
+    loaded = deploy.load_design(out_file)
+    assert isinstance(loaded, GovernorF32)
+    d = deploy.design(precision="f32")
+    assert d.design_id == info["design_id"]
+    rec = deploy.read_golden(gold)["records"]
+    mem = d.fresh_governor()
+    code_of = {"admissible": 0, "fallback": 1, "invalid_input": 2, "inadmissible": 3}
+    for x, r_star, r, status in zip(rec["x"], rec["r_star"], rec["r"], rec["status"], strict=True):
+        a, b = mem.step(x, float(r_star)), loaded.step(x, float(r_star))
+        assert (a.r, a.alpha, a.r_opt, a.status) == (b.r, b.alpha, b.r_opt, b.status)
+        assert a.r == r and code_of[a.status] == status
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--precision", "f16"], "--precision"),
+        (["--governor", "command", "--precision", "f32"], "--precision"),
+        (["--f32-margin", "2"], "--f32-margin"),
+        (["--precision", "f32", "--f32-margin", "-1"], "--f32-margin"),
+        (["--precision", "f32", "--f32-travel", "-1"], "--f32-travel"),
+        (["--precision", "f32", "--f32-margin", "1e9"], "single precision"),
+    ],
+)
+def test_cli_design_f32_bad_flags_one_line_exit_2(
+    argv: list[str], needle: str, tmp_path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from refgov import cli
+
+    code = cli.main(["design", "--out", str(tmp_path / "x.rgb"), *argv])
+    _, err = capsys.readouterr()
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "x.rgb").exists()

@@ -88,8 +88,11 @@ class Design:
 
     def fresh_governor(self) -> Any:
         """A new governor with the design's settings (not yet stepped)."""
-        cls = _core.Governor if self.kind == "scalar" else _core.CommandGovernor
-        return cls(**self.kwargs)
+        if self.kind == "command":
+            return _core.CommandGovernor(**self.kwargs)
+        if "x_box" in self.kwargs:
+            return _core.GovernorF32(**self.kwargs)
+        return _core.Governor(**self.kwargs)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Writes the bundle to ``path`` (parent directories are created)."""
@@ -126,6 +129,8 @@ def design(
     *,
     max_iter: int | None = None,
     precision: str = "f64",
+    f32_margin: float | None = None,
+    f32_travel: float = 0.0,
 ) -> Design:
     """Designs a governor for ``params`` (:class:`refgov.study.StudyParams`, default the
     paper's) and writes its bundle.
@@ -136,7 +141,12 @@ def design(
             or ``"command"`` (the planned command governor).
         max_iter: Newton iterations per sample of the command governor (default the
             real-time budget :data:`refgov.command.RT_MAX_ITER`); not for ``"scalar"``.
-        precision: ``"f64"`` (the only step this build has).
+        precision: ``"f64"``, or ``"f32"`` (scalar governor only): the rows certified for
+            the single-precision step on the state box of :func:`refgov.precision.state_box`
+            (docs/precision.md); the in-memory governor is then a ``GovernorF32``.
+        f32_margin: the box is this many times the design's largest |x_j| (default
+            :data:`refgov.precision.DEFAULT_BOX_MARGIN`); f32 only.
+        f32_travel: set points up to this far from 0 [m] inside the box; f32 only.
 
     Raises:
         refgov.models.ParameterError: a bad parameter (named).
@@ -152,11 +162,47 @@ def design(
         raise ParameterError("governor", f"must be 'scalar' or 'command', got {governor!r}")
     cl, raw, rows = design_loop(params)
     extra: dict[str, Any] = {"kappa_used": raw.kappa, "rows_raw": raw.raw_count}
+    if precision not in ("f64", "f32"):
+        raise ParameterError("precision", f"must be 'f64' or 'f32', got {precision!r}")
+    if precision == "f64" and (f32_margin is not None or f32_travel != 0.0):
+        raise ParameterError("f32_margin", "only with precision 'f32'")
     if governor == "scalar":
         if max_iter is not None:
             raise ParameterError("max_iter", "only for the command governor")
         kwargs = governor_kwargs(cl, rows, horizon=params.horizon, beta=params.beta)
-        gov = _core.Governor(**kwargs)
+        if precision == "f32":
+            from refgov import precision as f32
+
+            margin = f32.DEFAULT_BOX_MARGIN if f32_margin is None else f32_margin
+            box = f32.state_box(
+                cl,
+                rows,
+                params.impulse,
+                margin=margin,
+                travel=f32_travel,
+                horizon=params.horizon,
+                beta=params.beta,
+                duration=params.duration,
+            )
+            kwargs["x_box"] = box
+            gov = _core.GovernorF32(**kwargs)
+            check = f32.verify_f32(rows, gov)
+            if not check["ok"]:
+                raise ValueError(
+                    f"f32 design: the exact re-check failed on {check['failures']} rows"
+                )
+            worst = max(f32.tightening_table(rows, gov), key=lambda t: t["max_relative"])
+            extra.update(
+                {
+                    "f32_margin": repr(float(margin)),
+                    "f32_travel": repr(float(f32_travel)),
+                    "f32_max_tightening": f"{worst['max_tightening']:.3e}",
+                    "f32_max_tightening_step": worst["step"],
+                    "f32_max_relative_tightening": f"{worst['max_relative']:.3e}",
+                }
+            )
+        else:
+            gov = _core.Governor(**kwargs)
         bundle = bytes(
             _core.write_scalar_bundle(
                 **kwargs,
@@ -167,6 +213,12 @@ def design(
             )
         )
     else:
+        if precision == "f32":
+            raise ParameterError(
+                "precision",
+                "f32 is for the scalar governor only: the command governor's Newton step has "
+                "no certified single-precision bound (docs/precision.md)",
+            )
         budget = cg.RT_MAX_ITER if max_iter is None else max_iter
         if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
             raise ParameterError("max_iter", f"must be an integer >= 1, got {budget!r}")
@@ -436,6 +488,25 @@ def add_design_parser(subparsers: Any) -> None:
         default=None,
         help="command governor: Newton iterations per sample (default the real-time budget)",
     )
+    p.add_argument(
+        "--precision",
+        choices=("f64", "f32"),
+        default="f64",
+        help="f64 (default) or f32: rows certified for a single-precision FPU (scalar only; "
+        "docs/precision.md)",
+    )
+    p.add_argument(
+        "--f32-margin",
+        type=float,
+        default=None,
+        help="f32: certified state box = this x the design's largest |x_j| (10)",
+    )
+    p.add_argument(
+        "--f32-travel",
+        type=float,
+        default=0.0,
+        help="f32: set points up to this far from 0 stay inside the box [m] (0)",
+    )
     p.add_argument("--out", type=Path, required=True, help="write the bundle here")
     p.add_argument(
         "--golden",
@@ -478,6 +549,16 @@ def summary(d: Design) -> str:
         )
     m = res.metrics
     settle = "not settled" if m.settling_s is None else f"settles in {m.settling_s * 1e3:.2f} ms"
+    f32_lines = []
+    if "f32_max_tightening" in d.extra:
+        e = d.extra
+        box = ", ".join(f"{v:.3g}" for v in d.kwargs["x_box"])
+        f32_lines = [
+            f"  f32: rows certified for |x| <= [{box}] ({e['f32_margin']} x the design's "
+            f"responses, travel {e['f32_travel']} m); largest tightening "
+            f"{e['f32_max_tightening']} N ({e['f32_max_relative_tightening']} of u_lim, "
+            f"i = {e['f32_max_tightening_step']}); exact re-check ok"
+        ]
     return "\n".join(
         [
             f"refgov design: {name}, {info['precision']}, design ID {d.design_id}",
@@ -487,6 +568,7 @@ def summary(d: Design) -> str:
             f"  impulse {p.impulse:g} N: {settle} (|r* - y| < {p.tol:g} m), "
             f"max |u| = {m.max_abs_u:.4f} N, {res.extra['samples_over_limit']} samples over "
             "u_lim",
+            *f32_lines,
             f"  bundle: {info['length']} bytes, CRC-32C {info['crc32c']:08x}",
         ]
     )
@@ -500,11 +582,24 @@ def _design_cmd(args: argparse.Namespace) -> int:
     prog = "refgov design"
     try:
         params = study_params(args)
-        d = design(params, args.governor, max_iter=args.max_iter)
+        d = design(
+            params,
+            args.governor,
+            max_iter=args.max_iter,
+            precision=args.precision,
+            f32_margin=args.f32_margin,
+            f32_travel=args.f32_travel,
+        )
         text = summary(d)
     except (ParameterError, AdmissibleSetError, ValueError) as err:
-        if isinstance(err, ParameterError) and err.param == "governor":
-            return _fail(prog, f"--governor: {str(err).split(': ', 1)[-1]}")
+        if isinstance(err, ParameterError) and err.param in (
+            "governor",
+            "precision",
+            "f32_margin",
+            "f32_travel",
+        ):
+            flag = "--" + err.param.replace("_", "-")
+            return _fail(prog, f"{flag}: {str(err).split(': ', 1)[-1]}")
         return design_error(prog, err)
     try:
         d.save(args.out)

@@ -9,6 +9,7 @@ use refgov_core::bundle::{self, BundleError, Kind, Precision};
 use crate::command::{CommandGovernor, CommandParts};
 use crate::convert::{finite, vector};
 use crate::governor::{Governor, ScalarParts};
+use crate::governor_f32::GovernorF32;
 
 fn bundle_error(e: BundleError) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -51,12 +52,14 @@ fn flat_f64(v: &nalgebra::DMatrix<f64>) -> Vec<f64> {
 
 /// Writes a scalar-governor bundle: the arguments of `Governor(...)` plus the limit `u_lim`
 /// [N] the rows encode, the sample period `ts` [s], provenance (dict of str) and the
-/// precision ("f64"; "f32" stores every real rounded to binary32). Returns the bytes.
+/// precision ("f64"; "f32": the rows certified for single precision on states with
+/// |x_j| <= x_box[j], required then, every other real rounded to binary32;
+/// docs/precision.md). Returns the bytes.
 #[pyfunction]
 #[pyo3(signature = (a, b, c, h, g, m, *, u_lim, ts, horizon=3, weights=None, beta=10.0,
                     rbar="scaled", target="r_opt", alpha_rule="sign_aware",
                     fallback="nearest", current_rows=None, r0=0.0, provenance=None,
-                    precision="f64"))]
+                    precision="f64", x_box=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_scalar_bundle<'py>(
     py: Python<'py>,
@@ -79,7 +82,21 @@ pub fn write_scalar_bundle<'py>(
     r0: f64,
     provenance: Option<&Bound<'py, PyDict>>,
     precision: &str,
+    x_box: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyBytes>> {
+    let precision = self::precision(precision)?;
+    let x_box = match (precision, x_box) {
+        (Precision::F32, Some(v)) => Some(vector("x_box", v)?),
+        (Precision::F32, None) => {
+            return Err(PyValueError::new_err(
+                "x_box: an f32 bundle needs the state box its rows are certified for",
+            ))
+        }
+        (Precision::F64, Some(_)) => {
+            return Err(PyValueError::new_err("x_box: only for precision=\"f32\""))
+        }
+        (Precision::F64, None) => None,
+    };
     let parts = ScalarParts::new(
         a,
         b,
@@ -108,21 +125,22 @@ pub fn write_scalar_bundle<'py>(
         parts.g.iter().copied().collect(),
         parts.m.iter().copied().collect(),
     );
-    let bytes = bundle::write_scalar(
-        &bundle::ScalarDesign {
-            a: &af,
-            b: &bv,
-            c: &cv,
-            h: &hf,
-            g: &gv,
-            m: &mv,
-            options: &parts.options,
-            u_lim,
-            ts,
-            provenance: &prov,
-        },
-        self::precision(precision)?,
-    )
+    let design = bundle::ScalarDesign {
+        a: &af,
+        b: &bv,
+        c: &cv,
+        h: &hf,
+        g: &gv,
+        m: &mv,
+        options: &parts.options,
+        u_lim,
+        ts,
+        provenance: &prov,
+    };
+    let bytes = match x_box {
+        Some(b) => bundle::write_scalar_f32(&design, b.as_slice()).map(|(bytes, _)| bytes),
+        None => bundle::write_scalar(&design, precision),
+    }
     .map_err(bundle_error)?;
     Ok(PyBytes::new(py, &bytes))
 }
@@ -213,11 +231,19 @@ pub fn write_command_bundle<'py>(
 }
 
 /// Validates a bundle (everything, stability included) and builds its governor: a
-/// `Governor` or a `CommandGovernor`. A bad bundle raises ValueError naming what is wrong.
+/// `Governor`, a `GovernorF32` (an f32 bundle) or a `CommandGovernor`. A bad bundle raises
+/// ValueError naming what is wrong.
 #[pyfunction]
 pub fn load_bundle<'py>(py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyAny>> {
     let loaded = bundle::load(data).map_err(bundle_error)?;
     Ok(match loaded.governor {
+        bundle::AnyGovernor::ScalarF32(g, _) => {
+            // load() accepted it, so the view parses and holds the certified rows.
+            let view = bundle::parse(data).map_err(bundle_error)?;
+            let rows = bundle::certified_rows(&view)
+                .ok_or_else(|| PyValueError::new_err("not an f32 scalar bundle"))?;
+            Bound::new(py, GovernorF32::from_core(g, rows))?.into_any()
+        }
         bundle::AnyGovernor::Scalar(g) => Bound::new(py, Governor::from_core(g))?.into_any(),
         bundle::AnyGovernor::Command(g) => {
             Bound::new(py, CommandGovernor::from_core(g))?.into_any()

@@ -21,6 +21,18 @@ pub struct GovernorF32 {
 }
 
 impl GovernorF32 {
+    /// Wraps a core f32 governor and the certified rows it was built from (a loaded bundle's
+    /// rows carry no per-row margin: `margin` is then empty).
+    pub fn from_core(inner: core::Governor<f32>, rows: core::CertifiedRows) -> Self {
+        let n = inner.n();
+        Self {
+            inner,
+            rows,
+            scratch: vec![0.0; n],
+            x32: Vec::with_capacity(n),
+        }
+    }
+
     fn step_slice(&mut self, x: &[f64], r_star: f64) -> Decision {
         self.x32.clear();
         self.x32.extend(x.iter().map(|&v| v as f32));
@@ -80,13 +92,7 @@ impl GovernorF32 {
         let rows = core::certify_f32(&d.h, &d.g, &d.m, x_box.as_slice()).map_err(value_error)?;
         let inner =
             core::Governor::new_f32(&d.a, &d.b, &d.c, &rows, d.options).map_err(value_error)?;
-        let n = inner.n();
-        Ok(Self {
-            inner,
-            rows,
-            scratch: vec![0.0; n],
-            x32: Vec::with_capacity(n),
-        })
+        Ok(Self::from_core(inner, rows))
     }
 
     /// One step for the closed-loop state x (shape (n,), float64: rounded to f32 here, as a
