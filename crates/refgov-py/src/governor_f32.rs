@@ -52,8 +52,8 @@ impl GovernorF32 {
 impl GovernorF32 {
     #[new]
     #[pyo3(signature = (a, b, c, h, g, m, x_box, *, horizon=3, weights=None, beta=10.0,
-                        rbar="scaled", alpha_rule="sign_aware", fallback="nearest",
-                        current_rows=None, r0=0.0))]
+                        rbar="scaled", target="r_opt", alpha_rule="sign_aware",
+                        fallback="nearest", current_rows=None, r0=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         a: &Bound<'_, PyAny>,
@@ -67,6 +67,7 @@ impl GovernorF32 {
         weights: Option<&Bound<'_, PyAny>>,
         beta: f64,
         rbar: &str,
+        target: &str,
         alpha_rule: &str,
         fallback: &str,
         current_rows: Option<i64>,
@@ -83,6 +84,7 @@ impl GovernorF32 {
             weights,
             beta,
             rbar,
+            target,
             alpha_rule,
             fallback,
             current_rows,
