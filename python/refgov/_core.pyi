@@ -70,6 +70,53 @@ class Governor:
     @property
     def last_reference(self) -> float: ...
 
+class GovernorF32:
+    """The scalar governor stepped in single precision on rows certified for |x| <= x_box
+    (docs/precision.md)."""
+
+    def __init__(
+        self,
+        a: ArrayLike,
+        b: ArrayLike,
+        c: ArrayLike,
+        h: ArrayLike,
+        g: ArrayLike,
+        m: ArrayLike,
+        x_box: ArrayLike,
+        *,
+        horizon: int = 3,
+        weights: ArrayLike | None = None,
+        beta: float = 10.0,
+        rbar: Literal["scaled", "previous"] = "scaled",
+        target: Literal["r_opt", "r_star"] = "r_opt",
+        alpha_rule: Literal["sign_aware", "literal", "positive_only"] = "sign_aware",
+        fallback: Literal["nearest", "hold", "rbar"] = "nearest",
+        current_rows: int | None = None,
+        r0: float = 0.0,
+    ) -> None: ...
+    def step(self, x: ArrayLike, r_star: float) -> Decision:
+        """One f32 step; x (n,) and r_star [m] are rounded to f32 here."""
+    def interval(self, x: ArrayLike) -> tuple[float, float]:
+        """The interval (lo, hi) [m] the f32 rows admit at x; lo > hi when empty."""
+    def reset(self, r0: float = 0.0) -> None:
+        """Forget the past: the held reference becomes r0 [m] (rounded to f32)."""
+    def rows_f32(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The certified rows (h, g, m) as float32 arrays (what the step scans)."""
+    @property
+    def margin(self) -> np.ndarray:
+        """Each row's tightening in the row's units (N); empty for a loaded bundle."""
+    @property
+    def x_box(self) -> np.ndarray:
+        """The certified state box (float32)."""
+    @property
+    def n(self) -> int: ...
+    @property
+    def rows(self) -> int: ...
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def last_reference(self) -> float: ...
+
 def simulate(
     ap: ArrayLike,
     bp: ArrayLike,
@@ -81,7 +128,7 @@ def simulate(
     w: ArrayLike,
     *,
     r_star: float | ArrayLike | None = None,
-    governor: Governor | None = None,
+    governor: Governor | GovernorF32 | None = None,
     u_sat: float | None = None,
     aw_gain: ArrayLike | None = None,
     conditional: bool = False,
@@ -277,10 +324,12 @@ def write_scalar_bundle(
     r0: float = 0.0,
     provenance: dict[str, object] | None = None,
     precision: Literal["f64", "f32"] = "f64",
+    x_box: ArrayLike | None = None,
 ) -> bytes:
     """A scalar-governor bundle: the arguments of Governor(...) plus the limit u_lim [N] the
     rows encode, the sample period ts [s], provenance (str keys [a-z0-9_]+, values str()'d)
-    and the precision of the stored reals. Validated by loading before it is returned;
+    and the precision of the stored reals ("f32": the rows certified for |x| <= x_box, which
+    is then required; docs/precision.md). Validated by loading before it is returned;
     ValueError names what is wrong."""
 
 def write_command_bundle(
@@ -316,7 +365,7 @@ def write_command_bundle(
     loop's a_loop (n, n) (its stability is checked), the sample period ts [s], provenance
     and precision."""
 
-def load_bundle(data: bytes) -> Governor | CommandGovernor:
+def load_bundle(data: bytes) -> Governor | GovernorF32 | CommandGovernor:
     """Validates a bundle (magic, version, length, CRC-32C, sections, dimensions, options,
     finiteness, positive limits, design ID, stable closed loop) and builds its governor.
     ValueError names what is wrong; no governor is built from a bad bundle."""
