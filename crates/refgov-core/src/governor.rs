@@ -347,14 +347,7 @@ impl<T: Real> Governor<T> {
 
     /// A literal rule's result: apply alpha as computed and report whether it is admissible.
     /// Here and in `sign_aware`, `r_opt` is the blend's alpha = 1 end (see [`Target`]).
-    fn rule_result(
-        &self,
-        x: &[T],
-        set: &Interval<T>,
-        r_opt: T,
-        rbar: T,
-        alpha: T,
-    ) -> Decision<T> {
+    fn rule_result(&self, x: &[T], set: &Interval<T>, r_opt: T, rbar: T, alpha: T) -> Decision<T> {
         let r = blend(rbar, r_opt, alpha);
         let guarantee = if set.contains(r) {
             Guarantee::AllFuture
