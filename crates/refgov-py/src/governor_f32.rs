@@ -8,6 +8,13 @@ use refgov_core as core;
 use crate::convert::{state_into, value_error, vector};
 use crate::governor::{Decision, ScalarParts};
 
+/// `(h, g, m)` of the certified rows as float32 arrays.
+type Rows32<'py> = (
+    Bound<'py, numpy::PyArray2<f32>>,
+    Bound<'py, PyArray1<f32>>,
+    Bound<'py, PyArray1<f32>>,
+);
+
 /// The scalar governor in single precision: built from the same design as `Governor` plus the
 /// state box the rows are certified for, then stepped with f32 arithmetic.
 #[pyclass(module = "refgov._core")]
@@ -153,14 +160,7 @@ impl GovernorF32 {
 
     /// The certified rows (h, g, m) as float32 arrays: h / |g| rounded, the sign of g, and the
     /// tightened m / |g| rounded down (what the step scans).
-    fn rows_f32<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<(
-        Bound<'py, numpy::PyArray2<f32>>,
-        Bound<'py, PyArray1<f32>>,
-        Bound<'py, PyArray1<f32>>,
-    )> {
+    fn rows_f32<'py>(&self, py: Python<'py>) -> PyResult<Rows32<'py>> {
         let h = PyArray1::from_slice(py, &self.rows.h).reshape([self.rows.len(), self.rows.n])?;
         Ok((
             h,
