@@ -340,8 +340,11 @@ refgov_status refgov_step(struct refgov_governor *g,
                           struct refgov_decision *out);
 
 /**
- * One single-precision step (bundles written with `--precision f32`), fields and statuses as
- * `refgov_step`. A governor of the other precision gives `REFGOV_ERR_PRECISION`.
+ * One single-precision step (bundles written with `refgov design --precision f32`), fields
+ * and statuses as `refgov_step`. The state must lie in the box the bundle's rows are
+ * certified for (docs/precision.md): an entry outside it is invalid input like a NaN
+ * (`REFGOV_ERR_INVALID_INPUT`, the held reference, decision status 2). A governor of the
+ * other precision gives `REFGOV_ERR_PRECISION` and `*out` is not touched. Never allocates.
  *
  * # Safety
  * As `refgov_step`, with `x` pointing to `n` floats.

@@ -418,6 +418,19 @@ fn step_f64(gov: &mut AnyGovernor, x: &[f64], r_star: f64) -> refgov_decision {
     gov.step(x, r_star).into()
 }
 
+/// The f32 step, in its own function for the same link-time no-panic proof as [`step_f64`].
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
+fn step_f32(gov: &mut AnyGovernor, x: &[f32], r_star: f32) -> refgov_decision_f32 {
+    let s = gov.step_f32(x, r_star);
+    refgov_decision_f32 {
+        r: s.r,
+        alpha: s.alpha,
+        r_opt: s.r_opt,
+        status: s.status,
+        guarantee: s.guarantee,
+    }
+}
+
 /// The step's status from its decision and whether the length was right.
 #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 fn step_status(d: &refgov_decision, length_ok: bool) -> refgov_status {
@@ -484,8 +497,11 @@ pub unsafe extern "C" fn refgov_step(
     })
 }
 
-/// One single-precision step (bundles written with `--precision f32`), fields and statuses as
-/// `refgov_step`. A governor of the other precision gives `REFGOV_ERR_PRECISION`.
+/// One single-precision step (bundles written with `refgov design --precision f32`), fields
+/// and statuses as `refgov_step`. The state must lie in the box the bundle's rows are
+/// certified for (docs/precision.md): an entry outside it is invalid input like a NaN
+/// (`REFGOV_ERR_INVALID_INPUT`, the held reference, decision status 2). A governor of the
+/// other precision gives `REFGOV_ERR_PRECISION` and `*out` is not touched. Never allocates.
 ///
 /// # Safety
 /// As `refgov_step`, with `x` pointing to `n` floats.
@@ -497,7 +513,6 @@ pub unsafe extern "C" fn refgov_step_f32(
     r_star: f32,
     out: *mut refgov_decision_f32,
 ) -> refgov_status {
-    let _ = (x, n, r_star);
     guard(|| {
         // SAFETY: the caller's contract.
         let h = match unsafe { handle_mut(g) } {
@@ -507,12 +522,30 @@ pub unsafe extern "C" fn refgov_step_f32(
         if out.is_null() {
             return REFGOV_ERR_NULL;
         }
-        match h.gov.precision() {
-            Precision::F64 => REFGOV_ERR_PRECISION,
-            // The core's single-precision governor goes here once AnyGovernor has its f32
-            // step; until then `bundle::load` refuses f32 bundles (REFGOV_ERR_BUNDLE_UNSUPPORTED)
-            // and no such governor exists.
-            Precision::F32 => REFGOV_ERR_BUNDLE_UNSUPPORTED,
+        if h.gov.precision() != Precision::F32 {
+            return REFGOV_ERR_PRECISION;
+        }
+        let length_ok = n == h.gov.n();
+        let x_null = x.is_null();
+        let x: &[f32] = if x_null || !length_ok {
+            // The core's own invalid-input answer: the held reference.
+            &[]
+        } else {
+            // SAFETY: non-null, n floats readable by the caller's contract; n equals the
+            // governor's state length, far below isize::MAX / 4.
+            unsafe { core::slice::from_raw_parts(x, n) }
+        };
+        let d = step_f32(&mut h.gov, x, r_star);
+        // SAFETY: out is non-null and writable.
+        unsafe { out.write(d) };
+        if x_null {
+            REFGOV_ERR_NULL
+        } else if !length_ok {
+            REFGOV_ERR_LENGTH
+        } else if d.status == INVALID_INPUT_STATUS {
+            REFGOV_ERR_INVALID_INPUT
+        } else {
+            REFGOV_OK
         }
     })
 }

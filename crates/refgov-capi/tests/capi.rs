@@ -396,26 +396,126 @@ fn every_broken_bundle_gives_its_own_status_and_no_governor() {
         assert!(g.is_null());
         covered.insert(*want);
     }
-    // f32 bundles are valid but need the single-precision step: until the core has it,
-    // refgov_open says unsupported; afterwards the f64 step must refuse such a governor.
-    let f32_bundle = common::scalar_bundle_in(4, 12, 3, Precision::F32).unwrap();
+    // An f32 command bundle is valid but has no single-precision step: unsupported.
+    let f32_command = common::command_bundle_in(1, Precision::F32);
     let mut g = null_mut();
+    let s = unsafe { refgov_open(f32_command.as_ptr(), f32_command.len(), &mut g) };
+    assert_eq!(s, REFGOV_ERR_BUNDLE_UNSUPPORTED);
+    assert!(g.is_null());
+    covered.insert(s);
+    // An f32 scalar bundle opens, steps with refgov_step_f32 only.
+    let f32_bundle = common::scalar_bundle_in(4, 12, 3, Precision::F32).unwrap();
     let s = unsafe { refgov_open(f32_bundle.as_ptr(), f32_bundle.len(), &mut g) };
-    if s == REFGOV_OK {
-        assert_eq!(unsafe { refgov_precision(g) }, REFGOV_PRECISION_F32);
-        let x = [0.0; 4];
-        let mut d = decision();
-        assert_eq!(
-            unsafe { refgov_step(g, x.as_ptr(), 4, 0.0, &mut d) },
-            REFGOV_ERR_PRECISION
-        );
-        assert_eq!(d.status, -7, "out is untouched");
-        unsafe { refgov_close(g) };
-    } else {
-        assert_eq!(s, REFGOV_ERR_BUNDLE_UNSUPPORTED);
-        covered.insert(s);
-    }
+    assert_eq!(s, REFGOV_OK);
+    assert_eq!(unsafe { refgov_precision(g) }, REFGOV_PRECISION_F32);
+    let x = [0.0; 4];
+    let mut d = decision();
+    assert_eq!(
+        unsafe { refgov_step(g, x.as_ptr(), 4, 0.0, &mut d) },
+        REFGOV_ERR_PRECISION
+    );
+    assert_eq!(d.status, -7, "out is untouched");
+    unsafe { refgov_close(g) };
     for s in ALL_STATUSES.iter().filter(|&&s| (20..40).contains(&s)) {
         assert!(covered.contains(s), "no case for {}", status_text(*s));
     }
+}
+
+fn decision_f32() -> refgov_decision_f32 {
+    refgov_decision_f32 {
+        r: -7.0,
+        alpha: -7.0,
+        r_opt: -7.0,
+        status: -7,
+        guarantee: -7,
+    }
+}
+
+/// `refgov_step_f32` on an f32 bundle (rows certified for |x_j| <= 2): the core's f32
+/// decisions bit for bit, through `refgov_open` and through `refgov_open_in` (no allocation
+/// there and none in the step), every status path.
+#[test]
+fn f32_step_equals_the_core_and_gives_its_statuses() {
+    let bytes = common::scalar_bundle_in(4, 12, 3, Precision::F32).unwrap();
+    let mut core = load(&bytes).unwrap().governor;
+    let heap = open(&bytes);
+    let need = unsafe { refgov_workspace_size(bytes.as_ptr(), bytes.len()) };
+    assert!(need > 0);
+    let mut buf = Buffer::new(need, 0);
+    let mut placed = null_mut();
+    let before = system_calls();
+    let s = unsafe {
+        refgov_open_in(
+            buf.base().cast(),
+            need,
+            bytes.as_ptr(),
+            bytes.len(),
+            &mut placed,
+        )
+    };
+    assert_eq!((s, system_calls() - before), (REFGOV_OK, 0));
+    let mut rng = common::Rng(17);
+    let states: Vec<Vec<f32>> = (0..600)
+        .map(|k| {
+            let scale = [1e-3, 0.5, 1.9, 2.5][k % 4]; // the last one leaves the box
+            (0..4).map(|_| (scale * rng.sym()) as f32).collect()
+        })
+        .collect();
+    let (mut oks, mut invalids) = (0, 0);
+    let before = system_calls();
+    for (k, x) in states.iter().enumerate() {
+        let r_star = if k % 13 == 0 { f32::NAN } else { 0.2 };
+        let want = core.step_f32(x, r_star);
+        for g in [heap, placed] {
+            let mut d = decision_f32();
+            let s = unsafe { refgov_step_f32(g, x.as_ptr(), 4, r_star, &mut d) };
+            assert_eq!(
+                (
+                    d.r.to_bits(),
+                    d.alpha.to_bits(),
+                    d.r_opt.to_bits(),
+                    d.status,
+                    d.guarantee
+                ),
+                (
+                    want.r.to_bits(),
+                    want.alpha.to_bits(),
+                    want.r_opt.to_bits(),
+                    want.status,
+                    want.guarantee
+                ),
+                "sample {k}"
+            );
+            let expect = if want.status == 2 {
+                REFGOV_ERR_INVALID_INPUT
+            } else {
+                REFGOV_OK
+            };
+            assert_eq!(s, expect, "sample {k}");
+            if s == REFGOV_OK {
+                oks += 1;
+            } else {
+                invalids += 1;
+            }
+        }
+    }
+    assert_eq!(system_calls() - before, 0, "refgov_step_f32 allocated");
+    assert!(oks > 100 && invalids > 100, "{oks} {invalids}");
+    // Wrong length and NULL x: the held reference with decision status 2.
+    let x = [0.0f32; 5];
+    let mut d = decision_f32();
+    assert_eq!(
+        unsafe { refgov_step_f32(heap, x.as_ptr(), 5, 0.0, &mut d) },
+        REFGOV_ERR_LENGTH
+    );
+    assert_eq!(d.status, 2);
+    let mut d = decision_f32();
+    assert_eq!(
+        unsafe { refgov_step_f32(heap, null(), 4, 0.0, &mut d) },
+        REFGOV_ERR_NULL
+    );
+    assert_eq!(d.status, 2);
+    assert!(d.r.is_finite());
+    unsafe { refgov_close(heap) };
+    assert!(buf.canary_intact());
 }

@@ -7,7 +7,8 @@ mod core_common;
 
 pub use core_common::{system, Rng};
 use refgov_core::bundle::{
-    write_command, write_scalar, BundleError, CommandDesign, Precision, ScalarDesign,
+    write_command, write_scalar, write_scalar_f32, BundleError, CommandDesign, Precision,
+    ScalarDesign,
 };
 use refgov_core::command::{CommandData, CommandOptions};
 use refgov_core::Options;
@@ -41,25 +42,33 @@ pub fn scalar_bundle_in(
         sys.g.iter().copied().collect(),
         sys.m.iter().copied().collect(),
     );
-    write_scalar(
-        &ScalarDesign {
-            a: &a,
-            b: &b,
-            c: &c,
-            h: &h,
-            g: &g,
-            m: &m,
-            options: &Options::default(),
-            u_lim: 1.0,
-            ts: 1e-3,
-            provenance: PROV,
-        },
-        precision,
-    )
+    let design = ScalarDesign {
+        a: &a,
+        b: &b,
+        c: &c,
+        h: &h,
+        g: &g,
+        m: &m,
+        options: &Options::default(),
+        u_lim: 1.0,
+        ts: 1e-3,
+        provenance: PROV,
+    };
+    match precision {
+        // f32: the rows certified for |x_j| <= 2 (docs/precision.md).
+        Precision::F32 => write_scalar_f32(&design, &vec![2.0; n]).map(|(bytes, _)| bytes),
+        Precision::F64 => write_scalar(&design, precision),
+    }
 }
 
 /// A command-governor bundle: H = G'G + I, dense hinge rows with deadline rows.
 pub fn command_bundle(seed: u64) -> Vec<u8> {
+    command_bundle_in(seed, Precision::F64)
+}
+
+/// [`command_bundle`] in either precision (an f32 one is valid but not loadable: the command
+/// governor has no single-precision step).
+pub fn command_bundle_in(seed: u64, precision: Precision) -> Vec<u8> {
     let (n, nz, rows) = (4, 8, 40);
     let mut rng = Rng(seed);
     let gm: Vec<f64> = (0..nz * nz).map(|_| rng.sym()).collect();
@@ -113,7 +122,7 @@ pub fn command_bundle(seed: u64) -> Vec<u8> {
             ts: 1e-3,
             provenance: PROV,
         },
-        Precision::F64,
+        precision,
     )
     .unwrap()
 }
