@@ -96,10 +96,12 @@ def test_refgov_rt_and_the_runner_write_the_same_report(exe, bundles, tmp_path):
     assert set(ra["floor"]) == set(rb["floor"])
     assert set(ra["faults"]) == set(rb["faults"])
     assert ra["faults"] == rb["faults"]  # all zero: no faults asked for
-    # The floor was measured in both: one sample per executed cycle.
+    # The floor was measured in both: one instant per executed cycle, sampled or (the cycle's
+    # computation still running at it) skipped.
     for r in (ra, rb):
-        assert r["floor"]["samples"] == r["cycles"]
-        assert r["floor"]["wake_latency_ns"]["count"] == r["cycles"]
+        fl = r["floor"]
+        assert fl["samples"] + fl["skipped"] == r["cycles"]
+        assert fl["wake_latency_ns"]["count"] == fl["samples"] > fl["skipped"]
     # The control summary's limit figures are machine-independent when nothing was missed.
     if ra["misses"] == 0 and rb["misses"] == 0:
         assert ra["control"] == rb["control"]

@@ -45,7 +45,8 @@
 //! With [`LoopConfig::floor`] (real time only), the same thread also measures the timing
 //! loop with no work, interleaved: after each cycle it sleeps (the same sleep and spin) to the
 //! half-period instant `t_k + T/2` and logs that wake-up's latency. The floor and the loop thus
-//! see the same CPU, scheduler and host at the same time, 0.5 ms apart.
+//! see the same CPU, scheduler and host at the same time, 0.5 ms apart. An instant the
+//! cycle's computation was still running at is not sampled (counted as skipped).
 //!
 //! # Allocation
 //! [`Loop::new`] allocates and touches every buffer; [`Loop::run`] does not allocate (tested
@@ -239,7 +240,8 @@ pub struct Counters {
     pub floor_misses: usize,
     /// Floor wake-ups later than one whole period.
     pub floor_late_wakeups: usize,
-    /// Floor samples not taken because an injected overrun covered them.
+    /// Floor samples not taken because the cycle's computation (an injected overrun or
+    /// its own work) was still running at the floor's instant.
     pub floor_skipped: usize,
 }
 
@@ -706,7 +708,7 @@ impl Loop {
                 k = j;
             }
             if floor {
-                self.floor_sample(this, t0, overrun);
+                self.floor_sample(this, t0, done, overrun);
             }
         }
         self.cfg.aw_gain = aw;
@@ -715,17 +717,19 @@ impl Loop {
     }
 
     /// The floor's sample of period `k`: the same wait, with no work, to `t_k + T/2`.
+    /// `done`: when the cycle's computation ended.
     #[inline]
-    fn floor_sample(&mut self, k: usize, t0: i64, overrun: bool) {
+    fn floor_sample(&mut self, k: usize, t0: i64, done: i64, overrun: bool) {
         let period = self.cfg.period_ns;
         let deadline = t0 + k as i64 * period + period / 2;
-        if overrun {
-            // The injected computation covered the instant: not a measurement of the machine.
+        if overrun || done >= deadline {
+            // The cycle's own computation (injected or not) covered the instant: that is
+            // the loop's figure (compute_ns, overruns), not a measurement of the machine.
             self.counters.floor_skipped += 1;
             return;
         }
-        // A deadline already passed (the thread was kept off the CPU) is a late wake-up
-        // like any other; the cycle's own work (microseconds) cannot reach T/2.
+        // A deadline that passed after the computation (the thread was kept off the CPU)
+        // is a late wake-up like any other.
         let wake = wait_until(deadline, self.cfg.spin_ns);
         let late = wake - deadline;
         self.log.floor_latency_ns[k] = late;

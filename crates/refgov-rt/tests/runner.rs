@@ -184,11 +184,20 @@ fn the_floor_is_measured_in_real_time() {
     let f = &out.report["floor"];
     let samples = f["samples"].as_u64().unwrap();
     let cycles = out.report["cycles"].as_u64().unwrap();
-    // One floor sample per executed cycle (none were covered by an injected overrun).
-    assert_eq!(samples, cycles);
+    // One floor instant per executed cycle: sampled, or skipped when the cycle's own
+    // computation was still running at it.
+    let skipped = f["skipped"].as_u64().unwrap();
+    assert_eq!(samples + skipped, cycles);
+    assert!(samples > 0, "{f}");
     assert_eq!(f["wake_latency_ns"]["count"].as_u64().unwrap(), samples);
     assert!(f["wake_latency_ns"]["min"].as_f64().unwrap() >= 0.0);
-    assert!(out.report["floor_ratio"]["wake_latency_ns"]["median"].is_number());
+    // loop / floor, null only where the floor's figure is 0.
+    let ratio = &out.report["floor_ratio"]["wake_latency_ns"]["median"];
+    let floor_median = f["wake_latency_ns"]["median"].as_f64().unwrap();
+    assert!(
+        ratio.is_number() || (ratio.is_null() && floor_median == 0.0),
+        "{ratio}"
+    );
 }
 
 #[test]
