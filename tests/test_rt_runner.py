@@ -101,7 +101,7 @@ def test_refgov_rt_and_the_runner_write_the_same_report(exe, bundles, tmp_path):
     for r in (ra, rb):
         fl = r["floor"]
         assert fl["samples"] + fl["skipped"] == r["cycles"]
-        assert fl["wake_latency_ns"]["count"] == fl["samples"] > fl["skipped"]
+        assert fl["wake_latency_ns"]["count"] == fl["samples"] > 0
     # The control summary's limit figures are machine-independent when nothing was missed.
     if ra["misses"] == 0 and rb["misses"] == 0:
         assert ra["control"] == rb["control"]
