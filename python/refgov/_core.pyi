@@ -3,15 +3,41 @@
 Units: references and positions in m, forces in N, everything per sample (Ts) of the loop.
 """
 
-from typing import Literal
+from typing import Literal, final
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Self
 
-ArrayLike = npt.ArrayLike
-Status = Literal["admissible", "fallback", "invalid_input", "inadmissible"]
-GuaranteeName = Literal["all_future", "current_sample", "none"]
+__all__ = [
+    "Decision",
+    "Governor",
+    "GovernorF32",
+    "simulate",
+    "run_loop",
+    "stage_preset",
+    "settling_samples",
+    "control_summary",
+    "CommandDecision",
+    "CommandGovernor",
+    "simulate_command",
+    "write_scalar_bundle",
+    "write_command_bundle",
+    "load_bundle",
+    "read_bundle",
+    "replay_bundle",
+]
 
+# Names of the stub only (underscored: they do not exist in the compiled module).
+_ArrayLike = npt.ArrayLike
+_Status = Literal["admissible", "fallback", "invalid_input", "inadmissible"]
+_GuaranteeName = Literal["all_future", "current_sample", "none"]
+_CommandStatus = Literal["converged", "budget", "stalled", "invalid_input"]
+
+# PyO3 classes cannot be subclassed (final); their constructor is PyO3's __new__ (#[new]),
+# they have no __init__ of their own.
+
+@final
 class Decision:
     """The result of one governor step."""
 
@@ -25,26 +51,27 @@ class Decision:
     def r_opt(self) -> float:
         """Unconstrained MPC reference [m]."""
     @property
-    def status(self) -> Status:
+    def status(self) -> _Status:
         """What the step did."""
     @property
-    def guarantee(self) -> GuaranteeName:
+    def guarantee(self) -> _GuaranteeName:
         """What the applied reference guarantees for the constrained output, under the model."""
 
+@final
 class Governor:
     """The reference governor: built once from the closed loop and the admissible-set rows."""
 
-    def __init__(
-        self,
-        a: ArrayLike,
-        b: ArrayLike,
-        c: ArrayLike,
-        h: ArrayLike,
-        g: ArrayLike,
-        m: ArrayLike,
+    def __new__(
+        cls,
+        a: _ArrayLike,
+        b: _ArrayLike,
+        c: _ArrayLike,
+        h: _ArrayLike,
+        g: _ArrayLike,
+        m: _ArrayLike,
         *,
         horizon: int = 3,
-        weights: ArrayLike | None = None,
+        weights: _ArrayLike | None = None,
         beta: float = 10.0,
         rbar: Literal["scaled", "previous"] = "scaled",
         target: Literal["r_opt", "r_star"] = "r_opt",
@@ -52,12 +79,12 @@ class Governor:
         fallback: Literal["nearest", "hold", "rbar"] = "nearest",
         current_rows: int | None = None,
         r0: float = 0.0,
-    ) -> None: ...
-    def step(self, x: ArrayLike, r_star: float) -> Decision:
+    ) -> Self: ...
+    def step(self, x: _ArrayLike, r_star: float) -> Decision:
         """One step for closed-loop state x (n,) and original reference r_star [m]."""
-    def r_opt(self, x: ArrayLike, r_star: float) -> float:
+    def r_opt(self, x: _ArrayLike, r_star: float) -> float:
         """The unconstrained MPC reference [m] at x."""
-    def interval(self, x: ArrayLike) -> tuple[float, float]:
+    def interval(self, x: _ArrayLike) -> tuple[float, float]:
         """Admissible constant references (lo, hi) [m] at x; lo > hi when empty."""
     def reset(self, r0: float = 0.0) -> None:
         """Forget the past: the held reference becomes r0 [m]."""
@@ -70,22 +97,23 @@ class Governor:
     @property
     def last_reference(self) -> float: ...
 
+@final
 class GovernorF32:
     """The scalar governor stepped in single precision on rows certified for |x| <= x_box
     (docs/precision.md)."""
 
-    def __init__(
-        self,
-        a: ArrayLike,
-        b: ArrayLike,
-        c: ArrayLike,
-        h: ArrayLike,
-        g: ArrayLike,
-        m: ArrayLike,
-        x_box: ArrayLike,
+    def __new__(
+        cls,
+        a: _ArrayLike,
+        b: _ArrayLike,
+        c: _ArrayLike,
+        h: _ArrayLike,
+        g: _ArrayLike,
+        m: _ArrayLike,
+        x_box: _ArrayLike,
         *,
         horizon: int = 3,
-        weights: ArrayLike | None = None,
+        weights: _ArrayLike | None = None,
         beta: float = 10.0,
         rbar: Literal["scaled", "previous"] = "scaled",
         target: Literal["r_opt", "r_star"] = "r_opt",
@@ -93,10 +121,10 @@ class GovernorF32:
         fallback: Literal["nearest", "hold", "rbar"] = "nearest",
         current_rows: int | None = None,
         r0: float = 0.0,
-    ) -> None: ...
-    def step(self, x: ArrayLike, r_star: float) -> Decision:
+    ) -> Self: ...
+    def step(self, x: _ArrayLike, r_star: float) -> Decision:
         """One f32 step; x (n,) and r_star [m] are rounded to f32 here."""
-    def interval(self, x: ArrayLike) -> tuple[float, float]:
+    def interval(self, x: _ArrayLike) -> tuple[float, float]:
         """The interval (lo, hi) [m] the f32 rows admit at x; lo > hi when empty."""
     def reset(self, r0: float = 0.0) -> None:
         """Forget the past: the held reference becomes r0 [m] (rounded to f32)."""
@@ -118,23 +146,23 @@ class GovernorF32:
     def last_reference(self) -> float: ...
 
 def simulate(
-    ap: ArrayLike,
-    bp: ArrayLike,
-    cp: ArrayLike,
-    ac: ArrayLike,
-    bc: ArrayLike,
-    cc: ArrayLike,
+    ap: _ArrayLike,
+    bp: _ArrayLike,
+    cp: _ArrayLike,
+    ac: _ArrayLike,
+    bc: _ArrayLike,
+    cc: _ArrayLike,
     dc: float,
-    w: ArrayLike,
+    w: _ArrayLike,
     *,
-    r_star: float | ArrayLike | None = None,
+    r_star: float | _ArrayLike | None = None,
     governor: Governor | GovernorF32 | None = None,
     u_sat: float | None = None,
-    aw_gain: ArrayLike | None = None,
+    aw_gain: _ArrayLike | None = None,
     conditional: bool = False,
-    bw: ArrayLike | None = None,
-    xp0: ArrayLike | None = None,
-    xc0: ArrayLike | None = None,
+    bw: _ArrayLike | None = None,
+    xp0: _ArrayLike | None = None,
+    xc0: _ArrayLike | None = None,
 ) -> dict[str, np.ndarray]:
     """Run len(w) samples of plant + controller (+ governor) in Rust.
 
@@ -144,22 +172,22 @@ def simulate(
 
 def run_loop(
     stage: dict[str, float | int | bool | tuple[float, float]],
-    ac: ArrayLike,
-    bc: ArrayLike,
-    cc: ArrayLike,
+    ac: _ArrayLike,
+    bc: _ArrayLike,
+    cc: _ArrayLike,
     dc: float,
-    w: ArrayLike,
+    w: _ArrayLike,
     *,
-    r_star: float | ArrayLike | None = None,
+    r_star: float | _ArrayLike | None = None,
     governor: Governor | CommandGovernor | None = None,
     period: float = 1e-3,
     realtime: bool = False,
     spin: float = 0.0,
     u_sat: float | None = None,
-    aw_gain: ArrayLike | None = None,
+    aw_gain: _ArrayLike | None = None,
     conditional: bool = False,
     velocity_comp: float = 0.0,
-    est_map: ArrayLike | None = None,
+    est_map: _ArrayLike | None = None,
     fifo_priority: int | None = None,
     lock_memory: bool = False,
     cpu: int | None = None,
@@ -210,8 +238,7 @@ def control_summary(
     """The control summary of a run (refgov_rt::report::control; keys as
     refgov.rt.control_summary)."""
 
-CommandStatus = Literal["converged", "budget", "stalled", "invalid_input"]
-
+@final
 class CommandDecision:
     """The result of one command-governor step (refgov.command, docs/beyond.md)."""
 
@@ -231,7 +258,7 @@ class CommandDecision:
     def iterations(self) -> int:
         """Newton iterations used."""
     @property
-    def status(self) -> CommandStatus:
+    def status(self) -> _CommandStatus:
         """How the solve ended."""
     @property
     def deadline(self) -> int:
@@ -240,26 +267,27 @@ class CommandDecision:
     def meets_deadline(self) -> bool:
         """Whether the plan meets its deadline."""
 
+@final
 class CommandGovernor:
     """The planned command governor; matrices from
     ``refgov.command.design_command_governor(...).core_kwargs()``."""
 
-    def __init__(
-        self,
-        h: ArrayLike,
-        fx: ArrayLike,
-        fr: ArrayLike,
-        a: ArrayLike,
-        b0: ArrayLike,
-        bx: ArrayLike,
-        br: ArrayLike,
-        mu: ArrayLike,
-        l_row: ArrayLike,
+    def __new__(
+        cls,
+        h: _ArrayLike,
+        fx: _ArrayLike,
+        fr: _ArrayLike,
+        a: _ArrayLike,
+        b0: _ArrayLike,
+        bx: _ArrayLike,
+        br: _ArrayLike,
+        mu: _ArrayLike,
+        l_row: _ArrayLike,
         d: float,
         u_lim: float,
         *,
-        step_of: ArrayLike | None = None,
-        mu_late: ArrayLike | None = None,
+        step_of: _ArrayLike | None = None,
+        mu_late: _ArrayLike | None = None,
         max_iter: int = 60,
         line_search: int = 30,
         shift: int = 0,
@@ -267,8 +295,8 @@ class CommandGovernor:
         deadline_grow: int = 0,
         deadline_hold: int = 4,
         deadline_tol: float = 0.2,
-    ) -> None: ...
-    def step(self, x: ArrayLike, r_star: float) -> CommandDecision:
+    ) -> Self: ...
+    def step(self, x: _ArrayLike, r_star: float) -> CommandDecision:
         """One step for closed-loop state x (n,) and original reference r_star [m]."""
     def plan(self) -> np.ndarray:
         """The last plan (u blocks [N], then r_c [m] for a "constant" design)."""
@@ -282,20 +310,20 @@ class CommandGovernor:
     def rows(self) -> int: ...
 
 def simulate_command(
-    ap: ArrayLike,
-    bp: ArrayLike,
-    cp: ArrayLike,
-    ac: ArrayLike,
-    bc: ArrayLike,
-    cc: ArrayLike,
+    ap: _ArrayLike,
+    bp: _ArrayLike,
+    cp: _ArrayLike,
+    ac: _ArrayLike,
+    bc: _ArrayLike,
+    cc: _ArrayLike,
     dc: float,
-    w: ArrayLike,
+    w: _ArrayLike,
     governor: CommandGovernor,
     *,
     r_star: float = 0.0,
-    bw: ArrayLike | None = None,
-    xp0: ArrayLike | None = None,
-    xc0: ArrayLike | None = None,
+    bw: _ArrayLike | None = None,
+    xp0: _ArrayLike | None = None,
+    xc0: _ArrayLike | None = None,
 ) -> dict[str, np.ndarray]:
     """Run len(w) samples of plant + controller + command governor (a copy, reset) in Rust,
     no clipping. Returns arrays r, u, y, r_c, iterations, status (uint8 index into
@@ -304,17 +332,17 @@ def simulate_command(
 # Design bundles (format: docs/deploy.md; defined once in refgov_core::bundle).
 
 def write_scalar_bundle(
-    a: ArrayLike,
-    b: ArrayLike,
-    c: ArrayLike,
-    h: ArrayLike,
-    g: ArrayLike,
-    m: ArrayLike,
+    a: _ArrayLike,
+    b: _ArrayLike,
+    c: _ArrayLike,
+    h: _ArrayLike,
+    g: _ArrayLike,
+    m: _ArrayLike,
     *,
     u_lim: float,
     ts: float,
     horizon: int = 3,
-    weights: ArrayLike | None = None,
+    weights: _ArrayLike | None = None,
     beta: float = 10.0,
     rbar: Literal["scaled", "previous"] = "scaled",
     target: Literal["r_opt", "r_star"] = "r_opt",
@@ -324,7 +352,7 @@ def write_scalar_bundle(
     r0: float = 0.0,
     provenance: dict[str, object] | None = None,
     precision: Literal["f64", "f32"] = "f64",
-    x_box: ArrayLike | None = None,
+    x_box: _ArrayLike | None = None,
 ) -> bytes:
     """A scalar-governor bundle: the arguments of Governor(...) plus the limit u_lim [N] the
     rows encode, the sample period ts [s], provenance (str keys [a-z0-9_]+, values str()'d)
@@ -333,24 +361,24 @@ def write_scalar_bundle(
     ValueError names what is wrong."""
 
 def write_command_bundle(
-    h: ArrayLike,
-    fx: ArrayLike,
-    fr: ArrayLike,
-    a: ArrayLike,
-    b0: ArrayLike,
-    bx: ArrayLike,
-    br: ArrayLike,
-    mu: ArrayLike,
-    l_row: ArrayLike,
+    h: _ArrayLike,
+    fx: _ArrayLike,
+    fr: _ArrayLike,
+    a: _ArrayLike,
+    b0: _ArrayLike,
+    bx: _ArrayLike,
+    br: _ArrayLike,
+    mu: _ArrayLike,
+    l_row: _ArrayLike,
     d: float,
     u_lim: float,
     *,
-    a_loop: ArrayLike,
+    a_loop: _ArrayLike,
     ts: float,
-    b_loop: ArrayLike | None = None,
-    c_loop: ArrayLike | None = None,
-    step_of: ArrayLike | None = None,
-    mu_late: ArrayLike | None = None,
+    b_loop: _ArrayLike | None = None,
+    c_loop: _ArrayLike | None = None,
+    step_of: _ArrayLike | None = None,
+    mu_late: _ArrayLike | None = None,
     max_iter: int = 60,
     line_search: int = 30,
     shift: int = 0,
@@ -375,7 +403,7 @@ def read_bundle(data: bytes) -> dict[str, object]:
     version, length, crc32c, design_id, spectral_radius, n, rows, nz, horizon, u_lim, ts,
     options, provenance, sections [(name, type, count)], arrays {name: ndarray}."""
 
-def replay_bundle(data: bytes, x: ArrayLike, r_star: ArrayLike) -> dict[str, np.ndarray]:
+def replay_bundle(data: bytes, x: _ArrayLike, r_star: _ArrayLike) -> dict[str, np.ndarray]:
     """Loads a bundle and steps a fresh governor through x (N, n) with r_star (N,), in
     order, as a runtime does (the step behind the C ABI; non-finite entries allowed).
     Returns r, alpha, r_opt (float64) and status, guarantee (int32), each (N,)."""
