@@ -28,7 +28,7 @@ when its LP maximum is at most ``1 + lp_tol``. Tolerances are arguments and repo
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from scipy.optimize import linprog
@@ -194,7 +194,8 @@ class _Lp:
 
     def normalize(self, h: np.ndarray, gt: np.ndarray, m: np.ndarray) -> np.ndarray:
         a = np.hstack([h, gt[:, None]]) if self.use_r else h
-        return (a / m[:, None]) / self.scale
+        rows: np.ndarray = (a / m[:, None]) / self.scale
+        return rows
 
     def maximize(self, obj: np.ndarray, a_ub: np.ndarray) -> float:
         """``max obj . v`` subject to ``a_ub v <= 1``; inf if unbounded.
@@ -205,8 +206,14 @@ class _Lp:
         self.lp_count += 1
         b_ub = np.ones(a_ub.shape[0])
         res = None
-        for method, options in (("highs", _HIGHS), ("highs", {}), ("highs-ipm", {})):
-            res = linprog(
+        attempts: tuple[tuple[Literal["highs", "highs-ipm"], dict[str, float]], ...] = (
+            ("highs", _HIGHS),
+            ("highs", {}),
+            ("highs-ipm", {}),
+        )
+        for method, options in attempts:
+            # scipy-stubs types `options` as a private TypedDict; these are HiGHS options.
+            res = linprog(  # type: ignore[call-overload]
                 -obj, A_ub=a_ub, b_ub=b_ub, bounds=(None, None), method=method, options=options
             )
             if res.status == 3:
@@ -214,7 +221,8 @@ class _Lp:
             if res.status == 0:
                 return float(-res.fun)
         raise AdmissibleSetError(
-            f"kappa: the LP of the admissible-set computation failed ({res.message}); "
+            f"kappa: the LP of the admissible-set computation failed "
+            f"({res.message if res is not None else ''}); "
             "the loop may be too slow for its sample period, or give --kappa explicitly"
         )
 
@@ -236,7 +244,8 @@ def _ss_needed(
     to the terms it is made of, and binding for some |r| below 1e6 m (a zero steady-state
     velocity computes as ~1e-14, which would bind only at ~1e11 m)."""
     gscale = np.abs(mm) @ (np.abs(d_) + np.abs(l_) @ np.abs(x_ss)) + 1e-300
-    return (np.abs(gt) > 1e-9 * gscale) & (np.abs(gt) * 1e6 > mv)
+    needed: np.ndarray = (np.abs(gt) > 1e-9 * gscale) & (np.abs(gt) * 1e6 > mv)
+    return needed
 
 
 def determine_kappa(

@@ -364,7 +364,8 @@ class ConstrainedOutputs:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         r = np.asarray(r, dtype=float).reshape(-1)
         rs = np.broadcast_to(np.asarray(r_star, dtype=float), r.shape)
-        return x @ self.cz.T + r[:, None] * self.dz + rs[:, None] * self.ez
+        z: np.ndarray = x @ self.cz.T + r[:, None] * self.dz + rs[:, None] * self.ez
+        return z
 
 
 def outputs(cl: ClosedLoop, cons: Constraints, intersample: int = 4) -> ConstrainedOutputs:
@@ -660,7 +661,8 @@ def least_peaks(
         bounds.append((0.0, None))
         cost = np.zeros(nv)
         cost[i_s] = 1.0
-        res = linprog(
+        # scipy-stubs types A_ub and A_eq as dense arrays; HiGHS takes sparse matrices.
+        res = linprog(  # type: ignore[call-overload]
             cost,
             A_ub=a_ub,
             b_ub=np.array(ub_b),

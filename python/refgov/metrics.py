@@ -17,7 +17,7 @@ A run whose error is still at or above tol during its last sample never settled:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import scipy.signal as sig
@@ -64,7 +64,8 @@ def _rigid_peak(c0: np.ndarray, c1: np.ndarray, c2: np.ndarray, ts: float) -> np
         tv = np.where(c2 != 0.0, -c1 / (2.0 * c2), -1.0)
     inside = (tv > 0.0) & (tv < ts)
     ev = np.where(inside, np.abs(c0 + c1 * tv + c2 * tv * tv), 0.0)
-    return np.maximum(np.maximum(e0, e1), ev)
+    peak: np.ndarray = np.maximum(np.maximum(e0, e1), ev)
+    return peak
 
 
 def _last_crossing_quadratic(c0: float, c1: float, c2: float, ts: float, tol: float) -> float:
@@ -110,7 +111,8 @@ def intersample_error(
         c0, c1, c2 = _rigid_segments(plant, xp, force, r)
         e = c0[:, None] + c1[:, None] * taus + c2[:, None] * taus**2
     else:
-        a, b, c = plant.continuous
+        # Not None here: the discrete-only and the mass cases returned above.
+        a, b, c = cast(tuple[np.ndarray, np.ndarray, np.ndarray], plant.continuous)
         y = np.empty((n_s, sub))
         for j, tau in enumerate(taus):
             if tau == 0.0:

@@ -25,7 +25,7 @@ forms), and a closed loop refgov did not build through :meth:`ClosedLoop.from_ma
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, cast
 
 import numpy as np
 import scipy.optimize as opt
@@ -106,7 +106,11 @@ def _lti_data(
                     name, f"must be SISO, got {c.shape[0]} outputs x {b.shape[1]} inputs"
                 )
         else:
-            tf = sys.to_tf() if isinstance(sys, sig.ZerosPolesGain) else sys
+            # Here sys is a TransferFunction or a ZerosPolesGain (StateSpace is handled above).
+            tf = cast(
+                "sig.TransferFunction[Any, Any]",
+                sys.to_tf() if isinstance(sys, sig.ZerosPolesGain) else sys,
+            )
             num = np.atleast_1d(np.asarray(tf.num, dtype=float))
             if num.ndim > 1:
                 raise ParameterError(name, f"must be SISO, got numerator shape {num.shape}")
@@ -217,7 +221,7 @@ class Plant:
     @property
     def n(self) -> int:
         """Number of plant states."""
-        return self.ap.shape[0]
+        return int(self.ap.shape[0])
 
     @classmethod
     def from_continuous(
@@ -378,7 +382,7 @@ class Controller:
     @property
     def n(self) -> int:
         """Number of controller states."""
-        return self.ac.shape[0]
+        return int(self.ac.shape[0])
 
     @property
     def has_feedforward(self) -> bool:
@@ -413,7 +417,9 @@ class Controller:
         a, b, c, d, dt = _lti_data("sys", sys)
         continuous, ts_ = _lti_timebase("sys", dt, ts, static=a.shape[0] == 0)
         if continuous and a.shape[0] > 0:
-            a, b, c, d, _ = sig.cont2discrete((a, b, c, d), ts_, method=methods[method])
+            a, b, c, d, _ = sig.cont2discrete(
+                (a, b, c, d), ts_, method=cast(Literal["bilinear", "zoh"], methods[method])
+            )
         return cls(
             ac=np.asarray(a, dtype=float).reshape(a.shape[0], a.shape[0]),
             bc=np.asarray(b, dtype=float).ravel(),
@@ -449,7 +455,7 @@ class ClosedLoop:
     @property
     def n(self) -> int:
         """Number of closed-loop states."""
-        return self.a.shape[0]
+        return int(self.a.shape[0])
 
     @classmethod
     def from_matrices(
@@ -542,7 +548,8 @@ class ClosedLoop:
         """Closed-loop poles mapped back to continuous time, ``log(z)/Ts`` [rad/s] (a pole at
         z = 0 maps to -inf)."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.log(self.poles().astype(complex)) / self.ts
+            s: np.ndarray = np.log(self.poles().astype(complex)) / self.ts
+        return s
 
     def frequency_response(self, f_hz: np.ndarray) -> np.ndarray:
         """Complementary sensitivity ``T(e^{j 2 pi f Ts}) = C (zI - A)^-1 B`` (r to y)."""
@@ -564,7 +571,7 @@ class ClosedLoop:
             return float(f[0])
 
         def gap(fr: float) -> float:
-            return abs(self.frequency_response(np.array([fr]))[0]) / dc - 1.0 / np.sqrt(2.0)
+            return float(abs(self.frequency_response(np.array([fr]))[0]) / dc - 1.0 / np.sqrt(2.0))
 
         return float(opt.brentq(gap, f[k - 1], f[k], xtol=1e-9))
 

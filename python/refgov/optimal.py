@@ -27,6 +27,7 @@ reports the gap between the two (zero at millisecond resolution on every case we
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy.optimize import linprog
@@ -262,7 +263,7 @@ class _Problem:
             options={"primal_feasibility_tolerance": 1e-9},
         )
         if res.status == 0:
-            return np.asarray(res.x[:k])
+            return np.asarray(cast(np.ndarray, res.x)[:k])  # x is set when status is 0
         return None
 
 
