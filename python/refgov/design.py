@@ -7,7 +7,7 @@ current sample's, so the ``"nearest"`` fallback can fall back to them).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -15,7 +15,15 @@ from refgov._core import Governor
 from refgov.admissible import AdmissibleSet
 from refgov.models import ClosedLoop
 
-__all__ = ["build_governor", "governor_kwargs"]
+__all__ = ["PredictionOptions", "build_governor", "governor_kwargs"]
+
+
+class PredictionOptions(TypedDict):
+    """The prediction options of :func:`build_governor` (``horizon`` in samples, ``beta``) as
+    a dict, for passing on with ``**`` next to the other options."""
+
+    horizon: int
+    beta: float
 
 
 def governor_kwargs(

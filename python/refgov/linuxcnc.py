@@ -246,7 +246,9 @@ def state_layout(p: PidParams) -> tuple[str, ...]:
     return tuple(names)
 
 
-def _full_maps(p: PidParams) -> tuple[np.ndarray, ...]:
+def _full_maps(
+    p: PidParams,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Linear maps of one step on the full state s = [I, pc, pf, d1, d2] and inputs r, y:
     ``s+ = Ms s + mr r + my y``, ``u = ns s + nr r + ny y`` (no limits, no bias)."""
     t, rr = p.periodfp, p.periodrecip
@@ -547,7 +549,8 @@ def halrun_env() -> dict[str, str]:
 def join_bits(hi: np.ndarray, lo: np.ndarray) -> np.ndarray:
     """Doubles from the two u32 halves ``f64bits`` exposes (``hi`` bits 63..32)."""
     bits = (np.asarray(hi, dtype=np.uint64) << np.uint64(32)) | np.asarray(lo, dtype=np.uint64)
-    return bits.view(np.float64)
+    doubles: np.ndarray = bits.view(np.float64)
+    return doubles
 
 
 def read_sampler(path: str, columns: int) -> np.ndarray:

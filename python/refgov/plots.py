@@ -10,7 +10,9 @@ time-optimal bound (and the error of one input that reaches it, thin grey) in pa
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import matplotlib
 
@@ -21,6 +23,10 @@ import numpy as np  # noqa: E402
 
 from refgov.metrics import intersample_error  # noqa: E402
 from refgov.study import MethodResult, Study  # noqa: E402
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["figure3", "figure5", "figure_beyond", "save_figures"]
 
@@ -37,7 +43,7 @@ def _error_path(study: Study, res: MethodResult) -> tuple[np.ndarray, np.ndarray
     return intersample_error(plant, xp, force, 0.0, sub=20)
 
 
-def _stairs(ax: plt.Axes, t_ms: np.ndarray, v: np.ndarray, ts_ms: float, **kw: object) -> None:
+def _stairs(ax: Axes, t_ms: np.ndarray, v: np.ndarray, ts_ms: float, **kw: Any) -> None:
     ax.stairs(v, np.append(t_ms, t_ms[-1] + ts_ms), baseline=None, **kw)
 
 
@@ -47,7 +53,7 @@ def _label(res: MethodResult) -> str:
     return f"{res.label.split(' (')[0]} (settling {settle})"
 
 
-_BOUND_STYLE = {"color": "0.45", "lw": 0.9, "ls": "--"}
+_BOUND_STYLE: dict[str, Any] = {"color": "0.45", "lw": 0.9, "ls": "--"}
 
 
 def _witness_error(study: Study, n_show: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -58,14 +64,15 @@ def _witness_error(study: Study, n_show: int) -> tuple[np.ndarray, np.ndarray] |
     return intersample_error(study.loop.plant, tr["x"], tr["u"] + tr["w"], 0.0, sub=20)
 
 
-def _draw_bound(study: Study, ax: plt.Axes, n_show: int, path: bool = True) -> None:
+def _draw_bound(study: Study, ax: Axes, n_show: int, path: bool = True) -> None:
     """The bound on an error panel: a vertical marker at its settling time and (``path``) the
     error of one input that reaches it, thin grey."""
     b = study.time_optimal_s
     if b is None:
         return
     if path:
-        te, e = _witness_error(study, n_show)
+        # A study with a bound has its witness.
+        te, e = cast(tuple[np.ndarray, np.ndarray], _witness_error(study, n_show))
         ax.plot(
             te * 1e3, e * 1e6, color="0.55", lw=0.8, zorder=1, label="an input at the bound (LP)"
         )
@@ -76,7 +83,7 @@ def _draw_bound(study: Study, ax: plt.Axes, n_show: int, path: bool = True) -> N
 
 def _figure(
     study: Study, keys: tuple[str, str], t_end: float, title: str, with_alpha: bool
-) -> plt.Figure:
+) -> Figure:
     ts = study.params.ts
     n_show = min(study.params.steps, int(round(t_end / ts)))
     rows = 4 if with_alpha else 3
@@ -138,7 +145,7 @@ def _figure(
     return fig
 
 
-def figure3(study: Study, t_end: float = 0.25) -> plt.Figure:
+def figure3(study: Study, t_end: float = 0.25) -> Figure:
     """Fig. 3: Conventional 1 vs Proposed 1 (no constraint)."""
     p = study.params
     title = (
@@ -148,7 +155,7 @@ def figure3(study: Study, t_end: float = 0.25) -> plt.Figure:
     return _figure(study, ("conventional1", "proposed1"), t_end, title, with_alpha=False)
 
 
-def figure5(study: Study, t_end: float = 0.25) -> plt.Figure:
+def figure5(study: Study, t_end: float = 0.25) -> Figure:
     """Fig. 5: Conventional 2 (clipping) vs Proposed 2 (governor, no clipping)."""
     p = study.params
     title = (
@@ -158,7 +165,7 @@ def figure5(study: Study, t_end: float = 0.25) -> plt.Figure:
     return _figure(study, ("conventional2", "proposed2"), t_end, title, with_alpha=True)
 
 
-def figure_beyond(study: Study, t_end: float | None = None) -> plt.Figure:
+def figure_beyond(study: Study, t_end: float | None = None) -> Figure:
     """Proposed 2 vs the planned command governor vs the time-optimal bound (issue 6).
 
     Panels: (a) reference, (b) position error, (c) the same error near the band, (d)
@@ -170,8 +177,8 @@ def figure_beyond(study: Study, t_end: float | None = None) -> plt.Figure:
     ts = p.ts
     keys = [k for k in ("proposed2", "command") if k in study.methods]
     if t_end is None:
-        s = [study.methods[k].metrics.settling_s for k in keys] + [study.time_optimal_s]
-        longest = max([v for v in s if v is not None] + [0.0])
+        times = [study.methods[k].metrics.settling_s for k in keys] + [study.time_optimal_s]
+        longest = max([v for v in times if v is not None] + [0.0])
         t_end = float(min(p.duration, max(0.1, 1.2 * longest)))
     n_show = min(p.steps, int(round(t_end / ts)))
     t_ms = np.arange(n_show) * ts * 1e3
@@ -182,8 +189,9 @@ def figure_beyond(study: Study, t_end: float | None = None) -> plt.Figure:
     }
     b = study.time_optimal_s
     if b is not None:
-        tr = study.bound_trace(n_show)
-        te, e = _witness_error(study, n_show)
+        # A study with a bound has its witness.
+        tr = cast(dict[str, np.ndarray], study.bound_trace(n_show))
+        te, e = cast(tuple[np.ndarray, np.ndarray], _witness_error(study, n_show))
         lab = f"time-optimal bound ({b * 1e3:.1f} ms): an input that reaches it (LP)"
         wit = {"color": "0.3", "lw": 1.0, "ls": "--"}
         # The witness is a plant input, not a governor: it has no reference (panel a).
@@ -253,7 +261,10 @@ def save_figures(study: Study, out_dir: str | Path, dpi: int = 130) -> list[Path
     out.mkdir(parents=True, exist_ok=True)
     t_end = _t_end(study)
     paths = []
-    figs = [("fig3_conv1_vs_prop1.png", figure3), ("fig5_conv2_vs_prop2.png", figure5)]
+    figs: list[tuple[str, Callable[[Study, float], Figure]]] = [
+        ("fig3_conv1_vs_prop1.png", figure3),
+        ("fig5_conv2_vs_prop2.png", figure5),
+    ]
     if "command" in study.methods:
         figs.append(("fig_beyond.png", lambda st, _t: figure_beyond(st)))
     for name, fn in figs:

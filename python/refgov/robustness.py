@@ -223,7 +223,11 @@ def kappa_table(results: list[dict[str, Any]], u_lim: float = 6.0) -> list[dict[
     return out
 
 
-def _series(results, sweep_name, method, stage="encoder"):
+def _series(
+    results: list[dict[str, Any]], sweep_name: str, method: str, stage: str = "encoder"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(value, settling [ms], max |u| / limit, samples above the limit) of one sweep's runs of
+    ``method`` in ``stage``, by value."""
     pts = sorted(
         (r["value"], r)
         for r in results

@@ -51,7 +51,7 @@ from refgov.constraints import (
     check_feasible,
     trace_quantities,
 )
-from refgov.design import build_governor
+from refgov.design import PredictionOptions, build_governor
 from refgov.metrics import Metrics, evaluate, settling_time
 from refgov.models import ClosedLoop, ParameterError, paper_loop
 from refgov.optimal import OptimalResult, time_optimal
@@ -523,7 +523,7 @@ def run_study(
     w = np.zeros(params.steps)
     w[: params.impulse_samples] = params.impulse
     kp = kappa_at_state(raw, paper_initial_state(cl, params.impulse))
-    gov = {"horizon": params.horizon, "beta": params.beta}
+    gov: PredictionOptions = {"horizon": params.horizon, "beta": params.beta}
     methods: dict[str, MethodResult] = {}
     # Clipping is symmetric in the core: an asymmetric limit clips at the smaller magnitude.
     u_sat = min(-cons.u_bounds[0], cons.u_bounds[1])

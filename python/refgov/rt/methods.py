@@ -7,7 +7,7 @@ import functools
 from typing import Any
 
 from refgov.admissible import AdmissibleSet, admissible_set
-from refgov.design import build_governor
+from refgov.design import PredictionOptions, build_governor
 from refgov.models import ClosedLoop, paper_loop
 
 #: Methods of Table I (plus the anti-windup variant of Conventional 2).
@@ -67,7 +67,7 @@ def method_options(
     beta: float = 10.0,
 ) -> dict[str, Any]:
     """The ``run_loop`` keywords (governor, software saturation, anti-windup) of a method."""
-    gov = {"horizon": horizon, "beta": beta}
+    gov: PredictionOptions = {"horizon": horizon, "beta": beta}
     k = cl.controller
     if method == "conventional1":
         return {}
