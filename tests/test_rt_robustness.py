@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import multiprocessing
 
 import pytest
 
@@ -86,6 +87,38 @@ def test_dask_cluster_gives_the_process_pool_results():
         on_executor = sweep(cases, executor=client.get_executor(), progress=False)
         assert len(client.scheduler_info()["workers"]) == 2
     assert on_client == local and on_executor == local
+
+
+class MapOnly:
+    """A pool that has only ``map`` (no ``imap``, no ``submit``), e.g. a custom cluster pool."""
+
+    def __init__(self, pool) -> None:
+        self.pool = pool
+        self.calls = 0
+
+    def map(self, fn, iterable):
+        self.calls += 1
+        return self.pool.map(fn, iterable)
+
+
+def test_multiprocessing_pool_gives_the_process_pool_results(capsys):
+    """A multiprocessing.Pool-like object (what Ray's ray.util.multiprocessing.Pool is): through
+    its imap, or its map when it has nothing else; the caller's pool stays open."""
+    cases = [Case("beta", 10.0), Case("horizon", 5.0, horizon=5)]
+    local = sweep(cases, progress=False)
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        on_pool = sweep(cases, executor=pool)
+        assert "2/2" in capsys.readouterr().err
+        map_only = MapOnly(pool)
+        on_map = sweep(cases, executor=map_only, progress=False)
+        assert map_only.calls == 1
+        assert pool.apply(len, ([1, 2],)) == 2  # still open
+    assert on_pool == local and on_map == local
+
+
+def test_an_executor_of_the_wrong_kind_is_refused():
+    with pytest.raises(TypeError, match="executor: expected"):
+        sweep([Case("beta", 10.0)], executor=object(), progress=False)
 
 
 def test_run_case_with_a_fixed_depth():

@@ -16,7 +16,8 @@ Sweeps (:func:`default_cases`):
 
 Each result has the settling time (encoder samples, 1 um band), ``max|u| / u_lim`` and the
 number of samples above the limit. :func:`sweep` takes any :class:`concurrent.futures.Executor`
-(default: a process pool) or a Dask ``distributed.Client`` and shows tqdm progress;
+(default: a process pool), a Dask ``distributed.Client`` or a ``multiprocessing.Pool``-like
+object (Ray's ``ray.util.multiprocessing.Pool``) and shows tqdm progress;
 :func:`plot` draws the figures of
 ``docs/robustness.md``. ``python -m refgov.robustness OUTDIR`` runs everything.
 """
@@ -27,9 +28,10 @@ import concurrent.futures as cf
 import json
 import math
 import sys
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from tqdm import tqdm
@@ -145,24 +147,45 @@ def default_cases(quick: bool = False) -> list[Case]:
     return cases
 
 
+class ClientLike(Protocol):
+    """A cluster client that hands out an Executor (``dask.distributed.Client``)."""
+
+    def get_executor(self) -> cf.Executor: ...
+
+
+class PoolLike(Protocol):
+    """A ``multiprocessing.Pool``-like object (Ray's ``ray.util.multiprocessing.Pool``):
+    ``map(fn, iterable)``; its ``imap`` is used when it has one."""
+
+    def map(
+        self, func: Callable[[Case], dict[str, Any]], iterable: Iterable[Case], /
+    ) -> Iterable[dict[str, Any]]: ...
+
+
 def sweep(
     cases: list[Case],
-    executor: Any | None = None,
+    executor: cf.Executor | ClientLike | PoolLike | None = None,
     progress: bool = True,
 ) -> list[dict[str, Any]]:
     """Runs every case on ``executor`` (default: a process pool over all CPUs), in order.
 
     Any :class:`concurrent.futures.Executor` works (a thread pool, a Dask cluster's
     ``Client(...).get_executor()``); a Dask ``distributed.Client`` itself is used through its
-    executor. Progress: a tqdm bar on stderr."""
+    executor; a pool with ``map`` (``multiprocessing.Pool``, Ray's
+    ``ray.util.multiprocessing.Pool``) through its ``imap`` (or ``map``). The caller's executor
+    or pool is left open. Progress: a tqdm bar on stderr."""
     own = executor is None
     if executor is not None and not isinstance(executor, cf.Executor):
-        if not hasattr(executor, "get_executor"):
+        if hasattr(executor, "get_executor"):
+            executor = executor.get_executor()
+        elif hasattr(executor, "map"):
+            return _sweep_pool(cases, executor, progress)
+        else:
             raise TypeError(
-                "executor: expected a concurrent.futures.Executor or a dask.distributed.Client, "
-                f"got {type(executor).__name__}"
+                "executor: expected a concurrent.futures.Executor, a dask.distributed.Client or "
+                f"a pool with map (multiprocessing.Pool, ray.util.multiprocessing.Pool), got "
+                f"{type(executor).__name__}"
             )
-        executor = executor.get_executor()
     ex = executor or cf.ProcessPoolExecutor()
     try:
         futures = {ex.submit(run_case, c): i for i, c in enumerate(cases)}
@@ -176,6 +199,18 @@ def sweep(
         if own:
             ex.shutdown()
     return [r for r in results if r is not None]
+
+
+def _sweep_pool(cases: list[Case], pool: PoolLike, progress: bool) -> list[dict[str, Any]]:
+    """:func:`sweep` on a ``multiprocessing.Pool``-like object: ``imap`` (ordered, lazy, so the
+    bar moves as cases finish) when it has one, else ``map``."""
+    run = getattr(pool, "imap", pool.map)
+    results = []
+    with tqdm(total=len(cases), desc="robustness", unit="case", disable=not progress) as bar:
+        for r in run(run_case, cases):
+            results.append(r)
+            bar.update(1)
+    return results
 
 
 def kappa_table(results: list[dict[str, Any]], u_lim: float = 6.0) -> list[dict[str, Any]]:
