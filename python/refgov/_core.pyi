@@ -3,7 +3,7 @@
 Units: references and positions in m, forces in N, everything per sample (Ts) of the loop.
 """
 
-from typing import Literal, final
+from typing import Any, Literal, final
 
 import numpy as np
 import numpy.typing as npt
@@ -350,7 +350,7 @@ def write_scalar_bundle(
     fallback: Literal["nearest", "hold", "rbar"] = "nearest",
     current_rows: int | None = None,
     r0: float = 0.0,
-    provenance: dict[str, object] | None = None,
+    provenance: dict[str, Any] | None = None,
     precision: Literal["f64", "f32"] = "f64",
     x_box: _ArrayLike | None = None,
 ) -> bytes:
@@ -386,7 +386,7 @@ def write_command_bundle(
     deadline_grow: int = 0,
     deadline_hold: int = 4,
     deadline_tol: float = 0.2,
-    provenance: dict[str, object] | None = None,
+    provenance: dict[str, Any] | None = None,
     precision: Literal["f64", "f32"] = "f64",
 ) -> bytes:
     """A command-governor bundle: the arguments of CommandGovernor(...) plus the closed

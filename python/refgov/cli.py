@@ -18,7 +18,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, cast
 
 __all__ = [
     "SUBCOMMANDS",
@@ -220,7 +220,16 @@ def format_table(study: Any) -> str:
 
     p = study.params
     # The paper's figures only stand beside a run of the paper's own setting.
-    paper_fields = ("mass", "pole_hz", "ts", "impulse", "u_lim", "horizon", "beta", "tol")
+    paper_fields: tuple[str, ...] = (
+        "mass",
+        "pole_hz",
+        "ts",
+        "impulse",
+        "u_lim",
+        "horizon",
+        "beta",
+        "tol",
+    )
     paper_fields += ("stroke", "v_max", "du_max", "u_min")
     is_paper = all(getattr(p, f) == getattr(StudyParams(), f) for f in paper_fields)
     is_paper = is_paper and p.impulse_samples == 1
@@ -373,7 +382,8 @@ def _reproduce(args: argparse.Namespace) -> int:
         try:
             args.traces.parent.mkdir(parents=True, exist_ok=True)
             with args.traces.open("wb") as fh:
-                np.savez_compressed(fh, **study.traces())
+                # Any: numpy's stub reads a key "allow_pickle" into the flag.
+                np.savez_compressed(fh, **cast(dict[str, Any], study.traces()))
         except OSError as err:
             return _fail(prog, f"--traces: {err}")
         print(f"wrote {args.traces}")
@@ -398,7 +408,7 @@ def _resolve(entry: AddParser | str) -> AddParser:
     if callable(entry):
         return entry
     module, _, attr = entry.partition(":")
-    return getattr(importlib.import_module(module), attr)
+    return cast(AddParser, getattr(importlib.import_module(module), attr))
 
 
 def build_parser() -> Parser:

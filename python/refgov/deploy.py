@@ -24,7 +24,7 @@ import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -128,7 +128,7 @@ def design(
     governor: str = "scalar",
     *,
     max_iter: int | None = None,
-    precision: str = "f64",
+    precision: Literal["f64", "f32"] = "f64",
     f32_margin: float | None = None,
     f32_travel: float = 0.0,
 ) -> Design:
@@ -166,6 +166,7 @@ def design(
         raise ParameterError("precision", f"must be 'f64' or 'f32', got {precision!r}")
     if precision == "f64" and (f32_margin is not None or f32_travel != 0.0):
         raise ParameterError("f32_margin", "only with precision 'f32'")
+    gov: _core.Governor | _core.GovernorF32 | _core.CommandGovernor
     if governor == "scalar":
         if max_iter is not None:
             raise ParameterError("max_iter", "only for the command governor")

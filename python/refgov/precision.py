@@ -19,7 +19,7 @@ input limit of the f32 step (a state outside it is invalid input). This module:
 from __future__ import annotations
 
 from fractions import Fraction
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -96,9 +96,9 @@ def build_governor_f32(
     horizon: int = 3,
     weights: Any | None = None,
     beta: float = 10.0,
-    rbar: str = "scaled",
-    alpha_rule: str = "sign_aware",
-    fallback: str = "nearest",
+    rbar: Literal["scaled", "previous"] = "scaled",
+    alpha_rule: Literal["sign_aware", "literal", "positive_only"] = "sign_aware",
+    fallback: Literal["nearest", "hold", "rbar"] = "nearest",
     r0: float = 0.0,
 ) -> GovernorF32:
     """The single-precision governor of ``cl`` on ``rows`` certified for ``|x| <= x_box``.

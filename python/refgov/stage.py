@@ -107,7 +107,7 @@ class StageParams:
         """
         # The values are defined once, in crates/refgov-rt (SimParams::experiment), so the
         # standalone runner's --stage experiment is this same stage.
-        d = dict(_core.stage_preset("experiment", float(mass)))
+        d: dict[str, Any] = dict(_core.stage_preset("experiment", float(mass)))
         d["initial"] = tuple(d["initial"])
         return cls(**d)
 

@@ -33,7 +33,9 @@ TABLE_METHODS: tuple[str, ...] = ("conventional1", "proposed1", "conventional2",
 TABLE_EXTRA: tuple[str, ...] = ("command_rt",)
 
 
-def _command_sim_settling(cl: ClosedLoop, rows: AdmissibleSet, u_lim: float, n: int) -> dict:
+def _command_sim_settling(
+    cl: ClosedLoop, rows: AdmissibleSet, u_lim: float, n: int
+) -> dict[str, float | None]:
     """The command governor (real-time budget) in ``refgov.command.simulate_rust`` (true
     state, no loop): encoder-style settling [s] and max |u| [N]."""
     from refgov.command import RT_MAX_ITER, simulate_rust

@@ -4,7 +4,7 @@ the disturbance, the method's governor, and the evaluated result (SI units)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -126,8 +126,10 @@ def run(
         overrun=overrun,
         **opts,
     )
-    timing = out.pop("timing")
-    grants = out.pop("rt")
-    control = control_summary(out, ts, u_lim=u_lim, tol=tol, every=step)
+    # run_loop's "timing" and "rt" are dicts, every other entry an array.
+    timing = cast(dict[str, Any], out.pop("timing"))
+    grants = cast(dict[str, Any], out.pop("rt"))
+    arrays = cast(dict[str, np.ndarray], out)
+    control = control_summary(arrays, ts, u_lim=u_lim, tol=tol, every=step)
     info = {"kappa": rows.kappa, "rows": rows.rows, "velocity": velocity}
-    return RunResult(method, out, timing, grants, control, stage, info)
+    return RunResult(method, arrays, timing, grants, control, stage, info)
