@@ -36,13 +36,15 @@ for gov in scalar command; do
     python3 -m refgov.cli design --governor $gov --out "$OUT/$gov.bundle" \
         --golden "$OUT/$gov.golden" --emit-c "$OUT/c_$gov" > "$OUT/$gov.log"
 done
+python3 -m refgov.cli design --precision f32 --out "$OUT/f32.bundle" --golden "$OUT/f32.golden" \
+    > "$OUT/f32.log"
 target/release/examples/bad_bundles "$OUT/scalar.bundle" "$OUT/command.bundle" "$OUT/bad"
 
 "$CC" "${CFLAGS[@]}" "${INC[@]}" -I"$OUT/c_scalar" tests/c/test_capi.c \
     "$OUT/c_scalar/refgov_design.c" "$LIB" "${LIBS[@]}" -o "$OUT/test_capi"
 VG=(valgrind --quiet --error-exitcode=1 --leak-check=full --errors-for-leak-kinds=definite,indirect)
 "${VG[@]}" "$OUT/test_capi" "$OUT/scalar.bundle" "$OUT/scalar.golden" \
-    "$OUT/command.bundle" "$OUT/command.golden" "$OUT/bad"
+    "$OUT/command.bundle" "$OUT/command.golden" "$OUT/bad" "$OUT/f32.bundle" "$OUT/f32.golden"
 
 for gov in scalar command; do
     "$CC" "${CFLAGS[@]}" "${INC[@]}" -I"$OUT/c_$gov" tests/c/test_open_in.c \

@@ -1,6 +1,7 @@
 /* C test of the refgov C ABI (crates/refgov-capi), linked against librefgov_capi.a.
  *
  * test_capi SCALAR.bundle SCALAR.golden COMMAND.bundle COMMAND.golden BADDIR
+ *           [F32.bundle F32.golden]  (an f32 scalar design: replayed with refgov_step_f32)
  *
  * - opens the bundles written by `refgov design` (both governors) with refgov_open and with
  *   refgov_open_in, and from the `--emit-c` export compiled into this program;
@@ -152,6 +153,81 @@ static size_t replay(refgov_governor *g, const blob *golden, const char *what) {
     CHECK(mismatches == 0, "%s: %u of %u golden decisions differ", what, (unsigned)mismatches,
           (unsigned)count);
     return count;
+}
+
+/* Replays a golden file of an f32 design with refgov_step_f32: the state and r* rounded to
+ * float (as the designer's f32 governor rounds them); the golden decisions are that
+ * governor's f32 results widened to double, so they must match bit for bit. */
+static void replay_f32(refgov_governor *g, const blob *golden, const char *what) {
+    const uint8_t *h = golden->data;
+    uint32_t n, count, k, i, mismatches = 0;
+    size_t rec;
+    float x[64];
+    CHECK(golden->len >= 40 && memcmp(h, "RGOVGOLD", 8) == 0, "%s: golden magic", what);
+    n = u32_at(h + 16);
+    count = u32_at(h + 20);
+    rec = 8u * n + 40u;
+    CHECK(golden->len == 40 + (size_t)count * rec, "%s: golden length", what);
+    CHECK(n == refgov_state_len(g) && n <= 64, "%s: n", what);
+    for (k = 0; k < count && n <= 64; k++) {
+        const uint8_t *p = h + 40 + (size_t)k * rec;
+        refgov_decision_f32 d;
+        refgov_status s, want_s;
+        int32_t want_status;
+        for (i = 0; i < n; i++) {
+            x[i] = (float)f64_at(p + 8 * i);
+        }
+        p += 8 * n;
+        want_status = i32_at(p + 32);
+        s = refgov_step_f32(g, x, n, (float)f64_at(p), &d);
+        want_s = want_status == 2 ? REFGOV_ERR_INVALID_INPUT : REFGOV_OK;
+        if (!(s == want_s && same_bits((double)d.r, f64_at(p + 8)) &&
+              same_bits((double)d.alpha, f64_at(p + 16)) &&
+              same_bits((double)d.r_opt, f64_at(p + 24)) && d.status == want_status &&
+              d.guarantee == i32_at(p + 36) && isfinite(d.r) && isfinite(d.alpha) &&
+              isfinite(d.r_opt))) {
+            if (mismatches++ < 5) {
+                fprintf(stderr, "%s record %u: status %d (want %d), r %.9g (want %.9g)\n", what,
+                        (unsigned)k, s, want_s, (double)d.r, f64_at(p + 8));
+            }
+        }
+    }
+    CHECK(mismatches == 0, "%s: %u of %u golden decisions differ", what, (unsigned)mismatches,
+          (unsigned)count);
+}
+
+/* An f32 bundle of `refgov design --precision f32`: opens, reports f32, refuses the f64 step
+ * with a status (out untouched) and replays its golden vectors through refgov_open and
+ * refgov_open_in. */
+static void test_golden_f32(const blob *bundle, const blob *golden) {
+    refgov_governor *g = NULL;
+    refgov_decision d;
+    double x64[64] = {0};
+    size_t need;
+    workspace w;
+    CHECK(refgov_open(bundle->data, bundle->len, &g) == REFGOV_OK && g != NULL, "f32: open");
+    if (g == NULL) {
+        return;
+    }
+    CHECK(refgov_precision(g) == REFGOV_PRECISION_F32, "f32: precision");
+    d.status = -7;
+    CHECK(refgov_step(g, x64, refgov_state_len(g), 0.0, &d) == REFGOV_ERR_PRECISION &&
+              d.status == -7,
+          "f32: refgov_step refuses an f32 governor");
+    replay_f32(g, golden, "f32");
+    refgov_close(g);
+    need = refgov_workspace_size(bundle->data, bundle->len);
+    CHECK(need > 0, "f32: workspace size");
+    printf("f32: bundle %lu bytes, workspace %lu bytes\n", (unsigned long)bundle->len,
+           (unsigned long)need);
+    w = workspace_new(need, 16);
+    g = NULL;
+    CHECK(refgov_open_in(w.mem, need, bundle->data, bundle->len, &g) == REFGOV_OK && g != NULL,
+          "f32: open_in");
+    if (g != NULL) {
+        replay_f32(g, golden, "f32 (open_in)");
+    }
+    free(w.raw);
 }
 
 static void test_golden(const blob *bundle, const blob *golden, const char *what) {
@@ -333,10 +409,10 @@ static void test_bad_bundles(const char *dir) {
 
 int main(int argc, char **argv) {
     blob sb, sg, cb, cg;
-    if (argc != 6) {
+    if (argc != 6 && argc != 8) {
         fprintf(stderr,
                 "usage: test_capi SCALAR.bundle SCALAR.golden COMMAND.bundle COMMAND.golden "
-                "BADDIR\n");
+                "BADDIR [F32.bundle F32.golden]\n");
         return 2;
     }
     if (refgov_check_abi(REFGOV_ABI_VERSION) != REFGOV_OK) {
@@ -353,6 +429,12 @@ int main(int argc, char **argv) {
     test_emitted(&sg);
     test_statuses(&sb);
     test_bad_bundles(argv[5]);
+    if (argc == 8) {
+        blob fb = read_file(argv[6]), fg = read_file(argv[7]);
+        test_golden_f32(&fb, &fg);
+        free(fb.data);
+        free(fg.data);
+    }
     free(sb.data);
     free(sg.data);
     free(cb.data);
