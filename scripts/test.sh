@@ -17,6 +17,7 @@ cargo test --quiet -p refgov-rt --release --test no_alloc
 # test (header as C90/C99, golden vectors of both governors bit for bit, every status, the
 # --emit-c export opened heap-free, all under valgrind). The header check is tests/header.rs.
 cargo test --quiet -p refgov-capi --release --test capi
+cargo test --quiet -p refgov-capi --release --features fuzzing --test fuzz_smoke
 bash tests/c/run.sh
 # The standalone runner binary (tests/test_rt_runner.py runs it against refgov rt).
 cargo build --quiet --release -p refgov-rt --bin refgov-rt
