@@ -99,7 +99,7 @@ class CommandDesign:
     @property
     def nz(self) -> int:
         """Number of decision variables (u blocks + r_c)."""
-        return self.h.shape[0]
+        return int(self.h.shape[0])
 
     def core_kwargs(self) -> dict[str, Any]:
         """Arguments of ``refgov._core.CommandGovernor`` (same names)."""
@@ -422,7 +422,7 @@ def simulate_constant_cg(
 
     n_s = len(w)
     x = np.zeros(cl.n)
-    out = {k: np.zeros(n_s) for k in ("r", "u", "y")}
+    out: dict[str, np.ndarray] = {k: np.zeros(n_s) for k in ("r", "u", "y")}
     out["status"] = np.zeros(n_s, dtype=np.uint8)
     xs = np.zeros((n_s, cl.n))
     for k in range(n_s):
@@ -440,7 +440,9 @@ def simulate_constant_cg(
     return out
 
 
-def _metrics(cl: ClosedLoop, trace: dict[str, Any], w: np.ndarray, bound: float | None) -> dict:
+def _metrics(
+    cl: ClosedLoop, trace: dict[str, Any], w: np.ndarray, bound: float | None
+) -> dict[str, Any]:
     from refgov.metrics import evaluate
 
     met = evaluate(cl.plant, trace, w).as_dict()
@@ -487,7 +489,11 @@ def compare_methods(
         methods[key]["budget_samples"] = int(np.sum(np.asarray(trace["status"]) == 1))
         methods[key]["max_iterations"] = int(np.max(trace["iterations"]))
     methods["command_constant"] = _metrics(cl, simulate_constant_cg(cl, aset, w), w, bound)
-    for key, kw in (("proposed2", {}), ("proposed2_srg", {"rbar": "previous"})):
+    scalar: tuple[tuple[str, dict[str, Any]], ...] = (
+        ("proposed2", {}),
+        ("proposed2_srg", {"rbar": "previous"}),
+    )
+    for key, kw in scalar:
         gov = build_governor(cl, aset, **kw)
         tr = simulate(**cl.sim_blocks(), w=w, r_star=0.0, governor=gov)
         methods[key] = _metrics(cl, tr, w, bound)
