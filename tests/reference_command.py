@@ -44,6 +44,9 @@ class NumpyCommandGovernor:
         self.hold = 0
         self.max_deadline = int(design.step_of.max()) + 1 if design.step_of.size else 0
         self.w = design.mu.copy()
+        self.held: tuple[np.ndarray, float] | None = None
+        self.guarantee = "current_sample"
+        self.shifted = False
 
     def _phi(self, z: np.ndarray, f: np.ndarray, b: np.ndarray) -> float:
         dz = self.dz
@@ -143,12 +146,51 @@ class NumpyCommandGovernor:
             self.deadline = int(min(max(nxt, 0), self.max_deadline))
         return z
 
+    def _certified_u0(self, x: np.ndarray, r_star: float, z: np.ndarray) -> float:
+        """The certified plan's first output: the solver's plan if it passes the check, else
+        the held (shifted) plan if it still does, else the plan's first output clipped into
+        this sample's limits (``guarantee`` "all_future" / "current_sample" / "none")."""
+        dz = self.dz
+        c = dz.check
+        if c is None:
+            self.guarantee = "current_sample"
+            return float(np.clip(z[0], -dz.u_lim, dz.u_lim))
+        u = z[c["block_of"]]
+        res = check_plan(dz, x, u, r_star=r_star)
+        if _certified(c, res):
+            self.held = (np.append(u[1:], _u_next(dz, res)), res["r_c"])
+            self.guarantee, self.shifted = "all_future", False
+            return float(z[0])
+        if self.held is not None:
+            hu, hrc = self.held
+            res = check_plan(dz, x, hu, r_c=hrc, r_star=r_star)
+            if _certified(c, res):
+                self.held = (np.append(hu[1:], _u_next(dz, res)), hrc)
+                self.guarantee, self.shifted = "all_future", True
+                return float(hu[0])
+        self.held = None
+        self.shifted = False
+        # This sample's rows: z = base + k u with k = dz / D.
+        k = c["dz"] / dz.d
+        base = c["cz"] @ x - k * float(dz.l_row @ x) + c["ez"] * r_star
+        on = k != 0
+        a, b = (c["lo"][on] - base[on]) / k[on], (c["hi"][on] - base[on]) / k[on]
+        lo, hi = float(np.max(np.minimum(a, b))), float(np.min(np.maximum(a, b)))
+        slack = c["tol"] * np.maximum(np.abs(c["lo"]), np.abs(c["hi"]))
+        inside = (base <= c["hi"] + slack) & (base >= c["lo"] - slack)
+        ok = bool(np.all(inside[~on]))
+        if lo <= hi:
+            self.guarantee = "current_sample" if ok else "none"
+            return float(np.clip(z[0], lo, hi))
+        self.guarantee = "none"
+        return float(np.clip(z[0], -dz.u_lim, dz.u_lim))
+
     def step(self, x: np.ndarray, r_star: float) -> float:
         """The reference r [m] for this sample."""
         dz = self.dz
         z = self.solve(np.asarray(x, dtype=float), float(r_star))
         self.plan = z.copy()
-        u0 = float(np.clip(z[0], -dz.u_lim, dz.u_lim))
+        u0 = self._certified_u0(np.asarray(x, dtype=float), float(r_star), z)
         # Warm start for the next sample: shift the one-sample blocks by one.
         ones = next((k for k, bl in enumerate(dz.blocks) if bl != 1), len(dz.blocks))
         if ones > 1:
@@ -177,3 +219,50 @@ def simulate_numpy(
         x = cl.a @ x + cl.b * r + cl.bw * w[k]
     out["x"] = xs
     return out
+
+
+def check_plan(
+    design: CommandDesign,
+    x: np.ndarray,
+    u: np.ndarray,
+    r_c: float | None = None,
+    r_star: float = 0.0,
+) -> dict[str, object]:
+    """The certification check in NumPy, written from its definition: simulate the plan ``u``
+    (N,) from ``x`` on the model, return each horizon sample's worst excess over the limits
+    (``excess``, (N,), scaled by the limit), the terminal interval ``(lo, hi)`` of constant
+    references at ``x_N`` and the ``r_c`` chosen (given, or the admissible one nearest r*)."""
+    c = design.check
+    assert c is not None
+    xs = np.asarray(x, dtype=float).copy()
+    excess = np.zeros(len(u))
+    scale = np.maximum(np.abs(c["lo"]), np.abs(c["hi"]))
+    for j, uj in enumerate(u):
+        r = (uj - design.l_row @ xs) / design.d
+        z = c["cz"] @ xs + c["dz"] * r + c["ez"] * r_star
+        excess[j] = float(np.max(np.maximum(z - c["hi"], c["lo"] - z) / scale))
+        xs = c["a"] @ xs + c["b"] * r
+    rhs = c["tm"] + c["te"] * r_star - c["th"] @ xs + c["terminal_tol"] * np.abs(c["tm"])
+    g = c["tg"]
+    hi = float(np.min(rhs[g > 0] / g[g > 0], initial=np.inf))
+    lo = float(np.max(rhs[g < 0] / g[g < 0], initial=-np.inf))
+    if r_c is None:
+        r_c = float(np.clip(r_star, lo, hi)) if lo <= hi else float("nan")
+    ok_zero = bool(np.all(rhs[g == 0] >= 0))
+    return {"excess": excess, "lo": lo, "hi": hi, "r_c": r_c, "x_n": xs, "terminal_ok": ok_zero}
+
+
+def _certified(c: dict, res: dict) -> bool:
+    """Every horizon row within ``tol`` of its limit and ``r_c`` in the terminal interval."""
+    rc = res["r_c"]
+    return bool(
+        np.max(res["excess"]) <= c["tol"]
+        and res["terminal_ok"]
+        and np.isfinite(rc)
+        and res["lo"] <= rc <= res["hi"]
+    )
+
+
+def _u_next(design: CommandDesign, res: dict) -> float:
+    """The terminal mode's first output ``L x_N + D r_c`` (the shifted plan's last entry)."""
+    return float(design.l_row @ res["x_n"] + design.d * res["r_c"])

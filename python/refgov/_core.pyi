@@ -21,6 +21,7 @@ __all__ = [
     "CommandDecision",
     "CommandGovernor",
     "simulate_command",
+    "simulate_command_batch",
     "write_scalar_bundle",
     "write_command_bundle",
     "load_bundle",
@@ -250,7 +251,8 @@ class CommandDecision:
         """Controller output this reference gives under the model, L x + D r [N]."""
     @property
     def r_c(self) -> float:
-        """Last decision variable of the plan (the constant reference of a "constant" design)."""
+        """The certified plan's terminal constant reference [m] (without a certified plan:
+        the last decision variable, or the reference applied)."""
     @property
     def cost(self) -> float:
         """Objective of the plan used."""
@@ -266,6 +268,13 @@ class CommandDecision:
     @property
     def meets_deadline(self) -> bool:
         """Whether the plan meets its deadline."""
+    @property
+    def guarantee(self) -> _GuaranteeName:
+        """"all_future": a certified plan is followed (every limit at every future sample);
+        "current_sample": no certified plan (yet), this sample's limits hold; "none"."""
+    @property
+    def shifted(self) -> bool:
+        """Whether the shifted previous plan was applied (the solver's was not certified)."""
 
 @final
 class CommandGovernor:
@@ -295,9 +304,15 @@ class CommandGovernor:
         deadline_grow: int = 0,
         deadline_hold: int = 4,
         deadline_tol: float = 0.2,
+        check: dict[str, Any] | None = None,
     ) -> Self: ...
     def step(self, x: _ArrayLike, r_star: float) -> CommandDecision:
         """One step for closed-loop state x (n,) and original reference r_star [m]."""
+    def certified_plan(self) -> tuple[np.ndarray, float] | None:
+        """The certified plan for the coming sample (u (N,) [N], r_c [m]), or None."""
+    @property
+    def certifies(self) -> bool:
+        """Whether the governor was built with certification data (``check``)."""
     def plan(self) -> np.ndarray:
         """The last plan (u blocks [N], then r_c [m] for a "constant" design)."""
     def reset(self, r0: float = 0.0) -> None:
@@ -327,7 +342,26 @@ def simulate_command(
 ) -> dict[str, np.ndarray]:
     """Run len(w) samples of plant + controller + command governor (a copy, reset) in Rust,
     no clipping. Returns arrays r, u, y, r_c, iterations, status (uint8 index into
-    CommandStatus), deadline, each (N,), and x (N, n)."""
+    CommandStatus), deadline, guarantee (uint8 index into all_future, current_sample, none),
+    each (N,), and x (N, n)."""
+
+def simulate_command_batch(
+    ap: _ArrayLike,
+    bp: _ArrayLike,
+    cp: _ArrayLike,
+    ac: _ArrayLike,
+    bc: _ArrayLike,
+    cc: _ArrayLike,
+    dc: float,
+    governor: CommandGovernor,
+    x0: _ArrayLike,
+    steps: int,
+    *,
+    first_iter: int = 60,
+) -> dict[str, np.ndarray]:
+    """From each row of x0 (runs, n), no disturbance, ``steps`` samples of the governor (a
+    copy, reset per run; first step with ``first_iter`` Newton iterations, the others with its
+    own budget). Returns r (runs, steps), guarantee (runs, steps) uint8, x (runs, steps, n)."""
 
 # Design bundles (format: docs/deploy.md; defined once in refgov_core::bundle).
 

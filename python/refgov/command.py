@@ -43,7 +43,8 @@ from typing import Any
 import numpy as np
 
 from refgov.admissible import admissible_set
-from refgov.models import ClosedLoop, paper_loop
+from refgov.constraints import Constraints, augment, outputs
+from refgov.models import ClosedLoop, ParameterError, paper_loop
 
 __all__ = [
     "RT_MAX_ITER",
@@ -76,7 +77,13 @@ class CommandDesign:
         mu_late: (rows,) weights of the band rows at and after the deadline.
         l_row, d: ``u = l_row x + d r`` of the loop (to turn ``u_0`` into ``r_0``).
         blocks: samples per u block (the horizon is their sum).
-        u_lim: controller output limit [N].
+        u_lim: controller output limit [N] (the largest magnitude allowed).
+        constraints: the limits the plan keeps (hard, certified).
+        check: the certification data of ``refgov._core.CommandGovernor`` (``check=``): the
+            loop ``a``, ``b``, the constrained outputs ``cz``, ``dz``, ``ez``, ``lo``, ``hi``,
+            ``block_of`` (per horizon sample, the variable holding its output), the terminal
+            set's rows ``th x + tg r_c <= tm + te r*`` and the rounding ``tol``; None: no
+            certification (only the current sample's ``|u|`` limit is kept).
         info: the settings used.
     """
 
@@ -94,6 +101,8 @@ class CommandDesign:
     d: float
     blocks: tuple[int, ...]
     u_lim: float
+    constraints: Constraints = field(default_factory=Constraints)
+    check: dict[str, Any] | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -117,6 +126,7 @@ class CommandDesign:
             "l_row": self.l_row,
             "d": self.d,
             "u_lim": self.u_lim,
+            "check": self.check,
         }
 
 
@@ -130,9 +140,44 @@ def default_blocks() -> tuple[int, ...]:
     return tuple([1] * 8 + [2] * 4 + [4] * 4 + [8] * 4)
 
 
+#: Relative tightening of the limits the terminal set is computed for: the set is invariant only
+#: to its LP tolerance (1e-9), so the certified plan's terminal rows (checked to
+#: ``TERMINAL_TOL``) keep the true limits with a margin.
+TERMINAL_SHRINK = 1e-6
+TERMINAL_TOL = 1e-8
+
+
+def terminal_set(cl: ClosedLoop, cons: Constraints) -> dict[str, np.ndarray]:
+    """The terminal set of the certified plan: the maximal output admissible set of the
+    constant-reference mode (the loop itself with ``r = r_c`` held) for every constrained output
+    of ``cons`` (``cl`` augmented as :func:`refgov.constraints.augment` does).
+
+    Rows ``th x + tg r_c <= tm + te r*``: the set computed at ``r* = 0`` (Gilbert-Tan with the
+    epsilon-tightened steady-state row, pruned; limits tightened by :data:`TERMINAL_SHRINK`) and
+    translated to any ``r*`` by the loop's
+    steady state ``x_ss = X r`` (``X = (I - A)^-1 B``), which needs every constrained output to be
+    translation invariant (``cz X + dz + ez = 0``: integral action; true for the PID loops).
+    """
+    outs = outputs(cl, cons)
+    n = cl.n
+    xss = np.linalg.solve(np.eye(n) - cl.a, cl.b)
+    drift = outs.cz @ xss + outs.dz + outs.ez
+    if np.max(np.abs(drift) / np.maximum(outs.hi - outs.lo, 1e-300)) > 1e-9:
+        bad = outs.names[int(np.argmax(np.abs(drift)))]
+        raise ParameterError(
+            "cl",
+            f"the constrained output {bad!r} is not translation invariant (no integral action)",
+        )
+    mm = np.vstack([np.eye(outs.p), -np.eye(outs.p)])
+    mv = np.concatenate([outs.hi, -outs.lo]) * (1.0 - TERMINAL_SHRINK)
+    _, pruned = admissible_set(cl, None, l_mat=outs.cz, d_vec=outs.dz, m_mat=mm, m_vec=mv)
+    th, tg, tm = pruned.h, pruned.g, pruned.m
+    return {"th": th, "tg": tg, "tm": tm, "te": th @ xss + tg, "kappa": pruned.kappa}
+
+
 def design_command_governor(
     cl: ClosedLoop,
-    u_lim: float,
+    u_lim: float | Constraints,
     *,
     blocks: tuple[int, ...] | None = None,
     tail: int = 300,
@@ -153,8 +198,20 @@ def design_command_governor(
     deadline: bool = True,
     late_weight: float = 1e6,
     admissible: Any | None = None,
+    certify: bool = True,
+    hard_margin: float = 1e-4,
+    check_tol: float = 1e-10,
 ) -> CommandDesign:
-    """Builds the command governor's matrices for the loop ``cl`` and ``|u| <= u_lim`` [N].
+    """Builds the command governor's matrices for the loop ``cl`` and the limits ``u_lim``
+    (a :class:`refgov.constraints.Constraints`, or a number: ``|u| <= u_lim`` [N]).
+
+    Every constrained output (``refgov.constraints.outputs``: u, stroke and its intersample
+    rows, v, du) at every predicted sample of the horizon is a stiff hinge row of the solve,
+    tightened by ``hard_margin`` times its range, and with ``certify`` the core checks each plan
+    exactly against the untightened limits and the terminal set (:func:`terminal_set`) before
+    applying it (docs/beyond.md, "Guarantee for every future sample"). With ``du_max`` the loop
+    gains the ``u_{k-1}`` state (:func:`refgov.constraints.augment`): simulate the augmented loop
+    (:func:`simulate_rust` does).
 
     Args:
         blocks: samples per free u block (default :func:`default_blocks`); ``(1,)`` with
@@ -182,13 +239,23 @@ def design_command_governor(
         deadline: settling deadline search (see the module docstring): band rows at and
             after the deadline get ``late_weight``.
         late_weight: band hinge weight (per um^2) from the deadline on.
-        box_weight: hinge weight of ``|u_j| <= u_lim`` per N^2 (the applied u_0 is clamped
-            to the limit anyway; this keeps the plan honest about the later samples).
+        box_weight: hinge weight of the limit rows per unit^2 of ``|u|`` [1/N^2] (each
+            output's rows are scaled to the same weight at its own range).
+        certify: build the certification data (``check``).
+        hard_margin: tightening of the solver's limit rows, fraction of each output's range
+            (penalty solutions overshoot by O(multiplier / weight)).
+        check_tol: rounding tolerance of the certification, relative to each row's scale.
         admissible: pruned rows (``refgov.admissible.admissible_set(cl, u_lim)[1]``) if
             already computed.
     """
-    if not (np.isfinite(u_lim) and u_lim > 0):
-        raise ValueError(f"u_lim: must be positive and finite, got {u_lim!r}")
+    if isinstance(u_lim, Constraints):
+        cons = u_lim
+    else:
+        if not (np.isfinite(u_lim) and u_lim > 0):
+            raise ValueError(f"u_lim: must be positive and finite, got {u_lim!r}")
+        cons = Constraints(u_lim=float(u_lim))
+    u_lim = cons.u_abs
+    cl = augment(cl, cons)
     blocks = tuple(int(b) for b in (blocks or default_blocks()))
     if not blocks or min(blocks) < 1:
         raise ValueError("blocks: need at least one block, each of >= 1 sample")
@@ -289,14 +356,44 @@ def design_command_governor(
             rows_br.append(np.full(len(idx), s * um))
             rows_mu.append(band_weight * q[idx] / error_weight)
             rows_step.append(idx + 1)
-    eye = np.eye(nb, nz)
-    for s in (1.0, -1.0):
-        rows_a.append(s * eye)
-        rows_b0.append(np.full(nb, u_lim))
-        rows_bx.append(np.zeros((nb, n)))
-        rows_br.append(np.zeros(nb))
-        rows_mu.append(np.full(nb, box_weight))
-        rows_step.append(np.full(nb, -1))
+    # The limits: every constrained output at every predicted sample j < horizon,
+    # z_j = cz x_j + dz r_j + ez r* with r_j = (u_j - L x_j) / D, so
+    # z_j = (cz - dz L / D) x_j + (dz / D) u_j + ez r*, affine in (x, z, r*).
+    outs = outputs(cl, cons)
+    half = 0.5 * (outs.hi - outs.lo)
+    cx = outs.cz - np.outer(outs.dz / d, l_row)
+    cu = outs.dz / d
+    lim_a, lim_bx, lim_b0, lim_br, lim_mu = [], [], [], [], []
+    for j in range(horizon):
+        az = cx @ pz[j]
+        az[:, :nb] += np.outer(cu, t_map[j])
+        ax = cx @ px[j]
+        for s, bound in (
+            (1.0, outs.hi - half * hard_margin),
+            (-1.0, -outs.lo - half * hard_margin),
+        ):
+            # Scaled by the half range: one unit is the whole half range of that output.
+            lim_a.append(s * az / half[:, None])
+            lim_bx.append(s * ax / half[:, None])
+            lim_b0.append(bound / half)
+            lim_br.append(-s * outs.ez / half)
+            lim_mu.append(np.full(outs.p, box_weight * u_lim**2))
+    la, lbx = np.vstack(lim_a), np.vstack(lim_bx)
+    lb0, lbr, lmu = np.concatenate(lim_b0), np.concatenate(lim_br), np.concatenate(lim_mu)
+    # Drop exact repeats (the u rows inside a block) and rows no state or plan can reach
+    # (the du rows inside a block: 0 <= du_max).
+    key = np.round(np.hstack([la, lbx, lb0[:, None], lbr[:, None]]), 12)
+    _, first = np.unique(key, axis=0, return_index=True)
+    keep = np.zeros(len(lb0), dtype=bool)
+    keep[np.sort(first)] = True
+    scale = np.max(np.abs(np.hstack([la, lbx, lbr[:, None]])), axis=1)
+    keep &= ~((scale <= 1e-12) & (lb0 > 0))
+    rows_a.append(la[keep])
+    rows_b0.append(lb0[keep])
+    rows_bx.append(lbx[keep])
+    rows_br.append(lbr[keep])
+    rows_mu.append(lmu[keep])
+    rows_step.append(np.full(int(keep.sum()), -1))
     ra = np.vstack(rows_a)
     rb0 = np.concatenate(rows_b0)
     rbx = np.vstack(rows_bx)
@@ -327,7 +424,31 @@ def design_command_governor(
         "deadline": deadline,
         "late_weight": late_weight,
         "rows": int(ra.shape[0]),
+        "constraints": cons.as_dict(),
+        "hard_margin": hard_margin,
     }
+    check = None
+    if certify:
+        term = terminal_set(cl, cons)
+        block_of = np.concatenate([np.full(bl, k) for k, bl in enumerate(blocks)])
+        check = {
+            "a": np.asarray(a, dtype=float).copy(),
+            "b": np.asarray(b, dtype=float).copy(),
+            "cz": outs.cz,
+            "dz": outs.dz,
+            "ez": outs.ez,
+            "lo": outs.lo,
+            "hi": outs.hi,
+            "block_of": block_of.astype(np.int64),
+            "th": term["th"],
+            "tg": term["tg"],
+            "tm": term["tm"],
+            "te": term["te"],
+            "tol": float(check_tol),
+            "terminal_tol": TERMINAL_TOL,
+        }
+        info["terminal_rows"] = int(len(term["tm"]))
+        info["terminal_kappa"] = int(term["kappa"])
     return CommandDesign(
         h=h,
         fx=fx,
@@ -343,6 +464,8 @@ def design_command_governor(
         d=float(d),
         blocks=blocks,
         u_lim=float(u_lim),
+        constraints=cons,
+        check=check,
         info=info,
     )
 
@@ -374,9 +497,11 @@ def simulate_rust(
     max_iter: int = 60,
     **solver_kw: Any,
 ) -> dict[str, np.ndarray]:
-    """Closed-loop run in Rust (``refgov._core.simulate_command``); arrays as numpy's."""
+    """Closed-loop run in Rust (``refgov._core.simulate_command``) of ``cl`` (augmented with
+    the ``u_{k-1}`` state when the design has ``du_max``); arrays as numpy's."""
     from refgov import _core
 
+    cl = augment(cl, design.constraints)
     gov = core_governor(design, max_iter=max_iter, **solver_kw)
     out = _core.simulate_command(**cl.sim_blocks(), w=w, governor=gov, r_star=r_star)
     return dict(out)

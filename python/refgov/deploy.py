@@ -224,7 +224,11 @@ def design(
         if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
             raise ParameterError("max_iter", f"must be an integer >= 1, got {budget!r}")
         cmd = cg.design_command_governor(cl, params.u_lim, admissible=rows)
+        # The bundle format has no section for the certification data yet (issue 11), so the
+        # deployed governor and its in-process twin are both built without it: they keep the
+        # current sample's |u| limit only, as before.
         kwargs = cg.core_governor_kwargs(cmd, max_iter=budget)
+        kwargs.pop("check", None)
         gov = _core.CommandGovernor(**kwargs)
         extra.update({"nz": cmd.nz, "blocks": sum(cmd.blocks), "max_iter": budget})
         bundle = bytes(

@@ -1,7 +1,7 @@
 //! The command governor's step never touches the heap (counting global allocator), on a
 //! problem of the default design's size, through converged, budget-limited and invalid steps.
 use alloc_count::{allocations, Counting};
-use refgov_core::command::{CommandData, CommandGovernor, CommandOptions};
+use refgov_core::command::{CheckData, CommandData, CommandGovernor, CommandOptions};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -68,12 +68,50 @@ fn command_step_never_allocates() {
     states.push(vec![f64::NAN; n]);
     states.push(vec![1e200; n]);
     states.push(vec![0.0; n - 1]);
-    for max_iter in [1, 10, 60] {
+    // Certification data: a stable loop, u and two more outputs over a 64-sample horizon, 150
+    // terminal rows (the check must not allocate either, certified or not).
+    let (p, nt) = (3, 150);
+    let mut am = vec![0.0; n * n];
+    for i in 0..n {
+        am[i * n + i] = 0.9;
+        if i + 1 < n {
+            am[i * n + i + 1] = 0.05;
+        }
+    }
+    let bm: Vec<f64> = (0..n).map(|_| 0.1 * rng.sym()).collect();
+    let mut cz: Vec<f64> = (0..p * n).map(|_| 0.01 * rng.sym()).collect();
+    cz[..n].copy_from_slice(&l);
+    let dz = vec![2.5, 0.0, 0.1];
+    let ez = vec![0.0, -1.0, 0.0];
+    let lo = vec![-6.0, -1.0, -2.0];
+    let hi = vec![6.0, 1.0, 2.0];
+    let block_of: Vec<u32> = (0..64u32).map(|j| (j / 4).min(nz as u32 - 1)).collect();
+    let th: Vec<f64> = (0..nt * n).map(|_| 0.01 * rng.sym()).collect();
+    let tg: Vec<f64> = (0..nt).map(|_| rng.sym()).collect();
+    let tm = vec![1.0; nt];
+    let te = vec![0.0; nt];
+    let check = CheckData {
+        a: &am,
+        b: &bm,
+        cz: &cz,
+        dz: &dz,
+        ez: &ez,
+        lo: &lo,
+        hi: &hi,
+        block_of: &block_of,
+        th: &th,
+        tg: &tg,
+        tm: &tm,
+        te: &te,
+        tol: 1e-10,
+        terminal_tol: 1e-8,
+    };
+    for (max_iter, with_check) in [(1, false), (10, false), (60, false), (1, true), (10, true)] {
         let opts = CommandOptions {
             max_iter,
             ..Default::default()
         };
-        let mut gov = CommandGovernor::new(data, opts).unwrap();
+        let mut gov = CommandGovernor::with_check(data, with_check.then_some(check), opts).unwrap();
         let before = allocations();
         let mut sink = 0.0;
         for x in &states {

@@ -6,8 +6,12 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use refgov_core as core;
+use pyo3::types::PyAny;
+use pyo3::types::PyDict;
+use refgov_core as core;
 use refgov_core::command::{
-    simulate_command as core_simulate, CommandData, CommandOptions, CommandTrace,
+    simulate_command as core_simulate, simulate_command_batch as core_batch, CheckData,
+    CommandData, CommandOptions, CommandTrace,
 };
 
 use crate::convert::{
@@ -16,6 +20,9 @@ use crate::convert::{
 
 /// Status names, indexed by the core's `CommandStatus` code.
 pub const STATUS: [&str; 4] = ["converged", "budget", "stalled", "invalid_input"];
+
+/// Guarantee names, indexed by the core's `CommandGuarantee` code.
+pub const GUARANTEE: [&str; 3] = ["all_future", "current_sample", "none"];
 
 /// A finite float array of the given dimension, flattened row-major, and its shape.
 fn flat(name: &str, obj: &Bound<'_, PyAny>, ndim: usize) -> PyResult<(Vec<f64>, Vec<usize>)> {
@@ -36,6 +43,74 @@ fn flat(name: &str, obj: &Bound<'_, PyAny>, ndim: usize) -> PyResult<(Vec<f64>, 
         )));
     }
     Ok((v.iter().copied().collect(), arr.shape().to_vec()))
+}
+
+/// The certification data (`refgov.command.CommandDesign.core_kwargs()["check"]`), owned.
+struct CheckArrays {
+    v: [Vec<f64>; 11],
+    block_of: Vec<u32>,
+    tol: f64,
+    terminal_tol: f64,
+}
+
+impl CheckArrays {
+    const KEYS: [&'static str; 11] = [
+        "a", "b", "cz", "dz", "ez", "lo", "hi", "th", "tg", "tm", "te",
+    ];
+
+    fn from_dict(d: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
+            d.get_item(k)?
+                .ok_or_else(|| PyValueError::new_err(format!("check: missing key {k:?}")))
+        };
+        let mut v: [Vec<f64>; 11] = Default::default();
+        for (slot, key) in v.iter_mut().zip(Self::KEYS) {
+            let obj = get(key)?;
+            let ndim = if matches!(key, "a" | "cz" | "th") {
+                2
+            } else {
+                1
+            };
+            *slot = flat(&format!("check[{key:?}]"), &obj, ndim)?.0;
+        }
+        let (blocks, _) = flat("check[\"block_of\"]", &get("block_of")?, 1)?;
+        if blocks
+            .iter()
+            .any(|b| b.fract() != 0.0 || *b < 0.0 || *b > u32::MAX as f64)
+        {
+            return Err(PyValueError::new_err(
+                "check[\"block_of\"]: must hold indices >= 0",
+            ));
+        }
+        let tol: f64 = get("tol")?.extract()?;
+        let terminal_tol: f64 = get("terminal_tol")?.extract()?;
+        Ok(Self {
+            v,
+            block_of: blocks.iter().map(|&b| b as u32).collect(),
+            tol,
+            terminal_tol,
+        })
+    }
+
+    fn view(&self) -> CheckData<'_> {
+        let v = &self.v;
+        CheckData {
+            a: &v[0],
+            b: &v[1],
+            cz: &v[2],
+            dz: &v[3],
+            ez: &v[4],
+            lo: &v[5],
+            hi: &v[6],
+            block_of: &self.block_of,
+            th: &v[7],
+            tg: &v[8],
+            tm: &v[9],
+            te: &v[10],
+            tol: self.tol,
+            terminal_tol: self.terminal_tol,
+        }
+    }
 }
 
 /// The result of one command-governor step.
@@ -65,14 +140,20 @@ pub struct CommandDecision {
     /// Whether the plan meets its deadline.
     #[pyo3(get)]
     meets_deadline: bool,
+    /// "all_future" (a certified plan is followed), "current_sample" or "none".
+    #[pyo3(get)]
+    guarantee: &'static str,
+    /// Whether the shifted previous plan was applied (the solver's was not certified).
+    #[pyo3(get)]
+    shifted: bool,
 }
 
 #[pymethods]
 impl CommandDecision {
     fn __repr__(&self) -> String {
         format!(
-            "CommandDecision(r={:e}, u={}, r_c={:e}, iterations={}, status='{}')",
-            self.r, self.u, self.r_c, self.iterations, self.status
+            "CommandDecision(r={:e}, u={}, r_c={:e}, iterations={}, status='{}', guarantee='{}')",
+            self.r, self.u, self.r_c, self.iterations, self.status, self.guarantee
         )
     }
 }
@@ -88,6 +169,8 @@ impl From<core::command::CommandDecision> for CommandDecision {
             status: STATUS[d.status as usize],
             deadline: d.deadline,
             meets_deadline: d.meets_deadline,
+            guarantee: GUARANTEE[d.guarantee as usize],
+            shifted: d.shifted,
         }
     }
 }
@@ -258,7 +341,7 @@ impl CommandGovernor {
     #[new]
     #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, l_row, d, u_lim, *, step_of=None,
                         mu_late=None, max_iter=60, line_search=30, shift=0, r0=0.0,
-                        deadline_grow=0, deadline_hold=4, deadline_tol=0.2))]
+                        deadline_grow=0, deadline_hold=4, deadline_tol=0.2, check=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         h: &Bound<'_, PyAny>,
@@ -281,6 +364,7 @@ impl CommandGovernor {
         deadline_grow: i64,
         deadline_hold: i64,
         deadline_tol: f64,
+        check: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let parts = CommandParts::new(
             h,
@@ -304,7 +388,17 @@ impl CommandGovernor {
             deadline_hold,
             deadline_tol,
         )?;
-        Ok(Self::from_core(parts.build()?))
+        let Some(check) = check else {
+            return Ok(Self::from_core(parts.build()?));
+        };
+        let check = CheckArrays::from_dict(check)?;
+        let inner = core::command::CommandGovernor::with_check(
+            parts.data(),
+            Some(check.view()),
+            parts.options,
+        )
+        .map_err(value_error)?;
+        Ok(Self::from_core(inner))
     }
 
     /// One step for the closed-loop state x (n,) and the original reference r_star [m].
@@ -312,6 +406,19 @@ impl CommandGovernor {
     fn step(&mut self, x: &Bound<'_, PyAny>, r_star: f64) -> PyResult<CommandDecision> {
         state_into(x, &mut self.scratch)?;
         Ok(self.inner.step(&self.scratch, r_star).into())
+    }
+
+    /// The certified plan for the coming sample, ``(u (N,) [N], r_c [m])``, or None.
+    fn certified_plan<'py>(&self, py: Python<'py>) -> Option<(Bound<'py, PyArray1<f64>>, f64)> {
+        self.inner
+            .certified_plan()
+            .map(|(u, rc)| (u.to_vec().into_pyarray(py), rc))
+    }
+
+    /// Whether the governor certifies its plans (built with ``check``).
+    #[getter]
+    fn certifies(&self) -> bool {
+        self.inner.certifies()
     }
 
     /// The current plan (decision variables: u blocks [N], then r_c [m]).
@@ -397,6 +504,7 @@ pub fn simulate_command<'py>(
     );
     let (mut iterations, mut status) = (vec![0u32; steps], vec![0u8; steps]);
     let mut deadline = vec![0u32; steps];
+    let mut guarantee = vec![0u8; steps];
     let mut x = vec![0.0; steps * n];
     py.detach(|| {
         core_simulate(
@@ -415,6 +523,7 @@ pub fn simulate_command<'py>(
                 iterations: &mut iterations,
                 status: &mut status,
                 deadline: &mut deadline,
+                guarantee: &mut guarantee,
                 x: &mut x,
             },
         )
@@ -428,7 +537,62 @@ pub fn simulate_command<'py>(
     out.set_item("iterations", iterations.into_pyarray(py))?;
     out.set_item("status", status.into_pyarray(py))?;
     out.set_item("deadline", deadline.into_pyarray(py))?;
+    out.set_item("guarantee", guarantee.into_pyarray(py))?;
     let x: Bound<'py, PyArray1<f64>> = x.into_pyarray(py);
     out.set_item("x", x.reshape([steps, n])?)?;
+    Ok(out)
+}
+
+/// Runs the governor (a copy) from each row of x0 (runs, n) with no disturbance for `steps`
+/// samples, the first step with `first_iter` Newton iterations, the rest with the governor's
+/// budget. Returns a dict: r (runs, steps) [m], guarantee (runs, steps) uint8 (index into
+/// "all_future", "current_sample", "none"), x (runs, steps, n).
+#[pyfunction]
+#[pyo3(signature = (ap, bp, cp, ac, bc, cc, dc, governor, x0, steps, *, first_iter=60))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_command_batch<'py>(
+    py: Python<'py>,
+    ap: &Bound<'py, PyAny>,
+    bp: &Bound<'py, PyAny>,
+    cp: &Bound<'py, PyAny>,
+    ac: &Bound<'py, PyAny>,
+    bc: &Bound<'py, PyAny>,
+    cc: &Bound<'py, PyAny>,
+    dc: f64,
+    governor: PyRef<'py, CommandGovernor>,
+    x0: &Bound<'py, PyAny>,
+    steps: usize,
+    first_iter: u32,
+) -> PyResult<Bound<'py, PyDict>> {
+    let plant = plant_block(ap, bp, cp, None)?;
+    let ctrl = controller(ac, bc, cc, dc)?;
+    let (x0, shape) = flat("x0", x0, 2)?;
+    let n = governor.inner.n();
+    if shape[1] != n {
+        return Err(PyValueError::new_err(format!(
+            "x0: expected shape (runs, {n}), got {shape:?}"
+        )));
+    }
+    if first_iter == 0 {
+        return Err(PyValueError::new_err("first_iter: must be >= 1"));
+    }
+    let runs = shape[0];
+    let mut gov = governor.inner.clone();
+    let mut r = vec![0.0; runs * steps];
+    let mut g = vec![0u8; runs * steps];
+    let mut x = vec![0.0; runs * steps * n];
+    py.detach(|| {
+        core_batch(
+            &plant, &ctrl, &mut gov, &x0, steps, first_iter, &mut r, &mut g, &mut x,
+        )
+    })
+    .map_err(value_error)?;
+    let out = PyDict::new(py);
+    let r: Bound<'py, PyArray1<f64>> = r.into_pyarray(py);
+    out.set_item("r", r.reshape([runs, steps])?)?;
+    let g: Bound<'py, PyArray1<u8>> = g.into_pyarray(py);
+    out.set_item("guarantee", g.reshape([runs, steps])?)?;
+    let x: Bound<'py, PyArray1<f64>> = x.into_pyarray(py);
+    out.set_item("x", x.reshape([runs, steps, n])?)?;
     Ok(out)
 }

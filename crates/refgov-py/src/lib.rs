@@ -19,7 +19,9 @@ mod _core {
         load_bundle, read_bundle, replay_bundle, write_command_bundle, write_scalar_bundle,
     };
     #[pymodule_export]
-    use super::command::{simulate_command, CommandDecision, CommandGovernor};
+    use super::command::{
+        simulate_command, simulate_command_batch, CommandDecision, CommandGovernor,
+    };
     #[pymodule_export]
     use super::governor::{Decision, Governor};
     #[pymodule_export]

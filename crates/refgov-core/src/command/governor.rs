@@ -3,11 +3,12 @@
 
 use alloc::vec::Vec;
 
+use super::certify::{Certifier, CheckData};
 use super::data::CommandData;
 use super::deadline::DeadlineSearch;
 use super::linalg::dot;
 use super::newton::Newton;
-use super::{CommandDecision, CommandOptions, CommandStatus};
+use super::{CommandDecision, CommandGuarantee, CommandOptions, CommandStatus};
 use crate::error::{check_finite, Error};
 
 /// The command governor: built once, then stepped every sample without allocating.
@@ -28,13 +29,39 @@ pub struct CommandGovernor {
     deadline: DeadlineSearch,
     /// The last solve's plan, kept before the warm-start shift.
     last_plan: Vec<f64>,
+    /// The certification check (None: only the current sample's |u| limit is kept).
+    cert: Option<Certifier>,
+    /// For each horizon sample, the decision variable holding its output (with `cert`).
+    block_of: Vec<u32>,
+    /// The certified plan for the next sample (already shifted): outputs over the horizon.
+    plan_u: Vec<f64>,
+    /// Its terminal constant reference.
+    plan_rc: f64,
+    /// Whether `plan_u` holds a certified plan.
+    plan_valid: bool,
 }
 
 impl CommandGovernor {
     /// Validates the matrices (sizes from `nz = fr.len()`, `n = l.len()`,
     /// `rows = b0.len()`) and allocates every buffer the step needs.
     pub fn new(data: CommandData<'_>, options: CommandOptions) -> Result<Self, Error> {
+        Self::with_check(data, None, options)
+    }
+
+    /// As [`CommandGovernor::new`], with the certification data that makes every future
+    /// sample's limits a guarantee (see the `certify` module): each step applies a certified
+    /// plan (the solver's, or the shifted previous one) whenever one exists.
+    pub fn with_check(
+        data: CommandData<'_>,
+        check: Option<CheckData<'_>>,
+        options: CommandOptions,
+    ) -> Result<Self, Error> {
         let (n, nz, _rows) = data.validate()?;
+        let cert = match &check {
+            Some(c) => Some(Certifier::new(c, n, nz)?),
+            None => None,
+        };
+        let block_of = check.map(|c| c.block_of.to_vec()).unwrap_or_default();
         if options.max_iter == 0 || options.line_search == 0 {
             return Err(Error::Range("max_iter/line_search", "must be at least 1"));
         }
@@ -63,6 +90,11 @@ impl CommandGovernor {
             solver: Newton::new(data.h, data.a, data.mu, nz)?,
             deadline: DeadlineSearch::new(data.step_of, data.mu, data.mu_late),
             last_plan: alloc::vec![0.0; nz],
+            plan_u: alloc::vec![0.0; block_of.len()],
+            cert,
+            block_of,
+            plan_rc: 0.0,
+            plan_valid: false,
         })
     }
 
@@ -84,6 +116,22 @@ impl CommandGovernor {
     /// The settings.
     pub fn options(&self) -> &CommandOptions {
         &self.options
+    }
+
+    /// Sets the Newton iteration budget per sample (>= 1; 0 is taken as 1).
+    pub fn set_max_iter(&mut self, max_iter: u32) {
+        self.options.max_iter = max_iter.max(1);
+    }
+
+    /// Whether the governor certifies its plans (built with check data).
+    pub fn certifies(&self) -> bool {
+        self.cert.is_some()
+    }
+
+    /// The certified plan for the coming sample (outputs over the horizon [N], then its
+    /// terminal reference [m]), if one is held.
+    pub fn certified_plan(&self) -> Option<(&[f64], f64)> {
+        self.plan_valid.then_some((&self.plan_u[..], self.plan_rc))
     }
 
     /// The controller output limit of the current sample [N].
@@ -108,6 +156,8 @@ impl CommandGovernor {
         self.solver.reset();
         self.last_plan.iter_mut().for_each(|v| *v = 0.0);
         self.deadline.reset();
+        self.plan_valid = false;
+        self.plan_u.iter_mut().for_each(|v| *v = 0.0);
         Ok(())
     }
 
@@ -143,10 +193,8 @@ impl CommandGovernor {
             .solver
             .solve(self.options.max_iter, self.options.line_search);
         let met = self.deadline.update(&self.solver.s, &self.options);
-        let z = &self.solver.z;
         let lx = self.lx(x);
-        let u = if z[0].is_finite() { z[0] } else { 0.0 };
-        let u = u.clamp(-self.u_lim, self.u_lim);
+        let (u, guarantee, shifted, r_c) = self.choose(x, r_star, lx);
         let r = (u - lx) / self.d;
         if !(r.is_finite() && phi.is_finite()) {
             return self.invalid(x);
@@ -154,12 +202,14 @@ impl CommandGovernor {
         let decision = CommandDecision {
             r,
             u: lx + self.d * r,
-            r_c: z[nz - 1],
+            r_c,
             cost: phi,
             iterations,
             status,
             deadline: deadline as u32,
             meets_deadline: met,
+            guarantee,
+            shifted,
         };
         self.last_r = r;
         self.last_plan.copy_from_slice(&self.solver.z);
@@ -171,10 +221,71 @@ impl CommandGovernor {
         decision
     }
 
+    /// The controller output to apply from the solver's iterate: the iterate's plan if it is
+    /// certified, else the shifted certified plan if it still is, else the best the current
+    /// sample allows. Returns `(u_0, guarantee, shifted, r_c)`; keeps the certified plan for the
+    /// next sample.
+    fn choose(&mut self, x: &[f64], r_star: f64, lx: f64) -> (f64, CommandGuarantee, bool, f64) {
+        let Self {
+            cert,
+            solver,
+            block_of,
+            plan_u,
+            plan_rc,
+            plan_valid,
+            l,
+            d,
+            u_lim,
+            ..
+        } = self;
+        let z = &solver.z;
+        let z0 = if z[0].is_finite() { z[0] } else { 0.0 };
+        let Some(cert) = cert else {
+            let u = z0.clamp(-*u_lim, *u_lim);
+            return (u, CommandGuarantee::CurrentSample, false, z[z.len() - 1]);
+        };
+        let nh = block_of.len();
+        if let Some(c) = cert.check(x, r_star, l, *d, |j| z[block_of[j] as usize], None) {
+            for j in 0..nh - 1 {
+                plan_u[j] = z[block_of[j + 1] as usize];
+            }
+            plan_u[nh - 1] = c.u_next;
+            *plan_rc = c.r_c;
+            *plan_valid = true;
+            return (z0, CommandGuarantee::AllFuture, false, c.r_c);
+        }
+        if *plan_valid {
+            let rc = *plan_rc;
+            let held = cert.check(x, r_star, l, *d, |j| plan_u[j], Some(rc));
+            if let Some(c) = held {
+                let u0 = plan_u[0];
+                plan_u.copy_within(1.., 0);
+                plan_u[nh - 1] = c.u_next;
+                return (u0, CommandGuarantee::AllFuture, true, rc);
+            }
+        }
+        *plan_valid = false;
+        // No certified plan (a disturbance moved the state): the iterate's first output, moved
+        // into what this sample's limits allow.
+        let (lo, hi, ok) = cert.current_interval(x, r_star, l, *d);
+        if lo <= hi {
+            let g = if ok {
+                CommandGuarantee::CurrentSample
+            } else {
+                CommandGuarantee::None
+            };
+            return (z0.clamp(lo, hi), g, false, (z0 - lx) / *d);
+        }
+        let (lo, hi) = cert.u_interval(x, r_star, l, *d);
+        let u = if lo <= hi { z0.clamp(lo, hi) } else { z0 };
+        (u, CommandGuarantee::None, false, (u - lx) / *d)
+    }
+
     /// Invalid input: hold the last reference, moved into the current sample's limit when
     /// the state is usable; the plan is forgotten.
     fn invalid(&mut self, x: &[f64]) -> CommandDecision {
         self.solver.z.iter_mut().for_each(|v| *v = 0.0);
+        self.plan_valid = false;
         let mut r = self.last_r;
         let mut u = f64::NAN;
         if x.len() == self.n
@@ -203,6 +314,8 @@ impl CommandGovernor {
             status: CommandStatus::InvalidInput,
             deadline: self.deadline.deadline as u32,
             meets_deadline: false,
+            guarantee: CommandGuarantee::None,
+            shifted: false,
         }
     }
 }

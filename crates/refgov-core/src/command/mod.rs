@@ -31,6 +31,7 @@
 //! settling-deadline search), `governor` (the step and its defined answer), [`simulate`]
 //! (closed-loop runs), `linalg` (the small dense kernels).
 
+pub mod certify;
 pub mod data;
 mod deadline;
 mod governor;
@@ -40,9 +41,10 @@ pub mod simulate;
 #[cfg(test)]
 mod tests;
 
+pub use certify::CheckData;
 pub use data::CommandData;
 pub use governor::CommandGovernor;
-pub use simulate::{simulate_command, CommandTrace};
+pub use simulate::{simulate_command, simulate_command_batch, CommandTrace};
 
 /// How the per-sample solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,6 +59,19 @@ pub enum CommandStatus {
     /// The state or reference was non-finite or out of range; the last reference was held,
     /// moved into the current sample's limit when the state allows computing it.
     InvalidInput = 3,
+}
+
+/// What the applied reference is guaranteed to keep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum CommandGuarantee {
+    /// It follows a certified plan: every limit holds at every future sample (on the model).
+    AllFuture = 0,
+    /// No certified plan exists (yet): this sample's limits hold, later ones are not promised.
+    CurrentSample = 1,
+    /// Not even every limit of this sample can be kept (e.g. the state is already past a
+    /// stroke or velocity limit); the controller output limit is kept when possible.
+    None = 2,
 }
 
 /// The result of one command-governor step.
@@ -79,6 +94,10 @@ pub struct CommandDecision {
     pub deadline: u32,
     /// Whether the plan meets its deadline (true without deadline rows).
     pub meets_deadline: bool,
+    /// What the applied reference is guaranteed to keep.
+    pub guarantee: CommandGuarantee,
+    /// Whether the shifted previous plan was applied (the solver's was not certified).
+    pub shifted: bool,
 }
 
 /// Solver settings.

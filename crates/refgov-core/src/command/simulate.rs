@@ -21,6 +21,8 @@ pub struct CommandTrace<'a> {
     pub status: &'a mut [u8],
     /// The plan's settling deadline (predicted samples).
     pub deadline: &'a mut [u32],
+    /// [`super::CommandGuarantee`] code.
+    pub guarantee: &'a mut [u8],
     /// Closed-loop state `[x_p, x_c]` at the start of each sample (N x n, row-major).
     pub x: &'a mut [f64],
 }
@@ -53,6 +55,7 @@ pub fn simulate_command(
         (out.iterations.len(), "trace iterations"),
         (out.status.len(), "trace status"),
         (out.deadline.len(), "trace deadline"),
+        (out.guarantee.len(), "trace guarantee"),
     ] {
         if len != steps {
             return Err(Error::Shape(name, steps, len));
@@ -67,6 +70,7 @@ pub fn simulate_command(
         iterations: iterations_out,
         status: status_out,
         deadline: deadline_out,
+        guarantee: guarantee_out,
         x: x_out,
     } = out;
     // No saturation in the loop: the plant input is the controller output itself.
@@ -77,6 +81,7 @@ pub fn simulate_command(
         iterations_out[k] = dec.iterations;
         status_out[k] = dec.status as u8;
         deadline_out[k] = dec.deadline;
+        guarantee_out[k] = dec.guarantee as u8;
         dec.r
     };
     let record = |k: usize, y: f64, _u_cmd: f64, u: f64| {
@@ -94,5 +99,76 @@ pub fn simulate_command(
         choose,
         record,
     );
+    Ok(())
+}
+
+/// Runs the governor from many initial states, no disturbance: for each row of `x0`
+/// (`runs x n`, row-major, split `[x_p, x_c]` at the plant size) a reset governor takes its
+/// first step with `first_iter` Newton iterations and every later one with its own budget, for
+/// `steps` samples. Writes the applied references (`runs x steps`), the guarantee codes
+/// (`runs x steps`) and the states before each sample (`runs x steps x n`). The recursive
+/// feasibility test drives this: from a state with a certified first plan, a one-iteration
+/// budget must keep every limit for ever.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_command_batch(
+    plant: &Plant,
+    ctrl: &Controller,
+    gov: &mut CommandGovernor,
+    x0: &[f64],
+    steps: usize,
+    first_iter: u32,
+    r_out: &mut [f64],
+    guarantee_out: &mut [u8],
+    x_out: &mut [f64],
+) -> Result<(), Error> {
+    let n = gov.n();
+    let np = plant.a.nrows();
+    let w = alloc::vec![0.0; steps];
+    let r_star = alloc::vec![0.0; steps];
+    let (xp0, xc0) = x0.get(..n).unwrap_or(&[]).split_at(np.min(n));
+    check_loop(plant, ctrl, &w, &r_star, &SimOptions::default(), xp0, xc0)?;
+    if np + ctrl.a.nrows() != n {
+        return Err(Error::Shape("governor (states)", np + ctrl.a.nrows(), n));
+    }
+    if n == 0 || x0.len() % n != 0 {
+        return Err(Error::Shape("x0 (runs x n)", n, x0.len()));
+    }
+    let runs = x0.len() / n;
+    check_len("r_out", r_out, runs * steps)?;
+    check_len("x_out", x_out, runs * steps * n)?;
+    if guarantee_out.len() != runs * steps {
+        return Err(Error::Shape(
+            "guarantee_out",
+            runs * steps,
+            guarantee_out.len(),
+        ));
+    }
+    let budget = gov.options().max_iter;
+    let r0 = gov.options().r0;
+    for k in 0..runs {
+        gov.reset(r0)?;
+        let (xp0, xc0) = x0[k * n..(k + 1) * n].split_at(np);
+        let rs = &mut r_out[k * steps..(k + 1) * steps];
+        let gs = &mut guarantee_out[k * steps..(k + 1) * steps];
+        let choose = |j: usize, x: &[f64]| {
+            gov.set_max_iter(if j == 0 { first_iter } else { budget });
+            let dec = gov.step(x, 0.0);
+            rs[j] = dec.r;
+            gs[j] = dec.guarantee as u8;
+            dec.r
+        };
+        run_loop(
+            plant,
+            ctrl,
+            &w,
+            &SimOptions::default(),
+            xp0,
+            xc0,
+            &mut x_out[k * steps * n..(k + 1) * steps * n],
+            choose,
+            |_, _, _, _| {},
+        );
+    }
+    gov.set_max_iter(budget);
     Ok(())
 }
