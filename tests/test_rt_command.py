@@ -21,8 +21,15 @@ def setup():
 
 def test_ideal_stage_matches_simulate_command(setup):
     """Ideal stage, lag-compensated velocity (exact for the rigid body): the loop computes
-    what the closed-loop simulation computes, sample by sample."""
-    cl, _, cg = setup
+    what the closed-loop simulation computes, sample by sample.
+
+    On the design without certification and untightened limit rows: there the budget-limited
+    iterate's first output lies beyond the limit and the clamp makes both loops apply exactly
+    -6 N. With the rows tightened (the certified default) the 10-iteration iterate is applied
+    as it is, and it is not continuous in the state (the active set of an unfinished solve):
+    states that differ by 1e-21 end 1e-10 m apart, checked below to 1e-8 m."""
+    cl, rows, _ = setup
+    cg = design_command_governor(cl, U_LIM, admissible=rows, certify=False, hard_margin=0.0)
     w = np.zeros(400)
     w[0] = 100.0
     want = simulate_rust(cl, cg, w, max_iter=RT_MAX_ITER)
@@ -44,6 +51,26 @@ def test_ideal_stage_matches_simulate_command(setup):
     np.testing.assert_array_equal(got["status"], want["status"])
     assert np.all(np.abs(got["u"]) <= U_LIM * (1 + 1e-9))
     assert np.array_equal(got["u"], got["u_cmd"])  # nothing clipped in the loop
+
+
+def test_ideal_stage_certified_governor_settles_as_in_simulation(setup):
+    cl, _, cg = setup
+    w = np.zeros(400)
+    w[0] = 100.0
+    want = simulate_rust(cl, cg, w, max_iter=RT_MAX_ITER)
+    k = cl.controller
+    got = run_loop(
+        StageParams.ideal().as_dict(),
+        k.ac,
+        k.bc,
+        k.cc,
+        k.dc,
+        w,
+        governor=core_governor(cg, max_iter=RT_MAX_ITER),
+        velocity_comp=cl.plant.ts / (2 * 14.0),
+    )
+    np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-8)
+    assert np.all(np.abs(got["u"]) <= U_LIM * (1 + 1e-9))
 
 
 @pytest.mark.parametrize("method", ["command_rt", "command"])

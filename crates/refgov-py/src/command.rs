@@ -6,9 +6,6 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use refgov_core as core;
-use pyo3::types::PyAny;
-use pyo3::types::PyDict;
-use refgov_core as core;
 use refgov_core::command::{
     simulate_command as core_simulate, simulate_command_batch as core_batch, CheckData,
     CommandData, CommandOptions, CommandTrace,

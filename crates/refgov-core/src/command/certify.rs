@@ -79,6 +79,10 @@ pub(crate) struct Certifier {
     tm: Vec<f64>,
     te: Vec<f64>,
     tslack: Vec<f64>,
+    /// This sample's rows in `u_0`: `z = cx x + ku u_0 + ez r*` (`cx = cz - ku L`, `ku = dz / D`,
+    /// formed once so that the controller output row is exactly `u_0`).
+    cx: Vec<f64>,
+    ku: Vec<f64>,
     xj: Vec<f64>,
     xn: Vec<f64>,
 }
@@ -95,7 +99,13 @@ pub(crate) struct Certified {
 impl Certifier {
     /// Validates the data against the loop size `n`, the output row `(l, d)` and `nz`
     /// decision variables.
-    pub(crate) fn new(c: &CheckData<'_>, n: usize, nz: usize) -> Result<Self, Error> {
+    pub(crate) fn new(
+        c: &CheckData<'_>,
+        n: usize,
+        nz: usize,
+        l: &[f64],
+        d: f64,
+    ) -> Result<Self, Error> {
         let p = c.dz.len();
         let nt = c.tg.len();
         check_len("check a", c.a, n * n)?;
@@ -149,9 +159,18 @@ impl Certifier {
             c.tm.iter()
                 .map(|m| c.terminal_tol * m.abs().max(f64::MIN_POSITIVE))
                 .collect();
+        let ku: Vec<f64> = c.dz.iter().map(|v| v / d).collect();
+        let mut cx = c.cz.to_vec();
+        for i in 0..p {
+            for q in 0..n {
+                cx[i * n + q] -= ku[i] * l[q];
+            }
+        }
         Ok(Self {
             n,
             p,
+            cx,
+            ku,
             a: c.a.to_vec(),
             b: c.b.to_vec(),
             cz: c.cz.to_vec(),
@@ -242,21 +261,13 @@ impl Certifier {
 
     /// The interval of controller outputs `u_0` that keep this sample's rows with a reference
     /// in them (`dz != 0`), and whether the rows without one (`dz = 0`, e.g. stroke, velocity)
-    /// hold at `x`. `l`, `d`: `u = l x + d r`. The interval may be empty (lo > hi).
-    pub(crate) fn current_interval(
-        &self,
-        x: &[f64],
-        r_star: f64,
-        l: &[f64],
-        d: f64,
-    ) -> (f64, f64, bool) {
+    /// hold at `x`. The interval may be empty (lo > hi).
+    pub(crate) fn current_interval(&self, x: &[f64], r_star: f64) -> (f64, f64, bool) {
         let n = self.n;
-        let lx = dot(l, x);
         let (mut lo, mut hi, mut ok) = (f64::NEG_INFINITY, f64::INFINITY, true);
         for i in 0..self.p {
-            // z = cz x + dz (u - L x) / D + ez r* = base + (dz / D) u.
-            let k = self.dz[i] / d;
-            let base = dot(&self.cz[i * n..(i + 1) * n], x) - k * lx + self.ez[i] * r_star;
+            let k = self.ku[i];
+            let base = dot(&self.cx[i * n..(i + 1) * n], x) + self.ez[i] * r_star;
             if k == 0.0 {
                 ok &= base <= self.hi[i] + self.slack[i] && base >= self.lo[i] - self.slack[i];
                 continue;
@@ -271,14 +282,13 @@ impl Certifier {
 
     /// `u_0` limits of the first output rows named by `u_rows` only (the controller output
     /// limit), for the case where all of this sample's rows cannot be kept together.
-    pub(crate) fn u_interval(&self, x: &[f64], r_star: f64, l: &[f64], d: f64) -> (f64, f64) {
+    pub(crate) fn u_interval(&self, x: &[f64], r_star: f64) -> (f64, f64) {
         // Row 0 is the controller output limit by construction (design puts "u" first).
-        let n = self.n;
-        let k = self.dz[0] / d;
-        let base = dot(&self.cz[..n], x) - k * dot(l, x) + self.ez[0] * r_star;
+        let k = self.ku[0];
         if k == 0.0 {
             return (f64::NEG_INFINITY, f64::INFINITY);
         }
+        let base = dot(&self.cx[..self.n], x) + self.ez[0] * r_star;
         let (a, b) = ((self.lo[0] - base) / k, (self.hi[0] - base) / k);
         if k > 0.0 {
             (a, b)

@@ -58,7 +58,7 @@ impl CommandGovernor {
     ) -> Result<Self, Error> {
         let (n, nz, _rows) = data.validate()?;
         let cert = match &check {
-            Some(c) => Some(Certifier::new(c, n, nz)?),
+            Some(c) => Some(Certifier::new(c, n, nz, data.l, data.d)?),
             None => None,
         };
         let block_of = check.map(|c| c.block_of.to_vec()).unwrap_or_default();
@@ -267,7 +267,7 @@ impl CommandGovernor {
         *plan_valid = false;
         // No certified plan (a disturbance moved the state): the iterate's first output, moved
         // into what this sample's limits allow.
-        let (lo, hi, ok) = cert.current_interval(x, r_star, l, *d);
+        let (lo, hi, ok) = cert.current_interval(x, r_star);
         if lo <= hi {
             let g = if ok {
                 CommandGuarantee::CurrentSample
@@ -276,7 +276,7 @@ impl CommandGovernor {
             };
             return (z0.clamp(lo, hi), g, false, (z0 - lx) / *d);
         }
-        let (lo, hi) = cert.u_interval(x, r_star, l, *d);
+        let (lo, hi) = cert.u_interval(x, r_star);
         let u = if lo <= hi { z0.clamp(lo, hi) } else { z0 };
         (u, CommandGuarantee::None, false, (u - lx) / *d)
     }
