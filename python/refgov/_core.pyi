@@ -270,8 +270,9 @@ class CommandDecision:
         """Whether the plan meets its deadline."""
     @property
     def guarantee(self) -> _GuaranteeName:
-        """"all_future": a certified plan is followed (every limit at every future sample);
-        "current_sample": no certified plan (yet), this sample's limits hold; "none"."""
+        """What is guaranteed: "all_future" (a certified plan is followed, every limit at every
+        future sample),
+        "current_sample" (no certified plan yet; this sample's limits hold) or "none"."""
     @property
     def shifted(self) -> bool:
         """Whether the shifted previous plan was applied (the solver's was not certified)."""

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from refgov.admissible import admissible_set
+from refgov.admissible import admissible_set, determine_kappa, prune
 from refgov.constraints import Constraints, augment, outputs
 from refgov.models import ClosedLoop, ParameterError, paper_loop
 
@@ -170,7 +170,7 @@ def terminal_set(cl: ClosedLoop, cons: Constraints) -> dict[str, np.ndarray]:
         )
     mm = np.vstack([np.eye(outs.p), -np.eye(outs.p)])
     mv = np.concatenate([outs.hi, -outs.lo]) * (1.0 - TERMINAL_SHRINK)
-    _, pruned = admissible_set(cl, None, l_mat=outs.cz, d_vec=outs.dz, m_mat=mm, m_vec=mv)
+    pruned = prune(determine_kappa(cl, l_mat=outs.cz, d_vec=outs.dz, m_mat=mm, m_vec=mv))
     th, tg, tm = pruned.h, pruned.g, pruned.m
     return {"th": th, "tg": tg, "tm": tm, "te": th @ xss + tg, "kappa": pruned.kappa}
 
