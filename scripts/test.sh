@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The project's one test command (README "Tests"; .ci/run calls exactly this).
 # Builds the Rust extension from source and installs the package with its test extra, then runs
-# the Rust checks (no_std build, fmt, clippy, cargo test) and ruff and pytest. Fails on any part.
+# the Rust checks (no_std build, fmt, clippy, cargo test), ruff, mypy and stubtest, and pytest.
+# Fails on any part.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -23,6 +24,10 @@ bash tests/c/run.sh
 cargo build --quiet --release -p refgov-rt --bin refgov-rt
 python3 -m ruff check python tests benches scripts
 python3 -m ruff format --check python tests benches scripts
+# Types: mypy --strict on python/refgov ([tool.mypy] in pyproject.toml), and the stub
+# python/refgov/_core.pyi against the compiled module (~1.5 min cold on 2 cores).
+python3 -m mypy
+python3 -m mypy.stubtest refgov._core
 if ! command -v halrun > /dev/null; then
     echo "test.sh: LinuxCNC (halrun) is not installed: SKIPPING the LinuxCNC tests" \
         "(tests/test_linuxcnc*.py: pid identification in halrun, examples/linuxcnc/run.sh)"
