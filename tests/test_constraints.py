@@ -123,8 +123,7 @@ def test_check_feasible_refuses_with_the_figure() -> None:
 from refgov import cli  # noqa: E402
 from refgov.admissible import interval  # noqa: E402
 from refgov.design import build_governor  # noqa: E402
-from refgov.optimal import time_optimal  # noqa: E402
-from refgov.study import StudyParams, _admissible, limit_report  # noqa: E402
+from refgov.study import StudyParams, _admissible, _time_optimal, limit_report  # noqa: E402
 
 COMBINED = {"stroke": 72e-6, "v_max": 7.5e-3, "du_max": 2.0}
 
@@ -159,7 +158,7 @@ def test_scalar_governor_keeps_every_limit(kw: dict) -> None:
     rng = np.random.default_rng(7)
     n_s = raw.kappa + 200
     found = 0
-    for _ in range(400):
+    for _ in range(1000):
         x0 = pool[rng.integers(len(pool))] * rng.uniform(-1.0, 1.0)
         x0 = x0 * (1.0 + 0.2 * rng.standard_normal(cl.n))
         lo, hi = interval(rows, x0)
@@ -190,16 +189,17 @@ def test_scalar_governor_keeps_every_limit(kw: dict) -> None:
         assert v == {}, (x0, v)
         # never "inadmissible" (3): from a state of the set every step stays in it
         assert not np.any(np.asarray(tr0["status"]) == 3)
-        if found >= 30:
+        if found >= 100:
             break
-    assert found >= 20
+    assert found >= 100
 
 
 def test_bound_with_limits_matches_facts() -> None:
     """FACTS.md: |u| <= 6, stroke 72 um, 7.5 mm/s, 2 N/sample: between 41 and 42 ms."""
     p = PAPER.plant
-    cons = Constraints(**COMBINED)
-    res = time_optimal(p.ap, p.bp, p.cp, 100.0, 6.0, 1e-6, 1e-3, constraints=cons)
+    params = StudyParams(**COMBINED)
+    # The study's cached call (the CLI test below reuses it): time_optimal(..., constraints=).
+    res = _time_optimal(PAPER, params)
     assert 0.041 <= res.settling_s <= 0.042
     # its witness keeps every limit
     xp = np.zeros((len(res.u) + 1, 2))

@@ -23,6 +23,13 @@ so no such row is needed and r is free (:attr:`AdmissibleSet.info` reports ``z_s
 All LPs use ``scipy.optimize.linprog(method="highs")`` on normalized rows (each row divided by
 its m_l so the right-hand side is 1, variables scaled to unit extent); a row counts as implied
 when its LP maximum is at most ``1 + lp_tol``. Tolerances are arguments and reported.
+
+Two shortcuts keep a stroke or speed limit (some 180 steps, up to 1,800 rows) at a few seconds
+without changing any answer: the Gilbert-Tan loop first tries earlier LPs' maximizers, scaled
+into the current set, as proofs that a new row is *not* implied (an LP decides only the rest:
+some 30 LPs instead of 360), and :func:`prune` takes the irredundant rows as the vertices of
+one convex hull of the normalized rows (qhull; polar duality), dropping a row only with a
+convex-combination certificate and falling back to LPs where there is none or qhull fails.
 """
 
 from __future__ import annotations
@@ -191,6 +198,7 @@ class _Lp:
         self.scale = scale
         self.rows = a / scale
         self.lp_count = 0
+        self.last_x: np.ndarray | None = None  # the maximizer of the last bounded LP
 
     def normalize(self, h: np.ndarray, gt: np.ndarray, m: np.ndarray) -> np.ndarray:
         a = np.hstack([h, gt[:, None]]) if self.use_r else h
@@ -204,6 +212,7 @@ class _Lp:
         tolerances, then the interior-point solver (a slow loop makes the rows nearly parallel).
         """
         self.lp_count += 1
+        self.last_x = None
         b_ub = np.ones(a_ub.shape[0])
         res = None
         attempts: tuple[tuple[Literal["highs", "highs-ipm"], dict[str, float]], ...] = (
@@ -219,6 +228,7 @@ class _Lp:
             if res.status == 3:
                 return np.inf
             if res.status == 0:
+                self.last_x = np.asarray(res.x, dtype=float)
                 return float(-res.fun)
         raise AdmissibleSetError(
             f"kappa: the LP of the admissible-set computation failed "
@@ -300,11 +310,27 @@ def determine_kappa(
     la = l_.copy()
     kappa = None
     a_rows = [lp.normalize(mm @ la, gt, mv)]
+    # Witnesses: maximizers of earlier LPs that broke a row. Scaled into the current set they
+    # are points of it; one outside a new row by more than lp_tol proves that row not implied
+    # without an LP (the LP maximum is at least its value). Consecutive steps cut the set in
+    # nearly the same place, so this settles most steps; an LP decides every other one.
+    witnesses: list[np.ndarray] = []
+    point_tests = 0
     for k in range(kappa_max + 1):
         la_next = la @ cl.a
         new = lp.normalize(mm @ la_next, gt, mv)
         a_ub = np.vstack([*a_rows, ss_rows])
-        implied = all(lp.maximize(row, a_ub) <= 1.0 + lp_tol for row in new)
+        if _outside_by_witness(witnesses, a_ub, new, lp_tol):
+            point_tests += 1
+            implied = False
+        else:
+            implied = True
+            for row in new:
+                if lp.maximize(row, a_ub) > 1.0 + lp_tol:
+                    implied = False
+                    if lp.last_x is not None:
+                        witnesses = [*witnesses[-3 * q + 1 :], lp.last_x]
+                    break
         if implied:
             kappa = k
             break
@@ -333,11 +359,25 @@ def determine_kappa(
         "steady_state_rows": int(ss_needed.sum()),
         "x_ss_per_unit_r": x_ss.tolist(),
         "lp_count_kappa": lp.lp_count,
+        "kappa_witness_steps": point_tests,
         "_lp": lp,
     }
     return AdmissibleSet(
         h=h, g=g, m=m, q=q, kappa=kappa, index=index, raw_count=int(g.shape[0]), info=info
     )
+
+
+def _outside_by_witness(
+    witnesses: list[np.ndarray], a_ub: np.ndarray, new: np.ndarray, lp_tol: float
+) -> bool:
+    """True when a witness, scaled into ``{v: a_ub v <= 1}`` (a convex set holding 0), breaks
+    a row of ``new`` by more than ``lp_tol`` (a proof that the row is not implied)."""
+    if not witnesses:
+        return False
+    c = np.asarray(witnesses)
+    s = np.max(c @ a_ub.T, axis=1)
+    c = c / np.maximum(1.0, s)[:, None]
+    return bool(np.max(c @ new.T) > 1.0 + max(2.0 * lp_tol, 1e-12))
 
 
 def _deviation_rows(aset: AdmissibleSet) -> np.ndarray:
@@ -372,14 +412,29 @@ def prune(aset: AdmissibleSet, tol: float = 1e-9) -> AdmissibleSet:
         inactive = box_max < 1.0 - 1e-9
         inactive[: aset.q] = False
         keep &= ~inactive
+    forced = np.zeros(aset.rows, dtype=bool)
+    forced[: aset.q] = True
+    hull = _hull_prune(a, keep, forced, ext, tol) if np.all(np.isfinite(ext)) else None
+    if hull is not None:
+        # Kept: the hull's vertices (irredundant rows) and the current rows; an LP decides
+        # only the rows whose convex-combination certificate did not go through.
+        undecided = hull["undecided"]
+        keep = hull["keep"] | undecided
+    else:
+        undecided = keep.copy()
     for j in range(aset.rows - 1, aset.q - 1, -1):
-        if not keep[j]:
+        if not (keep[j] and undecided[j]):
             continue
         keep[j] = False
         if lp.maximize(a[j], a[keep]) > 1.0 + tol:
             keep[j] = True
     info = dict(aset.info)
     info["prune_tol"] = tol
+    info["prune_method"] = "lp" if hull is None else "hull"
+    if hull is not None:
+        info["prune_hull_facets"] = hull["facets"]
+        info["prune_hull_certified"] = hull["certified"]
+        info["prune_hull_undecided"] = int(np.sum(undecided))
     info["lp_count_prune"] = lp.lp_count - start
     return replace(
         aset,
@@ -389,6 +444,63 @@ def prune(aset: AdmissibleSet, tol: float = 1e-9) -> AdmissibleSet:
         index=aset.index[keep],
         info=info,
     )
+
+
+def _hull_prune(
+    a: np.ndarray, cand: np.ndarray, forced: np.ndarray, ext: np.ndarray, tol: float
+) -> dict[str, Any] | None:
+    """Redundant rows of ``{v: a v <= 1}`` from one convex hull (polar duality).
+
+    The set holds 0 in its interior, so its irredundant rows are exactly the vertices of the
+    hull of the points ``a_j`` (``cand`` rows, the others being known redundant). A row that is
+    not a vertex is dropped only with a certificate: ``a_j = sum lambda_i a_i + e`` over the
+    vertices of the hull facet its ray meets, ``lambda >= 0``, so on the kept rows' set
+    ``a_j v <= sum lambda_i + |e| |v| <= 1 + tol`` (``|v|`` bounded by the box ``ext`` and the
+    kept set's own vertices). Rows without a certificate are ``undecided`` (left to an LP).
+    Keeping a vertex that is redundant within ``tol`` is safe: the same set, one row more.
+    None when qhull cannot build the hull (degenerate points); the caller uses LPs then.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    idx = np.flatnonzero(cand)
+    pts = a[idx]
+    try:
+        hull = ConvexHull(pts)
+    except (QhullError, ValueError):
+        return None
+    eq = hull.equations
+    if not np.all(eq[:, -1] < 0.0):
+        return None  # 0 not interior: unbounded set, no polar hull
+    vfac = eq[:, :-1] / -eq[:, -1:]  # the set's vertices (one per facet)
+    bound = np.maximum(np.max(np.abs(ext), axis=0), np.max(np.abs(vfac), axis=0))
+    vert = np.zeros(a.shape[0], dtype=bool)
+    vert[idx[hull.vertices]] = True
+    keep = vert | forced
+    drop = np.flatnonzero(cand & ~keep)
+    undecided = np.zeros(a.shape[0], dtype=bool)
+    certified = 0
+    simp = hull.simplices
+    for c0 in range(0, drop.size, 256):
+        rows = drop[c0 : c0 + 256]
+        f = np.argmax(a[rows] @ vfac.T, axis=1)  # the facet the ray through a_j meets
+        verts = pts[simp[f]]  # (k, d, d): the facet's vertices
+        try:
+            lam = np.linalg.solve(np.transpose(verts, (0, 2, 1)), a[rows][:, :, None])[..., 0]
+        except np.linalg.LinAlgError:
+            undecided[rows] = True
+            continue
+        lam = np.maximum(lam, 0.0)
+        err = a[rows] - np.einsum("kd,kdj->kj", lam, verts)
+        worst = lam.sum(axis=1) + np.abs(err) @ bound
+        ok = np.isfinite(worst) & (worst <= 1.0 + tol)
+        undecided[rows[~ok]] = True
+        certified += int(np.sum(ok))
+    return {
+        "keep": keep,
+        "undecided": undecided,
+        "certified": certified,
+        "facets": int(eq.shape[0]),
+    }
 
 
 def admissible_set(

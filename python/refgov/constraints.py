@@ -201,16 +201,32 @@ def intersample_map(ap: np.ndarray, bp: np.ndarray, thetas: np.ndarray) -> np.nd
     """
     ap = np.atleast_2d(np.asarray(ap, dtype=float))
     n = ap.shape[0]
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n] = ap
-    big[:n, n] = np.asarray(bp, dtype=float).reshape(n)
-    big[n, n] = 1.0
-    log = sla.logm(big)
-    if np.iscomplexobj(log):
-        if np.max(np.abs(log.imag)) > 1e-9 * max(1.0, np.max(np.abs(log.real))):
-            raise ValueError("ap: the ZOH sample map has no real logarithm (no intersample model)")
-        log = log.real
-    return np.array([sla.expm(float(t) * log) for t in np.atleast_1d(thetas)])
+    bp = np.asarray(bp, dtype=float).reshape(n)
+    th = np.atleast_1d(np.asarray(thetas, dtype=float))
+    # Cached: every trace evaluation and every bound LP asks for the same few maps, and
+    # logm/expm dominate a short study otherwise.
+    key = (ap.tobytes(), bp.tobytes(), th.tobytes())
+    hit = _PHI_CACHE.get(key)
+    if hit is None:
+        big = np.zeros((n + 1, n + 1))
+        big[:n, :n] = ap
+        big[:n, n] = bp
+        big[n, n] = 1.0
+        log = sla.logm(big)
+        if np.iscomplexobj(log):
+            if np.max(np.abs(log.imag)) > 1e-9 * max(1.0, np.max(np.abs(log.real))):
+                raise ValueError(
+                    "ap: the ZOH sample map has no real logarithm (no intersample model)"
+                )
+            log = log.real
+        hit = np.array([sla.expm(float(t) * log) for t in th])
+        if len(_PHI_CACHE) > 256:
+            _PHI_CACHE.clear()
+        _PHI_CACHE[key] = hit
+    return hit.copy()
+
+
+_PHI_CACHE: dict[tuple[bytes, bytes, bytes], np.ndarray] = {}
 
 
 @dataclass(frozen=True)

@@ -459,7 +459,7 @@ _SET_CACHE: dict[tuple[Any, ...], tuple[AdmissibleSet, AdmissibleSet]] = {}
 
 def _admissible(cl: ClosedLoop, params: StudyParams) -> tuple[AdmissibleSet, AdmissibleSet]:
     """The admissible set of every limit, cached per process (a stroke limit needs about 180
-    steps and some 1,800 LPs)."""
+    steps, some 1,100 rows, and about 2 s)."""
     limits: float | Constraints = params.u_lim if _paper_limits(params) else params.constraints()
     key = (cl.a.tobytes(), cl.b.tobytes(), cl.l.tobytes(), float(cl.d), limits, params.kappa)
     if key not in _SET_CACHE:
