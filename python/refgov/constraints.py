@@ -223,7 +223,8 @@ def intersample_map(ap: np.ndarray, bp: np.ndarray, thetas: np.ndarray) -> np.nd
         if len(_PHI_CACHE) > 256:
             _PHI_CACHE.clear()
         _PHI_CACHE[key] = hit
-    return hit.copy()
+    out: np.ndarray = hit.copy()
+    return out
 
 
 _PHI_CACHE: dict[tuple[bytes, bytes, bytes], np.ndarray] = {}

@@ -29,6 +29,7 @@ from typing import Any, Literal
 import numpy as np
 
 from refgov import _core
+from refgov.constraints import Constraints
 
 __all__ = [
     "GOLDEN_MAGIC",
@@ -119,6 +120,16 @@ def _provenance(params: Any, kind: str, extra: dict[str, Any]) -> dict[str, str]
         "tol": repr(float(params.tol)),
         "units": "SI: m, s, N, kg, Hz; x = [x_p, x_c]",
     }
+    # The limits beyond |u| <= u_lim live in the rows; say which (and where u_{k-1} is).
+    cons = params.constraints()
+    if cons != Constraints(u_lim=params.u_lim):
+        prov["limits"] = cons.describe()
+        for name in ("u_min", "stroke", "v_max", "du_max"):
+            v = getattr(params, name)
+            if v is not None:
+                prov[name] = repr(float(v))
+        if cons.du_max is not None:
+            prov["u_prev_state"] = "x[n-1] = u_{k-1}, the controller's last state"
     prov.update({k: str(v) for k, v in extra.items()})
     return prov
 
@@ -223,6 +234,15 @@ def design(
         budget = cg.RT_MAX_ITER if max_iter is None else max_iter
         if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
             raise ParameterError("max_iter", f"must be an integer >= 1, got {budget!r}")
+        if params.constraints() != Constraints(u_lim=params.u_lim):
+            # Refused, not deployed half-guarded: the limits beyond |u| live in the command
+            # governor's certification data, which the bundle cannot hold yet.
+            raise ParameterError(
+                "governor",
+                "a command-governor bundle keeps |u| <= u_lim only (the bundle format has no "
+                "section for the certification data of the other limits yet); use --governor "
+                "scalar with --stroke, --v-max, --du-max or an asymmetric --u-lim",
+            )
         cmd = cg.design_command_governor(cl, params.u_lim, admissible=rows)
         # The bundle format has no section for the certification data yet (issue 11), so the
         # deployed governor and its in-process twin are both built without it: they keep the
@@ -466,7 +486,7 @@ def _fail(prog: str, message: str) -> int:
 
 def add_design_parser(subparsers: Any) -> None:
     """``refgov design``: design a governor and write its bundle (plus golden vectors, C)."""
-    from refgov.cli import add_model_flags
+    from refgov.cli import add_limit_flags, add_model_flags
 
     p = subparsers.add_parser(
         "design",
@@ -478,6 +498,7 @@ def add_design_parser(subparsers: Any) -> None:
         ),
     )
     add_model_flags(p)
+    add_limit_flags(p)
     p.add_argument(
         "--duration", type=float, default=3.0, help="simulated time of the summary [s] (3)"
     )
@@ -574,9 +595,29 @@ def summary(d: Design) -> str:
             f"max |u| = {m.max_abs_u:.4f} N, {res.extra['samples_over_limit']} samples over "
             "u_lim",
             *f32_lines,
+            *_limit_lines(p, res.extra),
             f"  bundle: {info['length']} bytes, CRC-32C {info['crc32c']:08x}",
         ]
     )
+
+
+def _limit_lines(p: Any, e: dict[str, Any]) -> list[str]:
+    """The limits beyond ``|u| <= u_lim`` the rows keep, and the summary run's maxima and
+    samples over each (none when only ``|u|`` is limited)."""
+    cons = p.constraints()
+    if cons == Constraints(u_lim=p.u_lim):
+        return []
+
+    def cnt(v: int | None) -> str:
+        return "-" if v is None else str(v)
+
+    return [
+        f"  limits (in the rows): {cons.describe()}; impulse response: stroke "
+        f"{e['max_abs_stroke'] * 1e6:.2f} um (between samples), |v| {e['max_abs_v'] * 1e3:.3f} "
+        f"mm/s, |du| {e['max_abs_du']:.3f} N; samples over u / stroke / v / du: "
+        f"{cnt(e['samples_over_u_lim'])} / {cnt(e['samples_over_stroke'])} / "
+        f"{cnt(e['samples_over_v_max'])} / {cnt(e['samples_over_du_max'])}"
+    ]
 
 
 def _design_cmd(args: argparse.Namespace) -> int:

@@ -27,9 +27,10 @@ reports the gap between the two (zero at millisecond resolution on every case we
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from refgov.constraints import Constraints, PlantRows, intersample_map, plant_rows
@@ -95,6 +96,8 @@ class _Problem:
         self.thetas = np.arange(1, intersample + 1) / (intersample + 1)
         self.phis = _phi(ap, bp, self.thetas) if intersample > 0 else np.zeros((0,))
         self._phi_cache: dict[tuple[float, ...], np.ndarray] = {}
+        self._sx: np.ndarray | None = None
+        self._eq_cache: dict[int, tuple[sp.csr_matrix, np.ndarray]] = {}
         # Rigid body (or any plant whose intersample output is a parabola in th): inner test.
         self.parabolic = self._is_parabolic()
 
@@ -124,50 +127,63 @@ class _Problem:
             g[j + 1, :, j] += self.bp
         return f, g
 
-    def _limits(
-        self,
-        k: int,
-        f: np.ndarray,
-        g: np.ndarray,
-        rows_a: list[np.ndarray],
-        rows_b: list[float],
-    ) -> None:
-        """Rows of the stroke, speed and force-rate limits on ``[u_0..u_{k-1}, u_eq]`` (the
-        same outputs as :func:`refgov.constraints.outputs`; the stroke between samples by the
-        Bernstein row, r* = 0)."""
-        c = self.cons
+    def _scale(self) -> np.ndarray:
+        """State scaling ``x = s xi``: the largest entry of ``ap^j bp`` (j < n) per state, so
+        the dynamics rows have coefficients of order 1 (the rigid body: ``[Ts^2/(2M), Ts/M]``
+        puts ``ap`` at ``[[1, 2], [0, 1]]``)."""
+        if self._sx is None:
+            reach = [self.bp]
+            for _ in range(self.n - 1):
+                reach.append(self.ap @ reach[-1])
+            s = np.max(np.abs(np.array(reach)), axis=0)
+            self._sx = np.where(s > 0.0, s, 1.0)
+        return self._sx
 
-        def both(coef: np.ndarray, const: float, lim: float) -> None:
-            row = coef / lim
-            rows_a.append(row)
-            rows_b.append(1.0 - const / lim)
-            rows_a.append(-row)
-            rows_b.append(1.0 + const / lim)
-
-        def on_u(j: int) -> np.ndarray:
-            e = np.zeros(k + 1)
-            e[j] = 1.0
-            return e
-
-        if c.du_max is not None:
-            for j in range(k + 1):  # u_{-1} = 0; row k: u_eq - u_{k-1}
-                both(on_u(j) - (on_u(j - 1) if j > 0 else 0.0), 0.0, c.du_max)
-        pad = np.zeros((self.n, 1))
-        if c.v_max is not None:
-            assert self.rows is not None and self.rows.vel is not None
-            for j in range(k + 1):
-                gj = np.hstack([g[j], pad])
-                both(self.rows.vel @ gj, float(self.rows.vel @ f[j]), c.v_max)
-        if c.stroke is not None:
-            assert self.rows is not None
-            for j in range(k + 1):
-                gj = np.hstack([g[j], pad])
-                both(self.cp @ gj, float(self.cp @ f[j]), c.stroke)
-                if j == k:
-                    break
-                wj = self.w[j] if j < len(self.w) else 0.0
-                for mx, mf in zip(self.rows.mid_x, self.rows.mid_f, strict=True):
-                    both(mx @ gj + mf * on_u(j), float(mx @ f[j] + mf * wj), c.stroke)
+    def _dynamics(self, k: int) -> tuple[sp.csr_matrix, np.ndarray]:
+        """Equalities on ``[xi_0..xi_k, u_0..u_{k-1}, u_eq]``: ``x_0 = 0``, the sampled
+        dynamics with the disturbance, the terminal equilibrium ``(ap - I) x_k + bp u_eq = 0``
+        (cached per k)."""
+        hit = self._eq_cache.get(k)
+        if hit is not None:
+            return hit
+        n, sx = self.n, self._scale()
+        iu = (k + 1) * n
+        rows, cols, vals = [np.arange(n)], [np.arange(n)], [np.ones(n)]
+        b = [np.zeros(n)]
+        j = np.repeat(np.arange(k), n)
+        i = np.tile(np.arange(n), k)
+        r = n + j * n + i
+        rows.append(r)
+        cols.append((j + 1) * n + i)
+        vals.append(np.ones(k * n))
+        for col in range(n):  # -ap[i, l] s_l / s_i on xi_{j, l}
+            rows.append(r)
+            cols.append(j * n + col)
+            vals.append(-self.ap[i, col] * sx[col] / sx[i])
+        rows.append(r)
+        cols.append(iu + j)
+        vals.append(-self.bp[i] / sx[i])
+        wk = np.array([self.w[jj] if jj < len(self.w) else 0.0 for jj in range(k)])
+        b.append(self.bp[i] * wk[j] / sx[i])
+        am = (self.ap - np.eye(n)) * sx[None, :]
+        term = np.hstack([am, self.bp[:, None]])
+        term /= np.maximum(np.max(np.abs(term), axis=1), 1e-300)[:, None]
+        rt = n + k * n + np.arange(n)
+        for col in range(n + 1):
+            rows.append(rt)
+            cols.append(np.full(n, k * n + col if col < n else iu + k))
+            vals.append(term[:, col])
+        b.append(np.zeros(n))
+        r_all, c_all, v_all = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        keep = v_all != 0.0
+        a_eq = sp.csr_matrix(
+            (v_all[keep], (r_all[keep], c_all[keep])), shape=(n + k * n + n, iu + k + 1)
+        )
+        out = (a_eq, np.concatenate(b))
+        if len(self._eq_cache) > 8:
+            self._eq_cache.clear()
+        self._eq_cache[k] = out
+        return out
 
     def feasible(
         self, n_settle: int, frac: float, inner: bool, least_effort: bool = False
@@ -176,94 +192,124 @@ class _Problem:
 
         ``frac`` in [0, 1]: 1 means from sample ``n_settle`` on; smaller values add the part
         ``[frac, 1]`` of interval ``n_settle - 1``. ``inner``: Bernstein (sufficient) form.
+
+        The LP is sparse (states and inputs as variables, the dynamics as equalities): its
+        size grows linearly with the horizon, so a 10 kHz loop (hundreds of samples) costs
+        about as much per sample as 1 kHz.
         """
         # The horizon covers the whole disturbance, so the terminal equilibrium comes after it.
         k = max(n_settle + self.tail, len(self.w))
-        f, g = self.matrices(k)
-        cp = self.cp
-        rows_a: list[np.ndarray] = []
-        rows_b: list[float] = []
+        n, sx, cp = self.n, self._scale(), self.cp
+        iu = (k + 1) * n
+        nvar = iu + k + 1
+        wk = np.array([self.w[j] if j < len(self.w) else 0.0 for j in range(k + 1)])
+        fam_j: list[np.ndarray] = []
+        fam_x: list[np.ndarray] = []
+        fam_u: list[np.ndarray] = []
+        fam_c: list[np.ndarray] = []
+        fam_l: list[np.ndarray] = []
 
-        def band(coef: np.ndarray, const: float) -> None:
-            # |coef . u + const| <= tol -> two rows on [u, u_eq], in units of tol so that the
-            # solver's feasibility tolerance is a tiny fraction of the band.
-            row = np.concatenate([coef, [0.0]]) / self.tol
-            rows_a.append(row)
-            rows_b.append(1.0 - const / self.tol)
-            rows_a.append(-row)
-            rows_b.append(1.0 + const / self.tol)
+        def family(js: np.ndarray, cx: np.ndarray, cu: np.ndarray, lim: float) -> None:
+            """``|cx . x_j + cu (u_j + w_j)| <= lim`` for each j of js."""
+            js = np.asarray(js, dtype=int)
+            if js.size == 0:
+                return
+            fam_j.append(js)
+            fam_x.append(np.broadcast_to(cx, (js.size, n)))
+            fam_u.append(np.broadcast_to(cu, (js.size,)))
+            fam_c.append(np.broadcast_to(cu, (js.size,)) * wk[js])
+            fam_l.append(np.full(js.size, lim))
 
-        for j in range(max(n_settle, 0), k + 1):
-            band(cp @ g[j], float(cp @ f[j]))
+        zero = np.zeros(())
+        family(np.arange(max(n_settle, 0), k + 1), cp, zero, self.tol)
 
-        def interval(j: int, th_lo: float) -> None:
-            """Band on [th_lo, 1] of interval j (from x_j with u_j + w_j applied)."""
-            wj = self.w[j] if j < len(self.w) else 0.0
-            ej = np.zeros(k)
-            ej[j] = 1.0
+        def interval(js: np.ndarray, th_lo: float) -> None:
+            """Band on [th_lo, 1] of the intervals js (from x_j with u_j + w_j applied)."""
             if inner:
                 # y(th) = y0 + y1 th + y2 th^2 on [th_lo, 1], reparametrized to s in [0, 1];
                 # Bernstein coefficients in the band keep the whole parabola in the band.
                 ph = self.phi((th_lo, 0.5 * (th_lo + 1.0), 1.0))
-                pts_g = [
-                    cp @ (p[: self.n, : self.n] @ g[j] + np.outer(p[: self.n, self.n], ej))
-                    for p in ph
-                ]
-                pts_f = [
-                    float(cp @ (p[: self.n, : self.n] @ f[j] + p[: self.n, self.n] * wj))
-                    for p in ph
-                ]
-                # Bernstein middle coefficient: 2 y(mid) - (y(0) + y(1)) / 2.
-                band(pts_g[0], pts_f[0])
-                band(pts_g[2], pts_f[2])
-                band(
-                    2.0 * pts_g[1] - 0.5 * (pts_g[0] + pts_g[2]),
-                    2.0 * pts_f[1] - 0.5 * (pts_f[0] + pts_f[2]),
-                )
+                pts = [cp @ p[:n, :] for p in ph]  # rows on [x_j; F_j]
+                for row in (pts[0], pts[2], 2.0 * pts[1] - 0.5 * (pts[0] + pts[2])):
+                    family(js, row[:n], np.asarray(row[n]), self.tol)
             else:
                 ths = np.concatenate([[th_lo], self.thetas[self.thetas > th_lo]])
                 for p in self.phi(tuple(ths)):
-                    coef = cp @ (p[: self.n, : self.n] @ g[j] + np.outer(p[: self.n, self.n], ej))
-                    const = float(cp @ (p[: self.n, : self.n] @ f[j] + p[: self.n, self.n] * wj))
-                    band(coef, const)
+                    row = cp @ p[:n, :]
+                    family(js, row[:n], np.asarray(row[n]), self.tol)
 
         if n_settle >= 1 and frac < 1.0:
-            interval(n_settle - 1, frac)
-        for j in range(n_settle, k):
-            interval(j, 0.0)
-        self._limits(k, f, g, rows_a, rows_b)
-        # Terminal equilibrium: (ap - I) x_K + bp u_eq = 0.
-        eq_a = np.hstack([(self.ap - np.eye(self.n)) @ g[k], self.bp[:, None]])
-        eq_b = -(self.ap - np.eye(self.n)) @ f[k]
-        scale = 1.0 / np.maximum(np.max(np.abs(eq_a), axis=1), 1e-300)
-        eq_a, eq_b = eq_a * scale[:, None], eq_b * scale
-        bounds = [(0.0, 0.0) if j < self.delay else (self.u_lo, self.u_hi) for j in range(k)]
+            interval(np.array([n_settle - 1]), frac)
+        interval(np.arange(n_settle, k), 0.0)
+        c = self.cons
+        all_j = np.arange(k + 1)
+        if c.v_max is not None:
+            assert self.rows is not None and self.rows.vel is not None
+            family(all_j, self.rows.vel, zero, c.v_max)
+        if c.stroke is not None:
+            assert self.rows is not None
+            family(all_j, cp, zero, c.stroke)
+            for mx, mf in zip(self.rows.mid_x, self.rows.mid_f, strict=True):
+                family(np.arange(k), mx, np.asarray(mf), c.stroke)
+        js = np.concatenate(fam_j)
+        cx = np.concatenate(fam_x) * sx[None, :] / np.concatenate(fam_l)[:, None]
+        lim = np.concatenate(fam_l)
+        cu = np.concatenate(fam_u) / lim
+        const = np.concatenate(fam_c) / lim
+        m = js.size
+        # Two-sided: +z <= 1 - const and -z <= 1 + const.
+        r1 = np.arange(m)
+        rows = [np.repeat(r1, n), r1]
+        cols = [(js[:, None] * n + np.arange(n)[None, :]).ravel(), iu + js]
+        vals = [cx.ravel(), cu]
+        rhs = [1.0 - const]
+        a_one = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m, nvar)
+        )
+        blocks = [a_one, -a_one]
+        rhs.append(1.0 + const)
+        if c.du_max is not None:
+            # |u_j - u_{j-1}| <= du_max, u_{-1} = 0 (at rest); row k: u_eq - u_{k-1}.
+            diff = sp.eye(k + 1, format="csr") - sp.eye(k + 1, k=-1, format="csr")
+            d = sp.hstack([sp.csr_matrix((k + 1, iu)), diff / c.du_max], format="csr")
+            blocks += [d, -d]
+            rhs += [np.ones(k + 1), np.ones(k + 1)]
+        a_ub = sp.vstack(blocks, format="csr")
+        b_ub = np.concatenate(rhs)
+        a_eq, b_eq = self._dynamics(k)
+        bounds: list[tuple[float | None, float | None]] = [(None, None)] * iu
+        bounds += [(0.0, 0.0) if j < self.delay else (self.u_lo, self.u_hi) for j in range(k)]
         bounds.append((self.u_lo, self.u_hi))
-        a_ub, b_ub = np.array(rows_a), np.array(rows_b)
-        cost = np.zeros(k + 1)
+        cost = np.zeros(nvar)
         if least_effort:
             # A readable witness: among the feasible inputs the one of least sum |u_j|
             # (t_j >= +-u_j), which removes the arbitrary chatter a pure feasibility LP leaves.
-            eye = np.hstack([np.eye(k), np.zeros((k, 1))])
-            a_ub = np.block(
-                [[a_ub, np.zeros((a_ub.shape[0], k))], [eye, -np.eye(k)], [-eye, -np.eye(k)]]
+            sel = sp.hstack([sp.csr_matrix((k, iu)), sp.eye(k), sp.csr_matrix((k, 1))])
+            eye = sp.eye(k)
+            a_ub = sp.vstack(
+                [
+                    sp.hstack([a_ub, sp.csr_matrix((a_ub.shape[0], k))]),
+                    sp.hstack([sel, -eye]),
+                    sp.hstack([-sel, -eye]),
+                ],
+                format="csr",
             )
             b_ub = np.concatenate([b_ub, np.zeros(2 * k)])
-            eq_a = np.hstack([eq_a, np.zeros((eq_a.shape[0], k))])
+            a_eq = sp.hstack([a_eq, sp.csr_matrix((a_eq.shape[0], k))], format="csr")
             bounds += [(0.0, max(-self.u_lo, self.u_hi))] * k
             cost = np.concatenate([cost, np.ones(k)])
         res = linprog(
             cost,
-            A_ub=a_ub,
+            A_ub=cast(Any, a_ub),  # sparse: HiGHS takes it as is (the stubs say dense only)
             b_ub=b_ub,
-            A_eq=eq_a,
-            b_eq=eq_b,
+            A_eq=cast(Any, a_eq),
+            b_eq=b_eq,
             bounds=bounds,
             method="highs",
             options={"primal_feasibility_tolerance": 1e-9},
         )
         if res.status == 0:
-            return np.asarray(cast(np.ndarray, res.x)[:k])  # x is set when status is 0
+            return np.asarray(cast(np.ndarray, res.x)[iu : iu + k])  # x is set when status is 0
         return None
 
 

@@ -18,7 +18,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from refgov.rt.methods import METHODS
+from refgov.cli import _u_lim, add_limit_flags, split_u_lim
+from refgov.rt.methods import METHODS, limits
 from refgov.rt.pyloop import python_loop
 from refgov.rt.runner import run
 from refgov.rt.summary import _jsonable
@@ -49,6 +50,13 @@ def add_parser(subparsers: Any) -> None:
         help="simulated stage: the emulated experiment's non-idealities, or ideal",
     )
     p.add_argument("--impulse", type=float, default=100.0, help="impulse force [N] (100)")
+    p.add_argument(
+        "--u-lim",
+        type=_u_lim,
+        default=6.0,
+        help="controller output limit |u| <= U [N] (6), or --u-lim=U_MIN,U_MAX (asymmetric)",
+    )
+    add_limit_flags(p)
     p.add_argument("--every", type=float, default=1.0, help="impulse interval [s] (1)")
     p.add_argument(
         "--spin-us", type=float, default=200.0, help="busy-wait before each deadline [us] (200)"
@@ -194,12 +202,53 @@ def _rt_command(args: argparse.Namespace) -> int:
             print(f"{prog}: error: {name}: must be >= 0, got {value}", file=sys.stderr)
             return 2
     if args.design is not None:
+        given = [f for f, v in _limit_flags(args) if v is not None]
+        if given:
+            msg = f"{given[0]}: not with --design (the bundle's rows hold its design's limits)"
+            print(f"{prog}: error: {msg}", file=sys.stderr)
+            return 2
         return _rt_design(args, prog)
     try:
         return _rt_run(args, prog)
     except ValueError as err:
+        from refgov.models import ParameterError
+
+        if isinstance(err, ParameterError):
+            flag = getattr(err, "flag", None) or "--" + err.param.replace("_", "-")
+            if err.param == "u_min":
+                flag = "--u-lim"
+            msg = f"{flag}: {str(err).split(': ', 1)[-1]}"
+            print(f"{prog}: error: {msg}", file=sys.stderr)
+            return 2
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
+
+
+def _limit_flags(args: argparse.Namespace) -> list[tuple[str, Any]]:
+    """The limit flags other than the default ``--u-lim`` (None where not given)."""
+    u = None if args.u_lim == 6.0 else args.u_lim
+    return [
+        ("--u-lim", u),
+        ("--stroke", args.stroke),
+        ("--v-max", args.v_max),
+        ("--du-max", args.du_max),
+    ]
+
+
+def _limits_of(args: argparse.Namespace) -> dict[str, Any]:
+    """``run`` keywords of the limit flags, checked: a bad value, or a limit no input can keep
+    after the impulse (:func:`refgov.constraints.check_feasible`, the least figure named),
+    raises :class:`refgov.models.ParameterError`."""
+    from refgov.constraints import check_feasible
+    from refgov.models import paper_loop
+
+    u_lim, u_min = split_u_lim(args.u_lim)
+    kw = {"u_lim": u_lim, "stroke": args.stroke, "v_max": args.v_max, "du_max": args.du_max}
+    kw["u_min"] = u_min
+    cons = limits(**kw)
+    if cons.active() != ["u"] or u_min is not None:
+        check_feasible(paper_loop().plant, cons, float(args.impulse))
+    return kw
 
 
 def _rt_run(args: argparse.Namespace, prog: str) -> int:
@@ -219,6 +268,7 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         nonfinite_every=args.nan_every,
     )
     cpu = None if args.no_pin else (args.cpu if args.cpu is not None else (os.cpu_count() or 1) - 1)
+    lim = _limits_of(args)
     steal0 = _steal_ticks()
     res = run(
         args.method,
@@ -236,6 +286,7 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         max_jump=args.max_jump_m,
         overrun_every=args.overrun_every,
         overrun=args.overrun_us * 1e-6,
+        **lim,
     )
     steal = _steal_ms(steal0, _steal_ticks())
     t = res.timing
@@ -262,6 +313,8 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         "floor": t["floor"],
         "floor_ratio": floor_ratio(t, t["floor"], t["misses"]),
         "faults": t["faults"],
+        "constraints": res.info["constraints"],
+        "limits": res.info["limits"],
     }
     print(f"Rust loop, {args.seconds:g} s at 1 ms, {args.method} on the {args.stage} stage")
     for name, g in res.rt.items():
@@ -280,9 +333,10 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         print(f"  hypervisor steal during the run: {steal.get('cpu', 0.0):.0f} ms (all CPUs)")
     c = res.control
     print(_control_line(c))
+    print(_limits_line(res.info["limits"], limits(**lim).describe()))
     if args.fast:
         t0 = time.perf_counter()
-        fast = run(args.method, stage, duration=60.0, impulse=args.impulse, every=args.every)
+        fast = run(args.method, stage, duration=60.0, impulse=args.impulse, every=args.every, **lim)
         wall = time.perf_counter() - t0
         report["fast_60s"] = {"wall_s": wall, "loop_wall_s": fast.timing["wall_s"]}
         print(f"As fast as possible: 60 s simulated in {fast.timing['wall_s']:.3f} s (loop), ")
@@ -370,6 +424,25 @@ def _control_line(c: dict[str, Any]) -> str:
         f"median {ms(c.get('settling_true_median_s', c['settling_true_s']))}; encoder samples "
         f"(skipped periods unsettled): median {ms(c.get('settling_median_s', c['settling_s']))}"
         f"; max |u| {c['max_abs_u']:.3f} N, samples above limit {c['samples_above_limit']}"
+    )
+
+
+def _limits_line(e: dict[str, Any], described: str) -> str:
+    """The run's constrained quantities (true stage: the stroke between samples too) and the
+    samples over each active limit ("-" for an inactive one)."""
+
+    def cnt(v: int | None) -> str:
+        return "-" if v is None else str(v)
+
+    def num(v: float | None, scale: float, unit: str) -> str:
+        return "diverged" if v is None or not math.isfinite(v) else f"{v * scale:.3f} {unit}"
+
+    return (
+        f"  limits {described}: max |u| {num(e['max_abs_u'], 1.0, 'N')}, stroke "
+        f"{num(e['max_abs_stroke'], 1e6, 'um')}, |v| {num(e['max_abs_v'], 1e3, 'mm/s')}, "
+        f"|du| {num(e['max_abs_du'], 1.0, 'N')}; samples over u / stroke / v / du: "
+        f"{cnt(e['samples_over_u_lim'])} / {cnt(e['samples_over_stroke'])} / "
+        f"{cnt(e['samples_over_v_max'])} / {cnt(e['samples_over_du_max'])}"
     )
 
 

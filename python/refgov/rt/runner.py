@@ -10,7 +10,7 @@ import numpy as np
 
 from refgov._core import run_loop
 from refgov.admissible import AdmissibleSet
-from refgov.rt.methods import design, method_options
+from refgov.rt.methods import design, limits, method_options
 from refgov.rt.summary import control_summary
 from refgov.stage import StageParams
 
@@ -69,6 +69,10 @@ def run(
     max_jump: float | None = None,
     overrun_every: int = 0,
     overrun: float = 2.5e-3,
+    stroke: float | None = None,
+    v_max: float | None = None,
+    du_max: float | None = None,
+    u_min: float | None = None,
 ) -> RunResult:
     """Runs ``method`` on the simulated ``stage`` (default: ideal) for ``duration`` s.
 
@@ -89,9 +93,17 @@ def run(
         overrun_every, overrun: make every ``overrun_every``-th cycle's computation take
             ``overrun`` s (0 = never). Stage faults are :class:`StageParams` fields; every
             fault is counted in timing ``"faults"`` and flagged in the trace's ``fault``.
+        stroke, v_max, du_max, u_min: the other limits (:func:`refgov.rt.methods.limits`; off
+            when None): the governor's rows keep them (with ``du_max`` the controller carries
+            ``u_{k-1}`` as its last state), and ``info["limits"]`` reports the run's constrained
+            quantities from the logged true positions, velocities and forces
+            (:func:`refgov.study.limit_report`: the stroke between samples too).
     """
+    from refgov.study import limit_report
+
     stage = stage or StageParams.ideal()
-    cl, auto_rows = design(model_mass, pole_hz, ts, u_lim, kappa)
+    cons = limits(u_lim, stroke, v_max, du_max, u_min)
+    cl, auto_rows = design(model_mass, pole_hz, ts, u_lim, kappa, stroke, v_max, du_max, u_min)
     rows = rows if rows is not None else auto_rows
     periods = int(round(duration / ts))
     step = None if every is None else int(round(every / ts))
@@ -102,7 +114,7 @@ def run(
         comp = ts / (2.0 * model_mass)
     else:
         raise ValueError(f"velocity: expected 'difference' or 'compensated', got {velocity!r}")
-    opts = method_options(method, cl, rows, u_lim=u_lim, horizon=horizon, beta=beta)
+    opts = method_options(method, cl, rows, u_lim=cons, horizon=horizon, beta=beta)
     k = cl.controller
     out = run_loop(
         stage.as_dict(),
@@ -131,5 +143,8 @@ def run(
     grants = cast(dict[str, Any], out.pop("rt"))
     arrays = cast(dict[str, np.ndarray], out)
     control = control_summary(arrays, ts, u_lim=u_lim, tol=tol, every=step)
-    info = {"kappa": rows.kappa, "rows": rows.rows, "velocity": velocity}
+    info: dict[str, Any] = {"kappa": rows.kappa, "rows": rows.rows, "velocity": velocity}
+    info["constraints"] = cons.as_dict()
+    xp = np.column_stack([arrays["pos_true"], arrays["vel_true"]])
+    info["limits"] = limit_report(cl, xp, arrays["u"], arrays["w"], cons)
     return RunResult(method, arrays, timing, grants, control, stage, info)
