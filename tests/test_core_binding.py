@@ -121,10 +121,11 @@ def test_stub_matches_module() -> None:
         members = {n for n in dir(cls) if not n.startswith("_")}
         block = stub.split(f"class {cls.__name__}")[1].split("\nclass ")[0].split("\ndef ")[0]
         declared = set(re.findall(r"def (\w+)\(", block))
-        assert members == declared - {"__init__"}, (cls, members, declared)
+        # PyO3's constructor is __new__ (stubtest in scripts/test.sh checks it in full).
+        assert members == declared - {"__new__"}, (cls, members, declared)
     for func, block in [
         (core.simulate, stub.split("def simulate(")[1]),
-        (core.Governor, stub.split("def __init__(")[1].split(") -> None")[0]),
+        (core.Governor, stub.split("def __new__(")[1].split(") -> Self")[0]),
     ]:
         params = [p for p in inspect.signature(func).parameters if p not in ("self", "py")]
         for p in params:
