@@ -25,7 +25,7 @@ cargo build --quiet --release -p refgov-rt --bin refgov-rt
 python3 -m ruff check python tests benches scripts
 python3 -m ruff format --check python tests benches scripts
 # Types: mypy --strict on python/refgov ([tool.mypy] in pyproject.toml), and the stub
-# python/refgov/_core.pyi against the compiled module (~1.5 min cold on 2 cores).
+# python/refgov/_core.pyi against the compiled module (1.5-2 min together, cold, on 2 cores).
 python3 -m mypy
 python3 -m mypy.stubtest refgov._core
 if ! command -v halrun > /dev/null; then
