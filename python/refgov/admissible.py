@@ -464,22 +464,31 @@ def _hull_prune(
 
     idx = np.flatnonzero(cand)
     pts = a[idx]
-    try:
-        hull = ConvexHull(pts)
-    except (QhullError, ValueError):
-        return None
-    eq = hull.equations
+    # The same point set (to rounding) recurs: the study's set and the command governor's
+    # terminal set differ by a uniform tightening, which the normalization removes. A cached
+    # hull is only a proposal: every dropped row still needs its certificate on these points.
+    key = (pts.shape, np.round(pts, 10).tobytes())
+    cached = _HULL_CACHE.get(key)
+    if cached is None:
+        try:
+            hull = ConvexHull(pts)
+        except (QhullError, ValueError):
+            return None
+        cached = (hull.vertices.copy(), hull.simplices.copy(), hull.equations.copy())
+        if len(_HULL_CACHE) > 8:
+            _HULL_CACHE.clear()
+        _HULL_CACHE[key] = cached
+    vertices, simp, eq = cached
     if not np.all(eq[:, -1] < 0.0):
         return None  # 0 not interior: unbounded set, no polar hull
     vfac = eq[:, :-1] / -eq[:, -1:]  # the set's vertices (one per facet)
     bound = np.maximum(np.max(np.abs(ext), axis=0), np.max(np.abs(vfac), axis=0))
     vert = np.zeros(a.shape[0], dtype=bool)
-    vert[idx[hull.vertices]] = True
+    vert[idx[vertices]] = True
     keep = vert | forced
     drop = np.flatnonzero(cand & ~keep)
     undecided = np.zeros(a.shape[0], dtype=bool)
     certified = 0
-    simp = hull.simplices
     for c0 in range(0, drop.size, 256):
         rows = drop[c0 : c0 + 256]
         f = np.argmax(a[rows] @ vfac.T, axis=1)  # the facet the ray through a_j meets
@@ -501,6 +510,9 @@ def _hull_prune(
         "certified": certified,
         "facets": int(eq.shape[0]),
     }
+
+
+_HULL_CACHE: dict[tuple[Any, bytes], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
 def admissible_set(
@@ -570,13 +582,22 @@ def _fixed_kappa(
 def interval(aset: AdmissibleSet, x: np.ndarray, rows: int | None = None) -> tuple[float, float]:
     """Admissible constant references ``[lo, hi]`` at state x (lo > hi: empty); ``rows``
     limits to the first rows (e.g. ``q`` for the current sample only)."""
-    h, g, m = aset.h[:rows], aset.g[:rows], aset.m[:rows]
-    slack = m - h @ np.asarray(x, dtype=float)
-    pos, neg, zero = g > 0, g < 0, g == 0
-    if np.any(slack[zero] < 0):
+    # Rows split by the sign of g once per set (a governor loop calls this every sample).
+    # (Keyed by the arrays themselves: a dataclasses.replace copy shares the info dict.)
+    cache = aset.info.setdefault("_interval", {})
+    hit = cache.get(rows)
+    if hit is None or hit[0] is not aset.h or hit[1] is not aset.g or hit[2] is not aset.m:
+        h, g, m = aset.h[:rows], aset.g[:rows], aset.m[:rows]
+        pos, neg, zero = g > 0, g < 0, g == 0
+        split = (h[pos], m[pos], g[pos], h[neg], m[neg], g[neg], h[zero], m[zero])
+        hit = (aset.h, aset.g, aset.m, split)
+        cache[rows] = hit
+    hp, mp, gp, hn, mn, gn, hz, mz = hit[3]
+    xv = np.asarray(x, dtype=float)
+    if hz.shape[0] and np.any(mz - hz @ xv < 0):
         return np.inf, -np.inf
-    hi = float(np.min(slack[pos] / g[pos], initial=np.inf))
-    lo = float(np.max(slack[neg] / g[neg], initial=-np.inf))
+    hi = float(np.min((mp - hp @ xv) / gp, initial=np.inf))
+    lo = float(np.max((mn - hn @ xv) / gn, initial=-np.inf))
     return lo, hi
 
 

@@ -412,18 +412,19 @@ def time_optimal(
             lo = mid
     n_settle = hi
 
-    def frac_search(inner: bool, n_s: int) -> float:
-        # Largest part [f, 1] of interval n_s - 1 that can also be kept in the band.
+    def frac_search(inner: bool, n_s: int, infeasible_to: float = 0.0) -> tuple[float, float]:
+        # Largest part [f, 1] of interval n_s - 1 that can also be kept in the band; f up to
+        # infeasible_to is known infeasible (no LP): (f_lo, f_hi) of the bisection.
         f_lo, f_hi = 0.0, 1.0  # f_hi always feasible, f_lo not (n_s - 1 is infeasible).
         for _ in range(frac_iters):
             mid = 0.5 * (f_lo + f_hi)
-            if prob.feasible(n_s, mid, inner) is not None:
+            if mid > infeasible_to and prob.feasible(n_s, mid, inner) is not None:
                 f_hi = mid
             else:
                 f_lo = mid
-        return f_hi
+        return f_lo, f_hi
 
-    frac = frac_search(False, n_settle)
+    frac_lo, frac = frac_search(False, n_settle)
     u = prob.feasible(n_settle, 1.0, inner=False, least_effort=True)
     assert u is not None
     f, g = prob.matrices(len(u))
@@ -433,7 +434,10 @@ def time_optimal(
         n_in = n_settle
         while prob.feasible(n_in, 1.0, inner=True) is None:
             n_in += 1
-        inner_s = (n_in - 1 + frac_search(True, n_in)) * ts
+        # The inner rows imply the relaxed ones: where the relaxed problem is infeasible, so
+        # is the inner one (the same bisection, fewer LPs).
+        known = frac_lo if n_in == n_settle else 0.0
+        inner_s = (n_in - 1 + frac_search(True, n_in, known)[1]) * ts
     return OptimalResult((n_settle - 1 + frac) * ts, n_settle, inner_s, u, y)
 
 
