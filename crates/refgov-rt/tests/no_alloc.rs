@@ -93,9 +93,9 @@ fn the_fault_paths_and_the_floor_do_not_allocate() {
             floor: true,
             ..LoopConfig::default()
         };
-        for gov in [
-            Shaper::from(governor(Some(80))),
-            Shaper::from(command_governor(10)),
+        for (cheap, gov) in [
+            (true, Shaper::from(governor(Some(80)))),
+            (false, Shaper::from(command_governor(10))),
         ] {
             let mut lp =
                 Loop::with_shaper(cfg.clone(), &pid(), Some(gov), w.clone(), vec![0.0; n]).unwrap();
@@ -109,9 +109,14 @@ fn the_fault_paths_and_the_floor_do_not_allocate() {
             let after = allocations();
             assert_eq!(after - before, 0, "realtime {realtime}");
             if realtime {
-                // How many cycles a loaded machine lets run varies (a debug build of the
-                // command governor may take most of a period): the floor ran at least.
-                assert!(c.floor_samples > 0, "{c:?}");
+                // How many cycles a loaded machine lets run varies: a debug build of the
+                // command governor may cover every floor instant with its own computation
+                // (seen at load 10: 6 cycles of 120, every floor instant skipped). The floor
+                // path is reached either way; it is measured for the cheap scalar step.
+                assert!(c.floor_samples + c.floor_skipped > 0, "{c:?}");
+                if cheap {
+                    assert!(c.floor_samples > 0, "{c:?}");
+                }
             } else {
                 // Every fault path ran.
                 assert!(c.rejected_nonfinite > 0 && c.rejected_jumps > 0, "{c:?}");
