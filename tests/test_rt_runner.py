@@ -43,6 +43,7 @@ def bundles(tmp_path_factory) -> dict[str, Path]:
         **governor_kwargs(cl, rows), u_lim=6.0, ts=cl.ts, provenance=prov
     )
     cmd = core_governor_kwargs(_command_design(cl, 6.0, rows), max_iter=RT_MAX_ITER)
+    cmd.pop("check", None)  # the bundle has no section for the certification data (deploy.py)
     command = _core.write_command_bundle(
         **cmd, a_loop=cl.a, b_loop=cl.b, c_loop=cl.c, ts=cl.ts, provenance=prov
     )

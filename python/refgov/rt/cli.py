@@ -313,9 +313,11 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         "floor": t["floor"],
         "floor_ratio": floor_ratio(t, t["floor"], t["misses"]),
         "faults": t["faults"],
-        "constraints": res.info["constraints"],
-        "limits": res.info["limits"],
     }
+    if any(v is not None for _, v in _limit_flags(args)):
+        # Only with a limit flag: the default report keeps the standalone runner's key set.
+        report["constraints"] = res.info["constraints"]
+        report["limits"] = res.info["limits"]
     print(f"Rust loop, {args.seconds:g} s at 1 ms, {args.method} on the {args.stage} stage")
     for name, g in res.rt.items():
         extra = f" ({g['detail']})" if g["detail"] else ""
@@ -333,7 +335,8 @@ def _rt_run(args: argparse.Namespace, prog: str) -> int:
         print(f"  hypervisor steal during the run: {steal.get('cpu', 0.0):.0f} ms (all CPUs)")
     c = res.control
     print(_control_line(c))
-    print(_limits_line(res.info["limits"], limits(**lim).describe()))
+    if "limits" in report:
+        print(_limits_line(res.info["limits"], limits(**lim).describe()))
     if args.fast:
         t0 = time.perf_counter()
         fast = run(args.method, stage, duration=60.0, impulse=args.impulse, every=args.every, **lim)
