@@ -235,7 +235,7 @@ def test_reproduce_bad_flags_exit_2(capsys) -> None:
         assert "error: --" in capsys.readouterr().err
 
 
-def test_reproduce_combined_json_and_traces(tmp_path) -> None:
+def test_reproduce_combined_json_and_traces(tmp_path, capsys) -> None:
     """`refgov reproduce --stroke 72e-6 --v-max 7.5e-3 --du-max 2`: the JSON reports every
     method's constrained maxima and counts; the traces hold every method's u and r."""
     import json
@@ -243,6 +243,8 @@ def test_reproduce_combined_json_and_traces(tmp_path) -> None:
     js, npz = tmp_path / "r.json", tmp_path / "t.npz"
     argv = ["reproduce", "--stroke", "72e-6", "--v-max", "7.5e-3", "--du-max", "2"]
     assert cli.main([*argv, "--duration", "1", "--json", str(js), "--traces", str(npz)]) == 0
+    # horizon 3 < the force-reversal time 12 N / 2 N per sample: the table says so
+    assert "note: --horizon 3 is below the force-reversal time" in capsys.readouterr().out
     doc = json.loads(js.read_text())
     assert 0.041 <= doc["time_optimal_s"] <= 0.042
     assert doc["least_peaks"]["stroke"]["peak"] == pytest.approx(70.1e-6, abs=0.1e-6)

@@ -344,6 +344,19 @@ def format_limits(study: Any) -> list[str]:
             f"{cnt(e['samples_over_stroke'])} / {cnt(e['samples_over_v_max'])} / "
             f"{cnt(e['samples_over_du_max'])}"
         )
+    if cons.du_max is not None:
+        lo, hi = cons.u_bounds
+        rev = math.ceil((hi - lo) / cons.du_max - 1e-9)
+        if study.params.horizon < rev:
+            # docs/beyond.md section 7: the r_opt target does not see the rate limit; below the
+            # force-reversal time it asks for braking too late and the loop may limit-cycle.
+            lines += [
+                f"note: --horizon {study.params.horizon} is below the force-reversal time "
+                f"(u_max - u_min) / du_max = {rev} samples: the MPC target",
+                "  cannot see the braking the rate limit needs and Proposed 2 may limit-cycle "
+                f"(every limit still kept); use --horizon {rev} or more (docs/beyond.md "
+                "section 7)",
+            ]
     return lines
 
 
