@@ -1,0 +1,106 @@
+//! Smoke run of the fuzz bodies on stable Rust, no libFuzzer: every committed corpus file
+//! (corpus/<target>/), then a few thousand pseudo-random inputs from a fixed seed (mutations
+//! of the corpus files and plain random bytes). The same bodies the fuzzer runs, so a broken
+//! promise fails here; the coverage-guided search itself is the `cargo fuzz` runs
+//! (docs/fuzz.md). A failing input is written to target/smoke-failures/ for `cargo fuzz run`.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::PathBuf;
+
+/// xorshift64*: deterministic, no dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+fn corpus(target: &str) -> Vec<Vec<u8>> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("corpus")
+        .join(target);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    files.iter().map(|f| std::fs::read(f).unwrap()).collect()
+}
+
+/// A few libFuzzer-like edits of `base`.
+fn mutate(rng: &mut Rng, base: &[u8]) -> Vec<u8> {
+    let mut v = base.to_vec();
+    for _ in 0..1 + rng.below(6) {
+        let at = rng.below(v.len() + 1);
+        match rng.below(6) {
+            0 if !v.is_empty() => v[at.min(v.len() - 1)] ^= 1 << rng.below(8),
+            1 if !v.is_empty() => v[at.min(v.len() - 1)] = rng.next() as u8,
+            2 => v.insert(at, rng.next() as u8),
+            3 if at < v.len() => {
+                v.remove(at);
+            }
+            4 => v.truncate(at),
+            _ => {
+                let k = rng.below(8);
+                let bytes = rng.next().to_le_bytes();
+                let end = (at + k).min(v.len());
+                v.splice(at..end, bytes.iter().copied().take(k));
+            }
+        }
+    }
+    v
+}
+
+fn run(target: &str, body: fn(&[u8]), random: usize) {
+    let files = corpus(target);
+    assert!(files.len() >= 3, "{target}: the committed corpus is missing");
+    let seed = target.bytes().fold(0x5eed_u64, |h, b| h.rotate_left(5) ^ u64::from(b));
+    let mut rng = Rng(seed | 1);
+    let inputs = files.iter().cloned().chain((0..random).map(|i| {
+        if i % 8 == 0 {
+            let len = rng.below(300);
+            (0..len).map(|_| rng.next() as u8).collect()
+        } else {
+            let base = &files[rng.below(files.len())];
+            mutate(&mut rng, base)
+        }
+    }));
+    for (i, input) in inputs.enumerate() {
+        if catch_unwind(AssertUnwindSafe(|| body(&input))).is_err() {
+            let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("target")
+                .join("smoke-failures");
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join(format!("{target}-{i}"));
+            std::fs::write(&path, &input).unwrap();
+            panic!("{target}: input {i} broke a promise; saved to {}", path.display());
+        }
+    }
+}
+
+#[test]
+fn bundle_load() {
+    run("bundle_load", refgov_fuzz::bundle_load, 3000);
+}
+
+#[test]
+fn bundle_corrupt() {
+    run("bundle_corrupt", refgov_fuzz::bundle_corrupt, 3000);
+}
+
+#[test]
+fn step_scalar() {
+    run("step_scalar", refgov_fuzz::step_scalar, 3000);
+}
+
+#[test]
+fn step_command() {
+    run("step_command", refgov_fuzz::step_command, 1500);
+}
