@@ -57,10 +57,13 @@ struct Run<'d> {
     d: &'d Design,
     gov: AnyGovernor,
     hold_checks: u32,
+    /// Steps left for this input (bounds the time per input).
+    budget: u32,
 }
 
 impl Run<'_> {
     fn step(&mut self, x: &[f64], r_star: f64) -> Step {
+        self.budget = self.budget.saturating_sub(1);
         let before = held(&self.gov);
         let s = self.gov.step(x, r_star);
         let ctx = || format!("x = {x:?}, r_star = {r_star:?}, held {before:?} -> {s:?}");
@@ -156,22 +159,20 @@ impl Run<'_> {
     }
 }
 
-fn run_steps(d: &'static Design, data: &[u8]) {
+fn run_steps(d: &'static Design, data: &[u8], budget: u32) {
     let mut run = Run {
         d,
         gov: d.loaded.governor.clone(),
         hold_checks: 0,
+        budget,
     };
     let mut inp = Input::new(data);
-    for _ in 0..48 {
-        if inp.is_empty() {
-            break;
-        }
+    while !inp.is_empty() && run.budget > 0 {
         match inp.u8() % 8 {
             0 => {
                 let r0 = inp.real(d.r_scale);
                 let res = run.gov.reset(r0);
-                assert_eq!(res.is_ok(), r0.is_finite(), "reset({r0:?}) -> {res:?}");
+                assert_eq!(res.is_ok(), entry_ok(r0), "reset({r0:?}) -> {res:?}");
                 if res.is_ok() {
                     assert_eq!(held(&run.gov).to_bits(), r0.to_bits());
                 }
@@ -183,6 +184,9 @@ fn run_steps(d: &'static Design, data: &[u8]) {
                 let r_star = inp.real(d.r_scale);
                 let samples = 1 + usize::from(inp.u8() % 128);
                 for _ in 0..samples {
+                    if run.budget == 0 {
+                        break;
+                    }
                     let s = run.step(&x, r_star);
                     if d.b.is_empty() || !x.iter().all(|&v| entry_ok(v)) {
                         break;
@@ -202,10 +206,10 @@ fn run_steps(d: &'static Design, data: &[u8]) {
 
 /// Fuzz body: the paper's scalar governor (`refgov design`).
 pub fn step_scalar(data: &[u8]) {
-    run_steps(paper_scalar(), data);
+    run_steps(paper_scalar(), data, 64);
 }
 
 /// Fuzz body: the paper's command governor (`refgov design --governor command`).
 pub fn step_command(data: &[u8]) {
-    run_steps(paper_command(), data);
+    run_steps(paper_command(), data, 16);
 }

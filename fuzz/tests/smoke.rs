@@ -39,9 +39,10 @@ fn mutate(rng: &mut Rng, base: &[u8]) -> Vec<u8> {
     let mut v = base.to_vec();
     for _ in 0..1 + rng.below(6) {
         let at = rng.below(v.len() + 1);
+        let last = v.len().saturating_sub(1);
         match rng.below(6) {
-            0 if !v.is_empty() => v[at.min(v.len() - 1)] ^= 1 << rng.below(8),
-            1 if !v.is_empty() => v[at.min(v.len() - 1)] = rng.next() as u8,
+            0 if !v.is_empty() => v[at.min(last)] ^= 1 << rng.below(8),
+            1 if !v.is_empty() => v[at.min(last)] = rng.next() as u8,
             2 => v.insert(at, rng.next() as u8),
             3 if at < v.len() => {
                 v.remove(at);
@@ -73,6 +74,7 @@ fn run(target: &str, body: fn(&[u8]), random: usize) {
         }
     }));
     for (i, input) in inputs.enumerate() {
+        let t0 = std::time::Instant::now();
         if catch_unwind(AssertUnwindSafe(|| body(&input))).is_err() {
             let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
                 .join("target")
@@ -81,6 +83,11 @@ fn run(target: &str, body: fn(&[u8]), random: usize) {
             let path = dir.join(format!("{target}-{i}"));
             std::fs::write(&path, &input).unwrap();
             panic!("{target}: input {i} broke a promise; saved to {}", path.display());
+        }
+        if std::env::var_os("SMOKE_SLOW").is_some() && t0.elapsed().as_millis() > 50 {
+            let path = std::env::temp_dir().join(format!("slow-{target}-{i}"));
+            std::fs::write(&path, &input).unwrap();
+            eprintln!("{target}: input {i} took {:?} ({})", t0.elapsed(), path.display());
         }
     }
 }

@@ -654,3 +654,18 @@ fn crc_is_the_standard_crc32c() {
     // The published check value of CRC-32C (iSCSI), so other implementations can match it.
     assert_eq!(bundle::crc32c(b"123456789"), 0xE306_9283);
 }
+
+#[test]
+fn seal_stops_at_the_end_of_a_forged_section_count() {
+    // Found by the bundle_load fuzz target: `seal` walked a forged section count of up to
+    // 2^32 (about 85 s per call in a debug build); past the last byte there is nothing to
+    // hash, so it stops there and the sealed bytes are refused by parse as before.
+    let (_, bytes) = paper_like();
+    let mut out = bytes.clone();
+    out[32..36].copy_from_slice(&u32::MAX.to_le_bytes());
+    seal(&mut out).unwrap();
+    assert!(matches!(parse(&out), Err(BundleError::Section(_))));
+    let mut again = bytes.clone();
+    seal(&mut again).unwrap();
+    assert_eq!(again, bytes, "sealing a sealed bundle changes nothing");
+}

@@ -1139,6 +1139,10 @@ pub(crate) fn id_of(bytes: &[u8], sections: usize) -> DesignId {
     let precision = precision_of(bytes);
     let mut at = HEADER_LEN;
     for _ in 0..sections {
+        // A forged section count (up to 2^32) must not spin: past the end nothing is hashed.
+        if at >= bytes.len() {
+            break;
+        }
         let t = u16_at(bytes, at);
         let ty = bytes.get(at + 2).copied().unwrap_or(0);
         let count = u32_at(bytes, at + 4) as usize;
