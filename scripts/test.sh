@@ -20,6 +20,11 @@ cargo test --quiet -p refgov-rt --release --test no_alloc
 cargo test --quiet -p refgov-capi --release --test capi
 cargo test --quiet -p refgov-capi --release --features fuzzing --test fuzz_smoke
 bash tests/c/run.sh
+# Fuzz smoke (docs/fuzz.md): the cargo-fuzz bodies on stable, no cargo-fuzz, no nightly: every
+# committed corpus file plus a few thousand inputs from a fixed seed (about 3 s once built).
+cargo fmt --manifest-path fuzz/Cargo.toml --check
+cargo clippy --quiet --manifest-path fuzz/Cargo.toml --no-default-features --all-targets -- -D warnings
+cargo test --quiet --manifest-path fuzz/Cargo.toml --no-default-features
 # The standalone runner binary (tests/test_rt_runner.py runs it against refgov rt).
 cargo build --quiet --release -p refgov-rt --bin refgov-rt
 python3 -m ruff check python tests benches scripts

@@ -3,7 +3,7 @@
 
 use refgov_core::bundle::{
     check, command_options, load, parse, scalar_options, seal, tag, write_command, write_scalar,
-    AnyGovernor, BundleError, CommandDesign, Kind, Precision, ScalarDesign, View,
+    BundleError, CommandDesign, Kind, Precision, ScalarDesign, View,
 };
 use refgov_core::command::CommandData;
 use refgov_core::INPUT_LIMIT;
@@ -20,10 +20,18 @@ fn reals(view: &View<'_>, t: u16) -> Vec<f64> {
 /// The same bundle written again by the one writer from what the reader sees (provenance
 /// left out: it is not part of the decisions). The writer validates what it writes.
 fn rewrite(view: &View<'_>) -> Result<Vec<u8>, BundleError> {
-    let (a, b, c) = (reals(view, tag::A), reals(view, tag::B), reals(view, tag::C));
+    let (a, b, c) = (
+        reals(view, tag::A),
+        reals(view, tag::B),
+        reals(view, tag::C),
+    );
     match view.kind() {
         Kind::Scalar => {
-            let (h, g, m) = (reals(view, tag::H), reals(view, tag::G), reals(view, tag::M));
+            let (h, g, m) = (
+                reals(view, tag::H),
+                reals(view, tag::G),
+                reals(view, tag::M),
+            );
             let options = scalar_options(view);
             let design = ScalarDesign {
                 a: &a,
@@ -135,7 +143,12 @@ fn check_step(kind: Kind, n: usize, x: &[f64], r_star: f64, s: &refgov_core::bun
         }
         Kind::Command => {
             assert!([0, 1, 2, 4].contains(&s.status), "status: {}", ctx());
-            assert_eq!(s.guarantee, if x_ok { 1 } else { 2 }, "guarantee: {}", ctx());
+            assert_eq!(
+                s.guarantee,
+                if x_ok { 1 } else { 2 },
+                "guarantee: {}",
+                ctx()
+            );
         }
     }
 }
@@ -167,7 +180,10 @@ pub fn check_bytes(bytes: &[u8]) {
     let again = parse(view.bytes()).expect("an accepted bundle parses again");
     assert_eq!(again.design_id(), view.design_id());
     assert_eq!(view.len(), bytes.len());
-    assert_eq!(view.crc(), u32::from_le_bytes(bytes[bytes.len() - 4..].try_into().unwrap()));
+    assert_eq!(
+        view.crc(),
+        u32::from_le_bytes(bytes[bytes.len() - 4..].try_into().unwrap())
+    );
     assert!(view.u_lim() > 0.0 && view.u_lim().is_finite());
     assert!(view.ts() > 0.0 && view.ts().is_finite());
     let listed = view.section_list().count();
@@ -184,19 +200,38 @@ pub fn check_bytes(bytes: &[u8]) {
     if checked.is_err() {
         return;
     }
+    if view.precision() == Precision::F32 {
+        // f32 bundles carry certified rows the f64 writer does not make: load and step only.
+        if let Ok(loaded) = loaded {
+            let mut gov = loaded.governor;
+            assert_eq!(gov.precision(), Precision::F32);
+            for (x, r_star) in probes(view.n(), view.crc()) {
+                let s = gov.step(&x, r_star);
+                check_step(view.kind(), view.n(), &x, r_star, &s);
+                let x32: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+                let s = gov.step_f32(&x32, r_star as f32);
+                assert!(s.r.is_finite() && s.alpha.is_finite() && s.r_opt.is_finite());
+                assert!((0..=3).contains(&s.status) && (0..=2).contains(&s.guarantee));
+            }
+        }
+        return;
+    }
     // Accepted by check: the writer writes the same design again (it validates with load
     // too), so the writer and the loader agree on what is acceptable.
     let written = rewrite(view);
     let loaded = match (loaded, written) {
         (Ok(l), Ok(w)) => (l, w),
-        (Err(BundleError::Unsupported(_)), Ok(_)) if view.precision() == Precision::F32 => return,
         // The governor's own constructor may refuse data the format cannot judge (e.g. a
         // Hessian that is not positive definite); the writer then refuses it the same way.
         (Err(BundleError::Design(e)), Err(BundleError::Design(f))) => {
             assert_eq!(e, f, "load and the writer refuse differently");
             return;
         }
-        (l, w) => panic!("load and the writer disagree: load {:?}, writer {:?}", l.err(), w.err()),
+        (l, w) => panic!(
+            "load and the writer disagree: load {:?}, writer {:?}",
+            l.err(),
+            w.err()
+        ),
     };
     let (loaded, written) = loaded;
     assert_eq!(loaded.id, view.design_id());
@@ -215,9 +250,8 @@ pub fn check_bytes(bytes: &[u8]) {
         );
         assert_eq!((s.status, s.guarantee), (t.status, t.guarantee));
     }
-    assert!(matches!(gov.reset(f64::NAN), Err(_)));
+    assert!(gov.reset(f64::NAN).is_err());
     assert!(gov.reset(0.0).is_ok());
-    let _ = matches!(gov, AnyGovernor::Scalar(_));
 }
 
 /// Fuzz body: arbitrary bytes into `bundle::parse`, `check` and `load`. The first byte is a
@@ -265,7 +299,7 @@ fn scatter_offset(len: usize, v: u32) -> usize {
 ///   provenance).
 pub fn bundle_corrupt(data: &[u8]) {
     let mut inp = Input::new(data);
-    let original: &[u8] = if inp.u8() % 2 == 0 {
+    let original: &[u8] = if inp.u8().is_multiple_of(2) {
         PAPER_SCALAR
     } else {
         PAPER_COMMAND
@@ -311,18 +345,17 @@ pub fn bundle_corrupt(data: &[u8]) {
         }
     }
     let parsed = parse(&bytes);
-    let loaded = load(&bytes);
     if bytes == original {
         let view = parsed.expect("the unchanged bundle parses");
-        assert_eq!(loaded.expect("the unchanged bundle loads").id, view.design_id());
+        let loaded = load(&bytes).expect("the unchanged bundle loads");
+        assert_eq!(loaded.id, view.design_id());
     } else {
+        // load runs parse first (bundle_load checks that they agree), so a parse refusal is a
+        // load refusal; load itself runs only if parse accepted (a finding either way).
         assert!(
             parsed.is_err(),
-            "a corrupt bundle was accepted by parse (class {class})"
-        );
-        assert!(
-            loaded.is_err(),
-            "a corrupt bundle was accepted by load (class {class})"
+            "a corrupt bundle was accepted by parse (class {class}): load gives {:?}",
+            load(&bytes).err()
         );
     }
 }

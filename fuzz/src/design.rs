@@ -50,6 +50,9 @@ fn reals(view: &View<'_>, t: u16) -> Vec<f64> {
         .unwrap_or_default()
 }
 
+/// A limit row of the current sample: (state gains, reference gain, bound).
+type LimitRow = (Vec<f64>, f64, f64);
+
 fn design(bytes: &'static [u8]) -> Design {
     let loaded = load(bytes).expect("the committed seed bundle loads");
     let view = refgov_core::bundle::parse(bytes).expect("the committed seed bundle parses");
@@ -67,14 +70,14 @@ fn design(bytes: &'static [u8]) -> Design {
     );
     let current_rows = if h.is_empty() { 0 } else { view.current_rows() };
     // The limit row(s) of the current sample: scalar h/g/m rows 0..q, command (l, d, u_lim).
-    let limit_rows: Vec<(Vec<f64>, f64, f64)> = if h.is_empty() {
+    let limit_rows: Vec<LimitRow> = if h.is_empty() {
         vec![(l.clone(), d, view.u_lim())]
     } else {
         (0..current_rows)
             .map(|i| (h[i * n..(i + 1) * n].to_vec(), g[i], m[i]))
             .collect()
     };
-    let size = |coef: &dyn Fn(&(Vec<f64>, f64, f64)) -> f64| {
+    let size = |coef: &dyn Fn(&LimitRow) -> f64| {
         limit_rows
             .iter()
             .filter(|row| coef(row) != 0.0)

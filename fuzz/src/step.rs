@@ -25,6 +25,7 @@ fn held(gov: &AnyGovernor) -> f64 {
     match gov {
         AnyGovernor::Scalar(g) => g.last_reference(),
         AnyGovernor::Command(g) => g.last_reference(),
+        AnyGovernor::ScalarF32(g, _) => f64::from(g.last_reference()),
     }
 }
 
@@ -81,8 +82,8 @@ impl Run<'_> {
             assert_ne!(s.status, 2, "valid input called invalid: {}", ctx());
         }
         match self.gov {
-            AnyGovernor::Scalar(_) => self.check_scalar(x, before, &s, &ctx),
             AnyGovernor::Command(_) => self.check_command(x, x_ok, before, &s, &ctx),
+            _ => self.check_scalar(x, before, &s, &ctx),
         }
         s
     }
@@ -95,7 +96,12 @@ impl Run<'_> {
         assert_ne!(s.status, 3, "sign-aware governor inadmissible: {}", ctx());
         if s.status == 2 {
             assert_eq!(s.guarantee, 2, "{}", ctx());
-            assert_eq!(s.r.to_bits(), before.to_bits(), "invalid input must hold: {}", ctx());
+            assert_eq!(
+                s.r.to_bits(),
+                before.to_bits(),
+                "invalid input must hold: {}",
+                ctx()
+            );
             assert_eq!(s.alpha, 0.0, "{}", ctx());
         }
         if s.status == 0 {
@@ -104,7 +110,11 @@ impl Run<'_> {
         if s.guarantee <= 1 {
             for i in 0..d.current_rows {
                 let (excess, tol) = d.row_excess(i, x, s.r);
-                assert!(excess <= tol, "current row {i} violated by {excess}: {}", ctx());
+                assert!(
+                    excess <= tol,
+                    "current row {i} violated by {excess}: {}",
+                    ctx()
+                );
             }
         }
         if s.guarantee == 0 {
@@ -140,16 +150,31 @@ impl Run<'_> {
     ) {
         let d = self.d;
         assert!([0, 1, 2, 4].contains(&s.status), "status: {}", ctx());
-        assert_eq!(s.guarantee, if x_ok { 1 } else { 2 }, "guarantee: {}", ctx());
+        assert_eq!(
+            s.guarantee,
+            if x_ok { 1 } else { 2 },
+            "guarantee: {}",
+            ctx()
+        );
         if !x_ok {
-            assert_eq!(s.r.to_bits(), before.to_bits(), "invalid state must hold: {}", ctx());
+            assert_eq!(
+                s.r.to_bits(),
+                before.to_bits(),
+                "invalid state must hold: {}",
+                ctx()
+            );
             return;
         }
         let lx: f64 = d.l.iter().zip(x).map(|(l, x)| l * x).sum();
         let mag: f64 = d.l.iter().zip(x).map(|(l, x)| (l * x).abs()).sum::<f64>();
         let u = lx + d.d * s.r;
         let tol = 1e-9 * (d.u_lim + mag);
-        assert!(u.abs() <= d.u_lim + tol, "|u| = {} > u_lim: {}", u.abs(), ctx());
+        assert!(
+            u.abs() <= d.u_lim + tol,
+            "|u| = {} > u_lim: {}",
+            u.abs(),
+            ctx()
+        );
         assert!(
             s.alpha.abs() <= 1.0 + tol / d.u_lim,
             "|alpha| = {} > 1: {}",

@@ -61,8 +61,13 @@ fn mutate(rng: &mut Rng, base: &[u8]) -> Vec<u8> {
 
 fn run(target: &str, body: fn(&[u8]), random: usize) {
     let files = corpus(target);
-    assert!(files.len() >= 3, "{target}: the committed corpus is missing");
-    let seed = target.bytes().fold(0x5eed_u64, |h, b| h.rotate_left(5) ^ u64::from(b));
+    assert!(
+        files.len() >= 3,
+        "{target}: the committed corpus is missing"
+    );
+    let seed = target
+        .bytes()
+        .fold(0x5eed_u64, |h, b| h.rotate_left(5) ^ u64::from(b));
     let mut rng = Rng(seed | 1);
     let inputs = files.iter().cloned().chain((0..random).map(|i| {
         if i % 8 == 0 {
@@ -82,12 +87,19 @@ fn run(target: &str, body: fn(&[u8]), random: usize) {
             std::fs::create_dir_all(&dir).unwrap();
             let path = dir.join(format!("{target}-{i}"));
             std::fs::write(&path, &input).unwrap();
-            panic!("{target}: input {i} broke a promise; saved to {}", path.display());
+            panic!(
+                "{target}: input {i} broke a promise; saved to {}",
+                path.display()
+            );
         }
         if std::env::var_os("SMOKE_SLOW").is_some() && t0.elapsed().as_millis() > 50 {
             let path = std::env::temp_dir().join(format!("slow-{target}-{i}"));
             std::fs::write(&path, &input).unwrap();
-            eprintln!("{target}: input {i} took {:?} ({})", t0.elapsed(), path.display());
+            eprintln!(
+                "{target}: input {i} took {:?} ({})",
+                t0.elapsed(),
+                path.display()
+            );
         }
     }
 }
@@ -110,4 +122,9 @@ fn step_scalar() {
 #[test]
 fn step_command() {
     run("step_command", refgov_fuzz::step_command, 1500);
+}
+
+#[test]
+fn capi() {
+    run("capi", refgov_capi::fuzzing::c_entry_points, 1500);
 }
