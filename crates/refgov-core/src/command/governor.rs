@@ -8,7 +8,7 @@ use super::data::CommandData;
 use super::deadline::DeadlineSearch;
 use super::linalg::dot;
 use super::newton::Newton;
-use super::{CommandDecision, CommandGuarantee, CommandOptions, CommandStatus};
+use super::{CommandDecision, CommandGuarantee, CommandOptions, CommandProblem, CommandStatus};
 use crate::error::{check_finite, Error};
 
 /// The command governor: built once, then stepped every sample without allocating.
@@ -25,7 +25,7 @@ pub struct CommandGovernor {
     u_lim: f64,
     options: CommandOptions,
     last_r: f64,
-    solver: Newton,
+    pub(crate) solver: Newton,
     deadline: DeadlineSearch,
     /// The last solve's plan, kept before the warm-start shift.
     last_plan: Vec<f64>,
@@ -39,6 +39,9 @@ pub struct CommandGovernor {
     plan_rc: f64,
     /// Whether `plan_u` holds a certified plan.
     plan_valid: bool,
+    /// Simple bounds of the decision variables as [`CommandProblem`] states them (nz each).
+    lo: Vec<f64>,
+    hi: Vec<f64>,
 }
 
 impl CommandGovernor {
@@ -95,6 +98,8 @@ impl CommandGovernor {
             block_of,
             plan_rc: 0.0,
             plan_valid: false,
+            lo: alloc::vec![f64::NEG_INFINITY; nz],
+            hi: alloc::vec![f64::INFINITY; nz],
         })
     }
 
@@ -166,18 +171,19 @@ impl CommandGovernor {
         dot(&self.l, x)
     }
 
-    /// One step for the closed-loop state `x` and the original reference `r_star`.
-    /// Never panics, never allocates, never returns a non-finite value.
-    pub fn step(&mut self, x: &[f64], r_star: f64) -> CommandDecision {
-        let n = self.n;
-        let valid = x.len() == n
+    /// Whether `x` and `r_star` are a valid input of a step.
+    fn valid_input(&self, x: &[f64], r_star: f64) -> bool {
+        x.len() == self.n
             && r_star.is_finite()
             && r_star.abs() <= crate::INPUT_LIMIT
             && x.iter()
-                .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT);
-        if !valid {
-            return self.invalid(x);
-        }
+                .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT)
+    }
+
+    /// This sample's problem data into the solver's buffers (`f`, `b`, the weights); `x`
+    /// valid.
+    fn form(&mut self, x: &[f64], r_star: f64) {
+        let n = self.n;
         let nz = self.solver.nz;
         for i in 0..nz {
             let fi = &self.fx[i * n..(i + 1) * n];
@@ -187,11 +193,86 @@ impl CommandGovernor {
             let bi = &self.bx[i * n..(i + 1) * n];
             self.solver.b[i] = self.b0[i] - dot(bi, x) + self.br[i] * r_star;
         }
-        let deadline = self.deadline.deadline;
         self.deadline.weights(&mut self.solver.w);
-        let (phi, iterations, status) = self
+    }
+
+    /// One step for the closed-loop state `x` and the original reference `r_star`.
+    /// Never panics, never allocates, never returns a non-finite value.
+    pub fn step(&mut self, x: &[f64], r_star: f64) -> CommandDecision {
+        if !self.valid_input(x, r_star) {
+            return self.invalid(x);
+        }
+        self.form(x, r_star);
+        let (_, iterations, status) = self
             .solver
             .solve(self.options.max_iter, self.options.line_search);
+        self.finish(x, r_star, iterations, status)
+    }
+
+    /// Forms this sample's problem exactly as [`CommandGovernor::step`] would, without
+    /// solving and without changing the governor's state (only scratch buffers are written),
+    /// for external solvers, benchmarks and checks. Err for an invalid `x` / `r_star`.
+    pub fn problem(&mut self, x: &[f64], r_star: f64) -> Result<CommandProblem<'_>, Error> {
+        if x.len() != self.n {
+            return Err(Error::Shape("x", self.n, x.len()));
+        }
+        if !self.valid_input(x, r_star) {
+            return Err(Error::Range(
+                "x/r_star",
+                "must be finite and within the input limit",
+            ));
+        }
+        self.form(x, r_star);
+        let s = &self.solver;
+        Ok(CommandProblem {
+            nz: s.nz,
+            rows: s.rows,
+            h: s.hessian(),
+            f: &s.f,
+            a: s.rows_matrix(),
+            b: &s.b,
+            w: &s.w,
+            lo: &self.lo,
+            hi: &self.hi,
+            warm: &s.z,
+        })
+    }
+
+    /// [`CommandGovernor::step`] with `z` (len nz) as the solver's answer instead of the own
+    /// solve: the deadline update, the certification / choice of the applied plan, the
+    /// warm-start bookkeeping and the decision are those of `step`. `iterations` is reported
+    /// as given, the status as [`CommandStatus::Converged`] (the answer is taken as final).
+    /// Invalid `x` / `r_star` / `z` (wrong length, non-finite): the invalid-input answer.
+    pub fn step_with_plan(
+        &mut self,
+        x: &[f64],
+        r_star: f64,
+        z: &[f64],
+        iterations: u32,
+    ) -> CommandDecision {
+        if !self.valid_input(x, r_star)
+            || z.len() != self.solver.nz
+            || !z.iter().all(|v| v.is_finite())
+        {
+            return self.invalid(x);
+        }
+        self.form(x, r_star);
+        self.solver.z.copy_from_slice(z);
+        self.finish(x, r_star, iterations, CommandStatus::Converged)
+    }
+
+    /// Everything of a step after the solve (the answer in `solver.z`): the objective and
+    /// hinge excesses recomputed from `z` (so an external answer is treated exactly as the
+    /// own one), the deadline update, the choice of the applied plan, the warm start.
+    fn finish(
+        &mut self,
+        x: &[f64],
+        r_star: f64,
+        iterations: u32,
+        status: CommandStatus,
+    ) -> CommandDecision {
+        let deadline = self.deadline.deadline;
+        let phi = self.solver.evaluate();
         let met = self.deadline.update(&self.solver.s, &self.options);
         let lx = self.lx(x);
         let (u, guarantee, shifted, r_c) = self.choose(x, r_star, lx);

@@ -46,6 +46,38 @@ pub use data::CommandData;
 pub use governor::CommandGovernor;
 pub use simulate::{simulate_command, simulate_command_batch, CommandTrace};
 
+/// The per-sample problem the governor's solver sees this sample (for external solvers,
+/// benchmarks and checks; [`CommandGovernor::problem`]). Row-major matrices.
+///
+/// ```text
+/// minimize   1/2 z'Hz + f'z + 1/2 sum_{i: w_i finite} w_i max(0, a_i'z - b_i)^2
+/// subject to a_i'z <= b_i  for every row with w_i == f64::INFINITY (hard rows)
+/// and        lo_j <= z_j <= hi_j (simple bounds; +-INFINITY when absent)
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct CommandProblem<'a> {
+    /// Number of decision variables.
+    pub nz: usize,
+    /// Number of rows.
+    pub rows: usize,
+    /// Cost Hessian, nz x nz, symmetric positive definite.
+    pub h: &'a [f64],
+    /// Cost gradient, nz.
+    pub f: &'a [f64],
+    /// Rows, rows x nz.
+    pub a: &'a [f64],
+    /// Right-hand sides, rows.
+    pub b: &'a [f64],
+    /// Row weights, rows (`f64::INFINITY`: a hard row).
+    pub w: &'a [f64],
+    /// Lower bounds, nz.
+    pub lo: &'a [f64],
+    /// Upper bounds, nz.
+    pub hi: &'a [f64],
+    /// The warm start the own solver would start from, nz.
+    pub warm: &'a [f64],
+}
+
 /// How the per-sample solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]

@@ -90,6 +90,21 @@ impl Newton {
         self.rebuild_newton_matrix();
     }
 
+    /// The cost Hessian (nz x nz, row-major).
+    pub(crate) fn hessian(&self) -> &[f64] {
+        &self.h
+    }
+
+    /// The hinge rows (rows x nz, row-major).
+    pub(crate) fn rows_matrix(&self) -> &[f64] {
+        &self.a
+    }
+
+    /// Objective at `z` recomputed from scratch; fills `s` with `a z - b`.
+    pub(crate) fn evaluate(&mut self) -> f64 {
+        self.objective()
+    }
+
     /// Objective at `z`; fills `s` with `a z - b`.
     fn objective(&mut self) -> f64 {
         let nz = self.nz;
