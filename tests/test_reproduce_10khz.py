@@ -10,6 +10,9 @@ import json
 import numpy as np
 
 from refgov import cli
+from refgov import command as cg
+from refgov.metrics import evaluate
+from refgov.models import paper_loop
 
 #: Methods `refgov reproduce` runs at 1 ms (paper's limits, variants and beyond on).
 METHODS = {
@@ -53,3 +56,34 @@ def test_reproduce_at_10_khz_runs_every_method(tmp_path) -> None:
     # (real-time budget): short of the issue's 1.05 (a guard against regressions, not the bar).
     for key in ("command", "command_rt"):
         assert m[key]["ratio_to_bound"] is not None and m[key]["ratio_to_bound"] <= 1.10, key
+
+
+def test_the_time_based_design_is_the_1_ms_design_at_1_ms() -> None:
+    """At 1 ms the horizon in time is the 64-sample design the paper's figures pin, bit for bit."""
+    assert cg.default_blocks(1e-3) == (1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4
+    cl = paper_loop()
+    a = cg.design_command_governor(cl, 6.0, certify=False)
+    b = cg.design_command_governor(cl, 6.0, certify=False, time_based=True)
+    assert a.blocks == b.blocks
+    for key in ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late"):
+        assert np.array_equal(getattr(a, key), getattr(b, key)), key
+
+
+def test_time_based_horizon_at_10_khz_covers_braking_and_settling() -> None:
+    """At 0.1 ms the time-based design plans over 64 ms (640 samples in 33 variables, band rows
+    1 ms apart) instead of 6.4 ms: with 60 iterations it settles within 1.05x of the bound (FACTS:
+    36.9-37.0 ms), every sample keeps |u| <= 6 N, and from the second sample after the
+    disturbance's 10 samples every plan applied is certified for all future samples."""
+    blocks = cg.default_blocks(1e-4)
+    assert sum(blocks) == 640 and len(blocks) == 33 and blocks[:8] == (1,) * 8
+    cl = paper_loop(ts=1e-4)
+    design = cg.design_command_governor(cl, 6.0, time_based=True)
+    assert design.info["band_stride"] == 10 and design.info["tail"] == 3000
+    w = np.zeros(3000)
+    w[:10] = 100.0
+    tr = cg.simulate_rust(cl, design, w, max_iter=60)
+    assert np.max(np.abs(tr["u"])) <= 6.0 * (1 + 1e-9)
+    settle = evaluate(cl.plant, tr, w).settling_s
+    assert settle is not None and 0.0369 <= settle <= 1.05 * 0.0369
+    guarantee = np.asarray(tr["guarantee"])
+    assert np.all(guarantee[12:] == 0)  # 0: "all_future"

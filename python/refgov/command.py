@@ -47,7 +47,10 @@ from refgov.constraints import Constraints, augment, outputs
 from refgov.models import ClosedLoop, ParameterError, paper_loop
 
 __all__ = [
+    "DESIGN_TS",
+    "HORIZON_S",
     "RT_MAX_ITER",
+    "TAIL_S",
     "CommandDesign",
     "compare_methods",
     "plot_comparison",
@@ -55,6 +58,8 @@ __all__ = [
     "run_command_governor",
     "core_governor",
     "core_governor_kwargs",
+    "default_blocks",
+    "time_settings",
     "simulate_constant_cg",
     "simulate_rust",
 ]
@@ -135,9 +140,68 @@ class CommandDesign:
 RT_MAX_ITER = 10
 
 
-def default_blocks() -> tuple[int, ...]:
-    """8 one-sample moves, then 4 blocks each of 2, 4 and 8 samples: a 64-sample horizon."""
-    return tuple([1] * 8 + [2] * 4 + [4] * 4 + [8] * 4)
+#: The sample period [s] the command governor's per-sample settings are stated for (the paper's
+#: 1 ms loop). A ``time_based`` design keeps the plan's view of *time* at another sample period:
+#: the horizon (:data:`HORIZON_S`), the tail, the spacing of the band rows, and the weights
+#: summed over samples (error, moves, the rest tolerance per sample) are rescaled by
+#: ``ts / DESIGN_TS``, so the 1 ms design is unchanged and a 10 kHz design plans over the same
+#: 64 ms (:func:`time_settings`).
+DESIGN_TS = 1e-3
+
+#: The default horizon [s]: the time-optimal braking and settling of the paper's case
+#: (about 17 ms braking, 37-39 ms to settle) fit in it with margin.
+HORIZON_S = 64e-3
+
+#: The default tail [s] of the loop's response to the plan's end counted in the cost.
+TAIL_S = 0.3
+
+
+def default_blocks(ts: float = DESIGN_TS, horizon_s: float = HORIZON_S) -> tuple[int, ...]:
+    """Move blocking for the sample period ``ts`` [s]: 8 one-sample moves, then groups of 4
+    blocks of 2, 4, 8, ... samples (each group twice as long as the one before), the last block
+    cut so that the horizon is ``round(horizon_s / ts)`` samples (at least 8 + 1).
+
+    At 1 ms: ``(1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4``, 64 samples in 20 variables; at
+    0.1 ms: 33 variables over 640 samples (blocks up to 128 samples, 12.8 ms): the plan sees the
+    whole braking and settling at either rate, and every horizon sample's limits are still rows
+    of the solve and checked by the certification (the blocks only tie the plan's outputs).
+    """
+    if not (np.isfinite(ts) and ts > 0):
+        raise ValueError(f"ts: must be positive and finite, got {ts!r}")
+    if not (np.isfinite(horizon_s) and horizon_s > 0):
+        raise ValueError(f"horizon_s: must be positive and finite, got {horizon_s!r}")
+    total = max(9, int(round(horizon_s / ts)))
+    blocks = [1] * 8
+    size = 2
+    while sum(blocks) < total:
+        for _ in range(4):
+            left = total - sum(blocks)
+            if left <= 0:
+                break
+            blocks.append(min(size, left))
+        size *= 2
+    return tuple(blocks)
+
+
+def time_settings(ts: float) -> dict[str, Any]:
+    """The per-sample settings of :func:`design_command_governor` that keep its view of time at
+    the sample period ``ts`` [s] (all identity at :data:`DESIGN_TS`):
+
+    * ``scale``: ``ts / DESIGN_TS``, the factor of the sums over samples (error and move
+      weights) and of the rest tolerance per sample, so that the cost per unit of time, and
+      its balance against the hinge rows, is that of the 1 ms design;
+    * ``tail``: :data:`TAIL_S` in samples;
+    * ``band_stride``: samples between band rows in the horizon (1 ms apart, as at 1 ms);
+    * ``tail_stride``: samples between band rows in the tail (10 ms apart, as at 1 ms).
+    """
+    if not (np.isfinite(ts) and ts > 0):
+        raise ValueError(f"ts: must be positive and finite, got {ts!r}")
+    return {
+        "scale": ts / DESIGN_TS,
+        "tail": max(1, int(round(TAIL_S / ts))),
+        "band_stride": max(1, int(round(DESIGN_TS / ts))),
+        "tail_stride": max(1, int(round(10 * DESIGN_TS / ts))),
+    }
 
 
 #: Relative tightening of the limits the terminal set is computed for: the set is invariant only
@@ -180,7 +244,7 @@ def design_command_governor(
     u_lim: float | Constraints,
     *,
     blocks: tuple[int, ...] | None = None,
-    tail: int = 300,
+    tail: int | None = None,
     time_weight: float = 2.0,
     weight_shape: str = "power",
     weight_cap: float = np.inf,
@@ -201,6 +265,7 @@ def design_command_governor(
     certify: bool = True,
     hard_margin: float = 1e-4,
     check_tol: float = 1e-10,
+    time_based: bool = False,
 ) -> CommandDesign:
     """Builds the command governor's matrices for the loop ``cl`` and the limits ``u_lim``
     (a :class:`refgov.constraints.Constraints`, or a number: ``|u| <= u_lim`` [N]).
@@ -216,7 +281,8 @@ def design_command_governor(
     Args:
         blocks: samples per free u block (default :func:`default_blocks`); ``(1,)`` with
             ``band=False`` is close to a constant-reference command governor.
-        tail: samples of the loop's response to r_c counted after the horizon.
+        tail: samples of the loop's response to r_c counted after the horizon (default 300,
+            :data:`TAIL_S` at 1 ms).
         time_weight: the error weight grows like ``(1 + j / horizon)^time_weight`` with the
             predicted sample j, so late errors cost more (a settling-time minded cost);
             with ``weight_shape="exp"`` it is ``exp(j / time_weight)`` instead.
@@ -247,6 +313,14 @@ def design_command_governor(
         check_tol: rounding tolerance of the certification, relative to each row's scale.
         admissible: pruned rows (``refgov.admissible.admissible_set(cl, u_lim)[1]``) if
             already computed.
+        time_based: keep the design's view of time at the loop's sample period. The settings
+            above are stated for the 1 ms loop (:data:`DESIGN_TS`); with ``time_based`` the
+            default blocks span :data:`HORIZON_S` (:func:`default_blocks` of the loop's ts),
+            the default tail :data:`TAIL_S`, ``error_weight``, ``move_weight`` and
+            ``rest_tol`` are scaled by ``ts / DESIGN_TS``, and the band rows are 1 ms apart
+            in the horizon and 10 ms in the tail (:func:`time_settings`); without it every
+            setting is per sample as stated (a 64-sample horizon at any ts). At 1 ms both are
+            the same design, bit for bit.
     """
     if isinstance(u_lim, Constraints):
         cons = u_lim
@@ -256,7 +330,13 @@ def design_command_governor(
         cons = Constraints(u_lim=float(u_lim))
     u_lim = cons.u_abs
     cl = augment(cl, cons)
-    blocks = tuple(int(b) for b in (blocks or default_blocks()))
+    per_time = time_settings(cl.ts if time_based else DESIGN_TS)
+    blocks = tuple(int(b) for b in (blocks or default_blocks(cl.ts if time_based else DESIGN_TS)))
+    tail = per_time["tail"] if tail is None else int(tail)
+    # Sums over samples, stated per 1 ms sample: the same cost per unit of time at any ts.
+    error_weight *= per_time["scale"]
+    move_weight *= per_time["scale"]
+    rest_tol *= per_time["scale"]
     if not blocks or min(blocks) < 1:
         raise ValueError("blocks: need at least one block, each of >= 1 sample")
     a, b, c, l_row, d = cl.a, cl.b, cl.c, cl.l, cl.d
@@ -347,7 +427,11 @@ def design_command_governor(
     if band:
         # +-(y_j - r*) <= band_tol at the predicted samples of the horizon and a few of the
         # tail; in um so the weight is per um^2 of excess.
-        idx = np.concatenate([np.arange(horizon), np.arange(horizon, total, 10)])
+        stride = per_time["band_stride"]
+        near = np.arange(0, horizon, stride)
+        if near[-1] != horizon - 1:
+            near = np.append(near, horizon - 1)
+        idx = np.concatenate([near, np.arange(horizon, total, per_time["tail_stride"])])
         bt = band_tol * um
         for s in (1.0, -1.0):
             rows_a.append(s * yz[idx])
@@ -426,6 +510,10 @@ def design_command_governor(
         "rows": int(ra.shape[0]),
         "constraints": cons.as_dict(),
         "hard_margin": hard_margin,
+        "ts": cl.ts,
+        "time_based": bool(time_based),
+        "band_stride": per_time["band_stride"],
+        "tail_stride": per_time["tail_stride"],
     }
     check = None
     if certify:
