@@ -26,6 +26,12 @@
 //! over from sample to sample. `--command-steps N` sets their step count (default 600,000: a
 //! step costs 1-300 us). `--callgrind-one N --case paper_command_rt` counts them too (resets at
 //! cycle starts included; use N = 600, one cycle, to have none).
+//! `paper_command_rt_10khz` / `paper_command_full_10khz`: the same at a 0.1 ms sample period
+//! (`benches/data/command_10khz.json`, `export_bench_data.py --what command_10khz`: the
+//! time-based design of `refgov reproduce --ts 1e-4`, 640 samples in 33 blocks, the 100 N x 1 ms
+//! disturbance as 10 samples, 1000 states per cycle); that file carries the certification data,
+//! so these cases time the certified step (`CommandGovernor::with_check`) as `refgov reproduce`
+//! runs it. Use N = 1000 for one cycle with `--callgrind-one`.
 //! `--callgrind-one N --precision f32` counts the single-precision step of the paper case
 //! instead (`callgrind_steps_f32`: rows certified for a box of 10 x the trajectory's largest
 //! |x_j|, states rounded to f32 beforehand).
@@ -43,9 +49,14 @@ use refgov_core::{certify_f32, Governor, Options, Status};
 
 const PAPER_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/paper.json");
 const COMMAND_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/command.json");
-/// Command cases: name and the exported run (budget) they replay.
-const COMMAND_CASES: [(&str, &str); 2] =
-    [("paper_command_rt", "rt"), ("paper_command_full", "full")];
+const COMMAND_10KHZ_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/command_10khz.json");
+/// Command cases: name, the exported file and the run (budget) they replay.
+const COMMAND_CASES: [(&str, &str, &str); 4] = [
+    ("paper_command_rt", COMMAND_JSON, "rt"),
+    ("paper_command_full", COMMAND_JSON, "full"),
+    ("paper_command_rt_10khz", COMMAND_10KHZ_JSON, "rt"),
+    ("paper_command_full_10khz", COMMAND_10KHZ_JSON, "full"),
+];
 
 struct Case {
     name: String,
@@ -300,11 +311,13 @@ fn callgrind_steps_f32(
     acc
 }
 
-fn load_command() -> CommandBench {
-    let text = std::fs::read_to_string(COMMAND_JSON).unwrap_or_else(|e| {
-        panic!("{COMMAND_JSON}: {e} (run benches/python/export_bench_data.py --what command)")
+fn load_command(path: &str) -> CommandBench {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| {
+        panic!(
+            "{path}: {e} (run benches/python/export_bench_data.py --what command or command_10khz)"
+        )
     });
-    CommandBench::parse(&text).unwrap_or_else(|e| panic!("{COMMAND_JSON}: {e}"))
+    CommandBench::parse(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
 fn command_run<'a>(bench: &'a CommandBench, key: &str) -> &'a CommandRun {
@@ -312,7 +325,7 @@ fn command_run<'a>(bench: &'a CommandBench, key: &str) -> &'a CommandRun {
         .runs
         .iter()
         .find(|r| r.name == key)
-        .unwrap_or_else(|| panic!("{COMMAND_JSON}: no budget {key}"))
+        .unwrap_or_else(|| panic!("command data: no budget {key}"))
 }
 
 /// What a command case's timed loop saw besides the times.
@@ -579,8 +592,8 @@ fn proc_self(file: &str, key: &str) -> String {
 fn main() {
     let args = parse_args();
     if let Some(steps) = args.callgrind {
-        if let Some(&(name, key)) = COMMAND_CASES.iter().find(|(c, _)| *c == args.case) {
-            let bench = load_command();
+        if let Some(&(name, path, key)) = COMMAND_CASES.iter().find(|(c, ..)| *c == args.case) {
+            let bench = load_command(path);
             let run = command_run(&bench, key);
             let mut gov = bench.governor(run.max_iter);
             let acc = callgrind_command_steps(&mut gov, run, bench.n, steps);
@@ -768,13 +781,15 @@ fn main() {
         .unwrap_or(if args.quick { 1_200 } else { 600_000 });
     let wanted: Vec<_> = COMMAND_CASES
         .iter()
-        .filter(|(name, _)| args.only.as_deref().is_none_or(|s| name.contains(s)))
+        .filter(|(name, ..)| args.only.as_deref().is_none_or(|s| name.contains(s)))
         .collect();
-    if !wanted.is_empty() {
-        let bench = load_command();
-        for &&(name, key) in &wanted {
-            records.push(command_case(&bench, name, key, command_steps));
+    let mut loaded: Vec<(&str, CommandBench)> = Vec::new();
+    for &&(name, path, key) in &wanted {
+        if !loaded.iter().any(|(p, _)| *p == path) {
+            loaded.push((path, load_command(path)));
         }
+        let bench = &loaded.iter().find(|(p, _)| *p == path).expect("loaded").1;
+        records.push(command_case(bench, name, key, command_steps));
     }
     let total = t_start.elapsed().as_secs_f64();
     println!("total wall time {total:.1} s");

@@ -8,7 +8,8 @@ rows ``h_pruned``, ``g_pruned``, ``m_pruned`` (redundant rows removed, i = 0 row
 r = r* = 0) and then with the governor in the loop, concatenated.
 
 Usage: ``python benches/python/export_bench_data.py [--out benches/data/paper.json] [--samples 1000]
-[--command-out benches/data/command.json] [--what all|paper|command]``.
+[--command-out benches/data/command.json] [--command-10khz-out benches/data/command_10khz.json]
+[--what all|paper|command|command_10khz]``.
 The loop, rows and trajectories come from ``refgov`` (``models``, ``admissible`` and the Rust
 ``_core.simulate``). Pruning is an exact LP redundancy test in (x, r); for the paper's
 kappa = 75 set it removes no row (every row is a facet), so the two paper cases carry the same
@@ -23,6 +24,15 @@ budget (``RT_MAX_ITER`` = 10 and the default 60) the governed 100 N impulse resp
 itself, in sample order (``states``, ``r``, ``u``, ``iterations``, ``status``), from
 ``refgov.command.simulate_rust``. Its states depend on the budget (warm starts, deadline search),
 so each budget's case replays its own trajectory.
+
+``benches/data/command_10khz.json`` (``--what command_10khz``; not part of ``all``: its design
+takes about 10 s of LPs): the same for the paper's stage at a 0.1 ms sample period (the loop of
+``refgov reproduce --ts 1e-4``: ``paper_loop(ts=1e-4)``, the PID re-discretized), the 100 N x
+1 ms disturbance as 10 samples, the time-based design
+(``design_command_governor(cl, 6.0, time_based=True)``: 640 samples in 33 blocks), 1000
+samples (100 ms) per budget, and the certification data (``check``: every argument of the Rust
+``CheckData``, the terminal set's 1536 rows included), so that the bench times the certified
+step ``refgov reproduce`` runs.
 """
 
 from __future__ import annotations
@@ -41,6 +51,9 @@ U_LIM_N = 6.0
 IMPULSE_N = 100.0
 COMMAND_SAMPLES = 600  # as refgov.command.compare_methods (refgov reproduce)
 COMMAND_BUDGETS = {"rt": command.RT_MAX_ITER, "full": 60}  # 60: CommandOptions::default()
+TS_10KHZ = 1e-4  # s
+IMPULSE_SAMPLES_10KHZ = 10  # 100 N for 1 ms
+COMMAND_10KHZ_SAMPLES = 1000  # 100 ms: settled (the bound is 36.9 ms)
 
 
 def from_refgov(samples: int) -> dict:
@@ -72,22 +85,40 @@ def from_refgov(samples: int) -> dict:
     }
 
 
-def command_data(samples: int = COMMAND_SAMPLES) -> dict:
-    """The command governor's design and its own governed impulse responses (SI units)."""
-    cl = models.paper_loop()
-    design = command.design_command_governor(cl, U_LIM_N)
+def command_data(
+    samples: int = COMMAND_SAMPLES,
+    ts: float = 1e-3,
+    impulse_samples: int = 1,
+    time_based: bool = False,
+    with_check: bool = False,
+) -> dict:
+    """The command governor's design and its own governed impulse responses (SI units), for
+    the paper's stage at the sample period ``ts`` [s], the impulse lasting ``impulse_samples``;
+    ``with_check``: the certification data too (key ``check``)."""
+    cl = models.paper_loop(ts=ts)
+    design = command.design_command_governor(cl, U_LIM_N, time_based=time_based)
     kw = design.core_kwargs()
     # core_governor's warm start: the leading one-sample blocks shift by one sample.
     shift = next((k for k, bl in enumerate(design.blocks) if bl != 1), len(design.blocks))
     w = np.zeros(samples)
-    w[0] = IMPULSE_N
+    w[:impulse_samples] = IMPULSE_N
+    call = "paper_loop()" if ts == 1e-3 else f"paper_loop(ts={ts:g})"
+    extra = ", time_based=True" if time_based else ""
     data: dict = {
-        "description": "command governor (issue 6) of the paper loop, |u| <= 6 N, default "
-        "design; per budget the states of its own governed 100 N impulse response, in order",
-        "source": "refgov.command.design_command_governor(paper_loop(), 6.0), "
+        "description": (
+            "command governor (issue 6) of the paper loop, |u| <= 6 N, default design; per "
+            "budget the states of its own governed 100 N impulse response, in order"
+            if ts == 1e-3 and impulse_samples == 1 and not time_based
+            else f"command governor (issue 6) of the paper loop at Ts = {ts:g} s, |u| <= 6 N, "
+            f"{'time-based' if time_based else 'default'} design; per budget the states of its "
+            f"own governed response to 100 N for {impulse_samples} samples, in order"
+        ),
+        "source": f"refgov.command.design_command_governor({call}, 6.0{extra}), "
         "refgov.command.simulate_rust",
+        "ts": ts,
         "u_lim": U_LIM_N,
         "impulse": IMPULSE_N,
+        "impulse_samples": impulse_samples,
         "samples_per_trajectory": samples,
         "blocks": list(design.blocks),
         "shift": shift,
@@ -101,6 +132,11 @@ def command_data(samples: int = COMMAND_SAMPLES) -> dict:
     for key in ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late", "l_row"):
         data[key] = np.asarray(kw[key] if kw[key] is not None else [], dtype=float).tolist()
     data["d"] = float(kw["d"])
+    if with_check and design.check is not None:
+        data["check"] = {
+            k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else float(v))
+            for k, v in design.check.items()
+        }
     data["budgets"] = {}
     for name, max_iter in COMMAND_BUDGETS.items():
         tr = command.simulate_rust(cl, design, w, max_iter=max_iter)
@@ -113,12 +149,15 @@ def command_data(samples: int = COMMAND_SAMPLES) -> dict:
             "status": np.asarray(tr["status"]).astype(int).tolist(),
             "u_peak": float(np.abs(tr["u"]).max()),
         }
+        if "guarantee" in tr:
+            g = np.asarray(tr["guarantee"]).astype(int)
+            data["budgets"][name]["guarantee"] = g.tolist()
     return data
 
 
-def write_command(out: Path, samples: int = COMMAND_SAMPLES) -> None:
-    """Writes the command governor's benchmark data to ``out``."""
-    data = command_data(samples)
+def write_command(out: Path, samples: int = COMMAND_SAMPLES, **kw: object) -> None:
+    """Writes the command governor's benchmark data to ``out`` (``kw``: :func:`command_data`)."""
+    data = command_data(samples, **kw)  # type: ignore[arg-type]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(data, separators=(",", ":")) + "\n")
     runs = ", ".join(
@@ -136,9 +175,24 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=1000, help="samples per trajectory (1 ms each)")
     ap.add_argument("--command-out", type=Path, default=ROOT / "benches" / "data" / "command.json")
     ap.add_argument("--command-samples", type=int, default=COMMAND_SAMPLES)
-    ap.add_argument("--what", choices=("all", "paper", "command"), default="all")
+    ap.add_argument(
+        "--command-10khz-out",
+        type=Path,
+        default=ROOT / "benches" / "data" / "command_10khz.json",
+    )
+    ap.add_argument("--what", choices=("all", "paper", "command", "command_10khz"), default="all")
     args = ap.parse_args()
 
+    if args.what == "command_10khz":
+        write_command(
+            args.command_10khz_out,
+            COMMAND_10KHZ_SAMPLES,
+            ts=TS_10KHZ,
+            impulse_samples=IMPULSE_SAMPLES_10KHZ,
+            time_based=True,
+            with_check=True,
+        )
+        return
     if args.what in ("all", "command"):
         write_command(args.command_out, args.command_samples)
     if args.what == "command":

@@ -421,8 +421,102 @@ pub struct CommandBench {
     pub u_lim: f64,
     /// Warm-start shift (leading one-sample blocks), as `refgov.command.core_governor` sets it.
     pub shift: usize,
+    /// The certification data, when the file has it (`check`): the governor then certifies
+    /// its plans as `refgov reproduce` runs it.
+    pub check: Option<CommandCheck>,
     /// The exported runs.
     pub runs: Vec<CommandRun>,
+}
+
+/// The certification data of `CheckData`, owned (row-major), from the file's `check` object.
+#[derive(Debug, Clone)]
+pub struct CommandCheck {
+    /// Closed-loop A (n x n).
+    pub a: Vec<f64>,
+    /// Closed-loop B (n).
+    pub b: Vec<f64>,
+    /// Constrained outputs' state rows (p x n).
+    pub cz: Vec<f64>,
+    /// Their reference coefficients (p).
+    pub dz: Vec<f64>,
+    /// Their original-reference coefficients (p).
+    pub ez: Vec<f64>,
+    /// Lower limits (p).
+    pub lo: Vec<f64>,
+    /// Upper limits (p).
+    pub hi: Vec<f64>,
+    /// Per horizon sample, its decision variable.
+    pub block_of: Vec<u32>,
+    /// Terminal rows, state part (rows_T x n).
+    pub th: Vec<f64>,
+    /// Terminal rows, reference part (rows_T).
+    pub tg: Vec<f64>,
+    /// Terminal rows, right-hand side (rows_T).
+    pub tm: Vec<f64>,
+    /// Terminal rows, original-reference part of the right-hand side (rows_T).
+    pub te: Vec<f64>,
+    /// Rounding tolerance of the horizon rows.
+    pub tol: f64,
+    /// Tolerance of the terminal rows.
+    pub terminal_tol: f64,
+}
+
+impl CommandCheck {
+    fn parse(c: &Json) -> Result<Self, String> {
+        let get = |k: &str| c.get(k).ok_or_else(|| format!("check: no {k}"));
+        let vec = |k: &str| {
+            get(k)?
+                .vec()
+                .ok_or_else(|| format!("check.{k}: not a vector"))
+        };
+        let mat = |k: &str| {
+            get(k)?
+                .matrix()
+                .map(|(_, _, d)| d)
+                .ok_or_else(|| format!("check.{k}: not a matrix"))
+        };
+        let num = |k: &str| {
+            get(k)?
+                .num()
+                .ok_or_else(|| format!("check.{k}: not a number"))
+        };
+        Ok(Self {
+            a: mat("a")?,
+            b: vec("b")?,
+            cz: mat("cz")?,
+            dz: vec("dz")?,
+            ez: vec("ez")?,
+            lo: vec("lo")?,
+            hi: vec("hi")?,
+            block_of: vec("block_of")?.iter().map(|&v| v as u32).collect(),
+            th: mat("th")?,
+            tg: vec("tg")?,
+            tm: vec("tm")?,
+            te: vec("te")?,
+            tol: num("tol")?,
+            terminal_tol: num("terminal_tol")?,
+        })
+    }
+
+    /// The constructor's view.
+    pub fn data(&self) -> refgov_core::command::CheckData<'_> {
+        refgov_core::command::CheckData {
+            a: &self.a,
+            b: &self.b,
+            cz: &self.cz,
+            dz: &self.dz,
+            ez: &self.ez,
+            lo: &self.lo,
+            hi: &self.hi,
+            block_of: &self.block_of,
+            th: &self.th,
+            tg: &self.tg,
+            tm: &self.tm,
+            te: &self.te,
+            tol: self.tol,
+            terminal_tol: self.terminal_tol,
+        }
+    }
 }
 
 impl CommandBench {
@@ -478,6 +572,7 @@ impl CommandBench {
             d: num("d")?,
             u_lim: num("u_lim")?,
             shift: num("shift")? as usize,
+            check: doc.get("check").map(CommandCheck::parse).transpose()?,
             runs,
         })
     }
@@ -502,14 +597,15 @@ impl CommandBench {
     }
 
     /// The governor `refgov.command.core_governor(design, max_iter)` builds (other options
-    /// at their defaults, as in the Python binding).
+    /// at their defaults, as in the Python binding), certifying when the file has `check`.
     pub fn governor(&self, max_iter: u32) -> refgov_core::command::CommandGovernor {
         let options = refgov_core::command::CommandOptions {
             max_iter,
             shift: self.shift,
             ..Default::default()
         };
-        refgov_core::command::CommandGovernor::new(self.data(), options)
+        let check = self.check.as_ref().map(CommandCheck::data);
+        refgov_core::command::CommandGovernor::with_check(self.data(), check, options)
             .expect("exported command design is valid")
     }
 
