@@ -96,7 +96,7 @@ fn rewrite(view: &View<'_>) -> Result<Vec<u8>, BundleError> {
 
 /// Deterministic probe states for a loaded bundle: entries of many magnitudes, edge values,
 /// wrong lengths (xorshift from the CRC, so the same bundle always gets the same probes).
-fn probes(n: usize, seed: u32) -> Vec<(Vec<f64>, f64)> {
+pub(crate) fn probes(n: usize, seed: u32) -> Vec<(Vec<f64>, f64)> {
     let mut s = u64::from(seed) | 1;
     let mut next = move || {
         s ^= s << 13;

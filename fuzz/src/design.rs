@@ -11,6 +11,14 @@ pub static PAPER_SCALAR: &[u8] = include_bytes!("../seeds/paper_scalar.rgb");
 /// `refgov design --governor command --out seeds/paper_command.rgb`.
 pub static PAPER_COMMAND: &[u8] = include_bytes!("../seeds/paper_command.rgb");
 
+/// A two-variable command design with deadline rows, written through the binding (the
+/// `bundle_load` seed `corpus/bundle_load/raw_command_nz2_deadline` without its mode byte):
+/// the `capi` target's command governor, whose Newton solve costs a small fraction of the
+/// paper's (the C entry points are the same code for every design).
+pub static SMALL_COMMAND: &[u8] = include_bytes!("../corpus/bundle_load/raw_command_nz2_deadline")
+    .split_at(1)
+    .1;
+
 /// A loaded design and what the checks read from its bundle.
 pub struct Design {
     /// The bundle.
@@ -115,6 +123,12 @@ pub fn paper_scalar() -> &'static Design {
     D.get_or_init(|| design(PAPER_SCALAR))
 }
 
+/// [`SMALL_COMMAND`] (loaded once).
+pub fn small_command() -> &'static Design {
+    static D: OnceLock<Design> = OnceLock::new();
+    D.get_or_init(|| design(SMALL_COMMAND))
+}
+
 /// The paper's command design (loaded once).
 pub fn paper_command() -> &'static Design {
     static D: OnceLock<Design> = OnceLock::new();
@@ -122,15 +136,13 @@ pub fn paper_command() -> &'static Design {
 }
 
 impl Design {
-    /// One closed-loop sample of the model: `A x + B r` (x of length n).
-    pub fn advance(&self, x: &[f64], r: f64) -> Vec<f64> {
+    /// One closed-loop sample of the model: `out = A x + B r` (x and out of length n).
+    pub fn advance_into(&self, x: &[f64], r: f64, out: &mut [f64]) {
         let n = self.n;
-        (0..n)
-            .map(|i| {
-                let ax: f64 = (0..n).map(|j| self.a[i * n + j] * x[j]).sum();
-                ax + self.b.get(i).copied().unwrap_or(0.0) * r
-            })
-            .collect()
+        for (i, o) in out.iter_mut().enumerate() {
+            let ax: f64 = (0..n).map(|j| self.a[i * n + j] * x[j]).sum();
+            *o = ax + self.b.get(i).copied().unwrap_or(0.0) * r;
+        }
     }
 
     /// Row i of the scalar rows at (x, r): `(h x + g r - m, rounding tolerance)`.

@@ -4,9 +4,12 @@
 //! each target checks and how far it was run.
 
 pub mod bundle;
+pub mod capi;
 pub mod design;
 pub mod input;
+pub mod persist;
 pub mod step;
 
 pub use bundle::{bundle_corrupt, bundle_load};
+pub use capi::{capi, capi_open};
 pub use step::{step_command, step_scalar};

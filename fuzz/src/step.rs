@@ -1,6 +1,9 @@
 //! `step_scalar` and `step_command`: arbitrary states, references, bit patterns and wrong
 //! lengths into the paper's designs, one sample at a time and along closed-loop runs of the
-//! model, with the governor's memory carried across the steps of one input.
+//! model. The governor (loaded once per process) and the closed-loop state persist across
+//! inputs ([`crate::persist`]): each input runs a few steps, resets and continues on the
+//! memory earlier inputs left, and the session is built afresh every
+//! [`crate::persist::FRESH_EVERY`] inputs.
 //!
 //! Checked on every decision: every field finite; status and guarantee codes in range;
 //! invalid input answered with status 2 and the held reference; valid moderate input never
@@ -15,11 +18,19 @@ use refgov_core::INPUT_LIMIT;
 
 use crate::design::{paper_command, paper_scalar, Design};
 use crate::input::Input;
+use crate::persist::{self, Slot};
 
 /// Samples simulated with the reference held, to check an AllFuture promise.
 const HOLD_SAMPLES: usize = 400;
 /// AllFuture promises checked by simulation per input (the rows are checked on all).
-const HOLD_CHECKS: u32 = 2;
+const HOLD_CHECKS: u32 = 1;
+/// Operations per input (resets count too).
+const MAX_OPS: u32 = 16;
+/// Governor steps per input: scalar.
+pub const SCALAR_STEPS: u32 = 8;
+/// Governor steps per input: command (each is a Newton solve: one per input keeps an input
+/// well under a millisecond with the instrumentation; the session carries the rest).
+pub const COMMAND_STEPS: u32 = 1;
 
 fn held(gov: &AnyGovernor) -> f64 {
     match gov {
@@ -54,18 +65,37 @@ fn state_len(inp: &mut Input<'_>, n: usize) -> usize {
     }
 }
 
-struct Run<'d> {
-    d: &'d Design,
+/// What persists across inputs: the governor and the closed-loop run in progress.
+pub struct Session {
     gov: AnyGovernor,
+    /// The model's state of the closed-loop run (empty: no run in progress).
+    x: Vec<f64>,
+    /// Its original reference.
+    r_star: f64,
+}
+
+impl Session {
+    fn fresh(d: &Design) -> Self {
+        Self {
+            gov: d.loaded.governor.clone(),
+            x: Vec::with_capacity(d.n),
+            r_star: 0.0,
+        }
+    }
+}
+
+struct Run<'d, 's> {
+    d: &'d Design,
+    gov: &'s mut AnyGovernor,
     hold_checks: u32,
     /// Steps left for this input (bounds the time per input).
     budget: u32,
 }
 
-impl Run<'_> {
+impl Run<'_, '_> {
     fn step(&mut self, x: &[f64], r_star: f64) -> Step {
         self.budget = self.budget.saturating_sub(1);
-        let before = held(&self.gov);
+        let before = held(self.gov);
         let s = self.gov.step(x, r_star);
         let ctx = || format!("x = {x:?}, r_star = {r_star:?}, held {before:?} -> {s:?}");
         assert!(
@@ -125,8 +155,10 @@ impl Run<'_> {
             if self.hold_checks < HOLD_CHECKS && !d.b.is_empty() {
                 self.hold_checks += 1;
                 let mut xk = x.to_vec();
+                let mut next = vec![0.0; d.n];
                 for k in 1..=HOLD_SAMPLES {
-                    xk = d.advance(&xk, s.r);
+                    d.advance_into(&xk, s.r, &mut next);
+                    std::mem::swap(&mut xk, &mut next);
                     for i in 0..d.current_rows {
                         let (excess, tol) = d.row_excess(i, &xk, s.r);
                         assert!(
@@ -184,40 +216,64 @@ impl Run<'_> {
     }
 }
 
-fn run_steps(d: &'static Design, data: &[u8], budget: u32) {
+/// Steps the closed-loop run of the session from its state for up to `samples` samples (the
+/// governor's r applied to the model), while the budget lasts and the state stays valid.
+fn closed_loop(run: &mut Run<'_, '_>, x: &mut Vec<f64>, r_star: f64, samples: usize) {
+    let d = run.d;
+    let mut next = vec![0.0; d.n];
+    for _ in 0..samples {
+        if run.budget == 0 || x.len() != d.n {
+            break;
+        }
+        let s = run.step(x, r_star);
+        if d.b.is_empty() || !x.iter().all(|&v| entry_ok(v)) {
+            // The model cannot go on from an invalid state: the run ends here.
+            x.clear();
+            break;
+        }
+        d.advance_into(x, s.r, &mut next);
+        std::mem::swap(x, &mut next);
+    }
+}
+
+/// One input's operations on the session (first byte of each: which one).
+fn run_steps(d: &'static Design, session: &mut Session, data: &[u8], budget: u32) {
+    let Session { gov, x, r_star } = session;
     let mut run = Run {
         d,
-        gov: d.loaded.governor.clone(),
+        gov,
         hold_checks: 0,
         budget,
     };
     let mut inp = Input::new(data);
-    while !inp.is_empty() && run.budget > 0 {
+    let mut ops = 0;
+    while !inp.is_empty() && run.budget > 0 && ops < MAX_OPS {
+        ops += 1;
         match inp.u8() % 8 {
             0 => {
                 let r0 = inp.real(d.r_scale);
                 let res = run.gov.reset(r0);
                 assert_eq!(res.is_ok(), entry_ok(r0), "reset({r0:?}) -> {res:?}");
                 if res.is_ok() {
-                    assert_eq!(held(&run.gov).to_bits(), r0.to_bits());
+                    assert_eq!(held(run.gov).to_bits(), r0.to_bits());
                 }
             }
             1 => {
                 // A closed-loop run of the model from a fuzzed state (often far outside the
-                // admissible set, like the paper's impulse), the governor's r applied.
-                let mut x = state(&mut inp, d, d.n);
-                let r_star = inp.real(d.r_scale);
+                // admissible set, like the paper's impulse); later inputs may continue it.
+                *x = state(&mut inp, d, d.n);
+                *r_star = inp.real(d.r_scale);
                 let samples = 1 + usize::from(inp.u8() % 128);
-                for _ in 0..samples {
-                    if run.budget == 0 {
-                        break;
-                    }
-                    let s = run.step(&x, r_star);
-                    if d.b.is_empty() || !x.iter().all(|&v| entry_ok(v)) {
-                        break;
-                    }
-                    x = d.advance(&x, s.r);
+                closed_loop(&mut run, x, *r_star, samples);
+            }
+            2 => {
+                // Continue the run in progress (left by this or an earlier input), sometimes
+                // with a new original reference.
+                let b = inp.u8();
+                if b & 1 == 1 {
+                    *r_star = inp.real(d.r_scale);
                 }
+                closed_loop(&mut run, x, *r_star, 1 + usize::from(b >> 1));
             }
             _ => {
                 let len = state_len(&mut inp, d.n);
@@ -231,10 +287,45 @@ fn run_steps(d: &'static Design, data: &[u8], budget: u32) {
 
 /// Fuzz body: the paper's scalar governor (`refgov design`).
 pub fn step_scalar(data: &[u8]) {
-    run_steps(paper_scalar(), data, 64);
+    static SLOT: Slot<Session> = Slot::new("step_scalar");
+    let d = paper_scalar();
+    persist::run(
+        &SLOT,
+        data,
+        || Session::fresh(d),
+        |s, data| run_steps(d, s, data, SCALAR_STEPS),
+    );
+}
+
+/// The solver budget for this input's command steps (first byte): the design's own a quarter
+/// of the time, else 1 to 4 iterations (the promise must hold at the smallest budget too).
+fn command_budget(session: &mut Session, inp: &mut Input<'_>, design_iter: u32) {
+    let b = inp.u8();
+    if let AnyGovernor::Command(g) = &mut session.gov {
+        g.set_max_iter(if b < 64 {
+            design_iter
+        } else {
+            1 + u32::from(b % 4)
+        });
+    }
 }
 
 /// Fuzz body: the paper's command governor (`refgov design --governor command`).
 pub fn step_command(data: &[u8]) {
-    run_steps(paper_command(), data, 16);
+    static SLOT: Slot<Session> = Slot::new("step_command");
+    let d = paper_command();
+    let AnyGovernor::Command(g) = &d.loaded.governor else {
+        panic!("the command seed is a command design")
+    };
+    let design_iter = g.options().max_iter;
+    persist::run(
+        &SLOT,
+        data,
+        || Session::fresh(d),
+        |s, data| {
+            let mut inp = Input::new(data);
+            command_budget(s, &mut inp, design_iter);
+            run_steps(d, s, inp.rest(), COMMAND_STEPS)
+        },
+    );
 }

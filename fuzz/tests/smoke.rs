@@ -126,5 +126,10 @@ fn step_command() {
 
 #[test]
 fn capi() {
-    run("capi", refgov_capi::fuzzing::c_entry_points, 1500);
+    run("capi", refgov_fuzz::capi, 1500);
+}
+
+#[test]
+fn capi_open() {
+    run("capi_open", refgov_fuzz::capi_open, 1500);
 }
