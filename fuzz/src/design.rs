@@ -1,15 +1,19 @@
 //! The paper's designs the step targets run on: the bundles `refgov design` and
-//! `refgov design --governor command` write (committed under seeds/, embedded here), loaded
-//! once per process, with the model matrices the invariant checks need.
+//! `refgov design --governor command` write, loaded once per process, with the model matrices
+//! the invariant checks need. The bundles are the one committed copy in
+//! `crates/refgov-capi/tests/data/` (capi's tests and benches read it too), embedded here;
+//! `crates/refgov-capi/tests/data/regenerate.sh` rewrites it and the fuzz seed made from it.
 
 use std::sync::OnceLock;
 
 use refgov_core::bundle::{load, tag, Loaded, View};
 
-/// `refgov design --out seeds/paper_scalar.rgb` (the paper's Proposed 2).
-pub static PAPER_SCALAR: &[u8] = include_bytes!("../seeds/paper_scalar.rgb");
-/// `refgov design --governor command --out seeds/paper_command.rgb`.
-pub static PAPER_COMMAND: &[u8] = include_bytes!("../seeds/paper_command.rgb");
+/// `refgov design --out scalar.bundle` (the paper's Proposed 2).
+pub static PAPER_SCALAR: &[u8] =
+    include_bytes!("../../crates/refgov-capi/tests/data/scalar.bundle");
+/// `refgov design --governor command --out command.bundle`.
+pub static PAPER_COMMAND: &[u8] =
+    include_bytes!("../../crates/refgov-capi/tests/data/command.bundle");
 
 /// A two-variable command design with deadline rows, written through the binding (the
 /// `bundle_load` seed `corpus/bundle_load/raw_command_nz2_deadline` without its mode byte):
