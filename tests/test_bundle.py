@@ -63,13 +63,77 @@ def test_load_design_command_bit_for_bit(command: deploy.Design, tmp_path: Path)
     assert isinstance(loaded, _core.CommandGovernor)
     assert (loaded.n, loaded.nz, loaded.rows) == (4, command.info["nz"], command.info["rows"])
     mem = command.fresh_governor()
+    # The bundle carries the certification: both certify, and decide alike bit for bit.
+    assert loaded.certifies and mem.certifies
     x, r_star = deploy.golden_states(command)
+    _same_command_decisions(loaded, mem, x, r_star)
+
+
+def _same_command_decisions(
+    loaded: _core.CommandGovernor, mem: _core.CommandGovernor, x: np.ndarray, r_star: np.ndarray
+) -> dict[str, int]:
+    """Steps both through the states; every field equal (floats bit for bit), the certified
+    plans too. Returns the count of each guarantee."""
+    seen: dict[str, int] = {}
     for xk, rk in zip(x, r_star, strict=True):
         a, b = loaded.step(xk, rk), mem.step(xk, rk)
         for key in ("r", "u", "r_c", "cost"):
             assert _bits(getattr(a, key), getattr(b, key)), key
         assert (a.iterations, a.status, a.deadline) == (b.iterations, b.status, b.deadline)
+        assert (a.guarantee, a.shifted) == (b.guarantee, b.shifted)
         assert np.array_equal(loaded.plan(), mem.plan())
+        pa, pb = loaded.certified_plan(), mem.certified_plan()
+        assert (pa is None) == (pb is None)
+        if pa is not None and pb is not None:
+            assert np.array_equal(pa[0], pb[0]) and _bits(pa[1], pb[1])
+        seen[a.guarantee] = seen.get(a.guarantee, 0) + 1
+    return seen
+
+
+@pytest.mark.parametrize(
+    "limits",
+    [{"u_min": -5.0}, {"v_max": 7.5e-3, "du_max": 2.0}],
+    ids=["asymmetric_u", "speed_and_rate"],
+)
+def test_command_bundle_carries_every_limit_of_the_design(
+    limits: dict[str, float], tmp_path: Path
+) -> None:
+    """A command design with limits beyond |u| <= u_lim: the bundle holds the certification
+    data (every constrained output with its limits, the terminal set), the loaded governor
+    certifies like the in-memory one, bit for bit, and keeps every limit on the model."""
+    from refgov.study import StudyParams
+
+    d = deploy.design(StudyParams(**limits), governor="command")
+    check = d.kwargs["check"]
+    arrays = d.info["arrays"]
+    for key in ("cz", "dz", "ez", "lo", "hi", "th", "tg", "tm", "te"):
+        assert np.array_equal(arrays[key], np.ravel(check[key])), key
+    assert np.array_equal(arrays["block_of"], check["block_of"])
+    lo, hi = arrays["lo"], arrays["hi"]
+    if "u_min" in limits:
+        assert (lo[0], hi[0]) == (-5.0, 6.0)  # the asymmetric u row, not |u| <= 6
+    else:
+        assert len(lo) == 1 + len(limits)  # u, v, du
+    loaded = refgov.load_design(d.save(tmp_path / "cg.rgb"))
+    assert loaded.certifies
+    x, r_star = deploy.golden_states(d)
+    seen = _same_command_decisions(loaded, d.fresh_governor(), x, r_star)
+    assert seen.get("all_future", 0) > 0, seen
+    # The loaded governor in the loop: the same trace, every limit kept at every sample.
+    w = np.zeros(d.params.steps)
+    w[0] = d.params.impulse
+    runs = [
+        dict(_core.simulate_command(**d.loop.sim_blocks(), w=w, governor=g, r_star=0.0))
+        for g in (refgov.load_design(tmp_path / "cg.rgb"), d.fresh_governor())
+    ]
+    assert np.array_equal(runs[0]["r"], runs[1]["r"])
+    u = np.asarray(runs[0]["u"])
+    assert np.all(u >= lo[0] - 1e-9) and np.all(u <= hi[0] + 1e-9)
+    if "du_max" in limits:
+        assert np.max(np.abs(np.diff(np.concatenate([[0.0], u])))) <= 2.0 * (1 + 1e-9)
+    if "v_max" in limits:
+        v = np.asarray(runs[0]["x"])[:, 1]
+        assert np.max(np.abs(v)) <= 7.5e-3 * (1 + 1e-9)
 
 
 def test_golden_file_holds_the_designs_decisions(
@@ -95,8 +159,7 @@ def test_golden_file_holds_the_designs_decisions(
                 assert _bits(row["r_opt"], dec.r_c)
                 assert _bits(row["alpha"], dec.u / d.params.u_lim)
                 assert row["status"] == COMMAND_STATUS[dec.status]
-                valid = bool(np.all(np.isfinite(row["x"])))
-                assert row["guarantee"] == (1 if valid else 2)
+                assert row["guarantee"] == GUARANTEE[dec.guarantee]
         for key in ("r", "alpha", "r_opt"):
             assert np.all(np.isfinite(rec[key]))
         # The last four are the invalid inputs (NaN, +inf, -inf, r_star = NaN).
@@ -104,6 +167,9 @@ def test_golden_file_holds_the_designs_decisions(
         assert np.isnan(rec["x"][-4, 0]) and np.isnan(rec["r_star"][-1])
         # The first records are the governed impulse response: a real trace, not noise.
         assert np.count_nonzero(rec["status"][:n_trace] == 1) > 0 or d.kind == "command"
+        if d.kind == "command":
+            # The certified command governor: most of the response follows certified plans.
+            assert np.count_nonzero(rec["guarantee"][:n_trace] == 0) > n_trace // 2
         assert np.max(np.abs(rec["alpha"][: n_trace + n_rand])) > 0
 
 

@@ -34,8 +34,8 @@ def exe() -> Path:
 
 @pytest.fixture(scope="module")
 def bundles(tmp_path_factory) -> dict[str, Path]:
-    """The paper's Proposed 2 and the command governor (real-time budget) exactly as
-    ``refgov rt --method proposed2 / command_rt`` builds them, as bundles."""
+    """The paper's Proposed 2 and the command governor (real-time budget, certified) exactly
+    as ``refgov rt --method proposed2 / command_rt`` builds them, as bundles."""
     cl, rows = design()
     out = tmp_path_factory.mktemp("bundles")
     prov = {"mass": "14.0"}
@@ -43,7 +43,6 @@ def bundles(tmp_path_factory) -> dict[str, Path]:
         **governor_kwargs(cl, rows), u_lim=6.0, ts=cl.ts, provenance=prov
     )
     cmd = core_governor_kwargs(_command_design(cl, 6.0, rows), max_iter=RT_MAX_ITER)
-    cmd.pop("check", None)  # the bundle has no section for the certification data (deploy.py)
     command = _core.write_command_bundle(
         **cmd, a_loop=cl.a, b_loop=cl.b, c_loop=cl.c, ts=cl.ts, provenance=prov
     )

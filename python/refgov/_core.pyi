@@ -423,10 +423,12 @@ def write_command_bundle(
     deadline_tol: float = 0.2,
     provenance: dict[str, Any] | None = None,
     precision: Literal["f64", "f32"] = "f64",
+    check: dict[str, Any] | None = None,
 ) -> bytes:
-    """A command-governor bundle: the arguments of CommandGovernor(...) plus the closed
-    loop's a_loop (n, n) (its stability is checked), the sample period ts [s], provenance
-    and precision."""
+    """A command-governor bundle: the arguments of CommandGovernor(...) (check, the
+    certification data, included: the bundle then holds every limit of the design and the
+    loaded governor certifies) plus the closed loop's a_loop (n, n) (its stability is
+    checked), the sample period ts [s], provenance and precision."""
 
 def load_bundle(data: bytes) -> Governor | GovernorF32 | CommandGovernor:
     """Validates a bundle (magic, version, length, CRC-32C, sections, dimensions, options,

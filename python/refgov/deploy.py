@@ -234,23 +234,25 @@ def design(
         budget = cg.RT_MAX_ITER if max_iter is None else max_iter
         if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
             raise ParameterError("max_iter", f"must be an integer >= 1, got {budget!r}")
-        if params.constraints() != Constraints(u_lim=params.u_lim):
-            # Refused, not deployed half-guarded: the limits beyond |u| live in the command
-            # governor's certification data, which the bundle cannot hold yet.
-            raise ParameterError(
-                "governor",
-                "a command-governor bundle keeps |u| <= u_lim only (the bundle format has no "
-                "section for the certification data of the other limits yet); use --governor "
-                "scalar with --stroke, --v-max, --du-max or an asymmetric --u-lim",
-            )
-        cmd = cg.design_command_governor(cl, params.u_lim, admissible=rows)
-        # The bundle format has no section for the certification data yet (issue 11), so the
-        # deployed governor and its in-process twin are both built without it: they keep the
-        # current sample's |u| limit only, as before.
+        cons = params.constraints()
+        # Every limit of the design (stroke, speed, rate, asymmetric u) is a hinge row of the
+        # solve and a row of the certification data, which the bundle carries (tags 33-45), so
+        # the deployed governor certifies exactly as the in-memory one.
+        limits = params.u_lim if cons == Constraints(u_lim=params.u_lim) else cons
+        cmd = cg.design_command_governor(cl, limits, admissible=rows)
+        if cmd.check is None:
+            raise ValueError("command design: no certification data (certify=False)")
         kwargs = cg.core_governor_kwargs(cmd, max_iter=budget)
-        kwargs.pop("check", None)
         gov = _core.CommandGovernor(**kwargs)
-        extra.update({"nz": cmd.nz, "blocks": sum(cmd.blocks), "max_iter": budget})
+        extra.update(
+            {
+                "nz": cmd.nz,
+                "blocks": sum(cmd.blocks),
+                "max_iter": budget,
+                "certified_outputs": len(cmd.check["dz"]),
+                "terminal_rows": len(cmd.check["tm"]),
+            }
+        )
         bundle = bytes(
             _core.write_command_bundle(
                 **kwargs,
@@ -571,7 +573,8 @@ def summary(d: Design) -> str:
         name = "planned command governor"
         dims = (
             f"{info['nz']} decision variables, {info['rows']} hinge rows, "
-            f"{d.extra['max_iter']} Newton iterations per sample"
+            f"{d.extra['max_iter']} Newton iterations per sample; certified plans "
+            f"({_certification(info)})"
         )
     m = res.metrics
     settle = "not settled" if m.settling_s is None else f"settles in {m.settling_s * 1e3:.2f} ms"
@@ -598,6 +601,19 @@ def summary(d: Design) -> str:
             *_limit_lines(p, res.extra),
             f"  bundle: {info['length']} bytes, CRC-32C {info['crc32c']:08x}",
         ]
+    )
+
+
+def _certification(info: dict[str, Any]) -> str:
+    """What a command bundle's certification sections hold, in a few words ("" without)."""
+    arrays = info["arrays"]
+    if "dz" not in arrays:
+        return ""
+    lo, hi = arrays["lo"], arrays["hi"]
+    p = len(lo)
+    return (
+        f"{p} constrained output{'s' if p != 1 else ''}, u in [{lo[0]:g}, {hi[0]:g}] N, "
+        f"{len(arrays['tg'])} terminal rows, horizon {len(arrays['block_of'])} samples"
     )
 
 
@@ -692,8 +708,18 @@ def format_inspect(info: dict[str, Any]) -> str:
         f"  closed loop spectral radius {info['spectral_radius']:.9f} (stable)",
         "  options    "
         + ", ".join(f"{k} = {v}" for k, v in info["options"].items() if v is not None),
-        "  provenance",
     ]
+    if info["kind"] == "command":
+        cert = _certification(info)
+        lines.append(
+            "  certified  "
+            + (
+                f"{cert}: every plan checked on the model before it is applied"
+                if cert
+                else "no (only this sample's |u| <= u_lim is kept; no certification sections)"
+            )
+        )
+    lines.append("  provenance")
     lines += [f"    {k} = {v}" for k, v in info["provenance"].items()]
     lines.append("  sections   name          type   count   min          max")
     for name, ty, count in info["sections"]:

@@ -2,8 +2,9 @@
 # The C test of the C ABI (called by scripts/test.sh; needs the package installed for
 # `refgov design`, gcc and valgrind):
 # 1. the header alone compiles as C90 and C99 (-pedantic -Wall -Wextra -Werror) and as C++;
-# 2. bundles, golden vectors and the --emit-c export of both governors from `refgov design`,
-#    and one broken bundle per bundle status (the bad_bundles example);
+# 2. bundles, golden vectors and the --emit-c export of both governors from `refgov design`
+#    (the command golden must hold certified decisions, guarantee all_future), and one broken
+#    bundle per bundle status (the bad_bundles example);
 # 3. tests/c/test_capi.c against target/release/librefgov_capi.a, run under valgrind
 #    (memory errors or leaks fail); tests/c/test_open_in.c for each design under valgrind,
 #    whose heap summary must show 0 allocations (refgov_open_in allocates nothing).
@@ -39,6 +40,17 @@ done
 python3 -m refgov.cli design --precision f32 --out "$OUT/f32.bundle" --golden "$OUT/f32.golden" \
     > "$OUT/f32.log"
 target/release/examples/bad_bundles "$OUT/scalar.bundle" "$OUT/command.bundle" "$OUT/bad"
+# The command bundle carries the certification: its golden decisions include certified plans
+# (guarantee all_future, 0), which the C replay below must then return bit for bit.
+python3 - "$OUT/command.golden" <<'PY'
+import sys
+import numpy as np
+from refgov import deploy
+g = deploy.read_golden(sys.argv[1])["records"]["guarantee"]
+n = int(np.count_nonzero(g == 0))
+assert n > len(g) // 2, f"command golden: only {n} of {len(g)} decisions are certified"
+print(f"command golden: {n} of {len(g)} decisions follow a certified plan (all_future)")
+PY
 
 "$CC" "${CFLAGS[@]}" "${INC[@]}" -I"$OUT/c_scalar" tests/c/test_capi.c \
     "$OUT/c_scalar/refgov_design.c" "$LIB" "${LIBS[@]}" -o "$OUT/test_capi"

@@ -3,10 +3,12 @@
 mod common;
 
 use refgov_core::bundle::{
-    self, check, load, parse, seal, tag, write_command, write_scalar, AnyGovernor, BundleError,
-    CommandDesign, Kind, Precision, ScalarDesign, HEADER_LEN,
+    self, check, load, parse, seal, tag, write_command, write_command_certified, write_scalar,
+    AnyGovernor, BundleError, CommandDesign, Kind, Precision, ScalarDesign, HEADER_LEN,
 };
-use refgov_core::command::{CommandData, CommandGovernor, CommandOptions};
+use refgov_core::command::{
+    CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions,
+};
 use refgov_core::{Governor, Options};
 
 use common::{all_options, governor, system, Rng, System};
@@ -149,6 +151,104 @@ fn command_bytes(c: &Cmd) -> Vec<u8> {
     .unwrap()
 }
 
+/// Certification data for [`cmd`]: its loop, three constrained outputs (u itself first, as
+/// the design puts it), a 12-sample horizon and terminal rows; the limits are set so that
+/// some states of [`states`] get a certified plan and others do not.
+struct Chk {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    cz: Vec<f64>,
+    dz: Vec<f64>,
+    ez: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    block_of: Vec<u32>,
+    th: Vec<f64>,
+    tg: Vec<f64>,
+    tm: Vec<f64>,
+    te: Vec<f64>,
+}
+
+fn chk(c: &Cmd) -> Chk {
+    let (n, p, nt) = (4, 3, 6);
+    let mut rng = Rng(5);
+    let mut cz: Vec<f64> = (0..p * n).map(|_| 0.01 * rng.sym()).collect();
+    cz[..n].copy_from_slice(&c.l);
+    Chk {
+        a: c.a_loop.clone(),
+        b: (0..n).map(|_| 0.1 * rng.sym()).collect(),
+        cz,
+        dz: vec![2.5, 0.0, 0.1],
+        ez: vec![0.0, -1.0, 0.0],
+        lo: vec![-6.0, -1.0, -2.0],
+        hi: vec![6.0, 1.0, 2.5],
+        block_of: (0..12u32).map(|j| (j / 2).min(7)).collect(),
+        th: (0..nt * n).map(|_| 0.01 * rng.sym()).collect(),
+        tg: (0..nt)
+            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+            .collect(),
+        tm: vec![50.0; nt],
+        te: vec![0.0; nt],
+    }
+}
+
+fn chk_data(k: &Chk) -> CheckData<'_> {
+    CheckData {
+        a: &k.a,
+        b: &k.b,
+        cz: &k.cz,
+        dz: &k.dz,
+        ez: &k.ez,
+        lo: &k.lo,
+        hi: &k.hi,
+        block_of: &k.block_of,
+        th: &k.th,
+        tg: &k.tg,
+        tm: &k.tm,
+        te: &k.te,
+        tol: 1e-10,
+        terminal_tol: 1e-8,
+    }
+}
+
+fn certified_bytes(c: &Cmd, k: &Chk) -> Vec<u8> {
+    write_command_certified(
+        &CommandDesign {
+            data: cmd_data(c),
+            options: cmd_options(),
+            a: &c.a_loop,
+            b: &[],
+            c: &[],
+            ts: 1e-3,
+            provenance: PROV,
+        },
+        Some(&chk_data(k)),
+        Precision::F64,
+    )
+    .unwrap()
+}
+
+/// `bytes` without section `t` (count and length fixed, ID and CRC recomputed).
+fn without(bytes: &[u8], t: u16) -> Vec<u8> {
+    let view = parse(bytes).unwrap();
+    let (_, ty, count) = view.section_list().find(|s| s.0 == t).unwrap();
+    let elem = match ty {
+        1 => view.precision().size(),
+        2 => 4,
+        3 => 8,
+        _ => 1,
+    };
+    let start = section_at(bytes, t) - 8;
+    let end = start + 8 + (count * elem).div_ceil(8) * 8;
+    let mut out = [&bytes[..start], &bytes[end..]].concat();
+    let sections = view.sections() as u32 - 1;
+    out[32..36].copy_from_slice(&sections.to_le_bytes());
+    let len = out.len() as u32;
+    out[12..16].copy_from_slice(&len.to_le_bytes());
+    seal(&mut out).unwrap();
+    out
+}
+
 fn states(n: usize, count: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut rng = Rng(seed);
     let mut out: Vec<Vec<f64>> = (0..count)
@@ -266,6 +366,121 @@ fn loaded_command_governor_decides_bit_for_bit_like_a_direct_one() {
 }
 
 #[test]
+fn certified_command_bundle_decides_bit_for_bit_like_with_check() {
+    let c = cmd();
+    let k = chk(&c);
+    let bytes = certified_bytes(&c, &k);
+    let plain = command_bytes(&c);
+    let view = parse(&bytes).unwrap();
+    assert!(view.has_check() && !parse(&plain).unwrap().has_check());
+    assert_eq!((view.check_outputs(), view.terminal_rows()), (3, 6));
+    assert_ne!(view.design_id(), parse(&plain).unwrap().design_id());
+    for (t, want) in [(tag::CZ, &k.cz), (tag::HI, &k.hi), (tag::TH, &k.th)] {
+        let got: Vec<f64> = view.reals(t).unwrap().iter().collect();
+        assert_eq!(&got, want);
+    }
+    let blocks: Vec<i64> = view.ints(tag::BLOCK_OF).unwrap().iter().collect();
+    assert_eq!(
+        blocks,
+        k.block_of.iter().map(|&b| i64::from(b)).collect::<Vec<_>>()
+    );
+    let mut from_bundle = load(&bytes).unwrap().governor;
+    match &from_bundle {
+        AnyGovernor::Command(g) => assert!(g.certifies()),
+        _ => panic!("not a command governor"),
+    }
+    let mut direct =
+        CommandGovernor::with_check(cmd_data(&c), Some(chk_data(&k)), cmd_options()).unwrap();
+    let mut seen = [0usize; 3];
+    let xs = states(4, 300, 21);
+    for (i, x) in xs.iter().enumerate() {
+        // Runs of the same state let a certified plan be followed (the shifted path) too.
+        let r_star = [0.0, 1e-3, -0.5][(i / 4) % 3];
+        for _ in 0..2 {
+            let a = from_bundle.step(x, r_star);
+            let b = direct.step(x, r_star);
+            assert!(same_bits(a.r, b.r), "{a:?} {b:?}");
+            assert!(same_bits(a.r_opt, b.r_c) && same_bits(a.alpha, b.u / 6.0));
+            let want = match b.guarantee {
+                CommandGuarantee::AllFuture => 0,
+                CommandGuarantee::CurrentSample => 1,
+                CommandGuarantee::None => 2,
+            };
+            assert_eq!(a.guarantee, want, "state {i}");
+            seen[a.guarantee as usize] += 1;
+        }
+        if let AnyGovernor::Command(g) = &from_bundle {
+            assert_eq!(g.certified_plan(), direct.certified_plan());
+        }
+    }
+    assert!(seen[0] > 0, "no certified plan: {seen:?}");
+    assert!(seen[1] + seen[2] > 0, "every plan certified: {seen:?}");
+    // Invalid input of a certifying governor: none (its limits beyond |u| are not kept).
+    assert_eq!(from_bundle.step(&[0.0; 4], f64::NAN).guarantee, 2);
+}
+
+#[test]
+fn certification_sections_are_all_or_none_and_checked() {
+    let c = cmd();
+    let k = chk(&c);
+    let bytes = certified_bytes(&c, &k);
+    for (t, name) in [
+        (tag::CHK_A, "chk_a"),
+        (tag::DZ, "dz"),
+        (tag::BLOCK_OF, "block_of"),
+        (tag::TG, "tg"),
+        (tag::CHK_REAL, "chk_real"),
+    ] {
+        assert_eq!(
+            load(&without(&bytes, t)).unwrap_err(),
+            BundleError::Missing(name)
+        );
+    }
+    let at = section_at(&bytes, tag::BLOCK_OF);
+    let bad = forged(&bytes, |b| {
+        b[at..at + 4].copy_from_slice(&8u32.to_le_bytes())
+    });
+    assert!(
+        matches!(load(&bad), Err(BundleError::Option(_))),
+        "block_of = nz"
+    );
+    let at = section_at(&bytes, tag::LO);
+    let bad = forged(&bytes, |b| put(b, at, 7.0));
+    assert!(matches!(load(&bad), Err(BundleError::Limit(_))), "lo > hi");
+    let at = section_at(&bytes, tag::CHK_REAL);
+    for (i, v) in [(0, -1e-12), (0, 1e-3), (1, 0.5)] {
+        let bad = forged(&bytes, |b| put(b, at + 8 * i, v));
+        assert!(
+            matches!(load(&bad), Err(BundleError::Option(_))),
+            "tol {i} = {v}"
+        );
+    }
+    for (t, name) in [(tag::CZ, "cz"), (tag::TM, "tm"), (tag::CHK_B, "chk_b")] {
+        let at = section_at(&bytes, t);
+        let bad = forged(&bytes, |b| put(b, at, f64::NAN));
+        assert_eq!(load(&bad).unwrap_err(), BundleError::NonFinite(name));
+    }
+    // The writer checks the shapes against p, rows_T and n.
+    let mut short = chk(&c);
+    short.te.pop();
+    let err = write_command_certified(
+        &CommandDesign {
+            data: cmd_data(&c),
+            options: cmd_options(),
+            a: &c.a_loop,
+            b: &[],
+            c: &[],
+            ts: 1e-3,
+            provenance: &[],
+        },
+        Some(&chk_data(&short)),
+        Precision::F64,
+    )
+    .unwrap_err();
+    assert_eq!(err, BundleError::Dimension("te"));
+}
+
+#[test]
 fn design_id_names_the_decisions_not_the_provenance() {
     let sys = system(4, 12, 3);
     let f = flat(&sys);
@@ -311,7 +526,12 @@ fn design_id_names_the_decisions_not_the_provenance() {
 
 #[test]
 fn every_flipped_byte_is_refused() {
-    for bytes in [paper_like().1, command_bytes(&cmd())] {
+    let c = cmd();
+    for bytes in [
+        paper_like().1,
+        command_bytes(&c),
+        certified_bytes(&c, &chk(&c)),
+    ] {
         for i in 0..bytes.len() {
             for mask in [0x01u8, 0x80, 0xff] {
                 let mut bad = bytes.clone();

@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
 use refgov_core::bundle::{self, BundleError, Kind, Precision};
 
-use crate::command::{CommandGovernor, CommandParts};
+use crate::command::{CheckArrays, CommandGovernor, CommandParts};
 use crate::convert::{finite, vector};
 use crate::governor::{Governor, ScalarParts};
 use crate::governor_f32::GovernorF32;
@@ -145,14 +145,16 @@ pub fn write_scalar_bundle<'py>(
     Ok(PyBytes::new(py, &bytes))
 }
 
-/// Writes a command-governor bundle: the arguments of `CommandGovernor(...)` plus the closed
-/// loop's `a_loop` (n, n) (checked for stability; `b_loop`, `c_loop` optional), the sample
-/// period `ts` [s], provenance and precision. Returns the bytes.
+/// Writes a command-governor bundle: the arguments of `CommandGovernor(...)` (`check`, the
+/// certification data, included: the bundle then holds every limit of the design and the
+/// loaded governor certifies) plus the closed loop's `a_loop` (n, n) (checked for stability;
+/// `b_loop`, `c_loop` optional), the sample period `ts` [s], provenance and precision.
+/// Returns the bytes.
 #[pyfunction]
 #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, l_row, d, u_lim, *, a_loop, ts,
                     b_loop=None, c_loop=None, step_of=None, mu_late=None, max_iter=60,
                     line_search=30, shift=0, r0=0.0, deadline_grow=0, deadline_hold=4,
-                    deadline_tol=0.2, provenance=None, precision="f64"))]
+                    deadline_tol=0.2, provenance=None, precision="f64", check=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_command_bundle<'py>(
     py: Python<'py>,
@@ -182,7 +184,9 @@ pub fn write_command_bundle<'py>(
     deadline_tol: f64,
     provenance: Option<&Bound<'py, PyDict>>,
     precision: &str,
+    check: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyBytes>> {
+    let check = check.map(CheckArrays::from_dict).transpose()?;
     let parts = CommandParts::new(
         h,
         fx,
@@ -214,7 +218,8 @@ pub fn write_command_bundle<'py>(
     let (b_loop, c_loop) = (opt_vec("b_loop", b_loop)?, opt_vec("c_loop", c_loop)?);
     let prov = self::provenance(provenance)?;
     let prov: Vec<(&str, &str)> = prov.iter().map(|(k, v)| (&k[..], &v[..])).collect();
-    let bytes = bundle::write_command(
+    let check = check.as_ref().map(CheckArrays::view);
+    let bytes = bundle::write_command_certified(
         &bundle::CommandDesign {
             data: parts.data(),
             options: parts.options,
@@ -224,6 +229,7 @@ pub fn write_command_bundle<'py>(
             ts: finite("ts", ts)?,
             provenance: &prov,
         },
+        check.as_ref(),
         self::precision(precision)?,
     )
     .map_err(bundle_error)?;

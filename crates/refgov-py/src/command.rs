@@ -43,7 +43,7 @@ fn flat(name: &str, obj: &Bound<'_, PyAny>, ndim: usize) -> PyResult<(Vec<f64>, 
 }
 
 /// The certification data (`refgov.command.CommandDesign.core_kwargs()["check"]`), owned.
-struct CheckArrays {
+pub struct CheckArrays {
     v: [Vec<f64>; 11],
     block_of: Vec<u32>,
     tol: f64,
@@ -55,7 +55,8 @@ impl CheckArrays {
         "a", "b", "cz", "dz", "ez", "lo", "hi", "th", "tg", "tm", "te",
     ];
 
-    fn from_dict(d: &Bound<'_, PyDict>) -> PyResult<Self> {
+    /// Reads and checks the dict's arrays (shapes are checked by the core).
+    pub fn from_dict(d: &Bound<'_, PyDict>) -> PyResult<Self> {
         let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
             d.get_item(k)?
                 .ok_or_else(|| PyValueError::new_err(format!("check: missing key {k:?}")))
@@ -89,7 +90,8 @@ impl CheckArrays {
         })
     }
 
-    fn view(&self) -> CheckData<'_> {
+    /// The arrays as the core takes them.
+    pub fn view(&self) -> CheckData<'_> {
         let v = &self.v;
         CheckData {
             a: &v[0],

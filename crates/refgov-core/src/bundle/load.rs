@@ -5,7 +5,9 @@ use alloc::vec::Vec;
 use nalgebra::{ComplexField, DMatrix, DVector, RowDVector};
 
 use super::{code, parse, tag, BundleError, DesignId, Kind, Precision, Reals, View};
-use crate::command::{CommandData, CommandGovernor, CommandOptions, CommandStatus};
+use crate::command::{
+    CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions, CommandStatus,
+};
 use crate::governor::{AlphaRule, Fallback, Governor, Options, RbarRule, Target};
 use crate::precision::CertifiedRows;
 
@@ -27,9 +29,13 @@ pub const MAX_SPECTRAL_RADIUS: f64 = 1.0 - 1e-9;
 ///   invalid input);
 /// - `status`: converged 0, iteration budget exhausted 1, invalid input 2, line search
 ///   stalled 4 (3 is never used: the command governor has no inadmissible answer);
-/// - `guarantee`: current sample 1 whenever the state is valid (the applied `u` is clamped
-///   into `[-u_lim, u_lim]`; the plan's later limits are penalties, so no all-future claim),
-///   none 2 when the state itself is invalid.
+/// - `guarantee`: the governor's own ([`CommandGuarantee`]): all future 0 when it applies a
+///   certified plan (a bundle with the certification sections: every limit of the design at
+///   every future sample, on the model), current sample 1 when only this sample's limits hold
+///   (always the case without the certification: `u` is clamped into `[-u_lim, u_lim]`, its
+///   only limit), none 2 when not even those can be kept or the input is invalid. One
+///   exception keeps the contract of uncertified bundles: their invalid-input answer with a
+///   usable state (only `r_star` bad) still keeps `|u| <= u_lim`, so it says current sample 1.
 ///
 /// Every field is finite.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -154,12 +160,20 @@ impl AnyGovernor {
                     CommandStatus::Stalled => command_status::STALLED,
                 };
                 let alpha = d.u / g.u_lim();
+                let guarantee = match d.guarantee {
+                    CommandGuarantee::AllFuture => 0,
+                    CommandGuarantee::CurrentSample => 1,
+                    // Uncertified: the invalid-input answer on a usable state keeps |u|, the
+                    // governor's only limit.
+                    CommandGuarantee::None if state_ok && !g.certifies() => 1,
+                    CommandGuarantee::None => 2,
+                };
                 Step {
                     r: d.r,
                     alpha: if alpha.is_finite() { alpha } else { 0.0 },
                     r_opt: if d.r_c.is_finite() { d.r_c } else { d.r },
                     status,
-                    guarantee: if state_ok { 1 } else { 2 },
+                    guarantee,
                 }
             }
         }
@@ -417,6 +431,7 @@ fn build_command(view: &View<'_>) -> Result<CommandGovernor, BundleError> {
         .reals(tag::CMD_REAL)
         .and_then(|s| s.get(0))
         .unwrap_or(f64::NAN);
+    let check = CheckArrays::of(view);
     let data = CommandData {
         h: &h,
         fx: &fx,
@@ -432,5 +447,79 @@ fn build_command(view: &View<'_>) -> Result<CommandGovernor, BundleError> {
         l: &l,
         d,
     };
-    Ok(CommandGovernor::new(data, command_options(view))?)
+    let check = check.as_ref().map(CheckArrays::data);
+    Ok(CommandGovernor::with_check(
+        data,
+        check,
+        command_options(view),
+    )?)
+}
+
+/// The certification sections of a command bundle, decoded (owned while the governor is
+/// built; the governor keeps its own copy).
+struct CheckArrays {
+    reals: [Vec<f64>; 11],
+    block_of: Vec<u32>,
+    tol: f64,
+    terminal_tol: f64,
+}
+
+impl CheckArrays {
+    /// `a, b, cz, dz, ez, lo, hi, th, tg, tm, te`, in [`CheckData`]'s order.
+    const TAGS: [u16; 11] = [
+        tag::CHK_A,
+        tag::CHK_B,
+        tag::CZ,
+        tag::DZ,
+        tag::EZ,
+        tag::LO,
+        tag::HI,
+        tag::TH,
+        tag::TG,
+        tag::TM,
+        tag::TE,
+    ];
+
+    /// `None` for a bundle without the certification.
+    fn of(view: &View<'_>) -> Option<Self> {
+        if !view.has_check() {
+            return None;
+        }
+        let reals = Self::TAGS.map(|t| vec_of(view.reals(t)));
+        let block_of = view
+            .ints(tag::BLOCK_OF)
+            .map(|s| s.iter().map(|k| k as u32).collect())
+            .unwrap_or_default();
+        let real = |i: usize| {
+            view.reals(tag::CHK_REAL)
+                .and_then(|s| s.get(i))
+                .unwrap_or(f64::NAN)
+        };
+        Some(Self {
+            reals,
+            block_of,
+            tol: real(0),
+            terminal_tol: real(1),
+        })
+    }
+
+    fn data(&self) -> CheckData<'_> {
+        let [a, b, cz, dz, ez, lo, hi, th, tg, tm, te] = &self.reals;
+        CheckData {
+            a,
+            b,
+            cz,
+            dz,
+            ez,
+            lo,
+            hi,
+            block_of: &self.block_of,
+            th,
+            tg,
+            tm,
+            te,
+            tol: self.tol,
+            terminal_tol: self.terminal_tol,
+        }
+    }
 }

@@ -40,7 +40,10 @@ pub use load::{
     certified_rows, check, command_options, command_status, load, scalar_options, spectral_radius,
     AnyGovernor, Loaded, Step, StepF32, MAX_SPECTRAL_RADIUS,
 };
-pub use write::{write_command, write_scalar, write_scalar_f32, CommandDesign, ScalarDesign};
+pub use write::{
+    write_command, write_command_certified, write_scalar, write_scalar_f32, CommandDesign,
+    ScalarDesign,
+};
 
 use core::fmt;
 
@@ -322,10 +325,55 @@ pub mod tag {
     pub const CMD_REAL: u16 = 31;
     /// Command: `[max_iter, line_search, shift, deadline_grow, deadline_hold]` (u32).
     pub const CMD_OPTIONS: u16 = 32;
+    /// Command, certification (optional; tags 33 to 45 all or none, see
+    /// [`crate::command::CheckData`]): the model's A (n x n).
+    pub const CHK_A: u16 = 33;
+    /// Certification: the model's B (n).
+    pub const CHK_B: u16 = 34;
+    /// Certification: constrained outputs' state coefficients cz (p x n).
+    pub const CZ: u16 = 35;
+    /// Certification: constrained outputs' reference coefficients dz (p); its count is p.
+    pub const DZ: u16 = 36;
+    /// Certification: constrained outputs' original-reference coefficients ez (p).
+    pub const EZ: u16 = 37;
+    /// Certification: lower limits (p).
+    pub const LO: u16 = 38;
+    /// Certification: upper limits (p).
+    pub const HI: u16 = 39;
+    /// Certification: per horizon sample, the decision variable holding its controller
+    /// output (u32, N: the horizon); each below nz.
+    pub const BLOCK_OF: u16 = 40;
+    /// Certification: terminal rows' state part th (rows_T x n).
+    pub const TH: u16 = 41;
+    /// Certification: terminal rows' reference part tg (rows_T); its count is rows_T.
+    pub const TG: u16 = 42;
+    /// Certification: terminal rows' right-hand side tm (rows_T).
+    pub const TM: u16 = 43;
+    /// Certification: terminal rows' original-reference part te (rows_T).
+    pub const TE: u16 = 44;
+    /// Certification: `[tol, terminal_tol]` (reals), each in [0, 1e-3).
+    pub const CHK_REAL: u16 = 45;
 }
 
+/// The certification sections of a command bundle (all present or none).
+const CHECK_TAGS: [u16; 13] = [
+    tag::CHK_A,
+    tag::CHK_B,
+    tag::CZ,
+    tag::DZ,
+    tag::EZ,
+    tag::LO,
+    tag::HI,
+    tag::BLOCK_OF,
+    tag::TH,
+    tag::TG,
+    tag::TM,
+    tag::TE,
+    tag::CHK_REAL,
+];
+
 /// Highest tag number + 1 (size of the section table a [`View`] keeps).
-const TAGS: usize = 33;
+const TAGS: usize = 46;
 
 /// One section's description: name, element type, which kinds use it and whether required.
 struct Spec {
@@ -343,7 +391,7 @@ enum Use {
     Required,
 }
 
-const SPECS: [Spec; 26] = {
+const SPECS: [Spec; 39] = {
     use Use::{No, Optional as Opt, Required as Req};
     const fn s(tag: u16, name: &'static str, ty: u8, scalar: Use, command: Use) -> Spec {
         Spec {
@@ -381,6 +429,19 @@ const SPECS: [Spec; 26] = {
         s(tag::L, "l", ty::REAL, No, Req),
         s(tag::CMD_REAL, "cmd_real", ty::REAL, No, Req),
         s(tag::CMD_OPTIONS, "cmd_options", ty::U32, No, Req),
+        s(tag::CHK_A, "chk_a", ty::REAL, No, Opt),
+        s(tag::CHK_B, "chk_b", ty::REAL, No, Opt),
+        s(tag::CZ, "cz", ty::REAL, No, Opt),
+        s(tag::DZ, "dz", ty::REAL, No, Opt),
+        s(tag::EZ, "ez", ty::REAL, No, Opt),
+        s(tag::LO, "lo", ty::REAL, No, Opt),
+        s(tag::HI, "hi", ty::REAL, No, Opt),
+        s(tag::BLOCK_OF, "block_of", ty::U32, No, Opt),
+        s(tag::TH, "th", ty::REAL, No, Opt),
+        s(tag::TG, "tg", ty::REAL, No, Opt),
+        s(tag::TM, "tm", ty::REAL, No, Opt),
+        s(tag::TE, "te", ty::REAL, No, Opt),
+        s(tag::CHK_REAL, "chk_real", ty::REAL, No, Opt),
     ]
 };
 
@@ -680,6 +741,21 @@ impl<'a> View<'a> {
         self.reals(tag).and_then(|r| r.get(i)).unwrap_or(f64::NAN)
     }
 
+    /// Command: whether the bundle carries the certification (tags 33 to 45).
+    pub fn has_check(&self) -> bool {
+        self.has(tag::DZ)
+    }
+
+    /// Command: the certification's constrained outputs p (the count of `dz`; 0 without).
+    pub fn check_outputs(&self) -> usize {
+        self.reals(tag::DZ).map_or(0, |r| r.len())
+    }
+
+    /// Command: the certification's terminal rows (the count of `tg`; 0 without).
+    pub fn terminal_rows(&self) -> usize {
+        self.reals(tag::TG).map_or(0, |r| r.len())
+    }
+
     fn int(&self, tag: u16, i: usize) -> i64 {
         self.ints(tag).and_then(|r| r.get(i)).unwrap_or(0)
     }
@@ -957,11 +1033,27 @@ fn expected_count(view: &View<'_>, t: u16) -> usize {
         tag::B0 | tag::BR | tag::MU | tag::STEP_OF | tag::MU_LATE => rows,
         tag::BX => rows * n,
         tag::CMD_REAL => 3,
+        // The certification's own dimensions are the counts of dz (p), tg (rows_T) and
+        // block_of (N); saturating, so a forged count cannot wrap on a 32-bit target.
+        tag::CHK_A => n * n,
+        tag::CHK_B => n,
+        tag::CZ => view.check_outputs().saturating_mul(n),
+        tag::DZ | tag::EZ | tag::LO | tag::HI => view.check_outputs(),
+        tag::BLOCK_OF => view.ints(tag::BLOCK_OF).map_or(0, |s| s.len()),
+        tag::TH => view.terminal_rows().saturating_mul(n),
+        tag::TG | tag::TM | tag::TE => view.terminal_rows(),
+        tag::CHK_REAL => 2,
         _ => 0,
     }
 }
 
 fn validate(view: &View<'_>) -> Result<(), BundleError> {
+    // The certification is all or nothing (before the counts, which depend on dz and tg).
+    if CHECK_TAGS.iter().any(|&t| view.has(t)) {
+        if let Some(&t) = CHECK_TAGS.iter().find(|&&t| !view.has(t)) {
+            return Err(BundleError::Missing(tag_name(t)));
+        }
+    }
     for spec in SPECS.iter() {
         let usage = match view.kind {
             Kind::Scalar => spec.scalar,
@@ -1081,6 +1173,7 @@ fn validate(view: &View<'_>) -> Result<(), BundleError> {
             if view.int(tag::CMD_OPTIONS, 2) as usize > view.nz {
                 return Err(BundleError::Option("shift"));
             }
+            validate_check(view)?;
         }
     }
     if let Some(p) = view.payload(tag::PROVENANCE) {
@@ -1095,6 +1188,45 @@ fn validate(view: &View<'_>) -> Result<(), BundleError> {
                     "a key that is not [a-z0-9_]+ (lowercase)",
                 ));
             }
+        }
+    }
+    Ok(())
+}
+
+/// The certification sections (all or none, checked first by [`validate`]): at least one constrained output (the first is
+/// the controller output) and one horizon sample, `block_of < nz`, `lo <= hi`, tolerances in
+/// [0, 1e-3) (the counts were checked against p, rows_T and N already).
+fn validate_check(view: &View<'_>) -> Result<(), BundleError> {
+    if !view.has_check() {
+        return Ok(());
+    }
+    if view.check_outputs() == 0 {
+        return Err(BundleError::Dimension("dz (no constrained output)"));
+    }
+    let blocks = view
+        .ints(tag::BLOCK_OF)
+        .ok_or(BundleError::Missing("block_of"))?;
+    if blocks.is_empty() {
+        return Err(BundleError::Dimension("block_of (no horizon sample)"));
+    }
+    if blocks.iter().any(|k| k < 0 || k as usize >= view.nz) {
+        return Err(BundleError::Option("block_of (a variable index >= nz)"));
+    }
+    let (lo, hi) = (view.reals(tag::LO), view.reals(tag::HI));
+    if let (Some(lo), Some(hi)) = (lo, hi) {
+        // Written so that NaN fails too (finiteness was checked already).
+        if lo.iter().zip(hi.iter()).any(|(l, h)| !(l <= h)) {
+            return Err(BundleError::Limit("lo/hi (lo must not exceed hi)"));
+        }
+    }
+    for i in 0..2 {
+        let t = view.real(tag::CHK_REAL, i);
+        if !(0.0..1e-3).contains(&t) {
+            return Err(BundleError::Option(if i == 0 {
+                "chk_real tol"
+            } else {
+                "chk_real terminal_tol"
+            }));
         }
     }
     Ok(())

@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::{code, crc32c, id_of, tag, ty, valid_key, BundleError, Kind, Precision};
 use super::{FORMAT_VERSION, HEADER_LEN, MAGIC};
-use crate::command::{CommandData, CommandOptions};
+use crate::command::{CheckData, CommandData, CommandOptions};
 use crate::governor::{AlphaRule, Fallback, Options, RbarRule, Target};
 use crate::precision::{certify_f32, CertifiedRows};
 
@@ -301,10 +301,23 @@ fn write_scalar_rows(
     verified(w.finish()?)
 }
 
-/// Writes a command-governor bundle in `precision`. Validates the result with
-/// [`super::load`] before returning it.
+/// Writes a command-governor bundle in `precision` without the certification (the governor
+/// keeps the current sample's `|u|` limit only). Validates the result with [`super::load`]
+/// before returning it. [`write_command_certified`] writes one that certifies.
 pub fn write_command(
     design: &CommandDesign<'_>,
+    precision: Precision,
+) -> Result<Vec<u8>, BundleError> {
+    write_command_certified(design, None, precision)
+}
+
+/// Writes a command-governor bundle in `precision` with the certification data `check` (the
+/// terminal set, the constrained outputs and their limits: every limit of the design; tags 33
+/// to 45), so the loaded governor is the one `CommandGovernor::with_check` builds. Validates
+/// the result with [`super::load`] before returning it.
+pub fn write_command_certified(
+    design: &CommandDesign<'_>,
+    check: Option<&CheckData<'_>>,
     precision: Precision,
 ) -> Result<Vec<u8>, BundleError> {
     let d = &design.data;
@@ -364,6 +377,32 @@ pub fn write_command(
             o.deadline_hold,
         ],
     )?;
+    if let Some(c) = check {
+        let (p, nt) = (c.dz.len(), c.tg.len());
+        need("chk_a", c.a, n * n)?;
+        need("chk_b", c.b, n)?;
+        need("cz", c.cz, p * n)?;
+        for (name, v) in [("ez", c.ez), ("lo", c.lo), ("hi", c.hi)] {
+            need(name, v, p)?;
+        }
+        need("th", c.th, nt * n)?;
+        for (name, v) in [("tm", c.tm), ("te", c.te)] {
+            need(name, v, nt)?;
+        }
+        w.reals(tag::CHK_A, c.a)?;
+        w.reals(tag::CHK_B, c.b)?;
+        w.reals(tag::CZ, c.cz)?;
+        w.reals(tag::DZ, c.dz)?;
+        w.reals(tag::EZ, c.ez)?;
+        w.reals(tag::LO, c.lo)?;
+        w.reals(tag::HI, c.hi)?;
+        w.u32s(tag::BLOCK_OF, c.block_of)?;
+        w.reals(tag::TH, c.th)?;
+        w.reals(tag::TG, c.tg)?;
+        w.reals(tag::TM, c.tm)?;
+        w.reals(tag::TE, c.te)?;
+        w.reals(tag::CHK_REAL, &[c.tol, c.terminal_tol])?;
+    }
     w.provenance(design.provenance)?;
     verified(w.finish()?)
 }
