@@ -1214,8 +1214,8 @@ fn validate_check(view: &View<'_>) -> Result<(), BundleError> {
     }
     let (lo, hi) = (view.reals(tag::LO), view.reals(tag::HI));
     if let (Some(lo), Some(hi)) = (lo, hi) {
-        // Written so that NaN fails too (finiteness was checked already).
-        if lo.iter().zip(hi.iter()).any(|(l, h)| !(l <= h)) {
+        // Finiteness was checked already, so `>` is the whole test.
+        if lo.iter().zip(hi.iter()).any(|(l, h)| l > h) {
             return Err(BundleError::Limit("lo/hi (lo must not exceed hi)"));
         }
     }
