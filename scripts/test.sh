@@ -10,15 +10,14 @@ python3 -m pip install --quiet -e ".[test]"
 cargo build --quiet -p refgov-core --no-default-features
 cargo fmt --all --check
 cargo clippy --quiet --workspace --all-targets -- -D warnings
-cargo test --workspace
-# The no-allocation proof must hold in release builds too (the optimizer changes the code).
-cargo test --quiet -p refgov-core --release --test no_alloc --test command_no_alloc --test bundle_no_alloc
-cargo test --quiet -p refgov-rt --release --test no_alloc
-# C ABI: the release static library, its no-allocation and status tests in release, and the C
-# test (header as C90/C99, golden vectors of both governors bit for bit, every status, the
-# --emit-c export opened heap-free, all under valgrind). The header check is tests/header.rs.
-cargo test --quiet -p refgov-capi --release --test capi
-cargo test --quiet -p refgov-capi --release --features fuzzing --test fuzz_smoke
+# Every Rust test (unit, integration, the no-allocation proofs, the C ABI's status tests, the
+# fuzz bodies' smoke) in one optimized build with debug assertions and overflow checks on
+# (profile `ci` in Cargo.toml): the no-allocation proofs see optimized code, and one build
+# replaces a debug build plus three release builds of the test binaries.
+cargo test --quiet --workspace --profile ci --features refgov-capi/fuzzing
+# C ABI: the release static library and the C test (header as C90/C99, golden vectors of both
+# governors bit for bit, every status, the --emit-c export opened heap-free, all under
+# valgrind). The header check is crates/refgov-capi/tests/header.rs.
 bash tests/c/run.sh
 # Fuzz smoke (docs/fuzz.md): the cargo-fuzz bodies on stable, no cargo-fuzz, no nightly: every
 # committed corpus file plus a few thousand inputs from a fixed seed (about 3 s once built).
@@ -37,6 +36,8 @@ if ! command -v halrun > /dev/null; then
     echo "test.sh: LinuxCNC (halrun) is not installed: SKIPPING the LinuxCNC tests" \
         "(tests/test_linuxcnc*.py: pid identification in halrun, examples/linuxcnc/run.sh)"
 fi
-python3 -m pytest
+# Two workers (the CI machine has two cores); the LinuxCNC tests share one worker
+# (xdist_group "linuxcnc": one HAL session at a time).
+python3 -m pytest -n 2 --dist loadgroup
 # The abi3 wheel, installed into a fresh venv outside the tree, imports and runs (~8 min here).
 bash scripts/wheel_smoke.sh

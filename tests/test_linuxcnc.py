@@ -36,6 +36,9 @@ from refgov.linuxcnc import (
 )
 from refgov.models import ParameterError
 
+# One HAL session at a time: under pytest-xdist both LinuxCNC files run on one worker.
+pytestmark = pytest.mark.xdist_group("linuxcnc")
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "linuxcnc"
 HAVE_HALRUN = shutil.which("halrun") is not None and shutil.which("halcompile") is not None

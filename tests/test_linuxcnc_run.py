@@ -16,6 +16,9 @@ from pathlib import Path
 
 import pytest
 
+# One HAL session at a time: under pytest-xdist both LinuxCNC files run on one worker.
+pytestmark = pytest.mark.xdist_group("linuxcnc")
+
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "examples" / "linuxcnc" / "run.sh"
 MISSING = [t for t in ("halrun", "halcompile", "cargo", "cc", "make") if shutil.which(t) is None]
