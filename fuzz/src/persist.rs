@@ -89,6 +89,14 @@ fn decode_replay(mut rest: &[u8]) -> Vec<&[u8]> {
     inputs
 }
 
+/// Where a failure's replay input `bytes` of target `name` is written.
+pub fn replay_path(name: &str, bytes: &[u8]) -> std::path::PathBuf {
+    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+    });
+    std::env::temp_dir().join(format!("refgov-replay-{name}-{hash:016x}"))
+}
+
 /// Writes the running slot's log as a replay file when a body panics (then the previous hook
 /// runs: libFuzzer's aborts, the test harness's prints).
 fn install_hook() {
@@ -100,11 +108,7 @@ fn install_hook() {
                 if let Ok(log) = log.try_lock() {
                     let bytes: &[u8] = &log;
                     let count = decode_replay(&bytes[REPLAY_MAGIC.len()..]).len();
-                    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
-                        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
-                    });
-                    let path =
-                        std::env::temp_dir().join(format!("refgov-replay-{name}-{hash:016x}"));
+                    let path = replay_path(name, bytes);
                     match std::fs::write(&path, bytes) {
                         Ok(()) => eprintln!(
                             "{name}: the {} inputs since the session was built, as one replay \
@@ -206,5 +210,27 @@ mod tests {
         assert_eq!(seen.lock().unwrap().last().unwrap(), &[1, 2, 5]);
         let log = lock(&SLOT.log);
         assert_eq!(decode_replay(&log[REPLAY_MAGIC.len()..]), [[1], [2], [5]]);
+    }
+
+    #[test]
+    fn a_failure_writes_the_replay_that_reproduces_it() {
+        // The body fails once the session has seen a 7 after a 3 (a failure no single input
+        // reproduces); the replay file holds the inputs since the session was built.
+        static SLOT: Slot<Vec<u8>> = Slot::new("persist-test");
+        let body = |s: &mut Vec<u8>, d: &[u8]| {
+            s.extend_from_slice(d);
+            assert!(!(s.contains(&3) && d == [7]), "found");
+        };
+        run(&SLOT, &[3], Vec::new, body);
+        run(&SLOT, &[4, 4], Vec::new, body);
+        let failed = std::panic::catch_unwind(|| run(&SLOT, &[7], Vec::new, body));
+        assert!(failed.is_err());
+        let replay = encode_replay(&[vec![3], vec![4, 4], vec![7]]);
+        let path = replay_path("persist-test", &replay);
+        assert_eq!(std::fs::read(&path).unwrap(), replay);
+        std::fs::remove_file(&path).unwrap();
+        // The single input alone passes on a fresh session; the replay fails.
+        run(&SLOT, &[7], Vec::new, body);
+        assert!(std::panic::catch_unwind(|| run(&SLOT, &replay, Vec::new, body)).is_err());
     }
 }
