@@ -1,0 +1,120 @@
+"""Write benches/qp-compare/data/cases.json: the command governor's cases for the solver comparison.
+
+The library comparison (``cargo bench --manifest-path benches/qp-compare/Cargo.toml``,
+docs/beyond.md "The solver against the libraries") reads this file. Per case (SI units):
+
+* ``design``: every argument of the Rust ``CommandGovernor::with_check`` as
+  ``refgov.command.core_governor_kwargs`` builds it (``h``, ``fx``, ..., ``u_lim``, ``shift``
+  and the certification data ``check``), for the design ``refgov reproduce`` runs
+  (``refgov.study.run_study``: ``design_command_governor(cl, limits, admissible=rows)``);
+* ``loop``: the closed loop ``x+ = a x + b r + bw w``, ``y = c x``, ``u = l x + d r`` (with the
+  ``u_{k-1}`` state when the case has a force-rate limit), the plant's state count ``np``;
+* ``w``: the disturbance per sample [N] (100 N during the first 1 ms sample), ``r_star`` = 0,
+  the settling band ``tol`` [m], the sample time ``ts`` [s];
+* ``time_optimal_s``: the bound with the case's limits; ``python``: the settling [s] of
+  ``command`` (60 iterations) and ``command_rt`` (``RT_MAX_ITER``) from ``refgov reproduce``'s
+  own run and their applied references ``python.r``, which the benchmark's own-solver closed
+  loop must reproduce.
+
+Cases: ``paper`` (|u| <= 6 N) and ``rate`` (|u| <= 6 N and |u_k - u_{k-1}| <= 2 N per sample).
+
+Usage: ``python benches/python/export_qp_compare.py [--out FILE] [--cases paper,rate]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from refgov import command, study
+from refgov.constraints import Constraints
+
+ROOT = Path(__file__).resolve().parents[2]
+OUT = ROOT / "benches" / "qp-compare" / "data" / "cases.json"
+CASES: dict[str, dict[str, Any]] = {"paper": {}, "rate": {"du_max": 2.0}}
+
+
+def _jsonable(v: Any) -> Any:
+    """numpy arrays and scalars as lists and numbers; infinities as the strings "inf"/"-inf"."""
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, (np.floating, float)):
+        f = float(v)
+        return f if np.isfinite(f) else ("inf" if f > 0 else "-inf" if f < 0 else "nan")
+    if isinstance(v, (np.integer, np.bool_)):
+        return v.item()
+    return v
+
+
+def case_data(name: str, **limits: Any) -> dict[str, Any]:
+    """One case: the study's design, its loop and disturbance, the bound, Python's settling."""
+    params = study.StudyParams(**limits).validate()
+    st = study.run_study(params, variants=False)
+    cl = st.loop
+    cons = st.constraints
+    paper_limits = cons == Constraints(u_lim=params.u_lim)
+    design = command.design_command_governor(
+        cl, params.u_lim if paper_limits else cons, admissible=st.rows
+    )
+    kw = command.core_governor_kwargs(design, max_iter=60)
+    for k in ("max_iter", "r0"):
+        kw.pop(k, None)
+    keys = ("command", "command_rt")
+    py: dict[str, Any] = {k: st.methods[k].metrics.settling_s for k in keys}
+    py["r"] = {k: np.asarray(st.methods[k].trace["r"]) for k in keys}
+    return {
+        "name": name,
+        "limits": cons.describe(),
+        "design": kw,
+        "rt_max_iter": command.RT_MAX_ITER,
+        "loop": {
+            "a": cl.a,
+            "b": np.ravel(cl.b),
+            "bw": np.ravel(cl.bw),
+            "c": np.ravel(cl.c),
+            "l": np.ravel(cl.l),
+            "d": float(cl.d),
+            "np": int(cl.plant.n),
+        },
+        "w": st.w,
+        "r_star": 0.0,
+        "tol": float(params.tol),
+        "ts": float(params.ts),
+        "time_optimal_s": st.time_optimal_s,
+        "python": py,
+    }
+
+
+def main() -> None:
+    """Build the cases and write the JSON file."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--cases", default=",".join(CASES))
+    args = ap.parse_args()
+    names = [c for c in args.cases.split(",") if c]
+    data = {
+        "description": "command governor cases for the solver comparison (issue 11)",
+        "source": "refgov.study.run_study + refgov.command.core_governor_kwargs",
+        "cases": [_jsonable(case_data(n, **CASES[n])) for n in names],
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(data, separators=(",", ":")) + "\n")
+    for c in data["cases"]:
+        d = c["design"]
+        print(
+            f"{c['name']}: {c['limits']}, nz {len(d['fr'])}, {len(d['b0'])} rows, "
+            f"bound {c['time_optimal_s']} s, python settling {c['python']}"
+        )
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,466 @@
+//! The command governor's solver against clarabel, OSQP and DAQP, in one run (issue 11).
+//!
+//! ```text
+//! cargo bench --manifest-path benches/qp-compare/Cargo.toml --bench qp_compare -- \
+//!     [--json FILE] [--cycles N] [--own-cycles N] [--cases paper,rate] [--quick]
+//! ```
+//!
+//! For each case of `data/cases.json` (the governor `refgov reproduce` runs, its loop and the
+//! 100 N impulse) every solver is the governor's solver in its own closed loop: each sample
+//! `CommandGovernor::problem` forms the problem, the solver solves it, and
+//! `CommandGovernor::step_with_plan` certifies and chooses the applied plan exactly as `step`
+//! does (the own solver runs `step` itself, which is the same by the core's invariant). The
+//! loop is replayed `--cycles` times (own solver: `--own-cycles`), each cycle from a fresh
+//! governor state and a freshly set-up library (set up untimed on the cycle's first problem, as
+//! a real controller would before it starts), so every cycle sees the same problems.
+//!
+//! Per sample the run keeps the smallest time over the cycles (the sample's cost without the
+//! machine's noise), then reports the median and the largest of those over the trajectory
+//! (`step_*`: the whole governor step, problem and certification included; `solve_*`: the
+//! library call alone), and the largest raw time of any cycle (`step_raw_max_ns`). Iterations,
+//! the applied trajectory, settling (sample resolution, `refgov_rt::report::settling`) and
+//! the guarantee counts come from the first cycle.
+//!
+//! Agreement: every problem a run saw is solved again by clarabel at 1e-10 tolerances (the
+//! reference); the run's answer is compared by objective (`(phi - phi_ref) / max(1, |phi_ref|)`,
+//! the hinge objective of the problem itself) and by `max |z - z_ref|` (N for the force
+//! blocks, m for the terminal reference), on every sample.
+//!
+//! The machine's floor in the same run: the cost of an empty timed region (`timer_ns`) and of
+//! forming the problem alone (`problem_ns`, the work any solver starts from).
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use refgov_core::command::{CommandGovernor, CommandGuarantee};
+use refgov_qp_compare::cases::{self, Case};
+use refgov_qp_compare::qp::{self, Qp};
+use refgov_qp_compare::solvers::{clarabel_settings, Clarabel, QpSolver};
+use serde_json::{json, Value};
+
+struct Args {
+    json: Option<String>,
+    cycles: usize,
+    own_cycles: usize,
+    cases: Option<Vec<String>>,
+}
+
+fn parse_args() -> Args {
+    let mut a = Args {
+        json: None,
+        cycles: 20,
+        own_cycles: 200,
+        cases: None,
+    };
+    let mut it = std::env::args().skip(1);
+    let num = |v: Option<String>, flag: &str| -> usize {
+        v.and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("{flag} needs a positive integer"))
+    };
+    while let Some(arg) = it.next() {
+        match arg.as_str() {
+            "--json" => a.json = Some(it.next().expect("--json needs a file")),
+            "--cycles" => a.cycles = num(it.next(), "--cycles").max(1),
+            "--own-cycles" => a.own_cycles = num(it.next(), "--own-cycles").max(1),
+            "--cases" => {
+                a.cases = Some(
+                    it.next()
+                        .expect("--cases needs names")
+                        .split(',')
+                        .map(String::from)
+                        .collect(),
+                )
+            }
+            "--quick" => {
+                a.cycles = 2;
+                a.own_cycles = 5;
+            }
+            // cargo bench passes --bench.
+            _ => {}
+        }
+    }
+    a
+}
+
+/// A solver configuration of the comparison.
+#[derive(Clone, Copy)]
+enum Config {
+    /// The own solver with this many Newton iterations (`step`).
+    Own(u32),
+    /// clarabel at its defaults.
+    Clarabel,
+    /// OSQP at its defaults (1e-3) or at 1e-6 with polishing.
+    #[cfg(feature = "osqp")]
+    Osqp(bool),
+    /// DAQP at its defaults.
+    #[cfg(feature = "daqp")]
+    Daqp,
+}
+
+impl Config {
+    fn name(self, case: &Case) -> String {
+        match self {
+            Config::Own(it) if it == case.rt_max_iter => format!("own_rt ({it} iterations)"),
+            Config::Own(it) => format!("own ({it} iterations)"),
+            Config::Clarabel => "clarabel".into(),
+            #[cfg(feature = "osqp")]
+            Config::Osqp(false) => "osqp".into(),
+            #[cfg(feature = "osqp")]
+            Config::Osqp(true) => "osqp_1e-6".into(),
+            #[cfg(feature = "daqp")]
+            Config::Daqp => "daqp".into(),
+        }
+    }
+
+    fn key(self, case: &Case) -> String {
+        match self {
+            Config::Own(it) if it == case.rt_max_iter => "own_rt".into(),
+            Config::Own(_) => "own_full".into(),
+            _ => self.name(case),
+        }
+    }
+
+    fn solver(self, case: &Case) -> Option<Box<dyn QpSolver>> {
+        match self {
+            Config::Own(_) => None,
+            Config::Clarabel => Some(Box::new(Clarabel::new(
+                &self.name(case),
+                clarabel_settings(None),
+            ))),
+            #[cfg(feature = "osqp")]
+            Config::Osqp(tight) => Some(Box::new(refgov_qp_compare::solvers::Osqp::new(
+                &self.name(case),
+                refgov_qp_compare::solvers::osqp_settings(tight.then_some(1e-6)),
+            ))),
+            #[cfg(feature = "daqp")]
+            Config::Daqp => Some(Box::new(refgov_qp_compare::solvers::Daqp::new(
+                &self.name(case),
+            ))),
+        }
+    }
+}
+
+/// One closed-loop run's record.
+struct Run {
+    /// Per sample, the smallest step time over the cycles [ns].
+    step_ns: Vec<u64>,
+    /// Per sample, the smallest library-call time over the cycles [ns] (own: empty).
+    solve_ns: Vec<u64>,
+    /// Per sample, the smallest `problem` + `step_with_plan` time [ns] (own: empty).
+    overhead_ns: Vec<u64>,
+    step_raw_max_ns: u64,
+    iterations: Vec<u32>,
+    unsolved: usize,
+    r: Vec<f64>,
+    u: Vec<f64>,
+    y: Vec<f64>,
+    guarantee: [usize; 3],
+    shifted: usize,
+    problems: Vec<Qp>,
+    answers: Vec<Vec<f64>>,
+    rebuilds: u32,
+}
+
+fn elapsed(t: Instant) -> u64 {
+    t.elapsed().as_nanos() as u64
+}
+
+/// Runs the case's closed loop `cycles` times with `config` as the governor's solver.
+fn closed_loop(case: &Case, config: Config, max_iter: u32, cycles: usize) -> Run {
+    let lp = &case.lp;
+    let (n, steps) = (lp.n, case.w.len());
+    let mut gov: CommandGovernor = case.governor(max_iter);
+    let mut run = Run {
+        step_ns: vec![u64::MAX; steps],
+        solve_ns: Vec::new(),
+        overhead_ns: Vec::new(),
+        step_raw_max_ns: 0,
+        iterations: vec![0; steps],
+        unsolved: 0,
+        r: vec![0.0; steps],
+        u: vec![0.0; steps],
+        y: vec![0.0; steps],
+        guarantee: [0; 3],
+        shifted: 0,
+        problems: Vec::with_capacity(steps),
+        answers: Vec::with_capacity(steps),
+        rebuilds: 0,
+    };
+    let own = matches!(config, Config::Own(_));
+    if !own {
+        run.solve_ns = vec![u64::MAX; steps];
+        run.overhead_ns = vec![u64::MAX; steps];
+    }
+    let mut x = vec![0.0; n];
+    let mut tmp = vec![0.0; n];
+    let mut z = vec![0.0; gov.nz()];
+    for cycle in 0..cycles {
+        let first = cycle == 0;
+        gov.reset(0.0).expect("r0 = 0 is valid");
+        x.iter_mut().for_each(|v| *v = 0.0);
+        let mut solver = config.solver(case);
+        if let Some(s) = solver.as_mut() {
+            // Set up (untimed) on the first problem, as a controller would before it starts.
+            let p = gov.problem(&x, case.r_star).expect("valid state");
+            s.prepare(&p);
+        }
+        for k in 0..steps {
+            let decision;
+            if let Some(s) = solver.as_mut() {
+                let t0 = Instant::now();
+                let p = gov.problem(&x, case.r_star).expect("valid state");
+                let t_problem = elapsed(t0);
+                if first {
+                    run.problems.push(Qp::from_problem(&p));
+                }
+                let t1 = Instant::now();
+                let out = s.solve(&p, &mut z);
+                let t_solve = elapsed(t1);
+                let t2 = Instant::now();
+                decision = gov.step_with_plan(&x, case.r_star, &z, out.iterations);
+                let t_plan = elapsed(t2);
+                let total = t_problem + t_solve + t_plan;
+                run.step_ns[k] = run.step_ns[k].min(total);
+                run.solve_ns[k] = run.solve_ns[k].min(t_solve);
+                run.overhead_ns[k] = run.overhead_ns[k].min(t_problem + t_plan);
+                run.step_raw_max_ns = run.step_raw_max_ns.max(total);
+                if first {
+                    run.unsolved += usize::from(!out.solved);
+                    run.answers.push(z.clone());
+                }
+            } else {
+                if first {
+                    let p = gov.problem(&x, case.r_star).expect("valid state");
+                    run.problems.push(Qp::from_problem(&p));
+                }
+                let t0 = Instant::now();
+                decision = black_box(gov.step(black_box(&x), case.r_star));
+                let t = elapsed(t0);
+                run.step_ns[k] = run.step_ns[k].min(t);
+                run.step_raw_max_ns = run.step_raw_max_ns.max(t);
+                if first {
+                    run.answers.push(gov.plan().to_vec());
+                }
+            }
+            if first {
+                run.iterations[k] = decision.iterations;
+                run.r[k] = decision.r;
+                run.u[k] = lp.u(&x, decision.r);
+                run.y[k] = lp.y(&x);
+                run.guarantee[decision.guarantee as usize] += 1;
+                run.shifted += usize::from(decision.shifted);
+            }
+            lp.advance(&mut x, decision.r, case.w[k], &mut tmp);
+        }
+        if let Some(s) = solver.as_ref() {
+            run.rebuilds = run.rebuilds.max(s.rebuilds());
+        }
+    }
+    run
+}
+
+fn median_u64(v: &[u64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_unstable();
+    let m = s.len() / 2;
+    if s.len() % 2 == 1 {
+        s[m] as f64
+    } else {
+        0.5 * (s[m - 1] + s[m]) as f64
+    }
+}
+
+fn argmax(v: &[u64]) -> usize {
+    v.iter()
+        .enumerate()
+        .max_by_key(|(_, t)| **t)
+        .map_or(0, |(i, _)| i)
+}
+
+/// Objective gaps and answer distances of `run` against the reference.
+fn agreement(run: &Run, reference: &[(Vec<f64>, f64)]) -> Value {
+    let mut gaps = Vec::with_capacity(run.problems.len());
+    let mut dz_max: f64 = 0.0;
+    let mut dz_u_max: f64 = 0.0;
+    let mut hard_viol: f64 = 0.0;
+    for ((p, z), (z_ref, phi_ref)) in run.problems.iter().zip(&run.answers).zip(reference) {
+        let view = p.view();
+        let phi = qp::objective(&view, z);
+        gaps.push((phi - phi_ref) / phi_ref.abs().max(1.0));
+        let nz = p.nz;
+        for j in 0..nz {
+            let d = (z[j] - z_ref[j]).abs();
+            dz_max = dz_max.max(d);
+            if j + 1 < nz {
+                dz_u_max = dz_u_max.max(d);
+            }
+        }
+        let v = qp::violation(&view, z);
+        hard_viol = hard_viol.max(v.hard).max(v.bounds);
+    }
+    let mut sorted = gaps.clone();
+    sorted.sort_by(f64::total_cmp);
+    let med = sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN);
+    let max = sorted.last().copied().unwrap_or(f64::NAN);
+    json!({
+        "objective_gap_median": med,
+        "objective_gap_max": max,
+        "max_abs_dz": dz_max,
+        "max_abs_dz_force_n": dz_u_max,
+        "max_hard_violation": hard_viol,
+    })
+}
+
+/// The tight reference for each problem of `run`.
+fn reference(problems: &[Qp]) -> (Vec<(Vec<f64>, f64)>, usize) {
+    let mut unsolved = 0;
+    let out = problems
+        .iter()
+        .map(|p| {
+            // A fresh solver per problem: the reference must not depend on the order.
+            let mut s = Clarabel::new("reference", clarabel_settings(Some(1e-10)));
+            let view = p.view();
+            let mut z = vec![0.0; p.nz];
+            let o = s.solve(&view, &mut z);
+            unsolved += usize::from(!o.solved);
+            let phi = qp::objective(&view, &z);
+            (z, phi)
+        })
+        .collect();
+    (out, unsolved)
+}
+
+fn timer_floor() -> u64 {
+    let mut best = u64::MAX;
+    for _ in 0..10_000 {
+        let t = Instant::now();
+        best = best.min(elapsed(black_box(t)));
+    }
+    best
+}
+
+fn main() {
+    let args = parse_args();
+    let mut all = cases::load(cases::CASES_JSON).unwrap_or_else(|e| panic!("{e}"));
+    if let Some(names) = &args.cases {
+        all.retain(|c| names.contains(&c.name));
+    }
+    let timer_ns = timer_floor();
+    let mut report_cases = Vec::new();
+    for case in &all {
+        let mut configs = vec![Config::Own(case.rt_max_iter), Config::Own(60)];
+        configs.push(Config::Clarabel);
+        #[cfg(feature = "osqp")]
+        configs.extend([Config::Osqp(false), Config::Osqp(true)]);
+        #[cfg(feature = "daqp")]
+        configs.push(Config::Daqp);
+        let mut results = Vec::new();
+        let mut problem_ns = Vec::new();
+        println!(
+            "case {} ({}): bound {:?} s, python settling command {:?} s, command_rt {:?} s",
+            case.name, case.limits, case.time_optimal_s, case.python_settling[0],
+            case.python_settling[1]
+        );
+        for &config in &configs {
+            let (max_iter, cycles) = match config {
+                Config::Own(it) => (it, args.own_cycles),
+                _ => (60, args.cycles),
+            };
+            let t = Instant::now();
+            let run = closed_loop(case, config, max_iter, cycles);
+            let wall = t.elapsed().as_secs_f64();
+            let settling = refgov_rt::report::settling(&run.y, case.ts, case.tol, case.r_star);
+            let (refs, ref_unsolved) = reference(&run.problems);
+            let agree = agreement(&run, &refs);
+            if !run.overhead_ns.is_empty() {
+                problem_ns.extend_from_slice(&run.overhead_ns);
+            }
+            let worst = argmax(&run.step_ns);
+            let mut it_sorted = run.iterations.clone();
+            it_sorted.sort_unstable();
+            let max_abs_u = run.u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let name = config.name(case);
+            println!(
+                "  {name:<24} step median {:>9.0} ns, worst {:>9} ns (sample {worst}), \
+                 iterations median {} max {}, settling {:?} s, max|u| {:.4} N, unsolved {}, \
+                 objective gap max {:.2e}, max|dz| {:.2e}  [{wall:.1} s]",
+                median_u64(&run.step_ns),
+                run.step_ns[worst],
+                it_sorted[it_sorted.len() / 2],
+                it_sorted.last().unwrap_or(&0),
+                settling,
+                max_abs_u,
+                run.unsolved,
+                agree["objective_gap_max"].as_f64().unwrap_or(f64::NAN),
+                agree["max_abs_dz"].as_f64().unwrap_or(f64::NAN),
+            );
+            let py_check = match config {
+                Config::Own(it) => {
+                    let py = if it == case.rt_max_iter { "command_rt" } else { "command" };
+                    case.python_r(py).map(|r| {
+                        r.iter()
+                            .zip(&run.r)
+                            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+                    })
+                }
+                _ => None,
+            };
+            results.push(json!({
+                "key": config.key(case),
+                "solver": name,
+                "max_iter": matches!(config, Config::Own(_)).then_some(max_iter),
+                "cycles": cycles,
+                "step_median_ns": median_u64(&run.step_ns),
+                "step_worst_ns": run.step_ns[worst],
+                "step_worst_sample": worst,
+                "step_raw_max_ns": run.step_raw_max_ns,
+                "solve_median_ns": median_u64(&run.solve_ns),
+                "solve_worst_ns": run.solve_ns.iter().max(),
+                "overhead_median_ns": median_u64(&run.overhead_ns),
+                "iterations_median": it_sorted[it_sorted.len() / 2],
+                "iterations_max": it_sorted.last(),
+                "unsolved_samples": run.unsolved,
+                "rebuilds": run.rebuilds,
+                "settling_samples_s": settling,
+                "ratio_to_bound": match (settling, case.time_optimal_s) {
+                    (Some(s), Some(b)) if b > 0.0 => Some(s / b),
+                    _ => None,
+                },
+                "max_abs_u": max_abs_u,
+                "guarantee_all_future": run.guarantee[CommandGuarantee::AllFuture as usize],
+                "guarantee_current_sample": run.guarantee[CommandGuarantee::CurrentSample as usize],
+                "guarantee_none": run.guarantee[CommandGuarantee::None as usize],
+                "shifted_samples": run.shifted,
+                "agreement": agree,
+                "reference_unsolved": ref_unsolved,
+                "python_max_abs_dr": py_check,
+                "wall_s": wall,
+            }));
+        }
+        report_cases.push(json!({
+            "case": case.name,
+            "limits": case.limits,
+            "samples": case.w.len(),
+            "time_optimal_s": case.time_optimal_s,
+            "python_settling_s": {"command": case.python_settling[0], "command_rt": case.python_settling[1]},
+            "problem_and_plan_median_ns": median_u64(&problem_ns),
+            "results": results,
+        }));
+    }
+    let report = json!({
+        "benchmark": "qp_compare",
+        "command": "cargo bench --manifest-path benches/qp-compare/Cargo.toml --bench qp_compare",
+        "timer_ns": timer_ns,
+        "cycles": args.cycles,
+        "own_cycles": args.own_cycles,
+        "cases": report_cases,
+    });
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report).expect("json") + "\n")
+            .unwrap_or_else(|e| panic!("{path}: {e}"));
+        println!("wrote {path}");
+    }
+}

@@ -1,0 +1,279 @@
+//! The exported cases (`data/cases.json`, `benches/python/export_qp_compare.py`): each one
+//! the command governor `refgov reproduce` runs (matrices and certification data), its closed
+//! loop and disturbance, the bound, and Python's own settling to check the replay against.
+
+use refgov_core::command::{CheckData, CommandData, CommandGovernor, CommandOptions};
+use serde_json::Value;
+
+/// The cases file next to the package.
+pub const CASES_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/cases.json");
+
+/// The closed loop `x+ = a x + b r + bw w`, `y = c x`, `u = l x + d r`.
+#[derive(Debug, Clone)]
+pub struct Loop {
+    /// States.
+    pub n: usize,
+    /// Plant states (the first ones).
+    pub np: usize,
+    /// n x n, row-major.
+    pub a: Vec<f64>,
+    /// n.
+    pub b: Vec<f64>,
+    /// n.
+    pub bw: Vec<f64>,
+    /// n.
+    pub c: Vec<f64>,
+    /// n.
+    pub l: Vec<f64>,
+    /// Feedthrough.
+    pub d: f64,
+}
+
+impl Loop {
+    /// One sample: `x <- a x + b r + bw w`.
+    pub fn advance(&self, x: &mut [f64], r: f64, w: f64, tmp: &mut [f64]) {
+        let n = self.n;
+        for i in 0..n {
+            let row = &self.a[i * n..(i + 1) * n];
+            tmp[i] = row.iter().zip(x.iter()).map(|(p, q)| p * q).sum::<f64>()
+                + self.b[i] * r
+                + self.bw[i] * w;
+        }
+        x.copy_from_slice(&tmp[..n]);
+    }
+
+    /// `y = c x`.
+    pub fn y(&self, x: &[f64]) -> f64 {
+        self.c.iter().zip(x).map(|(p, q)| p * q).sum()
+    }
+
+    /// `u = l x + d r`.
+    pub fn u(&self, x: &[f64], r: f64) -> f64 {
+        self.l.iter().zip(x).map(|(p, q)| p * q).sum::<f64>() + self.d * r
+    }
+}
+
+/// The certification data, owned.
+#[derive(Debug, Clone)]
+pub struct Check {
+    /// a, b, cz, dz, ez, lo, hi, th, tg, tm, te (as `CheckData` names them).
+    pub v: [Vec<f64>; 11],
+    /// Per horizon sample, the variable holding its output.
+    pub block_of: Vec<u32>,
+    /// Row tolerance.
+    pub tol: f64,
+    /// Terminal-row tolerance.
+    pub terminal_tol: f64,
+}
+
+/// One case.
+#[derive(Debug, Clone)]
+pub struct Case {
+    /// "paper", "rate".
+    pub name: String,
+    /// The limits, as `refgov` describes them.
+    pub limits: String,
+    /// CommandData's arrays: h, fx, fr, a, b0, bx, br, mu, mu_late, l.
+    pub data: [Vec<f64>; 10],
+    /// Band rows' predicted sample (or empty).
+    pub step_of: Vec<i64>,
+    /// Feedthrough.
+    pub d: f64,
+    /// Controller output limit [N].
+    pub u_lim: f64,
+    /// Warm-start shift.
+    pub shift: usize,
+    /// Certification data (None: the design has none).
+    pub check: Option<Check>,
+    /// The real-time budget (`refgov.command.RT_MAX_ITER`).
+    pub rt_max_iter: u32,
+    /// The loop.
+    pub lp: Loop,
+    /// Disturbance per sample [N].
+    pub w: Vec<f64>,
+    /// Original reference [m].
+    pub r_star: f64,
+    /// Settling band [m].
+    pub tol: f64,
+    /// Sample time [s].
+    pub ts: f64,
+    /// The time-optimal bound with the case's limits [s].
+    pub time_optimal_s: Option<f64>,
+    /// Python's settling (refgov reproduce) for `command` and `command_rt` [s].
+    pub python_settling: [Option<f64>; 2],
+    /// Python's applied references for `command` and `command_rt` [m].
+    pub python_r: [Vec<f64>; 2],
+}
+
+fn num(v: &Value) -> Result<f64, String> {
+    match v {
+        Value::Number(n) => n.as_f64().ok_or_else(|| "bad number".into()),
+        Value::String(s) if s == "inf" => Ok(f64::INFINITY),
+        Value::String(s) if s == "-inf" => Ok(f64::NEG_INFINITY),
+        other => Err(format!("not a number: {other}")),
+    }
+}
+
+/// A number, or the flattened (row-major) numbers of nested arrays.
+fn flat(v: &Value, out: &mut Vec<f64>) -> Result<(), String> {
+    match v {
+        Value::Array(items) => items.iter().try_for_each(|x| flat(x, out)),
+        other => {
+            out.push(num(other)?);
+            Ok(())
+        }
+    }
+}
+
+fn get<'a>(v: &'a Value, k: &str) -> Result<&'a Value, String> {
+    v.get(k).ok_or_else(|| format!("missing key {k:?}"))
+}
+
+fn vec_of(v: &Value, k: &str) -> Result<Vec<f64>, String> {
+    let mut out = Vec::new();
+    let x = get(v, k)?;
+    if !x.is_null() {
+        flat(x, &mut out).map_err(|e| format!("{k}: {e}"))?;
+    }
+    Ok(out)
+}
+
+fn opt_num(v: &Value) -> Option<f64> {
+    num(v).ok()
+}
+
+impl Case {
+    fn parse(c: &Value) -> Result<Self, String> {
+        let d = get(c, "design")?;
+        let keys = [
+            "h", "fx", "fr", "a", "b0", "bx", "br", "mu", "mu_late", "l_row",
+        ];
+        let mut data: [Vec<f64>; 10] = Default::default();
+        for (slot, k) in data.iter_mut().zip(keys) {
+            *slot = vec_of(d, k)?;
+        }
+        let step_of = vec_of(d, "step_of")?.iter().map(|&v| v as i64).collect();
+        let check = match d.get("check") {
+            None | Some(Value::Null) => None,
+            Some(ch) => {
+                let ks = [
+                    "a", "b", "cz", "dz", "ez", "lo", "hi", "th", "tg", "tm", "te",
+                ];
+                let mut v: [Vec<f64>; 11] = Default::default();
+                for (slot, k) in v.iter_mut().zip(ks) {
+                    *slot = vec_of(ch, k).map_err(|e| format!("check: {e}"))?;
+                }
+                Some(Check {
+                    v,
+                    block_of: vec_of(ch, "block_of")?.iter().map(|&b| b as u32).collect(),
+                    tol: num(get(ch, "tol")?)?,
+                    terminal_tol: num(get(ch, "terminal_tol")?)?,
+                })
+            }
+        };
+        let lp = get(c, "loop")?;
+        let la = vec_of(lp, "a")?;
+        let n = vec_of(lp, "b")?.len();
+        let py = get(c, "python")?;
+        Ok(Self {
+            name: get(c, "name")?.as_str().unwrap_or("?").into(),
+            limits: get(c, "limits")?.as_str().unwrap_or("").into(),
+            data,
+            step_of,
+            d: num(get(d, "d")?)?,
+            u_lim: num(get(d, "u_lim")?)?,
+            shift: num(get(d, "shift")?)? as usize,
+            check,
+            rt_max_iter: num(get(c, "rt_max_iter")?)? as u32,
+            lp: Loop {
+                n,
+                np: num(get(lp, "np")?)? as usize,
+                a: la,
+                b: vec_of(lp, "b")?,
+                bw: vec_of(lp, "bw")?,
+                c: vec_of(lp, "c")?,
+                l: vec_of(lp, "l")?,
+                d: num(get(lp, "d")?)?,
+            },
+            w: vec_of(c, "w")?,
+            r_star: num(get(c, "r_star")?)?,
+            tol: num(get(c, "tol")?)?,
+            ts: num(get(c, "ts")?)?,
+            time_optimal_s: opt_num(get(c, "time_optimal_s")?),
+            python_settling: [
+                opt_num(get(py, "command")?),
+                opt_num(get(py, "command_rt")?),
+            ],
+            python_r: match py.get("r") {
+                Some(r) => [vec_of(r, "command")?, vec_of(r, "command_rt")?],
+                None => Default::default(),
+            },
+        })
+    }
+
+    /// Python's applied references of `"command"` or `"command_rt"`, if exported.
+    pub fn python_r(&self, method: &str) -> Option<&[f64]> {
+        let r = match method {
+            "command" => &self.python_r[0],
+            "command_rt" => &self.python_r[1],
+            _ => return None,
+        };
+        (!r.is_empty()).then_some(&r[..])
+    }
+
+    /// The governor `refgov.command.core_governor(design, max_iter)` builds.
+    pub fn governor(&self, max_iter: u32) -> CommandGovernor {
+        let v = &self.data;
+        let data = CommandData {
+            h: &v[0],
+            fx: &v[1],
+            fr: &v[2],
+            a: &v[3],
+            b0: &v[4],
+            bx: &v[5],
+            br: &v[6],
+            mu: &v[7],
+            step_of: &self.step_of,
+            mu_late: &v[8],
+            u_lim: self.u_lim,
+            l: &v[9],
+            d: self.d,
+        };
+        let check = self.check.as_ref().map(|c| CheckData {
+            a: &c.v[0],
+            b: &c.v[1],
+            cz: &c.v[2],
+            dz: &c.v[3],
+            ez: &c.v[4],
+            lo: &c.v[5],
+            hi: &c.v[6],
+            block_of: &c.block_of,
+            th: &c.v[7],
+            tg: &c.v[8],
+            tm: &c.v[9],
+            te: &c.v[10],
+            tol: c.tol,
+            terminal_tol: c.terminal_tol,
+        });
+        let options = CommandOptions {
+            max_iter,
+            shift: self.shift,
+            ..Default::default()
+        };
+        CommandGovernor::with_check(data, check, options).expect("exported design is valid")
+    }
+}
+
+/// Reads every case of `path`.
+pub fn load(path: &str) -> Result<Vec<Case>, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("{path}: {e} (run benches/python/export_qp_compare.py)"))?;
+    let doc: Value = serde_json::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
+    let Some(Value::Array(cases)) = doc.get("cases") else {
+        return Err(format!("{path}: no cases"));
+    };
+    cases
+        .iter()
+        .map(|c| Case::parse(c).map_err(|e| format!("{path}: {e}")))
+        .collect()
+}

@@ -1,0 +1,149 @@
+//! The own solver checked against a library: on problems of the governed impulse response
+//! (the hardest samples right after the impulse, then the approach and the settled end), the
+//! own solver's answer at the full budget must be the optimum clarabel finds at tight
+//! tolerances (and DAQP's, when built), and the slack form must be the hinge problem itself.
+//!
+//! Cheap (a few hundred governor steps and a dozen library solves per case): part of
+//! `scripts/test.sh`.
+
+use refgov_qp_compare::cases::{self, Case};
+use refgov_qp_compare::qp::{self, Qp, SlackForm};
+use refgov_qp_compare::solvers::{clarabel_settings, Clarabel, QpSolver};
+
+/// The samples checked: right after the impulse (the hardest: every limit active), during the
+/// approach, and at rest.
+const SAMPLES: [usize; 10] = [0, 1, 2, 3, 5, 8, 13, 30, 80, 300];
+
+/// Runs the case's governed impulse response with the own solver at `max_iter` and returns
+/// each checked sample's problem and the own answer.
+fn own_samples(case: &Case, max_iter: u32) -> Vec<(usize, Qp, Vec<f64>)> {
+    let lp = &case.lp;
+    let mut gov = case.governor(max_iter);
+    let mut x = vec![0.0; lp.n];
+    let mut tmp = vec![0.0; lp.n];
+    let last = *SAMPLES.iter().max().expect("samples");
+    let mut out = Vec::new();
+    for k in 0..=last.min(case.w.len() - 1) {
+        let p = Qp::from_problem(&gov.problem(&x, case.r_star).expect("valid state"));
+        let d = gov.step(&x, case.r_star);
+        if SAMPLES.contains(&k) {
+            out.push((k, p, gov.plan().to_vec()));
+        }
+        lp.advance(&mut x, d.r, case.w[k], &mut tmp);
+    }
+    out
+}
+
+fn load() -> Vec<Case> {
+    cases::load(cases::CASES_JSON).expect("data/cases.json")
+}
+
+#[test]
+fn own_solver_matches_clarabel_at_the_hardest_samples() {
+    for case in load() {
+        for (k, p, z_own) in own_samples(&case, 60) {
+            let view = p.view();
+            let mut z_ref = vec![0.0; p.nz];
+            let mut lib = Clarabel::new("reference", clarabel_settings(Some(1e-10)));
+            let o = lib.solve(&view, &mut z_ref);
+            assert!(o.solved, "{} sample {k}: clarabel did not solve", case.name);
+            let (phi_own, phi_ref) = (qp::objective(&view, &z_own), qp::objective(&view, &z_ref));
+            let scale = phi_ref.abs().max(1.0);
+            // The own answer is no worse than the library's optimum (to 1e-7 of the objective)
+            // and the library's is no worse than the own one: the same minimum.
+            assert!(
+                (phi_own - phi_ref).abs() <= 1e-7 * scale,
+                "{} sample {k}: own objective {phi_own} vs clarabel {phi_ref}",
+                case.name
+            );
+            let v = qp::violation(&view, &z_own);
+            assert!(
+                v.hard <= 1e-9 && v.bounds <= 1e-9,
+                "{} sample {k}: own answer violates a hard row by {} or a bound by {}",
+                case.name,
+                v.hard,
+                v.bounds
+            );
+            // The objective is strictly convex (H positive definite): equal minima mean equal
+            // minimizers, up to the conditioning.
+            let dz = z_own
+                .iter()
+                .zip(&z_ref)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(
+                dz <= 1e-3,
+                "{} sample {k}: max |z_own - z_clarabel| = {dz}",
+                case.name
+            );
+        }
+    }
+}
+
+#[cfg(feature = "daqp")]
+#[test]
+fn daqp_soft_rows_are_the_hinge_rows() {
+    use refgov_qp_compare::solvers::Daqp;
+    for case in load() {
+        for (k, p, z_own) in own_samples(&case, 60) {
+            let view = p.view();
+            let mut z = vec![0.0; p.nz];
+            let mut lib = Daqp::new("daqp");
+            let o = lib.solve(&view, &mut z);
+            assert!(o.solved, "{} sample {k}: DAQP exit flag {}", case.name, lib.last_flag);
+            let (phi, phi_own) = (qp::objective(&view, &z), qp::objective(&view, &z_own));
+            assert!(
+                (phi - phi_own).abs() <= 1e-7 * phi_own.abs().max(1.0),
+                "{} sample {k}: DAQP objective {phi} vs own {phi_own}",
+                case.name
+            );
+        }
+    }
+}
+
+#[test]
+fn slack_form_is_the_hinge_problem() {
+    // At any z, the slack form's objective with the smallest feasible slacks is the hinge
+    // objective, and its constraints hold exactly when the hard rows and bounds do.
+    for case in load() {
+        for (k, p, z_own) in own_samples(&case, 3) {
+            let view = p.view();
+            let form = SlackForm::new(&view);
+            let mut v = z_own.clone();
+            v.resize(form.nv, 0.0);
+            form.slacks(&view, &z_own, &mut v[p.nz..]);
+            let mut quad = 0.0;
+            for j in 0..form.nv {
+                for t in form.p.colptr[j]..form.p.colptr[j + 1] {
+                    let i = form.p.rowval[t];
+                    let pij = form.p.nzval[t];
+                    quad += if i == j { 0.5 * pij * v[i] * v[j] } else { pij * v[i] * v[j] };
+                }
+            }
+            let lin: f64 = form.q.iter().zip(&v).map(|(a, b)| a * b).sum();
+            let phi = qp::objective(&view, &z_own);
+            assert!(
+                (quad + lin - phi).abs() <= 1e-9 * phi.abs().max(1.0),
+                "{} sample {k}: slack form {} vs hinge {phi}",
+                case.name,
+                quad + lin
+            );
+            let mut gv = vec![0.0; form.g.m];
+            for j in 0..form.nv {
+                for t in form.g.colptr[j]..form.g.colptr[j + 1] {
+                    gv[form.g.rowval[t]] += form.g.nzval[t] * v[j];
+                }
+            }
+            let worst = gv
+                .iter()
+                .zip(&form.h)
+                .fold(f64::NEG_INFINITY, |m, (a, b)| m.max(a - b));
+            let viol = qp::violation(&view, &z_own);
+            let scale = form.h.iter().fold(1.0f64, |m, b| m.max(b.abs()));
+            assert!(
+                worst <= viol.hard.max(viol.bounds) + 1e-12 * scale,
+                "{} sample {k}: slack-form row violated by {worst}",
+                case.name
+            );
+        }
+    }
+}
