@@ -9,7 +9,8 @@ docs/beyond.md "The solver against the libraries") reads this file. Per case (SI
   (``refgov.study.run_study``: ``design_command_governor(cl, limits, admissible=rows)``);
 * ``loop``: the closed loop ``x+ = a x + b r + bw w``, ``y = c x``, ``u = l x + d r`` (with the
   ``u_{k-1}`` state when the case has a force-rate limit), the plant's state count ``np``;
-* ``w``: the disturbance per sample [N] (100 N during the first 1 ms sample), ``r_star`` = 0,
+* ``w``: the disturbance per sample [N] (100 N during the first 1 ms sample; the first
+  ``SAMPLES`` = 600 samples of the study's run), ``r_star`` = 0,
   the settling band ``tol`` [m], the sample time ``ts`` [s];
 * ``time_optimal_s``: the bound with the case's limits; ``python``: the settling [s] of
   ``command`` (60 iterations) and ``command_rt`` (``RT_MAX_ITER``) from ``refgov reproduce``'s
@@ -36,6 +37,8 @@ from refgov.constraints import Constraints
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "benches" / "qp-compare" / "data" / "cases.json"
 CASES: dict[str, dict[str, Any]] = {"paper": {}, "rate": {"du_max": 2.0}}
+#: Samples kept of each run (as benches/data/command.json): the governor settles in about 40.
+SAMPLES = 600
 
 
 def _jsonable(v: Any) -> Any:
@@ -69,7 +72,7 @@ def case_data(name: str, **limits: Any) -> dict[str, Any]:
         kw.pop(k, None)
     keys = ("command", "command_rt")
     py: dict[str, Any] = {k: st.methods[k].metrics.settling_s for k in keys}
-    py["r"] = {k: np.asarray(st.methods[k].trace["r"]) for k in keys}
+    py["r"] = {k: np.asarray(st.methods[k].trace["r"])[:SAMPLES] for k in keys}
     return {
         "name": name,
         "limits": cons.describe(),
@@ -84,7 +87,7 @@ def case_data(name: str, **limits: Any) -> dict[str, Any]:
             "d": float(cl.d),
             "np": int(cl.plant.n),
         },
-        "w": st.w,
+        "w": st.w[:SAMPLES],
         "r_star": 0.0,
         "tol": float(params.tol),
         "ts": float(params.ts),
@@ -111,7 +114,8 @@ def main() -> None:
         d = c["design"]
         print(
             f"{c['name']}: {c['limits']}, nz {len(d['fr'])}, {len(d['b0'])} rows, "
-            f"bound {c['time_optimal_s']} s, python settling {c['python']}"
+            f"bound {c['time_optimal_s']} s, python settling command {c['python']['command']} s, "
+            f"command_rt {c['python']['command_rt']} s"
         )
     print(f"wrote {args.out}")
 

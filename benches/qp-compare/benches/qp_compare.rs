@@ -5,6 +5,13 @@
 //!     [--json FILE] [--cycles N] [--own-cycles N] [--cases paper,rate] [--quick]
 //! ```
 //!
+//! (defaults: 5 cycles per library, 200 for the own solver; about 15 minutes on 2 busy cores,
+//! most of it clarabel). Data: `python benches/python/export_qp_compare.py` writes
+//! `data/cases.json` from the Python design on the current tree.
+//!
+//! ```text
+//! ```
+//!
 //! For each case of `data/cases.json` (the governor `refgov reproduce` runs, its loop and the
 //! 100 N impulse) every solver is the governor's solver in its own closed loop: each sample
 //! `CommandGovernor::problem` forms the problem, the solver solves it, and
@@ -23,8 +30,10 @@
 //!
 //! Agreement: every problem a run saw is solved again by clarabel at 1e-10 tolerances (the
 //! reference); the run's answer is compared by objective (`(phi - phi_ref) / max(1, |phi_ref|)`,
-//! the hinge objective of the problem itself) and by `max |z - z_ref|` (N for the force
-//! blocks, m for the terminal reference), on every sample.
+//! the hinge objective of the problem itself), by the applied force `max |z_0 - z_ref,0|` [N]
+//! and by `max |z - z_ref|` over the whole plan, on every sample. (The objective is nearly flat
+//! along some plan directions, so plans that differ by 0.1-1 in late entries can have the same
+//! objective to 1e-12; the objective and the applied force are what matter.)
 //!
 //! The machine's floor in the same run: the cost of an empty timed region (`timer_ns`) and of
 //! forming the problem alone (`problem_ns`, the work any solver starts from).
@@ -48,7 +57,7 @@ struct Args {
 fn parse_args() -> Args {
     let mut a = Args {
         json: None,
-        cycles: 20,
+        cycles: 5,
         own_cycles: 200,
         cases: None,
     };
@@ -286,11 +295,13 @@ fn agreement(run: &Run, reference: &[(Vec<f64>, f64)]) -> Value {
     let mut dz_max: f64 = 0.0;
     let mut dz_u_max: f64 = 0.0;
     let mut hard_viol: f64 = 0.0;
+    let mut du0_max: f64 = 0.0;
     for ((p, z), (z_ref, phi_ref)) in run.problems.iter().zip(&run.answers).zip(reference) {
         let view = p.view();
         let phi = qp::objective(&view, z);
         gaps.push((phi - phi_ref) / phi_ref.abs().max(1.0));
         let nz = p.nz;
+        du0_max = du0_max.max((z[0] - z_ref[0]).abs());
         for j in 0..nz {
             let d = (z[j] - z_ref[j]).abs();
             dz_max = dz_max.max(d);
@@ -310,6 +321,7 @@ fn agreement(run: &Run, reference: &[(Vec<f64>, f64)]) -> Value {
         "objective_gap_max": max,
         "max_abs_dz": dz_max,
         "max_abs_dz_force_n": dz_u_max,
+        "max_abs_du0_n": du0_max,
         "max_hard_violation": hard_viol,
     })
 }

@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "api.h"
+#include "utils.h"
 #include "daqp_shim.h"
 
 struct qpd_solver {
@@ -76,6 +77,23 @@ struct qpd_solver *qpd_new(int n, int m, int ms, const double *h, const double *
         return NULL;
     }
     return s;
+}
+
+void qpd_configure(struct qpd_solver *s, int iter_limit, int cycle_tol, double primal_tol,
+                   double pivot_tol)
+{
+    if (iter_limit > 0) {
+        s->work.settings->iter_limit = iter_limit;
+    }
+    if (cycle_tol > 0) {
+        s->work.settings->cycle_tol = cycle_tol;
+    }
+    if (primal_tol > 0) {
+        s->work.settings->primal_tol = primal_tol;
+    }
+    if (pivot_tol > 0) {
+        s->work.settings->pivot_tol = pivot_tol;
+    }
 }
 
 int qpd_solve(struct qpd_solver *s, const double *f, const double *bu, const double *bl,

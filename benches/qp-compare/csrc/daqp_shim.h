@@ -8,6 +8,9 @@ struct qpd_solver;
  * m - ms general rows a (row-major); soft[i] != 0 marks a soft constraint. NULL on failure. */
 struct qpd_solver *qpd_new(int n, int m, int ms, const double *h, const double *a,
                            const int *soft);
+/* Overrides DAQP's settings (an argument <= 0 keeps the current value). */
+void qpd_configure(struct qpd_solver *s, int iter_limit, int cycle_tol, double primal_tol,
+                   double pivot_tol);
 /* Solves with linear cost f (n), bounds bl <= (x; a x) <= bu (m; +-1e30 for none) and, if
  * rho is not NULL, each soft constraint's reciprocal quadratic weight (penalty
  * s^2 / (2 rho)). Writes x (n) and the iterations; returns DAQP's exit flag. */

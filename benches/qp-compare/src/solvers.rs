@@ -190,10 +190,10 @@ mod osqp_adapter {
     /// OSQP's settings: `tol` None keeps its defaults (eps_abs = eps_rel = 1e-3, no
     /// polishing); else both tolerances `tol` and polishing on.
     pub fn osqp_settings(tol: Option<f64>) -> Settings {
-        let s = Settings::default().verbose(false).warm_starting(true);
+        let s = Settings::default().verbose(false).warm_start(true);
         match tol {
             None => s,
-            Some(t) => s.eps_abs(t).eps_rel(t).polishing(true).max_iter(100_000),
+            Some(t) => s.eps_abs(t).eps_rel(t).polish(true).max_iter(100_000),
         }
     }
 
@@ -357,6 +357,13 @@ mod daqp_adapter {
             iter: *mut c_int,
         ) -> c_int;
         fn qpd_free(s: *mut QpdSolver);
+        fn qpd_configure(
+            s: *mut QpdSolver,
+            iter_limit: c_int,
+            cycle_tol: c_int,
+            primal_tol: f64,
+            pivot_tol: f64,
+        );
     }
 
     /// DAQP with the hinge rows as its soft constraints.
@@ -373,6 +380,8 @@ mod daqp_adapter {
         rebuilds: u32,
         /// The last exit flag (1 optimal, 2 soft optimal; < 0 failures).
         pub last_flag: i32,
+        /// Settings overrides (iter_limit, cycle_tol, primal_tol, pivot_tol; <= 0: DAQP's).
+        config: (i32, i32, f64, f64),
     }
 
     impl Daqp {
@@ -389,7 +398,14 @@ mod daqp_adapter {
                 last_rho: Vec::new(),
                 rebuilds: 0,
                 last_flag: 0,
+                config: (0, 0, 0.0, 0.0),
             }
+        }
+
+        /// Overrides DAQP's settings (`<= 0`: keep DAQP's default).
+        pub fn with_settings(mut self, iter_limit: i32, cycle_tol: i32, primal_tol: f64, pivot_tol: f64) -> Self {
+            self.config = (iter_limit, cycle_tol, primal_tol, pivot_tol);
+            self
         }
 
         fn build(&mut self, p: &CommandProblem<'_>, pattern: Pattern) -> bool {
@@ -420,6 +436,11 @@ mod daqp_adapter {
                     soft.as_ptr(),
                 )
             };
+            if !self.solver.is_null() {
+                let (it, cy, pt, pv) = self.config;
+                // SAFETY: live solver.
+                unsafe { qpd_configure(self.solver, it, cy, pt, pv) };
+            }
             self.bu = vec![DAQP_INF; m];
             self.bl = vec![-DAQP_INF; m];
             self.rho = vec![0.0; m];
