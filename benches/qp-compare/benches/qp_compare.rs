@@ -373,7 +373,10 @@ fn main() {
         let mut problem_ns = Vec::new();
         println!(
             "case {} ({}): bound {:?} s, python settling command {:?} s, command_rt {:?} s",
-            case.name, case.limits, case.time_optimal_s, case.python_settling[0],
+            case.name,
+            case.limits,
+            case.time_optimal_s,
+            case.python_settling[0],
             case.python_settling[1]
         );
         for &config in &configs {
@@ -411,7 +414,11 @@ fn main() {
             );
             let py_check = match config {
                 Config::Own(it) => {
-                    let py = if it == case.rt_max_iter { "command_rt" } else { "command" };
+                    let py = if it == case.rt_max_iter {
+                        "command_rt"
+                    } else {
+                        "command"
+                    };
                     case.python_r(py).map(|r| {
                         r.iter()
                             .zip(&run.r)
@@ -471,8 +478,11 @@ fn main() {
         "cases": report_cases,
     });
     if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report).expect("json") + "\n")
-            .unwrap_or_else(|e| panic!("{path}: {e}"));
+        std::fs::write(
+            path,
+            serde_json::to_string_pretty(&report).expect("json") + "\n",
+        )
+        .unwrap_or_else(|e| panic!("{path}: {e}"));
         println!("wrote {path}");
     }
 }

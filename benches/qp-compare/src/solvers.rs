@@ -17,8 +17,7 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
-    SupportedConeT,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use refgov_core::command::CommandProblem;
 
@@ -403,7 +402,13 @@ mod daqp_adapter {
         }
 
         /// Overrides DAQP's settings (`<= 0`: keep DAQP's default).
-        pub fn with_settings(mut self, iter_limit: i32, cycle_tol: i32, primal_tol: f64, pivot_tol: f64) -> Self {
+        pub fn with_settings(
+            mut self,
+            iter_limit: i32,
+            cycle_tol: i32,
+            primal_tol: f64,
+            pivot_tol: f64,
+        ) -> Self {
             self.config = (iter_limit, cycle_tol, primal_tol, pivot_tol);
             self
         }

@@ -86,7 +86,10 @@ fn own_solver_matches_clarabel_at_the_hardest_samples() {
         }
     }
     // Most references must be certified (Solved), or the check above says little.
-    assert!(certified >= 15, "clarabel certified only {certified} references");
+    assert!(
+        certified >= 15,
+        "clarabel certified only {certified} references"
+    );
 }
 
 #[cfg(feature = "daqp")]
@@ -133,7 +136,11 @@ fn slack_form_is_the_hinge_problem() {
                 for t in form.p.colptr[j]..form.p.colptr[j + 1] {
                     let i = form.p.rowval[t];
                     let pij = form.p.nzval[t];
-                    quad += if i == j { 0.5 * pij * v[i] * v[j] } else { pij * v[i] * v[j] };
+                    quad += if i == j {
+                        0.5 * pij * v[i] * v[j]
+                    } else {
+                        pij * v[i] * v[j]
+                    };
                 }
             }
             let lin: f64 = form.q.iter().zip(&v).map(|(a, b)| a * b).sum();
