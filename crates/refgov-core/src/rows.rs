@@ -18,6 +18,7 @@
 //! same per-row arithmetic (benches/tests/scan_exact.rs checks it bit for bit).
 
 use alloc::vec::Vec;
+use core::num::NonZeroUsize;
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{check_finite, Error};
@@ -129,16 +130,28 @@ fn fold_max<T: Real>(v: &[T; BLOCK]) -> T {
 }
 
 /// Per-lane `(min, max)` of `m' - h' x` over the blocks of a [`Group`].
+///
+/// Like every kernel here it is written so that the optimizer can see that no index is out of
+/// bounds (fixed-width arrays, `chunks_exact`, `split_last_chunk`, `zip` with x): the step
+/// must not be able to panic, which `refgov-capi --features no-panic` checks at link time
+/// (docs/capi.md). The fallbacks (`else` branches) are unreachable for a layout built by
+/// [`Group::new`] and only stand in for the panics.
 #[inline]
 fn slack_kernel<T: Real>(data: &[T], n: usize, x: &[T]) -> ([T; BLOCK], [T; BLOCK]) {
-    let x = &x[..n];
     let mut mn = [T::INFINITY; BLOCK];
     let mut mx = [T::NEG_INFINITY; BLOCK];
-    for block in data.chunks_exact((n + 1) * BLOCK) {
-        let (h, m) = block.split_at(n * BLOCK);
-        let mut acc = [T::ZERO; BLOCK];
-        acc.copy_from_slice(m);
+    let Some(stride) = NonZeroUsize::new((n + 1) * BLOCK) else {
+        return (mn, mx);
+    };
+    for block in data.chunks_exact(stride.get()) {
+        let Some((h, m)) = block.split_last_chunk::<BLOCK>() else {
+            continue;
+        };
+        let mut acc = *m;
         for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
+            let Ok(hj) = <&[T; BLOCK]>::try_from(hj) else {
+                continue;
+            };
             for t in 0..BLOCK {
                 acc[t] -= hj[t] * xj;
             }
@@ -183,7 +196,8 @@ fn pair_kernel<T: Real>(data: &[T], n: usize, x: &[T]) -> (T, T, T, T) {
         ($($k:literal)*) => {
             match n {
                 $($k => {
-                    if let Ok(x) = <&[T; $k]>::try_from(&x[..n]) {
+                    // x has n entries (the caller checked its length).
+                    if let Ok(x) = <&[T; $k]>::try_from(x) {
                         return pair_kernel_fixed::<T, $k>(data, x);
                     }
                 })*
@@ -202,12 +216,17 @@ fn pair_kernel_fixed<T: Real, const N: usize>(data: &[T], x: &[T; N]) -> (T, T, 
     let mut nmn = [T::INFINITY; LANES];
     let mut nmx = [T::NEG_INFINITY; LANES];
     for block in data.chunks_exact((N + 2) * BLOCK) {
-        let mut ap = [T::ZERO; BLOCK];
-        let mut an = [T::ZERO; BLOCK];
-        ap.copy_from_slice(&block[N * BLOCK..(N + 1) * BLOCK]);
-        an.copy_from_slice(&block[(N + 1) * BLOCK..(N + 2) * BLOCK]);
-        for (j, &xj) in x.iter().enumerate() {
-            let hj = &block[j * BLOCK..(j + 1) * BLOCK];
+        let Some((rest, mneg)) = block.split_last_chunk::<BLOCK>() else {
+            continue;
+        };
+        let Some((h, mp)) = rest.split_last_chunk::<BLOCK>() else {
+            continue;
+        };
+        let (mut ap, mut an) = (*mp, *mneg);
+        for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
+            let Ok(hj) = <&[T; BLOCK]>::try_from(hj) else {
+                continue;
+            };
             for t in 0..BLOCK {
                 let p = hj[t] * xj;
                 ap[t] -= p;
@@ -232,19 +251,25 @@ fn pair_kernel_fixed<T: Real, const N: usize>(data: &[T], x: &[T; N]) -> (T, T, 
 
 #[inline]
 fn pair_kernel_dyn<T: Real>(data: &[T], n: usize, x: &[T]) -> (T, T, T, T) {
-    let x = &x[..n];
     let mut pmn = [T::INFINITY; LANES];
     let mut pmx = [T::NEG_INFINITY; LANES];
     let mut nmn = [T::INFINITY; LANES];
     let mut nmx = [T::NEG_INFINITY; LANES];
-    for block in data.chunks_exact((n + 2) * BLOCK) {
-        let (h, m) = block.split_at(n * BLOCK);
-        let (mp, mneg) = m.split_at(BLOCK);
-        let mut ap = [T::ZERO; BLOCK];
-        let mut an = [T::ZERO; BLOCK];
-        ap.copy_from_slice(mp);
-        an.copy_from_slice(mneg);
+    let Some(stride) = NonZeroUsize::new((n + 2) * BLOCK) else {
+        return (T::INFINITY, T::NEG_INFINITY, T::INFINITY, T::NEG_INFINITY);
+    };
+    for block in data.chunks_exact(stride.get()) {
+        let Some((rest, mneg)) = block.split_last_chunk::<BLOCK>() else {
+            continue;
+        };
+        let Some((h, mp)) = rest.split_last_chunk::<BLOCK>() else {
+            continue;
+        };
+        let (mut ap, mut an) = (*mp, *mneg);
         for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
+            let Ok(hj) = <&[T; BLOCK]>::try_from(hj) else {
+                continue;
+            };
             for t in 0..BLOCK {
                 let p = hj[t] * xj;
                 ap[t] -= p;
@@ -270,11 +295,19 @@ fn pair_kernel_dyn<T: Real>(data: &[T], n: usize, x: &[T]) -> (T, T, T, T) {
 /// Per-lane minimum of `h' x` over blocks of `n` h-columns followed by `extra` m-columns.
 #[inline]
 fn floor_kernel<T: Real>(data: &[T], n: usize, extra: usize, x: &[T]) -> [T; BLOCK] {
-    let x = &x[..n];
     let mut mn = [T::INFINITY; BLOCK];
-    for block in data.chunks_exact((n + extra) * BLOCK) {
+    let Some(stride) = NonZeroUsize::new((n + extra) * BLOCK) else {
+        return mn;
+    };
+    for block in data.chunks_exact(stride.get()) {
         let mut acc = [T::ZERO; BLOCK];
-        for (hj, &xj) in block[..n * BLOCK].chunks_exact(BLOCK).zip(x) {
+        let Some(h) = block.get(..n * BLOCK) else {
+            continue;
+        };
+        for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
+            let Ok(hj) = <&[T; BLOCK]>::try_from(hj) else {
+                continue;
+            };
             for t in 0..BLOCK {
                 acc[t] += hj[t] * xj;
             }

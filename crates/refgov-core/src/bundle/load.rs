@@ -128,54 +128,9 @@ impl AnyGovernor {
     /// widening); a C caller that must not mix precisions checks [`AnyGovernor::precision`].
     pub fn step(&mut self, x: &[f64], r_star: f64) -> Step {
         match self {
-            AnyGovernor::ScalarF32(g, buf) => {
-                if x.len() != buf.len() {
-                    let d = g.step(&[], 0.0);
-                    return widen(step_f32_of(d));
-                }
-                for (dst, &v) in buf.iter_mut().zip(x) {
-                    *dst = v as f32;
-                }
-                widen(step_f32_of(g.step(buf, r_star as f32)))
-            }
-            AnyGovernor::Scalar(g) => {
-                let d = g.step(x, r_star);
-                Step {
-                    r: d.r,
-                    alpha: d.alpha,
-                    r_opt: d.r_opt,
-                    status: d.status as i32,
-                    guarantee: d.guarantee as i32,
-                }
-            }
-            AnyGovernor::Command(g) => {
-                let d = g.step(x, r_star);
-                let state_ok = x.len() == g.n()
-                    && x.iter()
-                        .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT);
-                let status = match d.status {
-                    CommandStatus::Converged => command_status::CONVERGED,
-                    CommandStatus::Budget => command_status::BUDGET,
-                    CommandStatus::InvalidInput => command_status::INVALID_INPUT,
-                    CommandStatus::Stalled => command_status::STALLED,
-                };
-                let alpha = d.u / g.u_lim();
-                let guarantee = match d.guarantee {
-                    CommandGuarantee::AllFuture => 0,
-                    CommandGuarantee::CurrentSample => 1,
-                    // Uncertified: the invalid-input answer on a usable state keeps |u|, the
-                    // governor's only limit.
-                    CommandGuarantee::None if state_ok && !g.certifies() => 1,
-                    CommandGuarantee::None => 2,
-                };
-                Step {
-                    r: d.r,
-                    alpha: if alpha.is_finite() { alpha } else { 0.0 },
-                    r_opt: if d.r_c.is_finite() { d.r_c } else { d.r },
-                    status,
-                    guarantee,
-                }
-            }
+            AnyGovernor::ScalarF32(g, buf) => step_scalar_f32(g, buf, x, r_star),
+            AnyGovernor::Scalar(g) => step_scalar(g, x, r_star),
+            AnyGovernor::Command(g) => step_command(g, x, r_star),
         }
     }
 
@@ -197,9 +152,73 @@ impl AnyGovernor {
         match self {
             AnyGovernor::Scalar(g) => g.reset(r0),
             AnyGovernor::Command(g) => g.reset(r0),
-            AnyGovernor::ScalarF32(g, _) => g.reset(r0 as f32),
+            AnyGovernor::ScalarF32(g, _) => reset_scalar_f32(g, r0),
         }
     }
+}
+
+// The step of each kind on its own (what [`AnyGovernor::step`] dispatches to), so that a
+// runtime can check each kind's step separately: the C ABI proves at link time that each
+// cannot panic (refgov-capi's `no-panic` features, docs/capi.md).
+
+/// [`AnyGovernor::step`] of a scalar governor: its [`crate::Decision`] as a [`Step`].
+pub fn step_scalar(g: &mut Governor, x: &[f64], r_star: f64) -> Step {
+    let d = g.step(x, r_star);
+    Step {
+        r: d.r,
+        alpha: d.alpha,
+        r_opt: d.r_opt,
+        status: d.status as i32,
+        guarantee: d.guarantee as i32,
+    }
+}
+
+/// [`AnyGovernor::step`] of an f32 scalar governor on an f64 state: `x` and `r_star` rounded
+/// into `buf` (the governor's state length), the decision widened exactly.
+pub fn step_scalar_f32(g: &mut Governor<f32>, buf: &mut [f32], x: &[f64], r_star: f64) -> Step {
+    if x.len() != buf.len() {
+        let d = g.step(&[], 0.0);
+        return widen(step_f32_of(d));
+    }
+    for (dst, &v) in buf.iter_mut().zip(x) {
+        *dst = v as f32;
+    }
+    widen(step_f32_of(g.step(buf, r_star as f32)))
+}
+
+/// [`AnyGovernor::step`] of a command governor (the codes of [`command_status`]).
+pub fn step_command(g: &mut CommandGovernor, x: &[f64], r_star: f64) -> Step {
+    let d = g.step(x, r_star);
+    let state_ok = x.len() == g.n()
+        && x.iter()
+            .all(|v| v.is_finite() && v.abs() <= crate::INPUT_LIMIT);
+    let status = match d.status {
+        CommandStatus::Converged => command_status::CONVERGED,
+        CommandStatus::Budget => command_status::BUDGET,
+        CommandStatus::InvalidInput => command_status::INVALID_INPUT,
+        CommandStatus::Stalled => command_status::STALLED,
+    };
+    let alpha = d.u / g.u_lim();
+    let guarantee = match d.guarantee {
+        CommandGuarantee::AllFuture => 0,
+        CommandGuarantee::CurrentSample => 1,
+        // Uncertified: the invalid-input answer on a usable state keeps |u|, the
+        // governor's only limit.
+        CommandGuarantee::None if state_ok && !g.certifies() => 1,
+        CommandGuarantee::None => 2,
+    };
+    Step {
+        r: d.r,
+        alpha: if alpha.is_finite() { alpha } else { 0.0 },
+        r_opt: if d.r_c.is_finite() { d.r_c } else { d.r },
+        status,
+        guarantee,
+    }
+}
+
+/// [`AnyGovernor::reset`] of an f32 scalar governor: `r0` rounded to f32.
+pub fn reset_scalar_f32(g: &mut Governor<f32>, r0: f64) -> Result<(), crate::Error> {
+    g.reset(r0 as f32)
 }
 
 fn step_f32_of(d: crate::Decision<f32>) -> StepF32 {
