@@ -414,31 +414,89 @@ pub unsafe extern "C" fn refgov_design_id(g: *const refgov_governor) -> *const c
     }
 }
 
-/// One f64 governor step: the core's step, which never panics and never allocates.
-#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
-fn step_f64(gov: &mut AnyGovernor, x: &[f64], r_star: f64) -> refgov_decision {
-    gov.step(x, r_star).into()
+/// What `refgov_step` and `refgov_step_f32` differ in: the state's scalar type, the decision
+/// struct, which governors the function steps, and the core's step for them.
+trait StepReal: Copy {
+    /// The decision the C caller gets.
+    type Decision: Copy;
+    /// The precision of the governors this step function runs (else `REFGOV_ERR_PRECISION`).
+    const PRECISION: Precision;
+    /// The core's step; `x` empty (NULL or a wrong length) gives its invalid-input answer.
+    fn step(gov: &mut AnyGovernor, x: &[Self], r_star: Self) -> Self::Decision;
+    /// The decision's status code.
+    fn status(d: &Self::Decision) -> i32;
 }
 
-/// The f32 step, in its own function for the same link-time no-panic proof as [`step_f64`].
-#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
-fn step_f32(gov: &mut AnyGovernor, x: &[f32], r_star: f32) -> refgov_decision_f32 {
-    let s = gov.step_f32(x, r_star);
-    refgov_decision_f32 {
-        r: s.r,
-        alpha: s.alpha,
-        r_opt: s.r_opt,
-        status: s.status,
-        guarantee: s.guarantee,
+impl StepReal for f64 {
+    type Decision = refgov_decision;
+    const PRECISION: Precision = Precision::F64;
+    fn step(gov: &mut AnyGovernor, x: &[f64], r_star: f64) -> refgov_decision {
+        gov.step(x, r_star).into()
+    }
+    fn status(d: &refgov_decision) -> i32 {
+        d.status
     }
 }
 
-/// The step's status from its decision and whether the length was right.
-#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
-fn step_status(d: &refgov_decision, length_ok: bool) -> refgov_status {
-    if !length_ok {
+impl StepReal for f32 {
+    type Decision = refgov_decision_f32;
+    const PRECISION: Precision = Precision::F32;
+    fn step(gov: &mut AnyGovernor, x: &[f32], r_star: f32) -> refgov_decision_f32 {
+        let s = gov.step_f32(x, r_star);
+        refgov_decision_f32 {
+            r: s.r,
+            alpha: s.alpha,
+            r_opt: s.r_opt,
+            status: s.status,
+            guarantee: s.guarantee,
+        }
+    }
+    fn status(d: &refgov_decision_f32) -> i32 {
+        d.status
+    }
+}
+
+/// The one body of `refgov_step` and `refgov_step_f32` (their documentation says what it
+/// does with every input).
+///
+/// # Safety
+/// As `refgov_step`, with `x` pointing to `n` values of `T`.
+unsafe fn step_entry<T: StepReal>(
+    g: *mut refgov_governor,
+    x: *const T,
+    n: usize,
+    r_star: T,
+    out: *mut T::Decision,
+) -> refgov_status {
+    // SAFETY: the caller's contract.
+    let h = match unsafe { handle_mut(g) } {
+        Ok(h) => h,
+        Err(s) => return s,
+    };
+    if out.is_null() {
+        return REFGOV_ERR_NULL;
+    }
+    if h.gov.precision() != T::PRECISION {
+        return REFGOV_ERR_PRECISION;
+    }
+    let length_ok = n == h.gov.n();
+    let x_null = x.is_null();
+    let x: &[T] = if x_null || !length_ok {
+        // The core's own invalid-input answer: the held reference.
+        &[]
+    } else {
+        // SAFETY: non-null, n values readable by the caller's contract; n equals the
+        // governor's state length, far below isize::MAX / size_of::<T>().
+        unsafe { core::slice::from_raw_parts(x, n) }
+    };
+    let d = T::step(&mut h.gov, x, r_star);
+    // SAFETY: out is non-null and writable.
+    unsafe { out.write(d) };
+    if x_null {
+        REFGOV_ERR_NULL
+    } else if !length_ok {
         REFGOV_ERR_LENGTH
-    } else if d.status == INVALID_INPUT_STATUS {
+    } else if T::status(&d) == INVALID_INPUT_STATUS {
         REFGOV_ERR_INVALID_INPUT
     } else {
         REFGOV_OK
@@ -466,37 +524,8 @@ pub unsafe extern "C" fn refgov_step(
     r_star: f64,
     out: *mut refgov_decision,
 ) -> refgov_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let h = match unsafe { handle_mut(g) } {
-            Ok(h) => h,
-            Err(s) => return s,
-        };
-        if out.is_null() {
-            return REFGOV_ERR_NULL;
-        }
-        if h.gov.precision() != Precision::F64 {
-            return REFGOV_ERR_PRECISION;
-        }
-        let length_ok = n == h.gov.n();
-        let x_null = x.is_null();
-        let x: &[f64] = if x_null || !length_ok {
-            // The core's own invalid-input answer: the held reference.
-            &[]
-        } else {
-            // SAFETY: non-null, n doubles readable by the caller's contract; n equals the
-            // governor's state length, far below isize::MAX / 8.
-            unsafe { core::slice::from_raw_parts(x, n) }
-        };
-        let d = step_f64(&mut h.gov, x, r_star);
-        // SAFETY: out is non-null and writable.
-        unsafe { out.write(d) };
-        if x_null {
-            REFGOV_ERR_NULL
-        } else {
-            step_status(&d, length_ok)
-        }
-    })
+    // SAFETY: the caller's contract is step_entry's.
+    guard(|| unsafe { step_entry(g, x, n, r_star, out) })
 }
 
 /// One single-precision step (bundles written with `refgov design --precision f32`), fields
@@ -515,41 +544,8 @@ pub unsafe extern "C" fn refgov_step_f32(
     r_star: f32,
     out: *mut refgov_decision_f32,
 ) -> refgov_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let h = match unsafe { handle_mut(g) } {
-            Ok(h) => h,
-            Err(s) => return s,
-        };
-        if out.is_null() {
-            return REFGOV_ERR_NULL;
-        }
-        if h.gov.precision() != Precision::F32 {
-            return REFGOV_ERR_PRECISION;
-        }
-        let length_ok = n == h.gov.n();
-        let x_null = x.is_null();
-        let x: &[f32] = if x_null || !length_ok {
-            // The core's own invalid-input answer: the held reference.
-            &[]
-        } else {
-            // SAFETY: non-null, n floats readable by the caller's contract; n equals the
-            // governor's state length, far below isize::MAX / 4.
-            unsafe { core::slice::from_raw_parts(x, n) }
-        };
-        let d = step_f32(&mut h.gov, x, r_star);
-        // SAFETY: out is non-null and writable.
-        unsafe { out.write(d) };
-        if x_null {
-            REFGOV_ERR_NULL
-        } else if !length_ok {
-            REFGOV_ERR_LENGTH
-        } else if d.status == INVALID_INPUT_STATUS {
-            REFGOV_ERR_INVALID_INPUT
-        } else {
-            REFGOV_OK
-        }
-    })
+    // SAFETY: the caller's contract is step_entry's.
+    guard(|| unsafe { step_entry(g, x, n, r_star, out) })
 }
 
 /// Forgets the past: the held reference becomes `r0` [m] (finite, else
