@@ -23,6 +23,7 @@ use core::ffi::{c_char, c_void};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use refgov_core::bundle::{self, AnyGovernor, BundleError, Kind, Precision, Step};
+use refgov_core::command::CommandGovernor;
 
 pub use status::*;
 
@@ -105,9 +106,25 @@ impl From<Step> for refgov_decision {
     }
 }
 
-/// Runs an entry point's body; a panic becomes `REFGOV_ERR_PANIC`.
+/// Runs an entry point's body; a panic becomes `REFGOV_ERR_PANIC`. Around a body proven
+/// panic-free (`--features no-panic`) the optimizer removes it: it costs nothing there and
+/// only stands guard for builds the proof did not see (debug builds, other profiles).
 fn guard(f: impl FnOnce() -> refgov_status) -> refgov_status {
     catch_unwind(AssertUnwindSafe(f)).unwrap_or(REFGOV_ERR_PANIC)
+}
+
+/// Runs `f`, a part of a proven body that is not proven itself (the command governor's step
+/// without `no-panic-command`), so that a panic in it ends here as `None` instead of
+/// unwinding through the proven body. The payload is forgotten rather than dropped: its
+/// destructor could unwind again (std's runtime does the same); a panic is never expected.
+fn contain<R>(f: impl FnOnce() -> R) -> Option<R> {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(r) => Some(r),
+        Err(payload) => {
+            core::mem::forget(payload);
+            None
+        }
+    }
 }
 
 /// The status for a bundle error (every variant has its own code).
@@ -196,6 +213,7 @@ const fn handle_size() -> usize {
 
 /// The ABI version this library implements (`REFGOV_ABI_VERSION` of its header).
 #[no_mangle]
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 pub extern "C" fn refgov_abi_version() -> u32 {
     REFGOV_ABI_VERSION
 }
@@ -203,6 +221,7 @@ pub extern "C" fn refgov_abi_version() -> u32 {
 /// `REFGOV_OK` if the library implements ABI `expected` (pass `REFGOV_ABI_VERSION`), else
 /// `REFGOV_ERR_ABI`: a program built against another header must not call in.
 #[no_mangle]
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 pub extern "C" fn refgov_check_abi(expected: u32) -> refgov_status {
     if expected == REFGOV_ABI_VERSION {
         REFGOV_OK
@@ -249,19 +268,28 @@ pub unsafe extern "C" fn refgov_open(
 /// `g` is NULL or a governor from `refgov_open` not yet closed.
 #[no_mangle]
 pub unsafe extern "C" fn refgov_close(g: *mut refgov_governor) {
-    let _ = guard(|| {
-        // SAFETY: the caller's contract.
-        let Ok(h) = (unsafe { handle_mut(g) }) else {
-            return REFGOV_OK;
-        };
-        if h.in_arena {
-            return REFGOV_OK;
-        }
-        h.magic = 0;
-        // SAFETY: made by Box::into_raw in refgov_open, not closed before (magic was set).
-        drop(unsafe { Box::from_raw(g) });
-        REFGOV_OK
-    });
+    // SAFETY: the caller's contract is close_entry's.
+    let _ = guard(|| unsafe { close_entry(g) });
+}
+
+/// The body of `refgov_close` (dropping the governor's buffers), proven panic-free as
+/// [`step_entry`].
+///
+/// # Safety
+/// As `refgov_close`.
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
+unsafe fn close_entry(g: *mut refgov_governor) -> refgov_status {
+    // SAFETY: the caller's contract.
+    let Ok(h) = (unsafe { handle_mut(g) }) else {
+        return REFGOV_OK;
+    };
+    if h.in_arena {
+        return REFGOV_OK;
+    }
+    h.magic = 0;
+    // SAFETY: made by Box::into_raw in refgov_open, not closed before (magic was set).
+    drop(unsafe { Box::from_raw(g) });
+    REFGOV_OK
 }
 
 /// Bytes of memory `refgov_open_in` needs for this bundle (aligned to
@@ -359,6 +387,7 @@ pub unsafe extern "C" fn refgov_open_in(
 /// # Safety
 /// `g` is NULL or a governor.
 #[no_mangle]
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 pub unsafe extern "C" fn refgov_state_len(g: *const refgov_governor) -> usize {
     // SAFETY: the caller's contract.
     match unsafe { handle(g) } {
@@ -372,6 +401,7 @@ pub unsafe extern "C" fn refgov_state_len(g: *const refgov_governor) -> usize {
 /// # Safety
 /// `g` is NULL or a governor.
 #[no_mangle]
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 pub unsafe extern "C" fn refgov_kind(g: *const refgov_governor) -> i32 {
     // SAFETY: the caller's contract.
     match unsafe { handle(g) } {
@@ -389,6 +419,7 @@ pub unsafe extern "C" fn refgov_kind(g: *const refgov_governor) -> i32 {
 /// # Safety
 /// `g` is NULL or a governor.
 #[no_mangle]
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 pub unsafe extern "C" fn refgov_precision(g: *const refgov_governor) -> i32 {
     // SAFETY: the caller's contract.
     match unsafe { handle(g) } {
@@ -406,6 +437,7 @@ pub unsafe extern "C" fn refgov_precision(g: *const refgov_governor) -> i32 {
 /// # Safety
 /// `g` is NULL or a governor.
 #[no_mangle]
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 pub unsafe extern "C" fn refgov_design_id(g: *const refgov_governor) -> *const c_char {
     // SAFETY: the caller's contract.
     match unsafe { handle(g) } {
@@ -422,7 +454,8 @@ trait StepReal: Copy {
     /// The precision of the governors this step function runs (else `REFGOV_ERR_PRECISION`).
     const PRECISION: Precision;
     /// The core's step; `x` empty (NULL or a wrong length) gives its invalid-input answer.
-    fn step(gov: &mut AnyGovernor, x: &[Self], r_star: Self) -> Self::Decision;
+    /// `None`: a panic was contained (see [`contain`]; never expected).
+    fn step(gov: &mut AnyGovernor, x: &[Self], r_star: Self) -> Option<Self::Decision>;
     /// The decision's status code.
     fn status(d: &Self::Decision) -> i32;
 }
@@ -430,8 +463,16 @@ trait StepReal: Copy {
 impl StepReal for f64 {
     type Decision = refgov_decision;
     const PRECISION: Precision = Precision::F64;
-    fn step(gov: &mut AnyGovernor, x: &[f64], r_star: f64) -> refgov_decision {
-        gov.step(x, r_star).into()
+    fn step(gov: &mut AnyGovernor, x: &[f64], r_star: f64) -> Option<refgov_decision> {
+        // AnyGovernor::step's dispatch, so that the scalar path's proof does not depend on
+        // the command governor's (each kind's step is the core's, see bundle::step_scalar).
+        match gov {
+            AnyGovernor::Scalar(g) => Some(bundle::step_scalar(g, x, r_star).into()),
+            AnyGovernor::ScalarF32(g, buf) => {
+                Some(bundle::step_scalar_f32(g, buf, x, r_star).into())
+            }
+            AnyGovernor::Command(g) => contain(|| step_command(g, x, r_star)),
+        }
     }
     fn status(d: &refgov_decision) -> i32 {
         d.status
@@ -441,26 +482,41 @@ impl StepReal for f64 {
 impl StepReal for f32 {
     type Decision = refgov_decision_f32;
     const PRECISION: Precision = Precision::F32;
-    fn step(gov: &mut AnyGovernor, x: &[f32], r_star: f32) -> refgov_decision_f32 {
+    fn step(gov: &mut AnyGovernor, x: &[f32], r_star: f32) -> Option<refgov_decision_f32> {
         let s = gov.step_f32(x, r_star);
-        refgov_decision_f32 {
+        Some(refgov_decision_f32 {
             r: s.r,
             alpha: s.alpha,
             r_opt: s.r_opt,
             status: s.status,
             guarantee: s.guarantee,
-        }
+        })
     }
     fn status(d: &refgov_decision_f32) -> i32 {
         d.status
     }
 }
 
+/// The command governor's step (the core's [`bundle::step_command`]): proven panic-free by
+/// `--features no-panic-command`; until that proof is part of `no-panic` (docs/capi.md) the
+/// step bodies run it inside [`contain`].
+#[cfg_attr(feature = "no-panic-command", no_panic::no_panic)]
+fn step_command(g: &mut CommandGovernor, x: &[f64], r_star: f64) -> refgov_decision {
+    bundle::step_command(g, x, r_star).into()
+}
+
+/// The command governor's reset, proven and contained as [`step_command`].
+#[cfg_attr(feature = "no-panic-command", no_panic::no_panic)]
+fn reset_command(g: &mut CommandGovernor, r0: f64) -> bool {
+    g.reset(r0).is_ok()
+}
+
 /// The one body of `refgov_step` and `refgov_step_f32` (their documentation says what it
-/// does with every input).
+/// does with every input). `--features no-panic` proves at link time that it cannot panic.
 ///
 /// # Safety
 /// As `refgov_step`, with `x` pointing to `n` values of `T`.
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 unsafe fn step_entry<T: StepReal>(
     g: *mut refgov_governor,
     x: *const T,
@@ -489,7 +545,9 @@ unsafe fn step_entry<T: StepReal>(
         // governor's state length, far below isize::MAX / size_of::<T>().
         unsafe { core::slice::from_raw_parts(x, n) }
     };
-    let d = T::step(&mut h.gov, x, r_star);
+    let Some(d) = T::step(&mut h.gov, x, r_star) else {
+        return REFGOV_ERR_PANIC;
+    };
     // SAFETY: out is non-null and writable.
     unsafe { out.write(d) };
     if x_null {
@@ -555,22 +613,35 @@ pub unsafe extern "C" fn refgov_step_f32(
 /// `g` is NULL or a governor used by no other thread during the call.
 #[no_mangle]
 pub unsafe extern "C" fn refgov_reset(g: *mut refgov_governor, r0: f64) -> refgov_status {
-    guard(|| {
-        // SAFETY: the caller's contract.
-        let h = match unsafe { handle_mut(g) } {
-            Ok(h) => h,
-            Err(s) => return s,
-        };
-        match reset(&mut h.gov, r0) {
-            Ok(()) => REFGOV_OK,
-            Err(()) => REFGOV_ERR_INVALID_INPUT,
-        }
-    })
+    // SAFETY: the caller's contract is reset_entry's.
+    guard(|| unsafe { reset_entry(g, r0) })
 }
 
+/// The body of `refgov_reset`, proven panic-free as [`step_entry`].
+///
+/// # Safety
+/// As `refgov_reset`.
 #[cfg_attr(feature = "no-panic", no_panic::no_panic)]
-fn reset(gov: &mut AnyGovernor, r0: f64) -> Result<(), ()> {
-    gov.reset(r0).map_err(|_| ())
+unsafe fn reset_entry(g: *mut refgov_governor, r0: f64) -> refgov_status {
+    // SAFETY: the caller's contract.
+    let h = match unsafe { handle_mut(g) } {
+        Ok(h) => h,
+        Err(s) => return s,
+    };
+    // AnyGovernor::reset's dispatch, split by kind as in the step.
+    let ok = match &mut h.gov {
+        AnyGovernor::Scalar(g) => g.reset(r0).is_ok(),
+        AnyGovernor::ScalarF32(g, _) => bundle::reset_scalar_f32(g, r0).is_ok(),
+        AnyGovernor::Command(g) => match contain(|| reset_command(g, r0)) {
+            Some(ok) => ok,
+            None => return REFGOV_ERR_PANIC,
+        },
+    };
+    if ok {
+        REFGOV_OK
+    } else {
+        REFGOV_ERR_INVALID_INPUT
+    }
 }
 
 /// Runs a deliberate panic through the guard every entry point uses and returns what the

@@ -129,6 +129,7 @@ pub const ALL_STATUSES: [refgov_status; 28] = [
 /// A static, NUL-terminated description of a status ("unknown refgov status" for a code this
 /// library does not define). Never NULL; the string must not be freed.
 #[no_mangle]
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 pub extern "C" fn refgov_status_str(s: refgov_status) -> *const c_char {
     let text: &'static core::ffi::CStr = match s {
         REFGOV_OK => c"ok",

@@ -18,7 +18,6 @@
 //! same per-row arithmetic (benches/tests/scan_exact.rs checks it bit for bit).
 
 use alloc::vec::Vec;
-use core::num::NonZeroUsize;
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{check_finite, Error};
@@ -140,10 +139,10 @@ fn fold_max<T: Real>(v: &[T; BLOCK]) -> T {
 fn slack_kernel<T: Real>(data: &[T], n: usize, x: &[T]) -> ([T; BLOCK], [T; BLOCK]) {
     let mut mn = [T::INFINITY; BLOCK];
     let mut mx = [T::NEG_INFINITY; BLOCK];
-    let Some(stride) = NonZeroUsize::new((n + 1) * BLOCK) else {
+    let Some(len) = block_len(n, 1) else {
         return (mn, mx);
     };
-    for block in data.chunks_exact(stride.get()) {
+    for block in data.chunks_exact(len) {
         let Some((h, m)) = block.split_last_chunk::<BLOCK>() else {
             continue;
         };
@@ -163,6 +162,14 @@ fn slack_kernel<T: Real>(data: &[T], n: usize, x: &[T]) -> ([T; BLOCK], [T; BLOC
         }
     }
     (mn, mx)
+}
+
+/// Entries per block of `n` h-columns and `extra` m-columns, `None` on overflow. Checked
+/// arithmetic (not `(n + extra) * BLOCK`) tells the optimizer that the stride is nonzero and
+/// that the block splits below stay in bounds, which removes their panic paths.
+#[inline(always)]
+fn block_len(n: usize, extra: usize) -> Option<usize> {
+    n.checked_add(extra)?.checked_mul(BLOCK).filter(|&len| len != 0)
 }
 
 /// Running lanes of the pair kernel: two (one SSE2 register per quantity), so that the eight
@@ -255,10 +262,10 @@ fn pair_kernel_dyn<T: Real>(data: &[T], n: usize, x: &[T]) -> (T, T, T, T) {
     let mut pmx = [T::NEG_INFINITY; LANES];
     let mut nmn = [T::INFINITY; LANES];
     let mut nmx = [T::NEG_INFINITY; LANES];
-    let Some(stride) = NonZeroUsize::new((n + 2) * BLOCK) else {
+    let Some(len) = block_len(n, 2) else {
         return (T::INFINITY, T::NEG_INFINITY, T::INFINITY, T::NEG_INFINITY);
     };
-    for block in data.chunks_exact(stride.get()) {
+    for block in data.chunks_exact(len) {
         let Some((rest, mneg)) = block.split_last_chunk::<BLOCK>() else {
             continue;
         };
@@ -296,10 +303,10 @@ fn pair_kernel_dyn<T: Real>(data: &[T], n: usize, x: &[T]) -> (T, T, T, T) {
 #[inline]
 fn floor_kernel<T: Real>(data: &[T], n: usize, extra: usize, x: &[T]) -> [T; BLOCK] {
     let mut mn = [T::INFINITY; BLOCK];
-    let Some(stride) = NonZeroUsize::new((n + extra) * BLOCK) else {
+    let Some(len) = block_len(n, extra) else {
         return mn;
     };
-    for block in data.chunks_exact(stride.get()) {
+    for block in data.chunks_exact(len) {
         let mut acc = [T::ZERO; BLOCK];
         let Some(h) = block.get(..n * BLOCK) else {
             continue;
