@@ -463,6 +463,7 @@ trait StepReal: Copy {
 impl StepReal for f64 {
     type Decision = refgov_decision;
     const PRECISION: Precision = Precision::F64;
+    #[inline(always)]
     fn step(gov: &mut AnyGovernor, x: &[f64], r_star: f64) -> Option<refgov_decision> {
         // AnyGovernor::step's dispatch, so that the scalar path's proof does not depend on
         // the command governor's (each kind's step is the core's, see bundle::step_scalar).
@@ -482,6 +483,7 @@ impl StepReal for f64 {
 impl StepReal for f32 {
     type Decision = refgov_decision_f32;
     const PRECISION: Precision = Precision::F32;
+    #[inline(always)]
     fn step(gov: &mut AnyGovernor, x: &[f32], r_star: f32) -> Option<refgov_decision_f32> {
         let s = gov.step_f32(x, r_star);
         Some(refgov_decision_f32 {

@@ -282,6 +282,9 @@ impl<T: Real> Governor<T> {
     /// One governor step for the closed-loop state `x` and the original reference `r_star`.
     /// Never panics, never allocates, never returns a non-finite value.
     /// For a `Governor<f32>` a state outside its certified box is invalid input too.
+    // Inlined into its few callers (the bundle's per-kind steps): as a call it costs about 15
+    // instructions per step more (callgrind, benches/benches/capi.rs).
+    #[inline(always)]
     pub fn step(&mut self, x: &[T], r_star: T) -> Decision<T> {
         let valid = x.len() == self.prediction.n()
             && r_star.is_finite()
@@ -368,6 +371,8 @@ impl<T: Real> Governor<T> {
         }
     }
 
+    // One caller (the step); inlined there as the step is into its callers.
+    #[inline(always)]
     fn sign_aware(&self, x: &[T], set: &Interval<T>, r_opt: T, rbar: T, delta: T) -> Decision<T> {
         if set.nonempty() {
             // alpha range from lo <= rbar + alpha delta <= hi, intersected with [0, 1].

@@ -169,7 +169,9 @@ fn slack_kernel<T: Real>(data: &[T], n: usize, x: &[T]) -> ([T; BLOCK], [T; BLOC
 /// that the block splits below stay in bounds, which removes their panic paths.
 #[inline(always)]
 fn block_len(n: usize, extra: usize) -> Option<usize> {
-    n.checked_add(extra)?.checked_mul(BLOCK).filter(|&len| len != 0)
+    n.checked_add(extra)?
+        .checked_mul(BLOCK)
+        .filter(|&len| len != 0)
 }
 
 /// Running lanes of the pair kernel: two (one SSE2 register per quantity), so that the eight
@@ -222,18 +224,15 @@ fn pair_kernel_fixed<T: Real, const N: usize>(data: &[T], x: &[T; N]) -> (T, T, 
     let mut pmx = [T::NEG_INFINITY; LANES];
     let mut nmn = [T::INFINITY; LANES];
     let mut nmx = [T::NEG_INFINITY; LANES];
+    // The block's length is the constant (N + 2) * BLOCK, so the optimizer removes every
+    // bounds check of these constant ranges (and unrolls the state loop).
     for block in data.chunks_exact((N + 2) * BLOCK) {
-        let Some((rest, mneg)) = block.split_last_chunk::<BLOCK>() else {
-            continue;
-        };
-        let Some((h, mp)) = rest.split_last_chunk::<BLOCK>() else {
-            continue;
-        };
-        let (mut ap, mut an) = (*mp, *mneg);
-        for (hj, &xj) in h.chunks_exact(BLOCK).zip(x) {
-            let Ok(hj) = <&[T; BLOCK]>::try_from(hj) else {
-                continue;
-            };
+        let mut ap = [T::ZERO; BLOCK];
+        let mut an = [T::ZERO; BLOCK];
+        ap.copy_from_slice(&block[N * BLOCK..(N + 1) * BLOCK]);
+        an.copy_from_slice(&block[(N + 1) * BLOCK..(N + 2) * BLOCK]);
+        for (j, &xj) in x.iter().enumerate() {
+            let hj = &block[j * BLOCK..(j + 1) * BLOCK];
             for t in 0..BLOCK {
                 let p = hj[t] * xj;
                 ap[t] -= p;

@@ -138,6 +138,9 @@ impl AnyGovernor {
     /// non-finite value; a state outside the certified box is invalid input (2). A governor of
     /// another precision is not stepped: the answer is its held reference (rounded) with status
     /// invalid input (2) and guarantee none (2); check [`AnyGovernor::precision`] first.
+    // Inlined into the C ABI's step with the governor's step, like the f64 scalar step (the
+    // link-time no-panic proof sees the code in one place).
+    #[inline(always)]
     pub fn step_f32(&mut self, x: &[f32], r_star: f32) -> StepF32 {
         match self {
             AnyGovernor::ScalarF32(g, _) => step_f32_of(g.step(x, r_star)),
@@ -162,6 +165,9 @@ impl AnyGovernor {
 // cannot panic (refgov-capi's `no-panic` features, docs/capi.md).
 
 /// [`AnyGovernor::step`] of a scalar governor: its [`crate::Decision`] as a [`Step`].
+// Inlined, with the governor's step, into each caller (AnyGovernor::step, the C ABI's step),
+// so that the scalar step is one function around the row scan, as before the split.
+#[inline(always)]
 pub fn step_scalar(g: &mut Governor, x: &[f64], r_star: f64) -> Step {
     let d = g.step(x, r_star);
     Step {
@@ -175,15 +181,19 @@ pub fn step_scalar(g: &mut Governor, x: &[f64], r_star: f64) -> Step {
 
 /// [`AnyGovernor::step`] of an f32 scalar governor on an f64 state: `x` and `r_star` rounded
 /// into `buf` (the governor's state length), the decision widened exactly.
+// Not inlined into AnyGovernor::step, whose f64 scalar arm is the hot one.
+#[inline(never)]
 pub fn step_scalar_f32(g: &mut Governor<f32>, buf: &mut [f32], x: &[f64], r_star: f64) -> Step {
-    if x.len() != buf.len() {
-        let d = g.step(&[], 0.0);
-        return widen(step_f32_of(d));
-    }
-    for (dst, &v) in buf.iter_mut().zip(x) {
-        *dst = v as f32;
-    }
-    widen(step_f32_of(g.step(buf, r_star as f32)))
+    // One call of the (inlined) step for both answers.
+    let (x32, r32): (&[f32], f32) = if x.len() == buf.len() {
+        for (dst, &v) in buf.iter_mut().zip(x) {
+            *dst = v as f32;
+        }
+        (buf, r_star as f32)
+    } else {
+        (&[], 0.0)
+    };
+    widen(step_f32_of(g.step(x32, r32)))
 }
 
 /// [`AnyGovernor::step`] of a command governor (the codes of [`command_status`]).
