@@ -157,14 +157,16 @@ TAIL_S = 0.3
 
 
 def default_blocks(ts: float = DESIGN_TS, horizon_s: float = HORIZON_S) -> tuple[int, ...]:
-    """Move blocking for the sample period ``ts`` [s]: 8 one-sample moves, then groups of 4
-    blocks of 2, 4, 8, ... samples (each group twice as long as the one before), the last block
-    cut so that the horizon is ``round(horizon_s / ts)`` samples (at least 8 + 1).
+    """Move blocking for the sample period ``ts`` [s]: 8 one-sample moves, then the 1 ms
+    design's blocks *in time*: groups of 4 blocks of 2, 4, 8, 16, ... ms (``round(d / ts)``
+    samples, at least 1), the last block cut so that the horizon is ``round(horizon_s / ts)``
+    samples (at least 9).
 
-    At 1 ms: ``(1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4``, 64 samples in 20 variables; at
-    0.1 ms: 33 variables over 640 samples (blocks up to 128 samples, 12.8 ms): the plan sees the
-    whole braking and settling at either rate, and every horizon sample's limits are still rows
-    of the solve and checked by the certification (the blocks only tie the plan's outputs).
+    At 1 ms: ``(1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4``, 64 samples in 20 variables. At
+    0.1 ms: ``(1,) * 8 + (20,) * 4 + (40,) * 4 + (80,) * 4 + (72,)``, 640 samples in 21
+    variables: the plan sees the whole braking and settling with as few variables as at 1 ms,
+    and every horizon sample's limits are still rows of the solve and checked by the
+    certification (the blocks only tie the plan's outputs).
     """
     if not (np.isfinite(ts) and ts > 0):
         raise ValueError(f"ts: must be positive and finite, got {ts!r}")
@@ -172,14 +174,15 @@ def default_blocks(ts: float = DESIGN_TS, horizon_s: float = HORIZON_S) -> tuple
         raise ValueError(f"horizon_s: must be positive and finite, got {horizon_s!r}")
     total = max(9, int(round(horizon_s / ts)))
     blocks = [1] * 8
-    size = 2
+    duration = 2 * DESIGN_TS
     while sum(blocks) < total:
+        size = max(1, int(round(duration / ts)))
         for _ in range(4):
             left = total - sum(blocks)
             if left <= 0:
                 break
             blocks.append(min(size, left))
-        size *= 2
+        duration *= 2
     return tuple(blocks)
 
 
@@ -265,7 +268,7 @@ def design_command_governor(
     certify: bool = True,
     hard_margin: float = 1e-4,
     check_tol: float = 1e-10,
-    time_based: bool = False,
+    time_based: bool = True,
 ) -> CommandDesign:
     """Builds the command governor's matrices for the loop ``cl`` and the limits ``u_lim``
     (a :class:`refgov.constraints.Constraints`, or a number: ``|u| <= u_lim`` [N]).
@@ -313,14 +316,15 @@ def design_command_governor(
         check_tol: rounding tolerance of the certification, relative to each row's scale.
         admissible: pruned rows (``refgov.admissible.admissible_set(cl, u_lim)[1]``) if
             already computed.
-        time_based: keep the design's view of time at the loop's sample period. The settings
-            above are stated for the 1 ms loop (:data:`DESIGN_TS`); with ``time_based`` the
-            default blocks span :data:`HORIZON_S` (:func:`default_blocks` of the loop's ts),
-            the default tail :data:`TAIL_S`, ``error_weight``, ``move_weight`` and
-            ``rest_tol`` are scaled by ``ts / DESIGN_TS``, and the band rows are 1 ms apart
-            in the horizon and 10 ms in the tail (:func:`time_settings`); without it every
-            setting is per sample as stated (a 64-sample horizon at any ts). At 1 ms both are
-            the same design, bit for bit.
+        time_based: keep the design's view of time at the loop's sample period (default).
+            The settings above are stated for the 1 ms loop (:data:`DESIGN_TS`); with
+            ``time_based`` the default blocks span :data:`HORIZON_S` (:func:`default_blocks`
+            of the loop's ts), the default tail :data:`TAIL_S`, ``error_weight``,
+            ``move_weight`` and ``rest_tol`` are scaled by ``ts / DESIGN_TS``, and the band
+            rows are 1 ms apart in the horizon and 10 ms in the tail (:func:`time_settings`);
+            False takes every setting per sample as stated (a 64-sample horizon at any ts,
+            the design before issue 11's 10 kHz case). At 1 ms both are the same design, bit
+            for bit.
     """
     if isinstance(u_lim, Constraints):
         cons = u_lim
