@@ -13,12 +13,17 @@ import numpy as np
 from refgov.command import CommandDesign
 from refgov.models import ClosedLoop
 
+#: Doublings of the step beyond the full Newton step (Rust ``newton::MAX_GROW``).
+MAX_GROW = 2
+
 
 class NumpyCommandGovernor:
     """The per-sample solve in numpy, step for step the algorithm of the Rust core (slow;
-    for tests and for reading): semismooth Newton with an exact line search, and the
-    settling-deadline search (the Newton matrix is rebuilt each iteration here, where Rust
-    updates it by rank-one terms)."""
+    for tests and for reading): semismooth Newton whose matrix takes at most
+    ``update_cap(rows)`` row changes per iteration (largest ``|dw| |a_i|^2`` first), a bounded
+    line search that keeps the best point, and the settling-deadline search (the Newton matrix is
+    rebuilt from the included weights each iteration here, where Rust updates it by rank-one
+    terms)."""
 
     def __init__(
         self,
@@ -44,6 +49,12 @@ class NumpyCommandGovernor:
         self.hold = 0
         self.max_deadline = int(design.step_of.max()) + 1 if design.step_of.size else 0
         self.w = design.mu.copy()
+        # The weight with which each row is in the Newton matrix (Rust ``contrib``), kept
+        # across samples as in Rust.
+        self.contrib = np.zeros(len(design.mu))
+        self.cap = max(len(design.mu), 1)  # Rust newton::update_cap(rows)
+        self.updates = 0
+        self.anorm2 = np.sum(design.a**2, axis=1)
         self.held: tuple[np.ndarray, float] | None = None
         self.guarantee = "current_sample"
         self.shifted = False
@@ -65,18 +76,34 @@ class NumpyCommandGovernor:
                 dhd + float(np.sum(self.w[on] * t[on] ** 2)),
             )
 
+        pen0 = float(np.sum(self.w * np.maximum(s, 0.0) ** 2))
+
+        def dphi(alpha: float) -> float:
+            v = np.maximum(s + alpha * t, 0.0)
+            return alpha * (gd + 0.5 * alpha * dhd) + 0.5 * (float(np.sum(self.w * v * v)) - pen0)
+
         d0, _ = deriv(0.0)
         if not d0 < 0.0:
             return 0.0
+        best = (0.0, dphi(0.0))
+
+        def keep(alpha: float) -> None:
+            nonlocal best
+            value = dphi(alpha)
+            if value < best[1]:
+                best = (alpha, value)
+
         lo, hi = 0.0, 1.0
         d_hi, s_hi = deriv(hi)
+        keep(hi)
         grow = 0
-        while d_hi < 0.0 and grow < 60:
+        while d_hi < 0.0 and grow < MAX_GROW:
             lo, hi = hi, 2.0 * hi
             d_hi, s_hi = deriv(hi)
+            keep(hi)
             grow += 1
         if d_hi <= 0.0:
-            return hi
+            return best[0]
         alpha, d_a, s_a = hi, d_hi, s_hi
         for _ in range(self.line_search):
             if abs(d_a) <= 1e-13 * abs(d0):
@@ -90,7 +117,8 @@ class NumpyCommandGovernor:
             if hi - lo <= 1e-15 * hi:
                 break
             d_a, s_a = deriv(alpha)
-        return alpha
+            keep(alpha)
+        return best[0]
 
     def solve(self, x: np.ndarray, r_star: float) -> np.ndarray:
         """Semismooth Newton from the warm start; returns z."""
@@ -102,6 +130,10 @@ class NumpyCommandGovernor:
         if dz.step_of.size:
             late = (dz.step_of >= 0) & (dz.step_of >= deadline)
             self.w = np.where(late, dz.mu_late, dz.mu)
+        if self.updates > 4096:
+            # Rust recomputes its Newton matrix from H after this many rank-one updates.
+            self.contrib[:] = 0.0
+            self.updates = 0
         phi = self._phi(z, f, b)
         self.status = "budget"
         it = 0
@@ -110,18 +142,32 @@ class NumpyCommandGovernor:
             act = (s > 0.0) & (self.w > 0.0)
             hz = dz.h @ z + f
             grad = hz + dz.a[act].T @ (self.w[act] * s[act])
-            hess = dz.h + (dz.a[act].T * self.w[act]) @ dz.a[act]
+            # The matrix takes at most `cap` row changes per iteration, largest first.
+            delta = np.where(s > 0.0, self.w, 0.0) - self.contrib
+            changed = np.flatnonzero(delta != 0.0)
+            pick = changed[
+                np.argsort(-np.abs(delta[changed]) * self.anorm2[changed], kind="stable")[
+                    : self.cap
+                ]
+            ]
+            self.contrib[pick] += delta[pick]
+            self.updates += len(pick)
+            pending = len(changed) - len(pick)
+            hess = dz.h + (dz.a.T * self.contrib) @ dz.a
             d = -np.linalg.solve(hess, grad)
             if -(grad @ d) <= 1e-13 * max(abs(phi), 1.0):
-                self.status = "converged"
-                break
+                if pending == 0:
+                    self.status = "converged"
+                    break
+                continue
             alpha = self._alpha(s, hz, d)
             if not alpha > 0.0:
                 self.status = "stalled"
                 break
             z = z + alpha * d
             phi = self._phi(z, f, b)
-            if np.max(np.abs(alpha * d)) <= 1e-12 * (1.0 + np.max(np.abs(z))):
+            moved = np.max(np.abs(alpha * d)) <= 1e-12 * (1.0 + np.max(np.abs(z)))
+            if moved and pending == 0:
                 self.status = "converged"
                 break
         self.iterations = it

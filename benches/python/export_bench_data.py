@@ -194,7 +194,8 @@ def main() -> None:
         )
         return
     if args.what in ("all", "command"):
-        write_command(args.command_out, args.command_samples)
+        # The certified design refgov reproduce runs: the benchmark certifies every plan too.
+        write_command(args.command_out, args.command_samples, with_check=True)
     if args.what == "command":
         return
     src = from_refgov(args.samples)

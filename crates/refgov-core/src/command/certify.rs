@@ -207,6 +207,7 @@ impl Certifier {
     /// Checks the plan `u(j)` (j < N) from `x`; the terminal reference is `r_c` if given
     /// (a shifted plan keeps its own), otherwise the admissible one nearest to `r_star`.
     /// `l`, `d`: `u = l x + d r`.
+    #[inline(never)]
     pub(crate) fn check(
         &mut self,
         x: &[f64],

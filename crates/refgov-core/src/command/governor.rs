@@ -6,7 +6,7 @@ use alloc::vec::Vec;
 use super::certify::{Certifier, CheckData};
 use super::data::CommandData;
 use super::deadline::DeadlineSearch;
-use super::linalg::dot;
+use super::linalg::{cols_mul_add, dot};
 use super::newton::Newton;
 use super::{CommandDecision, CommandGuarantee, CommandOptions, CommandProblem, CommandStatus};
 use crate::error::{check_finite, Error};
@@ -15,10 +15,12 @@ use crate::error::{check_finite, Error};
 #[derive(Debug, Clone)]
 pub struct CommandGovernor {
     n: usize,
-    fx: Vec<f64>,
+    /// `Fx` transposed (n x nz) and `-Bx` transposed (n x rows): the affine data as `n`
+    /// vectorizable passes.
+    fxt: Vec<f64>,
     fr: Vec<f64>,
     b0: Vec<f64>,
-    bx: Vec<f64>,
+    nbxt: Vec<f64>,
     br: Vec<f64>,
     l: Vec<f64>,
     d: f64,
@@ -80,10 +82,10 @@ impl CommandGovernor {
         }
         Ok(Self {
             n,
-            fx: data.fx.to_vec(),
+            fxt: transpose(data.fx, nz, n, 1.0),
             fr: data.fr.to_vec(),
             b0: data.b0.to_vec(),
-            bx: data.bx.to_vec(),
+            nbxt: transpose(data.bx, data.b0.len(), n, -1.0),
             br: data.br.to_vec(),
             l: data.l.to_vec(),
             d: data.d,
@@ -182,17 +184,18 @@ impl CommandGovernor {
 
     /// This sample's problem data into the solver's buffers (`f`, `b`, the weights); `x`
     /// valid.
+    #[inline(never)]
     fn form(&mut self, x: &[f64], r_star: f64) {
-        let n = self.n;
         let nz = self.solver.nz;
-        for i in 0..nz {
-            let fi = &self.fx[i * n..(i + 1) * n];
-            self.solver.f[i] = dot(fi, x) + self.fr[i] * r_star;
+        let rows = self.solver.rows;
+        for (fi, fr) in self.solver.f.iter_mut().zip(&self.fr) {
+            *fi = fr * r_star;
         }
-        for i in 0..self.solver.rows {
-            let bi = &self.bx[i * n..(i + 1) * n];
-            self.solver.b[i] = self.b0[i] - dot(bi, x) + self.br[i] * r_star;
+        cols_mul_add(&self.fxt, nz, x, &mut self.solver.f);
+        for ((bi, b0), br) in self.solver.b.iter_mut().zip(&self.b0).zip(&self.br) {
+            *bi = b0 + br * r_star;
         }
+        cols_mul_add(&self.nbxt, rows, x, &mut self.solver.b);
         self.deadline.weights(&mut self.solver.w);
     }
 
@@ -320,28 +323,45 @@ impl CommandGovernor {
             ..
         } = self;
         let z = &solver.z;
-        let z0 = if z[0].is_finite() { z[0] } else { 0.0 };
+        let first = z.first().copied().unwrap_or(0.0);
+        let z0 = if first.is_finite() { first } else { 0.0 };
+        let at = |k: u32| z.get(k as usize).copied().unwrap_or(f64::NAN);
         let Some(cert) = cert else {
-            let u = z0.clamp(-*u_lim, *u_lim);
-            return (u, CommandGuarantee::CurrentSample, false, z[z.len() - 1]);
+            let u = z0.max(-*u_lim).min(*u_lim);
+            let last = z.last().copied().unwrap_or(0.0);
+            return (u, CommandGuarantee::CurrentSample, false, last);
         };
-        let nh = block_of.len();
-        if let Some(c) = cert.check(x, r_star, l, *d, |j| z[block_of[j] as usize], None) {
-            for j in 0..nh - 1 {
-                plan_u[j] = z[block_of[j + 1] as usize];
+        let of = |j: usize| block_of.get(j).map_or(f64::NAN, |&k| at(k));
+        if let Some(c) = cert.check(x, r_star, l, *d, of, None) {
+            // The shifted plan: samples 1.. of this one, then the terminal mode's first output.
+            for (p, &k) in plan_u.iter_mut().zip(block_of.iter().skip(1)) {
+                *p = at(k);
             }
-            plan_u[nh - 1] = c.u_next;
+            if let Some(p) = plan_u.last_mut() {
+                *p = c.u_next;
+            }
             *plan_rc = c.r_c;
             *plan_valid = true;
             return (z0, CommandGuarantee::AllFuture, false, c.r_c);
         }
         if *plan_valid {
             let rc = *plan_rc;
-            let held = cert.check(x, r_star, l, *d, |j| plan_u[j], Some(rc));
+            let held = cert.check(
+                x,
+                r_star,
+                l,
+                *d,
+                |j| plan_u.get(j).copied().unwrap_or(f64::NAN),
+                Some(rc),
+            );
             if let Some(c) = held {
-                let u0 = plan_u[0];
-                plan_u.copy_within(1.., 0);
-                plan_u[nh - 1] = c.u_next;
+                let u0 = plan_u.first().copied().unwrap_or(0.0);
+                if !plan_u.is_empty() {
+                    plan_u.rotate_left(1);
+                }
+                if let Some(p) = plan_u.last_mut() {
+                    *p = c.u_next;
+                }
                 return (u0, CommandGuarantee::AllFuture, true, rc);
             }
         }
@@ -355,10 +375,10 @@ impl CommandGovernor {
             } else {
                 CommandGuarantee::None
             };
-            return (z0.clamp(lo, hi), g, false, (z0 - lx) / *d);
+            return (z0.max(lo).min(hi), g, false, (z0 - lx) / *d);
         }
         let (lo, hi) = cert.u_interval(x, r_star);
-        let u = if lo <= hi { z0.clamp(lo, hi) } else { z0 };
+        let u = if lo <= hi { z0.max(lo).min(hi) } else { z0 };
         (u, CommandGuarantee::None, false, (u - lx) / *d)
     }
 
@@ -381,7 +401,7 @@ impl CommandGovernor {
                 (ulim.1, ulim.0)
             };
             if a.is_finite() && b.is_finite() {
-                r = r.clamp(a, b);
+                r = r.max(a).min(b);
                 u = lx + self.d * r;
             }
         }
@@ -399,4 +419,17 @@ impl CommandGovernor {
             shifted: false,
         }
     }
+}
+
+/// `sign * M'` of the row-major `rows x cols` matrix `m`, row-major (`cols x rows`).
+fn transpose(m: &[f64], rows: usize, cols: usize, sign: f64) -> Vec<f64> {
+    let mut t = alloc::vec![0.0; rows * cols];
+    for (i, row) in m.chunks_exact(cols.max(1)).enumerate() {
+        for (k, &v) in row.iter().enumerate() {
+            if let Some(e) = t.get_mut(k * rows + i) {
+                *e = sign * v;
+            }
+        }
+    }
+    t
 }

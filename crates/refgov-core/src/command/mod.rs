@@ -20,7 +20,8 @@
 //! along the Newton direction (the derivative is piecewise linear and increasing, found by
 //! safeguarded Newton steps). Once the active set is the optimal one a full step ends the
 //! solve. The work per sample is bounded by `max_iter` iterations of at most `line_search`
-//! derivative evaluations each, plus a bracket of at most 60 doublings.
+//! derivative evaluations each, plus a bracket of at most 2 doublings (`newton` module docs,
+//! docs/beyond.md "The solver's work bound").
 //!
 //! Whatever the solver reached (converged, budget exhausted, stalled), the applied `u_0` is
 //! the iterate's first entry clamped into `[-u_lim, u_lim]`, the current sample's limit: with
@@ -137,7 +138,8 @@ pub struct CommandDecision {
 pub struct CommandOptions {
     /// Newton iterations per sample (>= 1).
     pub max_iter: u32,
-    /// Step halvings per line search (>= 1).
+    /// Safeguarded Newton steps of the line search after its bracket (>= 1; the bracket is at
+    /// most `MAX_GROW` = 2 doublings beyond the full step).
     pub line_search: u32,
     /// Leading one-sample blocks of the plan: the warm start shifts them by one sample.
     pub shift: usize,

@@ -1,22 +1,43 @@
 //! The per-sample solver: semismooth Newton on the convex, piecewise quadratic objective
-//! `1/2 z'Hz + f'z + 1/2 sum_i w_i max(0, a_i'z - b_i)^2` with an exact line search.
+//! `1/2 z'Hz + f'z + 1/2 sum_i w_i max(0, a_i'z - b_i)^2` with a bounded line search, and a
+//! fixed, data-independent bound on its work.
 //!
 //! The Newton matrix is `H + sum w_i a_i a_i'` over the rows active at the iterate, kept by
-//! rank-one updates of the rows whose activity or weight changed and factored by a dense
-//! Cholesky. The line search finds the root of the piecewise linear, increasing directional
-//! derivative by safeguarded Newton steps. Once the active set is the optimal one a full step
-//! ends the solve. Work per call: at most `max_iter` iterations of at most `line_search`
-//! derivative evaluations each, plus a bracket of at most 60 doublings.
+//! rank-one updates of the rows whose activity or weight changed (largest `|dw| |a_i|^2`
+//! first, at most `update_cap(rows)` per iteration), factored by a dense Cholesky only when it
+//! changed. The line search minimizes the convex piecewise quadratic along the direction: at
+//! most [`MAX_GROW`] doublings beyond the full step and `line_search` safeguarded Newton steps
+//! on its piecewise linear derivative, keeping the best point seen (the objective never
+//! increases). Once the active set is the optimal one a full step ends the solve.
+//!
+//! Every loop's trip count is fixed by the dimensions and the settings (no data-dependent
+//! bracket or step count), so the work per call is bounded by `max_iter` times the cost of one
+//! iteration plus two objective passes (`docs/beyond.md`, "The solver's work bound"): per
+//! iteration one gradient pass over the active rows, at most `update_cap(rows)` rank-one
+//! updates (`nz^2 / 2` each), one Cholesky (`nz^3 / 6`), one solve, one product with the rows
+//! (`rows x nz`) and at most `2 + MAX_GROW + line_search` passes over the rows. The products
+//! run over the transposed rows, four columns per pass (vectorizable).
 
 use alloc::vec::Vec;
 
-use super::linalg::{cholesky, cholesky_solve, dot};
+use super::linalg::{axpy, cholesky, cholesky_solve, cols_mul_add, dot, rank_one_lower};
 use super::CommandStatus;
 use crate::error::Error;
 
 /// Rank-one updates of the Newton matrix after which it is recomputed from scratch at the
 /// start of the next solve (bounds the rounding the updates accumulate).
 const REBUILD_AFTER: usize = 4096;
+
+/// Doublings of the step beyond the full Newton step the line search may try.
+pub(crate) const MAX_GROW: u32 = 2;
+
+/// Rank-one updates of the Newton matrix per iteration: every changed row (a cap below `rows`
+/// was tried: a matrix that lags newly active stiff rows (weights up to 1e11) sends the step
+/// far past the line minimum, and the bounded line search then stalls, so the penalized plans
+/// stopped certifying; docs/beyond.md, "The solver's work bound").
+pub(crate) fn update_cap(rows: usize) -> usize {
+    rows.max(1)
+}
 
 /// Problem matrices (fixed) and the solver's workspace (sized once).
 #[derive(Debug, Clone)]
@@ -27,6 +48,11 @@ pub(crate) struct Newton {
     h: Vec<f64>,
     /// Hinge rows (rows x nz).
     a: Vec<f64>,
+    /// The rows transposed (nz x rows): the products `A v` as `nz` axpys over the rows
+    /// (contiguous, vectorizable), where row-wise dot products of length nz are not.
+    at: Vec<f64>,
+    /// `|a_i|^2` per row (the rank-one updates' priority).
+    anorm2: Vec<f64>,
     /// Effective hinge weights of this solve (set by the caller).
     pub(crate) w: Vec<f64>,
     /// Cost gradient constant of this solve (set by the caller).
@@ -42,25 +68,50 @@ pub(crate) struct Newton {
     t: Vec<f64>,
     grad: Vec<f64>,
     dir: Vec<f64>,
-    active: Vec<usize>,
     m: Vec<f64>,
-    /// Newton matrix without the factorization: H plus the active rows' terms.
+    /// Newton matrix without the factorization: H plus the included rows' terms.
     mfull: Vec<f64>,
     /// The weight with which each row is currently included in `mfull`.
     contrib: Vec<f64>,
     /// Rank-one updates since `mfull` was last recomputed.
     updates: usize,
+    /// Whether `m` holds the factor of the current `mfull` (no update since).
+    factored: bool,
+    /// This iteration's rows to update (at most nz) and their priorities.
+    pick: Vec<usize>,
+    pick_score: Vec<f64>,
+}
+
+/// The derivative of `phi(z + alpha dir)`, its slope and the change of the objective.
+#[derive(Debug, Clone, Copy)]
+struct LinePoint {
+    alpha: f64,
+    d1: f64,
+    d2: f64,
+    /// `phi(z + alpha dir) - phi(z)`.
+    dphi: f64,
 }
 
 impl Newton {
     /// Copies the matrices and sizes the workspace; `h` must be positive definite.
     pub(crate) fn new(h: &[f64], a: &[f64], mu: &[f64], nz: usize) -> Result<Self, Error> {
         let rows = mu.len();
+        let anorm2 = a.chunks_exact(nz.max(1)).map(|r| dot(r, r)).collect();
+        let mut at = alloc::vec![0.0; a.len()];
+        for (i, row) in a.chunks_exact(nz.max(1)).enumerate() {
+            for (k, &v) in row.iter().enumerate() {
+                if let Some(e) = at.get_mut(k * rows + i) {
+                    *e = v;
+                }
+            }
+        }
         let mut s = Self {
             nz,
             rows,
             h: h.to_vec(),
             a: a.to_vec(),
+            at,
+            anorm2,
             w: mu.to_vec(),
             f: alloc::vec![0.0; nz],
             b: alloc::vec![0.0; rows],
@@ -71,23 +122,19 @@ impl Newton {
             t: alloc::vec![0.0; rows],
             grad: alloc::vec![0.0; nz],
             dir: alloc::vec![0.0; nz],
-            active: alloc::vec![0; rows],
             m: h.to_vec(),
             mfull: h.to_vec(),
             contrib: alloc::vec![0.0; rows],
             updates: 0,
+            factored: false,
+            pick: alloc::vec![0; update_cap(rows)],
+            pick_score: alloc::vec![0.0; update_cap(rows)],
         };
         // H must be positive definite: the Newton system relies on it.
-        if !cholesky(&mut s.m, nz, nz) {
+        if !cholesky(&mut s.m, nz) {
             return Err(Error::Range("h", "must be positive definite"));
         }
         Ok(s)
-    }
-
-    /// Forgets the iterate (zero) and the Newton matrix's updates.
-    pub(crate) fn reset(&mut self) {
-        self.z.iter_mut().for_each(|v| *v = 0.0);
-        self.rebuild_newton_matrix();
     }
 
     /// The cost Hessian (nz x nz, row-major).
@@ -100,27 +147,30 @@ impl Newton {
         &self.a
     }
 
-    /// Objective at `z` recomputed from scratch; fills `s` with `a z - b`.
-    pub(crate) fn evaluate(&mut self) -> f64 {
-        self.objective()
+    /// Forgets the iterate (zero) and the Newton matrix's updates.
+    pub(crate) fn reset(&mut self) {
+        self.z.iter_mut().for_each(|v| *v = 0.0);
+        self.rebuild_newton_matrix();
     }
 
-    /// Objective at `z`; fills `s` with `a z - b`.
-    fn objective(&mut self) -> f64 {
-        let nz = self.nz;
+    /// Objective at `z` recomputed from scratch; fills `s` with `a z - b` and `hz` with
+    /// `H z + f`.
+    #[inline(never)]
+    pub(crate) fn evaluate(&mut self) -> f64 {
+        sym_mul(&self.h, self.nz, &self.z, &mut self.hz);
         let mut quad = 0.0;
-        for i in 0..nz {
-            let hi = &self.h[i * nz..(i + 1) * nz];
-            let hz = dot(hi, &self.z);
-            quad += self.z[i] * (0.5 * hz + self.f[i]);
+        for ((hz, zi), fi) in self.hz.iter_mut().zip(&self.z).zip(&self.f) {
+            quad += zi * (0.5 * *hz + fi);
+            *hz += fi;
         }
+        for (si, bi) in self.s.iter_mut().zip(&self.b) {
+            *si = -bi;
+        }
+        cols_mul_add(&self.at, self.rows, &self.z, &mut self.s);
         let mut pen = 0.0;
-        for i in 0..self.rows {
-            let ai = &self.a[i * nz..(i + 1) * nz];
-            let v = dot(ai, &self.z) - self.b[i];
-            self.s[i] = v;
-            if v > 0.0 {
-                pen += self.w[i] * v * v;
+        for (si, wi) in self.s.iter().zip(&self.w) {
+            if *si > 0.0 {
+                pen += wi * si * si;
             }
         }
         quad + 0.5 * pen
@@ -129,47 +179,28 @@ impl Newton {
     /// Minimizes from the current iterate (`f`, `b`, `w` set by the caller); returns the
     /// objective, the iterations used and how the solve ended. `s` is `a z - b` on return.
     pub(crate) fn solve(&mut self, max_iter: u32, line_search: u32) -> (f64, u32, CommandStatus) {
-        let (nz, rows) = (self.nz, self.rows);
+        let nz = self.nz.max(1);
         if !self.z.iter().all(|v| v.is_finite()) {
             self.z.iter_mut().for_each(|v| *v = 0.0);
         }
         if self.updates > REBUILD_AFTER {
             self.rebuild_newton_matrix();
         }
-        let mut phi = self.objective();
-        // hz = H z + f (the smooth part of the gradient); kept up to date along the steps,
-        // like s = a z - b, so an iteration needs only the products with the direction.
-        for k in 0..nz {
-            let hk = &self.h[k * nz..(k + 1) * nz];
-            self.hz[k] = dot(hk, &self.z) + self.f[k];
-        }
+        // hz = H z + f (the smooth part of the gradient) and s = a z - b, kept up to date
+        // along the steps so an iteration needs only the products with the direction.
+        let mut phi = self.evaluate();
         let mut status = CommandStatus::Budget;
         let mut iterations = 0;
         let mut retried = false;
         for it in 1..=max_iter {
             iterations = it;
-            // s = a z - b for the current z (from the last objective evaluation).
-            let mut n_act = 0;
-            for i in 0..rows {
-                if self.s[i] > 0.0 && self.w[i] > 0.0 {
-                    self.active[n_act] = i;
-                    n_act += 1;
-                }
+            self.gradient();
+            let pending = self.sync_newton_matrix();
+            if !self.factored {
+                self.m.copy_from_slice(&self.mfull);
+                self.factored = cholesky(&mut self.m, nz);
             }
-            // hz = H z + f (the smooth part of the gradient), grad = hz + hinge terms.
-            self.grad.copy_from_slice(&self.hz);
-            for &i in &self.active[..n_act] {
-                let w = self.w[i] * self.s[i];
-                let ai = &self.a[i * nz..(i + 1) * nz];
-                for (g, a) in self.grad.iter_mut().zip(ai) {
-                    *g += w * a;
-                }
-            }
-            // Newton matrix H + sum over active rows of w a a' (lower triangle), kept up to
-            // date by rank-one updates of the rows whose activity or weight changed.
-            self.sync_newton_matrix();
-            self.m.copy_from_slice(&self.mfull);
-            if !cholesky(&mut self.m, nz, nz) {
+            if !self.factored {
                 if self.updates > 0 && !retried {
                     retried = true;
                     self.rebuild_newton_matrix();
@@ -178,53 +209,57 @@ impl Newton {
                 status = CommandStatus::Stalled;
                 break;
             }
-            for k in 0..nz {
-                self.dir[k] = -self.grad[k];
+            for (d, g) in self.dir.iter_mut().zip(&self.grad) {
+                *d = -g;
             }
-            cholesky_solve(&self.m, nz, nz, &mut self.dir);
+            cholesky_solve(&self.m, nz, &mut self.dir);
             // Newton decrement: at (rounding level of) zero the iterate is the minimizer.
-            let decrement: f64 = -(0..nz).map(|k| self.grad[k] * self.dir[k]).sum::<f64>();
+            // A matrix that still lags the active set (`pending` rows) can make both tests
+            // pass early: then the next iteration updates it further instead.
+            let decrement = -dot(&self.grad, &self.dir);
             if decrement <= 1e-13 * phi.abs().max(1.0) {
-                status = CommandStatus::Converged;
-                break;
+                if pending == 0 {
+                    status = CommandStatus::Converged;
+                    break;
+                }
+                continue;
             }
-            let alpha = self.line_search(line_search);
-            if alpha.is_nan() || alpha <= 0.0 {
+            let Some(step) = self.line_search(line_search) else {
                 if self.updates > 0 && !retried {
                     // The rank-one updates may have rounded the direction off descent:
-                    // recompute the Newton matrix and try again (once per step).
+                    // recompute the Newton matrix and try again (once per solve).
                     retried = true;
                     self.rebuild_newton_matrix();
                     continue;
                 }
                 status = CommandStatus::Stalled;
                 break;
-            }
-            let mut step = 0.0f64;
+            };
+            let alpha = step.alpha;
+            let mut moved = 0.0f64;
             let mut size = 0.0f64;
-            for k in 0..nz {
-                let dz = alpha * self.dir[k];
-                self.z[k] += dz;
-                self.hz[k] += alpha * self.hdir[k];
-                step = step.max(dz.abs());
-                size = size.max(self.z[k].abs());
+            for ((zk, hzk), (dk, hdk)) in self
+                .z
+                .iter_mut()
+                .zip(self.hz.iter_mut())
+                .zip(self.dir.iter().zip(&self.hdir))
+            {
+                let dz = alpha * dk;
+                *zk += dz;
+                *hzk += alpha * hdk;
+                moved = moved.max(dz.abs());
+                size = size.max(zk.abs());
             }
-            let mut pen = 0.0;
-            for i in 0..rows {
-                let v = self.s[i] + alpha * self.t[i];
-                self.s[i] = v;
-                if v > 0.0 {
-                    pen += self.w[i] * v * v;
-                }
+            for (si, ti) in self.s.iter_mut().zip(&self.t) {
+                *si += alpha * ti;
             }
-            let quad: f64 = (0..nz).map(|k| self.z[k] * (self.hz[k] + self.f[k])).sum();
-            let new_phi = 0.5 * (quad + pen);
+            let new_phi = phi + step.dphi;
             if !new_phi.is_finite() {
                 status = CommandStatus::Stalled;
                 break;
             }
             phi = new_phi;
-            if step <= 1e-12 * (1.0 + size) {
+            if moved <= 1e-12 * (1.0 + size) && pending == 0 {
                 status = CommandStatus::Converged;
                 break;
             }
@@ -232,26 +267,82 @@ impl Newton {
         (phi, iterations, status)
     }
 
-    fn sync_newton_matrix(&mut self) {
-        let nz = self.nz;
-        for i in 0..self.rows {
-            let want = if self.s[i] > 0.0 { self.w[i] } else { 0.0 };
-            let delta = want - self.contrib[i];
-            if delta != 0.0 {
-                let ai = &self.a[i * nz..(i + 1) * nz];
-                for p in 0..nz {
-                    let wp = delta * ai[p];
-                    if wp != 0.0 {
-                        let row = &mut self.mfull[p * nz..p * nz + p + 1];
-                        for (mq, aq) in row.iter_mut().zip(&ai[..=p]) {
-                            *mq += wp * aq;
-                        }
-                    }
-                }
-                self.contrib[i] = want;
-                self.updates += 1;
+    /// `grad = hz + sum over the active rows of w_i s_i a_i`.
+    #[inline(never)]
+    fn gradient(&mut self) {
+        let nz = self.nz.max(1);
+        self.grad.copy_from_slice(&self.hz);
+        for ((row, si), wi) in self.a.chunks_exact(nz).zip(&self.s).zip(&self.w) {
+            if *si > 0.0 && *wi > 0.0 {
+                axpy(&mut self.grad, wi * si, row);
             }
         }
+    }
+
+    /// Brings `mfull` toward `H + sum w_i a_i a_i'` over the active rows by at most `update_cap(nz)`
+    /// rank-one updates: the rows whose weight in it is off by the most (`|dw| |a_i|^2`).
+    /// Returns the number of rows left for later iterations.
+    #[inline(never)]
+    fn sync_newton_matrix(&mut self) -> usize {
+        let nz = self.nz.max(1);
+        let cap = self.pick.len();
+        let mut n_pick = 0usize;
+        let mut changed = 0usize;
+        // Slot of the smallest priority among the picks once the picks are full.
+        let (mut min_slot, mut min_score) = (0usize, f64::INFINITY);
+        for (i, ((si, wi), (ci, ni))) in self
+            .s
+            .iter()
+            .zip(&self.w)
+            .zip(self.contrib.iter().zip(&self.anorm2))
+            .enumerate()
+        {
+            let want = if *si > 0.0 { *wi } else { 0.0 };
+            let delta = want - ci;
+            if delta == 0.0 {
+                continue;
+            }
+            changed += 1;
+            let score = delta.abs() * ni;
+            if n_pick < cap {
+                if let (Some(p), Some(q)) =
+                    (self.pick.get_mut(n_pick), self.pick_score.get_mut(n_pick))
+                {
+                    *p = i;
+                    *q = score;
+                }
+                n_pick += 1;
+                if n_pick == cap {
+                    (min_slot, min_score) = min_of(&self.pick_score);
+                }
+            } else if score > min_score {
+                if let (Some(p), Some(q)) = (
+                    self.pick.get_mut(min_slot),
+                    self.pick_score.get_mut(min_slot),
+                ) {
+                    *p = i;
+                    *q = score;
+                }
+                (min_slot, min_score) = min_of(&self.pick_score);
+            }
+        }
+        for &i in self.pick.iter().take(n_pick) {
+            let (Some(si), Some(wi), Some(ci)) =
+                (self.s.get(i), self.w.get(i), self.contrib.get_mut(i))
+            else {
+                continue;
+            };
+            let want = if *si > 0.0 { *wi } else { 0.0 };
+            let delta = want - *ci;
+            let Some(row) = self.a.get(i * nz..(i + 1) * nz) else {
+                continue;
+            };
+            rank_one_lower(&mut self.mfull, nz, delta, row);
+            self.factored = false;
+            *ci = want;
+            self.updates += 1;
+        }
+        changed - n_pick
     }
 
     /// Recomputes `mfull = H` with no active rows (drops the rounding of many updates).
@@ -259,76 +350,71 @@ impl Newton {
         self.mfull.copy_from_slice(&self.h);
         self.contrib.iter_mut().for_each(|c| *c = 0.0);
         self.updates = 0;
+        self.factored = false;
     }
 
-    /// Exact line search along `dir` from `z`: the root of the derivative of the convex
-    /// piecewise quadratic `phi(z + alpha dir)`, by safeguarded Newton steps on that
-    /// piecewise linear, increasing derivative (at most `line_search` evaluations after the
-    /// bracket). Needs `s` (= a z - b), `hz` (= H z + f) and `dir`; fills `t` (= a dir) and
-    /// `hdir` (= H dir).
-    /// Returns 0 when `dir` is not a descent direction.
-    fn line_search(&mut self, line_search_evals: u32) -> f64 {
-        let nz = self.nz;
-        let mut dhd = 0.0;
-        let mut gd = 0.0;
-        for k in 0..nz {
-            let hk = &self.h[k * nz..(k + 1) * nz];
-            let hdk = dot(hk, &self.dir);
-            self.hdir[k] = hdk;
-            dhd += self.dir[k] * hdk;
-            gd += self.dir[k] * self.hz[k];
-        }
-        for i in 0..self.rows {
-            let ai = &self.a[i * nz..(i + 1) * nz];
-            self.t[i] = dot(ai, &self.dir);
-        }
-        // d phi / d alpha and its slope at alpha.
-        let deriv = |me: &Self, alpha: f64| -> (f64, f64) {
-            let (mut d1, mut d2) = (alpha * dhd + gd, dhd);
-            for i in 0..me.rows {
-                let v = me.s[i] + alpha * me.t[i];
-                if v > 0.0 {
-                    d1 += me.w[i] * me.t[i] * v;
-                    d2 += me.w[i] * me.t[i] * me.t[i];
-                }
+    /// Line search along `dir` from `z`: the minimizer of the convex piecewise quadratic
+    /// `phi(z + alpha dir)` (the root of its piecewise linear, increasing derivative), by at
+    /// most [`MAX_GROW`] doublings beyond `alpha = 1` and `line_search_evals` safeguarded
+    /// Newton steps; returns the best point evaluated (never worse than `alpha = 0`). Needs `s`
+    /// (= a z - b), `hz` (= H z + f) and `dir`; fills `t` (= a dir) and `hdir` (= H dir).
+    /// None when `dir` is not a descent direction.
+    #[inline(never)]
+    fn line_search(&mut self, line_search_evals: u32) -> Option<LinePoint> {
+        let nz = self.nz.max(1);
+        sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
+        let dhd = dot(&self.dir, &self.hdir);
+        let gd = dot(&self.dir, &self.hz);
+        self.t.iter_mut().for_each(|v| *v = 0.0);
+        cols_mul_add(&self.at, self.rows, &self.dir, &mut self.t);
+        let mut pen0 = 0.0;
+        for (si, wi) in self.s.iter().zip(&self.w) {
+            if *si > 0.0 {
+                pen0 += wi * si * si;
             }
-            (d1, d2)
-        };
-        let (d0, _) = deriv(self, 0.0);
-        if d0.is_nan() || d0 >= 0.0 {
-            return 0.0;
         }
+        let (s, t, w) = (&self.s[..], &self.t[..], &self.w[..]);
+        let eval = |alpha: f64| line_point(s, t, w, alpha, dhd, gd, pen0);
+        let at0 = eval(0.0);
+        if at0.d1.is_nan() || at0.d1 >= 0.0 {
+            return None;
+        }
+        let mut best = at0;
+        let keep = |best: &mut LinePoint, p: LinePoint| {
+            if p.dphi < best.dphi {
+                *best = p;
+            }
+        };
         let (mut lo, mut hi) = (0.0, 1.0);
-        let (mut d_hi, mut s_hi) = deriv(self, hi);
+        let mut p = eval(hi);
+        keep(&mut best, p);
         let mut grow = 0;
-        while d_hi < 0.0 && grow < 60 {
+        while p.d1 < 0.0 && grow < MAX_GROW {
             lo = hi;
             hi *= 2.0;
-            (d_hi, s_hi) = deriv(self, hi);
+            p = eval(hi);
+            keep(&mut best, p);
             grow += 1;
         }
-        if d_hi <= 0.0 {
-            return hi;
+        if p.d1 <= 0.0 {
+            return (best.alpha > 0.0).then_some(best);
         }
-        // Newton from the upper end (the full Newton step, alpha = 1, is usually the answer).
-        let mut alpha = hi;
-        let (mut d_a, mut s_a) = (d_hi, s_hi);
-        let scale = d0.abs();
+        let scale = at0.d1.abs();
         for _ in 0..line_search_evals {
-            if d_a.abs() <= 1e-13 * scale {
+            if p.d1.abs() <= 1e-13 * scale {
                 break;
             }
-            if d_a > 0.0 {
-                hi = alpha;
+            if p.d1 > 0.0 {
+                hi = p.alpha;
             } else {
-                lo = alpha;
+                lo = p.alpha;
             }
-            let newton = if s_a > 0.0 {
-                alpha - d_a / s_a
+            let newton = if p.d2 > 0.0 {
+                p.alpha - p.d1 / p.d2
             } else {
                 f64::NAN
             };
-            alpha = if newton > lo && newton < hi {
+            let alpha = if newton > lo && newton < hi {
                 newton
             } else {
                 0.5 * (lo + hi)
@@ -336,8 +422,55 @@ impl Newton {
             if hi - lo <= 1e-15 * hi {
                 break;
             }
-            (d_a, s_a) = deriv(self, alpha);
+            p = eval(alpha);
+            keep(&mut best, p);
         }
-        alpha
+        (best.alpha > 0.0).then_some(best)
     }
+}
+
+/// `out = H v` for the symmetric `k x k` row-major `h` (as a sum of its rows, axpys).
+fn sym_mul(h: &[f64], k: usize, v: &[f64], out: &mut [f64]) {
+    out.iter_mut().for_each(|o| *o = 0.0);
+    cols_mul_add(h, k, v, out);
+}
+
+/// The line search's evaluation at `alpha`: one pass over the rows.
+#[inline(never)]
+fn line_point(
+    s: &[f64],
+    t: &[f64],
+    w: &[f64],
+    alpha: f64,
+    dhd: f64,
+    gd: f64,
+    pen0: f64,
+) -> LinePoint {
+    let (mut d1, mut d2, mut pen) = (alpha * dhd + gd, dhd, 0.0);
+    for ((si, ti), wi) in s.iter().zip(t).zip(w) {
+        let v = si + alpha * ti;
+        if v > 0.0 {
+            d1 += wi * ti * v;
+            d2 += wi * ti * ti;
+            pen += wi * v * v;
+        }
+    }
+    let dphi = alpha * (gd + 0.5 * alpha * dhd) + 0.5 * (pen - pen0);
+    LinePoint {
+        alpha,
+        d1,
+        d2,
+        dphi,
+    }
+}
+
+/// The slot and value of the smallest entry (first of ties; `(0, inf)` when empty).
+fn min_of(v: &[f64]) -> (usize, f64) {
+    let mut out = (0usize, f64::INFINITY);
+    for (k, &x) in v.iter().enumerate() {
+        if x < out.1 {
+            out = (k, x);
+        }
+    }
+    out
 }
