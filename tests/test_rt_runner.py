@@ -16,6 +16,7 @@ import pytest
 from refgov import _core
 from refgov.cli import main
 from refgov.command import RT_MAX_ITER, core_governor_kwargs
+from refgov.deploy import loop_blocks
 from refgov.design import governor_kwargs
 from refgov.rt import design, run
 from refgov.rt.cli import runner_binary
@@ -130,6 +131,54 @@ def test_the_runner_makes_the_python_loops_decisions(exe, bundles, tmp_path, kin
     want = json.loads(json.dumps(want, allow_nan=True).replace("NaN", "null"))
     assert got == want
     assert got["samples_above_limit"] == 0
+
+
+def test_the_runner_runs_the_bundles_controller(exe, bundles, tmp_path):
+    """`refgov design` bundles carry the controller and plant blocks (tags 46-52): the runner
+    runs that controller, not one reconstructed from the closed loop, and makes the same
+    decisions as with the reconstruction on the same design (simulated time, to the bit)."""
+    cl, rows = design()
+    data = _core.write_scalar_bundle(
+        **governor_kwargs(cl, rows),
+        u_lim=6.0,
+        ts=cl.ts,
+        provenance={"mass": "14.0"},
+        loop_blocks=loop_blocks(cl),
+    )
+    info = _core.read_bundle(data)
+    assert np.array_equal(
+        info["arrays"]["ctrl_ac"].reshape(cl.controller.ac.shape), cl.controller.ac
+    )
+    with_blocks = tmp_path / "blocks.rgb"
+    with_blocks.write_bytes(bytes(data))
+    reports = {}
+    for name, path in (("bundle", with_blocks), ("reconstructed", bundles["scalar"])):
+        out = tmp_path / f"{name}.json"
+        args = ["--design", str(path), "--seconds", "1", "--simulated", "--json", str(out)]
+        p = _run(exe, *args)
+        assert p.returncode == 0, p.stderr
+        reports[name] = json.loads(out.read_text())
+        assert reports[name]["design"]["controller"] == name
+    assert reports["bundle"]["control"] == reports["reconstructed"]["control"]
+    assert reports["bundle"]["design"]["model_mass_kg"] == 14.0
+    # A plant model the runner's stage cannot be (not a rigid body) is refused, one line.
+    blocks = dict(loop_blocks(cl) or {})
+    blocks["ap"] = blocks["ap"] * 0.999
+    kw = governor_kwargs(cl, rows)
+    a = np.block(
+        [
+            [
+                blocks["ap"] - np.outer(blocks["bp"], blocks["cp"]) * blocks["dc"],
+                np.outer(blocks["bp"], blocks["cc"]),
+            ],
+            [-np.outer(blocks["bc"], blocks["cp"]), blocks["ac"]],
+        ]
+    )
+    kw["a"] = a
+    odd = tmp_path / "odd.rgb"
+    odd.write_bytes(bytes(_core.write_scalar_bundle(**kw, u_lim=6.0, ts=cl.ts, loop_blocks=blocks)))
+    p = _run(exe, "--design", str(odd), "--simulated", "--seconds", "0.1")
+    assert p.returncode == 2 and "rigid body" in p.stderr, p.stderr
 
 
 def test_faults_are_counted_and_survived(exe, bundles, tmp_path):

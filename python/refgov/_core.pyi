@@ -388,12 +388,14 @@ def write_scalar_bundle(
     provenance: dict[str, Any] | None = None,
     precision: Literal["f64", "f32"] = "f64",
     x_box: _ArrayLike | None = None,
+    loop_blocks: dict[str, Any] | None = None,
 ) -> bytes:
     """A scalar-governor bundle: the arguments of Governor(...) plus the limit u_lim [N] the
     rows encode, the sample period ts [s], provenance (str keys [a-z0-9_]+, values str()'d)
     and the precision of the stored reals ("f32": the rows certified for |x| <= x_box, which
-    is then required; docs/precision.md). Validated by loading before it is returned;
-    ValueError names what is wrong."""
+    is then required; docs/precision.md); loop_blocks (ac, bc, cc, dc, ap, bp, cp: the
+    controller and the plant model, which must form the closed loop) stored when given.
+    Validated by loading before it is returned; ValueError names what is wrong."""
 
 def write_command_bundle(
     h: _ArrayLike,
@@ -424,6 +426,7 @@ def write_command_bundle(
     provenance: dict[str, Any] | None = None,
     precision: Literal["f64", "f32"] = "f64",
     check: dict[str, Any] | None = None,
+    loop_blocks: dict[str, Any] | None = None,
 ) -> bytes:
     """A command-governor bundle: the arguments of CommandGovernor(...) (check, the
     certification data, included: the bundle then holds every limit of the design and the

@@ -42,6 +42,7 @@ __all__ = [
     "golden_states",
     "golden_dtype",
     "load_design",
+    "loop_blocks",
     "read_design",
     "read_golden",
     "write_golden",
@@ -134,6 +135,25 @@ def _provenance(params: Any, kind: str, extra: dict[str, Any]) -> dict[str, str]
     return prov
 
 
+def loop_blocks(cl: Any) -> dict[str, Any] | None:
+    """The loop's blocks a bundle carries (``loop_blocks=`` of the bundle writers): the
+    controller ``ac, bc, cc, dc`` and the plant model ``ap, bp, cp`` of ``cl`` (the augmented
+    controller with a force-rate limit). None for a controller with feedforward terms, which
+    the bundle's blocks do not describe."""
+    k, p = cl.controller, cl.plant
+    if k.has_feedforward:
+        return None
+    return {
+        "ac": k.ac,
+        "bc": k.bc,
+        "cc": k.cc,
+        "dc": float(k.dc),
+        "ap": p.ap,
+        "bp": p.bp,
+        "cp": p.cp,
+    }
+
+
 def design(
     params: Any | None = None,
     governor: str = "scalar",
@@ -222,6 +242,7 @@ def design(
                 ts=cl.ts,
                 provenance=_provenance(params, governor, extra),
                 precision=precision,
+                loop_blocks=loop_blocks(cl),
             )
         )
     else:
@@ -262,6 +283,7 @@ def design(
                 ts=cl.ts,
                 provenance=_provenance(params, governor, extra),
                 precision=precision,
+                loop_blocks=loop_blocks(cl),
             )
         )
     info = dict(_core.read_bundle(bundle))

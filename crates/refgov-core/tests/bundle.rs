@@ -4,7 +4,8 @@ mod common;
 
 use refgov_core::bundle::{
     self, check, load, parse, seal, tag, write_command, write_command_certified, write_scalar,
-    AnyGovernor, BundleError, CommandDesign, Kind, Precision, ScalarDesign, HEADER_LEN,
+    write_scalar_with, AnyGovernor, BundleError, CommandDesign, Kind, LoopBlocks, Precision,
+    ScalarDesign, HEADER_LEN,
 };
 use refgov_core::command::{
     CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions,
@@ -223,6 +224,7 @@ fn certified_bytes(c: &Cmd, k: &Chk) -> Vec<u8> {
             provenance: PROV,
         },
         Some(&chk_data(k)),
+        None,
         Precision::F64,
     )
     .unwrap()
@@ -474,10 +476,140 @@ fn certification_sections_are_all_or_none_and_checked() {
             provenance: &[],
         },
         Some(&chk_data(&short)),
+        None,
         Precision::F64,
     )
     .unwrap_err();
     assert_eq!(err, BundleError::Dimension("te"));
+}
+
+/// A stable loop of a 2-state plant model and a 2-state controller, as blocks, and the closed
+/// loop's A and B they form (`A = [[Ap - Bp Dc Cp, Bp Cc], [-Bc Cp, Ac]]`, `B = [Bp Dc; Bc]`).
+struct Blocks {
+    ac: Vec<f64>,
+    bc: Vec<f64>,
+    cc: Vec<f64>,
+    dc: f64,
+    ap: Vec<f64>,
+    bp: Vec<f64>,
+    cp: Vec<f64>,
+    a: Vec<f64>,
+    b: Vec<f64>,
+}
+
+fn blocks() -> Blocks {
+    let (ap, bp, cp) = (vec![0.5, 0.1, 0.0, 0.4], vec![0.05, 0.1], vec![1.0, 0.0]);
+    let (ac, bc, cc, dc) = (
+        vec![0.3, 0.0, 0.1, 0.2],
+        vec![0.2, -0.1],
+        vec![0.4, 0.3],
+        0.7,
+    );
+    let n = 4;
+    let mut a = vec![0.0; n * n];
+    for i in 0..2 {
+        for j in 0..2 {
+            a[i * n + j] = ap[i * 2 + j] - bp[i] * dc * cp[j];
+            a[i * n + 2 + j] = bp[i] * cc[j];
+            a[(2 + i) * n + j] = -bc[i] * cp[j];
+            a[(2 + i) * n + 2 + j] = ac[i * 2 + j];
+        }
+    }
+    let b = vec![bp[0] * dc, bp[1] * dc, bc[0], bc[1]];
+    Blocks {
+        ac,
+        bc,
+        cc,
+        dc,
+        ap,
+        bp,
+        cp,
+        a,
+        b,
+    }
+}
+
+fn loop_view(k: &Blocks) -> LoopBlocks<'_> {
+    LoopBlocks {
+        ac: &k.ac,
+        bc: &k.bc,
+        cc: &k.cc,
+        dc: k.dc,
+        ap: &k.ap,
+        bp: &k.bp,
+        cp: &k.cp,
+    }
+}
+
+#[test]
+fn loop_blocks_round_trip_and_must_form_the_closed_loop() {
+    let sys = system(4, 12, 3);
+    let f = flat(&sys);
+    let k = blocks();
+    let o = Options::default();
+    let design = ScalarDesign {
+        a: &k.a,
+        b: &k.b,
+        c: &f.c,
+        h: &f.h,
+        g: &f.g,
+        m: &f.m,
+        options: &o,
+        u_lim: 1.0,
+        ts: 1e-3,
+        provenance: PROV,
+    };
+    let bytes = write_scalar_with(&design, Precision::F64, Some(&loop_view(&k))).unwrap();
+    let plain = write_scalar(&design, Precision::F64).unwrap();
+    let view = parse(&bytes).unwrap();
+    assert!(view.has_loop_blocks() && !parse(&plain).unwrap().has_loop_blocks());
+    assert_eq!((view.plant_states(), view.controller_states()), (2, 2));
+    for (t, want) in [
+        (tag::CTRL_AC, &k.ac),
+        (tag::PLANT_B, &k.bp),
+        (tag::CTRL_CC, &k.cc),
+    ] {
+        let got: Vec<f64> = view.reals(t).unwrap().iter().collect();
+        assert_eq!(&got, want);
+    }
+    // The blocks do not change a decision, but they are part of what the ID names.
+    assert_ne!(view.design_id(), parse(&plain).unwrap().design_id());
+    let (mut a, mut b) = (
+        load(&bytes).unwrap().governor,
+        load(&plain).unwrap().governor,
+    );
+    for x in states(4, 50, 3) {
+        assert_eq!(a.step(&x, 0.0), b.step(&x, 0.0));
+    }
+    // All or none; their states add up to n; they must form A and B.
+    for (t, name) in [(tag::CTRL_DC, "ctrl_dc"), (tag::PLANT_A, "plant_a")] {
+        assert_eq!(
+            load(&without(&bytes, t)).unwrap_err(),
+            BundleError::Missing(name)
+        );
+    }
+    let at = section_at(&bytes, tag::CTRL_AC);
+    let bad = forged(&bytes, |b| put(b, at, 0.31));
+    assert!(
+        matches!(load(&bad), Err(BundleError::Design(_))),
+        "Ac != A's block"
+    );
+    let at = section_at(&bytes, tag::PLANT_B);
+    let bad = forged(&bytes, |b| put(b, at + 8, 0.1 * (1.0 + 1e-6)));
+    assert!(
+        matches!(load(&bad), Err(BundleError::Design(_))),
+        "Bp != A's block"
+    );
+    let mut wrong = blocks();
+    wrong.dc = 0.8;
+    let err = write_scalar_with(&design, Precision::F64, Some(&loop_view(&wrong))).unwrap_err();
+    assert!(matches!(err, BundleError::Design(_)), "{err}");
+    let mut short = blocks();
+    short.bc.pop();
+    short.cc.pop();
+    short.ac.truncate(1);
+    let err = write_scalar_with(&design, Precision::F64, Some(&loop_view(&short))).unwrap_err();
+    assert!(matches!(err, BundleError::Dimension(_)), "{err}");
 }
 
 #[test]

@@ -43,6 +43,50 @@ fn provenance(obj: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, String)>
     Ok(out)
 }
 
+/// The loop's blocks from `{"ac", "bc", "cc", "dc", "ap", "bp", "cp"}` (numpy arrays, dc a
+/// float), owned; the shapes are checked by the writer.
+struct Blocks {
+    m: [Vec<f64>; 6],
+    dc: f64,
+}
+
+impl Blocks {
+    fn from_dict(d: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
+            d.get_item(k)?
+                .ok_or_else(|| PyValueError::new_err(format!("loop_blocks: missing key {k:?}")))
+        };
+        let mut m: [Vec<f64>; 6] = Default::default();
+        for (slot, key) in m.iter_mut().zip(["ac", "bc", "cc", "ap", "bp", "cp"]) {
+            let name = format!("loop_blocks[{key:?}]");
+            let obj = get(key)?;
+            *slot = if matches!(key, "ac" | "ap") {
+                flat_f64(&crate::convert::square(&name, &obj)?)
+            } else {
+                vector(&name, &obj)?.iter().copied().collect()
+            };
+        }
+        let dc: f64 = get("dc")?.extract()?;
+        Ok(Self {
+            m,
+            dc: finite("loop_blocks[\"dc\"]", dc)?,
+        })
+    }
+
+    fn view(&self) -> bundle::LoopBlocks<'_> {
+        let [ac, bc, cc, ap, bp, cp] = &self.m;
+        bundle::LoopBlocks {
+            ac,
+            bc,
+            cc,
+            dc: self.dc,
+            ap,
+            bp,
+            cp,
+        }
+    }
+}
+
 fn flat_f64(v: &nalgebra::DMatrix<f64>) -> Vec<f64> {
     // nalgebra is column-major; the bundle is row-major.
     (0..v.nrows())
@@ -51,7 +95,8 @@ fn flat_f64(v: &nalgebra::DMatrix<f64>) -> Vec<f64> {
 }
 
 /// Writes a scalar-governor bundle: the arguments of `Governor(...)` plus the limit `u_lim`
-/// [N] the rows encode, the sample period `ts` [s], provenance (dict of str) and the
+/// [N] the rows encode, the sample period `ts` [s], provenance (dict of str), the loop's
+/// blocks (`loop_blocks`: dict ac, bc, cc, dc, ap, bp, cp; optional) and the
 /// precision ("f64"; "f32": the rows certified for single precision on states with
 /// |x_j| <= x_box[j], required then, every other real rounded to binary32;
 /// docs/precision.md). Returns the bytes.
@@ -59,7 +104,7 @@ fn flat_f64(v: &nalgebra::DMatrix<f64>) -> Vec<f64> {
 #[pyo3(signature = (a, b, c, h, g, m, *, u_lim, ts, horizon=3, weights=None, beta=10.0,
                     rbar="scaled", target="r_opt", alpha_rule="sign_aware",
                     fallback="nearest", current_rows=None, r0=0.0, provenance=None,
-                    precision="f64", x_box=None))]
+                    precision="f64", x_box=None, loop_blocks=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_scalar_bundle<'py>(
     py: Python<'py>,
@@ -83,8 +128,11 @@ pub fn write_scalar_bundle<'py>(
     provenance: Option<&Bound<'py, PyDict>>,
     precision: &str,
     x_box: Option<&Bound<'py, PyAny>>,
+    loop_blocks: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyBytes>> {
     let precision = self::precision(precision)?;
+    let blocks = loop_blocks.map(Blocks::from_dict).transpose()?;
+    let blocks = blocks.as_ref().map(Blocks::view);
     let x_box = match (precision, x_box) {
         (Precision::F32, Some(v)) => Some(vector("x_box", v)?),
         (Precision::F32, None) => {
@@ -138,8 +186,9 @@ pub fn write_scalar_bundle<'py>(
         provenance: &prov,
     };
     let bytes = match x_box {
-        Some(b) => bundle::write_scalar_f32(&design, b.as_slice()).map(|(bytes, _)| bytes),
-        None => bundle::write_scalar(&design, precision),
+        Some(b) => bundle::write_scalar_f32_with(&design, b.as_slice(), blocks.as_ref())
+            .map(|(bytes, _)| bytes),
+        None => bundle::write_scalar_with(&design, precision, blocks.as_ref()),
     }
     .map_err(bundle_error)?;
     Ok(PyBytes::new(py, &bytes))
@@ -148,13 +197,15 @@ pub fn write_scalar_bundle<'py>(
 /// Writes a command-governor bundle: the arguments of `CommandGovernor(...)` (`check`, the
 /// certification data, included: the bundle then holds every limit of the design and the
 /// loaded governor certifies) plus the closed loop's `a_loop` (n, n) (checked for stability;
-/// `b_loop`, `c_loop` optional), the sample period `ts` [s], provenance and precision.
+/// `b_loop`, `c_loop` optional), the sample period `ts` [s], provenance, the loop's blocks
+/// (`loop_blocks`, as for `write_scalar_bundle`) and precision.
 /// Returns the bytes.
 #[pyfunction]
 #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, l_row, d, u_lim, *, a_loop, ts,
                     b_loop=None, c_loop=None, step_of=None, mu_late=None, max_iter=60,
                     line_search=30, shift=0, r0=0.0, deadline_grow=0, deadline_hold=4,
-                    deadline_tol=0.2, provenance=None, precision="f64", check=None))]
+                    deadline_tol=0.2, provenance=None, precision="f64", check=None,
+                    loop_blocks=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_command_bundle<'py>(
     py: Python<'py>,
@@ -185,8 +236,11 @@ pub fn write_command_bundle<'py>(
     provenance: Option<&Bound<'py, PyDict>>,
     precision: &str,
     check: Option<&Bound<'py, PyDict>>,
+    loop_blocks: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyBytes>> {
     let check = check.map(CheckArrays::from_dict).transpose()?;
+    let blocks = loop_blocks.map(Blocks::from_dict).transpose()?;
+    let blocks = blocks.as_ref().map(Blocks::view);
     let parts = CommandParts::new(
         h,
         fx,
@@ -230,6 +284,7 @@ pub fn write_command_bundle<'py>(
             provenance: &prov,
         },
         check.as_ref(),
+        blocks.as_ref(),
         self::precision(precision)?,
     )
     .map_err(bundle_error)?;

@@ -1,10 +1,17 @@
 //! The standalone runner (`target/release/refgov-rt`): a design bundle in, the fixed-period
 //! loop against the simulated stage, the report `refgov rt` writes out. No Python anywhere.
 //!
-//! The bundle carries the governor and the closed loop it was designed for, not the
-//! controller blocks. The runner takes them back out of the closed loop: for the plant the
-//! loop measures (a rigid body with state `[position, velocity]` and `y = position`, the
-//! family [`SimStage`] simulates) and a single-input controller on the error `r - y`,
+//! The bundle carries the governor, the closed loop it was designed for and (bundles of
+//! `refgov design`, tags 46-52) the loop's blocks: the controller `Ac, Bc, Cc, Dc` and the
+//! plant model `Ap, Bp, Cp`, checked by the loader to form the closed loop. The runner runs
+//! that controller directly ([`controller_from_blocks`]); the plant model must be the rigid
+//! body [`SimStage`] simulates (`Ap = [[1, T], [0, 1]]`, `Cp = [1, 0]`, `Bp = [T^2/2M, T/M]`,
+//! which gives the model mass).
+//!
+//! A bundle without the blocks (written before they existed, or by another tool) still runs:
+//! the runner then takes the controller back out of the closed loop ([`controller_of`]): for
+//! the plant the loop measures (a rigid body with state `[position, velocity]` and
+//! `y = position`) and a single-input controller on the error `r - y`,
 //!
 //! ```text
 //! A = [[Ap - Bp Dc Cp, Bp Cc], [-Bc Cp, Ac]],   u = L x + D r,  L = [-Dc Cp, Cc],  D = Dc,
@@ -34,8 +41,10 @@ use crate::stats::Stats;
 pub struct Design {
     /// The governor, ready for the loop.
     pub shaper: Shaper,
-    /// The controller blocks taken out of the closed loop.
+    /// The controller the loop runs.
     pub controller: Controller,
+    /// Where it came from: "bundle" (the loop blocks) or "reconstructed" (from the closed loop).
+    pub controller_source: &'static str,
     /// The design ID (hex).
     pub id: String,
     /// "scalar" or "command".
@@ -170,11 +179,73 @@ pub fn controller_of(view: &View<'_>) -> Result<(Controller, f64), String> {
     Ok((ctrl, mass))
 }
 
-/// Loads a bundle: the governor (validated by `refgov_core::bundle::load`) and the controller.
+/// The loop's `(Controller, model mass)` from a bundle's loop blocks (tags 46-52; the loader
+/// checked that they form the closed loop). The plant model must be the rigid body the
+/// runner's stage simulates; the mass is the provenance's `mass` when it agrees with
+/// `Bp` to 1e-9 (it is exact), else `T / Bp[1]`.
+pub fn controller_from_blocks(view: &View<'_>) -> Result<(Controller, f64), String> {
+    let reals = |t: u16| -> Vec<f64> {
+        view.reals(t)
+            .map(|r| r.iter().collect())
+            .unwrap_or_default()
+    };
+    let (ap, bp, cp) = (
+        reals(tag::PLANT_A),
+        reals(tag::PLANT_B),
+        reals(tag::PLANT_C),
+    );
+    if bp.len() != 2 {
+        return Err(format!(
+            "design: a {}-state plant model; the runner's stage is a rigid body (2 states)",
+            bp.len()
+        ));
+    }
+    let ts = view.ts();
+    let rigid = [1.0, ts, 0.0, 1.0];
+    if ap.iter().zip(rigid).any(|(x, want)| !close(*x, want, 1.0)) || cp != [1.0, 0.0] {
+        return Err(
+            "design: the plant model is not a rigid body (Ap != [[1, T], [0, 1]] or Cp != [1, 0])"
+                .into(),
+        );
+    }
+    let mass = ts / bp[1];
+    if !(mass.is_finite() && mass > 0.0 && close(bp[0], ts * ts / (2.0 * mass), bp[0])) {
+        return Err("design: the plant is not a rigid body under ZOH (Bp != [T^2/2M, T/M])".into());
+    }
+    let mass = match view
+        .provenance_value("mass")
+        .and_then(|v| v.parse::<f64>().ok())
+    {
+        Some(m) if close(m, mass, mass) => m,
+        _ => mass,
+    };
+    let nc = view.controller_states();
+    let dc = reals(tag::CTRL_DC).first().copied().unwrap_or(f64::NAN);
+    let ctrl = Controller {
+        a: DMatrix::from_row_slice(nc, nc, &reals(tag::CTRL_AC)),
+        b: DVector::from_row_slice(&reals(tag::CTRL_BC)),
+        c: RowDVector::from_row_slice(&reals(tag::CTRL_CC)),
+        d: dc,
+    };
+    Ok((ctrl, mass))
+}
+
+/// Loads a bundle: the governor (validated by `refgov_core::bundle::load`) and the controller
+/// (the bundle's own blocks, or for a bundle without them the one [`controller_of`] takes out
+/// of the closed loop).
 pub fn load_design(bytes: &[u8]) -> Result<Design, String> {
     let loaded = bundle::load(bytes).map_err(|e| format!("design: {e}"))?;
     let view = bundle::parse(bytes).map_err(|e| format!("design: {e}"))?;
-    let (controller, model_mass) = controller_of(&view)?;
+    let (controller, model_mass) = if view.has_loop_blocks() {
+        controller_from_blocks(&view)?
+    } else {
+        controller_of(&view)?
+    };
+    let controller_source = if view.has_loop_blocks() {
+        "bundle"
+    } else {
+        "reconstructed"
+    };
     let hex = loaded.id.hex();
     let id = String::from_utf8_lossy(&hex[..32]).into_owned();
     let kind = view.kind().name();
@@ -194,6 +265,7 @@ pub fn load_design(bytes: &[u8]) -> Result<Design, String> {
     Ok(Design {
         shaper,
         controller,
+        controller_source,
         id,
         kind,
         precision,
@@ -616,7 +688,7 @@ pub fn run(opts: &Options, design: &Design, path: &str) -> Result<Outcome, Strin
         json!({
             "path": path, "id": design.id, "kind": design.kind, "precision": design.precision,
             "n": design.n, "u_lim_N": design.u_lim, "ts_s": ts,
-            "model_mass_kg": design.model_mass,
+            "model_mass_kg": design.model_mass, "controller": design.controller_source,
             "provenance": Value::Object(design.provenance.iter()
                 .map(|(k, v)| (k.clone(), json!(v))).collect()),
         }),

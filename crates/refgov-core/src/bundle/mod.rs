@@ -42,8 +42,8 @@ pub use load::{
     StepF32, MAX_SPECTRAL_RADIUS,
 };
 pub use write::{
-    write_command, write_command_certified, write_scalar, write_scalar_f32, CommandDesign,
-    ScalarDesign,
+    write_command, write_command_certified, write_scalar, write_scalar_f32, write_scalar_f32_with,
+    write_scalar_with, CommandDesign, LoopBlocks, ScalarDesign,
 };
 
 use core::fmt;
@@ -354,7 +354,33 @@ pub mod tag {
     pub const TE: u16 = 44;
     /// Certification: `[tol, terminal_tol]` (reals), each in [0, 1e-3).
     pub const CHK_REAL: u16 = 45;
+    /// The loop's blocks (either kind, optional; tags 46 to 52 all or none, see
+    /// [`LoopBlocks`](super::LoopBlocks)): the controller's A_c (nc x nc).
+    pub const CTRL_AC: u16 = 46;
+    /// Loop blocks: the controller's B_c (nc, input `r - y`); its count is nc.
+    pub const CTRL_BC: u16 = 47;
+    /// Loop blocks: the controller's C_c (nc).
+    pub const CTRL_CC: u16 = 48;
+    /// Loop blocks: `[D_c]`, the controller's feedthrough.
+    pub const CTRL_DC: u16 = 49;
+    /// Loop blocks: the plant model's A_p (np x np).
+    pub const PLANT_A: u16 = 50;
+    /// Loop blocks: the plant model's B_p (np, input u); its count is np (np + nc = n).
+    pub const PLANT_B: u16 = 51;
+    /// Loop blocks: the plant model's measured output row C_p (np).
+    pub const PLANT_C: u16 = 52;
 }
+
+/// The loop-block sections (all present or none).
+const LOOP_TAGS: [u16; 7] = [
+    tag::CTRL_AC,
+    tag::CTRL_BC,
+    tag::CTRL_CC,
+    tag::CTRL_DC,
+    tag::PLANT_A,
+    tag::PLANT_B,
+    tag::PLANT_C,
+];
 
 /// The certification sections of a command bundle (all present or none).
 const CHECK_TAGS: [u16; 13] = [
@@ -374,7 +400,7 @@ const CHECK_TAGS: [u16; 13] = [
 ];
 
 /// Highest tag number + 1 (size of the section table a [`View`] keeps).
-const TAGS: usize = 46;
+const TAGS: usize = 53;
 
 /// One section's description: name, element type, which kinds use it and whether required.
 struct Spec {
@@ -392,7 +418,7 @@ enum Use {
     Required,
 }
 
-const SPECS: [Spec; 39] = {
+const SPECS: [Spec; 46] = {
     use Use::{No, Optional as Opt, Required as Req};
     const fn s(tag: u16, name: &'static str, ty: u8, scalar: Use, command: Use) -> Spec {
         Spec {
@@ -443,6 +469,13 @@ const SPECS: [Spec; 39] = {
         s(tag::TM, "tm", ty::REAL, No, Opt),
         s(tag::TE, "te", ty::REAL, No, Opt),
         s(tag::CHK_REAL, "chk_real", ty::REAL, No, Opt),
+        s(tag::CTRL_AC, "ctrl_ac", ty::REAL, Opt, Opt),
+        s(tag::CTRL_BC, "ctrl_bc", ty::REAL, Opt, Opt),
+        s(tag::CTRL_CC, "ctrl_cc", ty::REAL, Opt, Opt),
+        s(tag::CTRL_DC, "ctrl_dc", ty::REAL, Opt, Opt),
+        s(tag::PLANT_A, "plant_a", ty::REAL, Opt, Opt),
+        s(tag::PLANT_B, "plant_b", ty::REAL, Opt, Opt),
+        s(tag::PLANT_C, "plant_c", ty::REAL, Opt, Opt),
     ]
 };
 
@@ -752,6 +785,21 @@ impl<'a> View<'a> {
         self.reals(tag::DZ).map_or(0, |r| r.len())
     }
 
+    /// Whether the bundle carries the loop's blocks (tags 46 to 52).
+    pub fn has_loop_blocks(&self) -> bool {
+        self.has(tag::CTRL_BC)
+    }
+
+    /// The controller's states nc (the count of `ctrl_bc`; 0 without the loop blocks).
+    pub fn controller_states(&self) -> usize {
+        self.reals(tag::CTRL_BC).map_or(0, |r| r.len())
+    }
+
+    /// The plant model's states np (the count of `plant_b`; 0 without the loop blocks).
+    pub fn plant_states(&self) -> usize {
+        self.reals(tag::PLANT_B).map_or(0, |r| r.len())
+    }
+
     /// Command: the certification's terminal rows (the count of `tg`; 0 without).
     pub fn terminal_rows(&self) -> usize {
         self.reals(tag::TG).map_or(0, |r| r.len())
@@ -1044,16 +1092,31 @@ fn expected_count(view: &View<'_>, t: u16) -> usize {
         tag::TH => view.terminal_rows().saturating_mul(n),
         tag::TG | tag::TM | tag::TE => view.terminal_rows(),
         tag::CHK_REAL => 2,
+        tag::CTRL_AC => view
+            .controller_states()
+            .saturating_mul(view.controller_states()),
+        tag::CTRL_BC | tag::CTRL_CC => view.controller_states(),
+        tag::CTRL_DC => 1,
+        tag::PLANT_A => view.plant_states().saturating_mul(view.plant_states()),
+        tag::PLANT_B | tag::PLANT_C => view.plant_states(),
         _ => 0,
     }
 }
 
 fn validate(view: &View<'_>) -> Result<(), BundleError> {
-    // The certification is all or nothing (before the counts, which depend on dz and tg).
-    if CHECK_TAGS.iter().any(|&t| view.has(t)) {
-        if let Some(&t) = CHECK_TAGS.iter().find(|&&t| !view.has(t)) {
-            return Err(BundleError::Missing(tag_name(t)));
+    // The certification and the loop blocks are all or nothing (before the counts, which
+    // depend on dz, tg, ctrl_bc and plant_b).
+    for group in [&CHECK_TAGS[..], &LOOP_TAGS[..]] {
+        if group.iter().any(|&t| view.has(t)) {
+            if let Some(&t) = group.iter().find(|&&t| !view.has(t)) {
+                return Err(BundleError::Missing(tag_name(t)));
+            }
         }
+    }
+    if view.has_loop_blocks() && view.plant_states() + view.controller_states() != view.n {
+        return Err(BundleError::Dimension(
+            "plant_b/ctrl_bc (plant and controller states must add up to n)",
+        ));
     }
     for spec in SPECS.iter() {
         let usage = match view.kind {
@@ -1177,6 +1240,7 @@ fn validate(view: &View<'_>) -> Result<(), BundleError> {
             validate_check(view)?;
         }
     }
+    validate_loop_blocks(view)?;
     if let Some(p) = view.payload(tag::PROVENANCE) {
         let text =
             core::str::from_utf8(p).map_err(|_| BundleError::Provenance("not valid UTF-8"))?;
@@ -1228,6 +1292,64 @@ fn validate_check(view: &View<'_>) -> Result<(), BundleError> {
             } else {
                 "chk_real terminal_tol"
             }));
+        }
+    }
+    Ok(())
+}
+
+/// The loop blocks must be the closed loop's: `A = [[Ap - Bp Dc Cp, Bp Cc], [-Bc Cp, Ac]]`
+/// and (when stored) `B = [Bp Dc; Bc]` entry by entry, to 1e-9 of each entry's terms (the
+/// design formed A from the same blocks in a different order of operations). No allocation.
+fn validate_loop_blocks(view: &View<'_>) -> Result<(), BundleError> {
+    if !view.has_loop_blocks() {
+        return Ok(());
+    }
+    let (n, np) = (view.n, view.plant_states());
+    let r = |t: u16, i: usize| view.real(t, i);
+    let dc = r(tag::CTRL_DC, 0);
+    let near = |got: f64, want: f64, scale: f64| (got - want).abs() <= 1e-9 * scale + 1e-300;
+    for i in 0..n {
+        for j in 0..n {
+            let (want, scale) = match (i < np, j < np) {
+                (true, true) => {
+                    let ap = r(tag::PLANT_A, i * np + j);
+                    let fb = r(tag::PLANT_B, i) * dc * r(tag::PLANT_C, j);
+                    (ap - fb, ap.abs() + fb.abs())
+                }
+                (true, false) => {
+                    let v = r(tag::PLANT_B, i) * r(tag::CTRL_CC, j - np);
+                    (v, v.abs())
+                }
+                (false, true) => {
+                    let v = -r(tag::CTRL_BC, i - np) * r(tag::PLANT_C, j);
+                    (v, v.abs())
+                }
+                (false, false) => {
+                    let v = r(tag::CTRL_AC, (i - np) * (n - np) + j - np);
+                    (v, v.abs())
+                }
+            };
+            if !near(r(tag::A, i * n + j), want, scale) {
+                return Err(BundleError::Design(crate::Error::Range(
+                    "ctrl_ac/plant_a",
+                    "the plant and controller blocks do not form the closed loop A",
+                )));
+            }
+        }
+    }
+    if view.has(tag::B) {
+        for i in 0..n {
+            let want = if i < np {
+                r(tag::PLANT_B, i) * dc
+            } else {
+                r(tag::CTRL_BC, i - np)
+            };
+            if !near(r(tag::B, i), want, want.abs()) {
+                return Err(BundleError::Design(crate::Error::Range(
+                    "ctrl_bc/plant_b",
+                    "the plant and controller blocks do not form the closed loop B",
+                )));
+            }
         }
     }
     Ok(())

@@ -58,6 +58,28 @@ pub struct CommandDesign<'a> {
     pub provenance: &'a [(&'a str, &'a str)],
 }
 
+/// The loop the governor was designed for, as blocks (optional in a bundle, tags 46-52): the
+/// controller `x_c+ = Ac x_c + Bc (r - y)`, `u = Cc x_c + Dc (r - y)` and the plant model
+/// `x_p+ = Ap x_p + Bp u`, `y = Cp x_p`, so a runtime (the standalone runner, a C user) runs the
+/// designed controller itself. Row-major; the closed loop's A (and B) must be formed by them.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopBlocks<'a> {
+    /// Controller A_c (nc x nc).
+    pub ac: &'a [f64],
+    /// Controller B_c (nc).
+    pub bc: &'a [f64],
+    /// Controller C_c (nc).
+    pub cc: &'a [f64],
+    /// Controller D_c.
+    pub dc: f64,
+    /// Plant model A_p (np x np).
+    pub ap: &'a [f64],
+    /// Plant model B_p (np).
+    pub bp: &'a [f64],
+    /// Plant model C_p (np).
+    pub cp: &'a [f64],
+}
+
 struct Writer {
     out: Vec<u8>,
     precision: Precision,
@@ -158,6 +180,24 @@ impl Writer {
         Ok(())
     }
 
+    fn loop_blocks(&mut self, blocks: Option<&LoopBlocks<'_>>) -> Result<(), BundleError> {
+        let Some(k) = blocks else {
+            return Ok(());
+        };
+        let (nc, np) = (k.bc.len(), k.bp.len());
+        need("ctrl_ac", k.ac, nc * nc)?;
+        need("ctrl_cc", k.cc, nc)?;
+        need("plant_a", k.ap, np * np)?;
+        need("plant_c", k.cp, np)?;
+        self.reals(tag::CTRL_AC, k.ac)?;
+        self.reals(tag::CTRL_BC, k.bc)?;
+        self.reals(tag::CTRL_CC, k.cc)?;
+        self.reals(tag::CTRL_DC, &[k.dc])?;
+        self.reals(tag::PLANT_A, k.ap)?;
+        self.reals(tag::PLANT_B, k.bp)?;
+        self.reals(tag::PLANT_C, k.cp)
+    }
+
     fn finish(mut self) -> Result<Vec<u8>, BundleError> {
         let total = self.out.len() + super::TRAILER_LEN;
         let total32 = u32_of(total, "bundle length")?;
@@ -205,7 +245,23 @@ pub fn write_scalar(
             "an f32 scalar bundle needs certified rows and their state box (write_scalar_f32)",
         ));
     }
-    write_scalar_rows(design, precision, design.h, design.g, design.m, None)
+    write_scalar_with(design, precision, None)
+}
+
+/// [`write_scalar`] with the loop's blocks (`None`: not stored).
+pub fn write_scalar_with(
+    design: &ScalarDesign<'_>,
+    precision: Precision,
+    blocks: Option<&LoopBlocks<'_>>,
+) -> Result<Vec<u8>, BundleError> {
+    if precision == Precision::F32 {
+        return Err(BundleError::Unsupported(
+            "an f32 scalar bundle needs certified rows and their state box (write_scalar_f32)",
+        ));
+    }
+    write_scalar_rows(
+        design, precision, design.h, design.g, design.m, None, blocks,
+    )
 }
 
 /// Writes an f32 scalar-governor bundle: the design's rows certified for single precision on
@@ -215,6 +271,15 @@ pub fn write_scalar(
 pub fn write_scalar_f32(
     design: &ScalarDesign<'_>,
     x_box: &[f64],
+) -> Result<(Vec<u8>, CertifiedRows), BundleError> {
+    write_scalar_f32_with(design, x_box, None)
+}
+
+/// [`write_scalar_f32`] with the loop's blocks (`None`: not stored).
+pub fn write_scalar_f32_with(
+    design: &ScalarDesign<'_>,
+    x_box: &[f64],
+    blocks: Option<&LoopBlocks<'_>>,
 ) -> Result<(Vec<u8>, CertifiedRows), BundleError> {
     let n = design.b.len();
     let rows = design.m.len();
@@ -233,7 +298,7 @@ pub fn write_scalar_f32(
         wide(&certified.m),
         wide(&certified.x_box),
     );
-    let bytes = write_scalar_rows(design, Precision::F32, &h, &g, &m, Some(&xb))?;
+    let bytes = write_scalar_rows(design, Precision::F32, &h, &g, &m, Some(&xb), blocks)?;
     Ok((bytes, certified))
 }
 
@@ -244,6 +309,7 @@ fn write_scalar_rows(
     g: &[f64],
     m: &[f64],
     x_box: Option<&[f64]>,
+    blocks: Option<&LoopBlocks<'_>>,
 ) -> Result<Vec<u8>, BundleError> {
     let n = design.b.len();
     let rows = m.len();
@@ -297,6 +363,7 @@ fn write_scalar_rows(
         ],
     )?;
     w.reals(tag::OPTIONS_REAL, &[beta, o.r0])?;
+    w.loop_blocks(blocks)?;
     w.provenance(design.provenance)?;
     verified(w.finish()?)
 }
@@ -308,16 +375,18 @@ pub fn write_command(
     design: &CommandDesign<'_>,
     precision: Precision,
 ) -> Result<Vec<u8>, BundleError> {
-    write_command_certified(design, None, precision)
+    write_command_certified(design, None, None, precision)
 }
 
 /// Writes a command-governor bundle in `precision` with the certification data `check` (the
 /// terminal set, the constrained outputs and their limits: every limit of the design; tags 33
-/// to 45), so the loaded governor is the one `CommandGovernor::with_check` builds. Validates
-/// the result with [`super::load`] before returning it.
+/// to 45), so the loaded governor is the one `CommandGovernor::with_check` builds, and the
+/// loop's blocks (`None`: not stored). Validates the result with [`super::load`] before
+/// returning it.
 pub fn write_command_certified(
     design: &CommandDesign<'_>,
     check: Option<&CheckData<'_>>,
+    blocks: Option<&LoopBlocks<'_>>,
     precision: Precision,
 ) -> Result<Vec<u8>, BundleError> {
     let d = &design.data;
@@ -403,6 +472,7 @@ pub fn write_command_certified(
         w.reals(tag::TE, c.te)?;
         w.reals(tag::CHK_REAL, &[c.tol, c.terminal_tol])?;
     }
+    w.loop_blocks(blocks)?;
     w.provenance(design.provenance)?;
     verified(w.finish()?)
 }
