@@ -1299,7 +1299,8 @@ fn validate_check(view: &View<'_>) -> Result<(), BundleError> {
 
 /// The loop blocks must be the closed loop's: `A = [[Ap - Bp Dc Cp, Bp Cc], [-Bc Cp, Ac]]`
 /// and (when stored) `B = [Bp Dc; Bc]` entry by entry, to 1e-9 of each entry's terms (the
-/// design formed A from the same blocks in a different order of operations). No allocation.
+/// design formed A from the same blocks in a different order of operations; 1e-6 in an f32
+/// bundle, whose reals are all rounded to binary32). No allocation.
 fn validate_loop_blocks(view: &View<'_>) -> Result<(), BundleError> {
     if !view.has_loop_blocks() {
         return Ok(());
@@ -1307,7 +1308,13 @@ fn validate_loop_blocks(view: &View<'_>) -> Result<(), BundleError> {
     let (n, np) = (view.n, view.plant_states());
     let r = |t: u16, i: usize| view.real(t, i);
     let dc = r(tag::CTRL_DC, 0);
-    let near = |got: f64, want: f64, scale: f64| (got - want).abs() <= 1e-9 * scale + 1e-300;
+    // An f32 bundle rounds A and every block to binary32 (2^-24 each): a product of up to
+    // three rounded factors against a rounded entry is off by at most ~4 * 2^-24 = 2.4e-7.
+    let tol = match view.precision {
+        Precision::F64 => 1e-9,
+        Precision::F32 => 1e-6,
+    };
+    let near = |got: f64, want: f64, scale: f64| (got - want).abs() <= tol * scale + 1e-300;
     for i in 0..n {
         for j in 0..n {
             let (want, scale) = match (i < np, j < np) {
