@@ -316,7 +316,8 @@ pub fn spectral_radius(a: &[f64], n: usize) -> f64 {
 }
 
 /// Everything [`parse`] checks plus a stable closed loop (spectral radius of A below
-/// [`MAX_SPECTRAL_RADIUS`]). Allocates (the eigenvalue computation); builds nothing.
+/// [`MAX_SPECTRAL_RADIUS`]) and, when the bundle has them, loop blocks that form that closed
+/// loop. Allocates (the eigenvalue computation); builds nothing.
 pub fn check(bytes: &[u8]) -> Result<View<'_>, BundleError> {
     let view = parse(bytes)?;
     let a = vec_of(view.reals(tag::A));
@@ -325,6 +326,7 @@ pub fn check(bytes: &[u8]) -> Result<View<'_>, BundleError> {
     if radius.is_nan() || radius >= MAX_SPECTRAL_RADIUS {
         return Err(BundleError::Unstable { radius });
     }
+    super::validate_loop_blocks(&view)?;
     Ok(view)
 }
 

@@ -1240,7 +1240,6 @@ fn validate(view: &View<'_>) -> Result<(), BundleError> {
             validate_check(view)?;
         }
     }
-    validate_loop_blocks(view)?;
     if let Some(p) = view.payload(tag::PROVENANCE) {
         let text =
             core::str::from_utf8(p).map_err(|_| BundleError::Provenance("not valid UTF-8"))?;
@@ -1301,7 +1300,8 @@ fn validate_check(view: &View<'_>) -> Result<(), BundleError> {
 /// and (when stored) `B = [Bp Dc; Bc]` entry by entry, to 1e-9 of each entry's terms (the
 /// design formed A from the same blocks in a different order of operations; 1e-6 in an f32
 /// bundle, whose reals are all rounded to binary32). No allocation.
-fn validate_loop_blocks(view: &View<'_>) -> Result<(), BundleError> {
+/// Called by [`check`] after the stability test (an unstable A is named as such first).
+pub(crate) fn validate_loop_blocks(view: &View<'_>) -> Result<(), BundleError> {
     if !view.has_loop_blocks() {
         return Ok(());
     }
