@@ -33,9 +33,9 @@ impl Loop {
     /// One sample: `x <- a x + b r + bw w`.
     pub fn advance(&self, x: &mut [f64], r: f64, w: f64, tmp: &mut [f64]) {
         let n = self.n;
-        for i in 0..n {
+        for (i, t) in tmp[..n].iter_mut().enumerate() {
             let row = &self.a[i * n..(i + 1) * n];
-            tmp[i] = row.iter().zip(x.iter()).map(|(p, q)| p * q).sum::<f64>()
+            *t = row.iter().zip(x.iter()).map(|(p, q)| p * q).sum::<f64>()
                 + self.b[i] * r
                 + self.bw[i] * w;
         }

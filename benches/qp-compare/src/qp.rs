@@ -120,8 +120,8 @@ pub fn violation(p: &CommandProblem<'_>, z: &[f64]) -> Violation {
         }
     }
     let mut bounds: f64 = 0.0;
-    for j in 0..p.nz {
-        bounds = bounds.max(p.lo[j] - z[j]).max(z[j] - p.hi[j]);
+    for ((lo, hi), v) in p.lo.iter().zip(p.hi).zip(z) {
+        bounds = bounds.max(lo - v).max(v - hi);
     }
     Violation { hard, bounds }
 }

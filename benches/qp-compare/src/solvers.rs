@@ -12,16 +12,10 @@
 //!   slack variables. Set up once for H and the rows, then new f, bounds and weights per
 //!   sample; its working set carries over from one sample to the next (its warm start).
 //!
-//! A change of [`Pattern`] (a row turning hard, soft or off, or a bound appearing) rebuilds
+//! A change of [`Pattern`](crate::qp::Pattern) (a row turning hard, soft or off, or a bound appearing) rebuilds
 //! the library's problem; the adapters count rebuilds.
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
 use refgov_core::command::CommandProblem;
-
-use crate::qp::{Pattern, SlackForm};
 
 /// What one solve reports.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,119 +44,135 @@ pub trait QpSolver {
 // clarabel
 // ---------------------------------------------------------------------------------------------
 
-/// clarabel's settings for the benchmark: `tol` None keeps its defaults (1e-8 gaps and
-/// feasibility), else all three tolerances set to `tol` (the reference uses 1e-10).
-pub fn clarabel_settings(tol: Option<f64>) -> DefaultSettings<f64> {
-    let mut b = DefaultSettingsBuilder::default();
-    b.verbose(false).presolve_enable(false);
-    if let Some(t) = tol {
-        b.tol_gap_abs(t)
-            .tol_gap_rel(t)
-            .tol_feas(t)
-            .tol_ktratio(t.min(1e-6))
-            .max_iter(400);
-    }
-    b.build().expect("valid clarabel settings")
-}
+#[cfg(feature = "clarabel")]
+pub use self::clarabel_adapter::{clarabel_settings, Clarabel};
 
-/// clarabel on the slack form.
-pub struct Clarabel {
-    name: String,
-    settings: DefaultSettings<f64>,
-    state: Option<(SlackForm, DefaultSolver<f64>)>,
-    rebuilds: u32,
-}
+#[cfg(feature = "clarabel")]
+mod clarabel_adapter {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
+        SupportedConeT,
+    };
+    use refgov_core::command::CommandProblem;
 
-impl Clarabel {
-    /// An adapter named `name` with `settings`.
-    pub fn new(name: &str, settings: DefaultSettings<f64>) -> Self {
-        Self {
-            name: name.into(),
-            settings,
-            state: None,
-            rebuilds: 0,
+    use super::{Outcome, QpSolver};
+    use crate::qp::{Pattern, SlackForm};
+
+    /// clarabel's settings for the benchmark: `tol` None keeps its defaults (1e-8 gaps and
+    /// feasibility), else all three tolerances set to `tol` (the reference uses 1e-10).
+    pub fn clarabel_settings(tol: Option<f64>) -> DefaultSettings<f64> {
+        let mut b = DefaultSettingsBuilder::default();
+        b.verbose(false).presolve_enable(false);
+        if let Some(t) = tol {
+            b.tol_gap_abs(t)
+                .tol_gap_rel(t)
+                .tol_feas(t)
+                .tol_ktratio(t.min(1e-6))
+                .max_iter(400);
         }
+        b.build().expect("valid clarabel settings")
     }
 
-    fn csc(c: &crate::qp::Csc) -> CscMatrix<f64> {
-        CscMatrix::new(
-            c.m,
-            c.n,
-            c.colptr.clone(),
-            c.rowval.clone(),
-            c.nzval.clone(),
-        )
+    /// clarabel on the slack form.
+    pub struct Clarabel {
+        name: String,
+        settings: DefaultSettings<f64>,
+        state: Option<(SlackForm, DefaultSolver<f64>)>,
+        rebuilds: u32,
     }
 
-    fn build(&mut self, p: &CommandProblem<'_>) -> bool {
-        let form = SlackForm::new(p);
-        let cones = [SupportedConeT::NonnegativeConeT(form.g.m)];
-        match DefaultSolver::new(
-            &Self::csc(&form.p),
-            &form.q,
-            &Self::csc(&form.g),
-            &form.h,
-            &cones,
-            self.settings.clone(),
-        ) {
-            Ok(s) => {
-                if self.state.is_some() {
-                    self.rebuilds += 1;
+    impl Clarabel {
+        /// An adapter named `name` with `settings`.
+        pub fn new(name: &str, settings: DefaultSettings<f64>) -> Self {
+            Self {
+                name: name.into(),
+                settings,
+                state: None,
+                rebuilds: 0,
+            }
+        }
+
+        fn csc(c: &crate::qp::Csc) -> CscMatrix<f64> {
+            CscMatrix::new(
+                c.m,
+                c.n,
+                c.colptr.clone(),
+                c.rowval.clone(),
+                c.nzval.clone(),
+            )
+        }
+
+        fn build(&mut self, p: &CommandProblem<'_>) -> bool {
+            let form = SlackForm::new(p);
+            let cones = [SupportedConeT::NonnegativeConeT(form.g.m)];
+            match DefaultSolver::new(
+                &Self::csc(&form.p),
+                &form.q,
+                &Self::csc(&form.g),
+                &form.h,
+                &cones,
+                self.settings.clone(),
+            ) {
+                Ok(s) => {
+                    if self.state.is_some() {
+                        self.rebuilds += 1;
+                    }
+                    self.state = Some((form, s));
+                    true
                 }
-                self.state = Some((form, s));
-                true
-            }
-            Err(_) => {
-                self.state = None;
-                false
+                Err(_) => {
+                    self.state = None;
+                    false
+                }
             }
         }
     }
-}
 
-impl QpSolver for Clarabel {
-    fn name(&self) -> &str {
-        &self.name
-    }
+    impl QpSolver for Clarabel {
+        fn name(&self) -> &str {
+            &self.name
+        }
 
-    fn solve(&mut self, p: &CommandProblem<'_>, z: &mut [f64]) -> Outcome {
-        let same = matches!(&self.state, Some((f, _)) if f.pattern == Pattern::of(p));
-        if same {
-            let (form, s) = self.state.as_mut().expect("checked");
-            form.update(p);
-            let ok = s.update_q(&form.q).is_ok()
-                && s.update_b(&form.h).is_ok()
-                && s.update_A(&form.g.nzval).is_ok();
-            if !ok && !self.build(p) {
+        fn solve(&mut self, p: &CommandProblem<'_>, z: &mut [f64]) -> Outcome {
+            let same = matches!(&self.state, Some((f, _)) if f.pattern == Pattern::of(p));
+            if same {
+                let (form, s) = self.state.as_mut().expect("checked");
+                form.update(p);
+                let ok = s.update_q(&form.q).is_ok()
+                    && s.update_b(&form.h).is_ok()
+                    && s.update_A(&form.g.nzval).is_ok();
+                if !ok && !self.build(p) {
+                    z.copy_from_slice(p.warm);
+                    return Outcome {
+                        iterations: 0,
+                        solved: false,
+                    };
+                }
+            } else if !self.build(p) {
                 z.copy_from_slice(p.warm);
                 return Outcome {
                     iterations: 0,
                     solved: false,
                 };
             }
-        } else if !self.build(p) {
-            z.copy_from_slice(p.warm);
-            return Outcome {
-                iterations: 0,
-                solved: false,
-            };
+            let (_, s) = self.state.as_mut().expect("built");
+            s.solve();
+            let sol = &s.solution;
+            z.copy_from_slice(&sol.x[..p.nz]);
+            Outcome {
+                iterations: sol.iterations,
+                solved: matches!(sol.status, SolverStatus::Solved),
+            }
         }
-        let (_, s) = self.state.as_mut().expect("built");
-        s.solve();
-        let sol = &s.solution;
-        z.copy_from_slice(&sol.x[..p.nz]);
-        Outcome {
-            iterations: sol.iterations,
-            solved: matches!(sol.status, SolverStatus::Solved),
+
+        fn prepare(&mut self, p: &CommandProblem<'_>) -> bool {
+            matches!(&self.state, Some((f, _)) if f.pattern == Pattern::of(p)) || self.build(p)
         }
-    }
 
-    fn prepare(&mut self, p: &CommandProblem<'_>) -> bool {
-        matches!(&self.state, Some((f, _)) if f.pattern == Pattern::of(p)) || self.build(p)
-    }
-
-    fn rebuilds(&self) -> u32 {
-        self.rebuilds
+        fn rebuilds(&self) -> u32 {
+            self.rebuilds
+        }
     }
 }
 

@@ -3,12 +3,13 @@
 //! own solver's answer at the full budget must be the optimum clarabel finds at tight
 //! tolerances (and DAQP's, when built), and the slack form must be the hinge problem itself.
 //!
-//! Cheap (a few hundred governor steps and a dozen library solves per case): part of
-//! `scripts/test.sh`.
+//! `scripts/test.sh` runs the DAQP and slack-form tests (`--no-default-features --features
+//! daqp`: seconds to build and run); the clarabel test needs the clarabel build (about 2 CPU
+//! minutes), so it runs with the package's default features (`scripts/qp_compare.sh`).
 
 use refgov_qp_compare::cases::{self, Case};
 use refgov_qp_compare::qp::{self, Qp, SlackForm};
-use refgov_qp_compare::solvers::{clarabel_settings, Clarabel, QpSolver};
+use refgov_qp_compare::solvers::QpSolver;
 
 /// The samples checked: right after the impulse (the hardest: every limit active), during the
 /// approach, and at rest.
@@ -38,8 +39,10 @@ fn load() -> Vec<Case> {
     cases::load(cases::CASES_JSON).expect("data/cases.json")
 }
 
+#[cfg(feature = "clarabel")]
 #[test]
 fn own_solver_matches_clarabel_at_the_hardest_samples() {
+    use refgov_qp_compare::solvers::{clarabel_settings, Clarabel};
     let mut certified = 0;
     for case in load() {
         for (k, p, z_own) in own_samples(&case, 60) {
@@ -152,9 +155,9 @@ fn slack_form_is_the_hinge_problem() {
                 quad + lin
             );
             let mut gv = vec![0.0; form.g.m];
-            for j in 0..form.nv {
+            for (j, vj) in v.iter().enumerate() {
                 for t in form.g.colptr[j]..form.g.colptr[j + 1] {
-                    gv[form.g.rowval[t]] += form.g.nzval[t] * v[j];
+                    gv[form.g.rowval[t]] += form.g.nzval[t] * vj;
                 }
             }
             let worst = gv
