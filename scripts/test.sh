@@ -28,6 +28,16 @@ cargo run --quiet --release -p refgov-capi --features no-panic --example no_pani
 cargo fmt --manifest-path fuzz/Cargo.toml --check
 cargo clippy --quiet --manifest-path fuzz/Cargo.toml --no-default-features --all-targets -- -D warnings
 cargo test --quiet --manifest-path fuzz/Cargo.toml --no-default-features
+# The own solver checked against a library (docs/beyond.md, "The solver against the
+# libraries"): DAQP (vendored C, built with cc) at the governed impulse response's hardest
+# samples, and the slack form the libraries take. Its own workspace; clarabel (about 2 CPU
+# minutes to build) and OSQP (cmake) are only built by the benchmark and `cargo test --release`
+# there.
+cargo fmt --manifest-path benches/qp-compare/Cargo.toml --check
+cargo clippy --quiet --manifest-path benches/qp-compare/Cargo.toml --no-default-features \
+    --features daqp --all-targets -- -D warnings
+cargo test --quiet --manifest-path benches/qp-compare/Cargo.toml --no-default-features \
+    --features daqp
 # The standalone runner binary (tests/test_rt_runner.py runs it against refgov rt).
 cargo build --quiet --release -p refgov-rt --bin refgov-rt
 python3 -m ruff check python tests benches scripts

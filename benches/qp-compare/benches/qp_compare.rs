@@ -2,7 +2,8 @@
 //!
 //! ```text
 //! cargo bench --manifest-path benches/qp-compare/Cargo.toml --bench qp_compare -- \
-//!     [--json FILE] [--cycles N] [--own-cycles N] [--cases paper,rate] [--quick]
+//!     [--json FILE] [--cycles N] [--own-cycles N] [--cases paper,rate] [--agree-stride S]
+//!     [--quick]
 //! ```
 //!
 //! (defaults: 5 cycles per library, 200 for the own solver; about 15 minutes on 2 busy cores,
@@ -33,7 +34,9 @@
 //! the hinge objective of the problem itself), by the applied force `max |z_0 - z_ref,0|` [N]
 //! and by `max |z - z_ref|` over the whole plan, on every sample. (The objective is nearly flat
 //! along some plan directions, so plans that differ by 0.1-1 in late entries can have the same
-//! objective to 1e-12; the objective and the applied force are what matter.)
+//! objective to 1e-12; the objective and the applied force are what matter.) With
+//! `--agree-stride S` only samples 0-99 and every S-th after are compared (the reference is
+//! most of the run's time; the settled tail is easy for every solver).
 //!
 //! The machine's floor in the same run: the cost of an empty timed region (`timer_ns`) and of
 //! forming the problem alone (`problem_ns`, the work any solver starts from).
@@ -52,6 +55,7 @@ struct Args {
     cycles: usize,
     own_cycles: usize,
     cases: Option<Vec<String>>,
+    agree_stride: usize,
 }
 
 fn parse_args() -> Args {
@@ -60,6 +64,7 @@ fn parse_args() -> Args {
         cycles: 5,
         own_cycles: 200,
         cases: None,
+        agree_stride: 1,
     };
     let mut it = std::env::args().skip(1);
     let num = |v: Option<String>, flag: &str| -> usize {
@@ -80,6 +85,7 @@ fn parse_args() -> Args {
                         .collect(),
                 )
             }
+            "--agree-stride" => a.agree_stride = num(it.next(), "--agree-stride").max(1),
             "--quick" => {
                 a.cycles = 2;
                 a.own_cycles = 5;
@@ -289,14 +295,23 @@ fn argmax(v: &[u64]) -> usize {
         .map_or(0, |(i, _)| i)
 }
 
-/// Objective gaps and answer distances of `run` against the reference.
-fn agreement(run: &Run, reference: &[(Vec<f64>, f64)]) -> Value {
+/// The samples compared with the reference.
+fn compared(k: usize, stride: usize) -> bool {
+    k < 100 || k % stride == 0
+}
+
+/// Objective gaps and answer distances of `run` against the reference (`reference[k]` for
+/// the compared samples, None for the others).
+fn agreement(run: &Run, reference: &[Option<(Vec<f64>, f64)>]) -> Value {
     let mut gaps = Vec::with_capacity(run.problems.len());
     let mut dz_max: f64 = 0.0;
     let mut dz_u_max: f64 = 0.0;
     let mut hard_viol: f64 = 0.0;
     let mut du0_max: f64 = 0.0;
-    for ((p, z), (z_ref, phi_ref)) in run.problems.iter().zip(&run.answers).zip(reference) {
+    let mut samples = 0;
+    for ((p, z), r) in run.problems.iter().zip(&run.answers).zip(reference) {
+        let Some((z_ref, phi_ref)) = r else { continue };
+        samples += 1;
         let view = p.view();
         let phi = qp::objective(&view, z);
         gaps.push((phi - phi_ref) / phi_ref.abs().max(1.0));
@@ -317,6 +332,7 @@ fn agreement(run: &Run, reference: &[(Vec<f64>, f64)]) -> Value {
     let med = sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN);
     let max = sorted.last().copied().unwrap_or(f64::NAN);
     json!({
+        "samples": samples,
         "objective_gap_median": med,
         "objective_gap_max": max,
         "max_abs_dz": dz_max,
@@ -326,12 +342,16 @@ fn agreement(run: &Run, reference: &[(Vec<f64>, f64)]) -> Value {
     })
 }
 
-/// The tight reference for each problem of `run`.
-fn reference(problems: &[Qp]) -> (Vec<(Vec<f64>, f64)>, usize) {
+/// The tight reference for each compared problem of `run`.
+fn reference(problems: &[Qp], stride: usize) -> (Vec<Option<(Vec<f64>, f64)>>, usize) {
     let mut unsolved = 0;
     let out = problems
         .iter()
-        .map(|p| {
+        .enumerate()
+        .map(|(k, p)| {
+            if !compared(k, stride) {
+                return None;
+            }
             // A fresh solver per problem: the reference must not depend on the order.
             let mut s = Clarabel::new("reference", clarabel_settings(Some(1e-10)));
             let view = p.view();
@@ -339,7 +359,7 @@ fn reference(problems: &[Qp]) -> (Vec<(Vec<f64>, f64)>, usize) {
             let o = s.solve(&view, &mut z);
             unsolved += usize::from(!o.solved);
             let phi = qp::objective(&view, &z);
-            (z, phi)
+            Some((z, phi))
         })
         .collect();
     (out, unsolved)
@@ -388,7 +408,7 @@ fn main() {
             let run = closed_loop(case, config, max_iter, cycles);
             let wall = t.elapsed().as_secs_f64();
             let settling = refgov_rt::report::settling(&run.y, case.ts, case.tol, case.r_star);
-            let (refs, ref_unsolved) = reference(&run.problems);
+            let (refs, ref_unsolved) = reference(&run.problems, args.agree_stride);
             let agree = agreement(&run, &refs);
             if !run.overhead_ns.is_empty() {
                 problem_ns.extend_from_slice(&run.overhead_ns);
@@ -475,6 +495,7 @@ fn main() {
         "timer_ns": timer_ns,
         "cycles": args.cycles,
         "own_cycles": args.own_cycles,
+        "agree_stride": args.agree_stride,
         "cases": report_cases,
     });
     if let Some(path) = &args.json {
