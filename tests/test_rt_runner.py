@@ -181,6 +181,31 @@ def test_the_runner_runs_the_bundles_controller(exe, bundles, tmp_path):
     assert p.returncode == 2 and "rigid body" in p.stderr, p.stderr
 
 
+def test_the_runner_runs_an_f32_design(exe, bundles, tmp_path):
+    """An f32 bundle (`refgov design --precision f32`): the runner steps the single-precision
+    governor on certified rows and writes the same JSON as for an f64 design; |u| <= u_lim
+    holds on the true stage and every impulse settles."""
+    from refgov import deploy
+
+    d = deploy.design(precision="f32")
+    path = d.save(tmp_path / "f32.rgb")
+    reports = {}
+    for name, bundle in (("f32", path), ("f64", bundles["scalar"])):
+        out = tmp_path / f"{name}.json"
+        p = _run(exe, "--design", str(bundle), "--seconds", "3", "--simulated", "--json", str(out))
+        assert p.returncode == 0, p.stderr
+        reports[name] = json.loads(out.read_text())
+    r32, r64 = reports["f32"], reports["f64"]
+    assert r32["design"]["precision"] == "f32" and r32["design"]["id"] == d.design_id
+    assert r32["design"]["controller"] == "bundle"
+    assert _keys(r32) == _keys(r64)
+    c = r32["control"]
+    assert c["samples_above_limit"] == 0 and c["max_abs_u"] <= 6.0
+    assert c["settled_impulses"] == c["impulses"] == 3
+    # The tightening costs little: within 10 % of the f64 design's settling.
+    assert c["settling_median_s"] <= 1.1 * r64["control"]["settling_median_s"]
+
+
 def test_faults_are_counted_and_survived(exe, bundles, tmp_path):
     out = tmp_path / "f.json"
     p = _run(

@@ -52,6 +52,7 @@
 //! [`Loop::new`] allocates and touches every buffer; [`Loop::run`] does not allocate (tested
 //! with a counting allocator).
 
+use refgov_core::bundle::AnyGovernor;
 use refgov_core::command::CommandGovernor;
 use refgov_core::{Controller, Governor};
 
@@ -334,6 +335,10 @@ pub enum Shaper {
     Scalar(Governor),
     /// The planned command governor (`refgov_core::command`).
     Command(CommandGovernor),
+    /// The scalar governor in single precision (an f32 bundle: `AnyGovernor::ScalarF32`),
+    /// stepped through `AnyGovernor::step`: the state and r* rounded to f32 (the rounding its
+    /// certification covers), the decision widened exactly; logged as the scalar governor.
+    ScalarF32(AnyGovernor),
 }
 
 impl From<Governor> for Shaper {
@@ -354,6 +359,7 @@ impl Shaper {
         match self {
             Self::Scalar(g) => g.n(),
             Self::Command(g) => g.n(),
+            Self::ScalarF32(g) => g.n(),
         }
     }
 
@@ -369,6 +375,11 @@ impl Shaper {
             Self::Command(g) => {
                 let d = g.step(x, r_star);
                 (d.r, f64::from(d.iterations), d.r_c, d.status as u8)
+            }
+            Self::ScalarF32(g) => {
+                let d = g.step(x, r_star);
+                // Scalar status codes 0..=3.
+                (d.r, d.alpha, d.r_opt, d.status as u8)
             }
         }
     }

@@ -201,6 +201,14 @@ pub fn controller_from_blocks(view: &View<'_>) -> Result<(Controller, f64), Stri
         ));
     }
     let ts = view.ts();
+    // An f32 bundle's reals are rounded to binary32 (2^-24 relative each).
+    let tol = if view.precision() == bundle::Precision::F32 {
+        1e-6
+    } else {
+        1e-9
+    };
+    let close =
+        |a: f64, b: f64, scale: f64| (a - b).abs() <= tol * scale.abs().max(f64::MIN_POSITIVE);
     let rigid = [1.0, ts, 0.0, 1.0];
     if ap.iter().zip(rigid).any(|(x, want)| !close(*x, want, 1.0)) || cp != [1.0, 0.0] {
         return Err(
@@ -252,15 +260,10 @@ pub fn load_design(bytes: &[u8]) -> Result<Design, String> {
     let precision = view.precision().name();
     let n = loaded.governor.n();
     // Each governor's own type in the loop, so the log means what `refgov rt` logs.
-    #[allow(unreachable_patterns)]
     let shaper = match loaded.governor {
         AnyGovernor::Scalar(g) => Shaper::Scalar(g),
         AnyGovernor::Command(g) => Shaper::Command(g),
-        _ => {
-            return Err(format!(
-                "design: the runner steps f64 governors; this bundle is {precision}"
-            ))
-        }
+        g @ AnyGovernor::ScalarF32(..) => Shaper::ScalarF32(g),
     };
     Ok(Design {
         shaper,
@@ -476,6 +479,12 @@ fn reset(s: &mut Shaper) {
         Shaper::Command(g) => {
             let r0 = g.options().r0;
             let _ = g.reset(r0);
+        }
+        Shaper::ScalarF32(g) => {
+            if let AnyGovernor::ScalarF32(inner, _) = g {
+                let r0 = inner.options().r0;
+                let _ = g.reset(r0);
+            }
         }
     }
 }
