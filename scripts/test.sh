@@ -32,12 +32,13 @@ cargo test --quiet --manifest-path fuzz/Cargo.toml --no-default-features
 # libraries"): DAQP (vendored C, built with cc) at the governed impulse response's hardest
 # samples, and the slack form the libraries take. Its own workspace; clarabel (about 2 CPU
 # minutes to build) and OSQP (cmake) are only built by the benchmark and `cargo test --release`
-# there.
+# there. About 90 s of CPU to build from scratch (nalgebra, serde_json, the core, DAQP's C) and
+# 14 s to run in debug; the workspace's target directory is shared so the same crates are reused.
 cargo fmt --manifest-path benches/qp-compare/Cargo.toml --check
-cargo clippy --quiet --manifest-path benches/qp-compare/Cargo.toml --no-default-features \
-    --features daqp --all-targets -- -D warnings
-cargo test --quiet --manifest-path benches/qp-compare/Cargo.toml --no-default-features \
-    --features daqp
+CARGO_TARGET_DIR="$PWD/target" cargo clippy --quiet --manifest-path benches/qp-compare/Cargo.toml \
+    --no-default-features --features daqp --all-targets -- -D warnings
+CARGO_TARGET_DIR="$PWD/target" cargo test --quiet --manifest-path benches/qp-compare/Cargo.toml \
+    --no-default-features --features daqp
 # The standalone runner binary (tests/test_rt_runner.py runs it against refgov rt).
 cargo build --quiet --release -p refgov-rt --bin refgov-rt
 python3 -m ruff check python tests benches scripts
