@@ -134,11 +134,10 @@ fn capi_open() {
     run("capi_open", refgov_fuzz::capi_open, 1500);
 }
 
-/// Found by `step_command` (docs/fuzz.md, "Found"): a replay of four inputs after which the
-/// paper's command governor answers the valid state x = 0, r* = 0 with status 2 (invalid
-/// input). Open in the command solver (not the bundle or C path); un-ignore once fixed.
+/// Found by `step_command` (docs/fuzz.md, "Found"): a replay of three inputs after which the
+/// paper's command governor answered the valid state x = 0, r* = 0 with status 2 (invalid
+/// input). Gone with the solver rewrite (805a0d4); this keeps it gone.
 #[test]
-#[ignore = "open finding in the command governor (docs/fuzz.md)"]
 fn finding_step_command_valid_state_called_invalid() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("findings")
