@@ -26,8 +26,11 @@ cargo run --quiet --release -p refgov-capi --features no-panic --example no_pani
 # Fuzz smoke (docs/fuzz.md): the cargo-fuzz bodies on stable, no cargo-fuzz, no nightly: every
 # committed corpus file plus a few thousand inputs from a fixed seed (about 3 s once built).
 cargo fmt --manifest-path fuzz/Cargo.toml --check
-cargo clippy --quiet --manifest-path fuzz/Cargo.toml --no-default-features --all-targets -- -D warnings
-cargo test --quiet --manifest-path fuzz/Cargo.toml --no-default-features
+# The workspace's target directory is shared (the same crates are reused, not rebuilt).
+CARGO_TARGET_DIR="$PWD/target" cargo clippy --quiet --manifest-path fuzz/Cargo.toml \
+    --no-default-features --all-targets -- -D warnings
+CARGO_TARGET_DIR="$PWD/target" cargo test --quiet --manifest-path fuzz/Cargo.toml \
+    --no-default-features
 # The own solver checked against a library (docs/beyond.md, "The solver against the
 # libraries"): DAQP (vendored C, built with cc) at the governed impulse response's hardest
 # samples, and the slack form the libraries take. Its own workspace; clarabel (about 2 CPU
