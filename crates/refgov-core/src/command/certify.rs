@@ -20,7 +20,7 @@
 use alloc::vec::Vec;
 
 use super::data::check_len;
-use super::linalg::dot;
+use super::linalg::{copy_common, dot};
 use crate::error::{check_finite, Error};
 
 /// The data of the certification check (row-major), built offline by
@@ -191,13 +191,18 @@ impl Certifier {
     }
 
     /// Whether the outputs at state `x` with reference `r` keep their limits (rounding slack).
+    /// Rows are walked by `chunks_exact` and zips (lengths `p x n` and `p` by construction), so
+    /// the step has no bounds check to panic on (docs/capi.md "Panics").
     fn outputs_ok(&self, x: &[f64], r: f64, r_star: f64) -> bool {
-        for i in 0..self.p {
-            let z = dot(&self.cz[i * self.n..(i + 1) * self.n], x)
-                + self.dz[i] * r
-                + self.ez[i] * r_star;
+        let rows = self
+            .cz
+            .chunks_exact(self.n.max(1))
+            .zip(self.dz.iter().zip(&self.ez))
+            .zip(self.hi.iter().zip(&self.lo).zip(&self.slack));
+        for ((row, (dz, ez)), ((hi, lo), slack)) in rows.take(self.p) {
+            let z = dot(row, x) + dz * r + ez * r_star;
             // Written so that NaN fails.
-            if !(z <= self.hi[i] + self.slack[i] && z >= self.lo[i] - self.slack[i]) {
+            if !(z <= hi + slack && z >= lo - slack) {
                 return false;
             }
         }
@@ -217,25 +222,29 @@ impl Certifier {
         u: impl Fn(usize) -> f64,
         r_c: Option<f64>,
     ) -> Option<Certified> {
-        let n = self.n;
-        self.xj.copy_from_slice(x);
+        // Slices are walked by `chunks_exact` and zips (their lengths are fixed by `new`), so
+        // the check has no bounds check to panic on (docs/capi.md "Panics").
+        let n = self.n.max(1);
+        copy_common(&mut self.xj, x);
         for j in 0..self.block_of.len() {
             let r = (u(j) - dot(l, &self.xj)) / d;
             if !r.is_finite() || !self.outputs_ok(&self.xj, r, r_star) {
                 return None;
             }
-            for i in 0..n {
-                self.xn[i] = dot(&self.a[i * n..(i + 1) * n], &self.xj) + self.b[i] * r;
+            for ((xn, row), b) in self.xn.iter_mut().zip(self.a.chunks_exact(n)).zip(&self.b) {
+                *xn = dot(row, &self.xj) + b * r;
             }
             core::mem::swap(&mut self.xj, &mut self.xn);
         }
         // Terminal set: the interval of constant references admitted at x_N.
         let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-        for k in 0..self.tg.len() {
-            let rhs =
-                self.tm[k] + self.te[k] * r_star - dot(&self.th[k * n..(k + 1) * n], &self.xj);
-            let g = self.tg[k];
-            let s = self.tslack[k];
+        let terminal = self
+            .tg
+            .iter()
+            .zip(self.th.chunks_exact(n))
+            .zip(self.tm.iter().zip(&self.te).zip(&self.tslack));
+        for ((&g, row), ((tm, te), &s)) in terminal {
+            let rhs = tm + te * r_star - dot(row, &self.xj);
             if g > 0.0 {
                 hi = hi.min((rhs + s) / g);
             } else if g < 0.0 {
@@ -250,7 +259,15 @@ impl Certifier {
                 if lo > hi || lo.is_nan() || hi.is_nan() {
                     return None;
                 }
-                r_star.clamp(lo, hi)
+                // `clamp`'s own arithmetic, without its panic on unordered bounds (excluded
+                // above).
+                if r_star < lo {
+                    lo
+                } else if r_star > hi {
+                    hi
+                } else {
+                    r_star
+                }
             }
         };
         if !(r_c >= lo && r_c <= hi && r_c.is_finite()) {
@@ -264,16 +281,19 @@ impl Certifier {
     /// in them (`dz != 0`), and whether the rows without one (`dz = 0`, e.g. stroke, velocity)
     /// hold at `x`. The interval may be empty (lo > hi).
     pub(crate) fn current_interval(&self, x: &[f64], r_star: f64) -> (f64, f64, bool) {
-        let n = self.n;
         let (mut lo, mut hi, mut ok) = (f64::NEG_INFINITY, f64::INFINITY, true);
-        for i in 0..self.p {
-            let k = self.ku[i];
-            let base = dot(&self.cx[i * n..(i + 1) * n], x) + self.ez[i] * r_star;
+        let rows = self
+            .cx
+            .chunks_exact(self.n.max(1))
+            .zip(self.ku.iter().zip(&self.ez))
+            .zip(self.lo.iter().zip(&self.hi).zip(&self.slack));
+        for ((row, (&k, ez)), ((lo_i, hi_i), slack)) in rows.take(self.p) {
+            let base = dot(row, x) + ez * r_star;
             if k == 0.0 {
-                ok &= base <= self.hi[i] + self.slack[i] && base >= self.lo[i] - self.slack[i];
+                ok &= base <= hi_i + slack && base >= lo_i - slack;
                 continue;
             }
-            let (a, b) = ((self.lo[i] - base) / k, (self.hi[i] - base) / k);
+            let (a, b) = ((lo_i - base) / k, (hi_i - base) / k);
             let (a, b) = if k > 0.0 { (a, b) } else { (b, a) };
             lo = lo.max(a);
             hi = hi.min(b);
@@ -284,13 +304,22 @@ impl Certifier {
     /// `u_0` limits of the first output rows named by `u_rows` only (the controller output
     /// limit), for the case where all of this sample's rows cannot be kept together.
     pub(crate) fn u_interval(&self, x: &[f64], r_star: f64) -> (f64, f64) {
-        // Row 0 is the controller output limit by construction (design puts "u" first).
-        let k = self.ku[0];
+        // Row 0 is the controller output limit by construction (design puts "u" first); no
+        // rows: no limit (as a zero coefficient).
+        let (Some(&k), Some(ez), Some(lo), Some(hi), Some(row)) = (
+            self.ku.first(),
+            self.ez.first(),
+            self.lo.first(),
+            self.hi.first(),
+            self.cx.get(..self.n),
+        ) else {
+            return (f64::NEG_INFINITY, f64::INFINITY);
+        };
         if k == 0.0 {
             return (f64::NEG_INFINITY, f64::INFINITY);
         }
-        let base = dot(&self.cx[..self.n], x) + self.ez[0] * r_star;
-        let (a, b) = ((self.lo[0] - base) / k, (self.hi[0] - base) / k);
+        let base = dot(row, x) + ez * r_star;
+        let (a, b) = ((lo - base) / k, (hi - base) / k);
         if k > 0.0 {
             (a, b)
         } else {

@@ -57,12 +57,14 @@ impl DeadlineSearch {
         if !self.active() {
             return;
         }
-        for (i, wi) in w.iter_mut().enumerate() {
-            let j = self.step_of[i];
+        for (wi, ((&j, &late), &mu)) in w
+            .iter_mut()
+            .zip(self.step_of.iter().zip(&self.mu_late).zip(&self.mu))
+        {
             *wi = if j >= 0 && j >= self.deadline {
-                self.mu_late[i]
+                late
             } else {
-                self.mu[i]
+                mu
             };
         }
     }
@@ -76,8 +78,7 @@ impl DeadlineSearch {
         let deadline = self.deadline;
         let mut met = true;
         let mut settle = 0i64;
-        for (i, &si) in s.iter().enumerate() {
-            let j = self.step_of[i];
+        for (&si, &j) in s.iter().zip(&self.step_of) {
             if j >= 0 && si > options.deadline_tol {
                 settle = settle.max(j + 1);
                 if j >= deadline {
@@ -102,7 +103,9 @@ impl DeadlineSearch {
             settle - 1 + i64::from(options.deadline_grow)
         };
         self.last_met = met;
-        self.deadline = next.clamp(0, self.max_deadline);
+        // `max(0).min(max)`, not `clamp`: the same for `max_deadline >= 0` (always), and no
+        // panic path for the no-panic proof.
+        self.deadline = next.max(0).min(self.max_deadline);
         met
     }
 }

@@ -6,7 +6,7 @@ use alloc::vec::Vec;
 use super::certify::{Certifier, CheckData};
 use super::data::CommandData;
 use super::deadline::DeadlineSearch;
-use super::linalg::{cols_mul_add, dot};
+use super::linalg::{cols_mul_add, copy_common, dot};
 use super::newton::Newton;
 use super::{CommandDecision, CommandGuarantee, CommandOptions, CommandProblem, CommandStatus};
 use crate::error::{check_finite, Error};
@@ -157,6 +157,8 @@ impl CommandGovernor {
     }
 
     /// Forgets the past: plan zeroed, held reference `r0`.
+    // Inline: the C ABI's link-time no-panic proof of reset (docs/capi.md) links only then.
+    #[inline]
     pub fn reset(&mut self, r0: f64) -> Result<(), Error> {
         check_finite("r0", [&r0])?;
         self.last_r = r0;
@@ -296,10 +298,10 @@ impl CommandGovernor {
             shifted,
         };
         self.last_r = r;
-        self.last_plan.copy_from_slice(&self.solver.z);
+        copy_common(&mut self.last_plan, &self.solver.z);
         // Warm start for the next sample: the leading one-sample blocks move up by one.
         let shift = self.options.shift;
-        if shift > 1 {
+        if shift > 1 && shift <= self.solver.z.len() {
             self.solver.z.copy_within(1..shift, 0);
         }
         decision

@@ -30,6 +30,16 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// `dst = src` over the common length (the buffers the step copies have equal lengths by
+/// construction; the common length makes that visible to the no-panic proof).
+#[inline]
+pub(crate) fn copy_common(dst: &mut [f64], src: &[f64]) {
+    let k = dst.len().min(src.len());
+    if let (Some(d), Some(s)) = (dst.get_mut(..k), src.get(..k)) {
+        d.copy_from_slice(s);
+    }
+}
+
 /// `y += c x` over the common length, four lanes at a time (so it compiles to packed
 /// multiply-adds).
 #[inline]

@@ -20,7 +20,9 @@
 
 use alloc::vec::Vec;
 
-use super::linalg::{axpy, cholesky, cholesky_solve, cols_mul_add, dot, rank_one_lower};
+use super::linalg::{
+    axpy, cholesky, cholesky_solve, cols_mul_add, copy_common, dot, rank_one_lower,
+};
 use super::CommandStatus;
 use crate::error::Error;
 
@@ -197,7 +199,7 @@ impl Newton {
             self.gradient();
             let pending = self.sync_newton_matrix();
             if !self.factored {
-                self.m.copy_from_slice(&self.mfull);
+                copy_common(&mut self.m, &self.mfull);
                 self.factored = cholesky(&mut self.m, nz);
             }
             if !self.factored {
@@ -271,7 +273,7 @@ impl Newton {
     #[inline(never)]
     fn gradient(&mut self) {
         let nz = self.nz.max(1);
-        self.grad.copy_from_slice(&self.hz);
+        copy_common(&mut self.grad, &self.hz);
         for ((row, si), wi) in self.a.chunks_exact(nz).zip(&self.s).zip(&self.w) {
             if *si > 0.0 && *wi > 0.0 {
                 axpy(&mut self.grad, wi * si, row);
@@ -347,7 +349,7 @@ impl Newton {
 
     /// Recomputes `mfull = H` with no active rows (drops the rounding of many updates).
     fn rebuild_newton_matrix(&mut self) {
-        self.mfull.copy_from_slice(&self.h);
+        copy_common(&mut self.mfull, &self.h);
         self.contrib.iter_mut().for_each(|c| *c = 0.0);
         self.updates = 0;
         self.factored = false;
