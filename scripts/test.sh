@@ -20,8 +20,9 @@ cargo test --quiet --workspace --profile ci --features refgov-capi/fuzzing
 # valgrind). The header check is crates/refgov-capi/tests/header.rs.
 bash tests/c/run.sh
 # Link-time proof that the C ABI's per-sample entry points cannot panic (docs/capi.md
-# "Panics"): the release build of an example calling each of them links only if no panic path
-# is left (it then checks their statuses). Reuses the release build of run.sh: about 1 min.
+# "Panics"; every governor, the command governor included): the release build of an example
+# calling each of them links only if no panic path is left (it then checks their statuses).
+# Reuses the release build of run.sh: about 1 min.
 cargo run --quiet --release -p refgov-capi --features no-panic --example no_panic
 # Fuzz smoke (docs/fuzz.md): the cargo-fuzz bodies on stable, no cargo-fuzz, no nightly: every
 # committed corpus file plus a few thousand inputs from a fixed seed (about 3 s once built).

@@ -113,20 +113,6 @@ fn guard(f: impl FnOnce() -> refgov_status) -> refgov_status {
     catch_unwind(AssertUnwindSafe(f)).unwrap_or(REFGOV_ERR_PANIC)
 }
 
-/// Runs `f`, a part of a proven body that is not proven itself (the command governor's step
-/// without `no-panic-command`), so that a panic in it ends here as `None` instead of
-/// unwinding through the proven body. The payload is forgotten rather than dropped: its
-/// destructor could unwind again (std's runtime does the same); a panic is never expected.
-fn contain<R>(f: impl FnOnce() -> R) -> Option<R> {
-    match catch_unwind(AssertUnwindSafe(f)) {
-        Ok(r) => Some(r),
-        Err(payload) => {
-            core::mem::forget(payload);
-            None
-        }
-    }
-}
-
 /// The status for a bundle error (every variant has its own code).
 pub fn bundle_status(e: &BundleError) -> refgov_status {
     match e {
@@ -454,8 +440,7 @@ trait StepReal: Copy {
     /// The precision of the governors this step function runs (else `REFGOV_ERR_PRECISION`).
     const PRECISION: Precision;
     /// The core's step; `x` empty (NULL or a wrong length) gives its invalid-input answer.
-    /// `None`: a panic was contained (see [`contain`]; never expected).
-    fn step(gov: &mut AnyGovernor, x: &[Self], r_star: Self) -> Option<Self::Decision>;
+    fn step(gov: &mut AnyGovernor, x: &[Self], r_star: Self) -> Self::Decision;
     /// The decision's status code.
     fn status(d: &Self::Decision) -> i32;
 }
@@ -464,15 +449,13 @@ impl StepReal for f64 {
     type Decision = refgov_decision;
     const PRECISION: Precision = Precision::F64;
     #[inline(always)]
-    fn step(gov: &mut AnyGovernor, x: &[f64], r_star: f64) -> Option<refgov_decision> {
+    fn step(gov: &mut AnyGovernor, x: &[f64], r_star: f64) -> refgov_decision {
         // AnyGovernor::step's dispatch, so that the scalar path's proof does not depend on
         // the command governor's (each kind's step is the core's, see bundle::step_scalar).
         match gov {
-            AnyGovernor::Scalar(g) => Some(bundle::step_scalar(g, x, r_star).into()),
-            AnyGovernor::ScalarF32(g, buf) => {
-                Some(bundle::step_scalar_f32(g, buf, x, r_star).into())
-            }
-            AnyGovernor::Command(g) => contain(|| step_command(g, x, r_star)),
+            AnyGovernor::Scalar(g) => bundle::step_scalar(g, x, r_star).into(),
+            AnyGovernor::ScalarF32(g, buf) => bundle::step_scalar_f32(g, buf, x, r_star).into(),
+            AnyGovernor::Command(g) => step_command(g, x, r_star),
         }
     }
     fn status(d: &refgov_decision) -> i32 {
@@ -484,15 +467,15 @@ impl StepReal for f32 {
     type Decision = refgov_decision_f32;
     const PRECISION: Precision = Precision::F32;
     #[inline(always)]
-    fn step(gov: &mut AnyGovernor, x: &[f32], r_star: f32) -> Option<refgov_decision_f32> {
+    fn step(gov: &mut AnyGovernor, x: &[f32], r_star: f32) -> refgov_decision_f32 {
         let s = gov.step_f32(x, r_star);
-        Some(refgov_decision_f32 {
+        refgov_decision_f32 {
             r: s.r,
             alpha: s.alpha,
             r_opt: s.r_opt,
             status: s.status,
             guarantee: s.guarantee,
-        })
+        }
     }
     fn status(d: &refgov_decision_f32) -> i32 {
         d.status
@@ -500,15 +483,14 @@ impl StepReal for f32 {
 }
 
 /// The command governor's step (the core's [`bundle::step_command`]): proven panic-free by
-/// `--features no-panic-command`; until that proof is part of `no-panic` (docs/capi.md) the
-/// step bodies run it inside [`contain`].
-#[cfg_attr(feature = "no-panic-command", no_panic::no_panic)]
+/// `--features no-panic` (docs/capi.md "Panics"), so the step bodies call it directly.
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 fn step_command(g: &mut CommandGovernor, x: &[f64], r_star: f64) -> refgov_decision {
     bundle::step_command(g, x, r_star).into()
 }
 
-/// The command governor's reset, proven and contained as [`step_command`].
-#[cfg_attr(feature = "no-panic-command", no_panic::no_panic)]
+/// The command governor's reset, proven as [`step_command`].
+#[cfg_attr(feature = "no-panic", no_panic::no_panic)]
 fn reset_command(g: &mut CommandGovernor, r0: f64) -> bool {
     g.reset(r0).is_ok()
 }
@@ -547,9 +529,7 @@ unsafe fn step_entry<T: StepReal>(
         // governor's state length, far below isize::MAX / size_of::<T>().
         unsafe { core::slice::from_raw_parts(x, n) }
     };
-    let Some(d) = T::step(&mut h.gov, x, r_star) else {
-        return REFGOV_ERR_PANIC;
-    };
+    let d = T::step(&mut h.gov, x, r_star);
     // SAFETY: out is non-null and writable.
     unsafe { out.write(d) };
     if x_null {
@@ -634,10 +614,7 @@ unsafe fn reset_entry(g: *mut refgov_governor, r0: f64) -> refgov_status {
     let ok = match &mut h.gov {
         AnyGovernor::Scalar(g) => g.reset(r0).is_ok(),
         AnyGovernor::ScalarF32(g, _) => bundle::reset_scalar_f32(g, r0).is_ok(),
-        AnyGovernor::Command(g) => match contain(|| reset_command(g, r0)) {
-            Some(ok) => ok,
-            None => return REFGOV_ERR_PANIC,
-        },
+        AnyGovernor::Command(g) => reset_command(g, r0),
     };
     if ok {
         REFGOV_OK
