@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 
@@ -10,35 +9,15 @@ import pytest
 
 from refgov import cli
 
-METHOD_KEYS = {
-    "conventional1",
-    "proposed1",
-    "conventional2",
-    "proposed2",
-    "conventional2_backcalc",
-    "conventional2_conditional",
-    "proposed2_literal",
-    "proposed2_positive_only",
-    "proposed2_fallback_hold",
-    "proposed2_fallback_rbar",
-    "proposed2_srg",
-    "command",
-    "command_rt",
-    "command_constant",
-}
-
 
 @pytest.fixture(scope="module")
-def reproduced(tmp_path_factory):
-    out = tmp_path_factory.mktemp("repro")
-    rc = cli.main(["reproduce", "--out", str(out / "img"), "--json", str(out / "r.json")])
-    return rc, out
+def reproduced(reproduce):
+    return reproduce(figures=True)
 
 
-def test_reproduce_json_schema(reproduced) -> None:
-    rc, out = reproduced
-    assert rc == 0
-    doc = json.loads((out / "r.json").read_text())
+def test_reproduce_json_schema(reproduced, reproduce_methods) -> None:
+    assert reproduced.rc == 0
+    doc = reproduced.doc
     assert {"parameters", "kappa", "rows", "methods"} <= set(doc)
     assert doc["parameters"] == {
         "mass": 14.0,
@@ -62,7 +41,7 @@ def test_reproduce_json_schema(reproduced) -> None:
     assert isinstance(doc["kappa"], int) and doc["kappa"] > 0
     assert set(doc["rows"]) == {"raw", "pruned"}
     assert 0 < doc["rows"]["pruned"] <= doc["rows"]["raw"] == 2 * (doc["kappa"] + 1)
-    assert set(doc["methods"]) == METHOD_KEYS
+    assert set(doc["methods"]) == reproduce_methods
     b = doc["time_optimal_s"]
     assert isinstance(b, float) and b > 0.0
     for key, m in doc["methods"].items():
@@ -82,7 +61,7 @@ def test_reproduce_json_schema(reproduced) -> None:
 
 
 def test_reproduce_writes_figures(reproduced) -> None:
-    _, out = reproduced
+    out = reproduced.out
     pngs = sorted(p.name for p in (out / "img").glob("*.png"))
     assert pngs == ["fig3_conv1_vs_prop1.png", "fig5_conv2_vs_prop2.png", "fig_beyond.png"]
     for p in (out / "img").glob("*.png"):

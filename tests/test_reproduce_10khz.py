@@ -5,44 +5,22 @@ about 37.5 ms, the PID about 176 ms); the full 3 s run is in docs/beyond.md sect
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
-from refgov import cli
 from refgov import command as cg
 from refgov.metrics import evaluate
 from refgov.models import paper_loop
 
-#: Methods `refgov reproduce` runs at 1 ms (paper's limits, variants and beyond on).
-METHODS = {
-    "conventional1",
-    "proposed1",
-    "conventional2",
-    "proposed2",
-    "conventional2_backcalc",
-    "conventional2_conditional",
-    "proposed2_literal",
-    "proposed2_positive_only",
-    "proposed2_fallback_hold",
-    "proposed2_fallback_rbar",
-    "proposed2_srg",
-    "command",
-    "command_rt",
-    "command_constant",
-}
 
-
-def test_reproduce_at_10_khz_runs_every_method(tmp_path) -> None:
-    js, npz = tmp_path / "r.json", tmp_path / "t.npz"
-    argv = ["reproduce", "--ts", "1e-4", "--impulse-width", "1e-3", "--duration", "0.3"]
-    assert cli.main([*argv, "--json", str(js), "--traces", str(npz)]) == 0
-    doc = json.loads(js.read_text())
+def test_reproduce_at_10_khz_runs_every_method(reproduce, reproduce_methods) -> None:
+    run = reproduce("--ts", "1e-4", "--impulse-width", "1e-3", "--duration", "0.3", traces=True)
+    assert run.rc == 0
+    doc = run.doc
     assert doc["parameters"]["ts"] == 1e-4 and doc["parameters"]["impulse_width"] == 1e-3
     # FACTS.md: at 0.1 ms with the same 100 N x 1 ms, |u| <= 6 N: between 36.9 and 37.0 ms.
     assert 0.0369 <= doc["time_optimal_s"] <= 0.0370
-    assert set(doc["methods"]) == METHODS
-    tr = np.load(npz)
+    assert set(doc["methods"]) == reproduce_methods
+    tr = run.traces
     w = tr["w"]
     assert w.shape == (3000,) and np.all(w[:10] == 100.0) and np.all(w[10:] == 0.0)
     m = doc["methods"]
