@@ -1,5 +1,6 @@
 """Fixtures shared by several test files: a `refgov reproduce` run into a temporary folder
-(tests/test_cli.py, tests/test_reproduce_10khz.py)."""
+(tests/test_cli.py, tests/test_reproduce_10khz.py) and the real-time loop on the ideal stage
+(tests/test_rt*.py)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ import numpy as np
 import pytest
 
 from refgov import cli
+from refgov._core import run_loop
+from refgov.stage import StageParams
 
 #: Methods `refgov reproduce` runs (the paper's limits, the variants and beyond, on by default).
 REPRODUCE_METHODS = frozenset(
@@ -69,5 +72,28 @@ def reproduce(tmp_path_factory) -> Callable[..., Reproduced]:
         rc = cli.main(argv)
         doc = json.loads(js.read_text()) if js.exists() else {}
         return Reproduced(rc, out, doc, np.load(npz) if traces and npz.exists() else None)
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def ideal_loop() -> Callable[..., dict[str, Any]]:
+    """``run_loop`` on the ideal stage (every non-ideality off) with the velocity estimate
+    compensated by T / (2 M), exact for the rigid body: what the sampled closed loop computes."""
+    stage = StageParams.ideal()
+
+    def run(cl, w: np.ndarray, governor=None, **kw: Any) -> dict[str, Any]:
+        k = cl.controller
+        return run_loop(
+            stage.as_dict(),
+            k.ac,
+            k.bc,
+            k.cc,
+            k.dc,
+            w,
+            governor=governor,
+            velocity_comp=cl.plant.ts / (2 * stage.mass),
+            **kw,
+        )
 
     return run

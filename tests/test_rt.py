@@ -22,7 +22,6 @@ from refgov.rt import (
 from refgov.stage import NONIDEALITIES, StageParams
 
 TS = 1e-3
-M = 14.0
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +34,7 @@ def _blocks(cl):
     return k.ac, k.bc, k.cc, k.dc
 
 
-def test_ideal_stage_with_exact_estimate_matches_the_sampled_closed_loop(loop_and_rows):
+def test_ideal_stage_with_exact_estimate_matches_the_sampled_closed_loop(loop_and_rows, ideal_loop):
     """All non-idealities off: the loop on the stage equals the ZOH model to 1e-12 m."""
     cl, rows = loop_and_rows
     n = 500
@@ -45,14 +44,7 @@ def test_ideal_stage_with_exact_estimate_matches_the_sampled_closed_loop(loop_an
         want = simulate(
             **cl.sim_blocks(), w=w, r_star=r_star, governor=build_governor(cl, gov_rows)
         )
-        got = run_loop(
-            StageParams.ideal().as_dict(),
-            *_blocks(cl),
-            w,
-            r_star=r_star,
-            governor=build_governor(cl, gov_rows),
-            velocity_comp=TS / (2 * M),
-        )
+        got = ideal_loop(cl, w, governor=build_governor(cl, gov_rows), r_star=r_star)
         assert np.max(np.abs(got["y"] - want["y"])) < 1e-12
         assert np.max(np.abs(got["r"] - want["r"])) < 1e-12
         assert np.max(np.abs(got["pos_true"] - want["x"][:, 0])) < 1e-12

@@ -7,7 +7,7 @@ import pytest
 
 from refgov._core import run_loop
 from refgov.command import RT_MAX_ITER, core_governor, design_command_governor, simulate_rust
-from refgov.rt import design, run
+from refgov.rt import design, impulse_train, run
 from refgov.stage import StageParams
 
 U_LIM = 6.0
@@ -19,7 +19,21 @@ def setup():
     return cl, rows, design_command_governor(cl, U_LIM, admissible=rows)
 
 
-def test_ideal_stage_matches_simulate_command(setup):
+@pytest.fixture(scope="module")
+def simulated_and_looped(ideal_loop):
+    """The closed-loop simulation and the 1 ms loop on the ideal stage of one command governor
+    design, both at the real-time budget, after the same 100 N impulse (400 samples)."""
+
+    def both(cl, cg):
+        w = impulse_train(400, 100.0)
+        want = simulate_rust(cl, cg, w, max_iter=RT_MAX_ITER)
+        got = ideal_loop(cl, w, governor=core_governor(cg, max_iter=RT_MAX_ITER))
+        return want, got
+
+    return both
+
+
+def test_ideal_stage_matches_simulate_command(setup, simulated_and_looped):
     """Ideal stage, lag-compensated velocity (exact for the rigid body): the loop computes
     what the closed-loop simulation computes, sample by sample.
 
@@ -30,20 +44,7 @@ def test_ideal_stage_matches_simulate_command(setup):
     states that differ by 1e-21 end 1e-10 m apart, checked below to 1e-8 m."""
     cl, rows, _ = setup
     cg = design_command_governor(cl, U_LIM, admissible=rows, certify=False, hard_margin=0.0)
-    w = np.zeros(400)
-    w[0] = 100.0
-    want = simulate_rust(cl, cg, w, max_iter=RT_MAX_ITER)
-    k = cl.controller
-    got = run_loop(
-        StageParams.ideal().as_dict(),
-        k.ac,
-        k.bc,
-        k.cc,
-        k.dc,
-        w,
-        governor=core_governor(cg, max_iter=RT_MAX_ITER),
-        velocity_comp=cl.plant.ts / (2 * 14.0),
-    )
+    want, got = simulated_and_looped(cl, cg)
     np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(got["r"], want["r"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(got["u"], want["u"], rtol=0, atol=1e-5)
@@ -53,22 +54,9 @@ def test_ideal_stage_matches_simulate_command(setup):
     assert np.array_equal(got["u"], got["u_cmd"])  # nothing clipped in the loop
 
 
-def test_ideal_stage_certified_governor_settles_as_in_simulation(setup):
+def test_ideal_stage_certified_governor_settles_as_in_simulation(setup, simulated_and_looped):
     cl, _, cg = setup
-    w = np.zeros(400)
-    w[0] = 100.0
-    want = simulate_rust(cl, cg, w, max_iter=RT_MAX_ITER)
-    k = cl.controller
-    got = run_loop(
-        StageParams.ideal().as_dict(),
-        k.ac,
-        k.bc,
-        k.cc,
-        k.dc,
-        w,
-        governor=core_governor(cg, max_iter=RT_MAX_ITER),
-        velocity_comp=cl.plant.ts / (2 * 14.0),
-    )
+    want, got = simulated_and_looped(cl, cg)
     np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-8)
     assert np.all(np.abs(got["u"]) <= U_LIM * (1 + 1e-9))
 

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from refgov._core import run_loop, simulate
+from refgov._core import simulate
 from refgov.cli import main
 from refgov.constraints import trace_quantities
 from refgov.deploy import load_design, read_design
@@ -16,12 +16,10 @@ from refgov.design import build_governor
 from refgov.rt import design, run
 from refgov.stage import StageParams
 
-TS = 1e-3
-M = 14.0
 COMBINED = {"stroke": 72e-6, "v_max": 7.5e-3, "du_max": 2.0}
 
 
-def test_loop_carries_u_prev_like_the_simulation() -> None:
+def test_loop_carries_u_prev_like_the_simulation(ideal_loop) -> None:
     """With a force-rate limit the controller's last state is u_{k-1}: on the ideal stage with
     the exact velocity estimate, the Rust loop's governor sees the simulation's state (same
     references and positions to 1e-12 m, outputs to 1e-9 N) and the rate limit holds in both.
@@ -32,18 +30,7 @@ def test_loop_carries_u_prev_like_the_simulation() -> None:
     w = np.zeros(n)
     r_star = np.full(n, 50e-6)
     want = simulate(**cl.sim_blocks(), w=w, r_star=r_star, governor=build_governor(cl, rows))
-    k = cl.controller
-    got = run_loop(
-        StageParams.ideal().as_dict(),
-        k.ac,
-        k.bc,
-        k.cc,
-        k.dc,
-        w,
-        r_star=r_star,
-        governor=build_governor(cl, rows),
-        velocity_comp=TS / (2 * M),
-    )
+    got = ideal_loop(cl, w, governor=build_governor(cl, rows), r_star=r_star)
     for key, atol in (("r", 1e-12), ("y", 1e-12), ("u", 1e-9)):  # m, m, N
         np.testing.assert_allclose(got[key], want[key], rtol=0, atol=atol)
     # The simulation's last state column is u_{k-1}, the applied output one sample earlier.
