@@ -12,119 +12,23 @@ use refgov_core::command::{
 };
 use refgov_core::{Governor, Options};
 
-use common::{all_options, governor, system, Rng, System};
+use common::{all_options, governor, system, Cmd, Flat, Rng, System};
 
 const PROV: &[(&str, &str)] = &[("refgov_version", "0.1.0"), ("mass", "14"), ("units", "SI")];
 
-struct Flat {
-    a: Vec<f64>,
-    b: Vec<f64>,
-    c: Vec<f64>,
-    h: Vec<f64>,
-    g: Vec<f64>,
-    m: Vec<f64>,
-}
-
-fn flat(sys: &System) -> Flat {
-    let n = sys.a.nrows();
-    let rows = sys.h.nrows();
-    Flat {
-        a: (0..n * n).map(|k| sys.a[(k / n, k % n)]).collect(),
-        b: sys.b.iter().copied().collect(),
-        c: sys.c.iter().copied().collect(),
-        h: (0..rows * n).map(|k| sys.h[(k / n, k % n)]).collect(),
-        g: sys.g.iter().copied().collect(),
-        m: sys.m.iter().copied().collect(),
-    }
-}
-
 fn scalar_bytes(f: &Flat, options: &Options, precision: Precision) -> Vec<u8> {
-    write_scalar(
-        &ScalarDesign {
-            a: &f.a,
-            b: &f.b,
-            c: &f.c,
-            h: &f.h,
-            g: &f.g,
-            m: &f.m,
-            options,
-            u_lim: 1.0,
-            ts: 1e-3,
-            provenance: PROV,
-        },
-        precision,
-    )
-    .unwrap()
+    write_scalar(&f.design(options, PROV), precision).unwrap()
 }
 
 fn paper_like() -> (System, Vec<u8>) {
     let sys = system(4, 12, 3);
-    let bytes = scalar_bytes(&flat(&sys), &Options::default(), Precision::F64);
+    let bytes = scalar_bytes(&Flat::of(&sys), &Options::default(), Precision::F64);
     (sys, bytes)
 }
 
-/// A small command design on a stable loop: H = G'G + I, dense rows, deadline rows.
-struct Cmd {
-    a_loop: Vec<f64>,
-    h: Vec<f64>,
-    fx: Vec<f64>,
-    fr: Vec<f64>,
-    a: Vec<f64>,
-    b0: Vec<f64>,
-    bx: Vec<f64>,
-    br: Vec<f64>,
-    mu: Vec<f64>,
-    step_of: Vec<i64>,
-    mu_late: Vec<f64>,
-    l: Vec<f64>,
-}
-
+/// The small command design of these tests.
 fn cmd() -> Cmd {
-    let (n, nz, rows) = (4, 8, 40);
-    let mut rng = Rng(11);
-    let g: Vec<f64> = (0..nz * nz).map(|_| rng.sym()).collect();
-    let mut h = vec![0.0; nz * nz];
-    for i in 0..nz {
-        for j in 0..nz {
-            h[i * nz + j] = (0..nz).map(|k| g[k * nz + i] * g[k * nz + j]).sum::<f64>()
-                + if i == j { 1.0 } else { 0.0 };
-        }
-    }
-    let sys = system(n, 1, 5);
-    Cmd {
-        a_loop: flat(&sys).a,
-        h,
-        fx: (0..nz * n).map(|_| 10.0 * rng.sym()).collect(),
-        fr: (0..nz).map(|_| rng.sym()).collect(),
-        a: (0..rows * nz).map(|_| rng.sym()).collect(),
-        b0: (0..rows).map(|_| 1.0 + rng.sym().abs()).collect(),
-        bx: (0..rows * n).map(|_| rng.sym()).collect(),
-        br: (0..rows).map(|_| 0.1 * rng.sym()).collect(),
-        mu: vec![1e3; rows],
-        step_of: (0..rows)
-            .map(|i| if i % 2 == 0 { (i / 2) as i64 } else { -1 })
-            .collect(),
-        mu_late: vec![1e6; rows],
-        l: vec![1.0, -2.0, 0.5, 3.0],
-    }
-}
-
-fn cmd_data(c: &Cmd) -> CommandData<'_> {
-    CommandData {
-        h: &c.h,
-        fx: &c.fx,
-        fr: &c.fr,
-        a: &c.a,
-        b0: &c.b0,
-        bx: &c.bx,
-        br: &c.br,
-        mu: &c.mu,
-        step_of: &c.step_of,
-        mu_late: &c.mu_late,
-        l: &c.l,
-        d: 2.5,
-        u_lim: 6.0,
-    }
+    Cmd::random(11, 5)
 }
 
 fn cmd_options() -> CommandOptions {
@@ -137,19 +41,7 @@ fn cmd_options() -> CommandOptions {
 }
 
 fn command_bytes(c: &Cmd) -> Vec<u8> {
-    write_command(
-        &CommandDesign {
-            data: cmd_data(c),
-            options: cmd_options(),
-            a: &c.a_loop,
-            b: &[],
-            c: &[],
-            ts: 1e-3,
-            provenance: PROV,
-        },
-        Precision::F64,
-    )
-    .unwrap()
+    write_command(&c.design(cmd_options(), PROV), Precision::F64).unwrap()
 }
 
 /// Certification data for [`cmd`]: its loop, three constrained outputs (u itself first, as
@@ -214,15 +106,7 @@ fn chk_data(k: &Chk) -> CheckData<'_> {
 
 fn certified_bytes(c: &Cmd, k: &Chk) -> Vec<u8> {
     write_command_certified(
-        &CommandDesign {
-            data: cmd_data(c),
-            options: cmd_options(),
-            a: &c.a_loop,
-            b: &[],
-            c: &[],
-            ts: 1e-3,
-            provenance: PROV,
-        },
+        &c.design(cmd_options(), PROV),
         Some(&chk_data(k)),
         None,
         Precision::F64,
@@ -280,7 +164,7 @@ fn scalar_round_trip_reads_back_every_field() {
     assert_eq!(view.ts(), 1e-3);
     assert_eq!(view.provenance_value("mass"), Some("14"));
     assert_eq!(view.provenance().count(), 3);
-    let f = flat(&sys);
+    let f = Flat::of(&sys);
     for (t, want) in [(tag::A, &f.a), (tag::H, &f.h), (tag::M, &f.m)] {
         let got: Vec<f64> = view.reals(t).unwrap().iter().collect();
         assert_eq!(&got, want);
@@ -305,7 +189,7 @@ fn scalar_round_trip_reads_back_every_field() {
 #[test]
 fn loaded_scalar_governor_decides_bit_for_bit_like_a_direct_one() {
     let sys = system(4, 12, 3);
-    let f = flat(&sys);
+    let f = Flat::of(&sys);
     for options in all_options() {
         let bytes = scalar_bytes(&f, &options, Precision::F64);
         let loaded = load(&bytes).unwrap();
@@ -345,7 +229,7 @@ fn loaded_command_governor_decides_bit_for_bit_like_a_direct_one() {
     assert_eq!(view.r0(), 1e-4);
     let mut from_bundle = load(&bytes).unwrap().governor;
     assert!(matches!(from_bundle, AnyGovernor::Command(_)));
-    let mut direct = CommandGovernor::new(cmd_data(&c), cmd_options()).unwrap();
+    let mut direct = CommandGovernor::new(c.data(), cmd_options()).unwrap();
     let mut statuses = [0usize; 5];
     for (k, x) in states(4, 300, 21).iter().enumerate() {
         let r_star = [0.0, 1e-3, -0.5][k % 3];
@@ -392,7 +276,7 @@ fn certified_command_bundle_decides_bit_for_bit_like_with_check() {
         _ => panic!("not a command governor"),
     }
     let mut direct =
-        CommandGovernor::with_check(cmd_data(&c), Some(chk_data(&k)), cmd_options()).unwrap();
+        CommandGovernor::with_check(c.data(), Some(chk_data(&k)), cmd_options()).unwrap();
     let mut seen = [0usize; 3];
     let xs = states(4, 300, 21);
     for (i, x) in xs.iter().enumerate() {
@@ -466,15 +350,7 @@ fn certification_sections_are_all_or_none_and_checked() {
     let mut short = chk(&c);
     short.te.pop();
     let err = write_command_certified(
-        &CommandDesign {
-            data: cmd_data(&c),
-            options: cmd_options(),
-            a: &c.a_loop,
-            b: &[],
-            c: &[],
-            ts: 1e-3,
-            provenance: &[],
-        },
+        &c.design(cmd_options(), &[]),
         Some(&chk_data(&short)),
         None,
         Precision::F64,
@@ -544,20 +420,13 @@ fn loop_view(k: &Blocks) -> LoopBlocks<'_> {
 #[test]
 fn loop_blocks_round_trip_and_must_form_the_closed_loop() {
     let sys = system(4, 12, 3);
-    let f = flat(&sys);
+    let f = Flat::of(&sys);
     let k = blocks();
     let o = Options::default();
     let design = ScalarDesign {
         a: &k.a,
         b: &k.b,
-        c: &f.c,
-        h: &f.h,
-        g: &f.g,
-        m: &f.m,
-        options: &o,
-        u_lim: 1.0,
-        ts: 1e-3,
-        provenance: PROV,
+        ..f.design(&o, PROV)
     };
     let bytes = write_scalar_with(&design, Precision::F64, Some(&loop_view(&k))).unwrap();
     let plain = write_scalar(&design, Precision::F64).unwrap();
@@ -615,20 +484,9 @@ fn loop_blocks_round_trip_and_must_form_the_closed_loop() {
 #[test]
 fn design_id_names_the_decisions_not_the_provenance() {
     let sys = system(4, 12, 3);
-    let f = flat(&sys);
+    let f = Flat::of(&sys);
     let o = Options::default();
-    let base = ScalarDesign {
-        a: &f.a,
-        b: &f.b,
-        c: &f.c,
-        h: &f.h,
-        g: &f.g,
-        m: &f.m,
-        options: &o,
-        u_lim: 1.0,
-        ts: 1e-3,
-        provenance: PROV,
-    };
+    let base = f.design(&o, PROV);
     let id = |d: &ScalarDesign<'_>| {
         let bytes = write_scalar(d, Precision::F64).unwrap();
         parse(&bytes).unwrap().design_id()
@@ -837,13 +695,8 @@ fn unstable_loop_is_refused_and_never_built() {
     unstable[0] += 3.0;
     let err = write_command(
         &CommandDesign {
-            data: cmd_data(&c),
-            options: cmd_options(),
             a: &unstable,
-            b: &[],
-            c: &[],
-            ts: 1e-3,
-            provenance: &[],
+            ..c.design(cmd_options(), &[])
         },
         Precision::F64,
     )
@@ -864,17 +717,12 @@ fn limits_must_be_positive() {
     let c = cmd();
     let data = CommandData {
         u_lim: -6.0,
-        ..cmd_data(&c)
+        ..c.data()
     };
     let err = write_command(
         &CommandDesign {
             data,
-            options: cmd_options(),
-            a: &c.a_loop,
-            b: &[],
-            c: &[],
-            ts: 1e-3,
-            provenance: &[],
+            ..c.design(cmd_options(), &[])
         },
         Precision::F64,
     )
@@ -914,25 +762,9 @@ fn options_and_layout_are_checked() {
 #[test]
 fn writer_refuses_what_the_loader_would() {
     let sys = system(4, 12, 3);
-    let mut f = flat(&sys);
+    let mut f = Flat::of(&sys);
     let o = Options::default();
-    let mk = |f: &Flat, prov: &[(&str, &str)]| {
-        write_scalar(
-            &ScalarDesign {
-                a: &f.a,
-                b: &f.b,
-                c: &f.c,
-                h: &f.h,
-                g: &f.g,
-                m: &f.m,
-                options: &o,
-                u_lim: 1.0,
-                ts: 1e-3,
-                provenance: prov,
-            },
-            Precision::F64,
-        )
-    };
+    let mk = |f: &Flat, prov: &[(&str, &str)]| write_scalar(&f.design(&o, prov), Precision::F64);
     assert_eq!(
         mk(&f, &[("Bad Key", "x")]).unwrap_err(),
         BundleError::Provenance("a key that is not [a-z0-9_]+ (lowercase)")
@@ -952,20 +784,9 @@ fn f32_bundles_hold_certified_rows_and_plain_rounding_is_refused() {
     // Rounding the design's rows to f32 would break the promise: the writer refuses it, and an
     // f32 bundle holds the certified rows (tests/precision.rs checks them and their loading).
     let sys = system(4, 12, 3);
-    let f = flat(&sys);
+    let f = Flat::of(&sys);
     let o = Options::default();
-    let design = ScalarDesign {
-        a: &f.a,
-        b: &f.b,
-        c: &f.c,
-        h: &f.h,
-        g: &f.g,
-        m: &f.m,
-        options: &o,
-        u_lim: 1.0,
-        ts: 1e-3,
-        provenance: PROV,
-    };
+    let design = f.design(&o, PROV);
     assert!(matches!(
         write_scalar(&design, Precision::F32),
         Err(BundleError::Unsupported(_))

@@ -288,39 +288,15 @@ fn f32_step_never_panics_or_returns_non_finite_on_garbage() {
 mod f32_bundles {
     use super::common;
     use refgov_core::bundle::{
-        self, check, load, parse, tag, AnyGovernor, BundleError, Kind, Precision, ScalarDesign,
+        self, check, load, parse, tag, AnyGovernor, BundleError, Kind, Precision,
     };
     use refgov_core::{Governor, Options, Status};
 
-    fn flat_rows(m: &nalgebra::DMatrix<f64>) -> Vec<f64> {
-        (0..m.nrows())
-            .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
-            .collect()
-    }
-
     fn bundle_of(sys: &common::System, options: &Options, x_box: &[f64]) -> Vec<u8> {
-        let (a, h) = (flat_rows(&sys.a), flat_rows(&sys.h));
-        let (b, c): (Vec<f64>, Vec<f64>) = (
-            sys.b.iter().copied().collect(),
-            sys.c.iter().copied().collect(),
-        );
-        let (g, m): (Vec<f64>, Vec<f64>) = (
-            sys.g.iter().copied().collect(),
-            sys.m.iter().copied().collect(),
-        );
-        let design = ScalarDesign {
-            a: &a,
-            b: &b,
-            c: &c,
-            h: &h,
-            g: &g,
-            m: &m,
-            options,
-            u_lim: 1.0,
-            ts: 1e-3,
-            provenance: &[("units", "SI")],
-        };
-        bundle::write_scalar_f32(&design, x_box).unwrap().0
+        let flat = common::Flat::of(sys);
+        bundle::write_scalar_f32(&flat.design(options, &[("units", "SI")]), x_box)
+            .unwrap()
+            .0
     }
 
     /// A loaded f32 bundle makes the in-memory f32 governor's decisions bit for bit.

@@ -1,8 +1,12 @@
-//! Shared fixtures for the integration tests: a deterministic random stable closed loop and
-//! its |u| <= u_lim rows built the way the Python design builds them.
+//! Shared fixtures for the integration tests: a deterministic random stable closed loop, its
+//! |u| <= u_lim rows built the way the Python design builds them, and the arrays the bundle
+//! writer takes for a scalar and a small command design. refgov-capi's tests include this file
+//! too (by path: a test-only crate would be a dependency cycle through refgov-core).
 #![allow(dead_code)]
 
 use nalgebra::{DMatrix, DVector, RowDVector};
+use refgov_core::bundle::{CommandDesign, ScalarDesign};
+use refgov_core::command::{CommandData, CommandOptions};
 use refgov_core::{AlphaRule, Fallback, Governor, Options, RbarRule, Target};
 
 /// xorshift64*: deterministic, no dependency.
@@ -91,4 +95,139 @@ pub fn all_options() -> Vec<Options> {
 
 pub fn governor(sys: &System, options: Options) -> Governor {
     Governor::new(&sys.a, &sys.b, &sys.c, &sys.h, &sys.g, &sys.m, options).unwrap()
+}
+
+/// `m` row-major, as the bundle writer takes matrices.
+pub fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
+    let (r, c) = m.shape();
+    (0..r * c).map(|k| m[(k / c, k % c)]).collect()
+}
+
+/// A scalar design's arrays as the bundle writer takes them (matrices row-major).
+pub struct Flat {
+    pub a: Vec<f64>,
+    pub b: Vec<f64>,
+    pub c: Vec<f64>,
+    pub h: Vec<f64>,
+    pub g: Vec<f64>,
+    pub m: Vec<f64>,
+}
+
+impl Flat {
+    pub fn of(sys: &System) -> Self {
+        Flat {
+            a: row_major(&sys.a),
+            b: sys.b.iter().copied().collect(),
+            c: sys.c.iter().copied().collect(),
+            h: row_major(&sys.h),
+            g: sys.g.iter().copied().collect(),
+            m: sys.m.iter().copied().collect(),
+        }
+    }
+
+    /// The writer's input: these arrays, |u| <= 1 and a 1 ms sample.
+    pub fn design<'a>(
+        &'a self,
+        options: &'a Options,
+        provenance: &'a [(&'a str, &'a str)],
+    ) -> ScalarDesign<'a> {
+        ScalarDesign {
+            a: &self.a,
+            b: &self.b,
+            c: &self.c,
+            h: &self.h,
+            g: &self.g,
+            m: &self.m,
+            options,
+            u_lim: 1.0,
+            ts: 1e-3,
+            provenance,
+        }
+    }
+}
+
+/// A small command design on a stable 4-state loop: H = G'G + I (8 variables, positive
+/// definite), 40 dense rows with deadline rows on every other one, |u| <= 6.
+pub struct Cmd {
+    /// The loop's A, row-major (for the writer's stability check).
+    pub a_loop: Vec<f64>,
+    pub h: Vec<f64>,
+    pub fx: Vec<f64>,
+    pub fr: Vec<f64>,
+    pub a: Vec<f64>,
+    pub b0: Vec<f64>,
+    pub bx: Vec<f64>,
+    pub br: Vec<f64>,
+    pub mu: Vec<f64>,
+    pub step_of: Vec<i64>,
+    pub mu_late: Vec<f64>,
+    pub l: Vec<f64>,
+}
+
+impl Cmd {
+    /// The matrices drawn from `Rng(seed)`, the loop from [`system`]`(4, 1, loop_seed)`.
+    pub fn random(seed: u64, loop_seed: u64) -> Self {
+        let (n, nz, rows) = (4, 8, 40);
+        let mut rng = Rng(seed);
+        let g: Vec<f64> = (0..nz * nz).map(|_| rng.sym()).collect();
+        let mut h = vec![0.0; nz * nz];
+        for i in 0..nz {
+            for j in 0..nz {
+                h[i * nz + j] = (0..nz).map(|k| g[k * nz + i] * g[k * nz + j]).sum::<f64>()
+                    + if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        Cmd {
+            a_loop: row_major(&system(n, 1, loop_seed).a),
+            h,
+            fx: (0..nz * n).map(|_| 10.0 * rng.sym()).collect(),
+            fr: (0..nz).map(|_| rng.sym()).collect(),
+            a: (0..rows * nz).map(|_| rng.sym()).collect(),
+            b0: (0..rows).map(|_| 1.0 + rng.sym().abs()).collect(),
+            bx: (0..rows * n).map(|_| rng.sym()).collect(),
+            br: (0..rows).map(|_| 0.1 * rng.sym()).collect(),
+            mu: vec![1e3; rows],
+            step_of: (0..rows)
+                .map(|i| if i % 2 == 0 { (i / 2) as i64 } else { -1 })
+                .collect(),
+            mu_late: vec![1e6; rows],
+            l: vec![1.0, -2.0, 0.5, 3.0],
+        }
+    }
+
+    /// The governor's per-sample data (d = 2.5, u_lim = 6).
+    pub fn data(&self) -> CommandData<'_> {
+        CommandData {
+            h: &self.h,
+            fx: &self.fx,
+            fr: &self.fr,
+            a: &self.a,
+            b0: &self.b0,
+            bx: &self.bx,
+            br: &self.br,
+            mu: &self.mu,
+            step_of: &self.step_of,
+            mu_late: &self.mu_late,
+            l: &self.l,
+            d: 2.5,
+            u_lim: 6.0,
+        }
+    }
+
+    /// The writer's input: [`Cmd::data`], `options`, the loop's A (no B or C), a 1 ms sample.
+    pub fn design<'a>(
+        &'a self,
+        options: CommandOptions,
+        provenance: &'a [(&'a str, &'a str)],
+    ) -> CommandDesign<'a> {
+        CommandDesign {
+            data: self.data(),
+            options,
+            a: &self.a_loop,
+            b: &[],
+            c: &[],
+            ts: 1e-3,
+            provenance,
+        }
+    }
 }
