@@ -135,6 +135,17 @@ fn without(bytes: &[u8], t: u16) -> Vec<u8> {
     out
 }
 
+/// `bytes` without each of `sections` in turn, each to be refused as missing that section.
+fn without_each(bytes: &[u8], sections: &[(u16, &'static str)]) -> Vec<Case> {
+    sections
+        .iter()
+        .map(|&(t, name)| {
+            let want = Is(BundleError::Missing(name));
+            case(format!("without {name}"), without(bytes, t), want)
+        })
+        .collect()
+}
+
 fn states(n: usize, count: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut rng = Rng(seed);
     let mut out: Vec<Vec<f64>> = (0..count)
@@ -310,42 +321,41 @@ fn certification_sections_are_all_or_none_and_checked() {
     let c = cmd();
     let k = chk(&c);
     let bytes = certified_bytes(&c, &k);
-    for (t, name) in [
-        (tag::CHK_A, "chk_a"),
-        (tag::DZ, "dz"),
-        (tag::BLOCK_OF, "block_of"),
-        (tag::TG, "tg"),
-        (tag::CHK_REAL, "chk_real"),
-    ] {
-        assert_eq!(
-            load(&without(&bytes, t)).unwrap_err(),
-            BundleError::Missing(name)
-        );
-    }
+    let mut cases = without_each(
+        &bytes,
+        &[
+            (tag::CHK_A, "chk_a"),
+            (tag::DZ, "dz"),
+            (tag::BLOCK_OF, "block_of"),
+            (tag::TG, "tg"),
+            (tag::CHK_REAL, "chk_real"),
+        ],
+    );
+    let option = |e: &BundleError| matches!(e, BundleError::Option(_));
     let at = section_at(&bytes, tag::BLOCK_OF);
     let bad = forged(&bytes, |b| {
         b[at..at + 4].copy_from_slice(&8u32.to_le_bytes())
     });
-    assert!(
-        matches!(load(&bad), Err(BundleError::Option(_))),
-        "block_of = nz"
-    );
+    cases.push(case("block_of = nz", bad, Like(option)));
     let at = section_at(&bytes, tag::LO);
     let bad = forged(&bytes, |b| put(b, at, 7.0));
-    assert!(matches!(load(&bad), Err(BundleError::Limit(_))), "lo > hi");
+    let limit = |e: &BundleError| matches!(e, BundleError::Limit(_));
+    cases.push(case("lo > hi", bad, Like(limit)));
     let at = section_at(&bytes, tag::CHK_REAL);
     for (i, v) in [(0, -1e-12), (0, 1e-3), (1, 0.5)] {
         let bad = forged(&bytes, |b| put(b, at + 8 * i, v));
-        assert!(
-            matches!(load(&bad), Err(BundleError::Option(_))),
-            "tol {i} = {v}"
-        );
+        cases.push(case(format!("tol {i} = {v}"), bad, Like(option)));
     }
     for (t, name) in [(tag::CZ, "cz"), (tag::TM, "tm"), (tag::CHK_B, "chk_b")] {
         let at = section_at(&bytes, t);
         let bad = forged(&bytes, |b| put(b, at, f64::NAN));
-        assert_eq!(load(&bad).unwrap_err(), BundleError::NonFinite(name));
+        cases.push(case(
+            format!("{name}[0] = NaN"),
+            bad,
+            Is(BundleError::NonFinite(name)),
+        ));
     }
+    assert_refused(cases);
     // The writer checks the shapes against p, rows_T and n.
     let mut short = chk(&c);
     short.te.pop();
@@ -451,24 +461,18 @@ fn loop_blocks_round_trip_and_must_form_the_closed_loop() {
         assert_eq!(a.step(&x, 0.0), b.step(&x, 0.0));
     }
     // All or none; their states add up to n; they must form A and B.
-    for (t, name) in [(tag::CTRL_DC, "ctrl_dc"), (tag::PLANT_A, "plant_a")] {
-        assert_eq!(
-            load(&without(&bytes, t)).unwrap_err(),
-            BundleError::Missing(name)
-        );
-    }
+    let mut cases = without_each(
+        &bytes,
+        &[(tag::CTRL_DC, "ctrl_dc"), (tag::PLANT_A, "plant_a")],
+    );
+    let not_formed = |e: &BundleError| matches!(e, BundleError::Design(_));
     let at = section_at(&bytes, tag::CTRL_AC);
     let bad = forged(&bytes, |b| put(b, at, 0.31));
-    assert!(
-        matches!(load(&bad), Err(BundleError::Design(_))),
-        "Ac != A's block"
-    );
+    cases.push(case("Ac != A's block", bad, Like(not_formed)));
     let at = section_at(&bytes, tag::PLANT_B);
     let bad = forged(&bytes, |b| put(b, at + 8, 0.1 * (1.0 + 1e-6)));
-    assert!(
-        matches!(load(&bad), Err(BundleError::Design(_))),
-        "Bp != A's block"
-    );
+    cases.push(case("Bp != A's block", bad, Like(not_formed)));
+    assert_refused(cases);
     let mut wrong = blocks();
     wrong.dc = 0.8;
     let err = write_scalar_with(&design, Precision::F64, Some(&loop_view(&wrong))).unwrap_err();
@@ -561,6 +565,43 @@ fn every_truncation_is_refused() {
     );
 }
 
+/// What the loader must refuse a corrupted bundle with.
+enum Refusal {
+    /// Exactly this error.
+    Is(BundleError),
+    /// An error of this kind (its details depend on where the damage lands).
+    Like(fn(&BundleError) -> bool),
+}
+
+use Refusal::{Is, Like};
+
+/// One corrupted bundle: what was done to it (named when it fails), its bytes, its refusal.
+struct Case {
+    what: String,
+    bytes: Vec<u8>,
+    want: Refusal,
+}
+
+fn case(what: impl Into<String>, bytes: Vec<u8>, want: Refusal) -> Case {
+    Case {
+        what: what.into(),
+        bytes,
+        want,
+    }
+}
+
+/// Every case is refused by `load` as it must be; a failure names the case.
+fn assert_refused(cases: Vec<Case>) {
+    assert!(!cases.is_empty());
+    for Case { what, bytes, want } in cases {
+        match (load(&bytes), want) {
+            (Ok(_), _) => panic!("{what}: a corrupted bundle loaded"),
+            (Err(err), Is(e)) => assert_eq!(err, e, "{what}"),
+            (Err(err), Like(kind)) => assert!(kind(&err), "{what}: {err}"),
+        }
+    }
+}
+
 /// `bytes` with `edit` applied and the ID and CRC recomputed, so the named check must find it.
 fn forged(bytes: &[u8], edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
     let mut out = bytes.to_vec();
@@ -596,42 +637,53 @@ fn put(bytes: &mut [u8], at: usize, v: f64) {
 #[test]
 fn forged_header_codes_are_named() {
     let (_, bytes) = paper_like();
-    type Named = fn(&BundleError) -> bool;
-    let cases: [(usize, u8, Named); 4] = [
-        (0, b'X', |e| *e == BundleError::BadMagic),
-        (8, 2, |e| *e == BundleError::Version { found: 2 }),
-        (10, 3, |e| *e == BundleError::Precision(3)),
-        (11, 7, |e| *e == BundleError::Kind(7)),
-    ];
-    for (at, v, ok) in cases {
-        let bad = forged(&bytes, |b| b[at] = v);
-        let err = load(&bad).unwrap_err();
-        assert!(ok(&err), "byte {at} = {v}: {err}");
-    }
-    // The kind says command but the sections are a scalar governor's.
-    let bad = forged(&bytes, |b| b[11] = Kind::Command as u8);
-    assert!(matches!(load(&bad), Err(BundleError::Dimension(_))));
-    // Precision says f32 but the arrays are f64: the section sizes no longer add up.
-    let bad = forged(&bytes, |b| b[10] = Precision::F32 as u8);
-    assert!(matches!(load(&bad), Err(BundleError::Section(_))));
-    // A dimension that disagrees with the arrays.
-    let bad = forged(&bytes, |b| b[16] = 5);
-    assert_eq!(load(&bad).unwrap_err(), BundleError::Dimension("a"));
-    let bad = forged(&bytes, |b| b[16..20].copy_from_slice(&0u32.to_le_bytes()));
-    assert_eq!(load(&bad).unwrap_err(), BundleError::Dimension("n"));
+    let header = |at: usize, v: u8| forged(&bytes, |b| b[at] = v);
     // An edit after sealing without re-sealing the ID is caught by the ID.
-    let mut bad = bytes.clone();
-    let at = section_at(&bytes, tag::G);
-    put(&mut bad, at, 0.5);
-    let body = bad.len() - 4;
-    let crc = bundle::crc32c(&bad[..body]);
-    bad[body..].copy_from_slice(&crc.to_le_bytes());
-    assert_eq!(load(&bad).unwrap_err(), BundleError::DesignId);
+    let mut unsealed = bytes.clone();
+    put(&mut unsealed, section_at(&bytes, tag::G), 0.5);
+    let body = unsealed.len() - 4;
+    let crc = bundle::crc32c(&unsealed[..body]);
+    unsealed[body..].copy_from_slice(&crc.to_le_bytes());
+    assert_refused(vec![
+        case("byte 0 = X", header(0, b'X'), Is(BundleError::BadMagic)),
+        case(
+            "byte 8 = 2",
+            header(8, 2),
+            Is(BundleError::Version { found: 2 }),
+        ),
+        case("byte 10 = 3", header(10, 3), Is(BundleError::Precision(3))),
+        case("byte 11 = 7", header(11, 7), Is(BundleError::Kind(7))),
+        // The kind says command but the sections are a scalar governor's.
+        case(
+            "kind command, scalar sections",
+            header(11, Kind::Command as u8),
+            Like(|e| matches!(e, BundleError::Dimension(_))),
+        ),
+        // Precision says f32 but the arrays are f64: the section sizes no longer add up.
+        case(
+            "precision f32, f64 arrays",
+            header(10, Precision::F32 as u8),
+            Like(|e| matches!(e, BundleError::Section(_))),
+        ),
+        // A dimension that disagrees with the arrays.
+        case("n = 5", header(16, 5), Is(BundleError::Dimension("a"))),
+        case(
+            "n = 0",
+            forged(&bytes, |b| b[16..20].copy_from_slice(&0u32.to_le_bytes())),
+            Is(BundleError::Dimension("n")),
+        ),
+        case(
+            "g edited, CRC fixed, ID not",
+            unsealed,
+            Is(BundleError::DesignId),
+        ),
+    ]);
 }
 
 #[test]
 fn non_finite_entries_are_named() {
     let (_, bytes) = paper_like();
+    let mut cases = Vec::new();
     for (t, name) in [
         (tag::A, "a"),
         (tag::B, "b"),
@@ -645,7 +697,11 @@ fn non_finite_entries_are_named() {
         for v in [f64::NAN, f64::INFINITY, -1e200] {
             let at = section_at(&bytes, t);
             let bad = forged(&bytes, |b| put(b, at, v));
-            assert_eq!(load(&bad).unwrap_err(), BundleError::NonFinite(name));
+            cases.push(case(
+                format!("{name}[0] = {v}"),
+                bad,
+                Is(BundleError::NonFinite(name)),
+            ));
         }
     }
     let c = command_bytes(&cmd());
@@ -656,22 +712,30 @@ fn non_finite_entries_are_named() {
     ] {
         let at = section_at(&c, t);
         let bad = forged(&c, |b| put(b, at + 8, f64::NAN));
-        assert_eq!(load(&bad).unwrap_err(), BundleError::NonFinite(name));
+        cases.push(case(
+            format!("{name}[1] = NaN"),
+            bad,
+            Is(BundleError::NonFinite(name)),
+        ));
     }
+    assert_refused(cases);
 }
 
 #[test]
 fn unstable_loop_is_refused_and_never_built() {
     let (_, bytes) = paper_like();
     let at = section_at(&bytes, tag::A);
-    // A = 1.5 I is unstable whatever the rows say.
-    let bad = forged(&bytes, |b| {
-        for i in 0..4 {
-            for j in 0..4 {
-                put(b, at + 8 * (4 * i + j), if i == j { 1.5 } else { 0.0 });
+    let diagonal = |d: f64| {
+        forged(&bytes, |b| {
+            for i in 0..4 {
+                for j in 0..4 {
+                    put(b, at + 8 * (4 * i + j), if i == j { d } else { 0.0 });
+                }
             }
-        }
-    });
+        })
+    };
+    // A = 1.5 I is unstable whatever the rows say.
+    let bad = diagonal(1.5);
     assert!(
         parse(&bad).is_ok(),
         "the no-alloc parse cannot see stability"
@@ -680,16 +744,12 @@ fn unstable_loop_is_refused_and_never_built() {
         BundleError::Unstable { radius } => assert!((radius - 1.5).abs() < 1e-12),
         err => panic!("{err}"),
     }
-    assert!(matches!(load(&bad), Err(BundleError::Unstable { .. })));
-    // A marginal loop (an integrator left in) too.
-    let marginal = forged(&bytes, |b| {
-        for i in 0..4 {
-            for j in 0..4 {
-                put(b, at + 8 * (4 * i + j), if i == j { 1.0 } else { 0.0 });
-            }
-        }
-    });
-    assert!(matches!(load(&marginal), Err(BundleError::Unstable { .. })));
+    let unstable = |e: &BundleError| matches!(e, BundleError::Unstable { .. });
+    assert_refused(vec![
+        case("A = 1.5 I", bad, Like(unstable)),
+        // A marginal loop (an integrator left in) too.
+        case("A = I", diagonal(1.0), Like(unstable)),
+    ]);
     let c = cmd();
     let mut unstable = c.a_loop.clone();
     unstable[0] += 3.0;
@@ -707,13 +767,19 @@ fn unstable_loop_is_refused_and_never_built() {
 #[test]
 fn limits_must_be_positive() {
     let (_, bytes) = paper_like();
+    let mut cases = Vec::new();
     for (t, name) in [(tag::LIMITS, "u_lim"), (tag::SAMPLE, "ts"), (tag::M, "m")] {
         for v in [0.0, -1.0] {
             let at = section_at(&bytes, t);
             let bad = forged(&bytes, |b| put(b, at, v));
-            assert_eq!(load(&bad).unwrap_err(), BundleError::Limit(name));
+            cases.push(case(
+                format!("{name} = {v}"),
+                bad,
+                Is(BundleError::Limit(name)),
+            ));
         }
     }
+    assert_refused(cases);
     let c = cmd();
     let data = CommandData {
         u_lim: -6.0,
@@ -734,6 +800,7 @@ fn limits_must_be_positive() {
 fn options_and_layout_are_checked() {
     let (_, bytes) = paper_like();
     let at = section_at(&bytes, tag::OPTIONS);
+    let mut cases = Vec::new();
     for (k, v, name) in [
         (1, 2u32, "rbar rule"),
         (2, 3, "alpha rule"),
@@ -743,20 +810,41 @@ fn options_and_layout_are_checked() {
         let bad = forged(&bytes, |b| {
             b[at + 4 * k..at + 4 * k + 4].copy_from_slice(&v.to_le_bytes())
         });
-        assert_eq!(load(&bad).unwrap_err(), BundleError::Option(name));
+        cases.push(case(
+            format!("options[{k}] = {v}"),
+            bad,
+            Is(BundleError::Option(name)),
+        ));
     }
-    // An unknown section tag, and a section's type changed.
+    let section = |e: &BundleError| matches!(e, BundleError::Section(_));
+    let provenance = |e: &BundleError| matches!(e, BundleError::Provenance(_));
     let first = HEADER_LEN;
-    let bad = forged(&bytes, |b| b[first] = 99);
-    assert!(matches!(load(&bad), Err(BundleError::Section(_))));
-    let bad = forged(&bytes, |b| b[first + 2] = 2);
-    assert!(matches!(load(&bad), Err(BundleError::Section(_))));
-    // Provenance must be key=value lines.
     let p = section_at(&bytes, tag::PROVENANCE);
-    let bad = forged(&bytes, |b| b[p] = b'R');
-    assert!(matches!(load(&bad), Err(BundleError::Provenance(_))));
-    let bad = forged(&bytes, |b| b[p] = 0xff);
-    assert!(matches!(load(&bad), Err(BundleError::Provenance(_))));
+    cases.extend([
+        // An unknown section tag, and a section's type changed.
+        case(
+            "first tag = 99",
+            forged(&bytes, |b| b[first] = 99),
+            Like(section),
+        ),
+        case(
+            "first type = 2",
+            forged(&bytes, |b| b[first + 2] = 2),
+            Like(section),
+        ),
+        // Provenance must be key=value lines.
+        case(
+            "provenance key 'R...'",
+            forged(&bytes, |b| b[p] = b'R'),
+            Like(provenance),
+        ),
+        case(
+            "provenance byte 0xff",
+            forged(&bytes, |b| b[p] = 0xff),
+            Like(provenance),
+        ),
+    ]);
+    assert_refused(cases);
 }
 
 #[test]
