@@ -1,7 +1,5 @@
 //! `refgov._core.CommandGovernor`, `CommandDecision` and `simulate_command`.
-use numpy::{
-    AllowTypeChange, IntoPyArray, PyArray1, PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods,
-};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -12,7 +10,8 @@ use refgov_core::command::{
 };
 
 use crate::convert::{
-    controller, finite, initial, plant as plant_block, state_into, value_error, vector,
+    controller, finite, flat, initial, plant as plant_block, samples, set_arrays, state_into,
+    value_error,
 };
 
 /// Status names, indexed by the core's `CommandStatus` code.
@@ -20,27 +19,6 @@ pub const STATUS: [&str; 4] = ["converged", "budget", "stalled", "invalid_input"
 
 /// Guarantee names, indexed by the core's `CommandGuarantee` code.
 pub const GUARANTEE: [&str; 3] = ["all_future", "current_sample", "none"];
-
-/// A finite float array of the given dimension, flattened row-major, and its shape.
-fn flat(name: &str, obj: &Bound<'_, PyAny>, ndim: usize) -> PyResult<(Vec<f64>, Vec<usize>)> {
-    let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj
-        .extract()
-        .map_err(|_| PyValueError::new_err(format!("{name}: expected an array of floats")))?;
-    if arr.ndim() != ndim {
-        return Err(PyValueError::new_err(format!(
-            "{name}: expected a {ndim}-D array, got {}-D with shape {:?}",
-            arr.ndim(),
-            arr.shape()
-        )));
-    }
-    let v = arr.as_array();
-    if !v.iter().all(|x| x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name}: contains NaN or infinity"
-        )));
-    }
-    Ok((v.iter().copied().collect(), arr.shape().to_vec()))
-}
 
 /// The certification data (`refgov.command.CommandDesign.core_kwargs()["check"]`), owned.
 pub struct CheckArrays {
@@ -486,7 +464,7 @@ pub fn simulate_command<'py>(
     let plant = plant_block(ap, bp, cp, bw)?;
     let ctrl = controller(ac, bc, cc, dc)?;
     let (np, nc) = (plant.a.nrows(), ctrl.a.nrows());
-    let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
+    let w = samples("w", w)?;
     let steps = w.len();
     let r_star = vec![finite("r_star", r_star)?; steps];
     let xp0: Vec<f64> = initial("xp0", xp0, np)?.as_slice().to_vec();
@@ -529,14 +507,7 @@ pub fn simulate_command<'py>(
     })
     .map_err(value_error)?;
     let out = PyDict::new(py);
-    out.set_item("r", r.into_pyarray(py))?;
-    out.set_item("u", u.into_pyarray(py))?;
-    out.set_item("y", y.into_pyarray(py))?;
-    out.set_item("r_c", r_c.into_pyarray(py))?;
-    out.set_item("iterations", iterations.into_pyarray(py))?;
-    out.set_item("status", status.into_pyarray(py))?;
-    out.set_item("deadline", deadline.into_pyarray(py))?;
-    out.set_item("guarantee", guarantee.into_pyarray(py))?;
+    set_arrays!(out, py; r, u, y, r_c, iterations, status, deadline, guarantee);
     let x: Bound<'py, PyArray1<f64>> = x.into_pyarray(py);
     out.set_item("x", x.reshape([steps, n])?)?;
     Ok(out)

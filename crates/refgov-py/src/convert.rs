@@ -64,6 +64,42 @@ pub fn vector(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<DVector<f64>> {
     Ok(DVector::from_iterator(v.len(), v.iter().copied()))
 }
 
+/// A 1-D array as a `Vec` (a signal, one entry a sample, or a list of gains).
+pub fn samples(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    let arr = array(name, obj, 1)?;
+    Ok(arr.as_array().iter().copied().collect())
+}
+
+/// An array of dimension `ndim`, flattened row-major, and its shape.
+pub fn flat(name: &str, obj: &Bound<'_, PyAny>, ndim: usize) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let arr = array(name, obj, ndim)?;
+    Ok((
+        arr.as_array().iter().copied().collect(),
+        arr.shape().to_vec(),
+    ))
+}
+
+/// The original reference r* [m] of a run of `steps` samples: 0 when not given, a float held
+/// for every sample, or an array (its length is the caller's check).
+pub fn reference(obj: Option<&Bound<'_, PyAny>>, steps: usize) -> PyResult<Vec<f64>> {
+    match obj {
+        None => Ok(vec![0.0; steps]),
+        Some(obj) => match obj.extract::<f64>() {
+            Ok(v) => Ok(vec![finite("r_star", v)?; steps]),
+            Err(_) => samples("r_star", obj),
+        },
+    }
+}
+
+/// Sets `out["name"] = name` as a numpy array for each listed `Vec` (the key is the variable's
+/// name), in the order listed.
+macro_rules! set_arrays {
+    ($out:expr, $py:expr; $($name:ident),+ $(,)?) => {
+        $($out.set_item(stringify!($name), numpy::IntoPyArray::into_pyarray($name, $py))?;)+
+    };
+}
+pub(crate) use set_arrays;
+
 /// A 1-D array as a row vector.
 pub fn row(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<RowDVector<f64>> {
     Ok(vector(name, obj)?.transpose())

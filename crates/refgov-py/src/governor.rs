@@ -4,7 +4,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use refgov_core as core;
 
-use crate::convert::{finite, matrix, row, square, state_into, value_error, vector};
+use crate::convert::{finite, matrix, row, samples, square, state_into, value_error, vector};
 
 /// Status names, indexed by the core's `Status` code.
 pub const STATUS: [&str; 4] = ["admissible", "fallback", "invalid_input", "inadmissible"];
@@ -137,7 +137,7 @@ impl ScalarParts {
             }
         };
         let weights = match weights {
-            Some(w) => Some(vector("weights", w)?.iter().copied().collect()),
+            Some(w) => Some(samples("weights", w)?),
             None => None,
         };
         let options = core::Options {

@@ -6,7 +6,7 @@ use pyo3::types::PyDict;
 use refgov_rt as rt;
 
 use crate::command::CommandGovernor;
-use crate::convert::{controller, finite, matrix, vector};
+use crate::convert::{controller, matrix, reference, samples};
 use crate::governor::Governor;
 
 /// The stage parameters from a dict whose keys are the `SimParams` field names.
@@ -196,15 +196,8 @@ pub fn run_loop<'py>(
     let params = stage_params(stage, period)?;
     let sim = rt::SimStage::new(params).map_err(PyValueError::new_err)?;
     let ctrl = controller(ac, bc, cc, dc)?;
-    let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
-    let n = w.len();
-    let r_star: Vec<f64> = match r_star {
-        None => vec![0.0; n],
-        Some(obj) => match obj.extract::<f64>() {
-            Ok(v) => vec![finite("r_star", v)?; n],
-            Err(_) => vector("r_star", obj)?.iter().copied().collect(),
-        },
-    };
+    let w = samples("w", w)?;
+    let r_star = reference(r_star, w.len())?;
     let est_map = match est_map {
         None => None,
         Some(e) => {
@@ -224,9 +217,7 @@ pub fn run_loop<'py>(
         realtime,
         spin_ns: (spin * 1e9).round() as i64,
         u_sat,
-        aw_gain: aw_gain
-            .map(|k| vector("aw_gain", k).map(|v| v.iter().copied().collect()))
-            .transpose()?,
+        aw_gain: aw_gain.map(|k| samples("aw_gain", k)).transpose()?,
         conditional,
         velocity_comp,
         est_map,

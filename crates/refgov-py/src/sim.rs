@@ -5,7 +5,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use refgov_core as core;
 
-use crate::convert::{controller, finite, initial, plant as plant_block, value_error, vector};
+use crate::convert::{
+    controller, initial, plant as plant_block, reference, samples, set_arrays, value_error, vector,
+};
 use crate::governor::Governor;
 use crate::governor_f32::GovernorF32;
 
@@ -43,25 +45,15 @@ pub fn simulate<'py>(
     let plant = plant_block(ap, bp, cp, bw)?;
     let ctrl = controller(ac, bc, cc, dc)?;
     let (np, nc) = (plant.a.nrows(), ctrl.a.nrows());
-    let w: Vec<f64> = vector("w", w)?.iter().copied().collect();
+    let w = samples("w", w)?;
     let steps = w.len();
-    let r_star: Vec<f64> = match r_star {
-        None => vec![0.0; steps],
-        Some(obj) => {
-            if let Ok(v) = obj.extract::<f64>() {
-                vec![finite("r_star", v)?; steps]
-            } else {
-                let v: Vec<f64> = vector("r_star", obj)?.iter().copied().collect();
-                if v.len() != steps {
-                    return Err(PyValueError::new_err(format!(
-                        "r_star: expected {steps} entries (one per sample of w), got {}",
-                        v.len()
-                    )));
-                }
-                v
-            }
-        }
-    };
+    let r_star = reference(r_star, steps)?;
+    if r_star.len() != steps {
+        return Err(PyValueError::new_err(format!(
+            "r_star: expected {steps} entries (one per sample of w), got {}",
+            r_star.len()
+        )));
+    }
     let opts = core::SimOptions {
         u_sat,
         aw_gain: aw_gain.map(|k| vector("aw_gain", k)).transpose()?,
@@ -131,14 +123,7 @@ pub fn simulate<'py>(
     })
     .map_err(value_error)?;
     let out = PyDict::new(py);
-    out.set_item("r", r.into_pyarray(py))?;
-    out.set_item("alpha", alpha.into_pyarray(py))?;
-    out.set_item("r_opt", r_opt.into_pyarray(py))?;
-    out.set_item("status", status.into_pyarray(py))?;
-    out.set_item("guarantee", guarantee.into_pyarray(py))?;
-    out.set_item("u", u.into_pyarray(py))?;
-    out.set_item("u_cmd", u_cmd.into_pyarray(py))?;
-    out.set_item("y", y.into_pyarray(py))?;
+    set_arrays!(out, py; r, alpha, r_opt, status, guarantee, u, u_cmd, y);
     let x: Bound<'py, PyArray1<f64>> = x.into_pyarray(py);
     out.set_item("x", x.reshape([steps, n])?)?;
     Ok(out)
