@@ -174,49 +174,40 @@ fn construction_errors_name_the_argument() {
     )
     .unwrap_err();
     assert!(matches!(e, Error::Shape("g", _, 3)));
-    let e = Governor::new(
-        &sys.a,
-        &sys.b,
-        &sys.c,
-        &sys.h,
-        &sys.g,
-        &sys.m,
-        Options {
-            horizon: 0,
-            ..opts()
-        },
-    )
-    .unwrap_err();
-    assert!(matches!(e, Error::Range("horizon", _)));
-    let e = Governor::new(
-        &sys.a,
-        &sys.b,
-        &sys.c,
-        &sys.h,
-        &sys.g,
-        &sys.m,
-        Options {
-            rbar: refgov_core::RbarRule::Scaled(-1.0),
-            ..opts()
-        },
-    )
-    .unwrap_err();
-    assert!(matches!(e, Error::Range("beta", _)));
-    let e = Governor::new(
-        &sys.a,
-        &sys.b,
-        &sys.c,
-        &sys.h,
-        &sys.g,
-        &sys.m,
-        Options {
-            current_rows: 99,
-            ..opts()
-        },
-    )
-    .unwrap_err();
-    assert!(matches!(e, Error::Range("current_rows", _)));
-    assert!(e.to_string().starts_with("current_rows"));
+    // Options out of range: each case names the option, in the error and its message.
+    for (what, options, name) in [
+        (
+            "horizon 0",
+            Options {
+                horizon: 0,
+                ..opts()
+            },
+            "horizon",
+        ),
+        (
+            "beta -1",
+            Options {
+                rbar: refgov_core::RbarRule::Scaled(-1.0),
+                ..opts()
+            },
+            "beta",
+        ),
+        (
+            "current_rows 99 of 12",
+            Options {
+                current_rows: 99,
+                ..opts()
+            },
+            "current_rows",
+        ),
+    ] {
+        let e = Governor::new(&sys.a, &sys.b, &sys.c, &sys.h, &sys.g, &sys.m, options).unwrap_err();
+        assert!(
+            matches!(e, Error::Range(arg, _) if arg == name),
+            "{what}: {e}"
+        );
+        assert!(e.to_string().starts_with(name), "{what}: {e}");
+    }
 }
 
 #[test]
