@@ -9,40 +9,47 @@ use crate::command::CommandGovernor;
 use crate::convert::{controller, matrix, reference, samples};
 use crate::governor::Governor;
 
+/// The float fields of `SimParams` by their dict key: read with a number check by
+/// `stage_params`, written by `stage_preset` (one list, so the two cannot drift apart).
+type Field = fn(&mut rt::SimParams) -> &mut f64;
+const FLOAT_FIELDS: [(&str, Field); 17] = [
+    ("mass", |p| &mut p.mass),
+    ("viscous", |p| &mut p.viscous),
+    ("coulomb", |p| &mut p.coulomb),
+    ("coulomb_velocity", |p| &mut p.coulomb_velocity),
+    ("gain", |p| &mut p.gain),
+    ("thrust_limit", |p| &mut p.thrust_limit),
+    ("ripple", |p| &mut p.ripple),
+    ("cogging", |p| &mut p.cogging),
+    ("pitch", |p| &mut p.pitch),
+    ("ripple_phase", |p| &mut p.ripple_phase),
+    ("cogging_phase", |p| &mut p.cogging_phase),
+    ("flex_hz", |p| &mut p.flex_hz),
+    ("flex_damping", |p| &mut p.flex_damping),
+    ("flex_gain", |p| &mut p.flex_gain),
+    ("resolution", |p| &mut p.resolution),
+    ("noise", |p| &mut p.noise),
+    ("glitch_counts", |p| &mut p.glitch_counts),
+];
+
 /// The stage parameters from a dict whose keys are the `SimParams` field names.
 fn stage_params(d: &Bound<'_, PyDict>, period: f64) -> PyResult<rt::SimParams> {
     let mut p = rt::SimParams::ideal(14.0, period);
     for (key, value) in d.iter() {
         let key: String = key.extract()?;
-        let f = || -> PyResult<f64> {
-            value
+        if let Some((_, field)) = FLOAT_FIELDS.iter().find(|(k, _)| *k == key) {
+            *field(&mut p) = value
                 .extract::<f64>()
-                .map_err(|_| PyValueError::new_err(format!("stage[{key:?}]: expected a number")))
-        };
+                .map_err(|_| PyValueError::new_err(format!("stage[{key:?}]: expected a number")))?;
+            continue;
+        }
         match key.as_str() {
-            "mass" => p.mass = f()?,
-            "viscous" => p.viscous = f()?,
-            "coulomb" => p.coulomb = f()?,
-            "coulomb_velocity" => p.coulomb_velocity = f()?,
-            "gain" => p.gain = f()?,
-            "thrust_limit" => p.thrust_limit = f()?,
-            "ripple" => p.ripple = f()?,
-            "cogging" => p.cogging = f()?,
-            "pitch" => p.pitch = f()?,
-            "ripple_phase" => p.ripple_phase = f()?,
-            "cogging_phase" => p.cogging_phase = f()?,
-            "flex_hz" => p.flex_hz = f()?,
-            "flex_damping" => p.flex_damping = f()?,
-            "flex_gain" => p.flex_gain = f()?,
-            "resolution" => p.resolution = f()?,
-            "noise" => p.noise = f()?,
             "seed" => p.seed = value.extract()?,
             "delay" => p.delay = value.extract()?,
             "substeps" => p.substeps = value.extract()?,
             "initial" => p.initial = value.extract()?,
             "lost_frame_every" => p.lost_frame_every = value.extract()?,
             "glitch_every" => p.glitch_every = value.extract()?,
-            "glitch_counts" => p.glitch_counts = f()?,
             "nonfinite_every" => p.nonfinite_every = value.extract()?,
             _ => {
                 return Err(PyValueError::new_err(format!(
@@ -59,7 +66,7 @@ fn stage_params(d: &Bound<'_, PyDict>, period: f64) -> PyResult<rt::SimParams> {
 #[pyfunction]
 #[pyo3(signature = (name, mass=14.0))]
 pub fn stage_preset<'py>(py: Python<'py>, name: &str, mass: f64) -> PyResult<Bound<'py, PyDict>> {
-    let p = match name {
+    let mut p = match name {
         "ideal" => rt::SimParams::ideal(mass, 1e-3),
         "experiment" => rt::SimParams::experiment(mass, 1e-3),
         _ => {
@@ -69,28 +76,10 @@ pub fn stage_preset<'py>(py: Python<'py>, name: &str, mass: f64) -> PyResult<Bou
         }
     };
     let d = PyDict::new(py);
-    for (k, v) in [
-        ("mass", p.mass),
-        ("viscous", p.viscous),
-        ("coulomb", p.coulomb),
-        ("coulomb_velocity", p.coulomb_velocity),
-        ("gain", p.gain),
-        ("thrust_limit", p.thrust_limit),
-        ("ripple", p.ripple),
-        ("cogging", p.cogging),
-        ("pitch", p.pitch),
-        ("ripple_phase", p.ripple_phase),
-        ("cogging_phase", p.cogging_phase),
-        ("flex_hz", p.flex_hz),
-        ("flex_damping", p.flex_damping),
-        ("flex_gain", p.flex_gain),
-        ("resolution", p.resolution),
-        ("noise", p.noise),
-        ("delay", p.delay),
-        ("glitch_counts", p.glitch_counts),
-    ] {
-        d.set_item(k, v)?;
+    for (k, field) in FLOAT_FIELDS {
+        d.set_item(k, *field(&mut p))?;
     }
+    d.set_item("delay", p.delay)?;
     d.set_item("seed", p.seed)?;
     d.set_item("substeps", p.substeps)?;
     d.set_item("initial", p.initial)?;
