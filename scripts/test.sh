@@ -10,11 +10,11 @@ python3 -m pip install --quiet -e ".[test]"
 cargo build --quiet -p refgov-core --no-default-features
 cargo fmt --all --check
 cargo clippy --quiet --workspace --all-targets -- -D warnings
-# Every Rust test (unit, integration, the no-allocation proofs, the C ABI's status tests, the
-# fuzz bodies' smoke) in one optimized build with debug assertions and overflow checks on
-# (profile `ci` in Cargo.toml): the no-allocation proofs see optimized code, and one build
-# replaces a debug build plus three release builds of the test binaries.
-cargo test --quiet --workspace --profile ci --features refgov-capi/fuzzing
+# Every Rust test (unit, integration, the no-allocation proofs, the C ABI's status tests) in one
+# optimized build with debug assertions and overflow checks on (profile `ci` in Cargo.toml): the
+# no-allocation proofs see optimized code, and one build replaces a debug build plus three
+# release builds of the test binaries.
+cargo test --quiet --workspace --profile ci
 # C ABI: the release static library and the C test (header as C90/C99, golden vectors of both
 # governors bit for bit, every status, the --emit-c export opened heap-free, all under
 # valgrind). The header check is crates/refgov-capi/tests/header.rs.
@@ -25,7 +25,8 @@ bash tests/c/run.sh
 # Reuses the release build of run.sh: about 1 min.
 cargo run --quiet --release -p refgov-capi --features no-panic --example no_panic
 # Fuzz smoke (docs/fuzz.md): the cargo-fuzz bodies on stable, no cargo-fuzz, no nightly: every
-# committed corpus file plus a few thousand inputs from a fixed seed (about 3 s once built).
+# committed corpus file plus a few thousand inputs from a fixed seed (about 3 s once built); the
+# C entry points' smoke is its capi and capi_open targets (docs/capi.md, "Fuzzing").
 cargo fmt --manifest-path fuzz/Cargo.toml --check
 # The workspace's target directory is shared (the same crates are reused, not rebuilt).
 CARGO_TARGET_DIR="$PWD/target" cargo clippy --quiet --manifest-path fuzz/Cargo.toml \

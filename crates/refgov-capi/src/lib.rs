@@ -15,8 +15,6 @@
 #![deny(unsafe_op_in_unsafe_fn)]
 
 pub mod arena;
-#[cfg(feature = "fuzzing")]
-pub mod fuzzing;
 pub mod status;
 
 use core::ffi::{c_char, c_void};

@@ -1,7 +1,6 @@
 #!/usr/bin/env bash
-# The paper's designs as bundles: the one committed copy, read by capi's fuzz smoke test
-# (src/fuzzing.rs), benches/benches/capi.rs and the fuzz targets (fuzz/src/design.rs embeds
-# these files). Also writes the one fuzz seed made from them, fuzz/corpus/bundle_load/
+# The paper's designs as bundles: the one committed copy, read by benches/benches/capi.rs and
+# the fuzz targets (fuzz/src/design.rs embeds these files). Also writes the one fuzz seed made from them, fuzz/corpus/bundle_load/
 # raw_paper_scalar (the bundle_load mode byte 0, then scalar.bundle). Regenerate after a bundle
 # format change (needs the refgov package installed):
 #   bash crates/refgov-capi/tests/data/regenerate.sh
