@@ -33,12 +33,19 @@ if command -v c++ > /dev/null; then
         "$OUT/header_only.c"
 fi
 
+# The three designs side by side (each is single-threaded; the CI machine has two cores).
+pids=()
 for gov in scalar command; do
     python3 -m refgov.cli design --governor $gov --out "$OUT/$gov.bundle" \
-        --golden "$OUT/$gov.golden" --emit-c "$OUT/c_$gov" > "$OUT/$gov.log"
+        --golden "$OUT/$gov.golden" --emit-c "$OUT/c_$gov" > "$OUT/$gov.log" &
+    pids+=($!)
 done
 python3 -m refgov.cli design --precision f32 --out "$OUT/f32.bundle" --golden "$OUT/f32.golden" \
-    > "$OUT/f32.log"
+    > "$OUT/f32.log" &
+pids+=($!)
+for pid in "${pids[@]}"; do
+    wait "$pid"
+done
 target/release/examples/bad_bundles "$OUT/scalar.bundle" "$OUT/command.bundle" "$OUT/bad"
 # The command bundle carries the certification: its golden decisions include certified plans
 # (guarantee all_future, 0), which the C replay below must then return bit for bit.
@@ -54,17 +61,40 @@ PY
 
 "$CC" "${CFLAGS[@]}" "${INC[@]}" -I"$OUT/c_scalar" tests/c/test_capi.c \
     "$OUT/c_scalar/refgov_design.c" "$LIB" "${LIBS[@]}" -o "$OUT/test_capi"
-VG=(valgrind --quiet --error-exitcode=1 --leak-check=full --errors-for-leak-kinds=definite,indirect)
-"${VG[@]}" "$OUT/test_capi" "$OUT/scalar.bundle" "$OUT/scalar.golden" \
-    "$OUT/command.bundle" "$OUT/command.golden" "$OUT/bad" "$OUT/f32.bundle" "$OUT/f32.golden"
-
 for gov in scalar command; do
     "$CC" "${CFLAGS[@]}" "${INC[@]}" -I"$OUT/c_$gov" tests/c/test_open_in.c \
         "$OUT/c_$gov/refgov_design.c" "$LIB" "${LIBS[@]}" -o "$OUT/open_in_$gov"
-    valgrind --error-exitcode=1 --leak-check=full "$OUT/open_in_$gov" 2> "$OUT/vg_$gov.txt" || {
+done
+
+# The three valgrind runs side by side (each is single-threaded), each one's output kept apart
+# and printed when it is waited for.
+VG=(valgrind --quiet --error-exitcode=1 --leak-check=full --errors-for-leak-kinds=definite,indirect)
+"${VG[@]}" "$OUT/test_capi" "$OUT/scalar.bundle" "$OUT/scalar.golden" \
+    "$OUT/command.bundle" "$OUT/command.golden" "$OUT/bad" "$OUT/f32.bundle" "$OUT/f32.golden" \
+    > "$OUT/test_capi.txt" 2>&1 &
+capi_pid=$!
+declare -A vg_pid
+for gov in scalar command; do
+    valgrind --error-exitcode=1 --leak-check=full "$OUT/open_in_$gov" > "$OUT/open_in_$gov.txt" \
+        2> "$OUT/vg_$gov.txt" &
+    vg_pid[$gov]=$!
+done
+
+status=0
+wait "$capi_pid" || status=1
+cat "$OUT/test_capi.txt"
+if [ $status != 0 ]; then
+    echo "test_capi failed (valgrind or its checks; output above)" >&2
+    exit 1
+fi
+for gov in scalar command; do
+    status=0
+    wait "${vg_pid[$gov]}" || status=1
+    cat "$OUT/open_in_$gov.txt"
+    if [ $status != 0 ]; then
         cat "$OUT/vg_$gov.txt"
         exit 1
-    }
+    fi
     if ! grep -q "total heap usage: 0 allocs, 0 frees, 0 bytes allocated" "$OUT/vg_$gov.txt"; then
         echo "refgov_open_in ($gov): the program allocated:" >&2
         grep "total heap usage" "$OUT/vg_$gov.txt" >&2
