@@ -2,27 +2,45 @@
 //!
 //! A plan is a per-sample controller output sequence `u_0 .. u_{N-1}` over the horizon, then
 //! the terminal mode: one constant reference `r_c` held for ever by the unchanged loop. It is
-//! *certified* at the state `x` when, simulated on the model from `x` (`r_j = (u_j - L x_j)/D`,
-//! `x_{j+1} = A x_j + B r_j`), every constrained output `z_j = cz x_j + dz r_j + ez r*` stays
-//! in `[lo, hi]` for `j < N`, and `(x_N, r_c)` lies in the terminal set (the maximal output
-//! admissible set of the constant-reference mode, rows `h x + g r_c <= m + e r*`), which is
-//! positively invariant under that mode with every output in its limits. A certified plan keeps
-//! every limit at every future sample if it is followed; and the *shifted* plan
-//! `u_1 .. u_{N-1}, L x_N + D r_c` with the same `r_c` is certified at the next state (the
-//! model's `x_1`) by construction. So the governor applies the solver's candidate when it is
-//! certified, otherwise the shifted previous plan when that still is (the state is the
-//! predicted one), and only when neither is (a disturbance moved the state) its best effort for
-//! the current sample, saying so.
+//! *certified* at the state `x` when, on the model from `x` (`r_j = (u_j - L x_j)/D`,
+//! `x_{j+1} = A x_j + B r_j`, i.e. `x_{j+1} = Au x_j + Bu u_j` with `Au = A - B L / D`,
+//! `Bu = B / D`), every constrained output `z_j = cx x_j + ku u_j + ez r*` (`cx = cz - ku L`,
+//! `ku = dz / D`) stays in `[lo, hi]` for `j < N`, and `(x_N, r_c)` lies in the terminal set
+//! (the maximal output admissible set of the constant-reference mode, rows
+//! `h x + g r_c <= m + e r*`), which is positively invariant under that mode with every output
+//! in its limits. A certified plan keeps every limit at every future sample if it is followed;
+//! and the *shifted* plan `u_1 .. u_{N-1}, L x_N + D r_c` with the same `r_c` is certified at
+//! the next state (the model's `x_1`) by construction. So the governor applies the solver's
+//! candidate when it is certified, otherwise the shifted previous plan when that still is, and
+//! only when neither is (a disturbance moved the state) its best effort for the current
+//! sample, saying so.
 //!
-//! The check simulates the plan and tests every row: O(N (n^2 + p n) + rows_T n) flops, no
-//! allocation. Rows are tested with a rounding tolerance of `tol` times the row's scale.
+//! The check does not simulate what it need not (docs/beyond.md, section 8 "The check's fixed
+//! cost"). Each output is classified once, exactly, at construction:
+//! * *box* (`cx = 0`, `ez = 0`: the controller output): `z_j = ku u_j` depends on the plan's
+//!   value at sample j only, so over the horizon it is one test per plan variable;
+//! * *rate* (`ez = 0`, `cx` zero but at one state q that the model makes the last output,
+//!   `A[q] = L`, `B[q] = D` exactly: the force rate): `z_j = ku u_j + c u_{j-1}` for `j >= 1`,
+//!   one test per distinct pair of consecutive plan variables, and `z_0 = ku u_0 + c x[q]`;
+//! * *state* (the rest: stroke, its intersample rows, speed): simulated over the horizon.
+//!
+//! `x_N` is affine in the plan, `x_N = Au^N x + Q z`, so without state outputs there is no
+//! simulation at all. The terminal rows are divided by `|g|` once and sorted by the sign of
+//! `g`, so the admitted `r_c` interval is a min and a max over rows (no division per row).
+//! The shifted plan's check reuses what the plan's own check proved: its samples `0 .. N-2`
+//! are the checked plan's samples `1 .. N-1` (box and rate rows hold unchanged; only the new
+//! last sample and the rate row at the state are tested), and its terminal state is the
+//! stored prediction `A x_N + B r_c` plus `Au^N (x - x_pred)`, the effect of the state's
+//! deviation from the predicted one. Worst case per step: two checks of fixed size,
+//! `O(nv + pairs + rows_T n + n (n + nv))` flops, plus `N (n^2 + p_s n)` each with `p_s`
+//! state outputs; no allocation, no panic path (`chunks_exact`, zips, `get`).
+//! Rows are tested with a rounding tolerance of `tol` times the row's scale.
 
 use alloc::vec::Vec;
 
 use super::data::check_len;
-use super::linalg::{copy_common, dot};
+use super::linalg::{cols_mul_add, copy_common, dot};
 use crate::error::{check_finite, Error};
-
 /// The data of the certification check (row-major), built offline by
 /// `refgov.command.design_command_governor`.
 #[derive(Debug, Clone, Copy)]
@@ -59,32 +77,89 @@ pub struct CheckData<'a> {
     pub terminal_tol: f64,
 }
 
-/// The certification data, owned, with the workspace of one check.
+/// A row of the horizon checked without simulation: `ku * v + c * w` within `[lo, hi]`
+/// (slack included), `v` the plan's value at a sample and `w` the previous one (rate rows) or
+/// nothing (`c = 0`, box rows).
+#[derive(Debug, Clone, Copy)]
+struct PlanRow {
+    ku: f64,
+    c: f64,
+    lo: f64,
+    hi: f64,
+}
+
+impl PlanRow {
+    /// Written so that NaN fails.
+    #[inline]
+    fn holds(&self, v: f64, w: f64) -> bool {
+        let z = self.ku * v + self.c * w;
+        z <= self.hi && z >= self.lo
+    }
+}
+
+/// The certification data, owned and classified, with the workspace of one check.
 #[derive(Debug, Clone)]
 pub(crate) struct Certifier {
     n: usize,
     p: usize,
-    a: Vec<f64>,
-    b: Vec<f64>,
-    cz: Vec<f64>,
-    dz: Vec<f64>,
+    /// Horizon samples N.
+    horizon: usize,
+    /// This sample's rows in `u_0`: `z = cx x + ku u_0 + ez r*` (all p outputs; the fallback
+    /// when no plan certifies).
+    cx: Vec<f64>,
+    ku: Vec<f64>,
     ez: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,
     /// Per-row slack allowed for rounding (tol times the row's scale).
     slack: Vec<f64>,
-    block_of: Vec<u32>,
-    th: Vec<f64>,
-    tg: Vec<f64>,
-    tm: Vec<f64>,
-    te: Vec<f64>,
-    tslack: Vec<f64>,
-    /// This sample's rows in `u_0`: `z = cx x + ku u_0 + ez r*` (`cx = cz - ku L`, `ku = dz / D`,
-    /// formed once so that the controller output row is exactly `u_0`).
-    cx: Vec<f64>,
-    ku: Vec<f64>,
+    /// Box rows (`c = 0`).
+    box_rows: Vec<PlanRow>,
+    /// Rate rows and the state q holding the last output.
+    rate_rows: Vec<(PlanRow, usize)>,
+    /// The plan variables the horizon refers to, each once.
+    vars: Vec<u32>,
+    /// `(block_of[j-1], block_of[j])` for `j >= 1`, each distinct pair once.
+    pairs: Vec<(u32, u32)>,
+    /// The first sample's variable.
+    first: u32,
+    /// Runs of equal `block_of` entries: `(variable, first sample, length)`.
+    runs: Vec<(u32, usize, usize)>,
+    /// State rows: `cx` (ps x n), `ku`, `ez`, `lo - slack`, `hi + slack`.
+    s_cx: Vec<f64>,
+    s_ku: Vec<f64>,
+    s_ez: Vec<f64>,
+    s_lo: Vec<f64>,
+    s_hi: Vec<f64>,
+    /// The model in the u-parametrization (`Au`, n x n; `Bu`, n) and the terminal mode
+    /// (`A`, `B`).
+    au: Vec<f64>,
+    bu: Vec<f64>,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    /// `u = l x + d r`.
+    l: Vec<f64>,
+    d: f64,
+    /// `Au^N` (n x n) and the plan's columns of `x_N`, one per variable (nv x n).
+    au_n: Vec<f64>,
+    qt: Vec<f64>,
+    /// Terminal rows in three groups, each a minimum over rows of `m + e r* + h x`
+    /// ([`rows_min`] layout, chunks of [`LANES`] rows; slack included in m): `t_up`, the rows
+    /// with `g > 0` divided by g (they admit `r_c <= min`); `t_dn`, those with `g < 0` divided
+    /// by g and negated (`r_c >= -min`); `t_zero`, `g = 0` (`min >= 0`).
+    t_up: Vec<f64>,
+    t_dn: Vec<f64>,
+    t_zero: Vec<f64>,
+    /// Bounds of the rows' data (largest |m|, |e|, sum of |h|), against overflow.
+    t_bound: [f64; 3],
+    /// The held (shifted) plan's predicted state for the coming sample and its predicted
+    /// terminal state (`A x_N + B r_c`).
+    pred_x: Vec<f64>,
+    pred_xn: Vec<f64>,
     xj: Vec<f64>,
+    /// The last certified plan's terminal state `x_N`.
     xn: Vec<f64>,
+    dx: Vec<f64>,
 }
 
 /// A certified plan's terminal data.
@@ -96,9 +171,16 @@ pub(crate) struct Certified {
     pub(crate) u_next: f64,
 }
 
+/// `y = M x` for the row-major `M` (rows of `x.len()`), over the common length.
+fn mat_vec(m: &[f64], x: &[f64], y: &mut [f64]) {
+    for (yi, row) in y.iter_mut().zip(m.chunks_exact(x.len().max(1))) {
+        *yi = dot(row, x);
+    }
+}
+
 impl Certifier {
     /// Validates the data against the loop size `n`, the output row `(l, d)` and `nz`
-    /// decision variables.
+    /// decision variables, classifies the outputs and forms the fixed matrices.
     pub(crate) fn new(
         c: &CheckData<'_>,
         n: usize,
@@ -126,6 +208,12 @@ impl Certifier {
                 "index beyond the decision variables",
             ));
         }
+        if c.block_of[0] != 0 {
+            return Err(Error::Range(
+                "check block_of",
+                "the first sample must be variable 0 (z_0 = u_0, the applied output)",
+            ));
+        }
         for (name, v) in [
             ("check a", c.a),
             ("check b", c.b),
@@ -150,14 +238,10 @@ impl Certifier {
         if !(c.terminal_tol.is_finite() && (0.0..1e-3).contains(&c.terminal_tol)) {
             return Err(Error::Range("check terminal_tol", "must be in [0, 1e-3)"));
         }
-        let slack =
+        let slack: Vec<f64> =
             c.lo.iter()
                 .zip(c.hi)
                 .map(|(l, h)| c.tol * l.abs().max(h.abs()).max(f64::MIN_POSITIVE))
-                .collect();
-        let tslack =
-            c.tm.iter()
-                .map(|m| c.terminal_tol * m.abs().max(f64::MIN_POSITIVE))
                 .collect();
         let ku: Vec<f64> = c.dz.iter().map(|v| v / d).collect();
         let mut cx = c.cz.to_vec();
@@ -166,101 +250,226 @@ impl Certifier {
                 cx[i * n + q] -= ku[i] * l[q];
             }
         }
+        // The model in the u-parametrization.
+        let mut au = c.a.to_vec();
+        for i in 0..n {
+            for q in 0..n {
+                au[i * n + q] -= c.b[i] * l[q] / d;
+            }
+        }
+        let bu: Vec<f64> = c.b.iter().map(|v| v / d).collect();
+        // Classify the outputs.
+        let (mut box_rows, mut rate_rows) = (Vec::new(), Vec::new());
+        let (mut s_cx, mut s_ku, mut s_ez, mut s_lo, mut s_hi) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for i in 0..p {
+            let row = &cx[i * n..(i + 1) * n];
+            let nonzero: Vec<usize> = (0..n).filter(|&q| row[q] != 0.0).collect();
+            let (lo, hi) = (c.lo[i] - slack[i], c.hi[i] + slack[i]);
+            let plan_row = |cq: f64| PlanRow {
+                ku: ku[i],
+                c: cq,
+                lo,
+                hi,
+            };
+            if c.ez[i] == 0.0 && nonzero.is_empty() {
+                box_rows.push(plan_row(0.0));
+                continue;
+            }
+            if c.ez[i] == 0.0 && nonzero.len() == 1 {
+                let q = nonzero[0];
+                // State q is the last output exactly when the model sets it to `L x + D r`.
+                if c.a[q * n..(q + 1) * n] == *l && c.b[q] == d {
+                    rate_rows.push((plan_row(row[q]), q));
+                    continue;
+                }
+            }
+            s_cx.extend_from_slice(row);
+            s_ku.push(ku[i]);
+            s_ez.push(c.ez[i]);
+            s_lo.push(lo);
+            s_hi.push(hi);
+        }
+        // The plan's structure.
+        let horizon = c.block_of.len();
+        let mut vars: Vec<u32> = c.block_of.to_vec();
+        vars.sort_unstable();
+        vars.dedup();
+        let nv = vars.last().map_or(0, |&k| k as usize + 1);
+        let mut pairs: Vec<(u32, u32)> = c.block_of.windows(2).map(|w| (w[0], w[1])).collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut runs: Vec<(u32, usize, usize)> = Vec::new();
+        for (j, &k) in c.block_of.iter().enumerate() {
+            match runs.last_mut() {
+                Some(run) if run.0 == k => run.2 += 1,
+                _ => runs.push((k, j, 1)),
+            }
+        }
+        // x_N = Au^N x + sum_j Au^(N-1-j) Bu u_j: walk j backwards with P = Au^(N-1-j).
+        let mut pw = identity(n);
+        let mut qt = alloc::vec![0.0; nv * n];
+        for &k in c.block_of.iter().rev() {
+            let col = mat_vec_owned(&pw, &bu);
+            for (e, v) in qt[k as usize * n..(k as usize + 1) * n]
+                .iter_mut()
+                .zip(&col)
+            {
+                *e += v;
+            }
+            pw = mat_mul(&pw, &au, n);
+        }
+        let au_n = pw;
+        // Terminal rows: normalized by |g|, grouped by the sign of g.
+        let mut groups: [Vec<(f64, f64, Vec<f64>)>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        let mut t_bound = [0.0f64; 3];
+        for i in 0..nt {
+            let g = c.tg[i];
+            let s = c.terminal_tol * c.tm[i].abs().max(f64::MIN_POSITIVE);
+            // v = (tm + s + te r* - th x) * scale: the row admits r_c <= v (g > 0, scale 1/g),
+            // r_c >= -v (g < 0, scale -1/g, so that every group is a minimum) or holds if
+            // v >= 0 (g = 0).
+            let (group, scale) = if g > 0.0 {
+                (0, 1.0 / g)
+            } else if g < 0.0 {
+                (1, -1.0 / g)
+            } else {
+                (2, 1.0)
+            };
+            let (m, e) = ((c.tm[i] + s) * scale, c.te[i] * scale);
+            let h: Vec<f64> = (0..n).map(|q| -c.th[i * n + q] * scale).collect();
+            t_bound[0] = t_bound[0].max(m.abs());
+            t_bound[1] = t_bound[1].max(e.abs());
+            t_bound[2] = t_bound[2].max(h.iter().map(|v| v.abs()).sum());
+            groups[group].push((m, e, h));
+        }
+        let [t_up, t_dn, t_zero] = groups.map(|rows| chunk_rows(&rows, n));
         Ok(Self {
             n,
             p,
+            horizon,
             cx,
             ku,
-            a: c.a.to_vec(),
-            b: c.b.to_vec(),
-            cz: c.cz.to_vec(),
-            dz: c.dz.to_vec(),
             ez: c.ez.to_vec(),
             lo: c.lo.to_vec(),
             hi: c.hi.to_vec(),
             slack,
-            block_of: c.block_of.to_vec(),
-            th: c.th.to_vec(),
-            tg: c.tg.to_vec(),
-            tm: c.tm.to_vec(),
-            te: c.te.to_vec(),
-            tslack,
+            box_rows,
+            rate_rows,
+            vars,
+            pairs,
+            first: c.block_of[0],
+            runs,
+            s_cx,
+            s_ku,
+            s_ez,
+            s_lo,
+            s_hi,
+            au,
+            bu,
+            a: c.a.to_vec(),
+            b: c.b.to_vec(),
+            l: l.to_vec(),
+            d,
+            au_n,
+            qt,
+            t_up,
+            t_dn,
+            t_zero,
+            t_bound,
+            pred_x: alloc::vec![0.0; n],
+            pred_xn: alloc::vec![0.0; n],
             xj: alloc::vec![0.0; n],
             xn: alloc::vec![0.0; n],
+            dx: alloc::vec![0.0; n],
         })
     }
 
-    /// Whether the outputs at state `x` with reference `r` keep their limits (rounding slack).
-    /// Rows are walked by `chunks_exact` and zips (lengths `p x n` and `p` by construction), so
-    /// the step has no bounds check to panic on (docs/capi.md "Panics").
-    fn outputs_ok(&self, x: &[f64], r: f64, r_star: f64) -> bool {
+    /// Number of outputs simulated over the horizon (the others need no simulation).
+    #[cfg(test)]
+    pub(crate) fn state_outputs(&self) -> usize {
+        self.s_ku.len()
+    }
+
+    /// The state outputs at `x` with controller output `u` keep their limits (slack in
+    /// `s_lo`/`s_hi`; written so that NaN fails).
+    #[inline]
+    fn state_rows_ok(&self, x: &[f64], u: f64, r_star: f64) -> bool {
         let rows = self
-            .cz
+            .s_cx
             .chunks_exact(self.n.max(1))
-            .zip(self.dz.iter().zip(&self.ez))
-            .zip(self.hi.iter().zip(&self.lo).zip(&self.slack));
-        for ((row, (dz, ez)), ((hi, lo), slack)) in rows.take(self.p) {
-            let z = dot(row, x) + dz * r + ez * r_star;
-            // Written so that NaN fails.
-            if !(z <= hi + slack && z >= lo - slack) {
+            .zip(self.s_ku.iter().zip(&self.s_ez))
+            .zip(self.s_lo.iter().zip(&self.s_hi));
+        for ((row, (ku, ez)), (lo, hi)) in rows {
+            let z = dot(row, x) + ku * u + ez * r_star;
+            if !(z <= *hi && z >= *lo) {
                 return false;
             }
         }
         true
     }
 
-    /// Checks the plan `u(j)` (j < N) from `x`; the terminal reference is `r_c` if given
-    /// (a shifted plan keeps its own), otherwise the admissible one nearest to `r_star`.
-    /// `l`, `d`: `u = l x + d r`.
-    #[inline(never)]
-    pub(crate) fn check(
-        &mut self,
-        x: &[f64],
-        r_star: f64,
-        l: &[f64],
-        d: f64,
-        u: impl Fn(usize) -> f64,
-        r_c: Option<f64>,
-    ) -> Option<Certified> {
-        // Slices are walked by `chunks_exact` and zips (their lengths are fixed by `new`), so
-        // the check has no bounds check to panic on (docs/capi.md "Panics").
-        let n = self.n.max(1);
+    /// Simulates the state outputs over the horizon from `x` for the plan `u(j)`, testing
+    /// every sample; the end state into `xn`.
+    fn simulate(&mut self, x: &[f64], r_star: f64, u: impl Fn(usize) -> f64) -> bool {
         copy_common(&mut self.xj, x);
-        for j in 0..self.block_of.len() {
-            let r = (u(j) - dot(l, &self.xj)) / d;
-            if !r.is_finite() || !self.outputs_ok(&self.xj, r, r_star) {
-                return None;
+        for j in 0..self.horizon {
+            let uj = u(j);
+            if !self.state_rows_ok(&self.xj, uj, r_star) {
+                return false;
             }
-            for ((xn, row), b) in self.xn.iter_mut().zip(self.a.chunks_exact(n)).zip(&self.b) {
-                *xn = dot(row, &self.xj) + b * r;
+            let n = self.n.max(1);
+            for ((xn, row), bu) in self
+                .xn
+                .iter_mut()
+                .zip(self.au.chunks_exact(n))
+                .zip(&self.bu)
+            {
+                *xn = dot(row, &self.xj) + bu * uj;
             }
             core::mem::swap(&mut self.xj, &mut self.xn);
         }
-        // Terminal set: the interval of constant references admitted at x_N.
-        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-        let terminal = self
-            .tg
+        copy_common(&mut self.xn, &self.xj);
+        true
+    }
+
+    /// The rate rows at the first sample: `ku u_0 + c x[q]`.
+    fn first_rate_ok(&self, x: &[f64], u0: f64) -> bool {
+        self.rate_rows
             .iter()
-            .zip(self.th.chunks_exact(n))
-            .zip(self.tm.iter().zip(&self.te).zip(&self.tslack));
-        for ((&g, row), ((tm, te), &s)) in terminal {
-            let rhs = tm + te * r_star - dot(row, &self.xj);
-            if g > 0.0 {
-                hi = hi.min((rhs + s) / g);
-            } else if g < 0.0 {
-                lo = lo.max((rhs + s) / g);
-            } else if rhs + s < 0.0 || (rhs + s).is_nan() {
-                return None;
-            }
+            .all(|(row, q)| row.holds(u0, x.get(*q).copied().unwrap_or(f64::NAN)))
+    }
+
+    /// The interval `[lo, hi]` of terminal references admitted at `xn` (all rows with
+    /// `g = 0` holding), or None: three minima over the grouped rows, no division.
+    #[inline(never)]
+    fn terminal_interval(&self, r_star: f64) -> Option<(f64, f64)> {
+        // Every row value finite (no overflow, so no NaN that a minimum would skip): the
+        // state within 1e150 and the rows' bound below 1e300.
+        let lim = 1e150;
+        if !self.xn.iter().all(|v| v.abs() <= lim) {
+            return None;
         }
+        let xmax = self.xn.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let [mb, eb, hb] = self.t_bound;
+        if !(mb + eb * r_star.abs() + hb * xmax < 1e300) {
+            return None;
+        }
+        let n = self.n;
+        let hi = rows_min(&self.t_up, n, &self.xn, r_star);
+        let lo = -rows_min(&self.t_dn, n, &self.xn, r_star);
+        let zero = rows_min(&self.t_zero, n, &self.xn, r_star);
+        (zero >= 0.0 && lo <= hi).then_some((lo, hi))
+    }
+
+    /// The terminal part of a check: `r_c` (given, or the admitted one nearest to `r_star`)
+    /// admitted at `xn`, and the terminal mode's first output.
+    fn terminal(&mut self, r_star: f64, r_c: Option<f64>) -> Option<Certified> {
+        let (lo, hi) = self.terminal_interval(r_star)?;
         let r_c = match r_c {
             Some(rc) => rc,
+            // `clamp`'s own arithmetic, without its panic on unordered bounds (lo <= hi).
             None => {
-                if lo > hi || lo.is_nan() || hi.is_nan() {
-                    return None;
-                }
-                // `clamp`'s own arithmetic, without its panic on unordered bounds (excluded
-                // above).
                 if r_star < lo {
                     lo
                 } else if r_star > hi {
@@ -273,8 +482,150 @@ impl Certifier {
         if !(r_c >= lo && r_c <= hi && r_c.is_finite()) {
             return None;
         }
-        let u_next = dot(l, &self.xj) + d * r_c;
+        let u_next = dot(&self.l, &self.xn) + self.d * r_c;
         u_next.is_finite().then_some(Certified { r_c, u_next })
+    }
+
+    /// Checks the solver's plan `z` (the horizon's outputs `z[block_of[j]]`) from `x`, with
+    /// the admitted terminal reference nearest to `r_star`. On success `x_N` is kept for
+    /// [`Certifier::advance`].
+    #[inline(never)]
+    pub(crate) fn check_plan(&mut self, x: &[f64], r_star: f64, z: &[f64]) -> Option<Certified> {
+        let at = |k: u32| z.get(k as usize).copied().unwrap_or(f64::NAN);
+        // Box rows: one test per variable; rate rows: per distinct consecutive pair.
+        for &k in &self.vars {
+            let v = at(k);
+            if !self.box_rows.iter().all(|row| row.holds(v, 0.0)) {
+                return None;
+            }
+        }
+        if !self.first_rate_ok(x, at(self.first)) {
+            return None;
+        }
+        for &(k0, k1) in &self.pairs {
+            let (w, v) = (at(k0), at(k1));
+            if !self.rate_rows.iter().all(|(row, _)| row.holds(v, w)) {
+                return None;
+            }
+        }
+        if self.s_ku.is_empty() {
+            // x_N = Au^N x + Q z, no simulation.
+            mat_vec(&self.au_n, x, &mut self.xn);
+            let nv = self.qt.len() / self.n.max(1);
+            cols_mul_add(&self.qt, self.n, z.get(..nv).unwrap_or(&[]), &mut self.xn);
+        } else if !self.simulate_blocks(x, r_star, z) {
+            return None;
+        }
+        self.terminal(r_star, None)
+    }
+
+    /// The state rows' simulation of the block plan `z`.
+    fn simulate_blocks(&mut self, x: &[f64], r_star: f64, z: &[f64]) -> bool {
+        let mut ok = true;
+        copy_common(&mut self.xj, x);
+        'outer: for &(k, _, len) in &self.runs {
+            let uj = z.get(k as usize).copied().unwrap_or(f64::NAN);
+            for _ in 0..len {
+                if !self.state_rows_ok(&self.xj, uj, r_star) {
+                    ok = false;
+                    break 'outer;
+                }
+                let n = self.n.max(1);
+                for ((xn, row), bu) in self
+                    .xn
+                    .iter_mut()
+                    .zip(self.au.chunks_exact(n))
+                    .zip(&self.bu)
+                {
+                    *xn = dot(row, &self.xj) + bu * uj;
+                }
+                core::mem::swap(&mut self.xj, &mut self.xn);
+            }
+        }
+        copy_common(&mut self.xn, &self.xj);
+        ok
+    }
+
+    /// Checks the held plan `u` (the shifted certified plan, per sample) with its `r_c` at
+    /// the state `x`: the new last sample's box and rate rows, the rate rows at `x`, the
+    /// state rows by simulation (when there are any), and the terminal rows at its end state
+    /// (the prediction plus the deviation's effect, or the simulated one). On success `x_N`
+    /// is kept for [`Certifier::advance`].
+    #[inline(never)]
+    pub(crate) fn check_shifted(
+        &mut self,
+        x: &[f64],
+        r_star: f64,
+        u: &[f64],
+        r_c: f64,
+    ) -> Option<Certified> {
+        let (Some(&last), Some(&u0)) = (u.last(), u.first()) else {
+            return None;
+        };
+        // The sample before the last (N >= 2; with N = 1 the only rate row is the first).
+        let before = u
+            .len()
+            .checked_sub(2)
+            .and_then(|i| u.get(i))
+            .copied()
+            .unwrap_or(f64::NAN);
+        let rows_ok = self.box_rows.iter().all(|row| row.holds(last, 0.0))
+            && self.first_rate_ok(x, u0)
+            && (u.len() < 2
+                || self
+                    .rate_rows
+                    .iter()
+                    .all(|(row, _)| row.holds(last, before)));
+        if !rows_ok {
+            return None;
+        }
+        if self.s_ku.is_empty() {
+            for ((d, xi), pi) in self.dx.iter_mut().zip(x).zip(&self.pred_x) {
+                *d = xi - pi;
+            }
+            mat_vec(&self.au_n, &self.dx, &mut self.xn);
+            for (xn, p) in self.xn.iter_mut().zip(&self.pred_xn) {
+                *xn += p;
+            }
+        } else if !self.simulate(x, r_star, |j| u.get(j).copied().unwrap_or(f64::NAN)) {
+            return None;
+        }
+        self.terminal(r_star, Some(r_c))
+    }
+
+    /// After a certified plan (the last check's) is applied at `x` with output `u0`: the
+    /// prediction of the next state (`Au x + Bu u0`) and of the shifted plan's terminal state
+    /// (`A x_N + B r_c`).
+    pub(crate) fn advance(&mut self, x: &[f64], u0: f64, r_c: f64) {
+        let n = self.n.max(1);
+        for ((p, row), bu) in self
+            .pred_x
+            .iter_mut()
+            .zip(self.au.chunks_exact(n))
+            .zip(&self.bu)
+        {
+            *p = dot(row, x) + bu * u0;
+        }
+        for ((p, row), b) in self
+            .pred_xn
+            .iter_mut()
+            .zip(self.a.chunks_exact(n))
+            .zip(&self.b)
+        {
+            *p = dot(row, &self.xn) + b * r_c;
+        }
+    }
+
+    /// `plan[j] = z[block_of[j + 1]]` for `j < N - 1` (the plan shifted by one sample), by
+    /// runs; the last entry is left to the caller.
+    pub(crate) fn fill_shifted(&self, z: &[f64], plan: &mut [f64]) {
+        for &(k, start, len) in &self.runs {
+            let v = z.get(k as usize).copied().unwrap_or(f64::NAN);
+            let (a, b) = (start.saturating_sub(1), (start + len).saturating_sub(1));
+            if let Some(s) = plan.get_mut(a..b.min(self.horizon.saturating_sub(1))) {
+                s.fill(v);
+            }
+        }
     }
 
     /// The interval of controller outputs `u_0` that keep this sample's rows with a reference
@@ -326,4 +677,91 @@ impl Certifier {
             (b, a)
         }
     }
+}
+
+/// Rows per chunk of the terminal rows' layout.
+const LANES: usize = 8;
+
+/// The rows `(m, e, h)` in the layout of [`rows_min`]: per chunk of [`LANES`] rows, the
+/// LANES m, the LANES e, then each state's LANES h; the last chunk padded with rows that never
+/// attain the minimum (`m = f64::MAX`, `e = h = 0`).
+fn chunk_rows(rows: &[(f64, f64, Vec<f64>)], n: usize) -> Vec<f64> {
+    let mut out = Vec::new();
+    for chunk in rows.chunks(LANES) {
+        let at = |i: usize| chunk.get(i);
+        for i in 0..LANES {
+            out.push(at(i).map_or(f64::MAX, |r| r.0));
+        }
+        for i in 0..LANES {
+            out.push(at(i).map_or(0.0, |r| r.1));
+        }
+        for q in 0..n {
+            for i in 0..LANES {
+                out.push(at(i).map_or(0.0, |r| r.2[q]));
+            }
+        }
+    }
+    out
+}
+
+/// The minimum over the rows of `m + e r + h x` (`+inf` without rows), [`LANES`] rows at a
+/// time in independent lanes (packed multiply-adds and minima). Values are finite (the caller
+/// bounds them), so the `<` minimum is the true one.
+#[inline]
+fn rows_min(data: &[f64], n: usize, x: &[f64], r: f64) -> f64 {
+    let mut acc = [f64::INFINITY; LANES];
+    let lanes = |s: &[f64]| <&[f64; LANES]>::try_from(s).ok().copied();
+    for chunk in data.chunks_exact((LANES * (n + 2)).max(1)) {
+        let mut parts = chunk.chunks_exact(LANES);
+        // Fixed-size lanes: the loops below unroll into packed operations.
+        let (Some(m), Some(e)) = (parts.next().and_then(lanes), parts.next().and_then(lanes))
+        else {
+            break;
+        };
+        let mut v = [0.0; LANES];
+        for i in 0..LANES {
+            v[i] = m[i] + e[i] * r;
+        }
+        for (col, &xq) in parts.zip(x) {
+            let Some(h) = lanes(col) else {
+                break;
+            };
+            for i in 0..LANES {
+                v[i] += h[i] * xq;
+            }
+        }
+        for i in 0..LANES {
+            acc[i] = if v[i] < acc[i] { v[i] } else { acc[i] };
+        }
+    }
+    acc.iter()
+        .fold(f64::INFINITY, |a, &v| if v < a { v } else { a })
+}
+
+fn identity(n: usize) -> Vec<f64> {
+    let mut m = alloc::vec![0.0; n * n];
+    for i in 0..n {
+        m[i * n + i] = 1.0;
+    }
+    m
+}
+
+fn mat_vec_owned(m: &[f64], x: &[f64]) -> Vec<f64> {
+    let mut y = alloc::vec![0.0; x.len()];
+    mat_vec(m, x, &mut y);
+    y
+}
+
+/// `P Q` of row-major n x n matrices (construction only).
+fn mat_mul(p: &[f64], q: &[f64], n: usize) -> Vec<f64> {
+    let mut out = alloc::vec![0.0; n * n];
+    for i in 0..n {
+        for k in 0..n {
+            let v = p[i * n + k];
+            for j in 0..n {
+                out[i * n + j] += v * q[k * n + j];
+            }
+        }
+    }
+    out
 }

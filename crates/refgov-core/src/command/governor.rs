@@ -33,8 +33,6 @@ pub struct CommandGovernor {
     last_plan: Vec<f64>,
     /// The certification check (None: only the current sample's |u| limit is kept).
     cert: Option<Certifier>,
-    /// For each horizon sample, the decision variable holding its output (with `cert`).
-    block_of: Vec<u32>,
     /// The certified plan for the next sample (already shifted): outputs over the horizon.
     plan_u: Vec<f64>,
     /// Its terminal constant reference.
@@ -66,7 +64,7 @@ impl CommandGovernor {
             Some(c) => Some(Certifier::new(c, n, nz, data.l, data.d)?),
             None => None,
         };
-        let block_of = check.map(|c| c.block_of.to_vec()).unwrap_or_default();
+        let horizon = check.map_or(0, |c| c.block_of.len());
         if options.max_iter == 0 || options.line_search == 0 {
             return Err(Error::Range("max_iter/line_search", "must be at least 1"));
         }
@@ -95,9 +93,8 @@ impl CommandGovernor {
             solver: Newton::new(data.h, data.a, data.mu, nz)?,
             deadline: DeadlineSearch::new(data.step_of, data.mu, data.mu_late),
             last_plan: alloc::vec![0.0; nz],
-            plan_u: alloc::vec![0.0; block_of.len()],
+            plan_u: alloc::vec![0.0; horizon],
             cert,
-            block_of,
             plan_rc: 0.0,
             plan_valid: false,
             lo: alloc::vec![f64::NEG_INFINITY; nz],
@@ -315,11 +312,9 @@ impl CommandGovernor {
         let Self {
             cert,
             solver,
-            block_of,
             plan_u,
             plan_rc,
             plan_valid,
-            l,
             d,
             u_lim,
             ..
@@ -327,37 +322,27 @@ impl CommandGovernor {
         let z = &solver.z;
         let first = z.first().copied().unwrap_or(0.0);
         let z0 = if first.is_finite() { first } else { 0.0 };
-        let at = |k: u32| z.get(k as usize).copied().unwrap_or(f64::NAN);
         let Some(cert) = cert else {
             let u = z0.max(-*u_lim).min(*u_lim);
             let last = z.last().copied().unwrap_or(0.0);
             return (u, CommandGuarantee::CurrentSample, false, last);
         };
-        let of = |j: usize| block_of.get(j).map_or(f64::NAN, |&k| at(k));
-        if let Some(c) = cert.check(x, r_star, l, *d, of, None) {
+        if let Some(c) = cert.check_plan(x, r_star, z) {
             // The shifted plan: samples 1.. of this one, then the terminal mode's first output.
-            for (p, &k) in plan_u.iter_mut().zip(block_of.iter().skip(1)) {
-                *p = at(k);
-            }
+            cert.fill_shifted(z, plan_u);
             if let Some(p) = plan_u.last_mut() {
                 *p = c.u_next;
             }
+            cert.advance(x, z0, c.r_c);
             *plan_rc = c.r_c;
             *plan_valid = true;
             return (z0, CommandGuarantee::AllFuture, false, c.r_c);
         }
         if *plan_valid {
             let rc = *plan_rc;
-            let held = cert.check(
-                x,
-                r_star,
-                l,
-                *d,
-                |j| plan_u.get(j).copied().unwrap_or(f64::NAN),
-                Some(rc),
-            );
-            if let Some(c) = held {
+            if let Some(c) = cert.check_shifted(x, r_star, plan_u, rc) {
                 let u0 = plan_u.first().copied().unwrap_or(0.0);
+                cert.advance(x, u0, rc);
                 if !plan_u.is_empty() {
                     plan_u.rotate_left(1);
                 }

@@ -262,3 +262,161 @@ fn step_is_problem_plus_own_solve_plus_step_with_plan() {
 fn z_warm_of(g: &CommandGovernor) -> alloc::vec::Vec<f64> {
     g.solver.z.clone()
 }
+
+/// The certification as its module docs state it, simulated sample by sample through `r`
+/// (an independent twin of `Certifier`): `Some((r_c, u_next))` if `u` (per sample) with the
+/// terminal reference `r_c` (given, or the admitted one nearest to `r_star`) is certified.
+fn certify_twin(
+    c: &CheckData<'_>,
+    l: &[f64],
+    d: f64,
+    x: &[f64],
+    r_star: f64,
+    u: &[f64],
+    r_c: Option<f64>,
+) -> Option<(f64, f64)> {
+    let n = l.len();
+    let p = c.dz.len();
+    let mut xj = x.to_vec();
+    for &uj in u {
+        let r = (uj - (0..n).map(|q| l[q] * xj[q]).sum::<f64>()) / d;
+        for i in 0..p {
+            let z = (0..n).map(|q| c.cz[i * n + q] * xj[q]).sum::<f64>()
+                + c.dz[i] * r
+                + c.ez[i] * r_star;
+            let s = c.tol * c.lo[i].abs().max(c.hi[i].abs());
+            if !(z <= c.hi[i] + s && z >= c.lo[i] - s) {
+                return None;
+            }
+        }
+        xj = (0..n)
+            .map(|i| (0..n).map(|q| c.a[i * n + q] * xj[q]).sum::<f64>() + c.b[i] * r)
+            .collect();
+    }
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for (i, &g) in c.tg.iter().enumerate() {
+        let s = c.terminal_tol * c.tm[i].abs();
+        let rhs = c.tm[i] + c.te[i] * r_star - (0..n).map(|q| c.th[i * n + q] * xj[q]).sum::<f64>();
+        if g > 0.0 {
+            hi = hi.min((rhs + s) / g);
+        } else if g < 0.0 {
+            lo = lo.max((rhs + s) / g);
+        } else if rhs + s < 0.0 {
+            return None;
+        }
+    }
+    if lo > hi {
+        return None;
+    }
+    let rc = r_c.unwrap_or(r_star.max(lo).min(hi));
+    if !(rc >= lo && rc <= hi) {
+        return None;
+    }
+    Some((rc, (0..n).map(|q| l[q] * xj[q]).sum::<f64>() + d * rc))
+}
+
+/// The classified, simulation-free certification (`check_plan`, then `check_shifted` on the
+/// shifted plan at the next state, predicted or moved off it) decides exactly as the twin
+/// that simulates everything, on a loop with a last-output state (a rate row), a box row
+/// (u), a state row (stroke-like) and with the box row alone (no simulation at all).
+#[test]
+fn classified_check_decides_as_the_full_simulation() {
+    use super::certify::Certifier;
+    use alloc::vec::Vec;
+    let n = 4;
+    let l = [0.5, -1.0, 0.25, 0.0];
+    let d = 2.0;
+    // States 0..3 a stable loop, state 3 the last controller output (A[3] = L, B[3] = D).
+    let am = [
+        0.9, 0.05, 0.0, 0.0, 0.0, 0.8, 0.1, 0.0, 0.1, 0.0, 0.7, 0.0, 0.5, -1.0, 0.25, 0.0,
+    ];
+    let bm = [0.1, -0.05, 0.2, 2.0];
+    let cz_all = [
+        0.5, -1.0, 0.25, 0.0, // u
+        0.5, -1.0, 0.25, -1.0, // du
+        1.0, 0.5, 0.0, 0.0, // a state output
+    ];
+    let mut rng = Rng(11);
+    let nz = 7;
+    let block_of: Vec<u32> = (0..14u32).map(|j| (j / 2).min(nz as u32 - 1)).collect();
+    let nt = 10;
+    let th: Vec<f64> = (0..nt * n).map(|_| 0.2 * rng.sym()).collect();
+    let mut tg: Vec<f64> = (0..nt).map(|_| rng.sym()).collect();
+    tg[3] = 0.0;
+    let tm = alloc::vec![1.0; nt];
+    let te: Vec<f64> = (0..nt).map(|_| 0.1 * rng.sym()).collect();
+    for outputs in [3usize, 1, 2] {
+        let mut counts = [0usize; 4];
+        let check = CheckData {
+            a: &am,
+            b: &bm,
+            cz: &cz_all[..outputs * n],
+            dz: &[d, d, 0.0][..outputs],
+            ez: &[0.0, 0.0, -1.0][..outputs],
+            lo: &[-1.6, -1.0, -2.0][..outputs],
+            hi: &[1.6, 1.0, 2.0][..outputs],
+            block_of: &block_of,
+            th: &th,
+            tg: &tg,
+            tm: &tm,
+            te: &te,
+            tol: 1e-10,
+            terminal_tol: 1e-8,
+        };
+        let mut cert = Certifier::new(&check, n, nz, &l, d).unwrap();
+        assert_eq!(cert.state_outputs(), usize::from(outputs == 3));
+        for trial in 0..6000 {
+            let s = [0.3, 1.0, 3.0][trial % 3];
+            let x: Vec<f64> = (0..n).map(|_| s * rng.sym()).collect();
+            let r_star = 0.1 * rng.sym();
+            // A random walk, so that the rate rows hold in many plans.
+            let mut z: Vec<f64> = alloc::vec![1.5 * rng.sym()];
+            for _ in 1..nz {
+                let v = z[z.len() - 1] + 0.7 * rng.sym();
+                z.push(v);
+            }
+            let u: Vec<f64> = block_of.iter().map(|&k| z[k as usize]).collect();
+            let want = certify_twin(&check, &l, d, &x, r_star, &u, None);
+            let got = cert.check_plan(&x, r_star, &z);
+            assert_eq!(
+                got.is_some(),
+                want.is_some(),
+                "trial {trial}: {got:?} {want:?}"
+            );
+            let (Some(got), Some((rc, u_next))) = (got, want) else {
+                counts[0] += 1;
+                continue;
+            };
+            counts[1] += 1;
+            assert!((got.r_c - rc).abs() <= 1e-12 && (got.u_next - u_next).abs() <= 1e-9);
+            // The shifted plan at the model's next state, moved off it in two of three trials.
+            cert.advance(&x, z[0], got.r_c);
+            let mut plan: Vec<f64> = u[1..].to_vec();
+            plan.push(got.u_next);
+            let r0 = (z[0] - (0..n).map(|q| l[q] * x[q]).sum::<f64>()) / d;
+            let off = [0.0, 1.0, 20.0][(trial / 3) % 3];
+            let x1: Vec<f64> = (0..n)
+                .map(|i| {
+                    (0..n).map(|q| am[i * n + q] * x[q]).sum::<f64>() + bm[i] * r0 + off * rng.sym()
+                })
+                .collect();
+            let r1 = 0.1 * rng.sym();
+            let want = certify_twin(&check, &l, d, &x1, r1, &plan, Some(got.r_c));
+            let held = cert.check_shifted(&x1, r1, &plan, got.r_c);
+            assert_eq!(
+                held.is_some(),
+                want.is_some(),
+                "trial {trial}: {held:?} {want:?}"
+            );
+            counts[2 + usize::from(held.is_some())] += 1;
+            if let (Some(h), Some((_, u_next))) = (held, want) {
+                assert!((h.u_next - u_next).abs() <= 1e-9);
+            }
+        }
+        // Both answers of both checks occur often enough to mean something.
+        assert!(
+            counts.iter().all(|&c| c > 20),
+            "{outputs} outputs: {counts:?}"
+        );
+    }
+}
