@@ -452,7 +452,8 @@ impl Certifier {
         }
         let xmax = self.xn.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         let [mb, eb, hb] = self.t_bound;
-        if !(mb + eb * r_star.abs() + hb * xmax < 1e300) {
+        // (Finite operands: no NaN here; an infinite r* was refused by the step.)
+        if mb + eb * r_star.abs() + hb * xmax >= 1e300 || r_star.is_nan() {
             return None;
         }
         let n = self.n;
