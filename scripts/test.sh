@@ -50,14 +50,14 @@ python3 -m pip install --quiet -e ".[test]"
 # Types: mypy --strict on python/refgov ([tool.mypy] in pyproject.toml), and the stub
 # python/refgov/_core.pyi against the compiled module (single-threaded, 1-2 min).
 background "mypy, stubtest" bash -c "python3 -m mypy && python3 -m mypy.stubtest refgov._core"
-# The abi3 wheel, installed into a fresh venv outside the tree, imports and runs. Its release
-# build is the editable install's (cargo finds it built); the rest is pip, on one core.
-background "wheel smoke" bash scripts/wheel_smoke.sh
-# The release builds in one invocation (the links side by side): the C library and bad_bundles
-# (tests/c/run.sh then finds them built) and the standalone runner (tests/test_rt_runner.py
-# runs it against refgov rt). The dependencies are the editable install's release builds.
-cargo build --quiet --release -p refgov-capi -p refgov-rt --lib --example bad_bundles \
-    --bin refgov-rt
+# The standalone runner binary (tests/test_rt_runner.py runs it against refgov rt): its
+# dependencies are the editable install's release builds (both are LTO artifacts only), so this
+# is the runner's own crate and link. Then the abi3 wheel, installed into a fresh venv outside
+# the tree, imports and runs (its release build is the editable install's; the rest is pip).
+# Not built together with the C library: the library's rlib makes cargo build its dependencies
+# in another LTO mode, which would rebuild the runner's too.
+background "runner build, wheel smoke" bash -c "cargo build --quiet --release -p refgov-rt \
+    --bin refgov-rt && bash scripts/wheel_smoke.sh"
 # Every Rust test (unit, integration, the no-allocation proofs, the C ABI's status tests) in one
 # optimized build with debug assertions and overflow checks on (profile `ci` in Cargo.toml): the
 # no-allocation proofs see optimized code, and one build replaces a debug build plus three
