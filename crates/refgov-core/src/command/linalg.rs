@@ -59,20 +59,64 @@ pub(crate) fn axpy(y: &mut [f64], c: f64, x: &[f64]) {
     }
 }
 
-/// `M += c a a'` on the lower triangle of the `k x k` row-major `m` (`a` of length k).
-#[inline(never)]
-pub(crate) fn rank_one_lower(m: &mut [f64], k: usize, c: f64, a: &[f64]) {
-    if k == 0 {
-        return;
-    }
-    for (p, (row, &ap)) in m.chunks_exact_mut(k).zip(a).enumerate() {
-        let wp = c * ap;
-        if wp != 0.0 {
-            if let (Some(r), Some(x)) = (row.get_mut(..=p), a.get(..=p)) {
-                axpy(r, wp, x);
+/// Fills the packed lower triangle `out` (row p: `p + 1` entries at `p (p + 1) / 2`) of the
+/// `k x k` matrix with entries `entry(p, q)`, `q <= p`.
+pub(crate) fn pack_lower(out: &mut [f64], k: usize, entry: impl Fn(usize, usize) -> f64) {
+    let mut it = out.iter_mut();
+    for p in 0..k {
+        for q in 0..=p {
+            if let Some(e) = it.next() {
+                *e = entry(p, q);
             }
         }
     }
+}
+
+/// Writes the packed lower triangle `packed` into the lower triangle of the `k x k` row-major
+/// `m` (the upper part is not read by the factorization and left as it is).
+#[inline(never)]
+pub(crate) fn unpack_lower(m: &mut [f64], k: usize, packed: &[f64]) {
+    let mut off = 0usize;
+    for (p, row) in m.chunks_exact_mut(k.max(1)).enumerate() {
+        let (Some(dst), Some(src)) = (row.get_mut(..=p), packed.get(off..off + p + 1)) else {
+            return;
+        };
+        dst.copy_from_slice(src);
+        off += p + 1;
+    }
+}
+
+/// The first and last index of a nonzero entry of `a` (`(1, 0)`, an empty range, when none).
+pub(crate) fn nonzero_range(a: &[f64]) -> (usize, usize) {
+    let first = a.iter().position(|&v| v != 0.0);
+    let last = a.iter().rposition(|&v| v != 0.0);
+    match (first, last) {
+        (Some(f), Some(l)) => (f, l),
+        _ => (1, 0),
+    }
+}
+
+/// Dot product for the short vectors of the factorization (lengths 0..k): a plain loop with
+/// two partial sums, without the setup of [`dot`] that dominates at these lengths.
+#[inline(always)]
+fn dot_short(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (a.get(..n).unwrap_or(&[]), b.get(..n).unwrap_or(&[]));
+    let (mut s0, mut s1) = (0.0, 0.0);
+    let mut ca = a.chunks_exact(2);
+    let mut cb = b.chunks_exact(2);
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        if let (Some(&x0), Some(&x1), Some(&y0), Some(&y1)) =
+            (x.first(), x.get(1), y.first(), y.get(1))
+        {
+            s0 += x0 * y0;
+            s1 += x1 * y1;
+        }
+    }
+    if let (Some(&x), Some(&y)) = (ca.remainder().first(), cb.remainder().first()) {
+        s0 += x * y;
+    }
+    s0 + s1
 }
 
 /// `out += sum_k v_k col_k` for the columns `col_k` (each of length `len`) stored one after
@@ -131,7 +175,7 @@ pub(crate) fn cholesky(m: &mut [f64], k: usize) -> bool {
             let (Some(li), Some(lj), Some(&gjj)) = (row.get(..j), rj.get(..j), rj.get(j)) else {
                 return false;
             };
-            let v = dot(li, lj);
+            let v = dot_short(li, lj);
             let Some(e) = row.get_mut(j) else {
                 return false;
             };
@@ -140,7 +184,7 @@ pub(crate) fn cholesky(m: &mut [f64], k: usize) -> bool {
         let Some(li) = row.get(..i) else {
             return false;
         };
-        let v = dot(li, li);
+        let v = dot_short(li, li);
         let Some(e) = row.get_mut(i) else {
             return false;
         };
@@ -168,7 +212,7 @@ pub(crate) fn cholesky_solve(m: &[f64], k: usize, v: &mut [f64]) {
         let (Some(vi), Some(&gii)) = (tail.first_mut(), row.get(i)) else {
             return;
         };
-        *vi = (*vi - dot(row, head)) / gii;
+        *vi = (*vi - dot_short(row, head)) / gii;
     }
     // G' y = v by columns of G', i.e. rows of G: y_i final, then removed from the rows above.
     for (i, row) in m.chunks_exact(k).enumerate().rev() {
@@ -182,6 +226,46 @@ pub(crate) fn cholesky_solve(m: &[f64], k: usize, v: &mut [f64]) {
         let yi = *vi;
         for (hp, gp) in head.iter_mut().zip(row) {
             *hp -= gp * yi;
+        }
+    }
+}
+
+#[cfg(test)]
+mod kernel_tests {
+    use super::*;
+
+    #[test]
+    fn dot_short_uses_the_common_length() {
+        let a = [1.0, 2.0, 3.0, 4.0];
+        let b = [1.0, 1.0, 1.0];
+        assert_eq!(dot_short(&a, &b), 6.0);
+        assert_eq!(dot_short(&b, &a), 6.0);
+        assert_eq!(dot_short(&a[..1], &b), 1.0);
+    }
+
+    #[test]
+    fn packed_round_trip_and_cholesky_solve() {
+        // M = G G' for a known lower G; the packed lower triangle, unpacked and factored,
+        // solves M y = v.
+        let k = 5;
+        let g: [[f64; 5]; 5] = [
+            [2.0, 0.0, 0.0, 0.0, 0.0],
+            [0.5, 1.5, 0.0, 0.0, 0.0],
+            [-0.3, 0.2, 1.1, 0.0, 0.0],
+            [0.1, -0.4, 0.3, 0.9, 0.0],
+            [0.7, 0.0, -0.2, 0.5, 1.3],
+        ];
+        let entry = |p: usize, q: usize| (0..k).map(|r| g[p][r] * g[q][r]).sum::<f64>();
+        let mut packed = [0.0; 15];
+        pack_lower(&mut packed, k, entry);
+        let mut m = [f64::NAN; 25];
+        unpack_lower(&mut m, k, &packed);
+        assert!(cholesky(&mut m, k));
+        let y0 = [1.0, -2.0, 0.5, 3.0, -1.0];
+        let mut v: [f64; 5] = core::array::from_fn(|p| (0..k).map(|q| entry(p, q) * y0[q]).sum());
+        cholesky_solve(&m, k, &mut v);
+        for (a, b) in v.iter().zip(&y0) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
         }
     }
 }

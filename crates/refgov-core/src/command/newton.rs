@@ -21,7 +21,8 @@
 use alloc::vec::Vec;
 
 use super::linalg::{
-    axpy, cholesky, cholesky_solve, cols_mul_add, copy_common, dot, rank_one_lower,
+    axpy, cholesky, cholesky_solve, cols_mul_add, copy_common, dot, nonzero_range, pack_lower,
+    unpack_lower,
 };
 use super::CommandStatus;
 use crate::error::Error;
@@ -55,6 +56,8 @@ pub(crate) struct Newton {
     at: Vec<f64>,
     /// `|a_i|^2` per row (the rank-one updates' priority).
     anorm2: Vec<f64>,
+    /// Per row, the first and last index of a nonzero entry (the rank-one updates' extent).
+    extent: Vec<(usize, usize)>,
     /// Effective hinge weights of this solve (set by the caller).
     pub(crate) w: Vec<f64>,
     /// Cost gradient constant of this solve (set by the caller).
@@ -71,8 +74,15 @@ pub(crate) struct Newton {
     grad: Vec<f64>,
     dir: Vec<f64>,
     m: Vec<f64>,
-    /// Newton matrix without the factorization: H plus the included rows' terms.
+    /// Newton matrix without the factorization: H plus the included rows' terms, its lower
+    /// triangle packed row by row (row p: `p + 1` entries at `p (p + 1) / 2`).
     mfull: Vec<f64>,
+    /// `H`'s lower triangle packed the same way.
+    hpacked: Vec<f64>,
+    /// Per row, `a_i a_i'`'s lower triangle packed the same way (rows x nz (nz + 1) / 2): a
+    /// rank-one update of `mfull` is one contiguous axpy (vectorized), where the same update
+    /// computed from `a_i` walks `nz` short rows.
+    outer: Vec<f64>,
     /// The weight with which each row is currently included in `mfull`.
     contrib: Vec<f64>,
     /// Rank-one updates since `mfull` was last recomputed.
@@ -82,6 +92,8 @@ pub(crate) struct Newton {
     /// This iteration's rows to update (at most nz) and their priorities.
     pick: Vec<usize>,
     pick_score: Vec<f64>,
+    /// The line search's switching rows (`[s, t, w]`, compacted; rows entries).
+    sw: Vec<[f64; 3]>,
 }
 
 /// The derivative of `phi(z + alpha dir)`, its slope and the change of the objective.
@@ -99,6 +111,21 @@ impl Newton {
     pub(crate) fn new(h: &[f64], a: &[f64], mu: &[f64], nz: usize) -> Result<Self, Error> {
         let rows = mu.len();
         let anorm2 = a.chunks_exact(nz.max(1)).map(|r| dot(r, r)).collect();
+        let extent = a.chunks_exact(nz.max(1)).map(nonzero_range).collect();
+        let tri = nz * (nz + 1) / 2;
+        let mut outer = alloc::vec![0.0; rows * tri];
+        for (row, o) in a
+            .chunks_exact(nz.max(1))
+            .zip(outer.chunks_exact_mut(tri.max(1)))
+        {
+            pack_lower(o, nz, |p, q| {
+                row.get(p).copied().unwrap_or(0.0) * row.get(q).copied().unwrap_or(0.0)
+            });
+        }
+        let mut hpacked = alloc::vec![0.0; tri];
+        pack_lower(&mut hpacked, nz, |p, q| {
+            h.get(p * nz + q).copied().unwrap_or(0.0)
+        });
         let mut at = alloc::vec![0.0; a.len()];
         for (i, row) in a.chunks_exact(nz.max(1)).enumerate() {
             for (k, &v) in row.iter().enumerate() {
@@ -114,6 +141,7 @@ impl Newton {
             a: a.to_vec(),
             at,
             anorm2,
+            extent,
             w: mu.to_vec(),
             f: alloc::vec![0.0; nz],
             b: alloc::vec![0.0; rows],
@@ -125,12 +153,15 @@ impl Newton {
             grad: alloc::vec![0.0; nz],
             dir: alloc::vec![0.0; nz],
             m: h.to_vec(),
-            mfull: h.to_vec(),
+            mfull: hpacked.clone(),
+            hpacked,
+            outer,
             contrib: alloc::vec![0.0; rows],
             updates: 0,
             factored: false,
             pick: alloc::vec![0; update_cap(rows)],
             pick_score: alloc::vec![0.0; update_cap(rows)],
+            sw: alloc::vec![[0.0; 3]; rows],
         };
         // H must be positive definite: the Newton system relies on it.
         if !cholesky(&mut s.m, nz) {
@@ -199,7 +230,7 @@ impl Newton {
             self.gradient();
             let pending = self.sync_newton_matrix();
             if !self.factored {
-                copy_common(&mut self.m, &self.mfull);
+                unpack_lower(&mut self.m, nz, &self.mfull);
                 self.factored = cholesky(&mut self.m, nz);
             }
             if !self.factored {
@@ -286,7 +317,6 @@ impl Newton {
     /// Returns the number of rows left for later iterations.
     #[inline(never)]
     fn sync_newton_matrix(&mut self) -> usize {
-        let nz = self.nz.max(1);
         let cap = self.pick.len();
         let mut n_pick = 0usize;
         let mut changed = 0usize;
@@ -336,10 +366,20 @@ impl Newton {
             };
             let want = if *si > 0.0 { *wi } else { 0.0 };
             let delta = want - *ci;
-            let Some(row) = self.a.get(i * nz..(i + 1) * nz) else {
+            let tri = self.mfull.len();
+            let Some(o) = self.outer.get(i * tri..(i + 1) * tri) else {
                 continue;
             };
-            rank_one_lower(&mut self.mfull, nz, delta, row);
+            // Only the rows `first..=last` of the triangle can be nonzero.
+            let Some(&(first, last)) = self.extent.get(i) else {
+                continue;
+            };
+            if first <= last {
+                let (lo, hi) = (first * (first + 1) / 2, (last + 1) * (last + 2) / 2);
+                if let (Some(m), Some(o)) = (self.mfull.get_mut(lo..hi), o.get(lo..hi)) {
+                    axpy(m, delta, o);
+                }
+            }
             self.factored = false;
             *ci = want;
             self.updates += 1;
@@ -349,7 +389,7 @@ impl Newton {
 
     /// Recomputes `mfull = H` with no active rows (drops the rounding of many updates).
     fn rebuild_newton_matrix(&mut self) {
-        copy_common(&mut self.mfull, &self.h);
+        copy_common(&mut self.mfull, &self.hpacked);
         self.contrib.iter_mut().for_each(|c| *c = 0.0);
         self.updates = 0;
         self.factored = false;
@@ -361,6 +401,12 @@ impl Newton {
     /// Newton steps; returns the best point evaluated (never worse than `alpha = 0`). Needs `s`
     /// (= a z - b), `hz` (= H z + f) and `dir`; fills `t` (= a dir) and `hdir` (= H dir).
     /// None when `dir` is not a descent direction.
+    ///
+    /// One pass over the rows sorts them: a row active for every `alpha >= 0` (`s > 0`,
+    /// `t >= 0`) adds a fixed quadratic, a row inactive for every `alpha >= 0` (`s <= 0`,
+    /// `t <= 0`) nothing; only the rows that switch at some `alpha > 0` (a kink) are kept
+    /// (compacted into `sw`), and each evaluation walks those alone: typically a few tens of
+    /// the rows, never more than all of them.
     #[inline(never)]
     fn line_search(&mut self, line_search_evals: u32) -> Option<LinePoint> {
         let nz = self.nz.max(1);
@@ -369,14 +415,37 @@ impl Newton {
         let gd = dot(&self.dir, &self.hz);
         self.t.iter_mut().for_each(|v| *v = 0.0);
         cols_mul_add(&self.at, self.rows, &self.dir, &mut self.t);
-        let mut pen0 = 0.0;
-        for (si, wi) in self.s.iter().zip(&self.w) {
-            if *si > 0.0 {
+        // The fixed part: rows active all along contribute w (s + alpha t)^2 / 2, i.e.
+        // (c0 + 2 alpha c1 + alpha^2 c2) / 2; pen0 is the whole penalty at alpha = 0.
+        let (mut pen0, mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0, 0.0);
+        let mut n_sw = 0usize;
+        for ((si, ti), wi) in self.s.iter().zip(&self.t).zip(&self.w) {
+            let (si, ti, wi) = (*si, *ti, *wi);
+            if si > 0.0 {
                 pen0 += wi * si * si;
             }
+            let on_at_0 = si > 0.0 || (si == 0.0 && ti > 0.0);
+            if on_at_0 && ti >= 0.0 {
+                c0 += wi * si * si;
+                c1 += wi * si * ti;
+                c2 += wi * ti * ti;
+            } else if (si > 0.0 && ti < 0.0) || (si <= 0.0 && ti > 0.0) {
+                if let Some(e) = self.sw.get_mut(n_sw) {
+                    *e = [si, ti, wi];
+                    n_sw += 1;
+                }
+            }
         }
-        let (s, t, w) = (&self.s[..], &self.t[..], &self.w[..]);
-        let eval = |alpha: f64| line_point(s, t, w, alpha, dhd, gd, pen0);
+        let fixed = LineFixed {
+            dhd,
+            gd,
+            pen0,
+            c0,
+            c1,
+            c2,
+        };
+        let sw = self.sw.get(..n_sw).unwrap_or(&[]);
+        let eval = |alpha: f64| line_point(sw, &fixed, alpha);
         let at0 = eval(0.0);
         if at0.d1.is_nan() || at0.d1 >= 0.0 {
             return None;
@@ -421,7 +490,9 @@ impl Newton {
             } else {
                 0.5 * (lo + hi)
             };
-            if hi - lo <= 1e-15 * hi {
+            // A Newton step that no longer moves alpha: the root to rounding (the derivative
+            // itself cannot reach 1e-13 where stiff rows cancel in it).
+            if hi - lo <= 1e-15 * hi || (alpha - p.alpha).abs() <= 1e-12 * p.alpha {
                 break;
             }
             p = eval(alpha);
@@ -431,33 +502,62 @@ impl Newton {
     }
 }
 
+/// The parts of the line function that do not depend on the switching rows.
+#[derive(Debug, Clone, Copy)]
+struct LineFixed {
+    /// `dir' H dir`.
+    dhd: f64,
+    /// `dir' (H z + f)`.
+    gd: f64,
+    /// The penalty `sum w max(0, s)^2` at `alpha = 0`.
+    pen0: f64,
+    /// Rows active for every `alpha >= 0`: `sum w s^2`, `sum w s t`, `sum w t^2`.
+    c0: f64,
+    c1: f64,
+    c2: f64,
+}
+
 /// `out = H v` for the symmetric `k x k` row-major `h` (as a sum of its rows, axpys).
 fn sym_mul(h: &[f64], k: usize, v: &[f64], out: &mut [f64]) {
     out.iter_mut().for_each(|o| *o = 0.0);
     cols_mul_add(h, k, v, out);
 }
 
-/// The line search's evaluation at `alpha`: one pass over the rows.
+/// The line search's evaluation at `alpha`: the fixed rows in closed form, one pass over the
+/// switching rows `sw` (`[s, t, w]` each).
 #[inline(never)]
-fn line_point(
-    s: &[f64],
-    t: &[f64],
-    w: &[f64],
-    alpha: f64,
-    dhd: f64,
-    gd: f64,
-    pen0: f64,
-) -> LinePoint {
-    let (mut d1, mut d2, mut pen) = (alpha * dhd + gd, dhd, 0.0);
-    for ((si, ti), wi) in s.iter().zip(t).zip(w) {
-        let v = si + alpha * ti;
-        if v > 0.0 {
-            d1 += wi * ti * v;
-            d2 += wi * ti * ti;
-            pen += wi * v * v;
+fn line_point(sw: &[[f64; 3]], fx: &LineFixed, alpha: f64) -> LinePoint {
+    let mut d1 = alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2;
+    let mut d2 = fx.dhd + fx.c2;
+    let mut pen = fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2);
+    // Branch-free, two rows per step with separate sums (the compiler pairs them into
+    // packed operations): the rows' activity along the line is data, so a branch on it
+    // mispredicts.
+    let (mut e1, mut e2, mut epen) = (0.0, 0.0, 0.0);
+    let mut pairs = sw.chunks_exact(2);
+    for pr in &mut pairs {
+        if let (Some(&[sa, ta, wa]), Some(&[sb, tb, wb])) = (pr.first(), pr.get(1)) {
+            let (va, vb) = (sa + alpha * ta, sb + alpha * tb);
+            let (ma, mb) = (va.max(0.0), vb.max(0.0));
+            d1 += wa * ta * ma;
+            e1 += wb * tb * mb;
+            d2 += if va > 0.0 { wa * ta * ta } else { 0.0 };
+            e2 += if vb > 0.0 { wb * tb * tb } else { 0.0 };
+            pen += wa * ma * ma;
+            epen += wb * mb * mb;
         }
     }
-    let dphi = alpha * (gd + 0.5 * alpha * dhd) + 0.5 * (pen - pen0);
+    if let Some(&[si, ti, wi]) = pairs.remainder().first() {
+        let v = si + alpha * ti;
+        let m = v.max(0.0);
+        d1 += wi * ti * m;
+        d2 += if v > 0.0 { wi * ti * ti } else { 0.0 };
+        pen += wi * m * m;
+    }
+    d1 += e1;
+    d2 += e2;
+    pen += epen;
+    let dphi = alpha * (fx.gd + 0.5 * alpha * fx.dhd) + 0.5 * (pen - fx.pen0);
     LinePoint {
         alpha,
         d1,
