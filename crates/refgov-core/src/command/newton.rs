@@ -34,6 +34,9 @@ const REBUILD_AFTER: usize = 4096;
 /// Doublings of the step beyond the full Newton step the line search may try.
 pub(crate) const MAX_GROW: u32 = 2;
 
+/// The largest step the line search evaluates, `2^MAX_GROW`.
+const ALPHA_MAX: f64 = (1u32 << MAX_GROW) as f64;
+
 /// Rank-one updates of the Newton matrix per iteration: every changed row (a cap below `rows`
 /// was tried: a matrix that lags newly active stiff rows (weights up to 1e11) sends the step
 /// far past the line minimum, and the bounded line search then stalls, so the penalized plans
@@ -402,11 +405,11 @@ impl Newton {
     /// (= a z - b), `hz` (= H z + f) and `dir`; fills `t` (= a dir) and `hdir` (= H dir).
     /// None when `dir` is not a descent direction.
     ///
-    /// One pass over the rows sorts them: a row active for every `alpha >= 0` (`s > 0`,
-    /// `t >= 0`) adds a fixed quadratic, a row inactive for every `alpha >= 0` (`s <= 0`,
-    /// `t <= 0`) nothing; only the rows that switch at some `alpha > 0` (a kink) are kept
-    /// (compacted into `sw`), and each evaluation walks those alone: typically a few tens of
-    /// the rows, never more than all of them.
+    /// One pass over the rows sorts them: a row active over the whole search,
+    /// `0 < alpha <= ALPHA_MAX` (`s > 0` and `s + ALPHA_MAX t >= 0`, or `s = 0`, `t > 0`), adds
+    /// a fixed quadratic, a row inactive over it (`s <= 0` and `s + ALPHA_MAX t <= 0`) nothing;
+    /// only the rows with a kink inside it are kept (compacted into `sw`), and each evaluation
+    /// walks those alone: never more than all the rows, usually far fewer.
     #[inline(never)]
     fn line_search(&mut self, line_search_evals: u32) -> Option<LinePoint> {
         let nz = self.nz.max(1);
@@ -424,12 +427,15 @@ impl Newton {
             if si > 0.0 {
                 pen0 += wi * si * si;
             }
+            // The search never looks beyond ALPHA_MAX: a row whose kink lies at or beyond it
+            // is fixed over the whole search (active or not).
+            let at_max = si + ALPHA_MAX * ti;
             let on_at_0 = si > 0.0 || (si == 0.0 && ti > 0.0);
-            if on_at_0 && ti >= 0.0 {
+            if on_at_0 && at_max >= 0.0 {
                 c0 += wi * si * si;
                 c1 += wi * si * ti;
                 c2 += wi * ti * ti;
-            } else if (si > 0.0 && ti < 0.0) || (si <= 0.0 && ti > 0.0) {
+            } else if on_at_0 || at_max > 0.0 {
                 if let Some(e) = self.sw.get_mut(n_sw) {
                     *e = [si, ti, wi];
                     n_sw += 1;
