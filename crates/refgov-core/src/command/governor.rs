@@ -307,7 +307,9 @@ impl CommandGovernor {
     /// The controller output to apply from the solver's iterate: the iterate's plan if it is
     /// certified, else the shifted certified plan if it still is, else the best the current
     /// sample allows. Returns `(u_0, guarantee, shifted, r_c)`; keeps the certified plan for the
-    /// next sample.
+    /// next sample. Out of line so that callgrind counts the certification's whole cost per
+    /// step (docs/beyond.md, "The check's fixed cost").
+    #[inline(never)]
     fn choose(&mut self, x: &[f64], r_star: f64, lx: f64) -> (f64, CommandGuarantee, bool, f64) {
         let Self {
             cert,
