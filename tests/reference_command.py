@@ -32,14 +32,15 @@ class NumpyCommandGovernor:
         line_search: int = 30,
         deadline_grow: int = 0,
         deadline_hold: int = 4,
-        deadline_tol: float = 0.2,
+        deadline_tol: float | None = None,
     ) -> None:
         self.dz = design
         self.max_iter = max_iter
         self.line_search = line_search
         self.deadline_grow = deadline_grow
         self.deadline_hold = deadline_hold
-        self.deadline_tol = deadline_tol
+        # The design's (refgov.command.core_governor passes it to the core the same way).
+        self.deadline_tol = design.deadline_tol if deadline_tol is None else deadline_tol
         self.z = np.zeros(design.nz)
         self.plan = np.zeros(design.nz)
         self.iterations = 0

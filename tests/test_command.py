@@ -121,6 +121,8 @@ def test_design_and_binding_reject_bad_arguments(loop, design):
         design_command_governor(loop, U_LIM, blocks=(0,))
     with pytest.raises(ValueError, match="terminal"):
         design_command_governor(loop, U_LIM, terminal="bogus")
+    with pytest.raises(ValueError, match="deadline_tol"):
+        design_command_governor(loop, U_LIM, deadline_tol=float("nan"))
     kw = design.core_kwargs()
     with pytest.raises(ValueError, match="h"):
         _core.CommandGovernor(**{**kw, "h": np.ones((3, 3))})

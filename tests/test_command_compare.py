@@ -41,6 +41,8 @@ def test_planned_governor_is_near_the_bound_and_beats_the_scalar_governors(case)
         assert met["max_abs_u"] <= u_lim * (1 + 1e-9), key
         assert met["settling_s"] is not None, key
         assert met["settling_s"] >= bound - 1e-6, key  # nobody beats the bound
+    # The converged plan (60 iterations) lands within the 1.05x of the bound.
+    assert m["command"]["ratio_to_bound"] <= 1.05
     for key in ("command", "command_rt"):
         planned = m[key]["settling_s"]
         assert m[key]["ratio_to_bound"] <= 1.2, key

@@ -18,8 +18,9 @@ kappa = 75 set it removes no row (every row is a facet), so the two paper cases 
 ``benches/data/command.json`` (``--what command``): the command governor of issue 6 for the same
 loop and limit, ``refgov.command.design_command_governor(paper_loop(), 6.0)`` with the default
 settings: every argument of the Rust ``CommandGovernor::new`` (``h``, ``fx``, ``fr``, ``a``,
-``b0``, ``bx``, ``br``, ``mu``, ``step_of``, ``mu_late``, ``l_row``, ``d``, ``u_lim``, and the
-warm-start ``shift`` that ``refgov.command.core_governor`` passes), and for each iteration
+``b0``, ``bx``, ``br``, ``mu``, ``step_of``, ``mu_late``, ``l_row``, ``d``, ``u_lim``, the
+warm-start ``shift`` that ``refgov.command.core_governor`` passes and the design's deadline
+tolerance ``deadline_tol`` [um]), and for each iteration
 budget (``RT_MAX_ITER`` = 10 and the default 60) the governed 100 N impulse response it produces
 itself, in sample order (``states``, ``r``, ``u``, ``iterations``, ``status``), from
 ``refgov.command.simulate_rust``. Its states depend on the budget (warm starts, deadline search),
@@ -132,6 +133,7 @@ def command_data(
     for key in ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late", "l_row"):
         data[key] = np.asarray(kw[key] if kw[key] is not None else [], dtype=float).tolist()
     data["d"] = float(kw["d"])
+    data["deadline_tol"] = float(kw["deadline_tol"])
     if with_check and design.check is not None:
         data["check"] = {
             k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else float(v))

@@ -421,6 +421,9 @@ pub struct CommandBench {
     pub u_lim: f64,
     /// Warm-start shift (leading one-sample blocks), as `refgov.command.core_governor` sets it.
     pub shift: usize,
+    /// The deadline search's tolerance [um] of the design (`deadline_tol`; files exported
+    /// before the design carried it: the core's default).
+    pub deadline_tol: f64,
     /// The certification data, when the file has it (`check`): the governor then certifies
     /// its plans as `refgov reproduce` runs it.
     pub check: Option<CommandCheck>,
@@ -572,6 +575,10 @@ impl CommandBench {
             d: num("d")?,
             u_lim: num("u_lim")?,
             shift: num("shift")? as usize,
+            deadline_tol: match doc.get("deadline_tol") {
+                Some(v) => v.num().ok_or("deadline_tol: not a number")?,
+                None => refgov_core::command::CommandOptions::default().deadline_tol,
+            },
             check: doc.get("check").map(CommandCheck::parse).transpose()?,
             runs,
         })
@@ -596,12 +603,14 @@ impl CommandBench {
         }
     }
 
-    /// The governor `refgov.command.core_governor(design, max_iter)` builds (other options
-    /// at their defaults, as in the Python binding), certifying when the file has `check`.
+    /// The governor `refgov.command.core_governor(design, max_iter)` builds (the design's
+    /// `deadline_tol`, other options at their defaults, as in the Python binding), certifying
+    /// when the file has `check`.
     pub fn governor(&self, max_iter: u32) -> refgov_core::command::CommandGovernor {
         let options = refgov_core::command::CommandOptions {
             max_iter,
             shift: self.shift,
+            deadline_tol: self.deadline_tol,
             ..Default::default()
         };
         let check = self.check.as_ref().map(CommandCheck::data);

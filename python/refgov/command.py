@@ -47,6 +47,7 @@ from refgov.constraints import Constraints, augment, outputs
 from refgov.models import ClosedLoop, ParameterError, paper_loop
 
 __all__ = [
+    "DEADLINE_TOL",
     "DESIGN_TS",
     "HORIZON_S",
     "RT_MAX_ITER",
@@ -90,6 +91,8 @@ class CommandDesign:
             set's rows ``th x + tg r_c <= tm + te r*`` and the rounding ``tol``; None: no
             certification (only the current sample's ``|u|`` limit is kept).
         info: the settings used.
+        deadline_tol: excess [um] over ``band_tol`` a band row may have in a plan that
+            counts as settled (the core's ``deadline_tol``, in the band rows' unit).
     """
 
     h: np.ndarray
@@ -109,6 +112,7 @@ class CommandDesign:
     constraints: Constraints = field(default_factory=Constraints)
     check: dict[str, Any] | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    deadline_tol: float = 0.2
 
     @property
     def nz(self) -> int:
@@ -132,6 +136,7 @@ class CommandDesign:
             "d": self.d,
             "u_lim": self.u_lim,
             "check": self.check,
+            "deadline_tol": self.deadline_tol,
         }
 
 
@@ -154,6 +159,16 @@ HORIZON_S = 64e-3
 
 #: The default tail [s] of the loop's response to the plan's end counted in the cost.
 TAIL_S = 0.3
+
+#: The default ``deadline_tol`` [m] of :func:`design_command_governor`: a plan counts as settled
+#: from its deadline on when its band rows are within ``band_tol + DEADLINE_TOL`` = 0.8 um of
+#: r*, 0.2 um inside the 1 um settling band (the motion between band rows, 1 ms apart). With
+#: 0.2 um (0.7 um in all, the setting before) the search stops short of the earliest landing
+#: on the 150 N case (1.067x the bound at 60 iterations; 1.0016x with 0.3 um); every case of
+#: tests/test_command_compare.py, the issue's limits and 10 kHz are within 1.013x at 60
+#: iterations for any value in 0.25-0.4 um (docs/beyond.md section 8, "The deadline's
+#: tolerance").
+DEADLINE_TOL = 0.3e-6
 
 
 def default_blocks(ts: float = DESIGN_TS, horizon_s: float = HORIZON_S) -> tuple[int, ...]:
@@ -264,6 +279,7 @@ def design_command_governor(
     box_weight: float = 1e10,
     deadline: bool = True,
     late_weight: float = 1e6,
+    deadline_tol: float = DEADLINE_TOL,
     admissible: Any | None = None,
     certify: bool = True,
     hard_margin: float = 1e-4,
@@ -308,6 +324,11 @@ def design_command_governor(
         deadline: settling deadline search (see the module docstring): band rows at and
             after the deadline get ``late_weight``.
         late_weight: band hinge weight (per um^2) from the deadline on.
+        deadline_tol: excess [m] over ``band_tol`` a band row may have in a plan that counts
+            as settled: the deadline search (``refgov._core.CommandGovernor``'s
+            ``deadline_tol``) tries an earlier deadline only after a plan within
+            ``band_tol + deadline_tol`` of r* at every band row from its deadline on
+            (default :data:`DEADLINE_TOL`).
         box_weight: hinge weight of the limit rows per unit^2 of ``|u|`` [1/N^2] (each
             output's rows are scaled to the same weight at its own range).
         certify: build the certification data (``check``).
@@ -344,6 +365,8 @@ def design_command_governor(
     if not blocks or min(blocks) < 1:
         raise ValueError("blocks: need at least one block, each of >= 1 sample")
     a, b, c, l_row, d = cl.a, cl.b, cl.c, cl.l, cl.d
+    if not (np.isfinite(deadline_tol) and deadline_tol >= 0.0):
+        raise ValueError(f"deadline_tol: must be >= 0 and finite, got {deadline_tol!r}")
     if d == 0.0:
         raise ValueError("cl: the loop has no feedthrough D, u cannot be set through r")
     if terminal not in ("rest", "constant", "none"):
@@ -511,6 +534,7 @@ def design_command_governor(
         "box_weight": box_weight,
         "deadline": deadline,
         "late_weight": late_weight,
+        "deadline_tol": deadline_tol,
         "rows": int(ra.shape[0]),
         "constraints": cons.as_dict(),
         "hard_margin": hard_margin,
@@ -556,6 +580,7 @@ def design_command_governor(
         d=float(d),
         blocks=blocks,
         u_lim=float(u_lim),
+        deadline_tol=float(deadline_tol) * um,
         constraints=cons,
         check=check,
         info=info,

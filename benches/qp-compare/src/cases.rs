@@ -83,6 +83,9 @@ pub struct Case {
     pub u_lim: f64,
     /// Warm-start shift.
     pub shift: usize,
+    /// The design's deadline-search tolerance [um] (`deadline_tol`; the core's default in
+    /// files exported before the design carried it).
+    pub deadline_tol: f64,
     /// Certification data (None: the design has none).
     pub check: Option<Check>,
     /// The real-time budget (`refgov.command.RT_MAX_ITER`).
@@ -183,6 +186,10 @@ impl Case {
             d: num(get(d, "d")?)?,
             u_lim: num(get(d, "u_lim")?)?,
             shift: num(get(d, "shift")?)? as usize,
+            deadline_tol: match d.get("deadline_tol") {
+                None | Some(Value::Null) => CommandOptions::default().deadline_tol,
+                Some(v) => num(v).map_err(|e| format!("deadline_tol: {e}"))?,
+            },
             check,
             rt_max_iter: num(get(c, "rt_max_iter")?)? as u32,
             lp: Loop {
@@ -258,6 +265,7 @@ impl Case {
         let options = CommandOptions {
             max_iter,
             shift: self.shift,
+            deadline_tol: self.deadline_tol,
             ..Default::default()
         };
         CommandGovernor::with_check(data, check, options).expect("exported design is valid")
