@@ -2,15 +2,21 @@
 and the single-constant command governor, on the defaults and other stages, impulses, limits.
 
 Measured (this test's cases, settling [ms] and ratio to the time-optimal bound; planned CG
-with 60 / 10 Newton iterations per sample):
+with 60 / 10 Newton iterations per sample; the design's deadline_tol 0.3 um,
+``python scripts/command_ratios.py`` prints the planned CG's columns):
 
-    case            bound   planned CG    planned, 10 it  Proposed 2     SRG           const. CG
-    default         39.08   39.18 (1.00)  39.17 (1.00)    93.79 (2.40)   93.79 (2.40)  172.2 (4.41)
-    impulse 50 N    19.15   19.27 (1.01)  19.27 (1.01)    28.27 (1.48)   28.27 (1.48)  160.1 (8.36)
-    impulse 150 N   59.13   63.12 (1.07)  65.40 (1.11)   147.92 (2.50)  147.92 (2.50)  158.4 (2.68)
-    u_lim 4 N       58.51   58.78 (1.00)  63.18 (1.08)   147.54 (2.52)  147.54 (2.52)  153.7 (2.63)
-    M 28 kg         38.00   38.25 (1.01)  44.90 (1.18)    92.92 (2.45)   92.92 (2.45)  156.2 (4.11)
-    PID 20 Hz       39.08   39.18 (1.00)  39.17 (1.00)    53.12 (1.36)   53.12 (1.36)   99.1 (2.54)
+    case           bound  planned CG    planned, 10 it Proposed 2     SRG            const. CG
+    default        39.08  39.18 (1.003) 42.25 (1.081)  93.79 (2.400)  93.79 (2.400) 172.2 (4.41)
+    impulse 50 N   19.15  19.27 (1.006) 19.24 (1.005)  28.27 (1.477)  28.27 (1.477) 160.1 (8.36)
+    impulse 150 N  59.13  59.23 (1.002) 64.32 (1.088) 147.92 (2.501) 147.92 (2.501) 158.4 (2.68)
+    u_lim 4 N      58.51  58.57 (1.001) 63.42 (1.084) 147.54 (2.521) 147.54 (2.521) 153.7 (2.63)
+    M 28 kg        38.00  38.25 (1.007) 44.56 (1.173)  92.92 (2.446)  92.92 (2.446) 156.2 (4.11)
+    PID 20 Hz      39.08  39.18 (1.003) 42.25 (1.081)  53.12 (1.359)  53.12 (1.359)  99.1 (2.54)
+
+With the core's default deadline_tol of 0.2 um (the design before) 150 N was 63.12 ms (1.067x)
+at 60 iterations: the 1.05x assertion below fails there. The 10-iteration column is the
+Newton solver's (not converged within the budget; its figures scatter with any design
+setting); its 1.05x bar is the solver's.
 """
 
 from __future__ import annotations
