@@ -401,12 +401,27 @@ impl Certifier {
             .zip(self.s_ku.iter().zip(&self.s_ez))
             .zip(self.s_lo.iter().zip(&self.s_hi));
         for ((row, (ku, ez)), (lo, hi)) in rows {
-            let z = dot(row, x) + ku * u + ez * r_star;
+            let z = dot_small(row, x, ku * u + ez * r_star);
             if !(z <= *hi && z >= *lo) {
                 return false;
             }
         }
         true
+    }
+
+    /// One sample of the model: `xn = Au xj + Bu u`, then swapped into `xj`.
+    #[inline]
+    fn model_step(&mut self, u: f64) {
+        let n = self.n.max(1);
+        for ((xn, row), bu) in self
+            .xn
+            .iter_mut()
+            .zip(self.au.chunks_exact(n))
+            .zip(&self.bu)
+        {
+            *xn = dot_small(row, &self.xj, bu * u);
+        }
+        core::mem::swap(&mut self.xj, &mut self.xn);
     }
 
     /// Simulates the state outputs over the horizon from `x` for the plan `u(j)`, testing
@@ -418,16 +433,7 @@ impl Certifier {
             if !self.state_rows_ok(&self.xj, uj, r_star) {
                 return false;
             }
-            let n = self.n.max(1);
-            for ((xn, row), bu) in self
-                .xn
-                .iter_mut()
-                .zip(self.au.chunks_exact(n))
-                .zip(&self.bu)
-            {
-                *xn = dot(row, &self.xj) + bu * uj;
-            }
-            core::mem::swap(&mut self.xj, &mut self.xn);
+            self.model_step(uj);
         }
         copy_common(&mut self.xn, &self.xj);
         true
@@ -522,29 +528,21 @@ impl Certifier {
 
     /// The state rows' simulation of the block plan `z`.
     fn simulate_blocks(&mut self, x: &[f64], r_star: f64, z: &[f64]) -> bool {
-        let mut ok = true;
         copy_common(&mut self.xj, x);
-        'outer: for &(k, _, len) in &self.runs {
+        for r in 0..self.runs.len() {
+            let Some(&(k, _, len)) = self.runs.get(r) else {
+                break;
+            };
             let uj = z.get(k as usize).copied().unwrap_or(f64::NAN);
             for _ in 0..len {
                 if !self.state_rows_ok(&self.xj, uj, r_star) {
-                    ok = false;
-                    break 'outer;
+                    return false;
                 }
-                let n = self.n.max(1);
-                for ((xn, row), bu) in self
-                    .xn
-                    .iter_mut()
-                    .zip(self.au.chunks_exact(n))
-                    .zip(&self.bu)
-                {
-                    *xn = dot(row, &self.xj) + bu * uj;
-                }
-                core::mem::swap(&mut self.xj, &mut self.xn);
+                self.model_step(uj);
             }
         }
         copy_common(&mut self.xn, &self.xj);
-        ok
+        true
     }
 
     /// Checks the held plan `u` (the shifted certified plan, per sample) with its `r_c` at
@@ -678,6 +676,13 @@ impl Certifier {
             (b, a)
         }
     }
+}
+
+/// `c + a . b` in one running sum: the state rows' simulation has n of 4-6, where the
+/// four-lane [`dot`] costs more in setup than in products.
+#[inline]
+fn dot_small(a: &[f64], b: &[f64], c: f64) -> f64 {
+    a.iter().zip(b).fold(c, |s, (x, y)| s + x * y)
 }
 
 /// Rows per chunk of the terminal rows' layout.
