@@ -61,8 +61,10 @@ background "runner build, wheel smoke" bash -c "cargo build --quiet --release -p
 # Every Rust test (unit, integration, the no-allocation proofs, the C ABI's status tests) in one
 # optimized build with debug assertions and overflow checks on (profile `ci` in Cargo.toml): the
 # no-allocation proofs see optimized code, and one build replaces a debug build plus three
-# release builds of the test binaries.
-cargo test --quiet --workspace --profile ci
+# release builds of the test binaries. refgov-py has no Rust tests (tested from Python) and is
+# left out so that its pyo3/numpy do not change num-traits' features: the core, the C ABI and
+# nalgebra are then the same builds fuzz/ and qp-compare need below.
+cargo test --quiet --workspace --exclude refgov-py --profile ci
 # C ABI: the release static library and the C test (header as C90/C99, golden vectors of both
 # governors bit for bit, every status, the --emit-c export opened heap-free, all under
 # valgrind). The header check is crates/refgov-capi/tests/header.rs.
