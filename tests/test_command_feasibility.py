@@ -53,12 +53,14 @@ def _worst_excess(o, x: np.ndarray, r: np.ndarray) -> np.ndarray:
     return np.max(np.maximum(z - o.hi, o.lo - z) / scale, axis=(0, 1))
 
 
+# The 10^4 paper states are drawn once per item with the same seed and checked as two halves,
+# one per test item, so that both pytest-xdist workers share them.
 @pytest.mark.parametrize(
-    "cons,runs",
-    [(Constraints(), RUNS), (Constraints(du_max=2.0), 1_000)],
-    ids=["paper_u", "u_and_du"],
+    "cons,runs,half",
+    [(Constraints(), RUNS, 0), (Constraints(), RUNS, 1), (Constraints(du_max=2.0), 1_000, None)],
+    ids=["paper_u_first_half", "paper_u_second_half", "u_and_du"],
 )
-def test_one_iteration_budget_never_violates_from_feasible_states(cons, runs):
+def test_one_iteration_budget_never_violates_from_feasible_states(cons, runs, half):
     cl = augment(paper_loop(), cons)
     design = design_command_governor(cl, cons)
     o = outputs(cl, cons)
@@ -71,7 +73,8 @@ def test_one_iteration_budget_never_violates_from_feasible_states(cons, runs):
     blocks = cl.sim_blocks()
     blocks.pop("bw", None)
     worst = np.full(o.p, -np.inf)
-    for part in np.array_split(x0, 4):
+    checked = x0 if half is None else np.array_split(x0, 2)[half]
+    for part in np.array_split(checked, 4):
         out = _core.simulate_command_batch(**blocks, governor=gov, x0=part, steps=steps)
         x, r, g = np.asarray(out["x"]), np.asarray(out["r"]), np.asarray(out["guarantee"])
         # Every sample follows a certified plan (the solver's or the shifted one).
