@@ -205,7 +205,7 @@ pub fn write_scalar_bundle<'py>(
                     b_loop=None, c_loop=None, step_of=None, mu_late=None, max_iter=60,
                     line_search=30, shift=0, r0=0.0, deadline_grow=0, deadline_hold=4,
                     deadline_tol=0.2, provenance=None, precision="f64", check=None,
-                    loop_blocks=None))]
+                    loop_blocks=None, solver="penalty"))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_command_bundle<'py>(
     py: Python<'py>,
@@ -237,6 +237,7 @@ pub fn write_command_bundle<'py>(
     precision: &str,
     check: Option<&Bound<'py, PyDict>>,
     loop_blocks: Option<&Bound<'py, PyDict>>,
+    solver: &str,
 ) -> PyResult<Bound<'py, PyBytes>> {
     let check = check.map(CheckArrays::from_dict).transpose()?;
     let blocks = loop_blocks.map(Blocks::from_dict).transpose()?;
@@ -262,6 +263,7 @@ pub fn write_command_bundle<'py>(
         deadline_grow,
         deadline_hold,
         deadline_tol,
+        solver,
     )?;
     let a_loop = flat_f64(&crate::convert::square("a_loop", a_loop)?);
     let opt_vec = |name: &str, v: Option<&Bound<'py, PyAny>>| -> PyResult<Vec<f64>> {
@@ -376,6 +378,7 @@ pub fn read_bundle<'py>(py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyD
             options.set_item("deadline_grow", o.deadline_grow)?;
             options.set_item("deadline_hold", o.deadline_hold)?;
             options.set_item("deadline_tol", o.deadline_tol)?;
+            options.set_item("solver", crate::command::solver_name(o.solver))?;
         }
     }
     out.set_item("options", options)?;

@@ -6,7 +6,7 @@ use pyo3::types::PyDict;
 use refgov_core as core;
 use refgov_core::command::{
     simulate_command as core_simulate, simulate_command_batch as core_batch, CheckData,
-    CommandData, CommandOptions, CommandTrace,
+    CommandData, CommandOptions, CommandSolver, CommandTrace,
 };
 
 use crate::convert::{
@@ -152,6 +152,25 @@ impl From<core::command::CommandDecision> for CommandDecision {
     }
 }
 
+/// The per-sample algorithm from its name ("penalty" or "bounds").
+pub fn solver_of(name: &str) -> PyResult<CommandSolver> {
+    match name {
+        "penalty" => Ok(CommandSolver::Penalty),
+        "bounds" => Ok(CommandSolver::Bounds),
+        _ => Err(PyValueError::new_err(format!(
+            "solver: expected 'penalty' or 'bounds', got {name:?}"
+        ))),
+    }
+}
+
+/// The name of a per-sample algorithm ([`solver_of`]'s inverse).
+pub fn solver_name(solver: CommandSolver) -> &'static str {
+    match solver {
+        CommandSolver::Penalty => "penalty",
+        CommandSolver::Bounds => "bounds",
+    }
+}
+
 /// The command governor (planned reference sequence); matrices from
 /// `refgov.command.design_command_governor(...).core_kwargs()`.
 #[pyclass(module = "refgov._core")]
@@ -201,7 +220,9 @@ impl CommandParts {
         deadline_grow: i64,
         deadline_hold: i64,
         deadline_tol: f64,
+        solver: &str,
     ) -> PyResult<Self> {
+        let solver = solver_of(solver)?;
         let (h, sh) = flat("h", h, 2)?;
         let (fx, sfx) = flat("fx", fx, 2)?;
         let (fr, _) = flat("fr", fr, 1)?;
@@ -258,6 +279,7 @@ impl CommandParts {
                 PyValueError::new_err(format!("deadline_hold: must be >= 0, got {deadline_hold}"))
             })?,
             deadline_tol: finite("deadline_tol", deadline_tol)?,
+            solver,
         };
         Ok(Self {
             h,
@@ -318,7 +340,8 @@ impl CommandGovernor {
     #[new]
     #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, l_row, d, u_lim, *, step_of=None,
                         mu_late=None, max_iter=60, line_search=30, shift=0, r0=0.0,
-                        deadline_grow=0, deadline_hold=4, deadline_tol=0.2, check=None))]
+                        deadline_grow=0, deadline_hold=4, deadline_tol=0.2, check=None,
+                        solver="penalty"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         h: &Bound<'_, PyAny>,
@@ -342,6 +365,7 @@ impl CommandGovernor {
         deadline_hold: i64,
         deadline_tol: f64,
         check: Option<&Bound<'_, PyDict>>,
+        solver: &str,
     ) -> PyResult<Self> {
         let parts = CommandParts::new(
             h,
@@ -364,6 +388,7 @@ impl CommandGovernor {
             deadline_grow,
             deadline_hold,
             deadline_tol,
+            solver,
         )?;
         let Some(check) = check else {
             return Ok(Self::from_core(parts.build()?));

@@ -6,7 +6,8 @@ use nalgebra::{ComplexField, DMatrix, DVector, RowDVector};
 
 use super::{code, parse, tag, BundleError, DesignId, Kind, Precision, Reals, View};
 use crate::command::{
-    CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions, CommandStatus,
+    CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions, CommandSolver,
+    CommandStatus,
 };
 use crate::governor::{AlphaRule, Fallback, Governor, Options, RbarRule, Target};
 use crate::precision::CertifiedRows;
@@ -434,6 +435,11 @@ pub fn command_options(view: &View<'_>) -> CommandOptions {
         deadline_grow: int(3) as u32,
         deadline_hold: int(4) as u32,
         deadline_tol: real(2),
+        solver: view
+            .ints(tag::CMD_SOLVER)
+            .and_then(|s| s.get(0))
+            .and_then(|c| CommandSolver::from_code(c as u32))
+            .unwrap_or_default(),
     }
 }
 

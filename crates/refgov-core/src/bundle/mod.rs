@@ -369,6 +369,9 @@ pub mod tag {
     pub const PLANT_B: u16 = 51;
     /// Loop blocks: the plant model's measured output row C_p (np).
     pub const PLANT_C: u16 = 52;
+    /// Command: the per-sample algorithm's code (u32, 1; optional: absent means 0, the
+    /// penalty solver; see [`crate::command::CommandSolver`]).
+    pub const CMD_SOLVER: u16 = 53;
 }
 
 /// The loop-block sections (all present or none).
@@ -418,7 +421,7 @@ enum Use {
     Required,
 }
 
-const SPECS: [Spec; 46] = {
+const SPECS: [Spec; 47] = {
     use Use::{No, Optional as Opt, Required as Req};
     const fn s(tag: u16, name: &'static str, ty: u8, scalar: Use, command: Use) -> Spec {
         Spec {
@@ -476,6 +479,7 @@ const SPECS: [Spec; 46] = {
         s(tag::PLANT_A, "plant_a", ty::REAL, Opt, Opt),
         s(tag::PLANT_B, "plant_b", ty::REAL, Opt, Opt),
         s(tag::PLANT_C, "plant_c", ty::REAL, Opt, Opt),
+        s(tag::CMD_SOLVER, "cmd_solver", ty::U32, No, Opt),
     ]
 };
 
@@ -1074,6 +1078,7 @@ fn expected_count(view: &View<'_>, t: u16) -> usize {
         tag::WEIGHTS => view.horizon,
         tag::OPTIONS => 6,
         tag::CMD_OPTIONS => 5,
+        tag::CMD_SOLVER => 1,
         tag::OPTIONS_REAL => 2,
         tag::CMD_H => nz * nz,
         tag::FX => nz * n,
@@ -1236,6 +1241,12 @@ fn validate(view: &View<'_>) -> Result<(), BundleError> {
             }
             if view.int(tag::CMD_OPTIONS, 2) as usize > view.nz {
                 return Err(BundleError::Option("shift"));
+            }
+            if view.ints(tag::CMD_SOLVER).is_some()
+                && crate::command::CommandSolver::from_code(view.int(tag::CMD_SOLVER, 0) as u32)
+                    .is_none()
+            {
+                return Err(BundleError::Option("solver"));
             }
             validate_check(view)?;
         }

@@ -8,7 +8,9 @@ use super::data::CommandData;
 use super::deadline::DeadlineSearch;
 use super::linalg::{cols_mul_add, copy_common, dot};
 use super::newton::Newton;
-use super::{CommandDecision, CommandGuarantee, CommandOptions, CommandProblem, CommandStatus};
+use super::{
+    CommandDecision, CommandGuarantee, CommandOptions, CommandProblem, CommandSolver, CommandStatus,
+};
 use crate::error::{check_finite, Error};
 
 /// The command governor: built once, then stepped every sample without allocating.
@@ -39,9 +41,12 @@ pub struct CommandGovernor {
     plan_rc: f64,
     /// Whether `plan_u` holds a certified plan.
     plan_valid: bool,
-    /// Simple bounds of the decision variables as [`CommandProblem`] states them (nz each).
+    /// Simple bounds of the decision variables as [`CommandProblem`] states them (nz each):
+    /// +-inf with [`CommandSolver::Penalty`], the bound rows' with [`CommandSolver::Bounds`].
     lo: Vec<f64>,
     hi: Vec<f64>,
+    /// Per row, whether it is kept as a simple bound (its penalty weight is then zero).
+    bound_row: Vec<bool>,
 }
 
 impl CommandGovernor {
@@ -78,6 +83,17 @@ impl CommandGovernor {
                 "must be finite and nonnegative",
             ));
         }
+        let (bound_row, lo, hi) = if options.solver == CommandSolver::Bounds {
+            simple_bounds(&data, nz, n)
+        } else {
+            (
+                alloc::vec![false; data.b0.len()],
+                alloc::vec![f64::NEG_INFINITY; nz],
+                alloc::vec![f64::INFINITY; nz],
+            )
+        };
+        let mut solver = Newton::new(data.h, data.a, data.mu, nz)?;
+        solver.set_bounds(&lo, &hi);
         Ok(Self {
             n,
             fxt: transpose(data.fx, nz, n, 1.0),
@@ -90,15 +106,16 @@ impl CommandGovernor {
             u_lim: data.u_lim,
             options,
             last_r: options.r0,
-            solver: Newton::new(data.h, data.a, data.mu, nz)?,
+            solver,
             deadline: DeadlineSearch::new(data.step_of, data.mu, data.mu_late),
             last_plan: alloc::vec![0.0; nz],
             plan_u: alloc::vec![0.0; horizon],
             cert,
             plan_rc: 0.0,
             plan_valid: false,
-            lo: alloc::vec![f64::NEG_INFINITY; nz],
-            hi: alloc::vec![f64::INFINITY; nz],
+            lo,
+            hi,
+            bound_row,
         })
     }
 
@@ -196,6 +213,13 @@ impl CommandGovernor {
         }
         cols_mul_add(&self.nbxt, rows, x, &mut self.solver.b);
         self.deadline.weights(&mut self.solver.w);
+        if self.options.solver == CommandSolver::Bounds {
+            for (wi, &bound) in self.solver.w.iter_mut().zip(&self.bound_row) {
+                if bound {
+                    *wi = 0.0;
+                }
+            }
+        }
     }
 
     /// One step for the closed-loop state `x` and the original reference `r_star`.
@@ -205,9 +229,11 @@ impl CommandGovernor {
             return self.invalid(x);
         }
         self.form(x, r_star);
-        let (_, iterations, status) = self
-            .solver
-            .solve(self.options.max_iter, self.options.line_search);
+        let (max_iter, line_search) = (self.options.max_iter, self.options.line_search);
+        let (_, iterations, status) = match self.options.solver {
+            CommandSolver::Penalty => self.solver.solve(max_iter, line_search),
+            CommandSolver::Bounds => self.solver.solve_bounds(max_iter, line_search),
+        };
         self.finish(x, r_star, iterations, status)
     }
 
@@ -408,6 +434,66 @@ impl CommandGovernor {
             shifted: false,
         }
     }
+}
+
+/// The rows that are simple bounds on one variable: one nonzero coefficient `c`, a
+/// right-hand side that depends on neither the state nor r* (`bx = 0`, `br = 0`), a positive
+/// weight, no deadline role: `c z_j <= b0`. Returns the rows' flags and the bounds (the
+/// tightest per variable); a variable whose bounds cross keeps its rows as penalties.
+fn simple_bounds(data: &CommandData<'_>, nz: usize, n: usize) -> (Vec<bool>, Vec<f64>, Vec<f64>) {
+    let rows = data.b0.len();
+    let mut flag = alloc::vec![false; rows];
+    let mut lo = alloc::vec![f64::NEG_INFINITY; nz];
+    let mut hi = alloc::vec![f64::INFINITY; nz];
+    let mut var = alloc::vec![0usize; rows];
+    for (i, row) in data.a.chunks_exact(nz.max(1)).enumerate() {
+        let mut nonzero = row.iter().enumerate().filter(|(_, v)| **v != 0.0);
+        let (Some((j, &c)), None) = (nonzero.next(), nonzero.next()) else {
+            continue;
+        };
+        let constant = data
+            .bx
+            .get(i * n..(i + 1) * n)
+            .is_some_and(|r| r.iter().all(|v| *v == 0.0))
+            && data.br.get(i).is_some_and(|v| *v == 0.0);
+        let weighted = data.mu.get(i).is_some_and(|v| *v > 0.0);
+        let deadline = data.step_of.get(i).is_some_and(|v| *v >= 0);
+        let (Some(&b0), Some(f), Some(v)) = (data.b0.get(i), flag.get_mut(i), var.get_mut(i))
+        else {
+            continue;
+        };
+        if !(constant && weighted && !deadline) {
+            continue;
+        }
+        let bound = b0 / c;
+        if !bound.is_finite() {
+            continue;
+        }
+        let (Some(l), Some(h)) = (lo.get_mut(j), hi.get_mut(j)) else {
+            continue;
+        };
+        if c > 0.0 {
+            *h = h.min(bound);
+        } else {
+            *l = l.max(bound);
+        }
+        *f = true;
+        *v = j;
+    }
+    for j in 0..nz {
+        if lo.get(j).zip(hi.get(j)).is_some_and(|(l, h)| l > h) {
+            for (f, v) in flag.iter_mut().zip(&var) {
+                if *v == j {
+                    *f = false;
+                }
+            }
+            if let (Some(l), Some(h)) = (lo.get_mut(j), hi.get_mut(j)) {
+                *l = f64::NEG_INFINITY;
+                *h = f64::INFINITY;
+            }
+        }
+    }
+    (flag, lo, hi)
 }
 
 /// `sign * M'` of the row-major `rows x cols` matrix `m`, row-major (`cols x rows`).

@@ -152,6 +152,36 @@ pub struct CommandOptions {
     pub deadline_hold: u32,
     /// Deadline search: largest hinge excess (row units) of a plan that counts as meeting it.
     pub deadline_tol: f64,
+    /// The per-sample algorithm (default: [`CommandSolver::Penalty`]).
+    pub solver: CommandSolver,
+}
+
+/// The per-sample algorithm of the command governor (docs/beyond.md, "The solver's work
+/// bound").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
+pub enum CommandSolver {
+    /// Semismooth Newton on the penalty of every row, exact line search along the Newton
+    /// direction (the solver before issue 11's real-time work).
+    #[default]
+    Penalty = 0,
+    /// The rows that are simple bounds (one nonzero coefficient, a right-hand side that
+    /// depends on neither the state nor r*: the |u| rows) kept exactly as bounds on their
+    /// variable: projected Newton on the free variables, and a search along the projected
+    /// path that crosses the bounds' breakpoints (many bounds join per iteration) instead of
+    /// stopping at the first stiff kink. The other rows stay penalties.
+    Bounds = 1,
+}
+
+impl CommandSolver {
+    /// From its code (`0` penalty, `1` bounds); None for any other.
+    pub fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(Self::Penalty),
+            1 => Some(Self::Bounds),
+            _ => None,
+        }
+    }
 }
 
 impl Default for CommandOptions {
@@ -164,6 +194,7 @@ impl Default for CommandOptions {
             deadline_grow: 0,
             deadline_hold: 4,
             deadline_tol: 0.2,
+            solver: CommandSolver::Penalty,
         }
     }
 }

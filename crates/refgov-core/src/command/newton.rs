@@ -97,6 +97,15 @@ pub(crate) struct Newton {
     pick_score: Vec<f64>,
     /// The line search's switching rows (`[s, t, w]`, compacted; rows entries).
     sw: Vec<[f64; 3]>,
+    /// Simple bounds of the variables (`CommandSolver::Bounds`; +-inf where none).
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// Variables held at their bound in this iteration's Newton system.
+    fixed: Vec<bool>,
+    /// The fixed set the factor in `m` was made with.
+    factored_fixed: Vec<bool>,
+    /// The projected path's breakpoints: variable and step at which it reaches its bound.
+    breaks: Vec<(usize, f64)>,
 }
 
 /// The derivative of `phi(z + alpha dir)`, its slope and the change of the objective.
@@ -165,6 +174,11 @@ impl Newton {
             pick: alloc::vec![0; update_cap(rows)],
             pick_score: alloc::vec![0.0; update_cap(rows)],
             sw: alloc::vec![[0.0; 3]; rows],
+            lo: alloc::vec![f64::NEG_INFINITY; nz],
+            hi: alloc::vec![f64::INFINITY; nz],
+            fixed: alloc::vec![false; nz],
+            factored_fixed: alloc::vec![false; nz],
+            breaks: alloc::vec![(0, 0.0); nz],
         };
         // H must be positive definite: the Newton system relies on it.
         if !cholesky(&mut s.m, nz) {
@@ -301,6 +315,356 @@ impl Newton {
             }
         }
         (phi, iterations, status)
+    }
+
+    /// Sets the variables' simple bounds (`CommandSolver::Bounds`; `lo <= hi`, nz each).
+    pub(crate) fn set_bounds(&mut self, lo: &[f64], hi: &[f64]) {
+        copy_common(&mut self.lo, lo);
+        copy_common(&mut self.hi, hi);
+    }
+
+    /// [`Newton::solve`] with the simple bounds kept exactly (`CommandSolver::Bounds`; the
+    /// bound rows' weights are zero in `w`): projected Newton. Each iteration fixes the
+    /// variables at a bound whose gradient points out of it (and those the reduced direction
+    /// would move out of it, refactoring, at most `nz` times), solves the Newton system on the
+    /// free ones, and minimizes along the projected path `P(z + alpha dir)`
+    /// ([`Newton::path_search`]), which crosses every bound it meets on the way.
+    pub(crate) fn solve_bounds(
+        &mut self,
+        max_iter: u32,
+        line_search: u32,
+    ) -> (f64, u32, CommandStatus) {
+        let nz = self.nz.max(1);
+        if !self.z.iter().all(|v| v.is_finite()) {
+            self.z.iter_mut().for_each(|v| *v = 0.0);
+        }
+        for ((zi, lo), hi) in self.z.iter_mut().zip(&self.lo).zip(&self.hi) {
+            *zi = zi.max(*lo).min(*hi);
+        }
+        if self.updates > REBUILD_AFTER {
+            self.rebuild_newton_matrix();
+        }
+        let mut phi = self.evaluate();
+        let mut status = CommandStatus::Budget;
+        let mut iterations = 0;
+        let mut retried = false;
+        for it in 1..=max_iter {
+            iterations = it;
+            self.gradient();
+            let pending = self.sync_newton_matrix();
+            for (((fx, zi), gi), (lo, hi)) in self
+                .fixed
+                .iter_mut()
+                .zip(&self.z)
+                .zip(&self.grad)
+                .zip(self.lo.iter().zip(&self.hi))
+            {
+                *fx = (*zi <= *lo && *gi > 0.0) || (*zi >= *hi && *gi < 0.0);
+            }
+            let mut ok = true;
+            for _ in 0..=nz {
+                if !self.factor_reduced() {
+                    ok = false;
+                    break;
+                }
+                for ((d, g), fx) in self.dir.iter_mut().zip(&self.grad).zip(&self.fixed) {
+                    *d = if *fx { 0.0 } else { -g };
+                }
+                cholesky_solve(&self.m, nz, &mut self.dir);
+                // A free variable at its bound that the direction moves out of it: fixed too.
+                let mut more = false;
+                for ((fx, d), (zi, (lo, hi))) in self
+                    .fixed
+                    .iter_mut()
+                    .zip(&self.dir)
+                    .zip(self.z.iter().zip(self.lo.iter().zip(&self.hi)))
+                {
+                    if !*fx && ((*zi <= *lo && *d < 0.0) || (*zi >= *hi && *d > 0.0)) {
+                        *fx = true;
+                        more = true;
+                    }
+                }
+                if !more {
+                    break;
+                }
+            }
+            if !ok {
+                if self.updates > 0 && !retried {
+                    retried = true;
+                    self.rebuild_newton_matrix();
+                    continue;
+                }
+                status = CommandStatus::Stalled;
+                break;
+            }
+            for (d, fx) in self.dir.iter_mut().zip(&self.fixed) {
+                if *fx {
+                    *d = 0.0;
+                }
+            }
+            let decrement = -dot(&self.grad, &self.dir);
+            if decrement <= 1e-13 * phi.abs().max(1.0) {
+                if pending == 0 {
+                    status = CommandStatus::Converged;
+                    break;
+                }
+                continue;
+            }
+            let z_before_max = self.z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let Some((dphi, moved)) = self.path_search(line_search) else {
+                if self.updates > 0 && !retried {
+                    retried = true;
+                    self.rebuild_newton_matrix();
+                    continue;
+                }
+                status = CommandStatus::Stalled;
+                break;
+            };
+            let new_phi = phi + dphi;
+            if !new_phi.is_finite() {
+                status = CommandStatus::Stalled;
+                break;
+            }
+            phi = new_phi;
+            if moved <= 1e-12 * (1.0 + z_before_max) && pending == 0 {
+                status = CommandStatus::Converged;
+                break;
+            }
+        }
+        (phi, iterations, status)
+    }
+
+    /// Factors `mfull` with the `fixed` variables' rows and columns replaced by the identity
+    /// (their direction is then zero) into `m`, unless `m` already holds that factor.
+    /// False when it is not numerically positive definite.
+    #[inline(never)]
+    fn factor_reduced(&mut self) -> bool {
+        let nz = self.nz.max(1);
+        if self.factored && self.factored_fixed == self.fixed {
+            return true;
+        }
+        unpack_lower(&mut self.m, nz, &self.mfull);
+        for (p, row) in self.m.chunks_exact_mut(nz).enumerate() {
+            let fp = self.fixed.get(p).copied().unwrap_or(false);
+            for (q, e) in row.iter_mut().enumerate().take(p + 1) {
+                let fq = self.fixed.get(q).copied().unwrap_or(false);
+                if fp || fq {
+                    *e = if p == q { 1.0 } else { 0.0 };
+                }
+            }
+        }
+        self.factored = cholesky(&mut self.m, nz);
+        copy_common_bool(&mut self.factored_fixed, &self.fixed);
+        self.factored
+    }
+
+    /// Minimizes `phi` along the projected path `P(z + alpha dir)`, `0 < alpha <= ALPHA_MAX`
+    /// (the free variables move along `dir` until they reach a bound, then stay there): the
+    /// path is linear between the breakpoints, and on each piece `phi` is a convex piecewise
+    /// quadratic minimized as in [`Newton::line_search`]. The walk stops at the first piece
+    /// whose minimum lies inside it (the first local minimum along the path, as L-BFGS-B's
+    /// generalized Cauchy point). At most `nz + 1` pieces; `line_search` safeguarded Newton
+    /// steps in all. Moves `z` (and `s`, `hz`) there; returns the change of the objective
+    /// and the largest change of a variable, None without a decrease (`z` unchanged then).
+    #[inline(never)]
+    fn path_search(&mut self, line_search: u32) -> Option<(f64, f64)> {
+        let nz = self.nz.max(1);
+        let rows = self.rows;
+        sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
+        self.t.iter_mut().for_each(|v| *v = 0.0);
+        cols_mul_add(&self.at, rows, &self.dir, &mut self.t);
+        // Breakpoints: where each moving variable reaches its bound, sorted (insertion sort:
+        // at most nz entries).
+        let mut n_br = 0usize;
+        for (j, ((zi, d), (lo, hi))) in self
+            .z
+            .iter()
+            .zip(&self.dir)
+            .zip(self.lo.iter().zip(&self.hi))
+            .enumerate()
+        {
+            let tb = if *d > 0.0 {
+                (hi - zi) / d
+            } else if *d < 0.0 {
+                (lo - zi) / d
+            } else {
+                f64::INFINITY
+            };
+            if tb < ALPHA_MAX {
+                if let Some(e) = self.breaks.get_mut(n_br) {
+                    *e = (j, tb.max(0.0));
+                    n_br += 1;
+                }
+            }
+        }
+        if let Some(br) = self.breaks.get_mut(..n_br) {
+            for k in 1..br.len() {
+                let mut i = k;
+                while i > 0 {
+                    let (Some(a), Some(b)) = (br.get(i - 1), br.get(i)) else {
+                        break;
+                    };
+                    if a.1 <= b.1 {
+                        break;
+                    }
+                    br.swap(i - 1, i);
+                    i -= 1;
+                }
+            }
+        }
+        let mut evals_left = line_search;
+        let mut total = 0.0f64;
+        let mut moved = 0.0f64;
+        let mut at = 0.0f64;
+        let mut k = 0usize;
+        loop {
+            let next = if k < n_br {
+                self.breaks.get(k).map_or(ALPHA_MAX, |b| b.1.min(ALPHA_MAX))
+            } else {
+                ALPHA_MAX
+            };
+            let span = next - at;
+            let mut inside = false;
+            if span > 0.0 {
+                let (a, dphi, stop) = self.segment(span, &mut evals_left);
+                if a > 0.0 {
+                    for ((zk, hzk), (dk, hdk)) in self
+                        .z
+                        .iter_mut()
+                        .zip(self.hz.iter_mut())
+                        .zip(self.dir.iter().zip(&self.hdir))
+                    {
+                        let dz = a * dk;
+                        *zk += dz;
+                        *hzk += a * hdk;
+                        moved = moved.max(dz.abs());
+                    }
+                    for (si, ti) in self.s.iter_mut().zip(&self.t) {
+                        *si += a * ti;
+                    }
+                    total += dphi;
+                    at += a;
+                }
+                inside = stop || a < span;
+            }
+            if inside || k >= n_br || next >= ALPHA_MAX {
+                break;
+            }
+            // Cross the breakpoint: the variable is at its bound and stops moving.
+            let Some(&(j, _)) = self.breaks.get(k) else {
+                break;
+            };
+            k += 1;
+            let dj = self.dir.get(j).copied().unwrap_or(0.0);
+            if let (Some(zj), Some(&lo), Some(&hi)) =
+                (self.z.get_mut(j), self.lo.get(j), self.hi.get(j))
+            {
+                *zj = if dj > 0.0 { hi } else { lo };
+            }
+            if let Some(d) = self.dir.get_mut(j) {
+                *d = 0.0;
+            }
+            if let Some(col) = self.at.get(j * rows..(j + 1) * rows) {
+                axpy(&mut self.t, -dj, col);
+            }
+            if let Some(col) = self.h.get(j * nz..(j + 1) * nz) {
+                axpy(&mut self.hdir, -dj, col);
+            }
+        }
+        (total < 0.0).then_some((total, moved))
+    }
+
+    /// The minimum of the convex piecewise quadratic `phi(z + a dir)` over `0 <= a <= span`
+    /// (`t` = A dir, `hdir` = H dir, `s`, `hz` at `z`): `(a, phi change, whether the
+    /// derivative vanishes there)`. Its safeguarded Newton steps draw on `evals` (shared by
+    /// the path's pieces).
+    #[inline(never)]
+    fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool) {
+        let dhd = dot(&self.dir, &self.hdir);
+        let gd = dot(&self.dir, &self.hz);
+        let (mut pen0, mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0, 0.0);
+        let mut n_sw = 0usize;
+        for ((si, ti), wi) in self.s.iter().zip(&self.t).zip(&self.w) {
+            let (si, ti, wi) = (*si, *ti, *wi);
+            if si > 0.0 {
+                pen0 += wi * si * si;
+            }
+            let at_end = si + span * ti;
+            let on_at_0 = si > 0.0 || (si == 0.0 && ti > 0.0);
+            if on_at_0 && at_end >= 0.0 {
+                c0 += wi * si * si;
+                c1 += wi * si * ti;
+                c2 += wi * ti * ti;
+            } else if on_at_0 || at_end > 0.0 {
+                if let Some(e) = self.sw.get_mut(n_sw) {
+                    *e = [si, ti, wi];
+                    n_sw += 1;
+                }
+            }
+        }
+        let fixed = LineFixed {
+            dhd,
+            gd,
+            pen0,
+            c0,
+            c1,
+            c2,
+        };
+        let sw = self.sw.get(..n_sw).unwrap_or(&[]);
+        let eval = |alpha: f64| line_point(sw, &fixed, alpha);
+        let at0 = eval(0.0);
+        if at0.d1.is_nan() || at0.d1 >= 0.0 {
+            return (0.0, 0.0, true);
+        }
+        let mut p = eval(span);
+        if p.d1 <= 0.0 {
+            // Still descending at the end of the piece (or flat): the whole piece.
+            return if p.dphi < 0.0 {
+                (span, p.dphi, p.d1 == 0.0)
+            } else {
+                (0.0, 0.0, true)
+            };
+        }
+        let mut best = at0;
+        let keep = |best: &mut LinePoint, p: LinePoint| {
+            if p.dphi < best.dphi {
+                *best = p;
+            }
+        };
+        keep(&mut best, p);
+        let (mut lo, mut hi) = (0.0, span);
+        let scale = at0.d1.abs();
+        while *evals > 0 {
+            if p.d1.abs() <= 1e-13 * scale {
+                break;
+            }
+            if p.d1 > 0.0 {
+                hi = p.alpha;
+            } else {
+                lo = p.alpha;
+            }
+            let newton = if p.d2 > 0.0 {
+                p.alpha - p.d1 / p.d2
+            } else {
+                f64::NAN
+            };
+            let alpha = if newton > lo && newton < hi {
+                newton
+            } else {
+                0.5 * (lo + hi)
+            };
+            if hi - lo <= 1e-15 * hi || (alpha - p.alpha).abs() <= 1e-12 * p.alpha {
+                break;
+            }
+            *evals -= 1;
+            p = eval(alpha);
+            keep(&mut best, p);
+        }
+        if best.alpha > 0.0 {
+            (best.alpha, best.dphi, true)
+        } else {
+            (0.0, 0.0, true)
+        }
     }
 
     /// `grad = hz + sum over the active rows of w_i s_i a_i`.
@@ -569,6 +933,13 @@ fn line_point(sw: &[[f64; 3]], fx: &LineFixed, alpha: f64) -> LinePoint {
         d1,
         d2,
         dphi,
+    }
+}
+
+/// `dst = src` over the common length (flags).
+fn copy_common_bool(dst: &mut [bool], src: &[bool]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = *s;
     }
 }
 
