@@ -10,7 +10,7 @@ samples and the largest excess over any limit (0: every limit kept at every samp
 between samples too).
 
 Usage: ``python scripts/command_ratios.py [--cases default,150N,...] [--deadline-tol 0.3e-6]
-[--budgets 60,10]`` (about 1-2 min CPU for every case; the limit cases' terminal sets and the
+[--budgets 60,10] [--solver penalty|bounds]`` (about 1-2 min CPU for every case; the limit cases' terminal sets and the
 10 kHz design take most of it). ``--deadline-tol`` overrides the design's
 (:data:`refgov.command.DEADLINE_TOL`) to compare settings side by side.
 """
@@ -57,7 +57,9 @@ def excess(cl: Any, cons: Constraints, trace: dict[str, Any], w: np.ndarray) -> 
     return max(worst, 0.0)
 
 
-def run_case(name: str, budgets: list[int], design_kw: dict[str, Any]) -> list[dict[str, Any]]:
+def run_case(
+    name: str, budgets: list[int], design_kw: dict[str, Any], solver: str = "penalty"
+) -> list[dict[str, Any]]:
     """Every budget of one case: settling, ratio, size, uncertified samples, excess."""
     loop_kw, impulse, u_lim, limits, ts, width = CASES[name]
     cl = paper_loop(ts=ts, **loop_kw)
@@ -74,7 +76,7 @@ def run_case(name: str, budgets: list[int], design_kw: dict[str, Any]) -> list[d
     t_design = time.process_time() - t0
     out = []
     for budget in budgets:
-        tr = cg.simulate_rust(cl, design, w, max_iter=budget)
+        tr = cg.simulate_rust(cl, design, w, max_iter=budget, solver=solver)
         tr = {k: np.asarray(v) for k, v in tr.items()}
         s = evaluate(p, tr, w).settling_s
         out.append(
@@ -101,17 +103,20 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES), help="comma list of " + ", ".join(CASES))
     ap.add_argument("--budgets", default=f"60,{cg.RT_MAX_ITER}", help="Newton iteration budgets")
     ap.add_argument("--deadline-tol", type=float, default=None, help="design's deadline_tol [m]")
+    ap.add_argument(
+        "--solver", default="penalty", help="per-sample algorithm: penalty or bounds"
+    )
     args = ap.parse_args()
     design_kw = {} if args.deadline_tol is None else {"deadline_tol": args.deadline_tol}
     budgets = [int(b) for b in args.budgets.split(",")]
     tol = cg.DEADLINE_TOL if args.deadline_tol is None else args.deadline_tol
-    print(f"deadline_tol {tol * 1e6:g} um")
+    print(f"deadline_tol {tol * 1e6:g} um, solver {args.solver}")
     print(
         f"{'case':15s} {'it.':>4s} {'bound':>7s} {'settling':>8s} {'/bound':>7s} {'nz':>3s} "
         f"{'rows':>5s} {'N':>4s} {'uncert.':>7s} {'excess':>7s}"
     )
     for name in args.cases.split(","):
-        for r in run_case(name, budgets, design_kw):
+        for r in run_case(name, budgets, design_kw, args.solver):
             s = "-" if r["settling_ms"] is None else f"{r['settling_ms']:8.2f}"
             q = "-" if r["ratio"] is None else f"{r['ratio']:7.4f}"
             print(

@@ -3,6 +3,7 @@
 //! ```text
 //! cargo bench -p refgov-benches --bench latency -- [--json FILE] [--quick] [--steps N]
 //!       [--floor-steps N] [--only SUBSTRING] [--callgrind-one N [--case NAME] [--state K]]
+//!       [--solver penalty|bounds]
 //! ```
 //!
 //! Every case times each single `step` call with `std::time::Instant` (CLOCK_MONOTONIC through
@@ -32,6 +33,8 @@
 //! disturbance as 10 samples, 1000 states per cycle); that file carries the certification data,
 //! so these cases time the certified step (`CommandGovernor::with_check`) as `refgov reproduce`
 //! runs it. Use N = 1000 for one cycle with `--callgrind-one`.
+//! `--solver bounds` runs the command cases with `CommandSolver::Bounds` (default `penalty`)
+//! on the same exported states.
 //! `--callgrind-one N --precision f32` counts the single-precision step of the paper case
 //! instead (`callgrind_steps_f32`: rows certified for a box of 10 x the trajectory's largest
 //! |x_j|, states rounded to f32 beforehand).
@@ -44,7 +47,7 @@ use nalgebra::{DMatrix, DVector, RowDVector};
 use refgov_benches::{
     json_num, json_str, synthetic, AllRowsFloor, CommandBench, CommandRun, Histogram, Json, System,
 };
-use refgov_core::command::{CommandGovernor, CommandStatus};
+use refgov_core::command::{CommandGovernor, CommandSolver, CommandStatus};
 use refgov_core::{certify_f32, Governor, Options, Status};
 
 const PAPER_JSON: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/paper.json");
@@ -75,6 +78,7 @@ struct Args {
     case: String,
     state: Option<usize>,
     f32: bool,
+    solver: CommandSolver,
 }
 
 fn parse_args() -> Args {
@@ -89,6 +93,7 @@ fn parse_args() -> Args {
         case: "paper_raw".into(),
         state: None,
         f32: false,
+        solver: CommandSolver::default(),
     };
     let mut it = std::env::args().skip(1);
     let num = |v: Option<String>, flag: &str| -> u64 {
@@ -106,6 +111,13 @@ fn parse_args() -> Args {
             "--callgrind-one" => a.callgrind = Some(num(it.next(), "--callgrind-one")),
             "--case" => a.case = it.next().expect("--case needs a name"),
             "--state" => a.state = Some(num(it.next(), "--state") as usize),
+            "--solver" => {
+                a.solver = match it.next().as_deref() {
+                    Some("penalty") => CommandSolver::Penalty,
+                    Some("bounds") => CommandSolver::Bounds,
+                    _ => panic!("--solver needs penalty or bounds"),
+                }
+            }
             "--precision" => {
                 a.f32 = match it.next().as_deref() {
                     Some("f32") => true,
@@ -593,7 +605,8 @@ fn main() {
     let args = parse_args();
     if let Some(steps) = args.callgrind {
         if let Some(&(name, path, key)) = COMMAND_CASES.iter().find(|(c, ..)| *c == args.case) {
-            let bench = load_command(path);
+            let mut bench = load_command(path);
+            bench.solver = args.solver;
             let run = command_run(&bench, key);
             let mut gov = bench.governor(run.max_iter);
             let acc = callgrind_command_steps(&mut gov, run, bench.n, steps);
@@ -786,7 +799,9 @@ fn main() {
     let mut loaded: Vec<(&str, CommandBench)> = Vec::new();
     for &&(name, path, key) in &wanted {
         if !loaded.iter().any(|(p, _)| *p == path) {
-            loaded.push((path, load_command(path)));
+            let mut bench = load_command(path);
+            bench.solver = args.solver;
+            loaded.push((path, bench));
         }
         let bench = &loaded.iter().find(|(p, _)| *p == path).expect("loaded").1;
         records.push(command_case(bench, name, key, command_steps));

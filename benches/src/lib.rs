@@ -429,6 +429,8 @@ pub struct CommandBench {
     pub check: Option<CommandCheck>,
     /// The exported runs.
     pub runs: Vec<CommandRun>,
+    /// The per-sample algorithm `governor` builds with (default: the penalty solver).
+    pub solver: refgov_core::command::CommandSolver,
 }
 
 /// The certification data of `CheckData`, owned (row-major), from the file's `check` object.
@@ -581,6 +583,7 @@ impl CommandBench {
             },
             check: doc.get("check").map(CommandCheck::parse).transpose()?,
             runs,
+            solver: refgov_core::command::CommandSolver::default(),
         })
     }
 
@@ -611,6 +614,7 @@ impl CommandBench {
             max_iter,
             shift: self.shift,
             deadline_tol: self.deadline_tol,
+            solver: self.solver,
             ..Default::default()
         };
         let check = self.check.as_ref().map(CommandCheck::data);

@@ -1,7 +1,9 @@
 //! The command governor's step never touches the heap (counting global allocator), on a
 //! problem of the default design's size, through converged, budget-limited and invalid steps.
 use alloc_count::{allocations, Counting};
-use refgov_core::command::{CheckData, CommandData, CommandGovernor, CommandOptions};
+use refgov_core::command::{
+    CheckData, CommandData, CommandGovernor, CommandOptions, CommandSolver,
+};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -106,9 +108,14 @@ fn command_step_never_allocates() {
         tol: 1e-10,
         terminal_tol: 1e-8,
     };
-    for (max_iter, with_check) in [(1, false), (10, false), (60, false), (1, true), (10, true)] {
+    let cases = [(1, false), (10, false), (60, false), (1, true), (10, true)];
+    for ((max_iter, with_check), solver) in cases
+        .into_iter()
+        .flat_map(|c| [(c, CommandSolver::Penalty), (c, CommandSolver::Bounds)])
+    {
         let opts = CommandOptions {
             max_iter,
+            solver,
             ..Default::default()
         };
         let mut gov = CommandGovernor::with_check(data, with_check.then_some(check), opts).unwrap();
@@ -121,12 +128,12 @@ fn command_step_never_allocates() {
                 let u: f64 = l.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() + 2.5 * d.r;
                 assert!(
                     u.abs() <= 6.0 * (1.0 + 1e-12),
-                    "max_iter {max_iter}: u = {u}"
+                    "max_iter {max_iter} {solver:?}: u = {u}"
                 );
             }
             sink += d.r;
         }
-        assert_eq!(allocations() - before, 0, "max_iter {max_iter}");
+        assert_eq!(allocations() - before, 0, "max_iter {max_iter} {solver:?}");
         assert!(sink.is_finite());
     }
 }

@@ -106,6 +106,10 @@ pub(crate) struct Newton {
     factored_fixed: Vec<bool>,
     /// The projected path's breakpoints: variable and step at which it reaches its bound.
     breaks: Vec<(usize, f64)>,
+    /// The free variables of the reduced factor (first `n_free`), and its right-hand side.
+    free: Vec<usize>,
+    n_free: usize,
+    rhs: Vec<f64>,
 }
 
 /// The derivative of `phi(z + alpha dir)`, its slope and the change of the objective.
@@ -179,6 +183,9 @@ impl Newton {
             fixed: alloc::vec![false; nz],
             factored_fixed: alloc::vec![false; nz],
             breaks: alloc::vec![(0, 0.0); nz],
+            free: alloc::vec![0; nz],
+            n_free: 0,
+            rhs: alloc::vec![0.0; nz],
         };
         // H must be positive definite: the Newton system relies on it.
         if !cholesky(&mut s.m, nz) {
@@ -367,10 +374,7 @@ impl Newton {
                     ok = false;
                     break;
                 }
-                for ((d, g), fx) in self.dir.iter_mut().zip(&self.grad).zip(&self.fixed) {
-                    *d = if *fx { 0.0 } else { -g };
-                }
-                cholesky_solve(&self.m, nz, &mut self.dir);
+                self.solve_reduced();
                 // A free variable at its bound that the direction moves out of it: fixed too.
                 let mut more = false;
                 for ((fx, d), (zi, (lo, hi))) in self
@@ -434,28 +438,61 @@ impl Newton {
         (phi, iterations, status)
     }
 
-    /// Factors `mfull` with the `fixed` variables' rows and columns replaced by the identity
-    /// (their direction is then zero) into `m`, unless `m` already holds that factor.
-    /// False when it is not numerically positive definite.
+    /// Factors the Newton matrix restricted to the free (not `fixed`) variables, gathered
+    /// into the leading `k x k` of `m` (k = the free count: usually a handful once the bounds
+    /// hold, so the factorization costs `k^3 / 6`, not `nz^3 / 6`), unless `m` already holds
+    /// that factor. False when it is not numerically positive definite.
     #[inline(never)]
     fn factor_reduced(&mut self) -> bool {
-        let nz = self.nz.max(1);
         if self.factored && self.factored_fixed == self.fixed {
             return true;
         }
-        unpack_lower(&mut self.m, nz, &self.mfull);
-        for (p, row) in self.m.chunks_exact_mut(nz).enumerate() {
-            let fp = self.fixed.get(p).copied().unwrap_or(false);
-            for (q, e) in row.iter_mut().enumerate().take(p + 1) {
-                let fq = self.fixed.get(q).copied().unwrap_or(false);
-                if fp || fq {
-                    *e = if p == q { 1.0 } else { 0.0 };
+        let mut k = 0usize;
+        for (j, fx) in self.fixed.iter().enumerate() {
+            if !*fx {
+                if let Some(e) = self.free.get_mut(k) {
+                    *e = j;
+                    k += 1;
                 }
             }
         }
-        self.factored = cholesky(&mut self.m, nz);
+        self.n_free = k;
         copy_common_bool(&mut self.factored_fixed, &self.fixed);
+        if k == 0 {
+            self.factored = true;
+            return true;
+        }
+        let free = self.free.get(..k).unwrap_or(&[]);
+        for (p, &i) in free.iter().enumerate() {
+            let base = i * (i + 1) / 2;
+            for (q, &j) in free.iter().enumerate().take(p + 1) {
+                if let (Some(e), Some(&v)) = (self.m.get_mut(p * k + q), self.mfull.get(base + j)) {
+                    *e = v;
+                }
+            }
+        }
+        self.factored = cholesky(&mut self.m, k);
         self.factored
+    }
+
+    /// `dir = -M_FF^{-1} grad_F` on the free variables (the factor from
+    /// [`Newton::factor_reduced`]), zero on the fixed ones.
+    #[inline(never)]
+    fn solve_reduced(&mut self) {
+        let k = self.n_free;
+        self.dir.iter_mut().for_each(|d| *d = 0.0);
+        let free = self.free.get(..k).unwrap_or(&[]);
+        for (r, &j) in self.rhs.iter_mut().zip(free) {
+            *r = -self.grad.get(j).copied().unwrap_or(0.0);
+        }
+        if let (Some(rhs), Some(m)) = (self.rhs.get_mut(..k), self.m.get(..k * k)) {
+            cholesky_solve(m, k, rhs);
+        }
+        for (r, &j) in self.rhs.iter().zip(free) {
+            if let Some(d) = self.dir.get_mut(j) {
+                *d = *r;
+            }
+        }
     }
 
     /// Minimizes `phi` along the projected path `P(z + alpha dir)`, `0 < alpha <= ALPHA_MAX`

@@ -420,3 +420,66 @@ fn classified_check_decides_as_the_full_simulation() {
         );
     }
 }
+
+/// Three variables, cost 1/2 |z - (3, -3, 0.5)|^2 plus a coupling, simple-bound rows
+/// `|z_j| <= 1` (one coefficient, constant right-hand side), one state-dependent row and one
+/// general row: the bounds solver keeps the bounds exactly and finds the penalty solver's
+/// plan (the penalty's overshoot of O(multiplier / weight) aside).
+#[test]
+fn bounds_solver_keeps_the_bounds_exactly() {
+    let h = [2.0, 0.5, 0.0, 0.5, 2.0, 0.3, 0.0, 0.3, 1.0];
+    #[rustfmt::skip]
+    let a = [
+        1.0, 0.0, 0.0,
+        -1.0, 0.0, 0.0,
+        0.0, 2.0, 0.0,
+        0.0, -2.0, 0.0,
+        0.0, 0.0, 1.0, // rhs depends on x: stays a penalty row
+        1.0, 1.0, 1.0, // general row
+    ];
+    let bx = [0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    let data = CommandData {
+        h: &h,
+        fx: &[0.0; 3],
+        fr: &[-6.0, 6.0, -0.5],
+        a: &a,
+        b0: &[1.0, 1.0, 2.0, 2.0, 0.2, 0.5],
+        bx: &bx,
+        br: &[0.0; 6],
+        mu: &[1e9; 6],
+        step_of: &[],
+        mu_late: &[],
+        l: &[0.0],
+        d: 1.0,
+        u_lim: 10.0,
+    };
+    let mut plans = alloc::vec::Vec::new();
+    for solver in [CommandSolver::Penalty, CommandSolver::Bounds] {
+        let opts = CommandOptions {
+            solver,
+            ..Default::default()
+        };
+        let mut g = CommandGovernor::new(data, opts).unwrap();
+        let d = g.step(&[0.1], 1.0);
+        assert_eq!(d.status, CommandStatus::Converged, "{solver:?}");
+        plans.push(g.plan().to_vec());
+    }
+    let (p, b) = (&plans[0], &plans[1]);
+    // Bounds: z0 <= 1 and z1 >= -1 exactly.
+    assert!(b[0] <= 1.0 && b[1] >= -1.0, "{b:?}");
+    assert_eq!(b[0], 1.0);
+    assert_eq!(b[1], -1.0);
+    for (x, y) in p.iter().zip(b) {
+        assert!((x - y).abs() < 1e-6, "{p:?} vs {b:?}");
+    }
+    // The problem the bounds solver sees states the bounds and drops those rows' weights.
+    let opts = CommandOptions {
+        solver: CommandSolver::Bounds,
+        ..Default::default()
+    };
+    let mut g = CommandGovernor::new(data, opts).unwrap();
+    let pr = g.problem(&[0.1], 1.0).unwrap();
+    assert_eq!(pr.lo, &[-1.0, -1.0, f64::NEG_INFINITY]);
+    assert_eq!(pr.hi, &[1.0, 1.0, f64::INFINITY]);
+    assert_eq!(pr.w, &[0.0, 0.0, 0.0, 0.0, 1e9, 1e9]);
+}
