@@ -306,6 +306,7 @@ class CommandGovernor:
         deadline_hold: int = 4,
         deadline_tol: float = 0.2,
         check: dict[str, Any] | None = None,
+        solver: Literal["penalty", "bounds"] = "penalty",
     ) -> Self: ...
     def step(self, x: _ArrayLike, r_star: float) -> CommandDecision:
         """One step for closed-loop state x (n,) and original reference r_star [m]."""
@@ -427,6 +428,7 @@ def write_command_bundle(
     precision: Literal["f64", "f32"] = "f64",
     check: dict[str, Any] | None = None,
     loop_blocks: dict[str, Any] | None = None,
+    solver: Literal["penalty", "bounds"] = "penalty",
 ) -> bytes:
     """A command-governor bundle: the arguments of CommandGovernor(...) (check, the
     certification data, included: the bundle then holds every limit of the design and the
