@@ -4,6 +4,7 @@
 //! `crates/refgov-capi/tests/data/` (capi's tests and benches read it too), embedded here;
 //! `crates/refgov-capi/tests/data/regenerate.sh` rewrites it and the fuzz seed made from it.
 
+use std::sync::atomic::AtomicU64;
 use std::sync::OnceLock;
 
 use refgov_core::bundle::{load, tag, Loaded, View};
@@ -14,6 +15,14 @@ pub static PAPER_SCALAR: &[u8] =
 /// `refgov design --governor command --out command.bundle`.
 pub static PAPER_COMMAND: &[u8] =
     include_bytes!("../../crates/refgov-capi/tests/data/command.bundle");
+
+/// `refgov design --governor command --stroke 72e-6 --v-max 7.5e-3 --du-max 2 --out
+/// command_limits.bundle`: the paper's stage with issue 11's three limits (stroke kept between
+/// samples, speed, force rate; one more state, the last output), so that the command checks
+/// meet outputs without the reference in them (stroke, speed), which a state can already have
+/// broken.
+pub static LIMITS_COMMAND: &[u8] =
+    include_bytes!("../../crates/refgov-capi/tests/data/command_limits.bundle");
 
 /// A two-variable command design with deadline rows, written through the binding (the
 /// `bundle_load` seed `corpus/bundle_load/raw_command_nz2_deadline` without its mode byte):
@@ -54,6 +63,85 @@ pub struct Design {
     pub scale: Vec<f64>,
     /// Natural size of a reference [m], the same way.
     pub r_scale: f64,
+    /// Command: the certification data, when the bundle carries it (what the AllFuture,
+    /// CurrentSample and None checks of `step_command` test against, independently of the
+    /// governor's own check).
+    pub check: Option<Check>,
+    /// Command: the solver's problem data `f = fx x + fr r*`, `b = b0 - bx x + br r*` (fx
+    /// nz x n, bx rows x n) and the largest weight of each row (`max(mu, mu_late)`).
+    pub fx: Vec<f64>,
+    /// fr.
+    pub fr: Vec<f64>,
+    /// b0.
+    pub b0: Vec<f64>,
+    /// bx.
+    pub bx: Vec<f64>,
+    /// br.
+    pub br: Vec<f64>,
+    /// The largest weight of each hinge row.
+    pub w_max: Vec<f64>,
+    /// How often each of `step_command`'s checks ran on this design
+    /// (`crate::step::COMMAND_CHECK_NAMES`).
+    pub checks: [AtomicU64; 5],
+}
+
+/// A command bundle's certification sections (tags 33-45, row-major), as stored.
+pub struct Check {
+    /// The model the plans are certified on: `x+ = A x + B r` (n x n, n).
+    pub a: Vec<f64>,
+    /// Its B.
+    pub b: Vec<f64>,
+    /// Constrained outputs `z = cz x + dz r + ez r*` (p x n, p, p) and their limits (p, p).
+    pub cz: Vec<f64>,
+    /// dz.
+    pub dz: Vec<f64>,
+    /// ez.
+    pub ez: Vec<f64>,
+    /// Lower limits.
+    pub lo: Vec<f64>,
+    /// Upper limits.
+    pub hi: Vec<f64>,
+    /// Terminal rows `th x + tg r_c <= tm + te r*` (rows_T x n, rows_T, rows_T, rows_T).
+    pub th: Vec<f64>,
+    /// tg.
+    pub tg: Vec<f64>,
+    /// tm.
+    pub tm: Vec<f64>,
+    /// te.
+    pub te: Vec<f64>,
+    /// Horizon samples N (the length of `block_of`).
+    pub horizon: usize,
+    /// The horizon rows' tolerance, relative to each row's scale.
+    pub tol: f64,
+    /// The terminal rows' tolerance, relative to `tm`.
+    pub terminal_tol: f64,
+}
+
+fn check_of(view: &View<'_>) -> Option<Check> {
+    if !view.has_check() {
+        return None;
+    }
+    let chk = |i: usize| {
+        view.reals(tag::CHK_REAL)
+            .and_then(|r| r.get(i))
+            .unwrap_or(f64::NAN)
+    };
+    Some(Check {
+        a: reals(view, tag::CHK_A),
+        b: reals(view, tag::CHK_B),
+        cz: reals(view, tag::CZ),
+        dz: reals(view, tag::DZ),
+        ez: reals(view, tag::EZ),
+        lo: reals(view, tag::LO),
+        hi: reals(view, tag::HI),
+        th: reals(view, tag::TH),
+        tg: reals(view, tag::TG),
+        tm: reals(view, tag::TM),
+        te: reals(view, tag::TE),
+        horizon: view.ints(tag::BLOCK_OF).map_or(0, |i| i.len()),
+        tol: chk(0),
+        terminal_tol: chk(1),
+    })
 }
 
 fn reals(view: &View<'_>, t: u16) -> Vec<f64> {
@@ -81,8 +169,17 @@ fn design(bytes: &'static [u8]) -> Design {
             .unwrap_or(0.0),
     );
     let current_rows = if h.is_empty() { 0 } else { view.current_rows() };
-    // The limit row(s) of the current sample: scalar h/g/m rows 0..q, command (l, d, u_lim).
-    let limit_rows: Vec<LimitRow> = if h.is_empty() {
+    let check = check_of(&view);
+    // The limit row(s) of the current sample: scalar h/g/m rows 0..q, command every certified
+    // output (else (l, d, u_lim)).
+    let limit_rows: Vec<LimitRow> = if let Some(c) = &check {
+        (0..c.p())
+            .map(|i| {
+                let bound = c.lo[i].abs().max(c.hi[i].abs());
+                (c.cz[i * n..(i + 1) * n].to_vec(), c.dz[i], bound)
+            })
+            .collect()
+    } else if h.is_empty() {
         vec![(l.clone(), d, view.u_lim())]
     } else {
         (0..current_rows)
@@ -118,6 +215,21 @@ fn design(bytes: &'static [u8]) -> Design {
         u_lim: view.u_lim(),
         scale,
         r_scale,
+        check,
+        fx: reals(&view, tag::FX),
+        fr: reals(&view, tag::FR),
+        b0: reals(&view, tag::B0),
+        bx: reals(&view, tag::BX),
+        br: reals(&view, tag::BR),
+        w_max: {
+            let (mu, late) = (reals(&view, tag::MU), reals(&view, tag::MU_LATE));
+            let late_of = |i: usize| late.get(i).copied().unwrap_or(0.0);
+            mu.iter()
+                .enumerate()
+                .map(|(i, m)| m.max(late_of(i)))
+                .collect()
+        },
+        checks: Default::default(),
     }
 }
 
@@ -131,6 +243,12 @@ pub fn paper_scalar() -> &'static Design {
 pub fn small_command() -> &'static Design {
     static D: OnceLock<Design> = OnceLock::new();
     D.get_or_init(|| design(SMALL_COMMAND))
+}
+
+/// [`LIMITS_COMMAND`] (loaded once).
+pub fn limits_command() -> &'static Design {
+    static D: OnceLock<Design> = OnceLock::new();
+    D.get_or_init(|| design(LIMITS_COMMAND))
 }
 
 /// The paper's command design (loaded once).
@@ -147,6 +265,29 @@ impl Design {
             let ax: f64 = (0..n).map(|j| self.a[i * n + j] * x[j]).sum();
             *o = ax + self.b.get(i).copied().unwrap_or(0.0) * r;
         }
+    }
+
+    /// Command: the size of the solver's problem at `(x, r*)`: the largest of `|f_j|` and
+    /// `sqrt(w_i) |b_i|` (the objective grows with its square: near 1e150 the objective of
+    /// any plan the solver can reach no longer fits in a double).
+    pub fn problem_size(&self, x: &[f64], r_star: f64) -> f64 {
+        let n = self.n;
+        let mut size = 0.0f64;
+        for (row, fr) in self.fx.chunks_exact(n).zip(&self.fr) {
+            let f: f64 = row.iter().zip(x).map(|(a, x)| a * x).sum::<f64>() + fr * r_star;
+            size = size.max(f.abs());
+        }
+        for (((row, b0), br), w) in self
+            .bx
+            .chunks_exact(n)
+            .zip(&self.b0)
+            .zip(&self.br)
+            .zip(&self.w_max)
+        {
+            let b = b0 - row.iter().zip(x).map(|(a, x)| a * x).sum::<f64>() + br * r_star;
+            size = size.max(w.sqrt() * b.abs());
+        }
+        size
     }
 
     /// Row i of the scalar rows at (x, r): `(h x + g r - m, rounding tolerance)`.

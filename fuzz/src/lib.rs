@@ -8,8 +8,9 @@ pub mod capi;
 pub mod design;
 pub mod input;
 pub mod persist;
+pub mod promise;
 pub mod step;
 
 pub use bundle::{bundle_corrupt, bundle_load};
 pub use capi::{capi, capi_open};
-pub use step::{step_command, step_scalar};
+pub use step::{step_command, step_command_limits, step_scalar};

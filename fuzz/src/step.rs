@@ -10,15 +10,40 @@
 //! called invalid. Scalar: status 0 implies guarantee AllFuture; AllFuture means every
 //! admissible-set row holds at (x, r) and, simulating the model with r held, the current
 //! sample's rows (|u| <= u_lim) hold at every later sample; CurrentSample means the current
-//! rows hold now. Command: guarantee CurrentSample exactly when the state is valid, and then
-//! |L x + d r| <= u_lim and |alpha| <= 1 (to rounding).
+//! rows hold now. Command (a certified design): on a usable state |L x + d r| <= u_lim and
+//! |alpha| <= 1 (to rounding) whatever the guarantee; then per guarantee
+//! ([`crate::promise`]): AllFuture, the plan the governor holds, simulated on the model from
+//! x, keeps every limit over the horizon and ends in the terminal set, whose mode keeps them
+//! on; CurrentSample, every limit of this sample holds; None, only when no reference can keep
+//! this sample's limits. And recursive feasibility: a closed-loop step from the state an
+//! AllFuture decision led to (same r*) is AllFuture again, at any solver budget.
+
+use std::sync::atomic::Ordering;
 
 use refgov_core::bundle::{AnyGovernor, Step};
 use refgov_core::INPUT_LIMIT;
 
-use crate::design::{paper_command, paper_scalar, Design};
+use crate::design::{limits_command, paper_command, paper_scalar, Check, Design};
 use crate::input::Input;
 use crate::persist::{self, Slot};
+
+/// What each of [`Design::checks`] counts (the smoke test requires each to be reached on
+/// each command design, so that no check is vacuous).
+pub const COMMAND_CHECK_NAMES: [&str; 5] = [
+    "AllFuture plans simulated",
+    "CurrentSample decisions",
+    "None decisions on valid input",
+    "closed-loop steps bound to follow a certified plan",
+    "valid states refused beyond the problem's range",
+];
+
+/// The size of the solver's problem ([`Design::problem_size`]) from which a valid state may
+/// be refused as beyond double range (its objective ~ size^2 then overflows).
+const PROBLEM_RANGE: f64 = 1e145;
+
+fn count(d: &Design, i: usize) {
+    d.checks[i].fetch_add(1, Ordering::Relaxed);
+}
 
 /// Samples simulated with the reference held, to check an AllFuture promise.
 const HOLD_SAMPLES: usize = 400;
@@ -28,9 +53,11 @@ const HOLD_CHECKS: u32 = 1;
 const MAX_OPS: u32 = 16;
 /// Governor steps per input: scalar.
 pub const SCALAR_STEPS: u32 = 8;
-/// Governor steps per input: command (each is a Newton solve: one per input keeps an input
-/// well under a millisecond with the instrumentation; the session carries the rest).
-pub const COMMAND_STEPS: u32 = 1;
+/// Governor steps per input: command (each is a Newton solve; 4 let a closed-loop run follow a
+/// certified plan for a few samples within one input, which is where the recursive-feasibility
+/// check and budget-limited plans near a limit are met: at 1 step per input the smoke missed
+/// a certifier that never accepts the shifted plan and one with the stroke row widened).
+pub const COMMAND_STEPS: u32 = 4;
 
 fn held(gov: &AnyGovernor) -> f64 {
     match gov {
@@ -72,6 +99,10 @@ pub struct Session {
     x: Vec<f64>,
     /// Its original reference.
     r_star: f64,
+    /// The last governor operation was a closed-loop step of this run that followed a
+    /// certified plan (command: AllFuture), and `x` is the model's next state under it: the
+    /// next closed-loop step (same r*) must follow a certified plan too.
+    follows: bool,
 }
 
 impl Session {
@@ -80,6 +111,7 @@ impl Session {
             gov: d.loaded.governor.clone(),
             x: Vec::with_capacity(d.n),
             r_star: 0.0,
+            follows: false,
         }
     }
 }
@@ -87,14 +119,19 @@ impl Session {
 struct Run<'d, 's> {
     d: &'d Design,
     gov: &'s mut AnyGovernor,
+    /// [`Session::follows`].
+    follows: &'s mut bool,
     hold_checks: u32,
     /// Steps left for this input (bounds the time per input).
     budget: u32,
 }
 
 impl Run<'_, '_> {
-    fn step(&mut self, x: &[f64], r_star: f64) -> Step {
+    /// One governor step and its checks; `follows`: the step must follow a certified plan
+    /// (the closed loop continues from where an AllFuture decision led).
+    fn step(&mut self, x: &[f64], r_star: f64, follows: bool) -> Step {
         self.budget = self.budget.saturating_sub(1);
+        *self.follows = false;
         let before = held(self.gov);
         let s = self.gov.step(x, r_star);
         let ctx = || format!("x = {x:?}, r_star = {r_star:?}, held {before:?} -> {s:?}");
@@ -112,7 +149,20 @@ impl Run<'_, '_> {
             assert_ne!(s.status, 2, "valid input called invalid: {}", ctx());
         }
         match self.gov {
-            AnyGovernor::Command(_) => self.check_command(x, x_ok, before, &s, &ctx),
+            AnyGovernor::Command(_) => {
+                let c = self.d.check.as_ref().expect("a certified command design");
+                self.check_command(c, (x, r_star), (x_ok, valid), before, &s, &ctx);
+                if follows {
+                    count(self.d, 3);
+                    assert_eq!(
+                        s.guarantee,
+                        0,
+                        "recursive feasibility broken: the state an AllFuture decision led \
+                         to (same r*) got no certified plan: {}",
+                        ctx()
+                    );
+                }
+            }
             _ => self.check_scalar(x, before, &s, &ctx),
         }
         s
@@ -172,23 +222,25 @@ impl Run<'_, '_> {
         }
     }
 
+    /// The command governor's promises at `(x, r*)`; `x_ok`: the state is usable (right
+    /// length, every entry finite and within the input limit), `valid`: r* too.
     fn check_command(
-        &mut self,
-        x: &[f64],
-        x_ok: bool,
+        &self,
+        c: &Check,
+        (x, r_star): (&[f64], f64),
+        (x_ok, valid): (bool, bool),
         before: f64,
         s: &Step,
         ctx: &dyn Fn() -> String,
     ) {
         let d = self.d;
         assert!([0, 1, 2, 4].contains(&s.status), "status: {}", ctx());
-        assert_eq!(
-            s.guarantee,
-            if x_ok { 1 } else { 2 },
-            "guarantee: {}",
-            ctx()
-        );
+        assert!((0..=2).contains(&s.guarantee), "guarantee: {}", ctx());
+        if s.status == 2 {
+            assert_eq!(s.guarantee, 2, "invalid input with a guarantee: {}", ctx());
+        }
         if !x_ok {
+            assert_eq!(s.guarantee, 2, "guarantee on an unusable state: {}", ctx());
             assert_eq!(
                 s.r.to_bits(),
                 before.to_bits(),
@@ -197,6 +249,8 @@ impl Run<'_, '_> {
             );
             return;
         }
+        // The controller output limit on every usable state, whatever the guarantee (the
+        // invalid-input answer moves the held reference into it too).
         let lx: f64 = d.l.iter().zip(x).map(|(l, x)| l * x).sum();
         let mag: f64 = d.l.iter().zip(x).map(|(l, x)| (l * x).abs()).sum::<f64>();
         let u = lx + d.d * s.r;
@@ -213,6 +267,64 @@ impl Run<'_, '_> {
             s.alpha.abs(),
             ctx()
         );
+        let AnyGovernor::Command(g) = &*self.gov else {
+            return;
+        };
+        let held = g.certified_plan();
+        if s.guarantee != 0 {
+            assert!(
+                held.is_none(),
+                "a certified plan held after guarantee {}: {}",
+                s.guarantee,
+                ctx()
+            );
+        }
+        match s.guarantee {
+            0 => {
+                count(d, 0);
+                let held = held.unwrap_or_else(|| panic!("AllFuture, no plan held: {}", ctx()));
+                if let Err(e) = c.all_future((&d.l, d.d), x, r_star, s.r, held) {
+                    panic!("AllFuture broken: {e}: {}", ctx());
+                }
+            }
+            1 => {
+                count(d, 1);
+                if let Err(e) = c.rows_hold(x, s.r, r_star, "now") {
+                    panic!("CurrentSample broken: {e}: {}", ctx());
+                }
+            }
+            _ if valid && s.status != 2 => {
+                count(d, 2);
+                if c.impossible(x, r_star).is_none() {
+                    panic!(
+                        "guarantee None where a reference keeps every limit of the sample: {}",
+                        ctx()
+                    );
+                }
+            }
+            _ if valid => {
+                // A valid state refused (status 2, the held reference moved into |u| <=
+                // u_lim): only where the solver's problem is beyond double range (entries
+                // beyond 1e100, e.g. a velocity of 5.6e145 m/s, which the current sample's u
+                // does not weigh). Then every limit of this sample a reference can keep must
+                // be kept (the guarantee code says None even so: docs/fuzz.md, "Found").
+                count(d, 4);
+                let size = d.problem_size(x, r_star);
+                assert!(
+                    size >= PROBLEM_RANGE || size.is_nan(),
+                    "valid state refused although its problem is of size {size:e} (within \
+                     {PROBLEM_RANGE:e}): {}",
+                    ctx()
+                );
+                if c.impossible(x, r_star).is_none() {
+                    if let Err(e) = c.rows_hold(x, s.r, r_star, "now") {
+                        panic!("a keepable limit broken by the refusal: {e}: {}", ctx());
+                    }
+                }
+            }
+            // Invalid r*: the held reference, moved into the u limit (checked above).
+            _ => {}
+        }
     }
 }
 
@@ -221,11 +333,14 @@ impl Run<'_, '_> {
 fn closed_loop(run: &mut Run<'_, '_>, x: &mut Vec<f64>, r_star: f64, samples: usize) {
     let d = run.d;
     let mut next = vec![0.0; d.n];
+    // The recursive-feasibility promise needs the run's model to be the certification's.
+    let same_model = d.check.as_ref().is_some_and(|c| c.a == d.a && c.b == d.b);
     for _ in 0..samples {
         if run.budget == 0 || x.len() != d.n {
             break;
         }
-        let s = run.step(x, r_star);
+        let follows = *run.follows;
+        let s = run.step(x, r_star, follows);
         if d.b.is_empty() || !x.iter().all(|&v| entry_ok(v)) {
             // The model cannot go on from an invalid state: the run ends here.
             x.clear();
@@ -233,15 +348,22 @@ fn closed_loop(run: &mut Run<'_, '_>, x: &mut Vec<f64>, r_star: f64, samples: us
         }
         d.advance_into(x, s.r, &mut next);
         std::mem::swap(x, &mut next);
+        *run.follows = same_model && s.guarantee == 0;
     }
 }
 
 /// One input's operations on the session (first byte of each: which one).
 fn run_steps(d: &'static Design, session: &mut Session, data: &[u8], budget: u32) {
-    let Session { gov, x, r_star } = session;
+    let Session {
+        gov,
+        x,
+        r_star,
+        follows,
+    } = session;
     let mut run = Run {
         d,
         gov,
+        follows,
         hold_checks: 0,
         budget,
     };
@@ -252,6 +374,7 @@ fn run_steps(d: &'static Design, session: &mut Session, data: &[u8], budget: u32
         match inp.u8() % 8 {
             0 => {
                 let r0 = inp.real(d.r_scale);
+                *run.follows = false;
                 let res = run.gov.reset(r0);
                 assert_eq!(res.is_ok(), entry_ok(r0), "reset({r0:?}) -> {res:?}");
                 if res.is_ok() {
@@ -263,6 +386,7 @@ fn run_steps(d: &'static Design, session: &mut Session, data: &[u8], budget: u32
                 // admissible set, like the paper's impulse); later inputs may continue it.
                 *x = state(&mut inp, d, d.n);
                 *r_star = inp.real(d.r_scale);
+                *run.follows = false;
                 let samples = 1 + usize::from(inp.u8() % 128);
                 closed_loop(&mut run, x, *r_star, samples);
             }
@@ -272,6 +396,7 @@ fn run_steps(d: &'static Design, session: &mut Session, data: &[u8], budget: u32
                 let b = inp.u8();
                 if b & 1 == 1 {
                     *r_star = inp.real(d.r_scale);
+                    *run.follows = false;
                 }
                 closed_loop(&mut run, x, *r_star, 1 + usize::from(b >> 1));
             }
@@ -279,7 +404,7 @@ fn run_steps(d: &'static Design, session: &mut Session, data: &[u8], budget: u32
                 let len = state_len(&mut inp, d.n);
                 let x = state(&mut inp, d, len);
                 let r_star = inp.real(d.r_scale);
-                run.step(&x, r_star);
+                run.step(&x, r_star, false);
             }
         }
     }
@@ -310,16 +435,14 @@ fn command_budget(session: &mut Session, inp: &mut Input<'_>, design_iter: u32) 
     }
 }
 
-/// Fuzz body: the paper's command governor (`refgov design --governor command`).
-pub fn step_command(data: &[u8]) {
-    static SLOT: Slot<Session> = Slot::new("step_command");
-    let d = paper_command();
+/// A command body on design `d` with its session slot.
+fn command_body(slot: &'static Slot<Session>, d: &'static Design, data: &[u8]) {
     let AnyGovernor::Command(g) = &d.loaded.governor else {
         panic!("the command seed is a command design")
     };
     let design_iter = g.options().max_iter;
     persist::run(
-        &SLOT,
+        slot,
         data,
         || Session::fresh(d),
         |s, data| {
@@ -328,4 +451,17 @@ pub fn step_command(data: &[u8]) {
             run_steps(d, s, inp.rest(), COMMAND_STEPS)
         },
     );
+}
+
+/// Fuzz body: the paper's command governor (`refgov design --governor command`).
+pub fn step_command(data: &[u8]) {
+    static SLOT: Slot<Session> = Slot::new("step_command");
+    command_body(&SLOT, paper_command(), data);
+}
+
+/// Fuzz body: the command governor with a stroke, speed and force-rate limit
+/// ([`crate::design::LIMITS_COMMAND`]).
+pub fn step_command_limits(data: &[u8]) {
+    static SLOT: Slot<Session> = Slot::new("step_command_limits");
+    command_body(&SLOT, limits_command(), data);
 }

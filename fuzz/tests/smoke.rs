@@ -119,9 +119,51 @@ fn step_scalar() {
     run("step_scalar", refgov_fuzz::step_scalar, 3000);
 }
 
+/// Runs a command target and requires each of its checks to have run on its design (a None
+/// on valid input needs an output without the reference in it, a stroke or a speed: the
+/// paper's design, |u| only, cannot give one).
+fn run_command(target: &str, body: fn(&[u8]), design: &refgov_fuzz::design::Design) {
+    run(target, body, 1500);
+    let counts: Vec<u64> = design
+        .checks
+        .iter()
+        .map(|c| c.load(std::sync::atomic::Ordering::Relaxed))
+        .collect();
+    let names = refgov_fuzz::step::COMMAND_CHECK_NAMES;
+    let text: Vec<String> = names
+        .iter()
+        .zip(&counts)
+        .map(|(n, c)| format!("{c} {n}"))
+        .collect();
+    eprintln!("{target} checks: {}", text.join(", "));
+    let check = design.check.as_ref().expect("a certified design");
+    let none_possible = check.dz.contains(&0.0);
+    assert!(
+        counts
+            .iter()
+            .enumerate()
+            .all(|(i, &c)| c > 0 || (i == 2 && !none_possible)),
+        "{target}: a check never ran: {}",
+        text.join(", ")
+    );
+}
+
 #[test]
 fn step_command() {
-    run("step_command", refgov_fuzz::step_command, 1500);
+    run_command(
+        "step_command",
+        refgov_fuzz::step_command,
+        refgov_fuzz::design::paper_command(),
+    );
+}
+
+#[test]
+fn step_command_limits() {
+    run_command(
+        "step_command_limits",
+        refgov_fuzz::step_command_limits,
+        refgov_fuzz::design::limits_command(),
+    );
 }
 
 #[test]
