@@ -282,6 +282,17 @@ mod tests {
     }
 
     #[test]
+    fn only_an_overflowing_problem_may_refuse_a_valid_state() {
+        let d = paper_command();
+        let mut x = vec![0.0; d.n];
+        x[1] = 1e100;
+        assert!(d.problem_size(&x, 0.0) < crate::step::PROBLEM_RANGE);
+        // The committed finding's last state (docs/fuzz.md, "Found by the widened checks").
+        x[1] = -5.636024153201986e145;
+        assert!(d.problem_size(&x, 0.0) >= crate::step::PROBLEM_RANGE);
+    }
+
+    #[test]
     fn rows_hold_fails_past_a_limit() {
         let d = paper_command();
         let c = d.check.as_ref().expect("certified design");

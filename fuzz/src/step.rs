@@ -39,7 +39,7 @@ pub const COMMAND_CHECK_NAMES: [&str; 5] = [
 
 /// The size of the solver's problem ([`Design::problem_size`]) from which a valid state may
 /// be refused as beyond double range (its objective ~ size^2 then overflows).
-const PROBLEM_RANGE: f64 = 1e145;
+pub const PROBLEM_RANGE: f64 = 1e145;
 
 fn count(d: &Design, i: usize) {
     d.checks[i].fetch_add(1, Ordering::Relaxed);

@@ -178,7 +178,10 @@ fn capi_open() {
 
 /// Found by `step_command` (docs/fuzz.md, "Found"): a replay of three inputs after which the
 /// paper's command governor answered the valid state x = 0, r* = 0 with status 2 (invalid
-/// input). Gone with the solver rewrite (805a0d4); this keeps it gone.
+/// input). Gone with the solver rewrite (805a0d4); this keeps it gone. On the certified design
+/// its inputs end on a valid state with a velocity of 5.6e145 m/s, which the governor refuses
+/// (status 2, |u| kept): accepted only as beyond the problem's range (docs/fuzz.md, "Found by
+/// the widened command checks").
 #[test]
 fn finding_step_command_valid_state_called_invalid() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
