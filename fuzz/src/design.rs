@@ -115,6 +115,71 @@ pub struct Check {
     pub tol: f64,
     /// The terminal rows' tolerance, relative to `tm`.
     pub terminal_tol: f64,
+    /// The stroke between samples, checked on the exact path: present when the plant (the
+    /// bundle's loop blocks) is a rigid body and an output is the stroke at the samples.
+    pub between: Option<Between>,
+}
+
+/// A rigid-body stage's stroke between samples: with a zero-order hold the position inside a
+/// sample is the parabola `p + v t + u t^2 / (2 M)`, `t` in `[0, Ts]` (p, v the plant's two
+/// states, the first of x; u the controller output of that sample).
+pub struct Between {
+    /// Sample period [s].
+    pub ts: f64,
+    /// Mass [kg] (`Ts / plant_b[1]`).
+    pub mass: f64,
+    /// The stroke limit `|y - r*| <= stroke` [m].
+    pub stroke: f64,
+    /// The output whose limit it is (for its tolerance).
+    pub row: usize,
+}
+
+/// [`Between`] of a bundle, when its plant is a rigid body (`A_p = [1 Ts; 0 1]`, `B_p =
+/// [Ts^2/(2M), Ts/M]`, `C_p = [1 0]`, to rounding) and it has a stroke output (`y - r*` at the
+/// sample: `cz = [1, 0, ...]`, `dz = 0`, `ez = -1`, symmetric limits).
+fn between_of(
+    view: &View<'_>,
+    cz: &[f64],
+    dz: &[f64],
+    ez: &[f64],
+    hi: &[f64],
+    lo: &[f64],
+) -> Option<Between> {
+    let (pa, pb, pc) = (
+        reals(view, tag::PLANT_A),
+        reals(view, tag::PLANT_B),
+        reals(view, tag::PLANT_C),
+    );
+    let ts = view.ts();
+    let near = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-300);
+    let ts_ok = ts > 0.0;
+    if pb.len() != 2 || pa.len() != 4 || pc != [1.0, 0.0] || !ts_ok {
+        return None;
+    }
+    let mass = ts / pb[1];
+    let rigid = pa[0] == 1.0
+        && near(pa[1], ts)
+        && pa[2] == 0.0
+        && pa[3] == 1.0
+        && near(pb[0], ts * ts / (2.0 * mass));
+    if !rigid {
+        return None;
+    }
+    let n = view.n();
+    let row = (0..dz.len()).find(|&i| {
+        let c = &cz[i * n..(i + 1) * n];
+        dz[i] == 0.0
+            && ez[i] == -1.0
+            && c[0] == 1.0
+            && c[1..].iter().all(|&v| v == 0.0)
+            && lo[i] == -hi[i]
+    })?;
+    Some(Between {
+        ts,
+        mass,
+        stroke: hi[row],
+        row,
+    })
 }
 
 fn check_of(view: &View<'_>) -> Option<Check> {
@@ -126,14 +191,23 @@ fn check_of(view: &View<'_>) -> Option<Check> {
             .and_then(|r| r.get(i))
             .unwrap_or(f64::NAN)
     };
+    let (cz, dz, ez, lo, hi) = (
+        reals(view, tag::CZ),
+        reals(view, tag::DZ),
+        reals(view, tag::EZ),
+        reals(view, tag::LO),
+        reals(view, tag::HI),
+    );
+    let between = between_of(view, &cz, &dz, &ez, &hi, &lo);
     Some(Check {
         a: reals(view, tag::CHK_A),
         b: reals(view, tag::CHK_B),
-        cz: reals(view, tag::CZ),
-        dz: reals(view, tag::DZ),
-        ez: reals(view, tag::EZ),
-        lo: reals(view, tag::LO),
-        hi: reals(view, tag::HI),
+        cz,
+        dz,
+        ez,
+        lo,
+        hi,
+        between,
         th: reals(view, tag::TH),
         tg: reals(view, tag::TG),
         tm: reals(view, tag::TM),

@@ -7,9 +7,11 @@
 //!   then the held plan's outputs over the horizon (`r_j = (u_j - L x_j) / D`), keeps every
 //!   constrained output within its limits at every horizon sample (to the design's check
 //!   tolerance), ends in the terminal set with its terminal reference, and the terminal mode
-//!   (that reference held) keeps every limit for [`TERMINAL_HOLD`] more samples.
+//!   (that reference held) keeps every limit for [`TERMINAL_HOLD`] more samples. A rigid
+//!   body's stroke is checked between the samples too, on the exact parabola (the design
+//!   certifies it with Bernstein rows, which are sufficient: this is the path itself).
 //! * **CurrentSample**: every constrained output of this sample within its limits for the
-//!   applied reference.
+//!   applied reference (the stroke between samples too).
 //! * **None**: only when no reference can keep this sample's limits: a row without the
 //!   reference (stroke, velocity) already past its limit at the state, the rows with it
 //!   admitting no common reference, or a limit narrower than the rounding of the state's terms
@@ -76,6 +78,40 @@ impl Check {
         Ok(())
     }
 
+    /// The stroke between samples on the exact path of a rigid body ([`crate::design::Between`]), for the
+    /// sample at `x` with controller output `u` (nothing to check without one): the largest
+    /// `|p(t) - r*|` over `[0, Ts]`, at an end or at the parabola's vertex.
+    pub fn between_holds(&self, x: &[f64], u: f64, r_star: f64, at: &str) -> Result<(), String> {
+        let Some(bt) = &self.between else {
+            return Ok(());
+        };
+        let (p, v, acc) = (x[0], x[1], u / bt.mass);
+        let pos = |t: f64| p + v * t + 0.5 * acc * t * t;
+        let mut ts = vec![0.0, bt.ts];
+        if acc != 0.0 {
+            let vertex = -v / acc;
+            if vertex > 0.0 && vertex < bt.ts {
+                ts.push(vertex);
+            }
+        }
+        let mag = p.abs() + v.abs() * bt.ts + (0.5 * acc * bt.ts * bt.ts).abs() + r_star.abs();
+        let tol = self.slack(bt.row) + ROUND_HOLDS * mag;
+        for t in ts {
+            let dev = pos(t) - r_star;
+            // Written so that NaN fails.
+            let holds = dev.abs() <= bt.stroke + tol;
+            if !holds {
+                return Err(format!(
+                    "stroke between samples: |y - r*| = {:e} > {:e} at {t:e} s into the sample \
+                     (tolerance {tol:e}) {at}",
+                    dev.abs(),
+                    bt.stroke
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// `x+ = A x + B r` into `out`.
     fn advance(&self, x: &[f64], r: f64, out: &mut [f64]) {
         let n = self.n();
@@ -120,7 +156,9 @@ impl Check {
             } else {
                 (plan[j - 1] - lx(&xj).0) / d
             };
-            self.rows_hold(&xj, r, r_star, &format!("at horizon sample {j}"))?;
+            let at = format!("at horizon sample {j}");
+            self.rows_hold(&xj, r, r_star, &at)?;
+            self.between_holds(&xj, lx(&xj).0 + d * r, r_star, &at)?;
             self.advance(&xj, r, &mut next);
             std::mem::swap(&mut xj, &mut next);
         }
@@ -154,12 +192,9 @@ impl Check {
         }
         // The terminal mode: r_c held, every limit at every sample.
         for k in 0..TERMINAL_HOLD {
-            self.rows_hold(
-                &xj,
-                r_c,
-                r_star,
-                &format!("{k} samples into the terminal mode"),
-            )?;
+            let at = format!("{k} samples into the terminal mode");
+            self.rows_hold(&xj, r_c, r_star, &at)?;
+            self.between_holds(&xj, lx(&xj).0 + d * r_c, r_star, &at)?;
             self.advance(&xj, r_c, &mut next);
             std::mem::swap(&mut xj, &mut next);
         }
@@ -279,6 +314,28 @@ mod tests {
             .impossible(&x, 0.0)
             .expect("rounding makes |u| <= u_lim impossible");
         assert!(why.contains("no common reference"), "{why}");
+    }
+
+    #[test]
+    fn the_stroke_between_samples_is_the_parabola() {
+        let d = crate::design::limits_command();
+        let c = d.check.as_ref().expect("certified design");
+        let bt = c.between.as_ref().expect("a rigid body with a stroke");
+        assert!((bt.mass - 14.0).abs() < 1e-9 && bt.stroke == 72e-6);
+        // At the stroke with the speed braked to 0 within the sample: the vertex is inside.
+        let mut x = vec![0.0; d.n];
+        let u = -6.0;
+        x[1] = -u / bt.mass * bt.ts * 0.5;
+        let vertex = x[1] * x[1] * bt.mass / (2.0 * 6.0);
+        x[0] = bt.stroke - 0.999 * vertex;
+        // Both samples' positions within the stroke, the path between them not.
+        assert!(x[0] < bt.stroke && x[0] + x[1] * bt.ts + 0.5 * u / bt.mass * 1e-6 < bt.stroke);
+        let e = c.between_holds(&x, u, 0.0, "").unwrap_err();
+        assert!(e.contains("between samples"), "{e}");
+        x[0] = bt.stroke - 1.001 * vertex;
+        c.between_holds(&x, u, 0.0, "").unwrap();
+        // The paper's design has no stroke.
+        assert!(paper_command().check.as_ref().unwrap().between.is_none());
     }
 
     #[test]

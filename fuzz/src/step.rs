@@ -289,7 +289,10 @@ impl Run<'_, '_> {
             }
             1 => {
                 count(d, 1);
-                if let Err(e) = c.rows_hold(x, s.r, r_star, "now") {
+                if let Err(e) = c
+                    .rows_hold(x, s.r, r_star, "now")
+                    .and_then(|()| c.between_holds(x, u, r_star, "now"))
+                {
                     panic!("CurrentSample broken: {e}: {}", ctx());
                 }
             }
