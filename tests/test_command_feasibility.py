@@ -23,17 +23,19 @@ RUNS = 10_000
 TOL = 1e-9  # the project's "over the limit": above limit (1 + 1e-9)
 
 
-def _random_feasible_states(cl, design, runs: int, seed: int) -> tuple[np.ndarray, int]:
+def _random_feasible_states(
+    cl, design, runs: int, seed: int, solver: str = "penalty"
+) -> tuple[np.ndarray, int]:
     """States around the governed impulse response, perturbed by 30 % of each component's
-    spread, kept when a 60-iteration first step certifies a plan; returns them and the number
-    of candidates drawn."""
+    spread, kept when a first step (of ``solver``, at the test's budget) certifies a plan;
+    returns them and the number of candidates drawn."""
     w = np.zeros(300)
     w[0] = 100.0
     tr = simulate_rust(cl, design, w)
     xs = np.asarray(tr["x"])[1:120]
     spread = xs.std(axis=0)
     rng = np.random.default_rng(seed)
-    gov = core_governor(design, max_iter=1)
+    gov = core_governor(design, max_iter=1, solver=solver)
     blocks = augment(cl, design.constraints).sim_blocks()
     blocks.pop("bw", None)
     kept: list[np.ndarray] = []
@@ -55,21 +57,28 @@ def _worst_excess(o, x: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 # The 10^4 paper states are drawn once per item with the same seed and checked as two halves,
 # one per test item, so that both pytest-xdist workers share them.
+# The bounds solver (CommandSolver::Bounds) on the rate-limited case: the argument does not
+# depend on the solver, and the test shows it for the second one too.
 @pytest.mark.parametrize(
-    "cons,runs,half",
-    [(Constraints(), RUNS, 0), (Constraints(), RUNS, 1), (Constraints(du_max=2.0), 1_000, None)],
-    ids=["paper_u_first_half", "paper_u_second_half", "u_and_du"],
+    "cons,runs,half,solver",
+    [
+        (Constraints(), RUNS, 0, "penalty"),
+        (Constraints(), RUNS, 1, "penalty"),
+        (Constraints(du_max=2.0), 1_000, None, "penalty"),
+        (Constraints(du_max=2.0), 1_000, None, "bounds"),
+    ],
+    ids=["paper_u_first_half", "paper_u_second_half", "u_and_du", "u_and_du_bounds_solver"],
 )
-def test_one_iteration_budget_never_violates_from_feasible_states(cons, runs, half):
+def test_one_iteration_budget_never_violates_from_feasible_states(cons, runs, half, solver):
     cl = augment(paper_loop(), cons)
     design = design_command_governor(cl, cons)
     o = outputs(cl, cons)
     steps = design.info["terminal_kappa"] + 200
-    x0, drawn = _random_feasible_states(cl, design, runs, seed=11)
+    x0, drawn = _random_feasible_states(cl, design, runs, seed=11, solver=solver)
     assert len(x0) == runs
     # Most perturbed states are feasible; the set found is not a sliver of the candidates.
     assert runs / drawn > 0.2
-    gov = core_governor(design, max_iter=1)
+    gov = core_governor(design, max_iter=1, solver=solver)
     blocks = cl.sim_blocks()
     blocks.pop("bw", None)
     worst = np.full(o.p, -np.inf)
