@@ -10,9 +10,10 @@ samples and the largest excess over any limit (0: every limit kept at every samp
 between samples too).
 
 Usage: ``python scripts/command_ratios.py [--cases default,150N,...] [--deadline-tol 0.3e-6]
-[--budgets 60,10] [--solver penalty|bounds]`` (about 1-2 min CPU for every case; the limit cases' terminal sets and the
-10 kHz design take most of it). ``--deadline-tol`` overrides the design's
-(:data:`refgov.command.DEADLINE_TOL`) to compare settings side by side.
+[--budgets 60,10] [--solver penalty|bounds]`` (about 1-2 min CPU for every case; the limit
+cases' terminal sets and the 10 kHz design take most of it). ``--deadline-tol`` overrides the
+design's (:data:`refgov.command.DEADLINE_TOL`) to compare settings side by side, ``--solver``
+the per-sample algorithm (``refgov._core.CommandGovernor``'s ``solver``).
 """
 
 from __future__ import annotations
@@ -103,9 +104,7 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES), help="comma list of " + ", ".join(CASES))
     ap.add_argument("--budgets", default=f"60,{cg.RT_MAX_ITER}", help="Newton iteration budgets")
     ap.add_argument("--deadline-tol", type=float, default=None, help="design's deadline_tol [m]")
-    ap.add_argument(
-        "--solver", default="penalty", help="per-sample algorithm: penalty or bounds"
-    )
+    ap.add_argument("--solver", default="penalty", help="per-sample algorithm: penalty or bounds")
     args = ap.parse_args()
     design_kw = {} if args.deadline_tol is None else {"deadline_tol": args.deadline_tol}
     budgets = [int(b) for b in args.budgets.split(",")]

@@ -8,7 +8,7 @@ use refgov_core::bundle::{
     ScalarDesign, HEADER_LEN,
 };
 use refgov_core::command::{
-    CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions,
+    CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions, CommandSolver,
 };
 use refgov_core::{Governor, Options};
 
@@ -929,4 +929,32 @@ fn seal_stops_at_the_end_of_a_forged_section_count() {
     let mut again = bytes.clone();
     seal(&mut again).unwrap();
     assert_eq!(again, bytes, "sealing a sealed bundle changes nothing");
+}
+
+/// The solver choice travels in the optional `cmd_solver` section: absent for the default (the
+/// bundle's bytes are those without the field), present and read back for the bounds solver,
+/// and a loaded governor then decides bit for bit like a direct one with that solver.
+#[test]
+fn command_solver_round_trips_as_an_optional_section() {
+    let c = cmd();
+    let default = command_bytes(&c);
+    let opts = CommandOptions {
+        solver: CommandSolver::Bounds,
+        ..cmd_options()
+    };
+    let bytes = write_command(&c.design(opts, PROV), Precision::F64).unwrap();
+    assert!(bytes.len() > default.len());
+    let view = parse(&bytes).unwrap();
+    assert_eq!(bundle::command_options(&view), opts);
+    assert_eq!(
+        bundle::command_options(&parse(&default).unwrap()).solver,
+        CommandSolver::Penalty
+    );
+    let mut from_bundle = load(&bytes).unwrap().governor;
+    let mut direct = CommandGovernor::new(c.data(), opts).unwrap();
+    for (k, x) in states(4, 100, 5).iter().enumerate() {
+        let r_star = [0.0, 1e-3, -0.5][k % 3];
+        let (a, b) = (from_bundle.step(x, r_star), direct.step(x, r_star));
+        assert!(same_bits(a.r, b.r), "{a:?} {b:?}");
+    }
 }

@@ -403,7 +403,16 @@ const CHECK_TAGS: [u16; 13] = [
 ];
 
 /// Highest tag number + 1 (size of the section table a [`View`] keeps).
-const TAGS: usize = 53;
+const TAGS: usize = 54;
+
+// Every known tag indexes the section table (checked at compile time).
+const _: () = {
+    let mut i = 0;
+    while i < SPECS.len() {
+        assert!((SPECS[i].tag as usize) < TAGS);
+        i += 1;
+    }
+};
 
 /// One section's description: name, element type, which kinds use it and whether required.
 struct Spec {

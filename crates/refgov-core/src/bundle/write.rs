@@ -446,10 +446,6 @@ pub fn write_command_certified(
             o.deadline_hold,
         ],
     )?;
-    // Only a non-default solver is written: bundles of the default stay as they were.
-    if o.solver != crate::command::CommandSolver::Penalty {
-        w.u32s(tag::CMD_SOLVER, &[o.solver as u32])?;
-    }
     if let Some(c) = check {
         let (p, nt) = (c.dz.len(), c.tg.len());
         need("chk_a", c.a, n * n)?;
@@ -477,6 +473,10 @@ pub fn write_command_certified(
         w.reals(tag::CHK_REAL, &[c.tol, c.terminal_tol])?;
     }
     w.loop_blocks(blocks)?;
+    // Only a non-default solver is written: bundles of the default stay as they were.
+    if o.solver != crate::command::CommandSolver::Penalty {
+        w.u32s(tag::CMD_SOLVER, &[o.solver as u32])?;
+    }
     w.provenance(design.provenance)?;
     verified(w.finish()?)
 }
