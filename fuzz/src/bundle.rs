@@ -2,10 +2,10 @@
 //! bundle, damaged: never accepted).
 
 use refgov_core::bundle::{
-    check, command_options, load, parse, scalar_options, seal, tag, write_command, write_scalar,
-    BundleError, CommandDesign, Kind, Precision, ScalarDesign, View,
+    check, command_options, load, parse, scalar_options, seal, tag, write_command_certified,
+    write_scalar_with, BundleError, CommandDesign, Kind, LoopBlocks, Precision, ScalarDesign, View,
 };
-use refgov_core::command::CommandData;
+use refgov_core::command::{CheckData, CommandData};
 use refgov_core::INPUT_LIMIT;
 
 use crate::design::{PAPER_COMMAND, PAPER_SCALAR};
@@ -17,14 +17,34 @@ fn reals(view: &View<'_>, t: u16) -> Vec<f64> {
         .unwrap_or_default()
 }
 
-/// The same bundle written again by the one writer from what the reader sees (provenance
-/// left out: it is not part of the decisions). The writer validates what it writes.
+/// The same bundle written again by the one writer from what the reader sees, with its
+/// certification and loop blocks when it has them (provenance left out: it is not part of the
+/// decisions). The writer validates what it writes.
 fn rewrite(view: &View<'_>) -> Result<Vec<u8>, BundleError> {
     let (a, b, c) = (
         reals(view, tag::A),
         reals(view, tag::B),
         reals(view, tag::C),
     );
+    let t = |t| reals(view, t);
+    let lb = [
+        t(tag::CTRL_AC),
+        t(tag::CTRL_BC),
+        t(tag::CTRL_CC),
+        t(tag::CTRL_DC),
+        t(tag::PLANT_A),
+        t(tag::PLANT_B),
+        t(tag::PLANT_C),
+    ];
+    let blocks = view.has_loop_blocks().then(|| LoopBlocks {
+        ac: &lb[0],
+        bc: &lb[1],
+        cc: &lb[2],
+        dc: lb[3].first().copied().unwrap_or(f64::NAN),
+        ap: &lb[4],
+        bp: &lb[5],
+        cp: &lb[6],
+    });
     match view.kind() {
         Kind::Scalar => {
             let (h, g, m) = (
@@ -45,14 +65,13 @@ fn rewrite(view: &View<'_>) -> Result<Vec<u8>, BundleError> {
                 ts: view.ts(),
                 provenance: &[],
             };
-            write_scalar(&design, view.precision())
+            write_scalar_with(&design, view.precision(), blocks.as_ref())
         }
         Kind::Command => {
             let step_of: Vec<i64> = view
                 .ints(tag::STEP_OF)
                 .map(|s| s.iter().collect())
                 .unwrap_or_default();
-            let t = |t| reals(view, t);
             let (h, fx, fr, ca, b0, bx, br, mu, mu_late, l) = (
                 t(tag::CMD_H),
                 t(tag::FX),
@@ -89,7 +108,42 @@ fn rewrite(view: &View<'_>) -> Result<Vec<u8>, BundleError> {
                 ts: view.ts(),
                 provenance: &[],
             };
-            write_command(&design, view.precision())
+            let chk = [
+                t(tag::CHK_A),
+                t(tag::CHK_B),
+                t(tag::CZ),
+                t(tag::DZ),
+                t(tag::EZ),
+                t(tag::LO),
+                t(tag::HI),
+                t(tag::TH),
+                t(tag::TG),
+                t(tag::TM),
+                t(tag::TE),
+                t(tag::CHK_REAL),
+            ];
+            let block_of: Vec<u32> = view
+                .ints(tag::BLOCK_OF)
+                .map(|s| s.iter().map(|k| k as u32).collect())
+                .unwrap_or_default();
+            let tol = |i: usize| chk[11].get(i).copied().unwrap_or(f64::NAN);
+            let check = view.has_check().then(|| CheckData {
+                a: &chk[0],
+                b: &chk[1],
+                cz: &chk[2],
+                dz: &chk[3],
+                ez: &chk[4],
+                lo: &chk[5],
+                hi: &chk[6],
+                block_of: &block_of,
+                th: &chk[7],
+                tg: &chk[8],
+                tm: &chk[9],
+                te: &chk[10],
+                tol: tol(0),
+                terminal_tol: tol(1),
+            });
+            write_command_certified(&design, check.as_ref(), blocks.as_ref(), view.precision())
         }
     }
 }
@@ -120,8 +174,16 @@ pub(crate) fn probes(n: usize, seed: u32) -> Vec<(Vec<f64>, f64)> {
         .collect()
 }
 
-/// The step contract every loaded governor keeps, whatever its (valid) data.
-fn check_step(kind: Kind, n: usize, x: &[f64], r_star: f64, s: &refgov_core::bundle::Step) {
+/// The step contract every loaded governor keeps, whatever its (valid) data; `certified`: a
+/// command bundle with the certification (its guarantee may then be AllFuture, or None on a
+/// usable state; the step targets check what each promises on the paper's designs).
+fn check_step(
+    (kind, certified): (Kind, bool),
+    n: usize,
+    x: &[f64],
+    r_star: f64,
+    s: &refgov_core::bundle::Step,
+) {
     let ctx = || format!("{kind:?} n {n}: x = {x:?}, r_star = {r_star:?} -> {s:?}");
     assert!(
         s.r.is_finite() && s.alpha.is_finite() && s.r_opt.is_finite(),
@@ -138,6 +200,13 @@ fn check_step(kind: Kind, n: usize, x: &[f64], r_star: f64, s: &refgov_core::bun
             assert!((0..=3).contains(&s.status), "status: {}", ctx());
             assert!((0..=2).contains(&s.guarantee), "guarantee: {}", ctx());
             if s.status == 2 {
+                assert_eq!(s.guarantee, 2, "{}", ctx());
+            }
+        }
+        Kind::Command if certified => {
+            assert!([0, 1, 2, 4].contains(&s.status), "status: {}", ctx());
+            assert!((0..=2).contains(&s.guarantee), "guarantee: {}", ctx());
+            if s.status == 2 || !x_ok {
                 assert_eq!(s.guarantee, 2, "{}", ctx());
             }
         }
@@ -207,7 +276,7 @@ pub fn check_bytes(bytes: &[u8]) {
             assert_eq!(gov.precision(), Precision::F32);
             for (x, r_star) in probes(view.n(), view.crc()) {
                 let s = gov.step(&x, r_star);
-                check_step(view.kind(), view.n(), &x, r_star, &s);
+                check_step((view.kind(), view.has_check()), view.n(), &x, r_star, &s);
                 let x32: Vec<f32> = x.iter().map(|&v| v as f32).collect();
                 let s = gov.step_f32(&x32, r_star as f32);
                 assert!(s.r.is_finite() && s.alpha.is_finite() && s.r_opt.is_finite());
@@ -241,7 +310,7 @@ pub fn check_bytes(bytes: &[u8]) {
     let mut twin = load(&written).expect("a written bundle loads").governor;
     for (x, r_star) in probes(view.n(), view.crc()) {
         let s = gov.step(&x, r_star);
-        check_step(view.kind(), view.n(), &x, r_star, &s);
+        check_step((view.kind(), view.has_check()), view.n(), &x, r_star, &s);
         let t = twin.step(&x, r_star);
         assert_eq!(
             (s.r.to_bits(), s.alpha.to_bits(), s.r_opt.to_bits()),

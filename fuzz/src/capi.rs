@@ -1,8 +1,8 @@
 //! `capi` and `capi_open`: the C entry points of `refgov-capi`, called as a C program calls
 //! them, each answer compared with the core's own (the C API only translates).
 //!
-//! - `capi`: the paper's scalar design opened with `refgov_open` and a small command design
-//!   ([`crate::design::SMALL_COMMAND`]: the entry points are the same code for every design,
+//! - `capi`: the paper's scalar design opened with `refgov_open` and a small certified command
+//!   design ([`crate::design::SMALL_COMMAND`]: the entry points are the same code for every design,
 //!   and the paper's command governor is fuzzed through the core by `step_command`) with
 //!   `refgov_workspace_size` + `refgov_open_in` (caller memory), once per session
 //!   ([`crate::persist`]); each input then calls `refgov_step` with arbitrary `x`, `n`

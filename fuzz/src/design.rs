@@ -24,11 +24,13 @@ pub static PAPER_COMMAND: &[u8] =
 pub static LIMITS_COMMAND: &[u8] =
     include_bytes!("../../crates/refgov-capi/tests/data/command_limits.bundle");
 
-/// A two-variable command design with deadline rows, written through the binding (the
-/// `bundle_load` seed `corpus/bundle_load/raw_command_nz2_deadline` without its mode byte):
-/// the `capi` target's command governor, whose Newton solve costs a small fraction of the
-/// paper's (the C entry points are the same code for every design).
-pub static SMALL_COMMAND: &[u8] = include_bytes!("../corpus/bundle_load/raw_command_nz2_deadline")
+/// A small certified command design: the paper's loop with two one-sample blocks (nz 2, 72
+/// hinge rows with deadline rows, certified: 152 terminal rows), written by
+/// `crates/refgov-capi/tests/data/regenerate.sh` as the `bundle_load` seed
+/// `corpus/bundle_load/raw_command_certified_nz2` (here without its mode byte): the `capi`
+/// target's command governor, whose step costs a small fraction of the paper design's (the C
+/// entry points are the same code for every design; the certified step is the one users get).
+pub static SMALL_COMMAND: &[u8] = include_bytes!("../corpus/bundle_load/raw_command_certified_nz2")
     .split_at(1)
     .1;
 
