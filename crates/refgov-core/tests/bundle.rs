@@ -8,7 +8,7 @@ use refgov_core::bundle::{
     ScalarDesign, HEADER_LEN,
 };
 use refgov_core::command::{
-    CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions, CommandSolver,
+    CheckDataOwned, CommandData, CommandGovernor, CommandGuarantee, CommandOptions, CommandSolver,
 };
 use refgov_core::{Governor, Options};
 
@@ -47,27 +47,12 @@ fn command_bytes(c: &Cmd) -> Vec<u8> {
 /// Certification data for [`cmd`]: its loop, three constrained outputs (u itself first, as
 /// the design puts it), a 12-sample horizon and terminal rows; the limits are set so that
 /// some states of [`states`] get a certified plan and others do not.
-struct Chk {
-    a: Vec<f64>,
-    b: Vec<f64>,
-    cz: Vec<f64>,
-    dz: Vec<f64>,
-    ez: Vec<f64>,
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-    block_of: Vec<u32>,
-    th: Vec<f64>,
-    tg: Vec<f64>,
-    tm: Vec<f64>,
-    te: Vec<f64>,
-}
-
-fn chk(c: &Cmd) -> Chk {
+fn chk(c: &Cmd) -> CheckDataOwned {
     let (n, p, nt) = (4, 3, 6);
     let mut rng = Rng(5);
     let mut cz: Vec<f64> = (0..p * n).map(|_| 0.01 * rng.sym()).collect();
-    cz[..n].copy_from_slice(&c.l);
-    Chk {
+    cz[..n].copy_from_slice(&c.data.l);
+    CheckDataOwned {
         a: c.a_loop.clone(),
         b: (0..n).map(|_| 0.1 * rng.sym()).collect(),
         cz,
@@ -82,32 +67,15 @@ fn chk(c: &Cmd) -> Chk {
             .collect(),
         tm: vec![50.0; nt],
         te: vec![0.0; nt],
-    }
-}
-
-fn chk_data(k: &Chk) -> CheckData<'_> {
-    CheckData {
-        a: &k.a,
-        b: &k.b,
-        cz: &k.cz,
-        dz: &k.dz,
-        ez: &k.ez,
-        lo: &k.lo,
-        hi: &k.hi,
-        block_of: &k.block_of,
-        th: &k.th,
-        tg: &k.tg,
-        tm: &k.tm,
-        te: &k.te,
         tol: 1e-10,
         terminal_tol: 1e-8,
     }
 }
 
-fn certified_bytes(c: &Cmd, k: &Chk) -> Vec<u8> {
+fn certified_bytes(c: &Cmd, k: &CheckDataOwned) -> Vec<u8> {
     write_command_certified(
         &c.design(cmd_options(), PROV),
-        Some(&chk_data(k)),
+        Some(&k.as_data()),
         None,
         Precision::F64,
     )
@@ -237,6 +205,8 @@ fn loaded_command_governor_decides_bit_for_bit_like_a_direct_one() {
     assert_eq!(view.kind(), Kind::Command);
     assert_eq!((view.n(), view.nz(), view.rows()), (4, 8, 40));
     assert_eq!(bundle::command_options(&view), cmd_options());
+    assert_eq!(bundle::command_data(&view), c.data);
+    assert_eq!(bundle::check_data(&view), None);
     assert_eq!(view.r0(), 1e-4);
     let mut from_bundle = load(&bytes).unwrap().governor;
     assert!(matches!(from_bundle, AnyGovernor::Command(_)));
@@ -272,6 +242,8 @@ fn certified_command_bundle_decides_bit_for_bit_like_with_check() {
     assert!(view.has_check() && !parse(&plain).unwrap().has_check());
     assert_eq!((view.check_outputs(), view.terminal_rows()), (3, 6));
     assert_ne!(view.design_id(), parse(&plain).unwrap().design_id());
+    assert_eq!(bundle::command_data(&view), c.data);
+    assert_eq!(bundle::check_data(&view).as_ref(), Some(&k));
     for (t, want) in [(tag::CZ, &k.cz), (tag::HI, &k.hi), (tag::TH, &k.th)] {
         let got: Vec<f64> = view.reals(t).unwrap().iter().collect();
         assert_eq!(&got, want);
@@ -287,7 +259,7 @@ fn certified_command_bundle_decides_bit_for_bit_like_with_check() {
         _ => panic!("not a command governor"),
     }
     let mut direct =
-        CommandGovernor::with_check(c.data(), Some(chk_data(&k)), cmd_options()).unwrap();
+        CommandGovernor::with_check(c.data(), Some(k.as_data()), cmd_options()).unwrap();
     let mut seen = [0usize; 3];
     let xs = states(4, 300, 21);
     for (i, x) in xs.iter().enumerate() {
@@ -361,7 +333,7 @@ fn certification_sections_are_all_or_none_and_checked() {
     short.te.pop();
     let err = write_command_certified(
         &c.design(cmd_options(), &[]),
-        Some(&chk_data(&short)),
+        Some(&short.as_data()),
         None,
         Precision::F64,
     )

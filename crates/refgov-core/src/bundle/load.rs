@@ -6,8 +6,8 @@ use nalgebra::{ComplexField, DMatrix, DVector, RowDVector};
 
 use super::{code, parse, tag, BundleError, DesignId, Kind, Precision, Reals, View};
 use crate::command::{
-    CheckData, CommandData, CommandGovernor, CommandGuarantee, CommandOptions, CommandSolver,
-    CommandStatus,
+    CheckDataOwned, CommandDataOwned, CommandGovernor, CommandGuarantee, CommandOptions,
+    CommandSolver, CommandStatus,
 };
 use crate::governor::{AlphaRule, Fallback, Governor, Options, RbarRule, Target};
 use crate::precision::CertifiedRows;
@@ -444,66 +444,64 @@ pub fn command_options(view: &View<'_>) -> CommandOptions {
 }
 
 fn build_command(view: &View<'_>) -> Result<CommandGovernor, BundleError> {
-    let step_of: Vec<i64> = view
-        .ints(tag::STEP_OF)
-        .map(|s| s.iter().collect())
-        .unwrap_or_default();
-    let (h, fx, fr) = (
-        vec_of(view.reals(tag::CMD_H)),
-        vec_of(view.reals(tag::FX)),
-        vec_of(view.reals(tag::FR)),
-    );
-    let (a, b0, bx, br) = (
-        vec_of(view.reals(tag::CMD_A)),
-        vec_of(view.reals(tag::B0)),
-        vec_of(view.reals(tag::BX)),
-        vec_of(view.reals(tag::BR)),
-    );
-    let (mu, mu_late, l) = (
-        vec_of(view.reals(tag::MU)),
-        vec_of(view.reals(tag::MU_LATE)),
-        vec_of(view.reals(tag::L)),
-    );
-    let d = view
-        .reals(tag::CMD_REAL)
-        .and_then(|s| s.get(0))
-        .unwrap_or(f64::NAN);
-    let check = CheckArrays::of(view);
-    let data = CommandData {
-        h: &h,
-        fx: &fx,
-        fr: &fr,
-        a: &a,
-        b0: &b0,
-        bx: &bx,
-        br: &br,
-        mu: &mu,
-        step_of: &step_of,
-        mu_late: &mu_late,
-        u_lim: view.u_lim(),
-        l: &l,
-        d,
-    };
-    let check = check.as_ref().map(CheckArrays::data);
+    let data = command_data(view);
+    let check = check_data(view);
     Ok(CommandGovernor::with_check(
-        data,
-        check,
+        data.as_data(),
+        check.as_ref().map(CheckDataOwned::as_data),
         command_options(view),
     )?)
 }
 
-/// The certification sections of a command bundle, decoded (owned while the governor is
-/// built; the governor keeps its own copy).
-struct CheckArrays {
-    reals: [Vec<f64>; 11],
-    block_of: Vec<u32>,
-    tol: f64,
-    terminal_tol: f64,
+/// The command governor's matrices stored in a (parsed) bundle, decoded (missing sections
+/// are empty, a missing `d` NaN: the governor's constructor refuses them).
+pub fn command_data(view: &View<'_>) -> CommandDataOwned {
+    let reals = |t: u16| vec_of(view.reals(t));
+    CommandDataOwned {
+        h: reals(tag::CMD_H),
+        fx: reals(tag::FX),
+        fr: reals(tag::FR),
+        a: reals(tag::CMD_A),
+        b0: reals(tag::B0),
+        bx: reals(tag::BX),
+        br: reals(tag::BR),
+        mu: reals(tag::MU),
+        step_of: view
+            .ints(tag::STEP_OF)
+            .map(|s| s.iter().collect())
+            .unwrap_or_default(),
+        mu_late: reals(tag::MU_LATE),
+        u_lim: view.u_lim(),
+        l: reals(tag::L),
+        d: view
+            .reals(tag::CMD_REAL)
+            .and_then(|s| s.get(0))
+            .unwrap_or(f64::NAN),
+    }
 }
 
-impl CheckArrays {
-    /// `a, b, cz, dz, ez, lo, hi, th, tg, tm, te`, in [`CheckData`]'s order.
-    const TAGS: [u16; 11] = [
+/// The certification data stored in a (parsed) command bundle, decoded; `None` for a bundle
+/// without it.
+pub fn check_data(view: &View<'_>) -> Option<CheckDataOwned> {
+    if !view.has_check() {
+        return None;
+    }
+    let real = |i: usize| {
+        view.reals(tag::CHK_REAL)
+            .and_then(|s| s.get(i))
+            .unwrap_or(f64::NAN)
+    };
+    let mut check = CheckDataOwned {
+        block_of: view
+            .ints(tag::BLOCK_OF)
+            .map(|s| s.iter().map(|k| k as u32).collect())
+            .unwrap_or_default(),
+        tol: real(0),
+        terminal_tol: real(1),
+        ..Default::default()
+    };
+    // The sections of `a, b, cz, dz, ez, lo, hi, th, tg, tm, te` (`CheckDataOwned::REALS`).
+    let tags = [
         tag::CHK_A,
         tag::CHK_B,
         tag::CZ,
@@ -516,47 +514,8 @@ impl CheckArrays {
         tag::TM,
         tag::TE,
     ];
-
-    /// `None` for a bundle without the certification.
-    fn of(view: &View<'_>) -> Option<Self> {
-        if !view.has_check() {
-            return None;
-        }
-        let reals = Self::TAGS.map(|t| vec_of(view.reals(t)));
-        let block_of = view
-            .ints(tag::BLOCK_OF)
-            .map(|s| s.iter().map(|k| k as u32).collect())
-            .unwrap_or_default();
-        let real = |i: usize| {
-            view.reals(tag::CHK_REAL)
-                .and_then(|s| s.get(i))
-                .unwrap_or(f64::NAN)
-        };
-        Some(Self {
-            reals,
-            block_of,
-            tol: real(0),
-            terminal_tol: real(1),
-        })
+    for (slot, t) in check.reals_mut().into_iter().zip(tags) {
+        *slot = vec_of(view.reals(t));
     }
-
-    fn data(&self) -> CheckData<'_> {
-        let [a, b, cz, dz, ez, lo, hi, th, tg, tm, te] = &self.reals;
-        CheckData {
-            a,
-            b,
-            cz,
-            dz,
-            ez,
-            lo,
-            hi,
-            block_of: &self.block_of,
-            th,
-            tg,
-            tm,
-            te,
-            tol: self.tol,
-            terminal_tol: self.terminal_tol,
-        }
-    }
+    Some(check)
 }

@@ -37,9 +37,9 @@ mod load;
 mod write;
 
 pub use load::{
-    certified_rows, check, command_options, command_status, load, reset_scalar_f32, scalar_options,
-    spectral_radius, step_command, step_scalar, step_scalar_f32, AnyGovernor, Loaded, Step,
-    StepF32, MAX_SPECTRAL_RADIUS,
+    certified_rows, check, check_data, command_data, command_options, command_status, load,
+    reset_scalar_f32, scalar_options, spectral_radius, step_command, step_scalar, step_scalar_f32,
+    AnyGovernor, Loaded, Step, StepF32, MAX_SPECTRAL_RADIUS,
 };
 pub use write::{
     write_command, write_command_certified, write_scalar, write_scalar_f32, write_scalar_f32_with,

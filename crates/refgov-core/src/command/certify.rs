@@ -77,6 +77,90 @@ pub struct CheckData<'a> {
     pub terminal_tol: f64,
 }
 
+/// [`CheckData`]'s arrays, owned: what a reader of the design fills in and
+/// [`as_data`](Self::as_data) lends to the governor's constructor or the bundle writer. Fields
+/// as in [`CheckData`]; nothing is checked until a governor is built from it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CheckDataOwned {
+    /// Closed-loop state matrix A (n x n).
+    pub a: Vec<f64>,
+    /// Closed-loop reference column B (n).
+    pub b: Vec<f64>,
+    /// Constrained outputs: state coefficients (p x n).
+    pub cz: Vec<f64>,
+    /// Constrained outputs: reference coefficients (p).
+    pub dz: Vec<f64>,
+    /// Constrained outputs: original-reference coefficients (p).
+    pub ez: Vec<f64>,
+    /// Lower limits (p).
+    pub lo: Vec<f64>,
+    /// Upper limits (p).
+    pub hi: Vec<f64>,
+    /// For each horizon sample (N), the decision variable holding its controller output.
+    pub block_of: Vec<u32>,
+    /// Terminal rows: state part (rows_T x n).
+    pub th: Vec<f64>,
+    /// Terminal rows: reference part (rows_T).
+    pub tg: Vec<f64>,
+    /// Terminal rows: right-hand side (rows_T).
+    pub tm: Vec<f64>,
+    /// Terminal rows: original-reference part of the right-hand side (rows_T).
+    pub te: Vec<f64>,
+    /// Rounding tolerance of the horizon rows, relative to each row's scale.
+    pub tol: f64,
+    /// Tolerance of the terminal rows, relative to `tm`.
+    pub terminal_tol: f64,
+}
+
+impl CheckDataOwned {
+    /// The real arrays' names in the order of [`reals_mut`](Self::reals_mut): the fields'
+    /// names, which are also the keys of the design's `check` dict
+    /// (`refgov.command.CommandDesign.core_kwargs()`).
+    pub const REALS: [&'static str; 11] = [
+        "a", "b", "cz", "dz", "ez", "lo", "hi", "th", "tg", "tm", "te",
+    ];
+
+    /// The real arrays in the order of [`REALS`](Self::REALS), for readers that fill them by
+    /// name or tag in one loop.
+    pub fn reals_mut(&mut self) -> [&mut Vec<f64>; 11] {
+        let Self {
+            a,
+            b,
+            cz,
+            dz,
+            ez,
+            lo,
+            hi,
+            th,
+            tg,
+            tm,
+            te,
+            ..
+        } = self;
+        [a, b, cz, dz, ez, lo, hi, th, tg, tm, te]
+    }
+
+    /// The borrowed view the governor and the bundle writer take.
+    pub fn as_data(&self) -> CheckData<'_> {
+        CheckData {
+            a: &self.a,
+            b: &self.b,
+            cz: &self.cz,
+            dz: &self.dz,
+            ez: &self.ez,
+            lo: &self.lo,
+            hi: &self.hi,
+            block_of: &self.block_of,
+            th: &self.th,
+            tg: &self.tg,
+            tm: &self.tm,
+            te: &self.te,
+            tol: self.tol,
+            terminal_tol: self.terminal_tol,
+        }
+    }
+}
+
 /// A row of the horizon checked without simulation: `ku * v + c * w` within `[lo, hi]`
 /// (slack included), `v` the plan's value at a sample and `w` the previous one (rate rows) or
 /// nothing (`c = 0`, box rows).

@@ -1,5 +1,8 @@
 //! The per-sample problem data (`CommandData`, built offline by
-//! `refgov.command.design_command_governor`) and its validation.
+//! `refgov.command.design_command_governor`), its owned form (`CommandDataOwned`) and its
+//! validation.
+
+use alloc::vec::Vec;
 
 use crate::error::{check_finite, Error};
 
@@ -33,6 +36,61 @@ pub struct CommandData<'a> {
     pub l: &'a [f64],
     /// `u = l x + d r`: the loop's feedthrough (nonzero).
     pub d: f64,
+}
+
+/// [`CommandData`]'s arrays, owned: what a reader of the design (bundle, Python arguments, an
+/// exported file) or a test fixture fills in, and [`as_data`](Self::as_data) lends to the
+/// governor's constructor or the bundle writer. Fields as in [`CommandData`]; nothing is
+/// checked until a governor is built from it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CommandDataOwned {
+    /// Cost Hessian, nz x nz.
+    pub h: Vec<f64>,
+    /// Cost gradient state gain, nz x n.
+    pub fx: Vec<f64>,
+    /// Cost gradient reference gain, nz.
+    pub fr: Vec<f64>,
+    /// Hinge rows, rows x nz.
+    pub a: Vec<f64>,
+    /// Hinge right-hand side constant, rows.
+    pub b0: Vec<f64>,
+    /// Hinge right-hand side state gain, rows x n.
+    pub bx: Vec<f64>,
+    /// Hinge right-hand side reference gain, rows.
+    pub br: Vec<f64>,
+    /// Hinge weights, rows.
+    pub mu: Vec<f64>,
+    /// Deadline rows' predicted sample, -1 for other rows (rows; empty: no deadline).
+    pub step_of: Vec<i64>,
+    /// Weights of the deadline rows at and after the deadline (rows; empty with `step_of`).
+    pub mu_late: Vec<f64>,
+    /// The controller output limit of the current sample.
+    pub u_lim: f64,
+    /// `u = l x + d r`: the constraint output row, n.
+    pub l: Vec<f64>,
+    /// `u = l x + d r`: the feedthrough.
+    pub d: f64,
+}
+
+impl CommandDataOwned {
+    /// The borrowed view the governor and the bundle writer take.
+    pub fn as_data(&self) -> CommandData<'_> {
+        CommandData {
+            h: &self.h,
+            fx: &self.fx,
+            fr: &self.fr,
+            a: &self.a,
+            b0: &self.b0,
+            bx: &self.bx,
+            br: &self.br,
+            mu: &self.mu,
+            step_of: &self.step_of,
+            mu_late: &self.mu_late,
+            u_lim: self.u_lim,
+            l: &self.l,
+            d: self.d,
+        }
+    }
 }
 
 pub(crate) fn check_len(name: &'static str, v: &[f64], want: usize) -> Result<(), Error> {

@@ -28,9 +28,10 @@
 //! `D != 0` that limit always admits a reference, and the governor always returns one that
 //! keeps it. Nothing is allocated per step: every buffer is sized at construction.
 //!
-//! Parts: [`data`] (the problem data and its checks), `newton` (the solver), `deadline` (the
-//! settling-deadline search), `governor` (the step and its defined answer), [`simulate`]
-//! (closed-loop runs), `linalg` (the small dense kernels).
+//! Parts: [`data`] (the problem data, borrowed and owned, and its checks), `newton` (the
+//! solver), `deadline` (the settling-deadline search), `governor` (the step and its defined
+//! answer), [`certify`] (plan certification), [`simulate`] (closed-loop runs), `linalg` (the
+//! small dense kernels).
 
 pub mod certify;
 pub mod data;
@@ -42,8 +43,8 @@ pub mod simulate;
 #[cfg(test)]
 mod tests;
 
-pub use certify::CheckData;
-pub use data::CommandData;
+pub use certify::{CheckData, CheckDataOwned};
+pub use data::{CommandData, CommandDataOwned};
 pub use governor::CommandGovernor;
 pub use simulate::{simulate_command, simulate_command_batch, CommandTrace};
 

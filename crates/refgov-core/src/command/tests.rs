@@ -2,6 +2,11 @@
 
 use super::*;
 
+// The pseudo-random problem shared with the integration tests (`Lcg`, `RandomCommand`).
+#[path = "../../tests/common/random_command.rs"]
+mod random_command;
+use random_command::{Lcg, RandomCommand};
+
 /// One variable, cost 1/2 (u - 3)^2 with r* = 1, no rows: u = 3, clamped to the limit 1.
 #[test]
 fn current_limit_clamps_the_plan() {
@@ -109,19 +114,6 @@ fn rejects_bad_data() {
     assert!(CommandGovernor::new(ok, Default::default()).is_ok());
 }
 
-/// A deterministic pseudo-random generator in [-1, 1].
-struct Rng(u64);
-
-impl Rng {
-    fn sym(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    }
-}
-
 /// The contract of `problem` / `step_with_plan` (CONTRACT-qp.md): `step(x, r)` equals
 /// `problem(x, r)` + the own solve + `step_with_plan(x, r, z_own)` bit for bit, sample after
 /// sample (deadline, certified and shifted plans, warm starts all carried along), and
@@ -130,42 +122,16 @@ impl Rng {
 fn step_is_problem_plus_own_solve_plus_step_with_plan() {
     use alloc::vec::Vec;
     let (n, nz, rows) = (3, 6, 40);
-    let mut rng = Rng(3);
-    let g: Vec<f64> = (0..nz * nz).map(|_| rng.sym()).collect();
-    let mut h = alloc::vec![0.0; nz * nz];
-    for i in 0..nz {
-        for j in 0..nz {
-            h[i * nz + j] = (0..nz).map(|k| g[k * nz + i] * g[k * nz + j]).sum::<f64>()
-                + if i == j { 1.0 } else { 0.0 };
-        }
-    }
-    let fx: Vec<f64> = (0..nz * n).map(|_| 3.0 * rng.sym()).collect();
-    let fr: Vec<f64> = (0..nz).map(|_| rng.sym()).collect();
-    let a: Vec<f64> = (0..rows * nz).map(|_| rng.sym()).collect();
-    let b0: Vec<f64> = (0..rows).map(|_| 1.0 + rng.sym().abs()).collect();
-    let bx: Vec<f64> = (0..rows * n).map(|_| rng.sym()).collect();
-    let br: Vec<f64> = (0..rows).map(|_| 0.1 * rng.sym()).collect();
-    let mu = alloc::vec![1e3; rows];
-    let step_of: Vec<i64> = (0..rows as i64)
-        .map(|i| if i % 2 == 0 { i / 2 } else { -1 })
-        .collect();
-    let mu_late = alloc::vec![1e6; rows];
-    let l = [0.5, -1.0, 0.25];
-    let data = CommandData {
-        h: &h,
-        fx: &fx,
-        fr: &fr,
-        a: &a,
-        b0: &b0,
-        bx: &bx,
-        br: &br,
-        mu: &mu,
-        step_of: &step_of,
-        mu_late: &mu_late,
-        l: &l,
-        d: 2.0,
-        u_lim: 3.0,
+    let mut rng = Lcg(3);
+    let spec = RandomCommand {
+        nz,
+        rows,
+        fx_scale: 3.0,
+        bx_scale: 1.0,
+        br_scale: 0.1,
     };
+    let owned = spec.draw(&mut || rng.sym(), &[0.5, -1.0, 0.25], 2.0, 3.0);
+    let (data, h, a) = (owned.as_data(), &owned.h, &owned.a);
     // Certification on a stable loop: u, and one more output, 12 horizon samples.
     let am = [0.9, 0.05, 0.0, 0.0, 0.8, 0.1, 0.0, 0.0, 0.7];
     let bm = [0.1, -0.05, 0.2];
@@ -336,7 +302,7 @@ fn classified_check_decides_as_the_full_simulation() {
         0.5, -1.0, 0.25, -1.0, // du
         1.0, 0.5, 0.0, 0.0, // a state output
     ];
-    let mut rng = Rng(11);
+    let mut rng = Lcg(11);
     let nz = 7;
     let block_of: Vec<u32> = (0..14u32).map(|j| (j / 2).min(nz as u32 - 1)).collect();
     let nt = 10;

@@ -1,13 +1,17 @@
 //! Shared fixtures for the integration tests: a deterministic random stable closed loop, its
 //! |u| <= u_lim rows built the way the Python design builds them, and the arrays the bundle
-//! writer takes for a scalar and a small command design. refgov-capi's tests include this file
-//! too (by path: a test-only crate would be a dependency cycle through refgov-core).
+//! writer takes for a scalar and a small command design (drawn by `random_command`).
+//! refgov-capi's tests include this file too (by path: a test-only crate would be a dependency
+//! cycle through refgov-core).
 #![allow(dead_code)]
 
 use nalgebra::{DMatrix, DVector, RowDVector};
 use refgov_core::bundle::{CommandDesign, ScalarDesign};
-use refgov_core::command::{CommandData, CommandOptions};
+use refgov_core::command::{CommandData, CommandDataOwned, CommandOptions};
 use refgov_core::{AlphaRule, Fallback, Governor, Options, RbarRule, Target};
+
+pub mod random_command;
+use random_command::RandomCommand;
 
 /// xorshift64*: deterministic, no dependency.
 pub struct Rng(pub u64);
@@ -151,67 +155,30 @@ impl Flat {
 pub struct Cmd {
     /// The loop's A, row-major (for the writer's stability check).
     pub a_loop: Vec<f64>,
-    pub h: Vec<f64>,
-    pub fx: Vec<f64>,
-    pub fr: Vec<f64>,
-    pub a: Vec<f64>,
-    pub b0: Vec<f64>,
-    pub bx: Vec<f64>,
-    pub br: Vec<f64>,
-    pub mu: Vec<f64>,
-    pub step_of: Vec<i64>,
-    pub mu_late: Vec<f64>,
-    pub l: Vec<f64>,
+    /// The governor's per-sample data (d = 2.5, u_lim = 6).
+    pub data: CommandDataOwned,
 }
 
 impl Cmd {
     /// The matrices drawn from `Rng(seed)`, the loop from [`system`]`(4, 1, loop_seed)`.
     pub fn random(seed: u64, loop_seed: u64) -> Self {
-        let (n, nz, rows) = (4, 8, 40);
         let mut rng = Rng(seed);
-        let g: Vec<f64> = (0..nz * nz).map(|_| rng.sym()).collect();
-        let mut h = vec![0.0; nz * nz];
-        for i in 0..nz {
-            for j in 0..nz {
-                h[i * nz + j] = (0..nz).map(|k| g[k * nz + i] * g[k * nz + j]).sum::<f64>()
-                    + if i == j { 1.0 } else { 0.0 };
-            }
-        }
+        let spec = RandomCommand {
+            nz: 8,
+            rows: 40,
+            fx_scale: 10.0,
+            bx_scale: 1.0,
+            br_scale: 0.1,
+        };
         Cmd {
-            a_loop: row_major(&system(n, 1, loop_seed).a),
-            h,
-            fx: (0..nz * n).map(|_| 10.0 * rng.sym()).collect(),
-            fr: (0..nz).map(|_| rng.sym()).collect(),
-            a: (0..rows * nz).map(|_| rng.sym()).collect(),
-            b0: (0..rows).map(|_| 1.0 + rng.sym().abs()).collect(),
-            bx: (0..rows * n).map(|_| rng.sym()).collect(),
-            br: (0..rows).map(|_| 0.1 * rng.sym()).collect(),
-            mu: vec![1e3; rows],
-            step_of: (0..rows)
-                .map(|i| if i % 2 == 0 { (i / 2) as i64 } else { -1 })
-                .collect(),
-            mu_late: vec![1e6; rows],
-            l: vec![1.0, -2.0, 0.5, 3.0],
+            a_loop: row_major(&system(4, 1, loop_seed).a),
+            data: spec.draw(&mut || rng.sym(), &[1.0, -2.0, 0.5, 3.0], 2.5, 6.0),
         }
     }
 
-    /// The governor's per-sample data (d = 2.5, u_lim = 6).
+    /// The governor's per-sample data, borrowed.
     pub fn data(&self) -> CommandData<'_> {
-        CommandData {
-            h: &self.h,
-            fx: &self.fx,
-            fr: &self.fr,
-            a: &self.a,
-            b0: &self.b0,
-            bx: &self.bx,
-            br: &self.br,
-            mu: &self.mu,
-            step_of: &self.step_of,
-            mu_late: &self.mu_late,
-            l: &self.l,
-            d: 2.5,
-            u_lim: 6.0,
-        }
+        self.data.as_data()
     }
 
     /// The writer's input: [`Cmd::data`], `options`, the loop's A (no B or C), a 1 ms sample.
