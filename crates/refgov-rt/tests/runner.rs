@@ -42,7 +42,7 @@ pub fn command_bundle() -> Vec<u8> {
     let (a, b, c, _, _) = closed_loop();
     let parts = command_parts();
     let d = CommandDesign {
-        data: parts.data(),
+        data: parts.as_data(),
         options: CommandOptions {
             max_iter: 10,
             ..Default::default()

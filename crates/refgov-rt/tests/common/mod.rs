@@ -3,8 +3,14 @@
 #![allow(dead_code)]
 
 use nalgebra::{DMatrix, DVector, RowDVector};
-use refgov_core::command::{CommandData, CommandGovernor, CommandOptions};
+use refgov_core::command::{CommandDataOwned, CommandGovernor, CommandOptions};
 use refgov_core::{Controller, Governor, Options, Plant};
+
+// The core tests' pseudo-random command problem (by path: a test-only crate would be a
+// dependency cycle through refgov-core).
+#[path = "../../../refgov-core/tests/common/random_command.rs"]
+mod random_command;
+use random_command::{Lcg, RandomCommand};
 
 pub const M: f64 = 14.0;
 pub const TS: f64 = 1e-3;
@@ -94,83 +100,19 @@ pub fn governor(kappa: Option<usize>) -> Governor {
 }
 
 /// The matrices of a command governor of the default design's size (20 variables, 232 rows):
-/// pseudo-random, with the loop's real `u = L x + D r`, so its clamp keeps the stage input
-/// within 6 N whatever the plan.
-pub struct CommandParts {
-    pub h: Vec<f64>,
-    pub fx: Vec<f64>,
-    pub fr: Vec<f64>,
-    pub a: Vec<f64>,
-    pub b0: Vec<f64>,
-    pub bx: Vec<f64>,
-    pub br: Vec<f64>,
-    pub mu: Vec<f64>,
-    pub step_of: Vec<i64>,
-    pub mu_late: Vec<f64>,
-    pub l: Vec<f64>,
-    pub d: f64,
-}
-
-pub fn command_parts() -> CommandParts {
-    let (n, nz, rows) = (4, 20, 232);
-    let mut seed = 7u64;
-    let mut sym = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+/// pseudo-random (the core's test fixture), with the loop's real `u = L x + D r`, so its clamp
+/// keeps the stage input within 6 N whatever the plan.
+pub fn command_parts() -> CommandDataOwned {
+    let mut rng = Lcg(7);
+    let spec = RandomCommand {
+        nz: 20,
+        rows: 232,
+        fx_scale: 1e6,
+        bx_scale: 1e6,
+        br_scale: 0.0,
     };
-    let g: Vec<f64> = (0..nz * nz).map(|_| sym()).collect();
-    let mut h = vec![0.0; nz * nz];
-    for i in 0..nz {
-        for j in 0..nz {
-            h[i * nz + j] = (0..nz).map(|k| g[k * nz + i] * g[k * nz + j]).sum::<f64>()
-                + if i == j { 1.0 } else { 0.0 };
-        }
-    }
-    let fx: Vec<f64> = (0..nz * n).map(|_| 1e6 * sym()).collect();
-    let fr: Vec<f64> = (0..nz).map(|_| sym()).collect();
-    let a: Vec<f64> = (0..rows * nz).map(|_| sym()).collect();
-    let b0: Vec<f64> = (0..rows).map(|_| 1.0 + sym().abs()).collect();
-    let bx: Vec<f64> = (0..rows * n).map(|_| 1e6 * sym()).collect();
-    let step_of: Vec<i64> = (0..rows)
-        .map(|i| if i % 2 == 0 { (i / 2) as i64 } else { -1 })
-        .collect();
     let c = pid();
-    CommandParts {
-        h,
-        fx,
-        fr,
-        a,
-        b0,
-        bx,
-        br: vec![0.0; rows],
-        mu: vec![1e3; rows],
-        step_of,
-        mu_late: vec![1e6; rows],
-        l: vec![-c.d, 0.0, c.c[0], c.c[1]],
-        d: c.d,
-    }
-}
-
-impl CommandParts {
-    pub fn data(&self) -> CommandData<'_> {
-        CommandData {
-            h: &self.h,
-            fx: &self.fx,
-            fr: &self.fr,
-            a: &self.a,
-            b0: &self.b0,
-            bx: &self.bx,
-            br: &self.br,
-            mu: &self.mu,
-            step_of: &self.step_of,
-            mu_late: &self.mu_late,
-            l: &self.l,
-            d: self.d,
-            u_lim: 6.0,
-        }
-    }
+    spec.draw(&mut || rng.sym(), &[-c.d, 0.0, c.c[0], c.c[1]], c.d, 6.0)
 }
 
 /// The command governor of [`command_parts`] with `max_iter` Newton iterations.
@@ -179,5 +121,5 @@ pub fn command_governor(max_iter: u32) -> CommandGovernor {
         max_iter,
         ..Default::default()
     };
-    CommandGovernor::new(command_parts().data(), opts).unwrap()
+    CommandGovernor::new(command_parts().as_data(), opts).unwrap()
 }
