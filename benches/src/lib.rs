@@ -4,6 +4,7 @@
 //! keeps the benchmark free of extra dependencies and of changes to the shared lockfile).
 
 use nalgebra::{DMatrix, DVector, RowDVector};
+use refgov_core::command::{CheckDataOwned, CommandDataOwned};
 
 // ---------------------------------------------------------------------------------------------
 // Histogram
@@ -393,32 +394,8 @@ pub struct CommandBench {
     pub nz: usize,
     /// Hinge rows.
     pub rows: usize,
-    /// Row-major matrices, as `CommandData` names them.
-    pub h: Vec<f64>,
-    /// nz x n.
-    pub fx: Vec<f64>,
-    /// nz.
-    pub fr: Vec<f64>,
-    /// rows x nz.
-    pub a: Vec<f64>,
-    /// rows.
-    pub b0: Vec<f64>,
-    /// rows x n.
-    pub bx: Vec<f64>,
-    /// rows.
-    pub br: Vec<f64>,
-    /// rows.
-    pub mu: Vec<f64>,
-    /// rows (or empty).
-    pub step_of: Vec<i64>,
-    /// rows (or empty).
-    pub mu_late: Vec<f64>,
-    /// n.
-    pub l: Vec<f64>,
-    /// Feedthrough of `u = l x + d r`.
-    pub d: f64,
-    /// Controller output limit [N].
-    pub u_lim: f64,
+    /// The matrices (row-major) and scalars of `CommandData`.
+    pub data: CommandDataOwned,
     /// Warm-start shift (leading one-sample blocks), as `refgov.command.core_governor` sets it.
     pub shift: usize,
     /// The deadline search's tolerance [um] of the design (`deadline_tol`; files exported
@@ -426,102 +403,43 @@ pub struct CommandBench {
     pub deadline_tol: f64,
     /// The certification data, when the file has it (`check`): the governor then certifies
     /// its plans as `refgov reproduce` runs it.
-    pub check: Option<CommandCheck>,
+    pub check: Option<CheckDataOwned>,
     /// The exported runs.
     pub runs: Vec<CommandRun>,
     /// The per-sample algorithm `governor` builds with (default: the penalty solver).
     pub solver: refgov_core::command::CommandSolver,
 }
 
-/// The certification data of `CheckData`, owned (row-major), from the file's `check` object.
-#[derive(Debug, Clone)]
-pub struct CommandCheck {
-    /// Closed-loop A (n x n).
-    pub a: Vec<f64>,
-    /// Closed-loop B (n).
-    pub b: Vec<f64>,
-    /// Constrained outputs' state rows (p x n).
-    pub cz: Vec<f64>,
-    /// Their reference coefficients (p).
-    pub dz: Vec<f64>,
-    /// Their original-reference coefficients (p).
-    pub ez: Vec<f64>,
-    /// Lower limits (p).
-    pub lo: Vec<f64>,
-    /// Upper limits (p).
-    pub hi: Vec<f64>,
-    /// Per horizon sample, its decision variable.
-    pub block_of: Vec<u32>,
-    /// Terminal rows, state part (rows_T x n).
-    pub th: Vec<f64>,
-    /// Terminal rows, reference part (rows_T).
-    pub tg: Vec<f64>,
-    /// Terminal rows, right-hand side (rows_T).
-    pub tm: Vec<f64>,
-    /// Terminal rows, original-reference part of the right-hand side (rows_T).
-    pub te: Vec<f64>,
-    /// Rounding tolerance of the horizon rows.
-    pub tol: f64,
-    /// Tolerance of the terminal rows.
-    pub terminal_tol: f64,
-}
-
-impl CommandCheck {
-    fn parse(c: &Json) -> Result<Self, String> {
-        let get = |k: &str| c.get(k).ok_or_else(|| format!("check: no {k}"));
-        let vec = |k: &str| {
-            get(k)?
-                .vec()
-                .ok_or_else(|| format!("check.{k}: not a vector"))
-        };
-        let mat = |k: &str| {
-            get(k)?
-                .matrix()
+/// The certification data (row-major), from the file's `check` object.
+fn parse_check(c: &Json) -> Result<CheckDataOwned, String> {
+    let get = |k: &str| c.get(k).ok_or_else(|| format!("check: no {k}"));
+    let num = |k: &str| {
+        get(k)?
+            .num()
+            .ok_or_else(|| format!("check.{k}: not a number"))
+    };
+    let mut check = CheckDataOwned {
+        block_of: get("block_of")?
+            .vec()
+            .ok_or("check.block_of: not a vector")?
+            .iter()
+            .map(|&v| v as u32)
+            .collect(),
+        tol: num("tol")?,
+        terminal_tol: num("terminal_tol")?,
+        ..Default::default()
+    };
+    for (slot, k) in check.reals_mut().into_iter().zip(CheckDataOwned::REALS) {
+        let v = get(k)?;
+        *slot = if matches!(k, "a" | "cz" | "th") {
+            v.matrix()
                 .map(|(_, _, d)| d)
-                .ok_or_else(|| format!("check.{k}: not a matrix"))
+                .ok_or_else(|| format!("check.{k}: not a matrix"))?
+        } else {
+            v.vec().ok_or_else(|| format!("check.{k}: not a vector"))?
         };
-        let num = |k: &str| {
-            get(k)?
-                .num()
-                .ok_or_else(|| format!("check.{k}: not a number"))
-        };
-        Ok(Self {
-            a: mat("a")?,
-            b: vec("b")?,
-            cz: mat("cz")?,
-            dz: vec("dz")?,
-            ez: vec("ez")?,
-            lo: vec("lo")?,
-            hi: vec("hi")?,
-            block_of: vec("block_of")?.iter().map(|&v| v as u32).collect(),
-            th: mat("th")?,
-            tg: vec("tg")?,
-            tm: vec("tm")?,
-            te: vec("te")?,
-            tol: num("tol")?,
-            terminal_tol: num("terminal_tol")?,
-        })
     }
-
-    /// The constructor's view.
-    pub fn data(&self) -> refgov_core::command::CheckData<'_> {
-        refgov_core::command::CheckData {
-            a: &self.a,
-            b: &self.b,
-            cz: &self.cz,
-            dz: &self.dz,
-            ez: &self.ez,
-            lo: &self.lo,
-            hi: &self.hi,
-            block_of: &self.block_of,
-            th: &self.th,
-            tg: &self.tg,
-            tm: &self.tm,
-            te: &self.te,
-            tol: self.tol,
-            terminal_tol: self.terminal_tol,
-        }
-    }
+    Ok(check)
 }
 
 impl CommandBench {
@@ -563,47 +481,30 @@ impl CommandBench {
             n,
             nz,
             rows,
-            h: flat(field("h")?, "h")?,
-            fx: flat(field("fx")?, "fx")?,
-            fr,
-            a: flat(field("a")?, "a")?,
-            b0,
-            bx: flat(field("bx")?, "bx")?,
-            br: vec("br")?,
-            mu: vec("mu")?,
-            step_of: vec("step_of")?.iter().map(|&v| v as i64).collect(),
-            mu_late: vec("mu_late")?,
-            l,
-            d: num("d")?,
-            u_lim: num("u_lim")?,
+            data: CommandDataOwned {
+                h: flat(field("h")?, "h")?,
+                fx: flat(field("fx")?, "fx")?,
+                fr,
+                a: flat(field("a")?, "a")?,
+                b0,
+                bx: flat(field("bx")?, "bx")?,
+                br: vec("br")?,
+                mu: vec("mu")?,
+                step_of: vec("step_of")?.iter().map(|&v| v as i64).collect(),
+                mu_late: vec("mu_late")?,
+                l,
+                d: num("d")?,
+                u_lim: num("u_lim")?,
+            },
             shift: num("shift")? as usize,
             deadline_tol: match doc.get("deadline_tol") {
                 Some(v) => v.num().ok_or("deadline_tol: not a number")?,
                 None => refgov_core::command::CommandOptions::default().deadline_tol,
             },
-            check: doc.get("check").map(CommandCheck::parse).transpose()?,
+            check: doc.get("check").map(parse_check).transpose()?,
             runs,
             solver: refgov_core::command::CommandSolver::default(),
         })
-    }
-
-    /// The constructor's view of the matrices.
-    pub fn data(&self) -> refgov_core::command::CommandData<'_> {
-        refgov_core::command::CommandData {
-            h: &self.h,
-            fx: &self.fx,
-            fr: &self.fr,
-            a: &self.a,
-            b0: &self.b0,
-            bx: &self.bx,
-            br: &self.br,
-            mu: &self.mu,
-            step_of: &self.step_of,
-            mu_late: &self.mu_late,
-            u_lim: self.u_lim,
-            l: &self.l,
-            d: self.d,
-        }
     }
 
     /// The governor `refgov.command.core_governor(design, max_iter)` builds (the design's
@@ -617,8 +518,8 @@ impl CommandBench {
             solver: self.solver,
             ..Default::default()
         };
-        let check = self.check.as_ref().map(CommandCheck::data);
-        refgov_core::command::CommandGovernor::with_check(self.data(), check, options)
+        let check = self.check.as_ref().map(CheckDataOwned::as_data);
+        refgov_core::command::CommandGovernor::with_check(self.data.as_data(), check, options)
             .expect("exported command design is valid")
     }
 
@@ -627,16 +528,15 @@ impl CommandBench {
     /// Writes into `out` (nz + rows, allocated by the caller) and returns its sum.
     #[inline]
     pub fn floor(&self, x: &[f64], r_star: f64, out: &mut [f64]) -> f64 {
-        let n = self.n;
+        let (n, d) = (self.n, &self.data);
         let (f, b) = out.split_at_mut(self.nz);
         for (i, fi) in f.iter_mut().enumerate() {
-            let row = &self.fx[i * n..(i + 1) * n];
-            *fi = row.iter().zip(x).map(|(p, q)| p * q).sum::<f64>() + self.fr[i] * r_star;
+            let row = &d.fx[i * n..(i + 1) * n];
+            *fi = row.iter().zip(x).map(|(p, q)| p * q).sum::<f64>() + d.fr[i] * r_star;
         }
         for (i, bi) in b.iter_mut().enumerate() {
-            let row = &self.bx[i * n..(i + 1) * n];
-            *bi = self.b0[i] - row.iter().zip(x).map(|(p, q)| p * q).sum::<f64>()
-                + self.br[i] * r_star;
+            let row = &d.bx[i * n..(i + 1) * n];
+            *bi = d.b0[i] - row.iter().zip(x).map(|(p, q)| p * q).sum::<f64>() + d.br[i] * r_star;
         }
         out.iter().sum()
     }

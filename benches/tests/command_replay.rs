@@ -17,9 +17,9 @@ fn bench() -> CommandBench {
 fn export_has_both_budgets_and_consistent_sizes() {
     let b = bench();
     assert_eq!((b.n, b.nz), (4, 20));
-    assert_eq!(b.h.len(), b.nz * b.nz);
-    assert_eq!(b.a.len(), b.rows * b.nz);
-    assert_eq!(b.bx.len(), b.rows * b.n);
+    assert_eq!(b.data.h.len(), b.nz * b.nz);
+    assert_eq!(b.data.a.len(), b.rows * b.nz);
+    assert_eq!(b.data.bx.len(), b.rows * b.n);
     let budgets: Vec<(&str, u32)> = b
         .runs
         .iter()
@@ -54,7 +54,7 @@ fn rust_governor_reproduces_the_exported_runs_cyclically() {
                     run.r[k]
                 );
                 assert_eq!(d.iterations, run.iterations[k], "{} sample {k}", run.name);
-                assert!(d.u.abs() <= b.u_lim * (1.0 + 1e-9));
+                assert!(d.u.abs() <= b.data.u_lim * (1.0 + 1e-9));
             }
         }
     }
@@ -69,12 +69,13 @@ fn floor_is_the_affine_per_sample_data() {
     b.floor(&x, r_star, &mut out);
     let dot = |row: &[f64]| row.iter().zip(&x).map(|(p, q)| p * q).sum::<f64>();
     let (f, rhs) = out.split_at(b.nz);
+    let m = &b.data;
     for (i, &fi) in f.iter().enumerate() {
-        let want = dot(&b.fx[i * b.n..(i + 1) * b.n]) + b.fr[i] * r_star;
+        let want = dot(&m.fx[i * b.n..(i + 1) * b.n]) + m.fr[i] * r_star;
         assert!((fi - want).abs() <= 1e-12 * want.abs().max(1.0));
     }
     for (i, &bi) in rhs.iter().enumerate() {
-        let want = b.b0[i] - dot(&b.bx[i * b.n..(i + 1) * b.n]) + b.br[i] * r_star;
+        let want = m.b0[i] - dot(&m.bx[i * b.n..(i + 1) * b.n]) + m.br[i] * r_star;
         assert!((bi - want).abs() <= 1e-12 * want.abs().max(1.0));
     }
 }

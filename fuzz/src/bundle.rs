@@ -2,10 +2,11 @@
 //! bundle, damaged: never accepted).
 
 use refgov_core::bundle::{
-    check, command_options, load, parse, scalar_options, seal, tag, write_command_certified,
-    write_scalar_with, BundleError, CommandDesign, Kind, LoopBlocks, Precision, ScalarDesign, View,
+    check, check_data, command_data, command_options, load, parse, scalar_options, seal, tag,
+    write_command_certified, write_scalar_with, BundleError, CommandDesign, Kind, LoopBlocks,
+    Precision, ScalarDesign, View,
 };
-use refgov_core::command::{CheckData, CommandData};
+use refgov_core::command::CheckDataOwned;
 use refgov_core::INPUT_LIMIT;
 
 use crate::design::{PAPER_COMMAND, PAPER_SCALAR};
@@ -68,39 +69,9 @@ fn rewrite(view: &View<'_>) -> Result<Vec<u8>, BundleError> {
             write_scalar_with(&design, view.precision(), blocks.as_ref())
         }
         Kind::Command => {
-            let step_of: Vec<i64> = view
-                .ints(tag::STEP_OF)
-                .map(|s| s.iter().collect())
-                .unwrap_or_default();
-            let (h, fx, fr, ca, b0, bx, br, mu, mu_late, l) = (
-                t(tag::CMD_H),
-                t(tag::FX),
-                t(tag::FR),
-                t(tag::CMD_A),
-                t(tag::B0),
-                t(tag::BX),
-                t(tag::BR),
-                t(tag::MU),
-                t(tag::MU_LATE),
-                t(tag::L),
-            );
-            let d = t(tag::CMD_REAL).first().copied().unwrap_or(f64::NAN);
+            let data = command_data(view);
             let design = CommandDesign {
-                data: CommandData {
-                    h: &h,
-                    fx: &fx,
-                    fr: &fr,
-                    a: &ca,
-                    b0: &b0,
-                    bx: &bx,
-                    br: &br,
-                    mu: &mu,
-                    step_of: &step_of,
-                    mu_late: &mu_late,
-                    u_lim: view.u_lim(),
-                    l: &l,
-                    d,
-                },
+                data: data.as_data(),
                 options: command_options(view),
                 a: &a,
                 b: &b,
@@ -108,41 +79,8 @@ fn rewrite(view: &View<'_>) -> Result<Vec<u8>, BundleError> {
                 ts: view.ts(),
                 provenance: &[],
             };
-            let chk = [
-                t(tag::CHK_A),
-                t(tag::CHK_B),
-                t(tag::CZ),
-                t(tag::DZ),
-                t(tag::EZ),
-                t(tag::LO),
-                t(tag::HI),
-                t(tag::TH),
-                t(tag::TG),
-                t(tag::TM),
-                t(tag::TE),
-                t(tag::CHK_REAL),
-            ];
-            let block_of: Vec<u32> = view
-                .ints(tag::BLOCK_OF)
-                .map(|s| s.iter().map(|k| k as u32).collect())
-                .unwrap_or_default();
-            let tol = |i: usize| chk[11].get(i).copied().unwrap_or(f64::NAN);
-            let check = view.has_check().then(|| CheckData {
-                a: &chk[0],
-                b: &chk[1],
-                cz: &chk[2],
-                dz: &chk[3],
-                ez: &chk[4],
-                lo: &chk[5],
-                hi: &chk[6],
-                block_of: &block_of,
-                th: &chk[7],
-                tg: &chk[8],
-                tm: &chk[9],
-                te: &chk[10],
-                tol: tol(0),
-                terminal_tol: tol(1),
-            });
+            let check = check_data(view);
+            let check = check.as_ref().map(CheckDataOwned::as_data);
             write_command_certified(&design, check.as_ref(), blocks.as_ref(), view.precision())
         }
     }

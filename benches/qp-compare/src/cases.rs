@@ -2,7 +2,7 @@
 //! the command governor `refgov reproduce` runs (matrices and certification data), its closed
 //! loop and disturbance, the bound, and Python's own settling to check the replay against.
 
-use refgov_core::command::{CheckData, CommandData, CommandGovernor, CommandOptions};
+use refgov_core::command::{CheckDataOwned, CommandDataOwned, CommandGovernor, CommandOptions};
 use serde_json::Value;
 
 /// The cases file next to the package.
@@ -53,19 +53,6 @@ impl Loop {
     }
 }
 
-/// The certification data, owned.
-#[derive(Debug, Clone)]
-pub struct Check {
-    /// a, b, cz, dz, ez, lo, hi, th, tg, tm, te (as `CheckData` names them).
-    pub v: [Vec<f64>; 11],
-    /// Per horizon sample, the variable holding its output.
-    pub block_of: Vec<u32>,
-    /// Row tolerance.
-    pub tol: f64,
-    /// Terminal-row tolerance.
-    pub terminal_tol: f64,
-}
-
 /// One case.
 #[derive(Debug, Clone)]
 pub struct Case {
@@ -73,21 +60,15 @@ pub struct Case {
     pub name: String,
     /// The limits, as `refgov` describes them.
     pub limits: String,
-    /// CommandData's arrays: h, fx, fr, a, b0, bx, br, mu, mu_late, l.
-    pub data: [Vec<f64>; 10],
-    /// Band rows' predicted sample (or empty).
-    pub step_of: Vec<i64>,
-    /// Feedthrough.
-    pub d: f64,
-    /// Controller output limit [N].
-    pub u_lim: f64,
+    /// The governor's matrices (row-major) and scalars.
+    pub data: CommandDataOwned,
     /// Warm-start shift.
     pub shift: usize,
     /// The design's deadline-search tolerance [um] (`deadline_tol`; the core's default in
     /// files exported before the design carried it).
     pub deadline_tol: f64,
     /// Certification data (None: the design has none).
-    pub check: Option<Check>,
+    pub check: Option<CheckDataOwned>,
     /// The real-time budget (`refgov.command.RT_MAX_ITER`).
     pub rt_max_iter: u32,
     /// The loop.
@@ -148,30 +129,34 @@ fn opt_num(v: &Value) -> Option<f64> {
 impl Case {
     fn parse(c: &Value) -> Result<Self, String> {
         let d = get(c, "design")?;
-        let keys = [
-            "h", "fx", "fr", "a", "b0", "bx", "br", "mu", "mu_late", "l_row",
-        ];
-        let mut data: [Vec<f64>; 10] = Default::default();
-        for (slot, k) in data.iter_mut().zip(keys) {
-            *slot = vec_of(d, k)?;
-        }
-        let step_of = vec_of(d, "step_of")?.iter().map(|&v| v as i64).collect();
+        let data = CommandDataOwned {
+            h: vec_of(d, "h")?,
+            fx: vec_of(d, "fx")?,
+            fr: vec_of(d, "fr")?,
+            a: vec_of(d, "a")?,
+            b0: vec_of(d, "b0")?,
+            bx: vec_of(d, "bx")?,
+            br: vec_of(d, "br")?,
+            mu: vec_of(d, "mu")?,
+            step_of: vec_of(d, "step_of")?.iter().map(|&v| v as i64).collect(),
+            mu_late: vec_of(d, "mu_late")?,
+            u_lim: num(get(d, "u_lim")?)?,
+            l: vec_of(d, "l_row")?,
+            d: num(get(d, "d")?)?,
+        };
         let check = match d.get("check") {
             None | Some(Value::Null) => None,
             Some(ch) => {
-                let ks = [
-                    "a", "b", "cz", "dz", "ez", "lo", "hi", "th", "tg", "tm", "te",
-                ];
-                let mut v: [Vec<f64>; 11] = Default::default();
-                for (slot, k) in v.iter_mut().zip(ks) {
-                    *slot = vec_of(ch, k).map_err(|e| format!("check: {e}"))?;
-                }
-                Some(Check {
-                    v,
+                let mut check = CheckDataOwned {
                     block_of: vec_of(ch, "block_of")?.iter().map(|&b| b as u32).collect(),
                     tol: num(get(ch, "tol")?)?,
                     terminal_tol: num(get(ch, "terminal_tol")?)?,
-                })
+                    ..Default::default()
+                };
+                for (slot, k) in check.reals_mut().into_iter().zip(CheckDataOwned::REALS) {
+                    *slot = vec_of(ch, k).map_err(|e| format!("check: {e}"))?;
+                }
+                Some(check)
             }
         };
         let lp = get(c, "loop")?;
@@ -182,9 +167,6 @@ impl Case {
             name: get(c, "name")?.as_str().unwrap_or("?").into(),
             limits: get(c, "limits")?.as_str().unwrap_or("").into(),
             data,
-            step_of,
-            d: num(get(d, "d")?)?,
-            u_lim: num(get(d, "u_lim")?)?,
             shift: num(get(d, "shift")?)? as usize,
             deadline_tol: match d.get("deadline_tol") {
                 None | Some(Value::Null) => CommandOptions::default().deadline_tol,
@@ -230,45 +212,15 @@ impl Case {
 
     /// The governor `refgov.command.core_governor(design, max_iter)` builds.
     pub fn governor(&self, max_iter: u32) -> CommandGovernor {
-        let v = &self.data;
-        let data = CommandData {
-            h: &v[0],
-            fx: &v[1],
-            fr: &v[2],
-            a: &v[3],
-            b0: &v[4],
-            bx: &v[5],
-            br: &v[6],
-            mu: &v[7],
-            step_of: &self.step_of,
-            mu_late: &v[8],
-            u_lim: self.u_lim,
-            l: &v[9],
-            d: self.d,
-        };
-        let check = self.check.as_ref().map(|c| CheckData {
-            a: &c.v[0],
-            b: &c.v[1],
-            cz: &c.v[2],
-            dz: &c.v[3],
-            ez: &c.v[4],
-            lo: &c.v[5],
-            hi: &c.v[6],
-            block_of: &c.block_of,
-            th: &c.v[7],
-            tg: &c.v[8],
-            tm: &c.v[9],
-            te: &c.v[10],
-            tol: c.tol,
-            terminal_tol: c.terminal_tol,
-        });
+        let check = self.check.as_ref().map(CheckDataOwned::as_data);
         let options = CommandOptions {
             max_iter,
             shift: self.shift,
             deadline_tol: self.deadline_tol,
             ..Default::default()
         };
-        CommandGovernor::with_check(data, check, options).expect("exported design is valid")
+        CommandGovernor::with_check(self.data.as_data(), check, options)
+            .expect("exported design is valid")
     }
 }
 

@@ -5,8 +5,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
 use refgov_core::bundle::{self, BundleError, Kind, Precision};
+use refgov_core::command::CheckDataOwned;
 
-use crate::command::{CheckArrays, CommandGovernor, CommandParts};
+use crate::command::{check_from_dict, CommandGovernor, CommandParts};
 use crate::convert::{finite, vector};
 use crate::governor::{Governor, ScalarParts};
 use crate::governor_f32::GovernorF32;
@@ -239,7 +240,7 @@ pub fn write_command_bundle<'py>(
     loop_blocks: Option<&Bound<'py, PyDict>>,
     solver: &str,
 ) -> PyResult<Bound<'py, PyBytes>> {
-    let check = check.map(CheckArrays::from_dict).transpose()?;
+    let check = check.map(check_from_dict).transpose()?;
     let blocks = loop_blocks.map(Blocks::from_dict).transpose()?;
     let blocks = blocks.as_ref().map(Blocks::view);
     let parts = CommandParts::new(
@@ -274,10 +275,10 @@ pub fn write_command_bundle<'py>(
     let (b_loop, c_loop) = (opt_vec("b_loop", b_loop)?, opt_vec("c_loop", c_loop)?);
     let prov = self::provenance(provenance)?;
     let prov: Vec<(&str, &str)> = prov.iter().map(|(k, v)| (&k[..], &v[..])).collect();
-    let check = check.as_ref().map(CheckArrays::view);
+    let check = check.as_ref().map(CheckDataOwned::as_data);
     let bytes = bundle::write_command_certified(
         &bundle::CommandDesign {
-            data: parts.data(),
+            data: parts.data.as_data(),
             options: parts.options,
             a: &a_loop,
             b: &b_loop,

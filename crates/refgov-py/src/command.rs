@@ -5,8 +5,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use refgov_core as core;
 use refgov_core::command::{
-    simulate_command as core_simulate, simulate_command_batch as core_batch, CheckData,
-    CommandData, CommandOptions, CommandSolver, CommandTrace,
+    simulate_command as core_simulate, simulate_command_batch as core_batch, CheckDataOwned,
+    CommandDataOwned, CommandOptions, CommandSolver, CommandTrace,
 };
 
 use crate::convert::{
@@ -20,74 +20,36 @@ pub const STATUS: [&str; 4] = ["converged", "budget", "stalled", "invalid_input"
 /// Guarantee names, indexed by the core's `CommandGuarantee` code.
 pub const GUARANTEE: [&str; 3] = ["all_future", "current_sample", "none"];
 
-/// The certification data (`refgov.command.CommandDesign.core_kwargs()["check"]`), owned.
-pub struct CheckArrays {
-    v: [Vec<f64>; 11],
-    block_of: Vec<u32>,
-    tol: f64,
-    terminal_tol: f64,
-}
-
-impl CheckArrays {
-    const KEYS: [&'static str; 11] = [
-        "a", "b", "cz", "dz", "ez", "lo", "hi", "th", "tg", "tm", "te",
-    ];
-
-    /// Reads and checks the dict's arrays (shapes are checked by the core).
-    pub fn from_dict(d: &Bound<'_, PyDict>) -> PyResult<Self> {
-        let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
-            d.get_item(k)?
-                .ok_or_else(|| PyValueError::new_err(format!("check: missing key {k:?}")))
+/// Reads and checks the certification data
+/// (`refgov.command.CommandDesign.core_kwargs()["check"]`; shapes are checked by the core).
+pub fn check_from_dict(d: &Bound<'_, PyDict>) -> PyResult<CheckDataOwned> {
+    let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
+        d.get_item(k)?
+            .ok_or_else(|| PyValueError::new_err(format!("check: missing key {k:?}")))
+    };
+    let mut check = CheckDataOwned::default();
+    for (slot, key) in check.reals_mut().into_iter().zip(CheckDataOwned::REALS) {
+        let obj = get(key)?;
+        let ndim = if matches!(key, "a" | "cz" | "th") {
+            2
+        } else {
+            1
         };
-        let mut v: [Vec<f64>; 11] = Default::default();
-        for (slot, key) in v.iter_mut().zip(Self::KEYS) {
-            let obj = get(key)?;
-            let ndim = if matches!(key, "a" | "cz" | "th") {
-                2
-            } else {
-                1
-            };
-            *slot = flat(&format!("check[{key:?}]"), &obj, ndim)?.0;
-        }
-        let (blocks, _) = flat("check[\"block_of\"]", &get("block_of")?, 1)?;
-        if blocks
-            .iter()
-            .any(|b| b.fract() != 0.0 || *b < 0.0 || *b > u32::MAX as f64)
-        {
-            return Err(PyValueError::new_err(
-                "check[\"block_of\"]: must hold indices >= 0",
-            ));
-        }
-        let tol: f64 = get("tol")?.extract()?;
-        let terminal_tol: f64 = get("terminal_tol")?.extract()?;
-        Ok(Self {
-            v,
-            block_of: blocks.iter().map(|&b| b as u32).collect(),
-            tol,
-            terminal_tol,
-        })
+        *slot = flat(&format!("check[{key:?}]"), &obj, ndim)?.0;
     }
-
-    /// The arrays as the core takes them.
-    pub fn view(&self) -> CheckData<'_> {
-        let v = &self.v;
-        CheckData {
-            a: &v[0],
-            b: &v[1],
-            cz: &v[2],
-            dz: &v[3],
-            ez: &v[4],
-            lo: &v[5],
-            hi: &v[6],
-            block_of: &self.block_of,
-            th: &v[7],
-            tg: &v[8],
-            tm: &v[9],
-            te: &v[10],
-            tol: self.tol,
-            terminal_tol: self.terminal_tol,
-        }
+    let (blocks, _) = flat("check[\"block_of\"]", &get("block_of")?, 1)?;
+    if blocks
+        .iter()
+        .any(|b| b.fract() != 0.0 || *b < 0.0 || *b > u32::MAX as f64)
+    {
+        return Err(PyValueError::new_err(
+            "check[\"block_of\"]: must hold indices >= 0",
+        ));
     }
+    check.block_of = blocks.iter().map(|&b| b as u32).collect();
+    check.tol = get("tol")?.extract()?;
+    check.terminal_tol = get("terminal_tol")?.extract()?;
+    Ok(check)
 }
 
 /// The result of one command-governor step.
@@ -181,19 +143,7 @@ pub struct CommandGovernor {
 
 /// The validated arguments of `CommandGovernor(...)`, shared with the bundle writer.
 pub struct CommandParts {
-    pub h: Vec<f64>,
-    pub fx: Vec<f64>,
-    pub fr: Vec<f64>,
-    pub a: Vec<f64>,
-    pub b0: Vec<f64>,
-    pub bx: Vec<f64>,
-    pub br: Vec<f64>,
-    pub mu: Vec<f64>,
-    pub step_of: Vec<i64>,
-    pub mu_late: Vec<f64>,
-    pub l: Vec<f64>,
-    pub d: f64,
-    pub u_lim: f64,
+    pub data: CommandDataOwned,
     pub options: CommandOptions,
 }
 
@@ -282,45 +232,28 @@ impl CommandParts {
             solver,
         };
         Ok(Self {
-            h,
-            fx,
-            fr,
-            a: if rows == 0 { Vec::new() } else { a },
-            b0,
-            bx: if rows == 0 { Vec::new() } else { bx },
-            br,
-            mu,
-            step_of,
-            mu_late,
-            l,
-            d: finite("d", d)?,
-            u_lim: finite("u_lim", u_lim)?,
+            data: CommandDataOwned {
+                h,
+                fx,
+                fr,
+                a: if rows == 0 { Vec::new() } else { a },
+                b0,
+                bx: if rows == 0 { Vec::new() } else { bx },
+                br,
+                mu,
+                step_of,
+                mu_late,
+                l,
+                d: finite("d", d)?,
+                u_lim: finite("u_lim", u_lim)?,
+            },
             options,
         })
     }
 
-    /// The matrices as the core takes them.
-    pub fn data(&self) -> CommandData<'_> {
-        CommandData {
-            h: &self.h,
-            fx: &self.fx,
-            fr: &self.fr,
-            a: &self.a,
-            b0: &self.b0,
-            bx: &self.bx,
-            br: &self.br,
-            mu: &self.mu,
-            step_of: &self.step_of,
-            mu_late: &self.mu_late,
-            l: &self.l,
-            d: self.d,
-            u_lim: self.u_lim,
-        }
-    }
-
     /// The core governor.
     pub fn build(&self) -> PyResult<core::command::CommandGovernor> {
-        core::command::CommandGovernor::new(self.data(), self.options).map_err(value_error)
+        core::command::CommandGovernor::new(self.data.as_data(), self.options).map_err(value_error)
     }
 }
 
@@ -393,10 +326,10 @@ impl CommandGovernor {
         let Some(check) = check else {
             return Ok(Self::from_core(parts.build()?));
         };
-        let check = CheckArrays::from_dict(check)?;
+        let check = check_from_dict(check)?;
         let inner = core::command::CommandGovernor::with_check(
-            parts.data(),
-            Some(check.view()),
+            parts.data.as_data(),
+            Some(check.as_data()),
             parts.options,
         )
         .map_err(value_error)?;
