@@ -4,7 +4,7 @@ mod common;
 
 use alloc_count::{allocations, Counting};
 use common::random_command::{Lcg, RandomCommand};
-use refgov_core::command::{CheckData, CommandGovernor, CommandOptions, CommandSolver};
+use refgov_core::command::{CheckDataOwned, CommandGovernor, CommandOptions, CommandSolver};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -43,34 +43,24 @@ fn command_step_never_allocates() {
             am[i * n + i + 1] = 0.05;
         }
     }
-    let bm: Vec<f64> = (0..n).map(|_| 0.1 * rng.sym()).collect();
-    let mut cz: Vec<f64> = (0..p * n).map(|_| 0.01 * rng.sym()).collect();
-    cz[..n].copy_from_slice(&l);
-    let dz = vec![2.5, 0.0, 0.1];
-    let ez = vec![0.0, -1.0, 0.0];
-    let lo = vec![-6.0, -1.0, -2.0];
-    let hi = vec![6.0, 1.0, 2.0];
-    let block_of: Vec<u32> = (0..64u32).map(|j| (j / 4).min(nz as u32 - 1)).collect();
-    let th: Vec<f64> = (0..nt * n).map(|_| 0.01 * rng.sym()).collect();
-    let tg: Vec<f64> = (0..nt).map(|_| rng.sym()).collect();
-    let tm = vec![1.0; nt];
-    let te = vec![0.0; nt];
-    let check = CheckData {
-        a: &am,
-        b: &bm,
-        cz: &cz,
-        dz: &dz,
-        ez: &ez,
-        lo: &lo,
-        hi: &hi,
-        block_of: &block_of,
-        th: &th,
-        tg: &tg,
-        tm: &tm,
-        te: &te,
+    let mut check = CheckDataOwned {
+        a: am,
+        b: (0..n).map(|_| 0.1 * rng.sym()).collect(),
+        cz: (0..p * n).map(|_| 0.01 * rng.sym()).collect(),
+        dz: vec![2.5, 0.0, 0.1],
+        ez: vec![0.0, -1.0, 0.0],
+        lo: vec![-6.0, -1.0, -2.0],
+        hi: vec![6.0, 1.0, 2.0],
+        block_of: (0..64u32).map(|j| (j / 4).min(nz as u32 - 1)).collect(),
+        th: (0..nt * n).map(|_| 0.01 * rng.sym()).collect(),
+        tg: (0..nt).map(|_| rng.sym()).collect(),
+        tm: vec![1.0; nt],
+        te: vec![0.0; nt],
         tol: 1e-10,
         terminal_tol: 1e-8,
     };
+    check.cz[..n].copy_from_slice(&l);
+    let check = check.as_data();
     let cases = [(1, false), (10, false), (60, false), (1, true), (10, true)];
     for ((max_iter, with_check), solver) in cases
         .into_iter()

@@ -4,7 +4,7 @@
 use alloc::vec::Vec;
 use nalgebra::{ComplexField, DMatrix, DVector, RowDVector};
 
-use super::{code, parse, tag, BundleError, DesignId, Kind, Precision, Reals, View};
+use super::{code, parse, tag, BundleError, DesignId, Kind, Precision, Reals, View, CHECK_TAGS};
 use crate::command::{
     CheckDataOwned, CommandDataOwned, CommandGovernor, CommandGuarantee, CommandOptions,
     CommandSolver, CommandStatus,
@@ -500,21 +500,12 @@ pub fn check_data(view: &View<'_>) -> Option<CheckDataOwned> {
         terminal_tol: real(1),
         ..Default::default()
     };
-    // The sections of `a, b, cz, dz, ez, lo, hi, th, tg, tm, te` (`CheckDataOwned::REALS`).
-    let tags = [
-        tag::CHK_A,
-        tag::CHK_B,
-        tag::CZ,
-        tag::DZ,
-        tag::EZ,
-        tag::LO,
-        tag::HI,
-        tag::TH,
-        tag::TG,
-        tag::TM,
-        tag::TE,
-    ];
-    for (slot, t) in check.reals_mut().into_iter().zip(tags) {
+    // CHECK_TAGS is in CheckData's field order: without the two non-real sections it is the
+    // order of `reals_mut` (tests/bundle.rs compares every decoded array with the written one).
+    let real_tags = CHECK_TAGS
+        .into_iter()
+        .filter(|&t| t != tag::BLOCK_OF && t != tag::CHK_REAL);
+    for (slot, t) in check.reals_mut().into_iter().zip(real_tags) {
         *slot = vec_of(view.reals(t));
     }
     Some(check)

@@ -7,23 +7,29 @@ use super::*;
 mod random_command;
 use random_command::{Lcg, RandomCommand};
 
+/// One variable, cost 1/2 u^2 (no reference term), no rows, |u| <= 1.
+const ONE_VARIABLE: CommandData<'static> = CommandData {
+    h: &[1.0],
+    fx: &[0.0],
+    fr: &[0.0],
+    a: &[],
+    b0: &[],
+    bx: &[],
+    br: &[],
+    mu: &[],
+    step_of: &[],
+    mu_late: &[],
+    l: &[0.0],
+    d: 1.0,
+    u_lim: 1.0,
+};
+
 /// One variable, cost 1/2 (u - 3)^2 with r* = 1, no rows: u = 3, clamped to the limit 1.
 #[test]
 fn current_limit_clamps_the_plan() {
     let data = CommandData {
-        h: &[1.0],
-        fx: &[0.0],
         fr: &[-3.0],
-        a: &[],
-        b0: &[],
-        bx: &[],
-        br: &[],
-        mu: &[],
-        step_of: &[],
-        mu_late: &[],
-        l: &[0.0],
-        d: 1.0,
-        u_lim: 1.0,
+        ..ONE_VARIABLE
     };
     let mut g = CommandGovernor::new(data, CommandOptions::default()).unwrap();
     let d = g.step(&[0.0], 1.0);
@@ -92,21 +98,7 @@ fn budget_answer_keeps_the_current_limit() {
 
 #[test]
 fn rejects_bad_data() {
-    let ok = CommandData {
-        h: &[1.0],
-        fx: &[0.0],
-        fr: &[0.0],
-        a: &[],
-        b0: &[],
-        bx: &[],
-        br: &[],
-        mu: &[],
-        step_of: &[],
-        mu_late: &[],
-        l: &[0.0],
-        d: 1.0,
-        u_lim: 1.0,
-    };
+    let ok = ONE_VARIABLE;
     assert!(CommandGovernor::new(CommandData { h: &[-1.0], ..ok }, Default::default()).is_err());
     assert!(CommandGovernor::new(CommandData { d: 0.0, ..ok }, Default::default()).is_err());
     let no_limit = CommandData { u_lim: 0.0, ..ok };
