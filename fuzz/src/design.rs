@@ -4,10 +4,12 @@
 //! `crates/refgov-capi/tests/data/` (capi's tests and benches read it too), embedded here;
 //! `crates/refgov-capi/tests/data/regenerate.sh` rewrites it and the fuzz seed made from it.
 
+use std::ops::Deref;
 use std::sync::atomic::AtomicU64;
 use std::sync::OnceLock;
 
-use refgov_core::bundle::{load, tag, Loaded, View};
+use refgov_core::bundle::{check_data, load, tag, Loaded, View};
+use refgov_core::command::CheckDataOwned;
 
 /// `refgov design --out scalar.bundle` (the paper's Proposed 2).
 pub static PAPER_SCALAR: &[u8] =
@@ -87,39 +89,24 @@ pub struct Design {
     pub checks: [AtomicU64; 5],
 }
 
-/// A command bundle's certification sections (tags 33-45, row-major), as stored.
+/// A command bundle's certification sections (tags 33-45, row-major), as stored
+/// (`bundle::check_data`; the fields read through to them: `c.cz`, `c.block_of.len()` the
+/// horizon N), with the stroke between samples when the design has one.
 pub struct Check {
-    /// The model the plans are certified on: `x+ = A x + B r` (n x n, n).
-    pub a: Vec<f64>,
-    /// Its B.
-    pub b: Vec<f64>,
-    /// Constrained outputs `z = cz x + dz r + ez r*` (p x n, p, p) and their limits (p, p).
-    pub cz: Vec<f64>,
-    /// dz.
-    pub dz: Vec<f64>,
-    /// ez.
-    pub ez: Vec<f64>,
-    /// Lower limits.
-    pub lo: Vec<f64>,
-    /// Upper limits.
-    pub hi: Vec<f64>,
-    /// Terminal rows `th x + tg r_c <= tm + te r*` (rows_T x n, rows_T, rows_T, rows_T).
-    pub th: Vec<f64>,
-    /// tg.
-    pub tg: Vec<f64>,
-    /// tm.
-    pub tm: Vec<f64>,
-    /// te.
-    pub te: Vec<f64>,
-    /// Horizon samples N (the length of `block_of`).
-    pub horizon: usize,
-    /// The horizon rows' tolerance, relative to each row's scale.
-    pub tol: f64,
-    /// The terminal rows' tolerance, relative to `tm`.
-    pub terminal_tol: f64,
+    /// The model `x+ = A x + B r`, the constrained outputs `z = cz x + dz r + ez r*` with
+    /// their limits, the terminal rows `th x + tg r_c <= tm + te r*` and the tolerances.
+    pub data: CheckDataOwned,
     /// The stroke between samples, checked on the exact path: present when the plant (the
     /// bundle's loop blocks) is a rigid body and an output is the stroke at the samples.
     pub between: Option<Between>,
+}
+
+impl Deref for Check {
+    type Target = CheckDataOwned;
+
+    fn deref(&self) -> &CheckDataOwned {
+        &self.data
+    }
 }
 
 /// A rigid-body stage's stroke between samples: with a zero-order hold the position inside a
@@ -185,39 +172,9 @@ fn between_of(
 }
 
 fn check_of(view: &View<'_>) -> Option<Check> {
-    if !view.has_check() {
-        return None;
-    }
-    let chk = |i: usize| {
-        view.reals(tag::CHK_REAL)
-            .and_then(|r| r.get(i))
-            .unwrap_or(f64::NAN)
-    };
-    let (cz, dz, ez, lo, hi) = (
-        reals(view, tag::CZ),
-        reals(view, tag::DZ),
-        reals(view, tag::EZ),
-        reals(view, tag::LO),
-        reals(view, tag::HI),
-    );
-    let between = between_of(view, &cz, &dz, &ez, &hi, &lo);
-    Some(Check {
-        a: reals(view, tag::CHK_A),
-        b: reals(view, tag::CHK_B),
-        cz,
-        dz,
-        ez,
-        lo,
-        hi,
-        between,
-        th: reals(view, tag::TH),
-        tg: reals(view, tag::TG),
-        tm: reals(view, tag::TM),
-        te: reals(view, tag::TE),
-        horizon: view.ints(tag::BLOCK_OF).map_or(0, |i| i.len()),
-        tol: chk(0),
-        terminal_tol: chk(1),
-    })
+    let data = check_data(view)?;
+    let between = between_of(view, &data.cz, &data.dz, &data.ez, &data.hi, &data.lo);
+    Some(Check { data, between })
 }
 
 fn reals(view: &View<'_>, t: u16) -> Vec<f64> {

@@ -133,7 +133,7 @@ impl Check {
         r0: f64,
         (plan, r_c): (&[f64], f64),
     ) -> Result<(), String> {
-        let (n, horizon) = (self.n(), self.horizon);
+        let (n, horizon) = (self.n(), self.block_of.len());
         if plan.len() != horizon {
             return Err(format!(
                 "held plan of {} samples, horizon {horizon}",
