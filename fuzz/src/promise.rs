@@ -78,10 +78,17 @@ impl Check {
         Ok(())
     }
 
-    /// The stroke between samples on the exact path of a rigid body ([`crate::design::Between`]), for the
-    /// sample at `x` with controller output `u` (nothing to check without one): the largest
-    /// `|p(t) - r*|` over `[0, Ts]`, at an end or at the parabola's vertex.
-    pub fn between_holds(&self, x: &[f64], u: f64, r_star: f64, at: &str) -> Result<(), String> {
+    /// The stroke between samples on the exact path of a rigid body
+    /// ([`crate::design::Between`]), for the sample at `x` with controller output `u`, the sum
+    /// of whose terms' magnitudes is `u_mag` (its rounding), nothing to check without one: the
+    /// largest `|p(t) - r*|` over `[0, Ts]`, at an end or at the parabola's vertex.
+    pub fn between_holds(
+        &self,
+        x: &[f64],
+        (u, u_mag): (f64, f64),
+        r_star: f64,
+        at: &str,
+    ) -> Result<(), String> {
         let Some(bt) = &self.between else {
             return Ok(());
         };
@@ -94,7 +101,10 @@ impl Check {
                 ts.push(vertex);
             }
         }
-        let mag = p.abs() + v.abs() * bt.ts + (0.5 * acc * bt.ts * bt.ts).abs() + r_star.abs();
+        let mag = p.abs()
+            + v.abs() * bt.ts
+            + (0.5 * u_mag.max(u.abs()) / bt.mass * bt.ts * bt.ts)
+            + r_star.abs();
         let tol = self.slack(bt.row) + ROUND_HOLDS * mag;
         for t in ts {
             let dev = pos(t) - r_star;
@@ -158,7 +168,8 @@ impl Check {
             };
             let at = format!("at horizon sample {j}");
             self.rows_hold(&xj, r, r_star, &at)?;
-            self.between_holds(&xj, lx(&xj).0 + d * r, r_star, &at)?;
+            let (lxj, mag) = lx(&xj);
+            self.between_holds(&xj, (lxj + d * r, mag + (d * r).abs()), r_star, &at)?;
             self.advance(&xj, r, &mut next);
             std::mem::swap(&mut xj, &mut next);
         }
@@ -194,11 +205,63 @@ impl Check {
         for k in 0..TERMINAL_HOLD {
             let at = format!("{k} samples into the terminal mode");
             self.rows_hold(&xj, r_c, r_star, &at)?;
-            self.between_holds(&xj, lx(&xj).0 + d * r_c, r_star, &at)?;
+            let (lxj, mag) = lx(&xj);
+            self.between_holds(&xj, (lxj + d * r_c, mag + (d * r_c).abs()), r_star, &at)?;
             self.advance(&xj, r_c, &mut next);
             std::mem::swap(&mut xj, &mut next);
         }
         Ok(())
+    }
+
+    /// What the independent check says of a plan of N outputs `u` (per sample) with terminal
+    /// reference `r_c` from `x` (for a recursive-feasibility failure: the shifted plan the
+    /// governor held): the first limit it breaks beyond the design's own slack, or the
+    /// smallest terminal margin against the governor's terminal slack.
+    pub fn explain_plan(
+        &self,
+        (l, d): (&[f64], f64),
+        x: &[f64],
+        r_star: f64,
+        (u, r_c): (&[f64], f64),
+    ) -> String {
+        let n = self.n();
+        let mut xj = x.to_vec();
+        let mut next = vec![0.0; n];
+        for (j, &uj) in u.iter().enumerate() {
+            let lx: f64 = l.iter().zip(&xj).map(|(l, x)| l * x).sum();
+            let r = (uj - lx) / d;
+            for i in 0..self.p() {
+                let (z, _) = self.output(i, &xj, r, r_star);
+                let excess = (z - self.hi[i]).max(self.lo[i] - z);
+                if excess > self.slack(i) {
+                    return format!(
+                        "the held plan from here breaks output {i} at horizon sample {j} by \
+                         {excess:e} (the design's slack {:e})",
+                        self.slack(i)
+                    );
+                }
+            }
+            self.advance(&xj, r, &mut next);
+            std::mem::swap(&mut xj, &mut next);
+        }
+        let mut worst = (f64::NEG_INFINITY, 0, 0.0);
+        for i in 0..self.tg.len() {
+            let row = &self.th[i * n..(i + 1) * n];
+            let v: f64 = row.iter().zip(&xj).map(|(h, x)| h * x).sum::<f64>() + self.tg[i] * r_c;
+            let excess = v - (self.tm[i] + self.te[i] * r_star);
+            let slack = self.terminal_tol * self.tm[i].abs();
+            if excess - slack > worst.0 - worst.2 {
+                worst = (excess, i, slack);
+            }
+        }
+        format!(
+            "the held plan from here keeps every horizon limit; its tightest terminal row {} \
+             exceeds its rhs by {:e} (the governor's terminal slack {:e}, rhs {:e})",
+            worst.1,
+            worst.0,
+            worst.2,
+            self.tm.get(worst.1).copied().unwrap_or(f64::NAN)
+        )
     }
 
     /// Why no reference can keep this sample's limits at `(x, r*)` (a row without the
@@ -330,10 +393,10 @@ mod tests {
         x[0] = bt.stroke - 0.999 * vertex;
         // Both samples' positions within the stroke, the path between them not.
         assert!(x[0] < bt.stroke && x[0] + x[1] * bt.ts + 0.5 * u / bt.mass * 1e-6 < bt.stroke);
-        let e = c.between_holds(&x, u, 0.0, "").unwrap_err();
+        let e = c.between_holds(&x, (u, 6.0), 0.0, "").unwrap_err();
         assert!(e.contains("between samples"), "{e}");
         x[0] = bt.stroke - 1.001 * vertex;
-        c.between_holds(&x, u, 0.0, "").unwrap();
+        c.between_holds(&x, (u, 6.0), 0.0, "").unwrap();
         // The paper's design has no stroke.
         assert!(paper_command().check.as_ref().unwrap().between.is_none());
     }

@@ -103,6 +103,9 @@ pub struct Session {
     /// certified plan (command: AllFuture), and `x` is the model's next state under it: the
     /// next closed-loop step (same r*) must follow a certified plan too.
     follows: bool,
+    /// The plan the governor held after that step, and its r_c (for the failure's message).
+    held: Vec<f64>,
+    held_rc: f64,
 }
 
 impl Session {
@@ -112,6 +115,8 @@ impl Session {
             x: Vec::with_capacity(d.n),
             r_star: 0.0,
             follows: false,
+            held: Vec::with_capacity(d.check.as_ref().map_or(0, |c| c.horizon)),
+            held_rc: 0.0,
         }
     }
 }
@@ -121,6 +126,8 @@ struct Run<'d, 's> {
     gov: &'s mut AnyGovernor,
     /// [`Session::follows`].
     follows: &'s mut bool,
+    /// [`Session::held`] and its r_c.
+    held: (&'s mut Vec<f64>, &'s mut f64),
     hold_checks: u32,
     /// Steps left for this input (bounds the time per input).
     budget: u32,
@@ -154,13 +161,20 @@ impl Run<'_, '_> {
                 self.check_command(c, (x, r_star), (x_ok, valid), before, &s, &ctx);
                 if follows {
                     count(self.d, 3);
-                    assert_eq!(
-                        s.guarantee,
-                        0,
-                        "recursive feasibility broken: the state an AllFuture decision led \
-                         to (same r*) got no certified plan: {}",
-                        ctx()
-                    );
+                    if s.guarantee != 0 {
+                        let why = c.explain_plan(
+                            (&self.d.l, self.d.d),
+                            x,
+                            r_star,
+                            (self.held.0, *self.held.1),
+                        );
+                        panic!(
+                            "recursive feasibility broken: the state an AllFuture decision led \
+                             to (same r*) got guarantee {} ({why}): {}",
+                            s.guarantee,
+                            ctx()
+                        );
+                    }
                 }
             }
             _ => self.check_scalar(x, before, &s, &ctx),
@@ -291,7 +305,7 @@ impl Run<'_, '_> {
                 count(d, 1);
                 if let Err(e) = c
                     .rows_hold(x, s.r, r_star, "now")
-                    .and_then(|()| c.between_holds(x, u, r_star, "now"))
+                    .and_then(|()| c.between_holds(x, (u, mag + (d.d * s.r).abs()), r_star, "now"))
                 {
                     panic!("CurrentSample broken: {e}: {}", ctx());
                 }
@@ -352,6 +366,15 @@ fn closed_loop(run: &mut Run<'_, '_>, x: &mut Vec<f64>, r_star: f64, samples: us
         d.advance_into(x, s.r, &mut next);
         std::mem::swap(x, &mut next);
         *run.follows = same_model && s.guarantee == 0;
+        if *run.follows {
+            if let AnyGovernor::Command(g) = &*run.gov {
+                if let Some((plan, rc)) = g.certified_plan() {
+                    run.held.0.clear();
+                    run.held.0.extend_from_slice(plan);
+                    *run.held.1 = rc;
+                }
+            }
+        }
     }
 }
 
@@ -362,11 +385,14 @@ fn run_steps(d: &'static Design, session: &mut Session, data: &[u8], budget: u32
         x,
         r_star,
         follows,
+        held: held_plan,
+        held_rc,
     } = session;
     let mut run = Run {
         d,
         gov,
         follows,
+        held: (held_plan, held_rc),
         hold_checks: 0,
         budget,
     };

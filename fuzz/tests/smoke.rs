@@ -189,3 +189,26 @@ fn finding_step_command_valid_state_called_invalid() {
         .join("step_command-valid-state-called-invalid.replay");
     refgov_fuzz::step_command(&std::fs::read(path).unwrap());
 }
+
+/// Found by `step_command` with libFuzzer (docs/fuzz.md, "Found by the widened command
+/// checks"): a closed-loop state an AllFuture decision led to (same r*) answered without a
+/// certified plan.
+#[test]
+#[ignore = "open finding in the core (docs/fuzz.md): recursive feasibility broken"]
+fn finding_step_command_recursive_feasibility() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("findings")
+        .join("step_command-recursive-feasibility.replay");
+    refgov_fuzz::step_command(&std::fs::read(path).unwrap());
+}
+
+/// Found by `step_command_limits` with libFuzzer: a CurrentSample decision at a state whose
+/// rounding (a controller state of 4e71, |L x| ~ 3e79) dwarfs every limit; the check's
+/// between-samples tolerance had left out the rounding of u. This keeps the check honest.
+#[test]
+fn finding_step_command_limits_between_rounding() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("findings")
+        .join("step_command_limits-between-rounding.replay");
+    refgov_fuzz::step_command_limits(&std::fs::read(path).unwrap());
+}
