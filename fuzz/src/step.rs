@@ -115,7 +115,7 @@ impl Session {
             x: Vec::with_capacity(d.n),
             r_star: 0.0,
             follows: false,
-            held: Vec::with_capacity(d.check.as_ref().map_or(0, |c| c.horizon)),
+            held: Vec::with_capacity(d.check.as_ref().map_or(0, |c| c.block_of.len())),
             held_rc: 0.0,
         }
     }
