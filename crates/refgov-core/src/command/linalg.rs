@@ -230,6 +230,68 @@ pub(crate) fn cholesky_solve(m: &[f64], k: usize, v: &mut [f64]) {
     }
 }
 
+/// Deletes row and column `p` of the matrix whose Cholesky factor `G` (`k x k`, row-major,
+/// lower) is in `m`: afterwards the first `(k - 1)^2` entries of `m` hold the factor of that
+/// `(k - 1) x (k - 1)` matrix, row-major. Rows above `p` keep their entries; the trailing block
+/// becomes the factor of `G33 G33' + g g'` (`g` the deleted column below the diagonal): a
+/// rank-one update (`O(k^2)`, always well defined: no downdate). `x` is scratch (>= k).
+/// False when the result is not finite (then `m` must be refactored).
+#[inline(never)]
+pub(crate) fn cholesky_delete(m: &mut [f64], k: usize, p: usize, x: &mut [f64]) -> bool {
+    if p >= k || m.len() < k * k || x.len() < k {
+        return false;
+    }
+    // The deleted column below the diagonal.
+    let tail = k.saturating_sub(p + 1);
+    for (i, xi) in x.iter_mut().enumerate().take(tail) {
+        *xi = m.get((p + 1 + i) * k + p).copied().unwrap_or(0.0);
+    }
+    // Compact to stride k - 1 without row and column p (every source lies at or after its
+    // destination, and after every destination written before it).
+    let k1 = k.saturating_sub(1);
+    for i1 in 0..k1 {
+        let i = i1 + usize::from(i1 >= p);
+        for j1 in 0..=i1 {
+            let j = j1 + usize::from(j1 >= p);
+            let v = m.get(i * k + j).copied().unwrap_or(0.0);
+            if let Some(e) = m.get_mut(i1 * k1 + j1) {
+                *e = v;
+            }
+        }
+    }
+    // Rank-one update of the trailing block (rows and columns p.. of the new factor).
+    let mut ok = true;
+    for j in 0..tail {
+        let jj = p + j;
+        let (Some(&ljj), Some(&xj)) = (m.get(jj * k1 + jj), x.get(j)) else {
+            return false;
+        };
+        let r = ComplexField::sqrt(ljj * ljj + xj * xj);
+        if !(r > 0.0 && r.is_finite() && ljj != 0.0) {
+            ok = false;
+            break;
+        }
+        let (c, sn) = (r / ljj, xj / ljj);
+        if let Some(e) = m.get_mut(jj * k1 + jj) {
+            *e = r;
+        }
+        for i in (j + 1)..tail {
+            let ii = p + i;
+            let (Some(lij), Some(xi)) = (m.get(ii * k1 + jj).copied(), x.get(i).copied()) else {
+                return false;
+            };
+            let l_new = (lij + sn * xi) / c;
+            if let Some(e) = m.get_mut(ii * k1 + jj) {
+                *e = l_new;
+            }
+            if let Some(e) = x.get_mut(i) {
+                *e = c * xi - sn * l_new;
+            }
+        }
+    }
+    ok
+}
+
 #[cfg(test)]
 mod kernel_tests {
     use super::*;
@@ -266,6 +328,45 @@ mod kernel_tests {
         cholesky_solve(&m, k, &mut v);
         for (a, b) in v.iter().zip(&y0) {
             assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn cholesky_delete_is_the_factor_without_that_row_and_column() {
+        let k = 5;
+        let g: [[f64; 5]; 5] = [
+            [2.0, 0.0, 0.0, 0.0, 0.0],
+            [0.5, 1.5, 0.0, 0.0, 0.0],
+            [-0.3, 0.2, 1.1, 0.0, 0.0],
+            [0.1, -0.4, 0.3, 0.9, 0.0],
+            [0.7, 0.0, -0.2, 0.5, 1.3],
+        ];
+        let entry = |p: usize, q: usize| (0..k).map(|r| g[p][r] * g[q][r]).sum::<f64>();
+        for del in 0..k {
+            let mut m = [0.0; 25];
+            for p in 0..k {
+                for q in 0..=p {
+                    m[p * k + q] = entry(p, q);
+                }
+            }
+            assert!(cholesky(&mut m, k));
+            let mut x = [0.0; 5];
+            assert!(cholesky_delete(&mut m, k, del, &mut x));
+            // The reference: the reduced matrix factored from scratch.
+            let keep: alloc::vec::Vec<usize> = (0..k).filter(|&i| i != del).collect();
+            let mut r = [0.0; 16];
+            for (p, &i) in keep.iter().enumerate() {
+                for (q, &j) in keep.iter().enumerate().take(p + 1) {
+                    r[p * 4 + q] = entry(i, j);
+                }
+            }
+            assert!(cholesky(&mut r, 4));
+            for p in 0..4 {
+                for q in 0..=p {
+                    let (a, b) = (m[p * 4 + q], r[p * 4 + q]);
+                    assert!((a - b).abs() < 1e-12, "del {del} ({p}, {q}): {a} vs {b}");
+                }
+            }
         }
     }
 }

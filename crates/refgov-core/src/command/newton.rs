@@ -21,8 +21,8 @@
 use alloc::vec::Vec;
 
 use super::linalg::{
-    axpy, cholesky, cholesky_solve, cols_mul_add, copy_common, dot, nonzero_range, pack_lower,
-    unpack_lower,
+    axpy, cholesky, cholesky_delete, cholesky_solve, cols_mul_add, copy_common, dot, nonzero_range,
+    pack_lower, unpack_lower,
 };
 use super::CommandStatus;
 use crate::error::Error;
@@ -446,6 +446,49 @@ impl Newton {
     fn factor_reduced(&mut self) -> bool {
         if self.factored && self.factored_fixed == self.fixed {
             return true;
+        }
+        // Only variables added to the fixed set since the factorization: delete their rows and
+        // columns from the factor (O(k^2) each), last first so the earlier positions hold.
+        // One added variable only: several are cheaper to refactor than to delete one by one.
+        let added_only = self.factored
+            && self
+                .factored_fixed
+                .iter()
+                .zip(&self.fixed)
+                .all(|(was, is)| !*was || *is)
+            && self
+                .factored_fixed
+                .iter()
+                .zip(&self.fixed)
+                .filter(|(was, is)| *was != *is)
+                .count()
+                == 1;
+        if added_only {
+            let mut ok = true;
+            let mut p = self.n_free;
+            while p > 0 {
+                p -= 1;
+                let j = self.free.get(p).copied().unwrap_or(0);
+                if !self.fixed.get(j).copied().unwrap_or(false) {
+                    continue;
+                }
+                if !cholesky_delete(&mut self.m, self.n_free, p, &mut self.rhs) {
+                    ok = false;
+                    break;
+                }
+                // Drop entry p of the free list (moved past its end, which is not read).
+                let n = self.n_free;
+                if let Some(f) = self.free.get_mut(p..n) {
+                    for q in 1..f.len() {
+                        f.swap(q - 1, q);
+                    }
+                }
+                self.n_free = n.saturating_sub(1);
+            }
+            if ok {
+                copy_common_bool(&mut self.factored_fixed, &self.fixed);
+                return true;
+            }
         }
         let mut k = 0usize;
         for (j, fx) in self.fixed.iter().enumerate() {
