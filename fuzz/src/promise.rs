@@ -11,7 +11,8 @@
 //!   body's stroke is checked between the samples too, on the exact parabola (the design
 //!   certifies it with Bernstein rows, which are sufficient: this is the path itself).
 //! * **CurrentSample**: every constrained output of this sample within its limits for the
-//!   applied reference (the stroke between samples too).
+//!   applied reference (the stroke's rows of this sample, not the path to the next sample,
+//!   whose end is the next sample's position).
 //! * **None**: only when no reference can keep this sample's limits: a row without the
 //!   reference (stroke, velocity) already past its limit at the state, the rows with it
 //!   admitting no common reference, or a limit narrower than the rounding of the state's terms

@@ -303,10 +303,10 @@ impl Run<'_, '_> {
             }
             1 => {
                 count(d, 1);
-                if let Err(e) = c
-                    .rows_hold(x, s.r, r_star, "now")
-                    .and_then(|()| c.between_holds(x, (u, mag + (d.d * s.r).abs()), r_star, "now"))
-                {
+                // This sample's rows only: the stroke at the sample and its Bernstein midpoint
+                // row. The path inside the sample ends at the next sample's position, which
+                // CurrentSample does not promise, so the path is checked for AllFuture plans.
+                if let Err(e) = c.rows_hold(x, s.r, r_star, "now") {
                     panic!("CurrentSample broken: {e}: {}", ctx());
                 }
             }

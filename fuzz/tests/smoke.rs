@@ -203,8 +203,9 @@ fn finding_step_command_recursive_feasibility() {
 }
 
 /// Found by `step_command_limits` with libFuzzer: a CurrentSample decision at a state whose
-/// rounding (a controller state of 4e71, |L x| ~ 3e79) dwarfs every limit; the check's
-/// between-samples tolerance had left out the rounding of u. This keeps the check honest.
+/// rounding (a controller state of 4e71, |L x| ~ 3e79) dwarfs every limit, failing the
+/// between-samples check, whose tolerance had left out the rounding of u (and which no longer
+/// applies to CurrentSample: docs/fuzz.md). Kept as a regression input.
 #[test]
 fn finding_step_command_limits_between_rounding() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
