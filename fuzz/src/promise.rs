@@ -214,6 +214,15 @@ impl Check {
         Ok(())
     }
 
+    /// Whether every output's rounding at `(x, r, r*)` (a few hundred ulps of its terms) is
+    /// below the design's slack: where it is not (a position of 1e10 m with r* = 1e10 m: u's
+    /// terms ~ 3e15 N, their last bits ~ 0.5 N), the model's own step moves the state off the
+    /// held plan by more than the certification allows, and recursive feasibility holds to
+    /// rounding only.
+    pub fn rounding_below_slack(&self, x: &[f64], r: f64, r_star: f64) -> bool {
+        (0..self.p()).all(|i| ROUND_LIMIT * self.output(i, x, r, r_star).1 <= self.slack(i))
+    }
+
     /// What the independent check says of a plan of N outputs `u` (per sample) with terminal
     /// reference `r_c` from `x` (for a recursive-feasibility failure: the shifted plan the
     /// governor held): the first limit it breaks beyond the design's own slack, or the

@@ -106,6 +106,8 @@ pub struct Session {
     /// The plan the governor held after that step, and its r_c (for the failure's message).
     held: Vec<f64>,
     held_rc: f64,
+    /// Whether that step's state had rounding below the design's slack.
+    held_fine: bool,
 }
 
 impl Session {
@@ -117,6 +119,7 @@ impl Session {
             follows: false,
             held: Vec::with_capacity(d.check.as_ref().map_or(0, |c| c.block_of.len())),
             held_rc: 0.0,
+            held_fine: false,
         }
     }
 }
@@ -126,8 +129,9 @@ struct Run<'d, 's> {
     gov: &'s mut AnyGovernor,
     /// [`Session::follows`].
     follows: &'s mut bool,
-    /// [`Session::held`] and its r_c.
-    held: (&'s mut Vec<f64>, &'s mut f64),
+    /// [`Session::held`], its r_c, and whether the step that left it had rounding below the
+    /// slack.
+    held: (&'s mut Vec<f64>, &'s mut f64, &'s mut bool),
     hold_checks: u32,
     /// Steps left for this input (bounds the time per input).
     budget: u32,
@@ -159,7 +163,10 @@ impl Run<'_, '_> {
             AnyGovernor::Command(_) => {
                 let c = self.d.check.as_ref().expect("a certified command design");
                 self.check_command(c, (x, r_star), (x_ok, valid), before, &s, &ctx);
-                if follows {
+                // Recursive feasibility where the state's rounding is below the slack (the
+                // previous step's state, through which the model reached this one, too).
+                let prev_ok = *self.held.2;
+                if follows && prev_ok && c.rounding_below_slack(x, s.r, r_star) {
                     count(self.d, 3);
                     if s.guarantee != 0 {
                         let why = c.explain_plan(
@@ -374,6 +381,9 @@ fn closed_loop(run: &mut Run<'_, '_>, x: &mut Vec<f64>, r_star: f64, samples: us
                     *run.held.1 = rc;
                 }
             }
+            if let Some(c) = &d.check {
+                *run.held.2 = c.rounding_below_slack(&next, s.r, r_star);
+            }
         }
     }
 }
@@ -387,12 +397,13 @@ fn run_steps(d: &'static Design, session: &mut Session, data: &[u8], budget: u32
         follows,
         held: held_plan,
         held_rc,
+        held_fine,
     } = session;
     let mut run = Run {
         d,
         gov,
         follows,
-        held: (held_plan, held_rc),
+        held: (held_plan, held_rc, held_fine),
         hold_checks: 0,
         budget,
     };

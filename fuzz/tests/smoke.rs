@@ -213,3 +213,27 @@ fn finding_step_command_limits_between_rounding() {
         .join("step_command_limits-between-rounding.replay");
     refgov_fuzz::step_command_limits(&std::fs::read(path).unwrap());
 }
+
+/// Found by `step_command_limits` with libFuzzer: recursive feasibility demanded at a state 1e10
+/// m from the origin with r* = 1e10 m, where u's terms (~3e15 N) round by more than the rate
+/// limit's slack, so the model's own step leaves the held plan by 0.11 N. The check now demands
+/// it only where the rounding is below the slack. Kept as a regression input.
+#[test]
+fn finding_step_command_limits_recursion_rounding() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("findings")
+        .join("step_command_limits-recursion-rounding.replay");
+    refgov_fuzz::step_command_limits(&std::fs::read(path).unwrap());
+}
+
+/// Found by `step_command_limits` with libFuzzer (docs/fuzz.md): a moderate valid state
+/// (entries ~1e-122 and a speed of -3.3e-4 m/s) answered with status 2 after earlier inputs left
+/// a held reference of -7.2e141.
+#[test]
+#[ignore = "open finding in the core (docs/fuzz.md): a valid state called invalid"]
+fn finding_step_command_limits_valid_state_called_invalid() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("findings")
+        .join("step_command_limits-valid-state-called-invalid.replay");
+    refgov_fuzz::step_command_limits(&std::fs::read(path).unwrap());
+}
