@@ -10,15 +10,19 @@ samples and the largest excess over any limit (0: every limit kept at every samp
 between samples too).
 
 Usage: ``python scripts/command_ratios.py [--cases default,150N,...] [--deadline-tol 0.3e-6]
-[--budgets 60,10] [--solver penalty|bounds]`` (about 1-2 min CPU for every case; the limit
-cases' terminal sets and the 10 kHz design take most of it). ``--deadline-tol`` overrides the
-design's (:data:`refgov.command.DEADLINE_TOL`) to compare settings side by side, ``--solver``
-the per-sample algorithm (``refgov._core.CommandGovernor``'s ``solver``).
+[--budgets 60,10] [--solver penalty|bounds] [--rt-design] [--design '{"horizon_s": 0.08}']``
+(about 1-2 min CPU for every case; the limit cases' terminal sets and the 10 kHz design take
+most of it). ``--deadline-tol`` overrides the design's (:data:`refgov.command.DEADLINE_TOL`),
+``--solver`` the design's solver (default: the design's, :data:`refgov.command.SOLVER`),
+``--design`` any keyword of :func:`refgov.command.design_command_governor` (JSON;
+``--rt-design`` starts from :data:`refgov.command.RT_DESIGN`), to compare settings side by side
+(docs/beyond.md section 8, "The design for the real-time solve").
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from typing import Any
 
@@ -59,7 +63,7 @@ def excess(cl: Any, cons: Constraints, trace: dict[str, Any], w: np.ndarray) -> 
 
 
 def run_case(
-    name: str, budgets: list[int], design_kw: dict[str, Any], solver: str = "penalty"
+    name: str, budgets: list[int], design_kw: dict[str, Any], solver: str | None = None
 ) -> list[dict[str, Any]]:
     """Every budget of one case: settling, ratio, size, uncertified samples, excess."""
     loop_kw, impulse, u_lim, limits, ts, width = CASES[name]
@@ -77,7 +81,7 @@ def run_case(
     t_design = time.process_time() - t0
     out = []
     for budget in budgets:
-        tr = cg.simulate_rust(cl, design, w, max_iter=budget, solver=solver)
+        tr = cg.simulate_rust(cl, design, w, max_iter=budget, solver=solver or design.solver)
         tr = {k: np.asarray(v) for k, v in tr.items()}
         s = evaluate(p, tr, w).settling_s
         out.append(
@@ -104,12 +108,21 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES), help="comma list of " + ", ".join(CASES))
     ap.add_argument("--budgets", default=f"60,{cg.RT_MAX_ITER}", help="Newton iteration budgets")
     ap.add_argument("--deadline-tol", type=float, default=None, help="design's deadline_tol [m]")
-    ap.add_argument("--solver", default="penalty", help="per-sample algorithm: penalty or bounds")
+    ap.add_argument(
+        "--solver", default=None, help="per-sample algorithm: penalty or bounds (the design's)"
+    )
+    ap.add_argument("--design", default="{}", help="design keywords as JSON")
+    ap.add_argument(
+        "--rt-design", action="store_true", help="refgov.command.RT_DESIGN (then --design)"
+    )
     args = ap.parse_args()
-    design_kw = {} if args.deadline_tol is None else {"deadline_tol": args.deadline_tol}
+    design_kw = {**(cg.RT_DESIGN if args.rt_design else {}), **json.loads(args.design)}
+    if args.deadline_tol is not None:
+        design_kw["deadline_tol"] = args.deadline_tol
     budgets = [int(b) for b in args.budgets.split(",")]
-    tol = cg.DEADLINE_TOL if args.deadline_tol is None else args.deadline_tol
-    print(f"deadline_tol {tol * 1e6:g} um, solver {args.solver}")
+    tol = design_kw.get("deadline_tol", cg.DEADLINE_TOL)
+    solver = args.solver or design_kw.get("solver", cg.SOLVER)
+    print(f"deadline_tol {tol * 1e6:g} um, solver {solver}, design {design_kw}")
     print(
         f"{'case':15s} {'it.':>4s} {'bound':>7s} {'settling':>8s} {'/bound':>7s} {'nz':>3s} "
         f"{'rows':>5s} {'N':>4s} {'uncert.':>7s} {'excess':>7s}"

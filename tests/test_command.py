@@ -94,12 +94,14 @@ def test_invalid_input_holds_a_finite_reference(loop, design):
 
 
 def test_rust_and_numpy_solve_the_same_problem(loop, design):
+    # The twin is the penalty algorithm (every row a penalty): the core runs the same one here,
+    # whichever solver the design is made for (refgov.command.SOLVER).
     w = _impulse(120)
-    tr = simulate_rust(loop, design, w)
+    tr = simulate_rust(loop, design, w, solver="penalty")
     for k in (1, 5, 20, 35):
         x = tr["x"][k]
         # Both cold (plan 0, deadline 0): the same problem, solved by the two codes.
-        rs, ref = core_governor(design), NumpyCommandGovernor(design)
+        rs, ref = core_governor(design, solver="penalty"), NumpyCommandGovernor(design)
         dec = rs.step(x, 0.0)
         ref.step(x, 0.0)
         f = design.fx @ x

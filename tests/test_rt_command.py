@@ -37,13 +37,19 @@ def test_ideal_stage_matches_simulate_command(setup, simulated_and_looped):
     """Ideal stage, lag-compensated velocity (exact for the rigid body): the loop computes
     what the closed-loop simulation computes, sample by sample.
 
-    On the design without certification and untightened limit rows: there the budget-limited
+    On the design without certification and untightened limit rows, every row a penalty
+    (solver "penalty"; the bounds solver keeps the bounds exactly instead): there the budget-limited
     iterate's first output lies beyond the limit and the clamp makes both loops apply exactly
     -6 N. With the rows tightened (the certified default) the 10-iteration iterate is applied
     as it is, and it is not continuous in the state (the active set of an unfinished solve):
     states that differ by 1e-21 end 1e-10 m apart, checked below to 1e-8 m."""
     cl, rows, _ = setup
-    cg = design_command_governor(cl, U_LIM, admissible=rows, certify=False, hard_margin=0.0)
+    # The design before issue 11's real-time defaults (64 ms, rest and tail band rows, every
+    # limit row at box_weight): its budget-limited iterates are the ones clamped to -6 N.
+    before = {"horizon_s": 64e-3, "rest_weight": None, "tail_band": True}
+    cg = design_command_governor(
+        cl, U_LIM, admissible=rows, certify=False, hard_margin=0.0, solver="penalty", **before
+    )
     want, got = simulated_and_looped(cl, cg)
     np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(got["r"], want["r"], rtol=0, atol=1e-11)

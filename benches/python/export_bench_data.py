@@ -134,6 +134,9 @@ def command_data(
         data[key] = np.asarray(kw[key] if kw[key] is not None else [], dtype=float).tolist()
     data["d"] = float(kw["d"])
     data["deadline_tol"] = float(kw["deadline_tol"])
+    # The per-sample algorithm the design is made for and its runs below used (the latency
+    # bench replays them with `--solver` set to it).
+    data["solver"] = design.solver
     if with_check and design.check is not None:
         data["check"] = {
             k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else float(v))

@@ -50,7 +50,11 @@ __all__ = [
     "DEADLINE_TOL",
     "DESIGN_TS",
     "HORIZON_S",
+    "LIMIT_MARGIN",
+    "LIMIT_WEIGHT",
+    "RT_DESIGN",
     "RT_MAX_ITER",
+    "SOLVER",
     "TAIL_S",
     "CommandDesign",
     "compare_methods",
@@ -93,6 +97,8 @@ class CommandDesign:
         info: the settings used.
         deadline_tol: excess [um] over ``band_tol`` a band row may have in a plan that
             counts as settled (the core's ``deadline_tol``, in the band rows' unit).
+        solver: the core's per-sample algorithm for this design (``"penalty"`` or
+            ``"bounds"``; :func:`core_governor_kwargs` passes it).
     """
 
     h: np.ndarray
@@ -113,6 +119,7 @@ class CommandDesign:
     check: dict[str, Any] | None = None
     info: dict[str, Any] = field(default_factory=dict)
     deadline_tol: float = 0.2
+    solver: str = "penalty"
 
     @property
     def nz(self) -> int:
@@ -156,6 +163,40 @@ DESIGN_TS = 1e-3
 #: The default horizon [s]: the time-optimal braking and settling of the paper's case
 #: (about 17 ms braking, 37-39 ms to settle) fit in it with margin.
 HORIZON_S = 64e-3
+
+#: The per-sample algorithm of the default design (``refgov._core.CommandGovernor``'s
+#: ``solver``; :data:`RT_DESIGN` is made for ``"bounds"``).
+SOLVER = "penalty"
+
+#: Weight of the limit rows of each output other than u, relative to ``box_weight`` (per
+#: output name of :func:`refgov.constraints.outputs`): these rows (two plan variables for the
+#: rate, the state for stroke and speed) stay penalties in either solver, and at the full
+#: weight each of them joins the solve one per iteration (the 10-iteration rate-limited runs
+#: lost 4-6 %). 1e-3 with the margin below: the plan's excess over a tightened row stays inside
+#: the margin, so its plans still certify (the certification checks the true limits).
+LIMIT_WEIGHT = {"stroke": 1e-3, "stroke_mid": 1e-3, "v": 1e-3, "du": 1e-3}
+
+#: Tightening of those rows (fraction of each output's half range), as ``hard_margin`` is for u.
+LIMIT_MARGIN = {"stroke": 3e-2, "stroke_mid": 3e-2, "v": 3e-2, "du": 3e-2}
+
+#: The design for the real-time solve (``design_command_governor(cl, u_lim, **RT_DESIGN)``):
+#: 80 ms horizon (the 150 N landing, 59 ms, sat at the 64 ms horizon's last samples: 1.117x the
+#: bound at 10 iterations with the bounds solver, 1.0017x with 80 ms), the rest terminal as a
+#: quadratic cost and no tail band rows (kinks that flipped every sample), the rate, stroke and
+#: speed rows at :data:`LIMIT_WEIGHT` / :data:`LIMIT_MARGIN`, and the bounds solver. Within
+#: 1.05x of the bound at 10 iterations on every case of scripts/command_ratios.py (worst
+#: 1.0233), 1.009x at 60. Not the default yet: with the *penalty* solver at 1 iteration, 1 of
+#: the 10^4 runs of tests/test_command_feasibility.py loses its certificate at sample 259
+#: (r_c pinned at the terminal interval's end, the shifted plan's interval 1.8e-19 m short);
+#: docs/beyond.md section 8, "The design for the real-time solve".
+RT_DESIGN: dict[str, Any] = {
+    "horizon_s": 80e-3,
+    "rest_weight": 100.0,
+    "tail_band": False,
+    "limit_weight": LIMIT_WEIGHT,
+    "limit_margin": LIMIT_MARGIN,
+    "solver": "bounds",
+}
 
 #: The default tail [s] of the loop's response to the plan's end counted in the cost.
 TAIL_S = 0.3
@@ -285,6 +326,15 @@ def design_command_governor(
     hard_margin: float = 1e-4,
     check_tol: float = 1e-10,
     time_based: bool = True,
+    band_stride: int | None = None,
+    tail_stride: int | None = None,
+    rest_weight: float | None = None,
+    tail_band: bool = True,
+    horizon_s: float = HORIZON_S,
+    band_doubling: int | None = None,
+    limit_weight: dict[str, float] | None = None,
+    limit_margin: dict[str, float] | None = None,
+    solver: str = SOLVER,
 ) -> CommandDesign:
     """Builds the command governor's matrices for the loop ``cl`` and the limits ``u_lim``
     (a :class:`refgov.constraints.Constraints`, or a number: ``|u| <= u_lim`` [N]).
@@ -346,6 +396,25 @@ def design_command_governor(
             False takes every setting per sample as stated (a 64-sample horizon at any ts,
             the design before issue 11's 10 kHz case). At 1 ms both are the same design, bit
             for bit.
+        band_stride, tail_stride: samples between band rows in the horizon and in the tail
+            (default :func:`time_settings`).
+        rest_weight: if given, the "rest" terminal as a smooth quadratic cost
+            ``rest_weight |(A_p - I) x_N / rest_tol|^2`` instead of its four hinge rows
+            (default None: the rows, weight ``terminal_weight``; :data:`RT_DESIGN`: 100): the
+            rest rows sit at their kink at the optimum and flip every sample.
+        tail_band: band rows in the tail too (every ``tail_stride`` samples; default True;
+            :data:`RT_DESIGN`: False: after the rest terminal the tail's band rows repeat the
+            last horizon sample's and flip together each sample; the tail stays in the cost).
+        horizon_s: the default blocks' horizon [s] (:data:`HORIZON_S`).
+        band_doubling: if given, the band rows' stride doubles after every ``band_doubling``
+            rows (fewer rows far out; measured: slower convergence, not the default).
+        limit_weight, limit_margin: per output name, the weight of its limit rows relative to
+            ``box_weight`` and their tightening (fraction of the half range) instead of
+            ``hard_margin`` (default None: every output at ``box_weight`` and ``hard_margin``;
+            :data:`RT_DESIGN`: :data:`LIMIT_WEIGHT`, :data:`LIMIT_MARGIN`).
+        solver: the per-sample algorithm the design is made for, passed to the core by
+            :func:`core_governor_kwargs` (default :data:`SOLVER`, ``"penalty"``: every row a
+            penalty; :data:`RT_DESIGN`: ``"bounds"``).
     """
     if isinstance(u_lim, Constraints):
         cons = u_lim
@@ -356,8 +425,16 @@ def design_command_governor(
     u_lim = cons.u_abs
     cl = augment(cl, cons)
     per_time = time_settings(cl.ts if time_based else DESIGN_TS)
-    blocks = tuple(int(b) for b in (blocks or default_blocks(cl.ts if time_based else DESIGN_TS)))
+    blocks = tuple(
+        int(b) for b in (blocks or default_blocks(cl.ts if time_based else DESIGN_TS, horizon_s))
+    )
     tail = per_time["tail"] if tail is None else int(tail)
+    if band_stride is not None:
+        per_time["band_stride"] = int(band_stride)
+    if tail_stride is not None:
+        per_time["tail_stride"] = int(tail_stride)
+    if per_time["band_stride"] < 1 or per_time["tail_stride"] < 1:
+        raise ValueError("band_stride, tail_stride: must be at least 1 sample")
     # Sums over samples, stated per 1 ms sample: the same cost per unit of time at any ts.
     error_weight *= per_time["scale"]
     move_weight *= per_time["scale"]
@@ -365,6 +442,10 @@ def design_command_governor(
     if not blocks or min(blocks) < 1:
         raise ValueError("blocks: need at least one block, each of >= 1 sample")
     a, b, c, l_row, d = cl.a, cl.b, cl.c, cl.l, cl.d
+    if solver not in ("penalty", "bounds"):
+        raise ValueError(f"solver: expected 'penalty' or 'bounds', got {solver!r}")
+    if rest_weight is not None and not (np.isfinite(rest_weight) and rest_weight > 0.0):
+        raise ValueError(f"rest_weight: must be positive and finite or None, got {rest_weight!r}")
     if not (np.isfinite(deadline_tol) and deadline_tol >= 0.0):
         raise ValueError(f"deadline_tol: must be >= 0 and finite, got {deadline_tol!r}")
     if d == 0.0:
@@ -432,6 +513,12 @@ def design_command_governor(
         # in units of rest_tol.
         npl = cl.plant.n
         sel = np.hstack([cl.plant.ap - np.eye(npl), np.zeros((npl, n - npl))]) / rest_tol
+        if rest_weight is not None:
+            # The rest as a smooth quadratic cost, no rows (no kink for the solver).
+            sz, sx = sel @ pz[horizon], sel @ px[horizon]
+            h += rest_weight * sz.T @ sz
+            fx += rest_weight * sz.T @ sx
+    if terminal == "rest" and rest_weight is None:
         for s in (1.0, -1.0):
             rows_a.append(s * sel @ pz[horizon])
             rows_b0.append(np.ones(npl))
@@ -455,10 +542,26 @@ def design_command_governor(
         # +-(y_j - r*) <= band_tol at the predicted samples of the horizon and a few of the
         # tail; in um so the weight is per um^2 of excess.
         stride = per_time["band_stride"]
-        near = np.arange(0, horizon, stride)
+        if band_doubling:
+            # Dense rows where the landing is imminent, sparser further out: the stride
+            # doubles after every `band_doubling` rows.
+            picks, j, st = [], 0, stride
+            while j < horizon:
+                for _ in range(int(band_doubling)):
+                    if j >= horizon:
+                        break
+                    picks.append(j)
+                    j += st
+                st *= 2
+            near = np.asarray(picks, dtype=np.int64)
+        else:
+            near = np.arange(0, horizon, stride)
         if near[-1] != horizon - 1:
             near = np.append(near, horizon - 1)
-        idx = np.concatenate([near, np.arange(horizon, total, per_time["tail_stride"])])
+        far = np.arange(horizon, total, per_time["tail_stride"])
+        if not tail_band:
+            far = far[:0]
+        idx = np.concatenate([near, far]).astype(np.int64)
         bt = band_tol * um
         for s in (1.0, -1.0):
             rows_a.append(s * yz[idx])
@@ -475,20 +578,24 @@ def design_command_governor(
     cx = outs.cz - np.outer(outs.dz / d, l_row)
     cu = outs.dz / d
     lim_a, lim_bx, lim_b0, lim_br, lim_mu = [], [], [], [], []
+    lw = {} if limit_weight is None else limit_weight
+    lm = {} if limit_margin is None else limit_margin
+    margin = np.array([lm.get(nm, hard_margin) for nm in outs.names])
+    wscale = np.array([lw.get(nm, 1.0) for nm in outs.names])
     for j in range(horizon):
         az = cx @ pz[j]
         az[:, :nb] += np.outer(cu, t_map[j])
         ax = cx @ px[j]
         for s, bound in (
-            (1.0, outs.hi - half * hard_margin),
-            (-1.0, -outs.lo - half * hard_margin),
+            (1.0, outs.hi - half * margin),
+            (-1.0, -outs.lo - half * margin),
         ):
             # Scaled by the half range: one unit is the whole half range of that output.
             lim_a.append(s * az / half[:, None])
             lim_bx.append(s * ax / half[:, None])
             lim_b0.append(bound / half)
             lim_br.append(-s * outs.ez / half)
-            lim_mu.append(np.full(outs.p, box_weight * u_lim**2))
+            lim_mu.append(box_weight * u_lim**2 * wscale)
     la, lbx = np.vstack(lim_a), np.vstack(lim_bx)
     lb0, lbr, lmu = np.concatenate(lim_b0), np.concatenate(lim_br), np.concatenate(lim_mu)
     # Drop exact repeats (the u rows inside a block) and rows no state or plan can reach
@@ -542,6 +649,13 @@ def design_command_governor(
         "time_based": bool(time_based),
         "band_stride": per_time["band_stride"],
         "tail_stride": per_time["tail_stride"],
+        "rest_weight": rest_weight,
+        "tail_band": bool(tail_band),
+        "horizon_s": horizon_s,
+        "band_doubling": band_doubling,
+        "limit_weight": dict(lw),
+        "limit_margin": dict(lm),
+        "solver": solver,
     }
     check = None
     if certify:
@@ -584,6 +698,7 @@ def design_command_governor(
         constraints=cons,
         check=check,
         info=info,
+        solver=solver,
     )
 
 
@@ -593,7 +708,14 @@ def core_governor_kwargs(
     """Keyword arguments of ``refgov._core.CommandGovernor`` for a design: its matrices plus
     the solver settings (the warm-start shift is the design's leading one-sample blocks)."""
     ones = next((k for k, bl in enumerate(design.blocks) if bl != 1), len(design.blocks))
-    return {**design.core_kwargs(), "max_iter": max_iter, "shift": ones, "r0": r0, **solver_kw}
+    return {
+        **design.core_kwargs(),
+        "max_iter": max_iter,
+        "shift": ones,
+        "r0": r0,
+        "solver": design.solver,
+        **solver_kw,
+    }
 
 
 def core_governor(
