@@ -289,7 +289,10 @@ def check_plan(
         z = c["cz"] @ xs + c["dz"] * r + c["ez"] * r_star
         excess[j] = float(np.max(np.maximum(z - c["hi"], c["lo"] - z) / scale))
         xs = c["a"] @ xs + c["b"] * r
-    rhs = c["tm"] + c["te"] * r_star - c["th"] @ xs + c["terminal_tol"] * np.abs(c["tm"])
+    # A new plan (r_c not given) may use 1e-3 of the terminal slack, a held one all of it (the
+    # slack band is not invariant; Rust certify.rs NEW_PLAN_SLACK).
+    share = 1e-3 if r_c is None else 1.0
+    rhs = c["tm"] + c["te"] * r_star - c["th"] @ xs + share * c["terminal_tol"] * np.abs(c["tm"])
     g = c["tg"]
     hi = float(np.min(rhs[g > 0] / g[g > 0], initial=np.inf))
     lo = float(np.max(rhs[g < 0] / g[g < 0], initial=-np.inf))

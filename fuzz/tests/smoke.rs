@@ -194,7 +194,6 @@ fn finding_step_command_valid_state_called_invalid() {
 /// checks"): a closed-loop state an AllFuture decision led to (same r*) answered without a
 /// certified plan.
 #[test]
-#[ignore = "open finding in the core (docs/fuzz.md): recursive feasibility broken"]
 fn finding_step_command_recursive_feasibility() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("findings")

@@ -405,7 +405,7 @@ impl Certifier {
         }
         let au_n = pw;
         // Terminal rows: normalized by |g|, grouped by the sign of g.
-        let mut groups: [Vec<(f64, f64, Vec<f64>)>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        let mut groups: [Vec<TerminalRow>; 3] = [Vec::new(), Vec::new(), Vec::new()];
         let mut t_bound = [0.0f64; 3];
         for i in 0..nt {
             let g = c.tg[i];
@@ -425,7 +425,8 @@ impl Certifier {
             t_bound[0] = t_bound[0].max(m.abs());
             t_bound[1] = t_bound[1].max(e.abs());
             t_bound[2] = t_bound[2].max(h.iter().map(|v| v.abs()).sum());
-            groups[group].push((m, e, h));
+            let strict = (1.0 - NEW_PLAN_SLACK) * s * scale;
+            groups[group].push(TerminalRow { m, e, h, strict });
         }
         let [t_up, t_dn, t_zero] = groups.map(|rows| chunk_rows(&rows, n));
         Ok(Self {
@@ -533,7 +534,7 @@ impl Certifier {
     /// The interval `[lo, hi]` of terminal references admitted at `xn` (all rows with
     /// `g = 0` holding), or None: three minima over the grouped rows, no division.
     #[inline(never)]
-    fn terminal_interval(&self, r_star: f64) -> Option<(f64, f64)> {
+    fn terminal_interval(&self, r_star: f64, new_plan: bool) -> Option<(f64, f64)> {
         // Every row value finite (no overflow, so no NaN that a minimum would skip): the
         // state within 1e150 and the rows' bound below 1e300.
         let lim = 1e150;
@@ -547,16 +548,19 @@ impl Certifier {
             return None;
         }
         let n = self.n;
-        let hi = rows_min(&self.t_up, n, &self.xn, r_star);
-        let lo = -rows_min(&self.t_dn, n, &self.xn, r_star);
-        let zero = rows_min(&self.t_zero, n, &self.xn, r_star);
+        let k = if new_plan { 1.0 } else { 0.0 };
+        let hi = rows_min(&self.t_up, n, &self.xn, r_star, k);
+        let lo = -rows_min(&self.t_dn, n, &self.xn, r_star, k);
+        let zero = rows_min(&self.t_zero, n, &self.xn, r_star, k);
         (zero >= 0.0 && lo <= hi).then_some((lo, hi))
     }
 
     /// The terminal part of a check: `r_c` (given, or the admitted one nearest to `r_star`)
     /// admitted at `xn`, and the terminal mode's first output.
     fn terminal(&mut self, r_star: f64, r_c: Option<f64>) -> Option<Certified> {
-        let (lo, hi) = self.terminal_interval(r_star)?;
+        // A new plan (no r_c given) meets the rows with the strict slack, a held one with the
+        // full slack (NEW_PLAN_SLACK).
+        let (lo, hi) = self.terminal_interval(r_star, r_c.is_none())?;
         let r_c = match r_c {
             Some(rc) => rc,
             // `clamp`'s own arithmetic, without its panic on unordered bounds (lo <= hi).
@@ -772,45 +776,70 @@ fn dot_small(a: &[f64], b: &[f64], c: f64) -> f64 {
 /// Rows per chunk of the terminal rows' layout.
 const LANES: usize = 8;
 
+/// The share of the terminal rows' slack (`terminal_tol` of the rhs) a new plan may use; a held
+/// (shifted) plan may use all of it. The exact terminal set is invariant, but the slack band
+/// around it is not: a terminal state accepted anywhere in the band can map past it one
+/// sample later (found by fuzzing, docs/fuzz.md). A new plan's terminal state within
+/// `NEW_PLAN_SLACK` of the band stays inside the band on every later shift: the map moves it
+/// off the invariant set by a multiple of that distance (the loop is stable), 1000 times
+/// smaller than the band, plus rounding.
+const NEW_PLAN_SLACK: f64 = 1e-3;
+
 /// The rows `(m, e, h)` in the layout of [`rows_min`]: per chunk of [`LANES`] rows, the
 /// LANES m, the LANES e, then each state's LANES h; the last chunk padded with rows that never
 /// attain the minimum (`m = f64::MAX`, `e = h = 0`).
-fn chunk_rows(rows: &[(f64, f64, Vec<f64>)], n: usize) -> Vec<f64> {
+fn chunk_rows(rows: &[TerminalRow], n: usize) -> Vec<f64> {
     let mut out = Vec::new();
     for chunk in rows.chunks(LANES) {
         let at = |i: usize| chunk.get(i);
         for i in 0..LANES {
-            out.push(at(i).map_or(f64::MAX, |r| r.0));
+            out.push(at(i).map_or(f64::MAX, |r| r.m));
         }
         for i in 0..LANES {
-            out.push(at(i).map_or(0.0, |r| r.1));
+            out.push(at(i).map_or(0.0, |r| r.strict));
+        }
+        for i in 0..LANES {
+            out.push(at(i).map_or(0.0, |r| r.e));
         }
         for q in 0..n {
             for i in 0..LANES {
-                out.push(at(i).map_or(0.0, |r| r.2[q]));
+                out.push(at(i).map_or(0.0, |r| r.h[q]));
             }
         }
     }
     out
 }
 
-/// The minimum over the rows of `m + e r + h x` (`+inf` without rows), [`LANES`] rows at a
-/// time in independent lanes (packed multiply-adds and minima). Values are finite (the caller
-/// bounds them), so the `<` minimum is the true one.
+/// One terminal row, normalized and signed for its group: `m + e r* + h x >= r_c` (or `>= 0`),
+/// `m` with the held plan's slack; `strict` is what a new plan's check takes off `m` again.
+struct TerminalRow {
+    m: f64,
+    e: f64,
+    h: Vec<f64>,
+    strict: f64,
+}
+
+/// The minimum over the rows of `m - k strict + e r + h x` (`+inf` without rows; `k` = 1 for
+/// a new plan's check, 0 for the held plan's), [`LANES`] rows at a time in independent lanes
+/// (packed multiply-adds and minima). Values are finite (the caller bounds them), so the `<`
+/// minimum is the true one.
 #[inline]
-fn rows_min(data: &[f64], n: usize, x: &[f64], r: f64) -> f64 {
+fn rows_min(data: &[f64], n: usize, x: &[f64], r: f64, k: f64) -> f64 {
     let mut acc = [f64::INFINITY; LANES];
     let lanes = |s: &[f64]| <&[f64; LANES]>::try_from(s).ok().copied();
-    for chunk in data.chunks_exact((LANES * (n + 2)).max(1)) {
+    for chunk in data.chunks_exact((LANES * (n + 3)).max(1)) {
         let mut parts = chunk.chunks_exact(LANES);
         // Fixed-size lanes: the loops below unroll into packed operations.
-        let (Some(m), Some(e)) = (parts.next().and_then(lanes), parts.next().and_then(lanes))
-        else {
+        let (Some(m), Some(st), Some(e)) = (
+            parts.next().and_then(lanes),
+            parts.next().and_then(lanes),
+            parts.next().and_then(lanes),
+        ) else {
             break;
         };
         let mut v = [0.0; LANES];
         for i in 0..LANES {
-            v[i] = m[i] + e[i] * r;
+            v[i] = (m[i] - k * st[i]) + e[i] * r;
         }
         for (col, &xq) in parts.zip(x) {
             let Some(h) = lanes(col) else {
