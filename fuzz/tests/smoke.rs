@@ -229,7 +229,6 @@ fn finding_step_command_limits_recursion_rounding() {
 /// (entries ~1e-122 and a speed of -3.3e-4 m/s) answered with status 2 after earlier inputs left
 /// a held reference of -7.2e141.
 #[test]
-#[ignore = "open finding in the core (docs/fuzz.md): a valid state called invalid"]
 fn finding_step_command_limits_valid_state_called_invalid() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("findings")

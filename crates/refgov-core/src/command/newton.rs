@@ -233,6 +233,21 @@ impl Newton {
         quad + 0.5 * pen
     }
 
+    /// [`Newton::evaluate`] at the warm start, or at zero (within the bounds) when the warm
+    /// start's objective is not finite: a warm start left by a huge earlier input (valid, up to
+    /// the input limit) would otherwise make a healthy sample's objective overflow and the step
+    /// call it invalid (found by fuzzing, docs/fuzz.md).
+    fn evaluate_from_warm_start(&mut self) -> f64 {
+        let phi = self.evaluate();
+        if phi.is_finite() {
+            return phi;
+        }
+        for ((zi, lo), hi) in self.z.iter_mut().zip(&self.lo).zip(&self.hi) {
+            *zi = 0.0f64.max(*lo).min(*hi);
+        }
+        self.evaluate()
+    }
+
     /// Minimizes from the current iterate (`f`, `b`, `w` set by the caller); returns the
     /// objective, the iterations used and how the solve ended. `s` is `a z - b` on return.
     pub(crate) fn solve(&mut self, max_iter: u32, line_search: u32) -> (f64, u32, CommandStatus) {
@@ -245,7 +260,7 @@ impl Newton {
         }
         // hz = H z + f (the smooth part of the gradient) and s = a z - b, kept up to date
         // along the steps so an iteration needs only the products with the direction.
-        let mut phi = self.evaluate();
+        let mut phi = self.evaluate_from_warm_start();
         let mut status = CommandStatus::Budget;
         let mut iterations = 0;
         let mut retried = false;
@@ -351,7 +366,7 @@ impl Newton {
         if self.updates > REBUILD_AFTER {
             self.rebuild_newton_matrix();
         }
-        let mut phi = self.evaluate();
+        let mut phi = self.evaluate_from_warm_start();
         let mut status = CommandStatus::Budget;
         let mut iterations = 0;
         let mut retried = false;
