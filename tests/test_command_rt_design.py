@@ -1,8 +1,8 @@
-"""refgov.command.RT_DESIGN, the default design for the real-time solve (docs/beyond.md
-section 8, "The design for the real-time solve"): at the real-time budget it settles within the
-issue's 1.05x of the bound where the design before does not (measured: paper 1.0026 against
-1.081, 150 N 1.0017 against 1.088; rate 2 N/sample 1.0233, the design before 1.009 with the
-penalty solver), keeping every limit and certifying every sample after the impulse."""
+"""refgov.command.RT_DESIGN, the design for the real-time solve (docs/beyond.md section 8, "The
+design for the real-time solve"): at the real-time budget it settles within the issue's 1.05x
+of the bound where the default design does not (measured: paper 1.0026 against 1.081, 150 N
+1.0017 against 1.088, rate 2 N/sample 1.0233 against 1.009 with the penalty solver), keeping
+every limit and certifying every sample after the impulse."""
 
 from __future__ import annotations
 
@@ -43,24 +43,21 @@ def test_rt_design_settles_near_the_bound_at_the_real_time_budget(impulse, limit
         assert np.max(np.abs(np.diff(u[1:]))) <= 2.0 * (1 + 1e-9)
 
 
-def test_the_default_design_is_rt_design_and_the_design_before_is_one_call_away():
-    """The defaults are RT_DESIGN; the design before (64 ms, rest and tail band rows, every
-    limit row at box_weight, the penalty solver) is still selectable."""
+def test_the_default_design_is_unchanged_by_the_new_arguments():
+    """Every new argument's default is the design before (bit for bit)."""
     cl = paper_loop()
     a = cg.design_command_governor(cl, 6.0, certify=False)
-    b = cg.design_command_governor(cl, 6.0, certify=False, **cg.RT_DESIGN)
-    assert a.solver == "bounds" and a.blocks == b.blocks and a.info["rows"] == 202
-    for key in ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late"):
-        assert np.array_equal(getattr(a, key), getattr(b, key)), key
-    before = cg.design_command_governor(
+    b = cg.design_command_governor(
         cl,
         6.0,
         certify=False,
-        horizon_s=64e-3,
         rest_weight=None,
         tail_band=True,
+        horizon_s=cg.HORIZON_S,
         limit_weight={},
         limit_margin={},
         solver="penalty",
     )
-    assert before.solver == "penalty" and sum(before.blocks) == 64 and before.info["rows"] == 232
+    assert a.solver == "penalty" and a.blocks == b.blocks
+    for key in ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late"):
+        assert np.array_equal(getattr(a, key), getattr(b, key)), key

@@ -161,16 +161,12 @@ RT_MAX_ITER = 10
 DESIGN_TS = 1e-3
 
 #: The default horizon [s]: the time-optimal braking and settling of the paper's case
-#: (about 17 ms braking, 37-39 ms to settle) fit in it with margin, and the 150 N case's
-#: (59 ms) too: with 64 ms its landing sat at the horizon's last samples and its 10-iteration
-#: run lost 12 % (1.117x the bound with the bounds solver, 1.0017x with 80 ms; docs/beyond.md
-#: section 8, "The design for the real-time solve").
-HORIZON_S = 80e-3
+#: (about 17 ms braking, 37-39 ms to settle) fit in it with margin.
+HORIZON_S = 64e-3
 
-#: The per-sample algorithm the default design is made for (``refgov._core.CommandGovernor``'s
-#: ``solver``, passed by :func:`core_governor_kwargs`): ``"bounds"`` keeps the |u| rows as
-#: exact bounds, so the remaining hinge rows (band, rate, stroke, speed) are the only kinks.
-SOLVER = "bounds"
+#: The per-sample algorithm of the default design (``refgov._core.CommandGovernor``'s
+#: ``solver``; :data:`RT_DESIGN` is made for ``"bounds"``).
+SOLVER = "penalty"
 
 #: Weight of the limit rows of each output other than u, relative to ``box_weight`` (per
 #: output name of :func:`refgov.constraints.outputs`): these rows (two plan variables for the
@@ -183,12 +179,16 @@ LIMIT_WEIGHT = {"stroke": 1e-3, "stroke_mid": 1e-3, "v": 1e-3, "du": 1e-3}
 #: Tightening of those rows (fraction of each output's half range), as ``hard_margin`` is for u.
 LIMIT_MARGIN = {"stroke": 3e-2, "stroke_mid": 3e-2, "v": 3e-2, "du": 3e-2}
 
-#: The design for the real-time solve, the default (``design_command_governor``'s defaults):
-#: 80 ms horizon, the rest terminal as a quadratic cost and no tail band rows (kinks that
-#: flipped every sample), the rate, stroke and speed rows at :data:`LIMIT_WEIGHT` /
-#: :data:`LIMIT_MARGIN`, and the bounds solver. Within 1.05x of the bound at 10 iterations on
-#: every case of scripts/command_ratios.py (worst 1.0233), 1.009x at 60 (docs/beyond.md
-#: section 8, "The design for the real-time solve"). Kept as one dict for comparisons.
+#: The design for the real-time solve (``design_command_governor(cl, u_lim, **RT_DESIGN)``):
+#: 80 ms horizon (the 150 N landing, 59 ms, sat at the 64 ms horizon's last samples: 1.117x the
+#: bound at 10 iterations with the bounds solver, 1.0017x with 80 ms), the rest terminal as a
+#: quadratic cost and no tail band rows (kinks that flipped every sample), the rate, stroke and
+#: speed rows at :data:`LIMIT_WEIGHT` / :data:`LIMIT_MARGIN`, and the bounds solver. Within
+#: 1.05x of the bound at 10 iterations on every case of scripts/command_ratios.py (worst
+#: 1.0233), 1.009x at 60. Not the default yet: with the *penalty* solver at 1 iteration, 1 of
+#: the 10^4 runs of tests/test_command_feasibility.py loses its certificate at sample 259
+#: (r_c pinned at the terminal interval's end, the shifted plan's interval 1.8e-19 m short);
+#: docs/beyond.md section 8, "The design for the real-time solve".
 RT_DESIGN: dict[str, Any] = {
     "horizon_s": 80e-3,
     "rest_weight": 100.0,
@@ -267,11 +267,7 @@ def time_settings(ts: float) -> dict[str, Any]:
 #: to its LP tolerance (1e-9), so the certified plan's terminal rows (checked to
 #: ``TERMINAL_TOL``) keep the true limits with a margin.
 TERMINAL_SHRINK = 1e-6
-#: 5e-7 (1e-8 before): below TERMINAL_SHRINK, so an accepted terminal state still keeps every
-#: limit; 1e-8 let a shifted plan whose r_c sat at the end of the admitted interval fail its
-#: terminal check by rounding (1 of the 10^4 runs of tests/test_command_feasibility.py with
-#: the default design and the penalty solver at 1 iteration; 0 with 5e-7).
-TERMINAL_TOL = 5e-7
+TERMINAL_TOL = 1e-8
 
 
 def terminal_set(cl: ClosedLoop, cons: Constraints) -> dict[str, np.ndarray]:
@@ -332,8 +328,8 @@ def design_command_governor(
     time_based: bool = True,
     band_stride: int | None = None,
     tail_stride: int | None = None,
-    rest_weight: float | None = 100.0,
-    tail_band: bool = False,
+    rest_weight: float | None = None,
+    tail_band: bool = True,
     horizon_s: float = HORIZON_S,
     band_doubling: int | None = None,
     limit_weight: dict[str, float] | None = None,
@@ -402,23 +398,23 @@ def design_command_governor(
             for bit.
         band_stride, tail_stride: samples between band rows in the horizon and in the tail
             (default :func:`time_settings`).
-        rest_weight: if given (default 100), the "rest" terminal as a smooth quadratic cost
-            ``rest_weight |(A_p - I) x_N / rest_tol|^2`` instead of its four hinge rows (None:
-            the rows, weight ``terminal_weight``, the design before): the rest rows sit at
-            their kink at the optimum and flip every sample.
-        tail_band: band rows in the tail too (every ``tail_stride`` samples; default False,
-            True: the design before): after the rest terminal the tail's band rows repeat the
-            last horizon sample's and flip together each sample; the tail stays in the cost.
+        rest_weight: if given, the "rest" terminal as a smooth quadratic cost
+            ``rest_weight |(A_p - I) x_N / rest_tol|^2`` instead of its four hinge rows
+            (default None: the rows, weight ``terminal_weight``; :data:`RT_DESIGN`: 100): the
+            rest rows sit at their kink at the optimum and flip every sample.
+        tail_band: band rows in the tail too (every ``tail_stride`` samples; default True;
+            :data:`RT_DESIGN`: False: after the rest terminal the tail's band rows repeat the
+            last horizon sample's and flip together each sample; the tail stays in the cost).
         horizon_s: the default blocks' horizon [s] (:data:`HORIZON_S`).
         band_doubling: if given, the band rows' stride doubles after every ``band_doubling``
             rows (fewer rows far out; measured: slower convergence, not the default).
         limit_weight, limit_margin: per output name, the weight of its limit rows relative to
             ``box_weight`` and their tightening (fraction of the half range) instead of
-            ``hard_margin`` (default None: :data:`LIMIT_WEIGHT`, :data:`LIMIT_MARGIN`; ``{}``:
-            every output at ``box_weight`` and ``hard_margin``, the design before).
+            ``hard_margin`` (default None: every output at ``box_weight`` and ``hard_margin``;
+            :data:`RT_DESIGN`: :data:`LIMIT_WEIGHT`, :data:`LIMIT_MARGIN`).
         solver: the per-sample algorithm the design is made for, passed to the core by
-            :func:`core_governor_kwargs` (default :data:`SOLVER`, ``"bounds"``; ``"penalty"``:
-            every row a penalty, the solver before).
+            :func:`core_governor_kwargs` (default :data:`SOLVER`, ``"penalty"``: every row a
+            penalty; :data:`RT_DESIGN`: ``"bounds"``).
     """
     if isinstance(u_lim, Constraints):
         cons = u_lim
@@ -582,8 +578,8 @@ def design_command_governor(
     cx = outs.cz - np.outer(outs.dz / d, l_row)
     cu = outs.dz / d
     lim_a, lim_bx, lim_b0, lim_br, lim_mu = [], [], [], [], []
-    lw = LIMIT_WEIGHT if limit_weight is None else limit_weight
-    lm = LIMIT_MARGIN if limit_margin is None else limit_margin
+    lw = {} if limit_weight is None else limit_weight
+    lm = {} if limit_margin is None else limit_margin
     margin = np.array([lm.get(nm, hard_margin) for nm in outs.names])
     wscale = np.array([lw.get(nm, 1.0) for nm in outs.names])
     for j in range(horizon):
