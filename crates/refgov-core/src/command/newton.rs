@@ -669,14 +669,15 @@ impl Newton {
         (total < 0.0).then_some((total, moved))
     }
 
-    /// The minimum of the convex piecewise quadratic `phi(z + a dir)` over `0 <= a <= span`
-    /// (`t` = A dir, `hdir` = H dir, `s`, `hz` at `z`): `(a, phi change, whether the
-    /// derivative vanishes there)`. Its safeguarded Newton steps draw on `evals` (shared by
-    /// the path's pieces).
-    #[inline(never)]
-    fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool) {
+    /// The line function's fixed part over `0 <= alpha <= span` (`t` = A dir, `hdir` = H dir,
+    /// `s`, `hz` at `z`), in one pass over the rows: a row active over the whole span adds a
+    /// fixed quadratic, a row inactive over it nothing; the rows with a kink inside it are
+    /// compacted into `sw`. Returns the fixed part and the number of switching rows.
+    fn line_fixed(&mut self, span: f64) -> (LineFixed, usize) {
         let dhd = dot(&self.dir, &self.hdir);
         let gd = dot(&self.dir, &self.hz);
+        // Rows active all along contribute w (s + alpha t)^2 / 2, i.e.
+        // (c0 + 2 alpha c1 + alpha^2 c2) / 2; pen0 is the whole penalty at alpha = 0.
         let (mut pen0, mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0, 0.0);
         let mut n_sw = 0usize;
         for ((si, ti), wi) in self.s.iter().zip(&self.t).zip(&self.w) {
@@ -705,6 +706,16 @@ impl Newton {
             c1,
             c2,
         };
+        (fixed, n_sw)
+    }
+
+    /// The minimum of the convex piecewise quadratic `phi(z + a dir)` over `0 <= a <= span`
+    /// (`t` = A dir, `hdir` = H dir, `s`, `hz` at `z`): `(a, phi change, whether the
+    /// derivative vanishes there)`. Its safeguarded Newton steps draw on `evals` (shared by
+    /// the path's pieces).
+    #[inline(never)]
+    fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool) {
+        let (fixed, n_sw) = self.line_fixed(span);
         let sw = self.sw.get(..n_sw).unwrap_or(&[]);
         let eval = |alpha: f64| line_point(sw, &fixed, alpha);
         let at0 = eval(0.0);
@@ -873,42 +884,11 @@ impl Newton {
     fn line_search(&mut self, line_search_evals: u32) -> Option<LinePoint> {
         let nz = self.nz.max(1);
         sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
-        let dhd = dot(&self.dir, &self.hdir);
-        let gd = dot(&self.dir, &self.hz);
         self.t.iter_mut().for_each(|v| *v = 0.0);
         cols_mul_add(&self.at, self.rows, &self.dir, &mut self.t);
-        // The fixed part: rows active all along contribute w (s + alpha t)^2 / 2, i.e.
-        // (c0 + 2 alpha c1 + alpha^2 c2) / 2; pen0 is the whole penalty at alpha = 0.
-        let (mut pen0, mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0, 0.0);
-        let mut n_sw = 0usize;
-        for ((si, ti), wi) in self.s.iter().zip(&self.t).zip(&self.w) {
-            let (si, ti, wi) = (*si, *ti, *wi);
-            if si > 0.0 {
-                pen0 += wi * si * si;
-            }
-            // The search never looks beyond ALPHA_MAX: a row whose kink lies at or beyond it
-            // is fixed over the whole search (active or not).
-            let at_max = si + ALPHA_MAX * ti;
-            let on_at_0 = si > 0.0 || (si == 0.0 && ti > 0.0);
-            if on_at_0 && at_max >= 0.0 {
-                c0 += wi * si * si;
-                c1 += wi * si * ti;
-                c2 += wi * ti * ti;
-            } else if on_at_0 || at_max > 0.0 {
-                if let Some(e) = self.sw.get_mut(n_sw) {
-                    *e = [si, ti, wi];
-                    n_sw += 1;
-                }
-            }
-        }
-        let fixed = LineFixed {
-            dhd,
-            gd,
-            pen0,
-            c0,
-            c1,
-            c2,
-        };
+        // The search never looks beyond ALPHA_MAX: a row whose kink lies at or beyond it is
+        // fixed over the whole search (active or not).
+        let (fixed, n_sw) = self.line_fixed(ALPHA_MAX);
         let sw = self.sw.get(..n_sw).unwrap_or(&[]);
         let eval = |alpha: f64| line_point(sw, &fixed, alpha);
         let at0 = eval(0.0);
