@@ -176,6 +176,15 @@ fn capi_open() {
     run("capi_open", refgov_fuzz::capi_open, 1500);
 }
 
+/// Runs a fuzz target on one committed input of `findings/` (a regression replay).
+fn replay(body: fn(&[u8]), name: &str) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("findings")
+        .join(name);
+    let input = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    body(&input);
+}
+
 /// Found by `step_command` (docs/fuzz.md, "Found"): a replay of three inputs after which the
 /// paper's command governor answered the valid state x = 0, r* = 0 with status 2 (invalid
 /// input). Gone with the solver rewrite (805a0d4); this keeps it gone. On the certified design
@@ -184,10 +193,10 @@ fn capi_open() {
 /// the widened command checks").
 #[test]
 fn finding_step_command_valid_state_called_invalid() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("findings")
-        .join("step_command-valid-state-called-invalid.replay");
-    refgov_fuzz::step_command(&std::fs::read(path).unwrap());
+    replay(
+        refgov_fuzz::step_command,
+        "step_command-valid-state-called-invalid.replay",
+    );
 }
 
 /// Found by `step_command` with libFuzzer (docs/fuzz.md, "Found by the widened command
@@ -195,10 +204,10 @@ fn finding_step_command_valid_state_called_invalid() {
 /// certified plan.
 #[test]
 fn finding_step_command_recursive_feasibility() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("findings")
-        .join("step_command-recursive-feasibility.replay");
-    refgov_fuzz::step_command(&std::fs::read(path).unwrap());
+    replay(
+        refgov_fuzz::step_command,
+        "step_command-recursive-feasibility.replay",
+    );
 }
 
 /// Found by `step_command_limits` with libFuzzer: a CurrentSample decision at a state whose
@@ -207,10 +216,10 @@ fn finding_step_command_recursive_feasibility() {
 /// applies to CurrentSample: docs/fuzz.md). Kept as a regression input.
 #[test]
 fn finding_step_command_limits_between_rounding() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("findings")
-        .join("step_command_limits-between-rounding.replay");
-    refgov_fuzz::step_command_limits(&std::fs::read(path).unwrap());
+    replay(
+        refgov_fuzz::step_command_limits,
+        "step_command_limits-between-rounding.replay",
+    );
 }
 
 /// Found by `step_command_limits` with libFuzzer: recursive feasibility demanded at a state 1e10
@@ -219,10 +228,10 @@ fn finding_step_command_limits_between_rounding() {
 /// it only where the rounding is below the slack. Kept as a regression input.
 #[test]
 fn finding_step_command_limits_recursion_rounding() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("findings")
-        .join("step_command_limits-recursion-rounding.replay");
-    refgov_fuzz::step_command_limits(&std::fs::read(path).unwrap());
+    replay(
+        refgov_fuzz::step_command_limits,
+        "step_command_limits-recursion-rounding.replay",
+    );
 }
 
 /// Found by `step_command_limits` with libFuzzer (docs/fuzz.md): a moderate valid state
@@ -230,8 +239,8 @@ fn finding_step_command_limits_recursion_rounding() {
 /// a held reference of -7.2e141.
 #[test]
 fn finding_step_command_limits_valid_state_called_invalid() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("findings")
-        .join("step_command_limits-valid-state-called-invalid.replay");
-    refgov_fuzz::step_command_limits(&std::fs::read(path).unwrap());
+    replay(
+        refgov_fuzz::step_command_limits,
+        "step_command_limits-valid-state-called-invalid.replay",
+    );
 }
