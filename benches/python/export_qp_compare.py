@@ -13,11 +13,17 @@ docs/beyond.md "The solver against the libraries") reads this file. Per case (SI
   ``SAMPLES`` = 600 samples of the study's run), ``r_star`` = 0,
   the settling band ``tol`` [m], the sample time ``ts`` [s];
 * ``time_optimal_s``: the bound with the case's limits; ``python``: the settling [s] of
-  ``command`` (60 iterations) and ``command_rt`` (``RT_MAX_ITER``) from ``refgov reproduce``'s
-  own run and their applied references ``python.r``, which the benchmark's own-solver closed
-  loop must reproduce.
+  the design's own closed loop (``refgov.command.simulate_rust``, the Rust core from Python) at
+  60 iterations (``command``) and at ``RT_MAX_ITER`` (``command_rt``), and its applied
+  references ``python.r``, which the benchmark's own-solver closed loop must reproduce.
 
-Cases: ``paper`` (|u| <= 6 N) and ``rate`` (|u| <= 6 N and |u_k - u_{k-1}| <= 2 N per sample).
+Cases (``CASES``): ``paper`` (|u| <= 6 N) and ``rate`` (|u| <= 6 N and |u_k - u_{k-1}| <= 2 N
+per sample) with the design before (``BEFORE``: 64 ms, the rest terminal as rows, tail band
+rows, the penalty solver; what ``refgov reproduce`` ran when the comparison was first made),
+and ``paper_rt`` / ``rate_rt``: the same stage, impulse and limits with
+``refgov.command.RT_DESIGN`` (80 ms, the rest as a quadratic cost, no tail band rows, softer
+rate rows with a margin, the bounds solver: the |u| rows are simple bounds of the problem).
+The design's ``solver`` is in ``design`` (the benchmark's own solver runs it).
 
 Usage: ``python benches/python/export_qp_compare.py [--out FILE] [--cases paper,rate]``.
 """
@@ -25,6 +31,7 @@ Usage: ``python benches/python/export_qp_compare.py [--out FILE] [--cases paper,
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 from pathlib import Path
 from typing import Any
@@ -33,10 +40,27 @@ import numpy as np
 
 from refgov import command, study
 from refgov.constraints import Constraints
+from refgov.metrics import evaluate
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "benches" / "qp-compare" / "data" / "cases.json"
-CASES: dict[str, dict[str, Any]] = {"paper": {}, "rate": {"du_max": 2.0}}
+#: The design before ``RT_DESIGN`` (``design_command_governor``'s defaults when the comparison
+#: was first made), pinned so that the old cases keep documenting it whatever the default is.
+BEFORE: dict[str, Any] = {
+    "horizon_s": 64e-3,
+    "rest_weight": None,
+    "tail_band": True,
+    "limit_weight": None,
+    "limit_margin": None,
+    "solver": "penalty",
+}
+#: Per case: the study's limits and the design settings.
+CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "paper": ({}, BEFORE),
+    "rate": ({"du_max": 2.0}, BEFORE),
+    "paper_rt": ({}, command.RT_DESIGN),
+    "rate_rt": ({"du_max": 2.0}, command.RT_DESIGN),
+}
 #: Samples kept of each run (as benches/data/command.json): the governor settles in about 40.
 SAMPLES = 600
 
@@ -57,22 +81,32 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
-def case_data(name: str, **limits: Any) -> dict[str, Any]:
-    """One case: the study's design, its loop and disturbance, the bound, Python's settling."""
-    params = study.StudyParams(**limits).validate()
-    st = study.run_study(params, variants=False)
+@functools.cache
+def _study(limits: tuple[tuple[str, Any], ...]) -> study.Study:
+    """The study's run for these limits (loop, rows, disturbance, bound), once per limits."""
+    return study.run_study(study.StudyParams(**dict(limits)).validate(), variants=False)
+
+
+def case_data(name: str, limits: dict[str, Any], design_kw: dict[str, Any]) -> dict[str, Any]:
+    """One case: the design, its loop and disturbance, the bound, Python's own closed loop."""
+    st = _study(tuple(sorted(limits.items())))
+    params = st.params
     cl = st.loop
     cons = st.constraints
     paper_limits = cons == Constraints(u_lim=params.u_lim)
     design = command.design_command_governor(
-        cl, params.u_lim if paper_limits else cons, admissible=st.rows
+        cl, params.u_lim if paper_limits else cons, admissible=st.rows, **design_kw
     )
     kw = command.core_governor_kwargs(design, max_iter=60)
     for k in ("max_iter", "r0"):
         kw.pop(k, None)
-    keys = ("command", "command_rt")
-    py: dict[str, Any] = {k: st.methods[k].metrics.settling_s for k in keys}
-    py["r"] = {k: np.asarray(st.methods[k].trace["r"])[:SAMPLES] for k in keys}
+    w = np.asarray(st.w)
+    budgets = {"command": 60, "command_rt": command.RT_MAX_ITER}
+    py: dict[str, Any] = {"r": {}}
+    for key, budget in budgets.items():
+        trace = command.simulate_rust(cl, design, w, max_iter=budget)
+        py[key] = evaluate(cl.plant, trace, w, 0.0, tol=params.tol).settling_s
+        py["r"][key] = np.asarray(trace["r"])[:SAMPLES]
     return {
         "name": name,
         "limits": cons.describe(),
@@ -87,7 +121,7 @@ def case_data(name: str, **limits: Any) -> dict[str, Any]:
             "d": float(cl.d),
             "np": int(cl.plant.n),
         },
-        "w": st.w[:SAMPLES],
+        "w": w[:SAMPLES],
         "r_star": 0.0,
         "tol": float(params.tol),
         "ts": float(params.ts),
@@ -106,14 +140,15 @@ def main() -> None:
     data = {
         "description": "command governor cases for the solver comparison (issue 11)",
         "source": "refgov.study.run_study + refgov.command.core_governor_kwargs",
-        "cases": [_jsonable(case_data(n, **CASES[n])) for n in names],
+        "cases": [_jsonable(case_data(n, *CASES[n])) for n in names],
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(data, separators=(",", ":")) + "\n")
     for c in data["cases"]:
         d = c["design"]
         print(
-            f"{c['name']}: {c['limits']}, nz {len(d['fr'])}, {len(d['b0'])} rows, "
+            f"{c['name']}: {c['limits']}, {d['solver']} solver, nz {len(d['fr'])}, "
+            f"{len(d['b0'])} rows, "
             f"bound {c['time_optimal_s']} s, python settling command {c['python']['command']} s, "
             f"command_rt {c['python']['command_rt']} s"
         )

@@ -2,16 +2,22 @@
 //!
 //! ```text
 //! cargo bench --manifest-path benches/qp-compare/Cargo.toml --bench qp_compare -- \
-//!     [--json FILE] [--cycles N] [--own-cycles N] [--cases paper,rate] [--agree-stride S]
-//!     [--quick]
+//!     [--json FILE [--merge]] [--cycles N] [--own-cycles N] [--daqp-cycles N]
+//!     [--cases paper,rate_rt] [--agree-stride S] [--quick]
 //! ```
 //!
-//! (defaults: 5 cycles per library, 200 for the own solver; about 15 minutes on 2 busy cores,
-//! most of it clarabel). Data: `python benches/python/export_qp_compare.py` writes
-//! `data/cases.json` from the Python design on the current tree.
+//! (defaults: 5 cycles for clarabel and OSQP, 200 for the own solver and DAQP: the two whose
+//! worst samples are compared, so equally filtered; about 15 minutes per two cases on 2 busy
+//! cores, most of it clarabel and its reference). Data: `python
+//! benches/python/export_qp_compare.py` writes `data/cases.json` from the Python design on the
+//! current tree: `paper`, `rate` (the design before `RT_DESIGN`, penalty solver) and
+//! `paper_rt`, `rate_rt` (`RT_DESIGN`, the bounds solver: the |u| rows are simple bounds,
+//! which clarabel and OSQP take as constraint rows and DAQP as its simple bounds). The own
+//! solver runs the design's solver.
 //!
-//! ```text
-//! ```
+//! `--merge` keeps the cases of an existing `--json FILE` that this run does not run, and keeps
+//! the entries this run replaces in its `previous` list (each case entry carries the commit it
+//! ran on), so a rerun of some cases keeps the earlier run beside it.
 //!
 //! For each case of `data/cases.json` (the governor `refgov reproduce` runs, its loop and the
 //! 100 N impulse) every solver is the governor's solver in its own closed loop: each sample
@@ -44,7 +50,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use refgov_core::command::{CommandGovernor, CommandGuarantee};
+use refgov_core::command::{CommandGovernor, CommandGuarantee, CommandSolver};
 use refgov_qp_compare::cases::{self, Case};
 use refgov_qp_compare::qp::{self, Qp};
 use refgov_qp_compare::solvers::{clarabel_settings, Clarabel, QpSolver};
@@ -54,8 +60,10 @@ struct Args {
     json: Option<String>,
     cycles: usize,
     own_cycles: usize,
+    daqp_cycles: Option<usize>,
     cases: Option<Vec<String>>,
     agree_stride: usize,
+    merge: bool,
 }
 
 fn parse_args() -> Args {
@@ -63,8 +71,10 @@ fn parse_args() -> Args {
         json: None,
         cycles: 5,
         own_cycles: 200,
+        daqp_cycles: None,
         cases: None,
         agree_stride: 1,
+        merge: false,
     };
     let mut it = std::env::args().skip(1);
     let num = |v: Option<String>, flag: &str| -> usize {
@@ -76,6 +86,7 @@ fn parse_args() -> Args {
             "--json" => a.json = Some(it.next().expect("--json needs a file")),
             "--cycles" => a.cycles = num(it.next(), "--cycles").max(1),
             "--own-cycles" => a.own_cycles = num(it.next(), "--own-cycles").max(1),
+            "--daqp-cycles" => a.daqp_cycles = Some(num(it.next(), "--daqp-cycles").max(1)),
             "--cases" => {
                 a.cases = Some(
                     it.next()
@@ -86,6 +97,7 @@ fn parse_args() -> Args {
                 )
             }
             "--agree-stride" => a.agree_stride = num(it.next(), "--agree-stride").max(1),
+            "--merge" => a.merge = true,
             "--quick" => {
                 a.cycles = 2;
                 a.own_cycles = 5;
@@ -115,8 +127,17 @@ enum Config {
 impl Config {
     fn name(self, case: &Case) -> String {
         match self {
-            Config::Own(it) if it == case.rt_max_iter => format!("own_rt ({it} iterations)"),
-            Config::Own(it) => format!("own ({it} iterations)"),
+            Config::Own(it) => {
+                let key = if it == case.rt_max_iter {
+                    "own_rt"
+                } else {
+                    "own"
+                };
+                match case.solver {
+                    CommandSolver::Penalty => format!("{key} ({it} iterations)"),
+                    CommandSolver::Bounds => format!("{key} ({it} iterations, bounds)"),
+                }
+            }
             Config::Clarabel => "clarabel".into(),
             #[cfg(feature = "osqp")]
             Config::Osqp(false) => "osqp".into(),
@@ -374,8 +395,99 @@ fn timer_floor() -> u64 {
     best
 }
 
+/// `git` in the package's directory (None when git or the repository is missing).
+fn git(args: &[&str]) -> Option<String> {
+    let out = std::process::Command::new("git")
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+/// What the run ran on: the commit, whether the core or the benchmark had uncommitted
+/// changes, the start time (UTC) and the load average.
+fn provenance() -> Value {
+    let dirty = git(&[
+        "status",
+        "--porcelain",
+        "--",
+        "../../crates/refgov-core",
+        ".",
+    ])
+    .map(|s| !s.is_empty());
+    let date = std::process::Command::new("date")
+        .args(["-u", "+%Y-%m-%dT%H:%M:%SZ"])
+        .output()
+        .ok()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "));
+    json!({
+        "commit": git(&["rev-parse", "HEAD"]),
+        "dirty": dirty,
+        "started_utc": date,
+        "loadavg": load,
+    })
+}
+
+/// The size of the case's problem (the first sample's: the pattern is fixed by the design).
+fn problem_size(case: &Case) -> Value {
+    let mut gov = case.governor(60);
+    let x = vec![0.0; case.lp.n];
+    let p = gov.problem(&x, case.r_star).expect("valid state");
+    let pat = qp::Pattern::of(&p);
+    json!({
+        "nz": p.nz,
+        "rows": p.rows,
+        "soft_rows": pat.soft.len(),
+        "hard_rows": pat.hard.len(),
+        "lower_bounds": pat.lo.len(),
+        "upper_bounds": pat.hi.len(),
+    })
+}
+
+/// The report to write: this run's, or with `merge` the existing file's with this run's cases
+/// in place of theirs (the replaced entries kept in `previous`).
+fn merged(path: &str, mut report: Value) -> Value {
+    let Some(old) = std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+    else {
+        return report;
+    };
+    let new_cases: Vec<Value> = report["cases"].as_array().cloned().unwrap_or_default();
+    let name = |c: &Value| c["case"].as_str().unwrap_or("").to_string();
+    let mut previous: Vec<Value> = old["previous"].as_array().cloned().unwrap_or_default();
+    let mut cases = Vec::new();
+    let mut placed = vec![false; new_cases.len()];
+    for c in old["cases"].as_array().cloned().unwrap_or_default() {
+        match new_cases.iter().position(|n| name(n) == name(&c)) {
+            Some(i) => {
+                previous.push(c);
+                cases.push(new_cases[i].clone());
+                placed[i] = true;
+            }
+            None => cases.push(c),
+        }
+    }
+    for (c, done) in new_cases.iter().zip(&placed) {
+        if !done {
+            cases.push(c.clone());
+        }
+    }
+    report["cases"] = Value::Array(cases);
+    report["previous"] = Value::Array(previous);
+    report
+}
+
 fn main() {
     let args = parse_args();
+    let run_info = provenance();
+    println!("run: {run_info}");
     let mut all = cases::load(cases::CASES_JSON).unwrap_or_else(|e| panic!("{e}"));
     if let Some(names) = &args.cases {
         all.retain(|c| names.contains(&c.name));
@@ -402,6 +514,8 @@ fn main() {
         for &config in &configs {
             let (max_iter, cycles) = match config {
                 Config::Own(it) => (it, args.own_cycles),
+                #[cfg(feature = "daqp")]
+                Config::Daqp => (60, args.daqp_cycles.unwrap_or(args.own_cycles)),
                 _ => (60, args.cycles),
             };
             let t = Instant::now();
@@ -482,6 +596,15 @@ fn main() {
         report_cases.push(json!({
             "case": case.name,
             "limits": case.limits,
+            "solver": format!("{:?}", case.solver).to_lowercase(),
+            "problem": problem_size(case),
+            "run": run_info,
+            "cycles": args.cycles,
+            "own_cycles": args.own_cycles,
+            "daqp_cycles": args.daqp_cycles.unwrap_or(args.own_cycles),
+            "agree_stride": args.agree_stride,
+            "timer_ns": timer_ns,
+            "finished_loadavg": std::fs::read_to_string("/proc/loadavg").ok(),
             "samples": case.w.len(),
             "time_optimal_s": case.time_optimal_s,
             "python_settling_s": {"command": case.python_settling[0], "command_rt": case.python_settling[1]},
@@ -496,9 +619,15 @@ fn main() {
         "cycles": args.cycles,
         "own_cycles": args.own_cycles,
         "agree_stride": args.agree_stride,
+        "run": run_info,
         "cases": report_cases,
     });
     if let Some(path) = &args.json {
+        let report = if args.merge {
+            merged(path, report)
+        } else {
+            report
+        };
         std::fs::write(
             path,
             serde_json::to_string_pretty(&report).expect("json") + "\n",

@@ -2,7 +2,9 @@
 //! the command governor `refgov reproduce` runs (matrices and certification data), its closed
 //! loop and disturbance, the bound, and Python's own settling to check the replay against.
 
-use refgov_core::command::{CheckDataOwned, CommandDataOwned, CommandGovernor, CommandOptions};
+use refgov_core::command::{
+    CheckDataOwned, CommandDataOwned, CommandGovernor, CommandOptions, CommandSolver,
+};
 use serde_json::Value;
 
 /// The cases file next to the package.
@@ -56,7 +58,7 @@ impl Loop {
 /// One case.
 #[derive(Debug, Clone)]
 pub struct Case {
-    /// "paper", "rate".
+    /// "paper", "rate", "paper_rt", "rate_rt".
     pub name: String,
     /// The limits, as `refgov` describes them.
     pub limits: String,
@@ -67,6 +69,9 @@ pub struct Case {
     /// The design's deadline-search tolerance [um] (`deadline_tol`; the core's default in
     /// files exported before the design carried it).
     pub deadline_tol: f64,
+    /// The per-sample algorithm the design is made for (`solver` in the design; the penalty
+    /// solver in files exported before the design carried it).
+    pub solver: CommandSolver,
     /// Certification data (None: the design has none).
     pub check: Option<CheckDataOwned>,
     /// The real-time budget (`refgov.command.RT_MAX_ITER`).
@@ -172,6 +177,12 @@ impl Case {
                 None | Some(Value::Null) => CommandOptions::default().deadline_tol,
                 Some(v) => num(v).map_err(|e| format!("deadline_tol: {e}"))?,
             },
+            solver: match d.get("solver") {
+                None | Some(Value::Null) => CommandSolver::Penalty,
+                Some(Value::String(s)) if s == "penalty" => CommandSolver::Penalty,
+                Some(Value::String(s)) if s == "bounds" => CommandSolver::Bounds,
+                Some(other) => return Err(format!("solver: unknown {other}")),
+            },
             check,
             rt_max_iter: num(get(c, "rt_max_iter")?)? as u32,
             lp: Loop {
@@ -210,13 +221,15 @@ impl Case {
         (!r.is_empty()).then_some(&r[..])
     }
 
-    /// The governor `refgov.command.core_governor(design, max_iter)` builds.
+    /// The governor `refgov.command.core_governor(design, max_iter)` builds (the design's
+    /// solver).
     pub fn governor(&self, max_iter: u32) -> CommandGovernor {
         let check = self.check.as_ref().map(CheckDataOwned::as_data);
         let options = CommandOptions {
             max_iter,
             shift: self.shift,
             deadline_tol: self.deadline_tol,
+            solver: self.solver,
             ..Default::default()
         };
         CommandGovernor::with_check(self.data.as_data(), check, options)

@@ -2,11 +2,16 @@
 //! (the hardest samples right after the impulse, then the approach and the settled end), the
 //! own solver's answer at the full budget must be the optimum clarabel finds at tight
 //! tolerances (and DAQP's, when built), and the slack form must be the hinge problem itself.
+//! Every case of `data/cases.json`: the design before (`paper`, `rate`: the penalty solver, all
+//! rows hinges) and `RT_DESIGN` (`paper_rt`, `rate_rt`: the bounds solver, whose |u| rows are
+//! simple bounds: constraint rows for clarabel, DAQP's simple bounds); the own solver is the
+//! design's.
 //!
 //! `scripts/test.sh` runs the DAQP and slack-form tests (`--no-default-features --features
 //! daqp`: seconds to build and run); the clarabel test needs the clarabel build (about 2 CPU
 //! minutes), so it runs with the package's default features (`scripts/qp_compare.sh`).
 
+use refgov_core::command::CommandSolver;
 use refgov_qp_compare::cases::{self, Case};
 use refgov_qp_compare::qp::{self, Qp, SlackForm};
 use refgov_qp_compare::solvers::QpSolver;
@@ -14,6 +19,13 @@ use refgov_qp_compare::solvers::QpSolver;
 /// The samples checked: right after the impulse (the hardest: every limit active), during the
 /// approach, and at rest.
 const SAMPLES: [usize; 10] = [0, 1, 2, 3, 5, 8, 13, 30, 80, 300];
+
+/// Of the samples, how many clarabel's reference must certify (Solved) in every case.
+const MIN_CERTIFIED: usize = 7;
+
+/// Of the samples, how many DAQP must solve in every case (it cycles on some right after the
+/// impulse of the rate-limited cases).
+const MIN_DAQP_OPTIMAL: usize = 7;
 
 /// Runs the case's governed impulse response with the own solver at `max_iter` and returns
 /// each checked sample's problem and the own answer.
@@ -43,8 +55,8 @@ fn load() -> Vec<Case> {
 #[test]
 fn own_solver_matches_clarabel_at_the_hardest_samples() {
     use refgov_qp_compare::solvers::{clarabel_settings, Clarabel};
-    let mut certified = 0;
     for case in load() {
+        let mut certified = 0;
         for (k, p, z_own) in own_samples(&case, 60) {
             let view = p.view();
             let mut z_ref = vec![0.0; p.nz];
@@ -87,12 +99,15 @@ fn own_solver_matches_clarabel_at_the_hardest_samples() {
                 v.bounds
             );
         }
+        println!("{}: clarabel certified {certified} references", case.name);
+        // Most references must be certified (Solved), or the check above says little.
+        assert!(
+            certified >= MIN_CERTIFIED,
+            "{}: clarabel certified only {certified} of {} references",
+            case.name,
+            SAMPLES.len()
+        );
     }
-    // Most references must be certified (Solved), or the check above says little.
-    assert!(
-        certified >= 15,
-        "clarabel certified only {certified} references"
-    );
 }
 
 #[cfg(feature = "daqp")]
@@ -102,10 +117,23 @@ fn daqp_soft_rows_are_the_hinge_rows() {
     // DAQP reports an optimum, it is the own solver's. (DAQP cycles on two samples right after
     // the impulse of the rate-limit case, docs/beyond.md; those report a failure flag.)
     use refgov_qp_compare::solvers::Daqp;
-    let mut optimal = 0;
-    for case in load() {
+    let cases = load();
+    // The bounds solver's cases are there (RT_DESIGN), and their |u| rows are bounds.
+    assert!(
+        cases.iter().any(|c| c.solver == CommandSolver::Bounds),
+        "no case with the bounds solver in data/cases.json"
+    );
+    for case in cases {
+        let mut optimal = 0;
         for (k, p, z_own) in own_samples(&case, 60) {
             let view = p.view();
+            let bounded = p.lo.iter().chain(&p.hi).any(|b| b.is_finite());
+            assert_eq!(
+                bounded,
+                case.solver == CommandSolver::Bounds,
+                "{} sample {k}: simple bounds exactly with the bounds solver",
+                case.name
+            );
             let mut z = vec![0.0; p.nz];
             let mut lib = Daqp::new("daqp");
             if !lib.solve(&view, &mut z).solved {
@@ -118,9 +146,25 @@ fn daqp_soft_rows_are_the_hinge_rows() {
                 "{} sample {k}: DAQP objective {phi} vs own {phi_own}",
                 case.name
             );
+            // Both keep the bounds: the own solver exactly (projected), DAQP within its primal
+            // tolerance (DAQP_DEFAULT_PRIM_TOL, 1e-6; 3e-8 measured).
+            let (v, v_own) = (qp::violation(&view, &z), qp::violation(&view, &z_own));
+            assert!(
+                v.bounds <= 1e-6 && v_own.bounds == 0.0,
+                "{} sample {k}: a bound violated by {} (DAQP) or {} (own)",
+                case.name,
+                v.bounds,
+                v_own.bounds
+            );
         }
+        println!("{}: DAQP optimal at {optimal} samples", case.name);
+        assert!(
+            optimal >= MIN_DAQP_OPTIMAL,
+            "{}: DAQP solved only {optimal} of the {} samples",
+            case.name,
+            SAMPLES.len()
+        );
     }
-    assert!(optimal >= 15, "DAQP solved only {optimal} of the samples");
 }
 
 #[test]
