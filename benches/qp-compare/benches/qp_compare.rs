@@ -6,6 +6,8 @@
 //!     [--cases paper,rate_rt] [--agree-stride S] [--quick]
 //! ```
 //!
+//! (a relative `--json FILE` is taken from the repository root)
+//!
 //! (defaults: 5 cycles for clarabel and OSQP, 200 for the own solver and DAQP: the two whose
 //! worst samples are compared, so equally filtered; about 15 minutes per two cases on 2 busy
 //! cores, most of it clarabel and its reference). Data: `python
@@ -395,6 +397,19 @@ fn timer_floor() -> u64 {
     best
 }
 
+/// A relative `--json` path is taken from the repository root (cargo runs benchmarks in the
+/// package's directory).
+fn repo_path(path: &str) -> std::path::PathBuf {
+    let p = std::path::Path::new(path);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(p)
+    }
+}
+
 /// `git` in the package's directory (None when git or the repository is missing).
 fn git(args: &[&str]) -> Option<String> {
     let out = std::process::Command::new("git")
@@ -624,15 +639,22 @@ fn main() {
     });
     if let Some(path) = &args.json {
         let report = if args.merge {
-            merged(path, report)
+            merged(&repo_path(path).to_string_lossy(), report)
         } else {
             report
         };
-        std::fs::write(
-            path,
-            serde_json::to_string_pretty(&report).expect("json") + "\n",
-        )
-        .unwrap_or_else(|e| panic!("{path}: {e}"));
-        println!("wrote {path}");
+        let text = serde_json::to_string_pretty(&report).expect("json") + "\n";
+        let path = repo_path(path);
+        if let Err(e) = std::fs::write(&path, &text) {
+            // Keep the run (minutes of work) somewhere before failing.
+            let fallback = std::env::temp_dir().join("qp_compare.json");
+            let saved = std::fs::write(&fallback, &text).is_ok();
+            panic!(
+                "{}: {e} (the report is in {}: {saved})",
+                path.display(),
+                fallback.display()
+            );
+        }
+        println!("wrote {}", path.display());
     }
 }
