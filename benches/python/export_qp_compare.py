@@ -25,7 +25,7 @@ and ``paper_rt`` / ``rate_rt``: the same stage, impulse and limits with
 rate rows with a margin, the bounds solver: the |u| rows are simple bounds of the problem).
 The design's ``solver`` is in ``design`` (the benchmark's own solver runs it).
 
-Usage: ``python benches/python/export_qp_compare.py [--out FILE] [--cases paper,rate]``.
+Usage: ``python benches/python/export_qp_compare.py [--out FILE] [--cases paper,rate_rt]``.
 """
 
 from __future__ import annotations

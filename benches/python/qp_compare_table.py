@@ -1,13 +1,13 @@
 """Print the solver comparison's table (docs/beyond.md) from benches/results/qp_compare.json.
 
-Usage: ``python benches/python/qp_compare_table.py [FILE]``. One markdown table per case: each
-solver's median and worst step [us] (the whole governor step; the worst is the largest per-sample
-minimum over the cycles), the library call alone, iterations, closed-loop settling at sample
-resolution and its ratio to the bound, unsolved samples, and the agreement with the tight
-reference (objective gap, applied force); then per own setting the verdict of issue 11: the best
-library worst sample at equal settling (the same settling sample) over the own worst sample.
-Each case carries the commit it ran on; with ``--previous`` also the earlier runs of replaced
-cases (``qp_compare --merge``).
+Usage: ``python benches/python/qp_compare_table.py [FILE] [--previous] [--cases a,b]``. One
+markdown table per case: each solver's median and worst step [us] (the whole governor step; the
+worst is the largest per-sample minimum over the cycles), the library call alone, iterations,
+closed-loop settling at sample resolution and its ratio to the bound, unsolved samples, and the
+agreement with the tight reference (objective gap, applied force); then per own setting the
+verdict of issue 11: the best library's worst sample among those that settle at the same sample,
+over the own worst sample. Each case carries the commit it ran on; with ``--previous`` also the
+earlier runs of replaced cases (``qp_compare --merge``).
 """
 
 from __future__ import annotations

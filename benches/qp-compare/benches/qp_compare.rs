@@ -325,7 +325,7 @@ fn compared(k: usize, stride: usize) -> bool {
 
 /// Objective gaps and answer distances of `run` against the reference (`reference[k]` for
 /// the compared samples, None for the others).
-fn agreement(run: &Run, reference: &[Option<(Vec<f64>, f64)>]) -> Value {
+fn agreement(run: &Run, reference: &[Reference]) -> Value {
     let mut gaps = Vec::with_capacity(run.problems.len());
     let mut dz_max: f64 = 0.0;
     let mut dz_u_max: f64 = 0.0;
@@ -365,8 +365,11 @@ fn agreement(run: &Run, reference: &[Option<(Vec<f64>, f64)>]) -> Value {
     })
 }
 
+/// One problem's tight reference: its answer and objective (None: not compared).
+type Reference = Option<(Vec<f64>, f64)>;
+
 /// The tight reference for each compared problem of `run`.
-fn reference(problems: &[Qp], stride: usize) -> (Vec<Option<(Vec<f64>, f64)>>, usize) {
+fn reference(problems: &[Qp], stride: usize) -> (Vec<Reference>, usize) {
     let mut unsolved = 0;
     let out = problems
         .iter()

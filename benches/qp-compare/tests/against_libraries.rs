@@ -9,9 +9,8 @@
 //!
 //! `scripts/test.sh` runs the DAQP and slack-form tests (`--no-default-features --features
 //! daqp`: seconds to build and run); the clarabel test needs the clarabel build (about 2 CPU
-//! minutes), so it runs with the package's default features (`scripts/qp_compare.sh`).
+//! minutes), so it runs with the package's default features (`cargo test --release` there).
 
-use refgov_core::command::CommandSolver;
 use refgov_qp_compare::cases::{self, Case};
 use refgov_qp_compare::qp::{self, Qp, SlackForm};
 use refgov_qp_compare::solvers::QpSolver;
@@ -21,10 +20,12 @@ use refgov_qp_compare::solvers::QpSolver;
 const SAMPLES: [usize; 10] = [0, 1, 2, 3, 5, 8, 13, 30, 80, 300];
 
 /// Of the samples, how many clarabel's reference must certify (Solved) in every case.
+#[cfg(feature = "clarabel")]
 const MIN_CERTIFIED: usize = 7;
 
 /// Of the samples, how many DAQP must solve in every case (it cycles on some right after the
 /// impulse of the rate-limited cases).
+#[cfg(feature = "daqp")]
 const MIN_DAQP_OPTIMAL: usize = 7;
 
 /// Runs the case's governed impulse response with the own solver at `max_iter` and returns
@@ -116,6 +117,7 @@ fn daqp_soft_rows_are_the_hinge_rows() {
     // DAQP's soft constraints (penalty s^2 / (2 rho), rho = 1/w) are the hinge rows: where
     // DAQP reports an optimum, it is the own solver's. (DAQP cycles on two samples right after
     // the impulse of the rate-limit case, docs/beyond.md; those report a failure flag.)
+    use refgov_core::command::CommandSolver;
     use refgov_qp_compare::solvers::Daqp;
     let cases = load();
     // The bounds solver's cases are there (RT_DESIGN), and their |u| rows are bounds.
