@@ -3,7 +3,7 @@
 //! ```text
 //! cargo bench -p refgov-benches --bench latency -- [--json FILE] [--quick] [--steps N]
 //!       [--floor-steps N] [--only SUBSTRING] [--callgrind-one N [--case NAME] [--state K]]
-//!       [--solver penalty|bounds]
+//!       [--solver penalty|bounds] [--command-json FILE] [--command-10khz-json FILE]
 //! ```
 //!
 //! Every case times each single `step` call with `std::time::Instant` (CLOCK_MONOTONIC through
@@ -33,8 +33,10 @@
 //! disturbance as 10 samples, 1000 states per cycle); that file carries the certification data,
 //! so these cases time the certified step (`CommandGovernor::with_check`) as `refgov reproduce`
 //! runs it. Use N = 1000 for one cycle with `--callgrind-one`.
-//! `--solver bounds` runs the command cases with `CommandSolver::Bounds` (default `penalty`)
-//! on the same exported states.
+//! The command cases build the solver the export names (its `"solver"` key; the penalty solver
+//! for files without it); `--solver penalty|bounds` overrides it on the same exported states.
+//! `--command-json FILE` / `--command-10khz-json FILE` replay another export (for example the
+//! real-time design's, docs/performance.md) instead of `benches/data/command*.json`.
 //! `--callgrind-one N --precision f32` counts the single-precision step of the paper case
 //! instead (`callgrind_steps_f32`: rows certified for a box of 10 x the trajectory's largest
 //! |x_j|, states rounded to f32 beforehand).
@@ -78,7 +80,24 @@ struct Args {
     case: String,
     state: Option<usize>,
     f32: bool,
-    solver: CommandSolver,
+    /// `--solver`: overrides the export's own `"solver"`.
+    solver: Option<CommandSolver>,
+    /// `--command-json` / `--command-10khz-json`: the exports the command cases replay.
+    command_json: String,
+    command_10khz_json: String,
+}
+
+impl Args {
+    /// The export a command case replays: its default file, or the one given for it.
+    fn command_path<'a>(&'a self, default: &'a str) -> &'a str {
+        if default == COMMAND_JSON {
+            &self.command_json
+        } else if default == COMMAND_10KHZ_JSON {
+            &self.command_10khz_json
+        } else {
+            default
+        }
+    }
 }
 
 fn parse_args() -> Args {
@@ -93,7 +112,9 @@ fn parse_args() -> Args {
         case: "paper_raw".into(),
         state: None,
         f32: false,
-        solver: CommandSolver::default(),
+        solver: None,
+        command_json: COMMAND_JSON.into(),
+        command_10khz_json: COMMAND_10KHZ_JSON.into(),
     };
     let mut it = std::env::args().skip(1);
     let num = |v: Option<String>, flag: &str| -> u64 {
@@ -113,10 +134,16 @@ fn parse_args() -> Args {
             "--state" => a.state = Some(num(it.next(), "--state") as usize),
             "--solver" => {
                 a.solver = match it.next().as_deref() {
-                    Some("penalty") => CommandSolver::Penalty,
-                    Some("bounds") => CommandSolver::Bounds,
+                    Some("penalty") => Some(CommandSolver::Penalty),
+                    Some("bounds") => Some(CommandSolver::Bounds),
                     _ => panic!("--solver needs penalty or bounds"),
                 }
+            }
+            "--command-json" => {
+                a.command_json = it.next().expect("--command-json needs a file");
+            }
+            "--command-10khz-json" => {
+                a.command_10khz_json = it.next().expect("--command-10khz-json needs a file");
             }
             "--precision" => {
                 a.f32 = match it.next().as_deref() {
@@ -464,7 +491,7 @@ fn command_case(bench: &CommandBench, name: &str, key: &str, steps: u64) -> Stri
     let fmed = floor.quantile(0.5);
     let frac = |s: CommandStatus| tally.status[s as usize] as f64 / steps as f64;
     println!(
-        "{:<26} {:>6} {:>8} {:>7} {:>8.0} {:>8.0} {:>8.0} {:>9.0} {:>9} {:>7.3} {:>8.0} {:>6.1} {:>8} {:>6} {:>6}  (nz {}, {} steps = {} cycles of {}, it. max {} mean {:.2}, budget {:.4}, |r - export| <= {:.1e}; worst sample over cycles: min {} ns (k = {}), median {} ns (k = {}))",
+        "{:<26} {:>6} {:>8} {:>7} {:>8.0} {:>8.0} {:>8.0} {:>9.0} {:>9} {:>7.3} {:>8.0} {:>6.1} {:>8} {:>6} {:>6}  (nz {}, {} steps = {} cycles of {}, solver {:?}, it. max {} mean {:.2}, budget {:.4}, |r - export| <= {:.1e}; worst sample over cycles: min {} ns (k = {}), median {} ns (k = {}))",
         name,
         n,
         bench.rows,
@@ -484,6 +511,7 @@ fn command_case(bench: &CommandBench, name: &str, key: &str, steps: u64) -> Stri
         steps,
         tally.cycles,
         len,
+        bench.solver,
         tally.iterations_max,
         tally.iterations_sum as f64 / steps as f64,
         frac(CommandStatus::Budget),
@@ -496,6 +524,13 @@ fn command_case(bench: &CommandBench, name: &str, key: &str, steps: u64) -> Stri
     let fields: Vec<(&str, String)> = vec![
         ("name", json_str(name)),
         ("governor", json_str("command")),
+        (
+            "solver",
+            json_str(match bench.solver {
+                CommandSolver::Penalty => "penalty",
+                CommandSolver::Bounds => "bounds",
+            }),
+        ),
         ("n", n.to_string()),
         ("rows", bench.rows.to_string()),
         ("nz", bench.nz.to_string()),
@@ -605,8 +640,10 @@ fn main() {
     let args = parse_args();
     if let Some(steps) = args.callgrind {
         if let Some(&(name, path, key)) = COMMAND_CASES.iter().find(|(c, ..)| *c == args.case) {
-            let mut bench = load_command(path);
-            bench.solver = args.solver;
+            let mut bench = load_command(args.command_path(path));
+            if let Some(solver) = args.solver {
+                bench.solver = solver;
+            }
             let run = command_run(&bench, key);
             let mut gov = bench.governor(run.max_iter);
             let acc = callgrind_command_steps(&mut gov, run, bench.n, steps);
@@ -799,8 +836,10 @@ fn main() {
     let mut loaded: Vec<(&str, CommandBench)> = Vec::new();
     for &&(name, path, key) in &wanted {
         if !loaded.iter().any(|(p, _)| *p == path) {
-            let mut bench = load_command(path);
-            bench.solver = args.solver;
+            let mut bench = load_command(args.command_path(path));
+            if let Some(solver) = args.solver {
+                bench.solver = solver;
+            }
             loaded.push((path, bench));
         }
         let bench = &loaded.iter().find(|(p, _)| *p == path).expect("loaded").1;

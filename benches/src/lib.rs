@@ -406,7 +406,8 @@ pub struct CommandBench {
     pub check: Option<CheckDataOwned>,
     /// The exported runs.
     pub runs: Vec<CommandRun>,
-    /// The per-sample algorithm `governor` builds with (default: the penalty solver).
+    /// The per-sample algorithm `governor` builds with: the file's `"solver"` (`"penalty"` or
+    /// `"bounds"`, as the design names it), the penalty solver for files exported without it.
     pub solver: refgov_core::command::CommandSolver,
 }
 
@@ -503,7 +504,14 @@ impl CommandBench {
             },
             check: doc.get("check").map(parse_check).transpose()?,
             runs,
-            solver: refgov_core::command::CommandSolver::default(),
+            solver: match doc.get("solver") {
+                None => refgov_core::command::CommandSolver::default(),
+                Some(Json::Str(v)) if v == "penalty" => {
+                    refgov_core::command::CommandSolver::Penalty
+                }
+                Some(Json::Str(v)) if v == "bounds" => refgov_core::command::CommandSolver::Bounds,
+                Some(_) => return Err("solver: not \"penalty\" or \"bounds\"".into()),
+            },
         })
     }
 

@@ -45,8 +45,41 @@ pub struct CommandGovernor {
     /// +-inf with [`CommandSolver::Penalty`], the bound rows' with [`CommandSolver::Bounds`].
     lo: Vec<f64>,
     hi: Vec<f64>,
-    /// Per row, whether it is kept as a simple bound (its penalty weight is then zero).
-    bound_row: Vec<bool>,
+    /// The design's full row set, when the solver works on fewer rows (the bounds solver: the
+    /// simple-bound rows, weight zero there, are out of every row pass of the solve).
+    full: Option<FullRows>,
+}
+
+/// The design's rows for [`CommandGovernor::problem`] when the solve drops the simple-bound
+/// rows: the problem an external solver sees is the design's own (every row, in its order,
+/// the bound rows with weight zero), whatever rows the own solver passes over.
+#[derive(Debug, Clone)]
+struct FullRows {
+    a: Vec<f64>,
+    b0: Vec<f64>,
+    nbxt: Vec<f64>,
+    br: Vec<f64>,
+    /// Per row of the solve, its row in the design.
+    keep: Vec<usize>,
+    /// This sample's right-hand side and weights over every row (written by `problem`).
+    b: Vec<f64>,
+    w: Vec<f64>,
+}
+
+/// `v` at the indices `keep`, in that order.
+fn gather<T: Copy>(v: &[T], keep: &[usize]) -> Vec<T> {
+    keep.iter().filter_map(|&i| v.get(i).copied()).collect()
+}
+
+/// The rows `keep` (in that order) of the row-major `m` with `cols` columns.
+fn gather_rows(m: &[f64], cols: usize, keep: &[usize]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(keep.len() * cols);
+    for &i in keep {
+        if let Some(r) = m.get(i * cols..(i + 1) * cols) {
+            out.extend_from_slice(r);
+        }
+    }
+    out
 }
 
 impl CommandGovernor {
@@ -92,22 +125,62 @@ impl CommandGovernor {
                 alloc::vec![f64::INFINITY; nz],
             )
         };
-        let mut solver = Newton::new(data.h, data.a, data.mu, nz)?;
+        // The simple-bound rows (weight zero in the bounds solver) are out of the solve: its
+        // row passes (products with the rows, gradient, matrix updates, line search) run over
+        // the other rows only.
+        let keep: Vec<usize> = (0..data.b0.len())
+            .filter(|&i| !bound_row.get(i).copied().unwrap_or(false))
+            .collect();
+        let rows_all = data.b0.len();
+        let reduced = keep.len() < rows_all;
+        let pick = |v: &[f64]| {
+            if reduced {
+                gather(v, &keep)
+            } else {
+                v.to_vec()
+            }
+        };
+        let a = if reduced {
+            gather_rows(data.a, nz, &keep)
+        } else {
+            data.a.to_vec()
+        };
+        let bx = if reduced {
+            gather_rows(data.bx, n, &keep)
+        } else {
+            data.bx.to_vec()
+        };
+        let (b0, br, mu) = (pick(data.b0), pick(data.br), pick(data.mu));
+        let (step_of, mu_late) = if data.step_of.is_empty() || !reduced {
+            (data.step_of.to_vec(), data.mu_late.to_vec())
+        } else {
+            (gather(data.step_of, &keep), gather(data.mu_late, &keep))
+        };
+        let mut solver = Newton::new(data.h, &a, &mu, nz)?;
         solver.set_bounds(&lo, &hi);
+        let full = reduced.then(|| FullRows {
+            a: data.a.to_vec(),
+            b0: data.b0.to_vec(),
+            nbxt: transpose(data.bx, rows_all, n, -1.0),
+            br: data.br.to_vec(),
+            keep: keep.clone(),
+            b: alloc::vec![0.0; rows_all],
+            w: alloc::vec![0.0; rows_all],
+        });
         Ok(Self {
             n,
             fxt: transpose(data.fx, nz, n, 1.0),
             fr: data.fr.to_vec(),
-            b0: data.b0.to_vec(),
-            nbxt: transpose(data.bx, data.b0.len(), n, -1.0),
-            br: data.br.to_vec(),
+            nbxt: transpose(&bx, b0.len(), n, -1.0),
+            b0,
+            br,
             l: data.l.to_vec(),
             d: data.d,
             u_lim: data.u_lim,
             options,
             last_r: options.r0,
             solver,
-            deadline: DeadlineSearch::new(data.step_of, data.mu, data.mu_late),
+            deadline: DeadlineSearch::new(&step_of, &mu, &mu_late),
             last_plan: alloc::vec![0.0; nz],
             plan_u: alloc::vec![0.0; horizon],
             cert,
@@ -115,7 +188,7 @@ impl CommandGovernor {
             plan_valid: false,
             lo,
             hi,
-            bound_row,
+            full,
         })
     }
 
@@ -129,9 +202,10 @@ impl CommandGovernor {
         self.solver.nz
     }
 
-    /// Number of hinge rows.
+    /// Number of hinge rows (the design's; the bounds solver passes over those that are not
+    /// simple bounds).
     pub fn rows(&self) -> usize {
-        self.solver.rows
+        self.full.as_ref().map_or(self.solver.rows, |f| f.b0.len())
     }
 
     /// The settings.
@@ -213,13 +287,6 @@ impl CommandGovernor {
         }
         cols_mul_add(&self.nbxt, rows, x, &mut self.solver.b);
         self.deadline.weights(&mut self.solver.w);
-        if self.options.solver == CommandSolver::Bounds {
-            for (wi, &bound) in self.solver.w.iter_mut().zip(&self.bound_row) {
-                if bound {
-                    *wi = 0.0;
-                }
-            }
-        }
     }
 
     /// One step for the closed-loop state `x` and the original reference `r_star`.
@@ -252,14 +319,33 @@ impl CommandGovernor {
         }
         self.form(x, r_star);
         let s = &self.solver;
+        let (rows, a, b, w) = match &mut self.full {
+            None => (s.rows, s.rows_matrix(), &s.b[..], &s.w[..]),
+            Some(full) => {
+                // Every row of the design: the solve's rows at their place, the bound rows
+                // with weight zero.
+                for ((bi, b0), br) in full.b.iter_mut().zip(&full.b0).zip(&full.br) {
+                    *bi = b0 + br * r_star;
+                }
+                let rows = full.b0.len();
+                cols_mul_add(&full.nbxt, rows, x, &mut full.b);
+                full.w.iter_mut().for_each(|v| *v = 0.0);
+                for (&i, &wi) in full.keep.iter().zip(&s.w) {
+                    if let Some(v) = full.w.get_mut(i) {
+                        *v = wi;
+                    }
+                }
+                (rows, &full.a[..], &full.b[..], &full.w[..])
+            }
+        };
         Ok(CommandProblem {
             nz: s.nz,
-            rows: s.rows,
+            rows,
             h: s.hessian(),
             f: &s.f,
-            a: s.rows_matrix(),
-            b: &s.b,
-            w: &s.w,
+            a,
+            b,
+            w,
             lo: &self.lo,
             hi: &self.hi,
             warm: &s.z,

@@ -121,7 +121,9 @@ fn dot_short(a: &[f64], b: &[f64]) -> f64 {
 
 /// `out += sum_k v_k col_k` for the columns `col_k` (each of length `len`) stored one after
 /// the other in `cols`: four columns per pass over `out` (one load and store of `out` per
-/// four multiply-adds).
+/// four multiply-adds), four entries of `out` at a time as fixed-size lanes (`[f64; 4]`, no
+/// bounds check in the loop), so that it compiles to packed multiply-adds (two lanes with the
+/// baseline x86-64 target, four with AVX2 and FMA).
 #[inline(never)]
 pub(crate) fn cols_mul_add(cols: &[f64], len: usize, v: &[f64], out: &mut [f64]) {
     if len == 0 {
@@ -136,24 +138,67 @@ pub(crate) fn cols_mul_add(cols: &[f64], len: usize, v: &[f64], out: &mut [f64])
     let vq = v.chunks_exact(4);
     let vr = vq.remainder();
     for (block, vk) in quads.zip(vq) {
-        let mut c = block.chunks_exact(len);
-        let (Some(c0), Some(c1), Some(c2), Some(c3)) = (c.next(), c.next(), c.next(), c.next())
-        else {
+        let (Some(c0), Some(c1), Some(c2), Some(c3)) = (
+            block.get(..len),
+            block.get(len..2 * len),
+            block.get(2 * len..3 * len),
+            block.get(3 * len..4 * len),
+        ) else {
             return;
         };
-        let (Some(&v0), Some(&v1), Some(&v2), Some(&v3)) =
-            (vk.first(), vk.get(1), vk.get(2), vk.get(3))
-        else {
+        let Ok(&[v0, v1, v2, v3]) = <&[f64; 4]>::try_from(vk) else {
             return;
         };
-        for ((o, (a0, a1)), (a2, a3)) in
-            out.iter_mut().zip(c0.iter().zip(c1)).zip(c2.iter().zip(c3))
-        {
-            *o += (v0 * a0 + v1 * a1) + (v2 * a2 + v3 * a3);
-        }
+        quad_mul_add(out, [c0, c1, c2, c3], [v0, v1, v2, v3]);
     }
     for (col, &vk) in rest.chunks_exact(len).zip(vr) {
         axpy(out, vk, col);
+    }
+}
+
+/// `out += v0 c0 + v1 c1 + v2 c2 + v3 c3` (all of `out`'s length), four entries at a time.
+#[inline(always)]
+fn quad_mul_add(out: &mut [f64], c: [&[f64]; 4], v: [f64; 4]) {
+    let n = c.iter().fold(out.len(), |n, ci| n.min(ci.len()));
+    let (Some(out), Some(c0), Some(c1), Some(c2), Some(c3)) = (
+        out.get_mut(..n),
+        c[0].get(..n),
+        c[1].get(..n),
+        c[2].get(..n),
+        c[3].get(..n),
+    ) else {
+        return;
+    };
+    let mut oc = out.chunks_exact_mut(4);
+    let (mut a0, mut a1, mut a2, mut a3) = (
+        c0.chunks_exact(4),
+        c1.chunks_exact(4),
+        c2.chunks_exact(4),
+        c3.chunks_exact(4),
+    );
+    for (o, ((x0, x1), (x2, x3))) in
+        (&mut oc).zip((&mut a0).zip(&mut a1).zip((&mut a2).zip(&mut a3)))
+    {
+        let (Ok(o), Ok(x0), Ok(x1), Ok(x2), Ok(x3)) = (
+            <&mut [f64; 4]>::try_from(o),
+            <&[f64; 4]>::try_from(x0),
+            <&[f64; 4]>::try_from(x1),
+            <&[f64; 4]>::try_from(x2),
+            <&[f64; 4]>::try_from(x3),
+        ) else {
+            continue;
+        };
+        for l in 0..4 {
+            o[l] += (v[0] * x0[l] + v[1] * x1[l]) + (v[2] * x2[l] + v[3] * x3[l]);
+        }
+    }
+    let tails = a0
+        .remainder()
+        .iter()
+        .zip(a1.remainder())
+        .zip(a2.remainder().iter().zip(a3.remainder()));
+    for (o, ((x0, x1), (x2, x3))) in oc.into_remainder().iter_mut().zip(tails) {
+        *o += (v[0] * x0 + v[1] * x1) + (v[2] * x2 + v[3] * x3);
     }
 }
 

@@ -37,6 +37,26 @@ pub(crate) const MAX_GROW: u32 = 2;
 /// The largest step the line search evaluates, `2^MAX_GROW`.
 const ALPHA_MAX: f64 = (1u32 << MAX_GROW) as f64;
 
+/// The bounds solver's fixed-set rounds per iteration: reduced factorizations and solves
+/// (the first with the variables whose gradient points out of their bound fixed, then with
+/// those the direction would move out of theirs). A variable the direction still moves out
+/// of its bound after the last round stays there (its direction zeroed, as the projected path
+/// would stop it at once). Was `nz + 1`; 8 settles as `nz + 1` did on every case of
+/// `scripts/command_ratios.py --rt-design` at 10 iterations, 2 lost up to 23 % (docs/beyond.md,
+/// "The solver's work bound").
+pub(crate) const FIX_ROUNDS: usize = 8;
+
+/// The bounds solver's path pieces per search (breakpoints crossed plus one): the search
+/// stops at the last piece's end, a point no worse than any before it, and the next
+/// iteration goes on from there. Was `nz + 1`; 6 and 4 settle as that did, 3 lost 14 % on the
+/// rate-limited case.
+pub(crate) const MAX_PIECES: usize = 6;
+
+/// The bounds solver's safeguarded Newton steps per path search (shared by its pieces; at
+/// most `line_search`): each is one evaluation over the switching rows. 16 settles as the
+/// 30 of `CommandOptions::default()` did; 8 lost 12 % on the rate-limited case.
+pub(crate) const PATH_EVALS: u32 = 16;
+
 /// Rank-one updates of the Newton matrix per iteration: every changed row (a cap below `rows`
 /// was tried: a matrix that lags newly active stiff rows (weights up to 1e11) sends the step
 /// far past the line minimum, and the bounded line search then stalls, so the penalized plans
@@ -346,17 +366,17 @@ impl Newton {
     }
 
     /// [`Newton::solve`] with the simple bounds kept exactly (`CommandSolver::Bounds`; the
-    /// bound rows' weights are zero in `w`): projected Newton. Each iteration fixes the
+    /// bound rows are not among the rows here): projected Newton. Each iteration fixes the
     /// variables at a bound whose gradient points out of it (and those the reduced direction
-    /// would move out of it, refactoring, at most `nz` times), solves the Newton system on the
-    /// free ones, and minimizes along the projected path `P(z + alpha dir)`
-    /// ([`Newton::path_search`]), which crosses every bound it meets on the way.
+    /// would move out of it, refactoring: at most [`FIX_ROUNDS`] factorizations), solves the
+    /// Newton system on the free ones, and minimizes along the projected path
+    /// `P(z + alpha dir)` ([`Newton::path_search`]), which crosses the bounds it meets on the
+    /// way (at most [`MAX_PIECES`] pieces).
     pub(crate) fn solve_bounds(
         &mut self,
         max_iter: u32,
         line_search: u32,
     ) -> (f64, u32, CommandStatus) {
-        let nz = self.nz.max(1);
         if !self.z.iter().all(|v| v.is_finite()) {
             self.z.iter_mut().for_each(|v| *v = 0.0);
         }
@@ -384,7 +404,7 @@ impl Newton {
                 *fx = (*zi <= *lo && *gi > 0.0) || (*zi >= *hi && *gi < 0.0);
             }
             let mut ok = true;
-            for _ in 0..=nz {
+            for _ in 0..FIX_ROUNDS {
                 if !self.factor_reduced() {
                     ok = false;
                     break;
@@ -416,8 +436,16 @@ impl Newton {
                 status = CommandStatus::Stalled;
                 break;
             }
-            for (d, fx) in self.dir.iter_mut().zip(&self.fixed) {
-                if *fx {
+            // Fixed variables do not move; a free one at its bound that the direction still
+            // moves out of (after the last round) stops there at once on the projected path:
+            // zeroed here, so it takes no piece of the path search.
+            for ((d, fx), (zi, (lo, hi))) in self
+                .dir
+                .iter_mut()
+                .zip(&self.fixed)
+                .zip(self.z.iter().zip(self.lo.iter().zip(&self.hi)))
+            {
+                if *fx || (*zi <= *lo && *d < 0.0) || (*zi >= *hi && *d > 0.0) {
                     *d = 0.0;
                 }
             }
@@ -558,9 +586,10 @@ impl Newton {
     /// path is linear between the breakpoints, and on each piece `phi` is a convex piecewise
     /// quadratic minimized as in [`Newton::line_search`]. The walk stops at the first piece
     /// whose minimum lies inside it (the first local minimum along the path, as L-BFGS-B's
-    /// generalized Cauchy point). At most `nz + 1` pieces; `line_search` safeguarded Newton
-    /// steps in all. Moves `z` (and `s`, `hz`) there; returns the change of the objective
-    /// and the largest change of a variable, None without a decrease (`z` unchanged then).
+    /// generalized Cauchy point), or at the end of the [`MAX_PIECES`]-th piece; at most
+    /// `min(line_search, PATH_EVALS)` safeguarded Newton steps in all. Moves `z` (and `s`,
+    /// `hz`) there; returns the change of the objective and the largest change of a variable,
+    /// None without a decrease (`z` unchanged then).
     #[inline(never)]
     fn path_search(&mut self, line_search: u32) -> Option<(f64, f64)> {
         let nz = self.nz.max(1);
@@ -607,7 +636,7 @@ impl Newton {
                 }
             }
         }
-        let mut evals_left = line_search;
+        let mut evals_left = line_search.min(PATH_EVALS);
         let mut total = 0.0f64;
         let mut moved = 0.0f64;
         let mut at = 0.0f64;
@@ -642,7 +671,7 @@ impl Newton {
                 }
                 inside = stop || a < span;
             }
-            if inside || k >= n_br || next >= ALPHA_MAX {
+            if inside || k >= n_br || next >= ALPHA_MAX || k + 1 >= MAX_PIECES {
                 break;
             }
             // Cross the breakpoint: the variable is at its bound and stops moving.
