@@ -46,12 +46,6 @@ const ALPHA_MAX: f64 = (1u32 << MAX_GROW) as f64;
 /// "The solver's work bound").
 pub(crate) const FIX_ROUNDS: usize = 8;
 
-/// The bounds solver's path pieces per search (breakpoints crossed plus one): the search
-/// stops at the last piece's end, a point no worse than any before it, and the next
-/// iteration goes on from there. Was `nz + 1`; 6 and 4 settle as that did, 3 lost 14 % on the
-/// rate-limited case.
-pub(crate) const MAX_PIECES: usize = 6;
-
 /// The bounds solver's safeguarded Newton steps per path search (shared by its pieces; at
 /// most `line_search`): each is one evaluation over the switching rows. 16 settles as the
 /// 30 of `CommandOptions::default()` did; 8 lost 12 % on the rate-limited case.
@@ -371,7 +365,7 @@ impl Newton {
     /// would move out of it, refactoring: at most [`FIX_ROUNDS`] factorizations), solves the
     /// Newton system on the free ones, and minimizes along the projected path
     /// `P(z + alpha dir)` ([`Newton::path_search`]), which crosses the bounds it meets on the
-    /// way (at most [`MAX_PIECES`] pieces).
+    /// way.
     pub(crate) fn solve_bounds(
         &mut self,
         max_iter: u32,
@@ -586,10 +580,11 @@ impl Newton {
     /// path is linear between the breakpoints, and on each piece `phi` is a convex piecewise
     /// quadratic minimized as in [`Newton::line_search`]. The walk stops at the first piece
     /// whose minimum lies inside it (the first local minimum along the path, as L-BFGS-B's
-    /// generalized Cauchy point), or at the end of the [`MAX_PIECES`]-th piece; at most
-    /// `min(line_search, PATH_EVALS)` safeguarded Newton steps in all. Moves `z` (and `s`,
-    /// `hz`) there; returns the change of the objective and the largest change of a variable,
-    /// None without a decrease (`z` unchanged then).
+    /// generalized Cauchy point). At most `nz + 1` pieces (a cap of 6 made the solve stop
+    /// far from the minimum at the rate case's first sample after the impulse:
+    /// benches/qp-compare's check); at most `min(line_search, PATH_EVALS)` safeguarded Newton
+    /// steps in all. Moves `z` (and `s`, `hz`) there; returns the change of the objective and
+    /// the largest change of a variable, None without a decrease (`z` unchanged then).
     #[inline(never)]
     fn path_search(&mut self, line_search: u32) -> Option<(f64, f64)> {
         let nz = self.nz.max(1);
@@ -671,7 +666,7 @@ impl Newton {
                 }
                 inside = stop || a < span;
             }
-            if inside || k >= n_br || next >= ALPHA_MAX || k + 1 >= MAX_PIECES {
+            if inside || k >= n_br || next >= ALPHA_MAX {
                 break;
             }
             // Cross the breakpoint: the variable is at its bound and stops moving.
