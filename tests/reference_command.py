@@ -48,6 +48,8 @@ class NumpyCommandGovernor:
         self.deadline = 0
         self.last_met = True
         self.hold = 0
+        self.tried = False
+        self.slips = 0
         self.max_deadline = int(design.step_of.max()) + 1 if design.step_of.size else 0
         self.w = design.mu.copy()
         # The weight with which each row is in the Newton matrix (Rust ``contrib``), kept
@@ -179,6 +181,7 @@ class NumpyCommandGovernor:
             settle = int(dz.step_of[bad].max()) + 1 if np.any(bad) else 0
             met = not np.any(bad & (dz.step_of >= deadline))
             if met:
+                self.tried, self.slips = False, 0
                 tighten = 2
                 if self.hold > 0:
                     self.hold -= 1
@@ -186,8 +189,14 @@ class NumpyCommandGovernor:
                 nxt = min(settle, deadline) - tighten
             elif self.last_met:
                 self.hold = self.deadline_hold
+                self.tried, self.slips = deadline > 0, 0
+                nxt = deadline
+            elif self.tried and self.slips < self.deadline_hold:
+                # Missed again right after a failed try: one sample later (Rust deadline.rs).
+                self.slips += 1
                 nxt = deadline
             else:
+                self.tried = False
                 nxt = settle - 1 + self.deadline_grow
             self.last_met = met
             self.deadline = int(min(max(nxt, 0), self.max_deadline))

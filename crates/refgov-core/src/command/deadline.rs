@@ -6,7 +6,11 @@
 //! deadline: a plan that meets its deadline tries one sample earlier next time (besides the
 //! sample that passes); a miss right after a met deadline goes back to that one and holds it
 //! for `deadline_hold` samples; repeated misses take the plan's own settling time, which the
-//! shifted plan achieves.
+//! shifted plan achieves. Except right after a failed try: the try's first move was applied, so
+//! the deadline met before may be just out of reach, and the plan's own settling time can be
+//! far later (a lightly damped mode rings at the band's edge long after the landing); then the
+//! deadline slips one sample per sample, at most `deadline_hold` times, before it takes the
+//! plan's own settling time (docs/beyond.md section 8, "The resonance stage").
 
 use alloc::vec::Vec;
 
@@ -25,6 +29,10 @@ pub(crate) struct DeadlineSearch {
     last_met: bool,
     /// Samples to wait before the next try of an earlier deadline.
     hold: u32,
+    /// Whether the last miss was a failed try of an earlier deadline after a met one.
+    tried: bool,
+    /// Samples the deadline has slipped since that failed try.
+    slips: u32,
 }
 
 impl DeadlineSearch {
@@ -38,6 +46,8 @@ impl DeadlineSearch {
             deadline: 0,
             last_met: true,
             hold: 0,
+            tried: false,
+            slips: 0,
         }
     }
 
@@ -50,6 +60,8 @@ impl DeadlineSearch {
         self.deadline = 0;
         self.last_met = true;
         self.hold = 0;
+        self.tried = false;
+        self.slips = 0;
     }
 
     /// Writes this sample's hinge weights into `w`.
@@ -70,8 +82,9 @@ impl DeadlineSearch {
     }
 
     /// After a solve with hinge excesses `s` (`a z - b`): whether the plan met the deadline it
-    /// was made for, and the deadline of the next sample.
-    pub(crate) fn update(&mut self, s: &[f64], options: &CommandOptions) -> bool {
+    /// was made for, and the deadline of the next sample. `converged`: the solve reached its
+    /// optimum (a miss is then the deadline's reach, not the iteration budget's).
+    pub(crate) fn update(&mut self, s: &[f64], options: &CommandOptions, converged: bool) -> bool {
         if !self.active() {
             return true;
         }
@@ -87,6 +100,8 @@ impl DeadlineSearch {
             }
         }
         let next = if met {
+            self.tried = false;
+            self.slips = 0;
             // After a miss the deadline is held for a few samples before the next try.
             let tighten = if self.hold > 0 {
                 self.hold -= 1;
@@ -96,10 +111,19 @@ impl DeadlineSearch {
             };
             settle.min(deadline) - tighten
         } else if self.last_met {
-            // The try one sample earlier failed: back to the deadline that was met.
+            // The try one sample earlier failed: back to the deadline that was met (a try
+            // only when one was met with rows to keep: not the first miss after a reset).
             self.hold = options.deadline_hold;
+            self.tried = deadline > 0;
+            self.slips = 0;
+            deadline
+        } else if self.tried && converged && self.slips < options.deadline_hold {
+            // Missed again right after a failed try, by a converged plan: one sample later,
+            // not at once the plan's own settling time.
+            self.slips += 1;
             deadline
         } else {
+            self.tried = false;
             settle - 1 + i64::from(options.deadline_grow)
         };
         self.last_met = met;

@@ -387,7 +387,11 @@ impl CommandGovernor {
     ) -> CommandDecision {
         let deadline = self.deadline.deadline;
         let phi = self.solver.evaluate();
-        let met = self.deadline.update(&self.solver.s, &self.options);
+        let met = self.deadline.update(
+            &self.solver.s,
+            &self.options,
+            status == CommandStatus::Converged,
+        );
         let lx = self.lx(x);
         let (u, guarantee, shifted, r_c) = self.choose(x, r_star, lx);
         let r = (u - lx) / self.d;
