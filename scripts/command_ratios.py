@@ -10,12 +10,14 @@ samples and the largest excess over any limit (0: every limit kept at every samp
 between samples too).
 
 Usage: ``python scripts/command_ratios.py [--cases default,150N,...] [--deadline-tol 0.3e-6]
-[--budgets 60,10] [--solver penalty|bounds] [--rt-design] [--design '{"horizon_s": 0.08}']``
+[--budgets 60,10] [--solver penalty|bounds] [--rt-design | --legacy-design]
+[--design '{"horizon_s": 0.08}']``
 (about 1-2 min CPU for every case; the limit cases' terminal sets and the 10 kHz design take
 most of it). ``--deadline-tol`` overrides the design's (:data:`refgov.command.DEADLINE_TOL`),
 ``--solver`` the design's solver (default: the design's, :data:`refgov.command.SOLVER`),
 ``--design`` any keyword of :func:`refgov.command.design_command_governor` (JSON;
-``--rt-design`` starts from :data:`refgov.command.RT_DESIGN`), to compare settings side by side
+``--rt-design`` starts from :data:`refgov.command.RT_DESIGN`, the default design spelled out,
+``--legacy-design`` from :data:`refgov.command.LEGACY_DESIGN`), to compare settings side by side
 (docs/beyond.md section 8, "The design for the real-time solve").
 """
 
@@ -113,10 +115,18 @@ def main() -> None:
     )
     ap.add_argument("--design", default="{}", help="design keywords as JSON")
     ap.add_argument(
-        "--rt-design", action="store_true", help="refgov.command.RT_DESIGN (then --design)"
+        "--rt-design",
+        action="store_true",
+        help="refgov.command.RT_DESIGN (the default design, spelled out; then --design)",
+    )
+    ap.add_argument(
+        "--legacy-design",
+        action="store_true",
+        help="refgov.command.LEGACY_DESIGN (the design before; then --design)",
     )
     args = ap.parse_args()
-    design_kw = {**(cg.RT_DESIGN if args.rt_design else {}), **json.loads(args.design)}
+    base = cg.LEGACY_DESIGN if args.legacy_design else cg.RT_DESIGN if args.rt_design else {}
+    design_kw = {**base, **json.loads(args.design)}
     if args.deadline_tol is not None:
         design_kw["deadline_tol"] = args.deadline_tol
     budgets = [int(b) for b in args.budgets.split(",")]

@@ -2,21 +2,20 @@
 and the single-constant command governor, on the defaults and other stages, impulses, limits.
 
 Measured (this test's cases, settling [ms] and ratio to the time-optimal bound; planned CG
-with 60 / 10 Newton iterations per sample; the design's deadline_tol 0.3 um,
-``python scripts/command_ratios.py`` prints the planned CG's columns):
+with 60 / 10 Newton iterations per sample, the default design (refgov.command.RT_DESIGN);
+``python scripts/command_ratios.py`` prints the planned CG's columns, ``--legacy-design`` the
+design before, whose 10-iteration column was 1.081 / 1.005 / 1.088 / 1.084 / 1.173 / 1.081):
 
     case           bound  planned CG    planned, 10 it Proposed 2     SRG            const. CG
-    default        39.08  39.18 (1.003) 42.25 (1.081)  93.79 (2.400)  93.79 (2.400) 172.2 (4.41)
+    default        39.08  39.18 (1.003) 39.18 (1.003)  93.79 (2.400)  93.79 (2.400) 172.2 (4.41)
     impulse 50 N   19.15  19.27 (1.006) 19.24 (1.005)  28.27 (1.477)  28.27 (1.477) 160.1 (8.36)
-    impulse 150 N  59.13  59.23 (1.002) 64.32 (1.088) 147.92 (2.501) 147.92 (2.501) 158.4 (2.68)
-    u_lim 4 N      58.51  58.57 (1.001) 63.42 (1.084) 147.54 (2.521) 147.54 (2.521) 153.7 (2.63)
-    M 28 kg        38.00  38.25 (1.007) 44.56 (1.173)  92.92 (2.446)  92.92 (2.446) 156.2 (4.11)
-    PID 20 Hz      39.08  39.18 (1.003) 42.25 (1.081)  53.12 (1.359)  53.12 (1.359)  99.1 (2.54)
+    impulse 150 N  59.13  59.25 (1.002) 59.23 (1.002) 147.92 (2.501) 147.92 (2.501) 158.4 (2.68)
+    u_lim 4 N      58.51  58.57 (1.001) 58.57 (1.001) 147.54 (2.521) 147.54 (2.521) 153.7 (2.63)
+    M 28 kg        38.00  38.25 (1.007) 38.24 (1.006)  92.92 (2.446)  92.92 (2.446) 156.2 (4.11)
+    PID 20 Hz      39.08  39.18 (1.003) 39.18 (1.003)  53.12 (1.359)  53.12 (1.359)  99.1 (2.54)
 
-With the core's default deadline_tol of 0.2 um (the design before) 150 N was 63.12 ms (1.067x)
-at 60 iterations: the 1.05x assertion below fails there. The 10-iteration column is the
-Newton solver's (not converged within the budget; its figures scatter with any design
-setting); its 1.05x bar is the solver's.
+Both budgets are asserted within the issue's 1.05x of the bound (issue 11: the real-time
+setting on every parameter set of this test).
 """
 
 from __future__ import annotations
@@ -47,11 +46,11 @@ def test_planned_governor_is_near_the_bound_and_beats_the_scalar_governors(case)
         assert met["max_abs_u"] <= u_lim * (1 + 1e-9), key
         assert met["settling_s"] is not None, key
         assert met["settling_s"] >= bound - 1e-6, key  # nobody beats the bound
-    # The converged plan (60 iterations) lands within the issue's 1.05x of the bound.
-    assert m["command"]["ratio_to_bound"] <= 1.05
+    # The converged plan (60 iterations) and the real-time budget (RT_MAX_ITER) land within
+    # the issue's 1.05x of the bound.
     for key in ("command", "command_rt"):
         planned = m[key]["settling_s"]
-        assert m[key]["ratio_to_bound"] <= 1.2, key
+        assert m[key]["ratio_to_bound"] <= 1.05, key
         assert planned < m["proposed2"]["settling_s"]
         assert planned < m["proposed2_srg"]["settling_s"]
         assert planned < m["command_constant"]["settling_s"]

@@ -1,8 +1,9 @@
-"""refgov.command.RT_DESIGN, the design for the real-time solve (docs/beyond.md section 8, "The
-design for the real-time solve"): at the real-time budget it settles within the issue's 1.05x
-of the bound where the default design does not (measured: paper 1.0026 against 1.081, 150 N
-1.0017 against 1.088, rate 2 N/sample 1.0233 against 1.009 with the penalty solver), keeping
-every limit and certifying every sample after the impulse."""
+"""The default design is the design for the real-time solve (refgov.command.RT_DESIGN;
+docs/beyond.md section 8, "The design for the real-time solve"): at the real-time budget it
+settles within the issue's 1.05x of the bound (measured: paper 1.0026, 150 N 1.0017, rate
+2 N/sample 1.0233; the design before, refgov.command.LEGACY_DESIGN, 1.081 / 1.088 / 1.009),
+keeping every limit and certifying every sample after the impulse; the design before stays
+reachable by explicit arguments."""
 
 from __future__ import annotations
 
@@ -15,16 +16,18 @@ from refgov.metrics import evaluate
 from refgov.models import paper_loop
 from refgov.optimal import time_optimal_settling
 
+KEYS = ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late")
+
 
 @pytest.mark.parametrize(
     "impulse,limits",
     [(100.0, {}), (150.0, {}), (100.0, {"du_max": 2.0})],
     ids=["paper", "impulse_150N", "du_max_2N"],
 )
-def test_rt_design_settles_near_the_bound_at_the_real_time_budget(impulse, limits):
+def test_the_default_design_settles_near_the_bound_at_the_real_time_budget(impulse, limits):
     cl = paper_loop()
     cons = Constraints(u_lim=6.0, **limits)
-    design = cg.design_command_governor(cl, cons if limits else 6.0, **cg.RT_DESIGN)
+    design = cg.design_command_governor(cl, cons if limits else 6.0)
     assert design.solver == "bounds" and sum(design.blocks) == 80
     w = np.zeros(600)
     w[0] = impulse
@@ -43,21 +46,33 @@ def test_rt_design_settles_near_the_bound_at_the_real_time_budget(impulse, limit
         assert np.max(np.abs(np.diff(u[1:]))) <= 2.0 * (1 + 1e-9)
 
 
-def test_the_default_design_is_unchanged_by_the_new_arguments():
-    """Every new argument's default is the design before (bit for bit)."""
+def test_rt_design_spells_out_the_default_design():
+    """``**RT_DESIGN`` is the default design, bit for bit (the limits too)."""
     cl = paper_loop()
-    a = cg.design_command_governor(cl, 6.0, certify=False)
-    b = cg.design_command_governor(
-        cl,
-        6.0,
-        certify=False,
-        rest_weight=None,
-        tail_band=True,
-        horizon_s=cg.HORIZON_S,
-        limit_weight={},
-        limit_margin={},
-        solver="penalty",
-    )
-    assert a.solver == "penalty" and a.blocks == b.blocks
-    for key in ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late"):
+    cons = Constraints(u_lim=6.0, stroke=72e-6, du_max=2.0)
+    a = cg.design_command_governor(cl, cons, certify=False)
+    b = cg.design_command_governor(cl, cons, certify=False, **cg.RT_DESIGN)
+    assert a.solver == b.solver == "bounds" and a.blocks == b.blocks
+    for key in KEYS:
         assert np.array_equal(getattr(a, key), getattr(b, key)), key
+
+
+def test_the_legacy_design_is_the_design_before():
+    """``**LEGACY_DESIGN``: 64 ms in 20 variables, the 4 rest rows, the tail's band rows, every
+    limit row at box_weight, the penalty solver: 232 rows at 1 ms (40 |u| rows, 4 rest rows,
+    188 band rows), as before issue 11's real-time design."""
+    cl = paper_loop()
+    old = cg.design_command_governor(cl, 6.0, certify=False, **cg.LEGACY_DESIGN)
+    new = cg.design_command_governor(cl, 6.0, certify=False)
+    assert old.solver == "penalty" and sum(old.blocks) == 64 and old.nz == 20
+    assert old.info["rows"] == 232 and new.info["rows"] == 202
+    band = old.step_of >= 0
+    assert int(band.sum()) == 188 and int(np.max(old.step_of)) > 64  # the tail's band rows
+    assert np.all(new.step_of < 81)  # no band rows after the 80-sample horizon
+    # The stroke/speed/rate rows: box_weight at full weight (legacy), LIMIT_WEIGHT by default.
+    cons = Constraints(u_lim=6.0, du_max=2.0)
+    lo = cg.design_command_governor(cl, cons, certify=False, **cg.LEGACY_DESIGN)
+    de = cg.design_command_governor(cl, cons, certify=False)
+    full = 1e10 * 6.0**2
+    assert np.all(lo.mu[lo.step_of < 0][-10:] == full)
+    assert np.isclose(np.min(de.mu[de.step_of < 0]), full * cg.LIMIT_WEIGHT["du"])

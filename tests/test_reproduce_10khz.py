@@ -30,15 +30,17 @@ def test_reproduce_at_10_khz_runs_every_method(reproduce, reproduce_methods) -> 
         assert np.max(np.abs(tr[f"{key}_u"])) <= 6.0 * (1 + 1e-9)
     # The PID alone settles as at 1 ms (FACTS: 176.8 ms there; 176.0 ms at 0.1 ms).
     assert 0.170 <= m["conventional1"]["settling_s"] <= 0.180
-    # The command governors (the time-based design: 64 ms in 21 blocks) settle within the
-    # issue's 1.05x of the bound. Measured 1.0008 (60 iterations) and 1.016 (real-time budget).
+    # The command governors (the time-based design: 80 ms in 22 blocks) settle within the
+    # issue's 1.05x of the bound. Measured 1.0005 at both budgets (60 and RT_MAX_ITER).
     for key in ("command", "command_rt"):
         assert m[key]["ratio_to_bound"] is not None and m[key]["ratio_to_bound"] <= 1.05, key
 
 
 def test_the_time_based_design_is_the_1_ms_design_at_1_ms() -> None:
-    """At 1 ms the horizon in time is the 64-sample design the paper's figures pin, bit for bit."""
-    assert cg.default_blocks(1e-3) == (1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4
+    """At 1 ms the horizon in time is the 80-sample design, bit for bit (and the design before,
+    LEGACY_DESIGN's 64 ms, the 64-sample one the paper's figures pinned)."""
+    assert cg.default_blocks(1e-3) == (1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4 + (16,)
+    assert cg.default_blocks(1e-3, 64e-3) == (1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4
     cl = paper_loop()
     a = cg.design_command_governor(cl, 6.0, certify=False, time_based=False)
     b = cg.design_command_governor(cl, 6.0, certify=False)
@@ -48,15 +50,15 @@ def test_the_time_based_design_is_the_1_ms_design_at_1_ms() -> None:
 
 
 def test_time_based_horizon_at_10_khz_covers_braking_and_settling() -> None:
-    """At 0.1 ms the time-based design plans over 64 ms (640 samples in 21 variables, band rows
-    1 ms apart) instead of 6.4 ms: with 60 iterations it settles within 1.05x of the bound (FACTS:
+    """At 0.1 ms the time-based design plans over 80 ms (800 samples in 22 variables, band rows
+    1 ms apart) instead of 8 ms: with 60 iterations it settles within 1.05x of the bound (FACTS:
     36.9-37.0 ms), every sample keeps |u| <= 6 N, and from the second sample after the
     disturbance's 10 samples every plan applied is certified for all future samples."""
     blocks = cg.default_blocks(1e-4)
-    assert blocks == (1,) * 8 + (20,) * 4 + (40,) * 4 + (80,) * 4 + (72,)
+    assert blocks == (1,) * 8 + (20,) * 4 + (40,) * 4 + (80,) * 4 + (160, 72)
     cl = paper_loop(ts=1e-4)
     design = cg.design_command_governor(cl, 6.0)
-    assert design.info["time_based"] and sum(design.blocks) == 640
+    assert design.info["time_based"] and sum(design.blocks) == 800
     assert design.info["band_stride"] == 10 and design.info["tail"] == 3000
     w = np.zeros(3000)
     w[:10] = 100.0

@@ -30,7 +30,7 @@ so each budget's case replays its own trajectory.
 takes about 10 s of LPs): the same for the paper's stage at a 0.1 ms sample period (the loop of
 ``refgov reproduce --ts 1e-4``: ``paper_loop(ts=1e-4)``, the PID re-discretized), the 100 N x
 1 ms disturbance as 10 samples, the time-based design
-(``design_command_governor(cl, 6.0, time_based=True)``: 640 samples in 21 blocks), 1000
+(``design_command_governor(cl, 6.0, time_based=True)``: 800 samples in 22 blocks), 1000
 samples (100 ms) per budget, and the certification data (``check``: every argument of the Rust
 ``CheckData``, the terminal set's 1536 rows included), so that the bench times the certified
 step ``refgov reproduce`` runs.

@@ -50,6 +50,7 @@ __all__ = [
     "DEADLINE_TOL",
     "DESIGN_TS",
     "HORIZON_S",
+    "LEGACY_DESIGN",
     "LIMIT_MARGIN",
     "LIMIT_WEIGHT",
     "RT_DESIGN",
@@ -147,8 +148,9 @@ class CommandDesign:
         }
 
 
-#: Newton iteration budget of the real-time operating point (``command_rt``): worst-case step
-#: under 100 us on the development machine, settling within 1.2 x the bound on every tested case.
+#: Newton iteration budget of the real-time operating point (``command_rt``): within 1.05x of
+#: the bound on every case of scripts/command_ratios.py with the default design (docs/beyond.md
+#: section 8, "The design for the real-time solve").
 RT_MAX_ITER = 10
 
 
@@ -157,16 +159,19 @@ RT_MAX_ITER = 10
 #: the horizon (:data:`HORIZON_S`), the tail, the spacing of the band rows, and the weights
 #: summed over samples (error, moves, the rest tolerance per sample) are rescaled by
 #: ``ts / DESIGN_TS``, so the 1 ms design is unchanged and a 10 kHz design plans over the same
-#: 64 ms (:func:`time_settings`).
+#: 80 ms (:func:`time_settings`).
 DESIGN_TS = 1e-3
 
 #: The default horizon [s]: the time-optimal braking and settling of the paper's case
-#: (about 17 ms braking, 37-39 ms to settle) fit in it with margin.
-HORIZON_S = 64e-3
+#: (about 17 ms braking, 37-39 ms to settle) fit in it with margin, and the 150 N case's landing
+#: (59 ms) too (at 64 ms, the design before, it sat at the horizon's last samples: 1.117x the
+#: bound at 10 iterations with the bounds solver, 1.0017x with 80 ms).
+HORIZON_S = 80e-3
 
 #: The per-sample algorithm of the default design (``refgov._core.CommandGovernor``'s
-#: ``solver``; :data:`RT_DESIGN` is made for ``"bounds"``).
-SOLVER = "penalty"
+#: ``solver``): the |u| rows kept exactly as bounds (docs/beyond.md, "The |u| rows as exact
+#: bounds"); :data:`LEGACY_DESIGN`'s is ``"penalty"``.
+SOLVER = "bounds"
 
 #: Weight of the limit rows of each output other than u, relative to ``box_weight`` (per
 #: output name of :func:`refgov.constraints.outputs`): these rows (two plan variables for the
@@ -179,23 +184,34 @@ LIMIT_WEIGHT = {"stroke": 1e-3, "stroke_mid": 1e-3, "v": 1e-3, "du": 1e-3}
 #: Tightening of those rows (fraction of each output's half range), as ``hard_margin`` is for u.
 LIMIT_MARGIN = {"stroke": 3e-2, "stroke_mid": 3e-2, "v": 3e-2, "du": 3e-2}
 
-#: The design for the real-time solve (``design_command_governor(cl, u_lim, **RT_DESIGN)``):
-#: 80 ms horizon (the 150 N landing, 59 ms, sat at the 64 ms horizon's last samples: 1.117x the
-#: bound at 10 iterations with the bounds solver, 1.0017x with 80 ms), the rest terminal as a
-#: quadratic cost and no tail band rows (kinks that flipped every sample), the rate, stroke and
-#: speed rows at :data:`LIMIT_WEIGHT` / :data:`LIMIT_MARGIN`, and the bounds solver. Within
-#: 1.05x of the bound at 10 iterations on every case of scripts/command_ratios.py (worst
-#: 1.0233), 1.009x at 60. Not the default yet: with the *penalty* solver at 1 iteration, 1 of
-#: the 10^4 runs of tests/test_command_feasibility.py loses its certificate at sample 259
-#: (r_c pinned at the terminal interval's end, the shifted plan's interval 1.8e-19 m short);
-#: docs/beyond.md section 8, "The design for the real-time solve".
+#: The design for the real-time solve, the default of :func:`design_command_governor` (so
+#: ``design_command_governor(cl, u_lim, **RT_DESIGN)`` is the default design, spelled out): 80 ms
+#: horizon (:data:`HORIZON_S`), the rest terminal as a quadratic cost (``rest_weight``) and no
+#: tail band rows (kinks that flipped every sample), the rate, stroke and speed rows at
+#: :data:`LIMIT_WEIGHT` / :data:`LIMIT_MARGIN`, and the bounds solver. Within 1.05x of the
+#: bound at 10 iterations on every case of scripts/command_ratios.py (worst 1.0233, the rate
+#: limit), 1.009x at 60 (docs/beyond.md section 8, "The design for the real-time solve").
 RT_DESIGN: dict[str, Any] = {
-    "horizon_s": 80e-3,
+    "horizon_s": HORIZON_S,
     "rest_weight": 100.0,
     "tail_band": False,
     "limit_weight": LIMIT_WEIGHT,
     "limit_margin": LIMIT_MARGIN,
-    "solver": "bounds",
+    "solver": SOLVER,
+}
+
+#: The design before issue 11's real-time work, reachable by explicit arguments
+#: (``design_command_governor(cl, u_lim, **LEGACY_DESIGN)``): 64 ms horizon, the rest terminal
+#: as 4 stiff hinge rows, band rows in the tail too, every limit row at ``box_weight`` and
+#: ``hard_margin``, the penalty solver. 1.0025x of the bound at 60 iterations on the paper's
+#: case, 1.081x at 10 (1.173x on the 28 kg stage).
+LEGACY_DESIGN: dict[str, Any] = {
+    "horizon_s": 64e-3,
+    "rest_weight": None,
+    "tail_band": True,
+    "limit_weight": None,
+    "limit_margin": None,
+    "solver": "penalty",
 }
 
 #: The default tail [s] of the loop's response to the plan's end counted in the cost.
@@ -218,9 +234,10 @@ def default_blocks(ts: float = DESIGN_TS, horizon_s: float = HORIZON_S) -> tuple
     samples, at least 1), the last block cut so that the horizon is ``round(horizon_s / ts)``
     samples (at least 9).
 
-    At 1 ms: ``(1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4``, 64 samples in 20 variables. At
-    0.1 ms: ``(1,) * 8 + (20,) * 4 + (40,) * 4 + (80,) * 4 + (72,)``, 640 samples in 21
-    variables: the plan sees the whole braking and settling with as few variables as at 1 ms,
+    At 1 ms (80 ms, :data:`HORIZON_S`): ``(1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4 + (16,)``,
+    80 samples in 21 variables. At 0.1 ms: ``(1,) * 8 + (20,) * 4 + (40,) * 4 + (80,) * 4 +
+    (160, 72)``, 800 samples in 22 variables (64 ms, :data:`LEGACY_DESIGN`: 64 samples in 20,
+    640 in 21): the plan sees the whole braking and settling with as few variables as at 1 ms,
     and every horizon sample's limits are still rows of the solve and checked by the
     certification (the blocks only tie the plan's outputs).
     """
@@ -328,12 +345,12 @@ def design_command_governor(
     time_based: bool = True,
     band_stride: int | None = None,
     tail_stride: int | None = None,
-    rest_weight: float | None = None,
-    tail_band: bool = True,
+    rest_weight: float | None = 100.0,
+    tail_band: bool = False,
     horizon_s: float = HORIZON_S,
     band_doubling: int | None = None,
-    limit_weight: dict[str, float] | None = None,
-    limit_margin: dict[str, float] | None = None,
+    limit_weight: dict[str, float] | None = LIMIT_WEIGHT,
+    limit_margin: dict[str, float] | None = LIMIT_MARGIN,
     solver: str = SOLVER,
 ) -> CommandDesign:
     """Builds the command governor's matrices for the loop ``cl`` and the limits ``u_lim``
@@ -393,28 +410,30 @@ def design_command_governor(
             of the loop's ts), the default tail :data:`TAIL_S`, ``error_weight``,
             ``move_weight`` and ``rest_tol`` are scaled by ``ts / DESIGN_TS``, and the band
             rows are 1 ms apart in the horizon and 10 ms in the tail (:func:`time_settings`);
-            False takes every setting per sample as stated (a 64-sample horizon at any ts,
+            False takes every setting per sample as stated (an 80-sample horizon at any ts,
             the design before issue 11's 10 kHz case). At 1 ms both are the same design, bit
             for bit.
         band_stride, tail_stride: samples between band rows in the horizon and in the tail
             (default :func:`time_settings`).
         rest_weight: if given, the "rest" terminal as a smooth quadratic cost
             ``rest_weight |(A_p - I) x_N / rest_tol|^2`` instead of its four hinge rows
-            (default None: the rows, weight ``terminal_weight``; :data:`RT_DESIGN`: 100): the
-            rest rows sit at their kink at the optimum and flip every sample.
-        tail_band: band rows in the tail too (every ``tail_stride`` samples; default True;
-            :data:`RT_DESIGN`: False: after the rest terminal the tail's band rows repeat the
-            last horizon sample's and flip together each sample; the tail stays in the cost).
+            (default 100; None: the rows, weight ``terminal_weight``, as in
+            :data:`LEGACY_DESIGN`): the rest rows sit at their kink at the optimum and flip
+            every sample.
+        tail_band: band rows in the tail too (every ``tail_stride`` samples; default False:
+            after the rest terminal the tail's band rows repeat the last horizon sample's and
+            flip together each sample; the tail stays in the cost; :data:`LEGACY_DESIGN`:
+            True).
         horizon_s: the default blocks' horizon [s] (:data:`HORIZON_S`).
         band_doubling: if given, the band rows' stride doubles after every ``band_doubling``
             rows (fewer rows far out; measured: slower convergence, not the default).
         limit_weight, limit_margin: per output name, the weight of its limit rows relative to
             ``box_weight`` and their tightening (fraction of the half range) instead of
-            ``hard_margin`` (default None: every output at ``box_weight`` and ``hard_margin``;
-            :data:`RT_DESIGN`: :data:`LIMIT_WEIGHT`, :data:`LIMIT_MARGIN`).
+            ``hard_margin`` (default :data:`LIMIT_WEIGHT`, :data:`LIMIT_MARGIN`; None: every
+            output at ``box_weight`` and ``hard_margin``, as in :data:`LEGACY_DESIGN`).
         solver: the per-sample algorithm the design is made for, passed to the core by
-            :func:`core_governor_kwargs` (default :data:`SOLVER`, ``"penalty"``: every row a
-            penalty; :data:`RT_DESIGN`: ``"bounds"``).
+            :func:`core_governor_kwargs` (default :data:`SOLVER`, ``"bounds"``: the |u| rows
+            as exact bounds; ``"penalty"``: every row a penalty, :data:`LEGACY_DESIGN`).
     """
     if isinstance(u_lim, Constraints):
         cons = u_lim
