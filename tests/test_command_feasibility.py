@@ -57,13 +57,13 @@ def _worst_excess(o, x: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 # The 10^4 paper states are drawn once per item with the same seed and checked as two halves,
 # one per test item, so that both pytest-xdist workers share them.
-# The bounds solver (CommandSolver::Bounds) on the rate-limited case: the argument does not
-# depend on the solver, and the test shows it for the second one too.
+# The default design's solver (CommandSolver::Bounds) on the paper's states; the penalty solver
+# on the rate-limited case too: the argument does not depend on the solver.
 @pytest.mark.parametrize(
     "cons,runs,half,solver",
     [
-        (Constraints(), RUNS, 0, "penalty"),
-        (Constraints(), RUNS, 1, "penalty"),
+        (Constraints(), RUNS, 0, "bounds"),
+        (Constraints(), RUNS, 1, "bounds"),
         (Constraints(du_max=2.0), 1_000, None, "penalty"),
         (Constraints(du_max=2.0), 1_000, None, "bounds"),
     ],

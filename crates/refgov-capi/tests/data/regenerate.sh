@@ -15,8 +15,8 @@ python3 -m refgov.cli design --governor command --out command.bundle
 python3 -m refgov.cli design --governor command --stroke 72e-6 --v-max 7.5e-3 --du-max 2 \
     --out command_limits.bundle
 { printf '\0'; cat scalar.bundle; } > ../../../../fuzz/corpus/bundle_load/raw_paper_scalar
-# A small certified command design (the paper's loop, two one-sample blocks: nz 2, 72 hinge
-# rows, 152 terminal rows, 16 kB): the capi target's command governor (fuzz/src/design.rs,
+# A small certified command design (the paper's loop, two one-sample blocks: nz 2, 8 hinge
+# rows, 4 of them deadline rows, 152 terminal rows, 10 kB): the capi target's command governor (fuzz/src/design.rs,
 # SMALL_COMMAND) and bundle_load / capi_open seeds, so the C entry points and the reader are
 # fuzzed on a certified bundle at a small fraction of the paper design's solve.
 python3 - ../../../../fuzz/corpus <<'PY'
