@@ -29,7 +29,7 @@
 //! cycle starts included; use N = 600, one cycle, to have none).
 //! `paper_command_rt_10khz` / `paper_command_full_10khz`: the same at a 0.1 ms sample period
 //! (`benches/data/command_10khz.json`, `export_bench_data.py --what command_10khz`: the
-//! time-based design of `refgov reproduce --ts 1e-4`, 640 samples in 21 blocks, the 100 N x 1 ms
+//! time-based design of `refgov reproduce --ts 1e-4`, 800 samples in 22 blocks, the 100 N x 1 ms
 //! disturbance as 10 samples, 1000 states per cycle); that file carries the certification data,
 //! so these cases time the certified step (`CommandGovernor::with_check`) as `refgov reproduce`
 //! runs it. Use N = 1000 for one cycle with `--callgrind-one`.
