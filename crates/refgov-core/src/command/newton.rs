@@ -46,6 +46,19 @@ const ALPHA_MAX: f64 = (1u32 << MAX_GROW) as f64;
 /// "The solver's work bound").
 pub(crate) const FIX_ROUNDS: usize = 8;
 
+/// The bounds solver's path pieces of positive length per search: the search stops at the
+/// last piece's end, a point no worse than any before it, and the next iteration goes on from
+/// there (without calling that converged). Breakpoints at the path's start (within
+/// [`BREAK_SNAP`]) are crossed at once and take no piece: a cap of 6 that counted those
+/// slivers stopped the rate case's first sample after the impulse at 35x the optimum
+/// (benches/qp-compare's check); counting only real pieces, it reaches the optimum there.
+pub(crate) const MAX_PIECES: usize = 6;
+
+/// Breakpoints of the projected path closer to its start than this (a fraction of the Newton
+/// step: a variable a rounding away from its bound, where a piece minimum landed just short of
+/// a breakpoint) are crossed at alpha = 0, with no piece of their own.
+const BREAK_SNAP: f64 = 1e-12;
+
 /// The bounds solver's safeguarded Newton steps per path search (shared by its pieces; at
 /// most `line_search`): each is one evaluation over the switching rows. 16 settles as the
 /// 30 of `CommandOptions::default()` did; 8 lost 12 % on the rate-limited case.
@@ -365,7 +378,7 @@ impl Newton {
     /// would move out of it, refactoring: at most [`FIX_ROUNDS`] factorizations), solves the
     /// Newton system on the free ones, and minimizes along the projected path
     /// `P(z + alpha dir)` ([`Newton::path_search`]), which crosses the bounds it meets on the
-    /// way.
+    /// way (at most [`MAX_PIECES`] pieces).
     pub(crate) fn solve_bounds(
         &mut self,
         max_iter: u32,
@@ -452,7 +465,7 @@ impl Newton {
                 continue;
             }
             let z_before_max = self.z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let Some((dphi, moved)) = self.path_search(line_search) else {
+            let Some((dphi, moved, cut)) = self.path_search(line_search) else {
                 if self.updates > 0 && !retried {
                     retried = true;
                     self.rebuild_newton_matrix();
@@ -467,7 +480,9 @@ impl Newton {
                 break;
             }
             phi = new_phi;
-            if moved <= 1e-12 * (1.0 + z_before_max) && pending == 0 {
+            // A search cut by the piece cap has not reached the path's minimum: a small move
+            // then says nothing about convergence.
+            if moved <= 1e-12 * (1.0 + z_before_max) && pending == 0 && !cut {
                 status = CommandStatus::Converged;
                 break;
             }
@@ -580,13 +595,13 @@ impl Newton {
     /// path is linear between the breakpoints, and on each piece `phi` is a convex piecewise
     /// quadratic minimized as in [`Newton::line_search`]. The walk stops at the first piece
     /// whose minimum lies inside it (the first local minimum along the path, as L-BFGS-B's
-    /// generalized Cauchy point). At most `nz + 1` pieces (a cap of 6 made the solve stop
-    /// far from the minimum at the rate case's first sample after the impulse:
-    /// benches/qp-compare's check); at most `min(line_search, PATH_EVALS)` safeguarded Newton
-    /// steps in all. Moves `z` (and `s`, `hz`) there; returns the change of the objective and
-    /// the largest change of a variable, None without a decrease (`z` unchanged then).
+    /// generalized Cauchy point), or at the end of the [`MAX_PIECES`]-th piece of positive
+    /// length; at most `min(line_search, PATH_EVALS)` safeguarded Newton steps in all. Moves
+    /// `z` (and `s`, `hz`) there; returns the change of the objective, the largest change of a
+    /// variable and whether the piece cap cut the walk, None without a decrease (`z`
+    /// unchanged then).
     #[inline(never)]
-    fn path_search(&mut self, line_search: u32) -> Option<(f64, f64)> {
+    fn path_search(&mut self, line_search: u32) -> Option<(f64, f64, bool)> {
         let nz = self.nz.max(1);
         let rows = self.rows;
         sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
@@ -611,7 +626,7 @@ impl Newton {
             };
             if tb < ALPHA_MAX {
                 if let Some(e) = self.breaks.get_mut(n_br) {
-                    *e = (j, tb.max(0.0));
+                    *e = (j, if tb <= BREAK_SNAP { 0.0 } else { tb });
                     n_br += 1;
                 }
             }
@@ -636,6 +651,8 @@ impl Newton {
         let mut moved = 0.0f64;
         let mut at = 0.0f64;
         let mut k = 0usize;
+        let mut pieces = 0usize;
+        let mut cut = false;
         loop {
             let next = if k < n_br {
                 self.breaks.get(k).map_or(ALPHA_MAX, |b| b.1.min(ALPHA_MAX))
@@ -645,6 +662,7 @@ impl Newton {
             let span = next - at;
             let mut inside = false;
             if span > 0.0 {
+                pieces += 1;
                 let (a, dphi, stop) = self.segment(span, &mut evals_left);
                 if a > 0.0 {
                     for ((zk, hzk), (dk, hdk)) in self
@@ -669,6 +687,10 @@ impl Newton {
             if inside || k >= n_br || next >= ALPHA_MAX {
                 break;
             }
+            if pieces >= MAX_PIECES {
+                cut = true;
+                break;
+            }
             // Cross the breakpoint: the variable is at its bound and stops moving.
             let Some(&(j, _)) = self.breaks.get(k) else {
                 break;
@@ -690,7 +712,7 @@ impl Newton {
                 axpy(&mut self.hdir, -dj, col);
             }
         }
-        (total < 0.0).then_some((total, moved))
+        (total < 0.0).then_some((total, moved, cut))
     }
 
     /// The line function's fixed part over `0 <= alpha <= span` (`t` = A dir, `hdir` = H dir,
