@@ -1,5 +1,6 @@
 //! The command governor's step never touches the heap (counting global allocator), on a
-//! problem of the default design's size, through converged, budget-limited and invalid steps.
+//! problem of the legacy design's size (20 variables, 232 rows; the default has 21 and 202),
+//! through converged, budget-limited and invalid steps.
 mod common;
 
 use alloc_count::{allocations, Counting};

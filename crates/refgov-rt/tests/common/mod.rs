@@ -99,8 +99,8 @@ pub fn governor(kappa: Option<usize>) -> Governor {
     Governor::new(&a, &b, &c, &h, &g, &m, opts).unwrap()
 }
 
-/// The matrices of a command governor of the default design's size (20 variables, 232 rows):
-/// pseudo-random (the core's test fixture), with the loop's real `u = L x + D r`, so its clamp
+/// The matrices of a command governor of the legacy design's size (20 variables, 232 rows; the
+/// default design has 21 and 202): pseudo-random (the core's test fixture), with the loop's real `u = L x + D r`, so its clamp
 /// keeps the stage input within 6 N whatever the plan.
 pub fn command_parts() -> CommandDataOwned {
     let mut rng = Lcg(7);
