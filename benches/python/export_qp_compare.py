@@ -46,14 +46,7 @@ ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "benches" / "qp-compare" / "data" / "cases.json"
 #: The design before ``RT_DESIGN`` (``design_command_governor``'s defaults when the comparison
 #: was first made), pinned so that the old cases keep documenting it whatever the default is.
-BEFORE: dict[str, Any] = {
-    "horizon_s": 64e-3,
-    "rest_weight": None,
-    "tail_band": True,
-    "limit_weight": None,
-    "limit_margin": None,
-    "solver": "penalty",
-}
+BEFORE: dict[str, Any] = command.LEGACY_DESIGN
 #: Per case: the study's limits and the design settings.
 CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper": ({}, BEFORE),
