@@ -1,5 +1,6 @@
-"""The command governor at a 0.1 ms sample period (docs/beyond.md, "At 0.1 ms"): the 64-sample
-design (6.4 ms at 10 kHz) beside the time-based one (``time_based=True``: 64 ms in 33 blocks),
+"""The command governor at a 0.1 ms sample period (docs/beyond.md, "At 0.1 ms"): the design
+counted in samples (its horizon of ``HORIZON_S / DESIGN_TS`` samples lasts a tenth as long at
+10 kHz) beside the time-based one (``time_based=True``: the same horizon in time, in blocks),
 each with 60 Newton iterations and the real-time budget, on the paper's stage with the
 100 N x 1 ms disturbance as 10 samples and |u| <= 6 N.
 
@@ -49,7 +50,11 @@ def main() -> None:
     bound = opt.settling_s
     print(f"time-optimal bound {bound * 1e3:.2f} ms")
     runs: dict[str, dict[str, np.ndarray]] = {}
-    for label, time_based in (("64 samples (6.4 ms)", False), ("time-based, 64 ms", True)):
+    n_h = round(cg.HORIZON_S / cg.DESIGN_TS)
+    for label, time_based in (
+        (f"{n_h} samples ({n_h * TS * 1e3:.1f} ms)", False),
+        (f"time-based, {cg.HORIZON_S * 1e3:.0f} ms", True),
+    ):
         t0 = time.process_time()
         design = cg.design_command_governor(cl, U_LIM_N, time_based=time_based)
         t_design = time.process_time() - t0
