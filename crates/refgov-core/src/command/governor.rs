@@ -66,6 +66,14 @@ struct FullRows {
     w: Vec<f64>,
 }
 
+/// The rows' right-hand side `b = b0 + br r* - bx x` (`nbxt` = `-bx` transposed, `rows` long).
+fn rhs(b0: &[f64], br: &[f64], nbxt: &[f64], rows: usize, x: &[f64], r_star: f64, b: &mut [f64]) {
+    for ((bi, b0), br) in b.iter_mut().zip(b0).zip(br) {
+        *bi = b0 + br * r_star;
+    }
+    cols_mul_add(nbxt, rows, x, b);
+}
+
 /// `v` at the indices `keep`, in that order.
 fn gather<T: Copy>(v: &[T], keep: &[usize]) -> Vec<T> {
     keep.iter().filter_map(|&i| v.get(i).copied()).collect()
@@ -282,10 +290,15 @@ impl CommandGovernor {
             *fi = fr * r_star;
         }
         cols_mul_add(&self.fxt, nz, x, &mut self.solver.f);
-        for ((bi, b0), br) in self.solver.b.iter_mut().zip(&self.b0).zip(&self.br) {
-            *bi = b0 + br * r_star;
-        }
-        cols_mul_add(&self.nbxt, rows, x, &mut self.solver.b);
+        rhs(
+            &self.b0,
+            &self.br,
+            &self.nbxt,
+            rows,
+            x,
+            r_star,
+            &mut self.solver.b,
+        );
         self.deadline.weights(&mut self.solver.w);
     }
 
@@ -324,11 +337,8 @@ impl CommandGovernor {
             Some(full) => {
                 // Every row of the design: the solve's rows at their place, the bound rows
                 // with weight zero.
-                for ((bi, b0), br) in full.b.iter_mut().zip(&full.b0).zip(&full.br) {
-                    *bi = b0 + br * r_star;
-                }
                 let rows = full.b0.len();
-                cols_mul_add(&full.nbxt, rows, x, &mut full.b);
+                rhs(&full.b0, &full.br, &full.nbxt, rows, x, r_star, &mut full.b);
                 full.w.iter_mut().for_each(|v| *v = 0.0);
                 for (&i, &wi) in full.keep.iter().zip(&s.w) {
                     if let Some(v) = full.w.get_mut(i) {
