@@ -52,7 +52,8 @@ def command_on_stages(duration: float = 1.0, u_lim: float = 6.0) -> dict[str, An
     """The planned command governor (issue 6) in the 1 ms loop, as fast as possible, after a
     100 N, 1 ms impulse, on the ideal stage (lag-compensated and position-difference
     velocity), the ideal stage with the 1 nm encoder, and the emulated experiment's stage
-    (:meth:`StageParams.experiment`), for the real-time budget (``command_rt``) and the
+    (:meth:`StageParams.experiment`, with the position-difference and the lag-compensated
+    velocity), for the real-time budget (``command_rt``) and the
     default 60 iterations (``command``); Proposed 2 alongside.
 
     Returns ``{"time_optimal_s": bound [s], "stages": {label: {method: control summary +
@@ -71,6 +72,7 @@ def command_on_stages(duration: float = 1.0, u_lim: float = 6.0) -> dict[str, An
         ("ideal stage, position-difference velocity", StageParams.ideal(), "difference"),
         ("ideal stage + 1 nm encoder", exp.only("quantization"), "difference"),
         ("emulated experiment (all)", exp, "difference"),
+        ("emulated experiment (all), lag-compensated velocity", exp, "compensated"),
     ]
     out: dict[str, Any] = {}
     for label, st, vel in stages:
