@@ -244,7 +244,44 @@ pub(crate) struct Certifier {
     /// The last certified plan's terminal state `x_N`.
     xn: Vec<f64>,
     dx: Vec<f64>,
+    /// The braking fallback's lead output (None: no state output, nothing to brake for).
+    brake: Option<Brake>,
+    /// The braking simulation's state and next state.
+    bx: Vec<f64>,
+    bn: Vec<f64>,
 }
+
+/// The braking fallback of an uncertified sample (docs/beyond.md, "After the disturbance"):
+/// the *lead* output (the first state output without the controller output in it: the
+/// stroke at the sample, else the speed) and its *motion* `m x`, whose sign is the direction
+/// of travel: for a position-like lead (`ez != 0`, a deviation from r*) its free change over
+/// one sample, `cx (Au - I) x` (`v Ts` for a rigid body), for a speed-like one its value.
+/// Braking drives the next sample's motion to zero as fast as this sample's limits allow:
+/// `u = clamp(-m Au x / (m Bu), lo, hi)` over the rows with u in them (the controller output
+/// box, the rate from the last output, the stroke between the samples), which is the limit
+/// opposing the motion (ramped at the rate limit) until the stage is nearly stopped. For the
+/// rigid stage that braking minimizes the excursion and only lowers the speed.
+#[derive(Debug, Clone)]
+struct Brake {
+    /// The motion functional (n).
+    m: Vec<f64>,
+    /// `m Au` (n) and `m Bu`: the next sample's motion is `ma x + mb u`.
+    ma: Vec<f64>,
+    mb: f64,
+}
+
+/// The braking fallback's verdict for a state: whether braking from it keeps every limit
+/// until its motion turns (within the horizon), and braking's first output there (NaN when
+/// this sample's rows admit no output).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Braking {
+    pub(crate) stops: bool,
+    pub(crate) u0: f64,
+}
+
+/// Relative motion below which the stage counts as stopped (braking's last sample zeroes the
+/// next motion up to rounding).
+const STOPPED: f64 = 1e-12;
 
 /// A certified plan's terminal data.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -404,6 +441,7 @@ impl Certifier {
             pw = mat_mul(&pw, &au, n);
         }
         let au_n = pw;
+        let brake = lead_output(&cx, &ku, c.ez, &au, &bu, n);
         // Terminal rows: normalized by |g|, grouped by the sign of g.
         let mut groups: [Vec<TerminalRow>; 3] = [Vec::new(), Vec::new(), Vec::new()];
         let mut t_bound = [0.0f64; 3];
@@ -467,6 +505,9 @@ impl Certifier {
             xj: alloc::vec![0.0; n],
             xn: alloc::vec![0.0; n],
             dx: alloc::vec![0.0; n],
+            brake,
+            bx: alloc::vec![0.0; n],
+            bn: alloc::vec![0.0; n],
         })
     }
 
@@ -764,7 +805,114 @@ impl Certifier {
             (b, a)
         }
     }
+    /// Whether the braking fallback has a lead output to brake for (a state output exists).
+    pub(crate) fn brakes(&self) -> bool {
+        self.brake.is_some()
+    }
+
+    /// Braking from `x` ([`Brake`]): whether it keeps every limit at every sample until the
+    /// motion turns (the stage stops) within the horizon, and its first output. Without a
+    /// lead output: stops, first output NaN. At most `N + 1` samples of `p n + n (n + 2)`
+    /// flops; no allocation.
+    pub(crate) fn braking(&mut self, x: &[f64], r_star: f64) -> Braking {
+        copy_common(&mut self.bx, x);
+        self.brake_from_bx(r_star)
+    }
+
+    /// Whether braking keeps every limit until the stage stops from the model's next state
+    /// after applying `u` at `x` (the fallback's test of a candidate output).
+    pub(crate) fn stops_after(&mut self, x: &[f64], u: f64, r_star: f64) -> bool {
+        if self.brake.is_none() {
+            return true;
+        }
+        copy_common(&mut self.bn, x);
+        self.model_step_brake(u);
+        self.brake_from_bx(r_star).stops
+    }
+
+    /// `bx = Au bn + Bu u` (the braking simulation's model step; `bn` is scratch after it).
+    #[inline]
+    fn model_step_brake(&mut self, u: f64) {
+        let n = self.n.max(1);
+        for ((xn, row), bu) in self
+            .bx
+            .iter_mut()
+            .zip(self.au.chunks_exact(n))
+            .zip(&self.bu)
+        {
+            *xn = dot_small(row, &self.bn, bu * u);
+        }
+    }
+
+    /// Braking from the state in `bx` (its trajectory overwrites `bx` and `bn`).
+    fn brake_from_bx(&mut self, r_star: f64) -> Braking {
+        let Some(brake) = &self.brake else {
+            return Braking {
+                stops: true,
+                u0: f64::NAN,
+            };
+        };
+        let (mb, s0) = (brake.mb, dot_small(&brake.m, &self.bx, 0.0));
+        let mut u0 = f64::NAN;
+        for j in 0..=self.horizon {
+            let Some(brake) = &self.brake else { break };
+            let (lo, hi, ok) = self.current_interval(&self.bx, r_star);
+            if !(ok && lo <= hi) {
+                break;
+            }
+            // The output that zeroes the next sample's motion, within this sample's limits:
+            // the limit opposing the motion until the stage is nearly stopped.
+            let target = -dot_small(&brake.ma, &self.bx, 0.0) / mb;
+            let u = if target < lo {
+                lo
+            } else if target > hi {
+                hi
+            } else {
+                target
+            };
+            if !u.is_finite() {
+                break;
+            }
+            if j == 0 {
+                u0 = u;
+            }
+            let s = dot_small(&brake.m, &self.bx, 0.0);
+            // Stopped (turned, or at rest from the start): every sample up to here held.
+            if s0 == 0.0 || (j > 0 && (s * s0 <= 0.0 || s.abs() <= STOPPED * s0.abs())) {
+                return Braking { stops: true, u0 };
+            }
+            core::mem::swap(&mut self.bx, &mut self.bn);
+            self.model_step_brake(u);
+        }
+        Braking { stops: false, u0 }
+    }
 }
+
+/// The braking fallback's lead output (see [`Brake`]): the first output with no controller
+/// output in it (`ku = 0`) and a state part, and its motion; None without one or when the
+/// controller output cannot change the motion (`m Bu = 0`). Construction only.
+fn lead_output(cx: &[f64], ku: &[f64], ez: &[f64], au: &[f64], bu: &[f64], n: usize) -> Option<Brake> {
+    let rows = cx.chunks_exact(n.max(1)).zip(ku).zip(ez);
+    let ((row, _), ez) = rows
+        .filter(|((row, &k), _)| k == 0.0 && row.iter().any(|v| *v != 0.0))
+        .next()?;
+    let times_au = |v: &[f64]| -> Vec<f64> {
+        (0..n)
+            .map(|q| (0..n).map(|i| v[i] * au[i * n + q]).sum())
+            .collect()
+    };
+    let m: Vec<f64> = if *ez != 0.0 {
+        // A position: its free change over one sample.
+        times_au(row).iter().zip(row).map(|(a, c)| a - c).collect()
+    } else {
+        row.to_vec()
+    };
+    let ma = times_au(&m);
+    let mb: f64 = m.iter().zip(bu).map(|(a, b)| a * b).sum();
+    (mb != 0.0 && mb.is_finite() && m.iter().chain(&ma).all(|v| v.is_finite()))
+        .then_some(Brake { m, ma, mb })
+}
+
 
 /// `c + a . b` in one running sum: the state rows' simulation has n of 4-6, where the
 /// four-lane [`dot`] costs more in setup than in products.

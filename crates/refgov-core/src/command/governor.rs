@@ -74,6 +74,19 @@ fn rhs(b0: &[f64], br: &[f64], nbxt: &[f64], rows: usize, x: &[f64], r_star: f64
     cols_mul_add(nbxt, rows, x, b);
 }
 
+/// `[lo, hi]` narrowed by the rounding of the applied output: the step applies
+/// `L x + D ((u - L x) / D)`, a few ulps of `|L x| + |u|` off `u`, so a fallback output at a
+/// limit could land just past it. Unchanged when the interval is narrower than the margin.
+fn inner(lo: f64, hi: f64, lx: f64) -> (f64, f64) {
+    let big = |v: f64| if v.is_finite() { v.abs() } else { 0.0 };
+    let margin = 8.0 * f64::EPSILON * (lx.abs() + big(lo).max(big(hi)));
+    if hi - lo > 2.0 * margin {
+        (lo + margin, hi - margin)
+    } else {
+        (lo, hi)
+    }
+}
+
 /// `v` at the indices `keep`, in that order.
 fn gather<T: Copy>(v: &[T], keep: &[usize]) -> Vec<T> {
     keep.iter().filter_map(|&i| v.get(i).copied()).collect()
@@ -482,18 +495,37 @@ impl CommandGovernor {
         }
         *plan_valid = false;
         // No certified plan (a disturbance moved the state): the iterate's first output, moved
-        // into what this sample's limits allow.
+        // into what this sample's limits allow, if braking can still stop the stage within
+        // every limit from the state it leads to; else braking's output (docs/beyond.md,
+        // "After the disturbance").
         let (lo, hi, ok) = cert.current_interval(x, r_star);
         if lo <= hi {
+            let (lo, hi) = inner(lo, hi, lx);
             let g = if ok {
                 CommandGuarantee::CurrentSample
             } else {
                 CommandGuarantee::None
             };
-            return (z0.max(lo).min(hi), g, false, (z0 - lx) / *d);
+            let u_c = z0.max(lo).min(hi);
+            if !cert.brakes() || cert.stops_after(x, u_c, r_star) {
+                return (u_c, g, false, (z0 - lx) / *d);
+            }
+            let b = cert.braking(x, r_star);
+            // Braking's output is within [lo, hi] by construction (the rounding margin aside).
+            let u = if b.u0.is_finite() {
+                b.u0.max(lo).min(hi)
+            } else {
+                u_c
+            };
+            return (u, g, false, (u - lx) / *d);
         }
         let (lo, hi) = cert.u_interval(x, r_star);
-        let u = if lo <= hi { z0.max(lo).min(hi) } else { z0 };
+        let u = if lo <= hi {
+            let (lo, hi) = inner(lo, hi, lx);
+            z0.max(lo).min(hi)
+        } else {
+            z0
+        };
         (u, CommandGuarantee::None, false, (u - lx) / *d)
     }
 
