@@ -226,33 +226,111 @@ class NumpyCommandGovernor:
                 return float(hu[0])
         self.held = None
         self.shifted = False
+        lo, hi, ok = self._interval(x, r_star)
+        lx = float(dz.l_row @ x)
+        if lo <= hi:
+            self.guarantee = "current_sample" if ok else "none"
+            lo, hi = _inner(lo, hi, lx)
+            u = float(np.clip(z[0], lo, hi))
+            # Braking (Rust certify.rs `Brake`): the iterate's output only if braking can still
+            # stop the stage within every limit from the state it leads to; with a limit already
+            # broken, braking while that makes it smaller.
+            if self._lead() is None:
+                return u
+            brake = not self._stops(self._next(x, u), r_star) if ok else self._moving_out(x, r_star)
+            if not brake:
+                return u
+            ub = self._brake_output(x, r_star)
+            return float(np.clip(ub, lo, hi)) if np.isfinite(ub) else u
+        self.guarantee = "none"
+        return float(np.clip(z[0], *_inner(-dz.u_lim, dz.u_lim, lx)))
+
+    def _interval(self, x: np.ndarray, r_star: float) -> tuple[float, float, bool]:
+        """This sample's controller outputs ``[lo, hi]`` [N] that keep the rows with ``u`` in
+        them, and whether the others hold at ``x`` (slack allowed)."""
+        dz, c = self.dz, self.dz.check
         # This sample's rows: z = base + k u with k = dz / D.
         k = c["dz"] / dz.d
         base = c["cz"] @ x - k * float(dz.l_row @ x) + c["ez"] * r_star
         on = k != 0
         a, b = (c["lo"][on] - base[on]) / k[on], (c["hi"][on] - base[on]) / k[on]
-        lo, hi = float(np.max(np.minimum(a, b))), float(np.min(np.maximum(a, b)))
+        lo = float(np.max(np.minimum(a, b), initial=-np.inf))
+        hi = float(np.min(np.maximum(a, b), initial=np.inf))
         slack = c["tol"] * np.maximum(np.abs(c["lo"]), np.abs(c["hi"]))
         inside = (base <= c["hi"] + slack) & (base >= c["lo"] - slack)
-        ok = bool(np.all(inside[~on]))
-        if lo <= hi:
-            self.guarantee = "current_sample" if ok else "none"
-            return float(np.clip(z[0], lo, hi))
-        self.guarantee = "none"
-        return float(np.clip(z[0], -dz.u_lim, dz.u_lim))
+        return lo, hi, bool(np.all(inside[~on]))
 
-    def step(self, x: np.ndarray, r_star: float) -> float:
-        """The reference r [m] for this sample."""
-        dz = self.dz
-        z = self.solve(np.asarray(x, dtype=float), float(r_star))
-        self.plan = z.copy()
-        u0 = self._certified_u0(np.asarray(x, dtype=float), float(r_star), z)
-        # Warm start for the next sample: shift the one-sample blocks by one.
-        ones = next((k for k, bl in enumerate(dz.blocks) if bl != 1), len(dz.blocks))
-        if ones > 1:
-            self.z = z.copy()
-            self.z[: ones - 1] = z[1:ones]
-        return (u0 - float(dz.l_row @ x)) / dz.d
+    def _next(self, x: np.ndarray, u: float) -> np.ndarray:
+        """The model's next state after controller output ``u`` [N] at ``x``."""
+        dz, c = self.dz, self.dz.check
+        return c["a"] @ x + c["b"] * (u - float(dz.l_row @ x)) / dz.d
+
+    def _lead(self) -> tuple[int, bool] | None:
+        """The braking's lead output: the first constrained output without the reference in
+        it and with a state part (its index, and whether it is a position: ``ez != 0``)."""
+        c = self.dz.check
+        for i, (row, d, e) in enumerate(zip(c["cz"], c["dz"], c["ez"], strict=True)):
+            if d == 0 and np.any(row != 0):
+                return i, bool(e != 0)
+        return None
+
+    def _motion(self, x: np.ndarray) -> float:
+        """The lead's motion at ``x``: a position's change over one sample with ``u = 0``, a
+        speed's value (its sign is the direction of travel)."""
+        lead = self._lead()
+        assert lead is not None
+        row = self.dz.check["cz"][lead[0]]
+        return float(row @ (self._next(x, 0.0) - x)) if lead[1] else float(row @ x)
+
+    def _brake_output(self, x: np.ndarray, r_star: float) -> float:
+        """Braking's output at ``x``: the one that stops the next sample's motion (affine in
+        u), within this sample's limits (nan if they admit none)."""
+        lo, hi, _ = self._interval(x, r_star)
+        if not lo <= hi:
+            return float("nan")
+        m0 = self._motion(self._next(x, 0.0))
+        m1 = self._motion(self._next(x, 1.0)) - m0
+        return float(np.clip(-m0 / m1, lo, hi))
+
+    def _stops(self, x: np.ndarray, r_star: float) -> bool:
+        """Whether braking from ``x`` keeps every limit until the motion turns, within N + 1
+        samples."""
+        s0 = self._motion(x)
+        for j in range(len(self.dz.check["block_of"]) + 1):
+            lo, hi, ok = self._interval(x, r_star)
+            if not (ok and lo <= hi):
+                return False
+            s = self._motion(x)
+            if s0 == 0 or (j > 0 and (s * s0 <= 0 or abs(s) <= 1e-12 * abs(s0))):
+                return True
+            u = self._brake_output(x, r_star)
+            if not np.isfinite(u):
+                return False
+            x = self._next(x, u)
+        return False
+
+    def _moving_out(self, x: np.ndarray, r_star: float) -> bool:
+        """With a limit broken at ``x``: the lead within its limits, or past one and moving
+        further out."""
+        lead = self._lead()
+        assert lead is not None
+        c, i = self.dz.check, lead[0]
+        z = float(c["cz"][i] @ x + c["ez"][i] * r_star)
+        slack = c["tol"] * max(abs(c["lo"][i]), abs(c["hi"][i]))
+        s = self._motion(x)
+        if z > c["hi"][i] + slack:
+            return s > 0
+        if z < c["lo"][i] - slack:
+            return s < 0
+        return True
+
+
+def _inner(lo: float, hi: float, lx: float) -> tuple[float, float]:
+    """``[lo, hi]`` narrowed by the rounding of the applied output ``L x + D r`` (Rust
+    governor.rs ``inner``)."""
+    big = max(abs(v) if np.isfinite(v) else 0.0 for v in (lo, hi))
+    margin = 8.0 * np.finfo(float).eps * (abs(lx) + big)
+    return (lo + margin, hi - margin) if hi - lo > 2.0 * margin else (lo, hi)
 
 
 def simulate_numpy(

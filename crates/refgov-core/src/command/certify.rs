@@ -263,20 +263,13 @@ pub(crate) struct Certifier {
 /// rigid stage that braking minimizes the excursion and only lowers the speed.
 #[derive(Debug, Clone)]
 struct Brake {
+    /// The lead output's index among the outputs.
+    row: usize,
     /// The motion functional (n).
     m: Vec<f64>,
     /// `m Au` (n) and `m Bu`: the next sample's motion is `ma x + mb u`.
     ma: Vec<f64>,
     mb: f64,
-}
-
-/// The braking fallback's verdict for a state: whether braking from it keeps every limit
-/// until its motion turns (within the horizon), and braking's first output there (NaN when
-/// this sample's rows admit no output).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Braking {
-    pub(crate) stops: bool,
-    pub(crate) u0: f64,
 }
 
 /// Relative motion below which the stage counts as stopped (braking's last sample zeroes the
@@ -810,13 +803,58 @@ impl Certifier {
         self.brake.is_some()
     }
 
-    /// Braking from `x` ([`Brake`]): whether it keeps every limit at every sample until the
-    /// motion turns (the stage stops) within the horizon, and its first output. Without a
-    /// lead output: stops, first output NaN. At most `N + 1` samples of `p n + n (n + 2)`
-    /// flops; no allocation.
-    pub(crate) fn braking(&mut self, x: &[f64], r_star: f64) -> Braking {
-        copy_common(&mut self.bx, x);
-        self.brake_from_bx(r_star)
+    /// Braking's output at `x` ([`Brake`]): the one that zeroes the next sample's motion,
+    /// within this sample's limits (NaN without a lead output or when they admit none).
+    pub(crate) fn brake_output(&self, x: &[f64], r_star: f64) -> f64 {
+        let Some(brake) = &self.brake else {
+            return f64::NAN;
+        };
+        let (lo, hi, _) = self.current_interval(x, r_star);
+        if !(lo <= hi) {
+            return f64::NAN;
+        }
+        let target = -dot_small(&brake.ma, x, 0.0) / brake.mb;
+        let u = if target < lo {
+            lo
+        } else if target > hi {
+            hi
+        } else {
+            target
+        };
+        if u.is_finite() {
+            u
+        } else {
+            f64::NAN
+        }
+    }
+
+    /// At a state where a limit is already broken: whether braking makes it smaller, i.e.
+    /// the lead output is within its limits (another one, the speed, is past: braking only
+    /// lowers it) or is past one and moving further out.
+    pub(crate) fn moving_out(&self, x: &[f64], r_star: f64) -> bool {
+        let Some(brake) = &self.brake else {
+            return false;
+        };
+        let i = brake.row;
+        let n = self.n;
+        let (Some(row), Some(ez), Some(lo), Some(hi), Some(slack)) = (
+            self.cx.get(i * n..(i + 1) * n),
+            self.ez.get(i),
+            self.lo.get(i),
+            self.hi.get(i),
+            self.slack.get(i),
+        ) else {
+            return false;
+        };
+        let z = dot_small(row, x, ez * r_star);
+        let s = dot_small(&brake.m, x, 0.0);
+        if z > hi + slack {
+            s > 0.0
+        } else if z < lo - slack {
+            s < 0.0
+        } else {
+            true
+        }
     }
 
     /// Whether braking keeps every limit until the stage stops from the model's next state
@@ -827,7 +865,7 @@ impl Certifier {
         }
         copy_common(&mut self.bn, x);
         self.model_step_brake(u);
-        self.brake_from_bx(r_star).stops
+        self.brake_from_bx(r_star)
     }
 
     /// `bx = Au bn + Bu u` (the braking simulation's model step; `bn` is scratch after it).
@@ -844,21 +882,24 @@ impl Certifier {
         }
     }
 
-    /// Braking from the state in `bx` (its trajectory overwrites `bx` and `bn`).
-    fn brake_from_bx(&mut self, r_star: f64) -> Braking {
+    /// Whether braking from the state in `bx` keeps every limit at every sample until the
+    /// motion turns (the stage stops), within `N + 1` samples of `p n + n (n + 2)` flops (its
+    /// trajectory overwrites `bx` and `bn`).
+    fn brake_from_bx(&mut self, r_star: f64) -> bool {
         let Some(brake) = &self.brake else {
-            return Braking {
-                stops: true,
-                u0: f64::NAN,
-            };
+            return true;
         };
         let (mb, s0) = (brake.mb, dot_small(&brake.m, &self.bx, 0.0));
-        let mut u0 = f64::NAN;
         for j in 0..=self.horizon {
             let Some(brake) = &self.brake else { break };
             let (lo, hi, ok) = self.current_interval(&self.bx, r_star);
             if !(ok && lo <= hi) {
-                break;
+                return false;
+            }
+            let s = dot_small(&brake.m, &self.bx, 0.0);
+            // Stopped (turned, or at rest from the start): every sample up to here held.
+            if s0 == 0.0 || (j > 0 && (s * s0 <= 0.0 || s.abs() <= STOPPED * s0.abs())) {
+                return true;
             }
             // The output that zeroes the next sample's motion, within this sample's limits:
             // the limit opposing the motion until the stage is nearly stopped.
@@ -871,20 +912,12 @@ impl Certifier {
                 target
             };
             if !u.is_finite() {
-                break;
-            }
-            if j == 0 {
-                u0 = u;
-            }
-            let s = dot_small(&brake.m, &self.bx, 0.0);
-            // Stopped (turned, or at rest from the start): every sample up to here held.
-            if s0 == 0.0 || (j > 0 && (s * s0 <= 0.0 || s.abs() <= STOPPED * s0.abs())) {
-                return Braking { stops: true, u0 };
+                return false;
             }
             core::mem::swap(&mut self.bx, &mut self.bn);
             self.model_step_brake(u);
         }
-        Braking { stops: false, u0 }
+        false
     }
 }
 
@@ -892,9 +925,9 @@ impl Certifier {
 /// output in it (`ku = 0`) and a state part, and its motion; None without one or when the
 /// controller output cannot change the motion (`m Bu = 0`). Construction only.
 fn lead_output(cx: &[f64], ku: &[f64], ez: &[f64], au: &[f64], bu: &[f64], n: usize) -> Option<Brake> {
-    let rows = cx.chunks_exact(n.max(1)).zip(ku).zip(ez);
-    let ((row, _), ez) = rows
-        .filter(|((row, &k), _)| k == 0.0 && row.iter().any(|v| *v != 0.0))
+    let rows = cx.chunks_exact(n.max(1)).zip(ku).zip(ez).enumerate();
+    let (index, ((row, _), ez)) = rows
+        .filter(|(_, ((row, &k), _))| k == 0.0 && row.iter().any(|v| *v != 0.0))
         .next()?;
     let times_au = |v: &[f64]| -> Vec<f64> {
         (0..n)
@@ -910,7 +943,12 @@ fn lead_output(cx: &[f64], ku: &[f64], ez: &[f64], au: &[f64], bu: &[f64], n: us
     let ma = times_au(&m);
     let mb: f64 = m.iter().zip(bu).map(|(a, b)| a * b).sum();
     (mb != 0.0 && mb.is_finite() && m.iter().chain(&ma).all(|v| v.is_finite()))
-        .then_some(Brake { m, ma, mb })
+        .then_some(Brake {
+            row: index,
+            m,
+            ma,
+            mb,
+        })
 }
 
 

@@ -507,13 +507,23 @@ impl CommandGovernor {
                 CommandGuarantee::None
             };
             let u_c = z0.max(lo).min(hi);
-            if !cert.brakes() || cert.stops_after(x, u_c, r_star) {
+            // With every limit of this sample kept: brake if the iterate's output leads where
+            // braking no longer stops the stage within the limits. With one already broken
+            // (a disturbance the physics cannot absorb): brake while that makes it smaller
+            // (the least excursion), not once the stage is on its way back.
+            let brake = cert.brakes()
+                && if ok {
+                    !cert.stops_after(x, u_c, r_star)
+                } else {
+                    cert.moving_out(x, r_star)
+                };
+            if !brake {
                 return (u_c, g, false, (z0 - lx) / *d);
             }
-            let b = cert.braking(x, r_star);
             // Braking's output is within [lo, hi] by construction (the rounding margin aside).
-            let u = if b.u0.is_finite() {
-                b.u0.max(lo).min(hi)
+            let u_b = cert.brake_output(x, r_star);
+            let u = if u_b.is_finite() {
+                u_b.max(lo).min(hi)
             } else {
                 u_c
             };
