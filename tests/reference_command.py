@@ -324,6 +324,19 @@ class NumpyCommandGovernor:
             return s < 0
         return True
 
+    def step(self, x: np.ndarray, r_star: float) -> float:
+        """The reference r [m] for this sample."""
+        dz = self.dz
+        z = self.solve(np.asarray(x, dtype=float), float(r_star))
+        self.plan = z.copy()
+        u0 = self._certified_u0(np.asarray(x, dtype=float), float(r_star), z)
+        # Warm start for the next sample: shift the one-sample blocks by one.
+        ones = next((k for k, bl in enumerate(dz.blocks) if bl != 1), len(dz.blocks))
+        if ones > 1:
+            self.z = z.copy()
+            self.z[: ones - 1] = z[1:ones]
+        return (u0 - float(dz.l_row @ x)) / dz.d
+
 
 def _inner(lo: float, hi: float, lx: float) -> tuple[float, float]:
     """``[lo, hi]`` narrowed by the rounding of the applied output ``L x + D r`` (Rust

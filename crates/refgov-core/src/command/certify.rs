@@ -810,7 +810,7 @@ impl Certifier {
             return f64::NAN;
         };
         let (lo, hi, _) = self.current_interval(x, r_star);
-        if !(lo <= hi) {
+        if lo > hi || lo.is_nan() || hi.is_nan() {
             return f64::NAN;
         }
         let target = -dot_small(&brake.ma, x, 0.0) / brake.mb;
@@ -924,11 +924,17 @@ impl Certifier {
 /// The braking fallback's lead output (see [`Brake`]): the first output with no controller
 /// output in it (`ku = 0`) and a state part, and its motion; None without one or when the
 /// controller output cannot change the motion (`m Bu = 0`). Construction only.
-fn lead_output(cx: &[f64], ku: &[f64], ez: &[f64], au: &[f64], bu: &[f64], n: usize) -> Option<Brake> {
-    let rows = cx.chunks_exact(n.max(1)).zip(ku).zip(ez).enumerate();
-    let (index, ((row, _), ez)) = rows
-        .filter(|(_, ((row, &k), _))| k == 0.0 && row.iter().any(|v| *v != 0.0))
-        .next()?;
+fn lead_output(
+    cx: &[f64],
+    ku: &[f64],
+    ez: &[f64],
+    au: &[f64],
+    bu: &[f64],
+    n: usize,
+) -> Option<Brake> {
+    let mut rows = cx.chunks_exact(n.max(1)).zip(ku).zip(ez).enumerate();
+    let (index, ((row, _), ez)) =
+        rows.find(|(_, ((row, &k), _))| k == 0.0 && row.iter().any(|v| *v != 0.0))?;
     let times_au = |v: &[f64]| -> Vec<f64> {
         (0..n)
             .map(|q| (0..n).map(|i| v[i] * au[i * n + q]).sum())
@@ -942,15 +948,13 @@ fn lead_output(cx: &[f64], ku: &[f64], ez: &[f64], au: &[f64], bu: &[f64], n: us
     };
     let ma = times_au(&m);
     let mb: f64 = m.iter().zip(bu).map(|(a, b)| a * b).sum();
-    (mb != 0.0 && mb.is_finite() && m.iter().chain(&ma).all(|v| v.is_finite()))
-        .then_some(Brake {
-            row: index,
-            m,
-            ma,
-            mb,
-        })
+    (mb != 0.0 && mb.is_finite() && m.iter().chain(&ma).all(|v| v.is_finite())).then_some(Brake {
+        row: index,
+        m,
+        ma,
+        mb,
+    })
 }
-
 
 /// `c + a . b` in one running sum: the state rows' simulation has n of 4-6, where the
 /// four-lane [`dot`] costs more in setup than in products.
