@@ -76,3 +76,47 @@ def test_the_legacy_design_is_the_design_before():
     full = 1e10 * 6.0**2
     assert np.all(lo.mu[lo.step_of < 0][-10:] == full)
     assert np.isclose(np.min(de.mu[de.step_of < 0]), full * cg.LIMIT_WEIGHT["du"])
+
+
+def test_the_design_size_knobs_shape_the_blocks_and_the_band_rows():
+    # docs/beyond.md, "A design for the 20 us budget": the default blocks' shape and the band
+    # rows' spacing are design keywords; their defaults are the default design, bit for bit.
+    assert cg.default_blocks(1e-3, ones=2, group=2) == (1, 1, 2, 2, 4, 4, 8, 8, 16, 16, 18)
+    assert cg.default_blocks(1e-4, ones=2, group=2)[:4] == (1, 1, 20, 20)
+    assert sum(cg.default_blocks(1e-4, ones=2, group=2)) == 800
+    assert cg.default_blocks(1e-3, ones=4, group=1, first_s=4e-3) == (1, 1, 1, 1, 4, 8, 16, 32, 16)
+    with pytest.raises(ValueError, match="ones, group"):
+        cg.default_blocks(1e-3, ones=0)
+    cl = paper_loop()
+    base = cg.design_command_governor(cl, 6.0, certify=False)
+    same = cg.design_command_governor(
+        cl, 6.0, certify=False, block_ones=8, block_group=4, band_spacing_s=1e-3
+    )
+    for k in KEYS:
+        np.testing.assert_array_equal(getattr(base, k), getattr(same, k))
+    small = cg.design_command_governor(
+        cl, 6.0, certify=False, block_ones=2, block_group=2, band_spacing_s=2e-3
+    )
+    assert small.nz == 11 and small.info["band_stride"] == 2
+    # band rows every 2 ms and at the last horizon sample (41), the |u| bounds of 11 variables
+    assert small.info["rows"] == 2 * 41 + 2 * 11
+    with pytest.raises(ValueError, match="band_spacing_s"):
+        cg.design_command_governor(cl, 6.0, certify=False, band_spacing_s=0.0)
+
+
+def test_the_smallest_design_of_the_sweep_settles_at_six_iterations():
+    # scripts/command_design_sweep.py: 11 variables and 82 band rows (their stride doubling
+    # every 16 rows) settle the paper's case within 1.05x of the bound at 6 iterations
+    # (measured 1.0005; every case of scripts/command_ratios.py within 1.042x).
+    cl = paper_loop()
+    design = cg.design_command_governor(cl, 6.0, block_ones=2, block_group=2, band_doubling=16)
+    assert design.nz == 11 and design.info["rows"] == 104
+    w = np.zeros(600)
+    w[0] = 100.0
+    p = cl.plant
+    bound = time_optimal_settling(p.ap, p.bp, p.cp, w[:1], 6.0, ts=p.ts)
+    tr = cg.simulate_rust(cl, design, w, max_iter=6)
+    settle = evaluate(p, tr, w).settling_s
+    assert settle is not None and bound - 1e-6 <= settle <= 1.05 * bound
+    assert np.max(np.abs(tr["u"])) <= 6.0 * (1 + 1e-9)
+    assert np.all(np.asarray(tr["guarantee"])[1:] == 0)

@@ -9,7 +9,10 @@ r = r* = 0) and then with the governor in the loop, concatenated.
 
 Usage: ``python benches/python/export_bench_data.py [--out benches/data/paper.json] [--samples 1000]
 [--command-out benches/data/command.json] [--command-10khz-out benches/data/command_10khz.json]
-[--what all|paper|command|command_10khz]``.
+[--what all|paper|command|command_10khz] [--design JSON] [--rt-budget N]``
+(``--design``: other keywords of ``refgov.command.design_command_governor`` for the command
+exports, for example ``'{"block_ones": 4}'``; ``--rt-budget``: the ``rt`` run's budget, default
+``RT_MAX_ITER``; docs/beyond.md, "A design for the 20 us budget").
 The loop, rows and trajectories come from ``refgov`` (``models``, ``admissible`` and the Rust
 ``_core.simulate``). Pruning is an exact LP redundancy test in (x, r); for the paper's
 kappa = 75 set it removes no row (every row is a facet), so the two paper cases carry the same
@@ -92,12 +95,18 @@ def command_data(
     impulse_samples: int = 1,
     time_based: bool = False,
     with_check: bool = False,
+    design_kw: dict | None = None,
+    budgets: dict[str, int] | None = None,
 ) -> dict:
     """The command governor's design and its own governed impulse responses (SI units), for
     the paper's stage at the sample period ``ts`` [s], the impulse lasting ``impulse_samples``;
-    ``with_check``: the certification data too (key ``check``)."""
+    ``with_check``: the certification data too (key ``check``); ``design_kw``: other keywords
+    of ``design_command_governor`` (default: none, the default design); ``budgets``: the runs'
+    iteration budgets by name (default :data:`COMMAND_BUDGETS`)."""
     cl = models.paper_loop(ts=ts)
-    design = command.design_command_governor(cl, U_LIM_N, time_based=time_based)
+    design = command.design_command_governor(
+        cl, U_LIM_N, **{"time_based": time_based, **(design_kw or {})}
+    )
     kw = design.core_kwargs()
     # core_governor's warm start: the leading one-sample blocks shift by one sample.
     shift = next((k for k, bl in enumerate(design.blocks) if bl != 1), len(design.blocks))
@@ -114,8 +123,9 @@ def command_data(
             f"{'time-based' if time_based else 'default'} design; per budget the states of its "
             f"own governed response to 100 N for {impulse_samples} samples, in order"
         ),
-        "source": f"refgov.command.design_command_governor({call}, 6.0{extra}), "
-        "refgov.command.simulate_rust",
+        "source": f"refgov.command.design_command_governor({call}, 6.0{extra}"
+        + "".join(f", {k}={v!r}" for k, v in (design_kw or {}).items())
+        + "), refgov.command.simulate_rust",
         "ts": ts,
         "u_lim": U_LIM_N,
         "impulse": IMPULSE_N,
@@ -143,7 +153,7 @@ def command_data(
             for k, v in design.check.items()
         }
     data["budgets"] = {}
-    for name, max_iter in COMMAND_BUDGETS.items():
+    for name, max_iter in (budgets or COMMAND_BUDGETS).items():
         tr = command.simulate_rust(cl, design, w, max_iter=max_iter)
         data["budgets"][name] = {
             "max_iter": max_iter,
@@ -186,7 +196,21 @@ def main() -> None:
         default=ROOT / "benches" / "data" / "command_10khz.json",
     )
     ap.add_argument("--what", choices=("all", "paper", "command", "command_10khz"), default="all")
+    ap.add_argument(
+        "--design",
+        default="{}",
+        help="other keywords of refgov.command.design_command_governor, as JSON (the command "
+        "exports; default: the default design)",
+    )
+    ap.add_argument(
+        "--rt-budget",
+        type=int,
+        default=command.RT_MAX_ITER,
+        help="iteration budget of the exports' 'rt' run (default refgov.command.RT_MAX_ITER)",
+    )
     args = ap.parse_args()
+    design_kw = json.loads(args.design)
+    budgets = {**COMMAND_BUDGETS, "rt": args.rt_budget}
 
     if args.what == "command_10khz":
         write_command(
@@ -196,11 +220,19 @@ def main() -> None:
             impulse_samples=IMPULSE_SAMPLES_10KHZ,
             time_based=True,
             with_check=True,
+            design_kw=design_kw,
+            budgets=budgets,
         )
         return
     if args.what in ("all", "command"):
         # The certified design refgov reproduce runs: the benchmark certifies every plan too.
-        write_command(args.command_out, args.command_samples, with_check=True)
+        write_command(
+            args.command_out,
+            args.command_samples,
+            with_check=True,
+            design_kw=design_kw,
+            budgets=budgets,
+        )
     if args.what == "command":
         return
     src = from_refgov(args.samples)

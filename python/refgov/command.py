@@ -228,11 +228,17 @@ TAIL_S = 0.3
 DEADLINE_TOL = 0.3e-6
 
 
-def default_blocks(ts: float = DESIGN_TS, horizon_s: float = HORIZON_S) -> tuple[int, ...]:
-    """Move blocking for the sample period ``ts`` [s]: 8 one-sample moves, then the 1 ms
-    design's blocks *in time*: groups of 4 blocks of 2, 4, 8, 16, ... ms (``round(d / ts)``
-    samples, at least 1), the last block cut so that the horizon is ``round(horizon_s / ts)``
-    samples (at least 9).
+def default_blocks(
+    ts: float = DESIGN_TS,
+    horizon_s: float = HORIZON_S,
+    ones: int = 8,
+    group: int = 4,
+    first_s: float = 2 * DESIGN_TS,
+) -> tuple[int, ...]:
+    """Move blocking for the sample period ``ts`` [s]: ``ones`` one-sample moves (8), then the
+    1 ms design's blocks *in time*: groups of ``group`` (4) blocks of ``first_s`` (2 ms), then
+    twice, four times, ... that (``round(d / ts)`` samples, at least 1), the last block cut so
+    that the horizon is ``round(horizon_s / ts)`` samples (at least ``ones + 1``).
 
     At 1 ms (80 ms, :data:`HORIZON_S`): ``(1,) * 8 + (2,) * 4 + (4,) * 4 + (8,) * 4 + (16,)``,
     80 samples in 21 variables. At 0.1 ms: ``(1,) * 8 + (20,) * 4 + (40,) * 4 + (80,) * 4 +
@@ -245,12 +251,16 @@ def default_blocks(ts: float = DESIGN_TS, horizon_s: float = HORIZON_S) -> tuple
         raise ValueError(f"ts: must be positive and finite, got {ts!r}")
     if not (np.isfinite(horizon_s) and horizon_s > 0):
         raise ValueError(f"horizon_s: must be positive and finite, got {horizon_s!r}")
-    total = max(9, int(round(horizon_s / ts)))
-    blocks = [1] * 8
-    duration = 2 * DESIGN_TS
+    if ones < 1 or group < 1:
+        raise ValueError(f"ones, group: must be at least 1, got {ones!r}, {group!r}")
+    if not (np.isfinite(first_s) and first_s > 0):
+        raise ValueError(f"first_s: must be positive and finite, got {first_s!r}")
+    total = max(ones + 1, int(round(horizon_s / ts)))
+    blocks = [1] * ones
+    duration = first_s
     while sum(blocks) < total:
         size = max(1, int(round(duration / ts)))
-        for _ in range(4):
+        for _ in range(group):
             left = total - sum(blocks)
             if left <= 0:
                 break
@@ -349,6 +359,10 @@ def design_command_governor(
     tail_band: bool = False,
     horizon_s: float = HORIZON_S,
     band_doubling: int | None = None,
+    block_ones: int = 8,
+    block_group: int = 4,
+    block_first_s: float = 2 * DESIGN_TS,
+    band_spacing_s: float | None = None,
     limit_weight: dict[str, float] | None = LIMIT_WEIGHT,
     limit_margin: dict[str, float] | None = LIMIT_MARGIN,
     solver: str = SOLVER,
@@ -427,6 +441,13 @@ def design_command_governor(
         horizon_s: the default blocks' horizon [s] (:data:`HORIZON_S`).
         band_doubling: if given, the band rows' stride doubles after every ``band_doubling``
             rows (fewer rows far out; measured: slower convergence, not the default).
+        block_ones, block_group, block_first_s: the shape of the default blocks
+            (:func:`default_blocks`' ``ones``, ``group``, ``first_s``; 8, 4, 2 ms): fewer
+            variables make every pass of the solve cheaper (docs/beyond.md, "A design for the
+            20 us budget"); ignored when ``blocks`` is given.
+        band_spacing_s: time [s] between band rows in the horizon (default None:
+            :data:`DESIGN_TS`, or ``band_stride`` if given): the band rows are most of the
+            solve's rows.
         limit_weight, limit_margin: per output name, the weight of its limit rows relative to
             ``box_weight`` and their tightening (fraction of the half range) instead of
             ``hard_margin`` (default :data:`LIMIT_WEIGHT`, :data:`LIMIT_MARGIN`; None: every
@@ -443,11 +464,19 @@ def design_command_governor(
         cons = Constraints(u_lim=float(u_lim))
     u_lim = cons.u_abs
     cl = augment(cl, cons)
-    per_time = time_settings(cl.ts if time_based else DESIGN_TS)
+    ts_plan = cl.ts if time_based else DESIGN_TS
+    per_time = time_settings(ts_plan)
     blocks = tuple(
-        int(b) for b in (blocks or default_blocks(cl.ts if time_based else DESIGN_TS, horizon_s))
+        int(b)
+        for b in (
+            blocks or default_blocks(ts_plan, horizon_s, block_ones, block_group, block_first_s)
+        )
     )
     tail = per_time["tail"] if tail is None else int(tail)
+    if band_spacing_s is not None:
+        if not (np.isfinite(band_spacing_s) and band_spacing_s > 0):
+            raise ValueError(f"band_spacing_s: must be positive and finite, got {band_spacing_s!r}")
+        per_time["band_stride"] = max(1, int(round(band_spacing_s / ts_plan)))
     if band_stride is not None:
         per_time["band_stride"] = int(band_stride)
     if tail_stride is not None:
@@ -672,6 +701,10 @@ def design_command_governor(
         "tail_band": bool(tail_band),
         "horizon_s": horizon_s,
         "band_doubling": band_doubling,
+        "block_ones": int(block_ones),
+        "block_group": int(block_group),
+        "block_first_s": float(block_first_s),
+        "band_spacing_s": band_spacing_s,
         "limit_weight": dict(lw),
         "limit_margin": dict(lm),
         "solver": solver,
