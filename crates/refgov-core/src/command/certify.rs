@@ -858,7 +858,9 @@ impl Certifier {
     }
 
     /// Whether braking keeps every limit until the stage stops from the model's next state
-    /// after applying `u` at `x` (the fallback's test of a candidate output).
+    /// after applying `u` at `x` (the fallback's test of a candidate output). Out of line so
+    /// that callgrind counts it (docs/beyond.md, "After the disturbance").
+    #[inline(never)]
     pub(crate) fn stops_after(&mut self, x: &[f64], u: f64, r_star: f64) -> bool {
         if self.brake.is_none() {
             return true;

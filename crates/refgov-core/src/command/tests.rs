@@ -441,3 +441,92 @@ fn bounds_solver_keeps_the_bounds_exactly() {
     assert_eq!(pr.hi, &[1.0, 1.0, f64::INFINITY]);
     assert_eq!(pr.w, &[0.0, 0.0, 0.0, 0.0, 1e9, 1e9]);
 }
+
+/// The uncertified fallback's braking (docs/beyond.md, "After the disturbance") on a rigid
+/// stage with unit mass and sample time (`y+ = y + v + u/2`, `v+ = v + u`), |u| <= 1 and a
+/// stroke |y| <= `S`, under a PD loop `u = -y - v + r` (so `u = L x + D r`, `L = [-1, -1]`,
+/// `D = 1`), and a terminal set that admits nothing (no plan ever certifies: every step is
+/// the fallback). The solver's answer is adversarial, every output +1 (towards the stroke):
+/// from states braking can stop, the governor keeps |y| <= S at every sample, applies the
+/// answer while braking from where it leads still stops in time, and brakes otherwise; from a
+/// state past the stroke it reports `None`.
+#[test]
+fn braking_fallback_keeps_the_stroke_against_an_adversarial_answer() {
+    let s = 10.0;
+    let (l, d) = ([-1.0, -1.0], 1.0);
+    // Closed loop A = Ap + bp L, B = bp D.
+    let am = [1.0 - 0.5, 1.0 - 0.5, -1.0, 1.0 - 1.0];
+    let bm = [0.5, 1.0];
+    let h = [
+        1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+    ];
+    let data = CommandData {
+        h: &h,
+        fx: &[0.0; 8],
+        fr: &[0.0; 4],
+        a: &[],
+        b0: &[],
+        bx: &[],
+        br: &[],
+        mu: &[],
+        step_of: &[],
+        mu_late: &[],
+        l: &l,
+        d,
+        u_lim: 1.0,
+    };
+    let check = CheckData {
+        a: &am,
+        b: &bm,
+        cz: &[-1.0, -1.0, 1.0, 0.0],
+        dz: &[1.0, 0.0],
+        ez: &[0.0, -1.0],
+        lo: &[-1.0, -s],
+        hi: &[1.0, s],
+        block_of: &[0, 1, 2, 3],
+        // One row 0 <= -1: no terminal state is admitted.
+        th: &[0.0, 0.0],
+        tg: &[0.0],
+        tm: &[-1.0],
+        te: &[0.0],
+        tol: 1e-12,
+        terminal_tol: 1e-9,
+    };
+    let step = |x: [f64; 2], u: f64| [x[0] + x[1] + 0.5 * u, x[1] + u];
+    let mut g = CommandGovernor::with_check(data, Some(check), CommandOptions::default()).unwrap();
+    let push = [1.0; 4];
+    // From rest far from the stroke the answer is applied; then the stage is braked in time.
+    let mut x = [0.0, 0.0];
+    let (mut pushed, mut braked) = (0, 0);
+    for k in 0..200 {
+        let dec = g.step_with_plan(&x, 0.0, &push, 1);
+        assert_eq!(dec.guarantee, CommandGuarantee::CurrentSample, "sample {k}");
+        assert!(dec.u.abs() <= 1.0, "sample {k}: u = {}", dec.u);
+        if (dec.u - 1.0).abs() < 1e-12 {
+            pushed += 1;
+        } else {
+            braked += 1;
+        }
+        x = step(x, dec.u);
+        assert!(x[0] <= s * (1.0 + 1e-9), "sample {k}: y = {}", x[0]);
+    }
+    assert!(pushed > 0 && braked > 0, "{pushed} {braked}");
+    // It ends close to the stroke: the answer is applied whenever braking still stops.
+    assert!(x[0] > 0.8 * s, "y = {}", x[0]);
+    // Moving fast at the stroke (no braking can stop it in time): past the stroke it says
+    // None, and it brakes (the least excursion) while moving further out.
+    let mut x = [s - 1.0, 3.0];
+    let mut none = 0;
+    for _ in 0..10 {
+        let dec = g.step_with_plan(&x, 0.0, &push, 1);
+        if x[0] > s * (1.0 + 1e-9) {
+            assert_eq!(dec.guarantee, CommandGuarantee::None);
+            none += 1;
+        }
+        if x[1] > 0.0 {
+            assert!(dec.u < 0.0, "braking while moving out: u = {}", dec.u);
+        }
+        x = step(x, dec.u);
+    }
+    assert!(none > 0);
+}
