@@ -246,9 +246,9 @@ pub(crate) struct Certifier {
     dx: Vec<f64>,
     /// The braking fallback's lead output (None: no state output, nothing to brake for).
     brake: Option<Brake>,
-    /// The braking simulation's state and next state.
+    /// The braking simulation's state and its rows' values (`G x`).
     bx: Vec<f64>,
-    bn: Vec<f64>,
+    bout: Vec<f64>,
 }
 
 /// The braking fallback of an uncertified sample (docs/beyond.md, "After the disturbance"):
@@ -270,6 +270,19 @@ struct Brake {
     /// `m Au` (n) and `m Bu`: the next sample's motion is `ma x + mb u`.
     ma: Vec<f64>,
     mb: f64,
+    /// Every linear functional one braking sample needs, as one matrix `G` of `rows` rows
+    /// (stored by columns, n of `rows` entries, for [`cols_mul_add`]): `Au` (n rows), the
+    /// outputs without the controller output in them (`ps`: `c x + e r*` within
+    /// `[slo, shi]`, slack included), those with it divided by their `ku` (`pu`: they admit
+    /// `u` in `[ulo - c x - e r*, uhi - c x - e r*]`), then `m` and `m Au`; `ge` the rows'
+    /// `e` (zero but for the outputs).
+    gt: Vec<f64>,
+    ge: Vec<f64>,
+    rows: usize,
+    slo: Vec<f64>,
+    shi: Vec<f64>,
+    ulo: Vec<f64>,
+    uhi: Vec<f64>,
 }
 
 /// Relative motion below which the stage counts as stopped (braking's last sample zeroes the
@@ -434,7 +447,8 @@ impl Certifier {
             pw = mat_mul(&pw, &au, n);
         }
         let au_n = pw;
-        let brake = lead_output(&cx, &ku, c.ez, &au, &bu, n);
+        let brake = lead_output(&cx, &ku, c, &slack, &au, &bu, n);
+        let brake_rows = brake.as_ref().map_or(0, |b| b.rows);
         // Terminal rows: normalized by |g|, grouped by the sign of g.
         let mut groups: [Vec<TerminalRow>; 3] = [Vec::new(), Vec::new(), Vec::new()];
         let mut t_bound = [0.0f64; 3];
@@ -500,7 +514,7 @@ impl Certifier {
             dx: alloc::vec![0.0; n],
             brake,
             bx: alloc::vec![0.0; n],
-            bn: alloc::vec![0.0; n],
+            bout: alloc::vec![0.0; brake_rows],
         })
     }
 
@@ -865,14 +879,7 @@ impl Certifier {
         if self.brake.is_none() {
             return true;
         }
-        copy_common(&mut self.bn, x);
-        self.model_step_brake(u);
-        self.brake_from_bx(r_star)
-    }
-
-    /// `bx = Au bn + Bu u` (the braking simulation's model step; `bn` is scratch after it).
-    #[inline]
-    fn model_step_brake(&mut self, u: f64) {
+        // bx = Au x + Bu u.
         let n = self.n.max(1);
         for ((xn, row), bu) in self
             .bx
@@ -880,32 +887,71 @@ impl Certifier {
             .zip(self.au.chunks_exact(n))
             .zip(&self.bu)
         {
-            *xn = dot_small(row, &self.bn, bu * u);
+            *xn = dot_small(row, x, bu * u);
         }
+        self.brake_from_bx(r_star)
     }
 
     /// Whether braking from the state in `bx` keeps every limit at every sample until the
-    /// motion turns (the stage stops), within `N + 1` samples of `p n + n (n + 2)` flops (its
-    /// trajectory overwrites `bx` and `bn`).
+    /// motion turns (the stage stops), within `N + 1` samples, each one pass of `G x` (`n`
+    /// columns of `n + p + 2` rows) and O(p + n) tests (its trajectory overwrites `bx`).
     fn brake_from_bx(&mut self, r_star: f64) -> bool {
-        let Some(brake) = &self.brake else {
+        let Self {
+            brake,
+            bx,
+            bout,
+            bu,
+            horizon,
+            n,
+            ..
+        } = self;
+        let Some(brake) = brake else {
             return true;
         };
-        let (mb, s0) = (brake.mb, dot_small(&brake.m, &self.bx, 0.0));
-        for j in 0..=self.horizon {
-            let Some(brake) = &self.brake else { break };
-            let (lo, hi, ok) = self.current_interval(&self.bx, r_star);
-            if !(ok && lo <= hi) {
+        let (n, ps, pu) = (*n, brake.slo.len(), brake.ulo.len());
+        let mut s0 = 0.0;
+        for j in 0..=*horizon {
+            for (o, e) in bout.iter_mut().zip(&brake.ge) {
+                *o = e * r_star;
+            }
+            cols_mul_add(&brake.gt, brake.rows, bx, bout);
+            let (Some(ax), Some(srows), Some(urows), Some(&s), Some(&t)) = (
+                bout.get(..n),
+                bout.get(n..n + ps),
+                bout.get(n + ps..n + ps + pu),
+                bout.get(n + ps + pu),
+                bout.get(n + ps + pu + 1),
+            ) else {
+                return false;
+            };
+            let rows = srows.iter().zip(&brake.slo).zip(&brake.shi);
+            if !rows.into_iter().all(|((z, lo), hi)| *z <= *hi && *z >= *lo) {
                 return false;
             }
-            let s = dot_small(&brake.m, &self.bx, 0.0);
+            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+            for ((base, l), h) in urows.iter().zip(&brake.ulo).zip(&brake.uhi) {
+                // Written so that a NaN is taken (and fails the test below).
+                let (a, b) = (l - base, h - base);
+                if a > lo || a.is_nan() {
+                    lo = a;
+                }
+                if b < hi || b.is_nan() {
+                    hi = b;
+                }
+            }
+            if lo > hi || lo.is_nan() || hi.is_nan() {
+                return false;
+            }
+            if j == 0 {
+                s0 = s;
+            }
             // Stopped (turned, or at rest from the start): every sample up to here held.
             if s0 == 0.0 || (j > 0 && (s * s0 <= 0.0 || s.abs() <= STOPPED * s0.abs())) {
                 return true;
             }
             // The output that zeroes the next sample's motion, within this sample's limits:
             // the limit opposing the motion until the stage is nearly stopped.
-            let target = -dot_small(&brake.ma, &self.bx, 0.0) / mb;
+            let target = -t / brake.mb;
             let u = if target < lo {
                 lo
             } else if target > hi {
@@ -916,8 +962,9 @@ impl Certifier {
             if !u.is_finite() {
                 return false;
             }
-            core::mem::swap(&mut self.bx, &mut self.bn);
-            self.model_step_brake(u);
+            for ((x, a), b) in bx.iter_mut().zip(ax).zip(bu.iter()) {
+                *x = a + b * u;
+            }
         }
         false
     }
@@ -929,11 +976,13 @@ impl Certifier {
 fn lead_output(
     cx: &[f64],
     ku: &[f64],
-    ez: &[f64],
+    c: &CheckData<'_>,
+    slack: &[f64],
     au: &[f64],
     bu: &[f64],
     n: usize,
 ) -> Option<Brake> {
+    let ez = c.ez;
     let mut rows = cx.chunks_exact(n.max(1)).zip(ku).zip(ez).enumerate();
     let (index, ((row, _), ez)) =
         rows.find(|(_, ((row, &k), _))| k == 0.0 && row.iter().any(|v| *v != 0.0))?;
@@ -950,12 +999,58 @@ fn lead_output(
     };
     let ma = times_au(&m);
     let mb: f64 = m.iter().zip(bu).map(|(a, b)| a * b).sum();
-    (mb != 0.0 && mb.is_finite() && m.iter().chain(&ma).all(|v| v.is_finite())).then_some(Brake {
+    // G's rows (row-major here, transposed below) and their e.
+    let mut g: Vec<f64> = au.to_vec();
+    let mut ge = alloc::vec![0.0; n];
+    let (mut slo, mut shi, mut ulo, mut uhi) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut urows: Vec<f64> = Vec::new();
+    let mut ue: Vec<f64> = Vec::new();
+    for (i, row) in cx.chunks_exact(n.max(1)).enumerate() {
+        let (k, e, lo, hi) = (ku[i], c.ez[i], c.lo[i], c.hi[i]);
+        if k == 0.0 {
+            g.extend_from_slice(row);
+            ge.push(e);
+            slo.push(lo - slack[i]);
+            shi.push(hi + slack[i]);
+        } else {
+            urows.extend(row.iter().map(|v| v / k));
+            ue.push(e / k);
+            let (a, b) = (lo / k, hi / k);
+            ulo.push(a.min(b));
+            uhi.push(a.max(b));
+        }
+    }
+    g.extend_from_slice(&urows);
+    ge.extend_from_slice(&ue);
+    g.extend_from_slice(&m);
+    g.extend_from_slice(&ma);
+    ge.extend_from_slice(&[0.0, 0.0]);
+    let rows = ge.len();
+    let finite = g.iter().chain(&ge).all(|v| v.is_finite());
+    (mb != 0.0 && mb.is_finite() && finite).then_some(Brake {
         row: index,
         m,
         ma,
         mb,
+        gt: transpose_rows(&g, rows, n),
+        ge,
+        rows,
+        slo,
+        shi,
+        ulo,
+        uhi,
     })
+}
+
+/// The row-major `rows x n` matrix `g` by columns (`n x rows`, row-major). Construction only.
+fn transpose_rows(g: &[f64], rows: usize, n: usize) -> Vec<f64> {
+    let mut t = alloc::vec![0.0; rows * n];
+    for i in 0..rows {
+        for q in 0..n {
+            t[q * rows + i] = g[i * n + q];
+        }
+    }
+    t
 }
 
 /// `c + a . b` in one running sum: the state rows' simulation has n of 4-6, where the
