@@ -204,19 +204,31 @@ fn quad_mul_add(out: &mut [f64], c: [&[f64]; 4], v: [f64; 4]) {
 
 /// In-place Cholesky `M = G G'` of the `k x k` row-major `m` (lower triangle, row by row).
 /// Returns false if it is not numerically positive definite (or `m` is shorter than k x k).
-#[inline(never)]
 pub(crate) fn cholesky(m: &mut [f64], k: usize) -> bool {
-    if k == 0 || m.len() < k * k {
+    k > 0 && cholesky_rows(m, k, k, 0)
+}
+
+/// Rows `start..k` of the Cholesky factor of the `k x k` matrix whose lower triangle is in `m`
+/// with row stride `ld` (row i at `i ld`), rows `0..start` already holding the factor of its
+/// leading `start x start` block: the left-looking recurrence reads only the matrix's row i
+/// and the factor's rows above it, so a factor whose matrix lost rows and columns at
+/// positions `>= start` keeps its first `start` rows, and continuing from there gives exactly
+/// (bit for bit) the factor computed from scratch. Returns false if the matrix is not
+/// numerically positive definite (or `m` is too short); the rows from the failing one on are
+/// then not a factor.
+#[inline(never)]
+pub(crate) fn cholesky_rows(m: &mut [f64], ld: usize, k: usize, start: usize) -> bool {
+    if k > ld || m.len() < ld * k.saturating_sub(1) + k {
         return false;
     }
-    for i in 0..k {
-        let Some((done, rest)) = m.split_at_mut_checked(i * k) else {
+    for i in start..k {
+        let Some((done, rest)) = m.split_at_mut_checked(i * ld) else {
             return false;
         };
         let Some(row) = rest.get_mut(..k) else {
             return false;
         };
-        for (j, rj) in done.chunks_exact(k).enumerate() {
+        for (j, rj) in done.chunks_exact(ld).enumerate() {
             let (Some(li), Some(lj), Some(&gjj)) = (row.get(..j), rj.get(..j), rj.get(j)) else {
                 return false;
             };
@@ -244,13 +256,26 @@ pub(crate) fn cholesky(m: &mut [f64], k: usize) -> bool {
 }
 
 /// Solves `G G' y = v` in place with the factor from [`cholesky`] (`v` of length k).
-#[inline(never)]
 pub(crate) fn cholesky_solve(m: &[f64], k: usize, v: &mut [f64]) {
-    if k == 0 {
+    cholesky_solve_ld(m, k, k, v);
+}
+
+/// [`cholesky_solve`] for a `k x k` factor stored with row stride `ld`.
+pub(crate) fn cholesky_solve_ld(m: &[f64], ld: usize, k: usize, v: &mut [f64]) {
+    cholesky_forward(m, ld, k, 0, v);
+    cholesky_backward(m, ld, k, v);
+}
+
+/// Entries `from..k` of the solution of `G y = v` in place (`G` the `k x k` factor with row
+/// stride `ld`), entries `0..from` of `v` already holding it: entry i reads only the factor's
+/// row i and the solution above it, so a factor and right-hand side that keep their first
+/// `from` rows keep those entries (bit for bit).
+#[inline(never)]
+pub(crate) fn cholesky_forward(m: &[f64], ld: usize, k: usize, from: usize, v: &mut [f64]) {
+    let Some(m) = m.get(..ld * k) else {
         return;
-    }
-    // G y = v, row by row.
-    for (i, row) in m.chunks_exact(k).enumerate() {
+    };
+    for (i, row) in m.chunks_exact(ld.max(1)).enumerate().skip(from) {
         let Some((head, tail)) = v.split_at_mut_checked(i) else {
             return;
         };
@@ -259,8 +284,16 @@ pub(crate) fn cholesky_solve(m: &[f64], k: usize, v: &mut [f64]) {
         };
         *vi = (*vi - dot_short(row, head)) / gii;
     }
-    // G' y = v by columns of G', i.e. rows of G: y_i final, then removed from the rows above.
-    for (i, row) in m.chunks_exact(k).enumerate().rev() {
+}
+
+/// Solves `G' y = v` in place (`G` the `k x k` factor with row stride `ld`), by columns of
+/// `G'`, i.e. rows of `G`: `y_i` final, then removed from the entries above.
+#[inline(never)]
+pub(crate) fn cholesky_backward(m: &[f64], ld: usize, k: usize, v: &mut [f64]) {
+    let Some(m) = m.get(..ld * k) else {
+        return;
+    };
+    for (i, row) in m.chunks_exact(ld.max(1)).enumerate().rev() {
         let Some((head, tail)) = v.split_at_mut_checked(i) else {
             continue;
         };
@@ -275,58 +308,60 @@ pub(crate) fn cholesky_solve(m: &[f64], k: usize, v: &mut [f64]) {
     }
 }
 
-/// Deletes row and column `p` of the matrix whose Cholesky factor `G` (`k x k`, row-major,
-/// lower) is in `m`: afterwards the first `(k - 1)^2` entries of `m` hold the factor of that
-/// `(k - 1) x (k - 1)` matrix, row-major. Rows above `p` keep their entries; the trailing block
-/// becomes the factor of `G33 G33' + g g'` (`g` the deleted column below the diagonal): a
-/// rank-one update (`O(k^2)`, always well defined: no downdate). `x` is scratch (>= k).
-/// False when the result is not finite (then `m` must be refactored).
+/// Deletes row and column `p` of the matrix whose Cholesky factor `G` (`k x k`, lower, row
+/// stride `ld`) is in `m`: afterwards the leading `(k - 1) x (k - 1)` (same stride) holds the
+/// factor of that `(k - 1) x (k - 1)` matrix. Rows above `p` stay where they are, untouched;
+/// the rows below move up one and lose column `p`, and the trailing block becomes the factor
+/// of `G33 G33' + g g'` (`g` the deleted column below the diagonal): a rank-one update
+/// (`O((k - p)^2)`, always well defined: no downdate). `x` is scratch (>= k). False when the
+/// result is not finite (then `m` must be refactored).
 #[inline(never)]
-pub(crate) fn cholesky_delete(m: &mut [f64], k: usize, p: usize, x: &mut [f64]) -> bool {
-    if p >= k || m.len() < k * k || x.len() < k {
+pub(crate) fn cholesky_delete(m: &mut [f64], ld: usize, k: usize, p: usize, x: &mut [f64]) -> bool {
+    if p >= k || k > ld || m.len() < ld * k || x.len() < k {
         return false;
     }
     // The deleted column below the diagonal.
-    let tail = k.saturating_sub(p + 1);
+    let tail = k - (p + 1);
     for (i, xi) in x.iter_mut().enumerate().take(tail) {
-        *xi = m.get((p + 1 + i) * k + p).copied().unwrap_or(0.0);
+        *xi = m.get((p + 1 + i) * ld + p).copied().unwrap_or(0.0);
     }
-    // Compact to stride k - 1 without row and column p (every source lies at or after its
-    // destination, and after every destination written before it).
-    let k1 = k.saturating_sub(1);
-    for i1 in 0..k1 {
-        let i = i1 + usize::from(i1 >= p);
-        for j1 in 0..=i1 {
-            let j = j1 + usize::from(j1 >= p);
-            let v = m.get(i * k + j).copied().unwrap_or(0.0);
-            if let Some(e) = m.get_mut(i1 * k1 + j1) {
-                *e = v;
-            }
+    // Rows p + 1.. up one, without column p (row i's entries 0..=i into row i - 1).
+    for i in (p + 1)..k {
+        let Some((up, down)) = m.split_at_mut_checked(i * ld) else {
+            return false;
+        };
+        let (Some(dst), Some(src)) = (up.get_mut((i - 1) * ld..(i - 1) * ld + i), down.get(..=i))
+        else {
+            return false;
+        };
+        if let (Some(d), Some(s)) = (dst.get_mut(..p), src.get(..p)) {
+            copy_common(d, s);
+        }
+        if let (Some(d), Some(s)) = (dst.get_mut(p..), src.get(p + 1..)) {
+            copy_common(d, s);
         }
     }
     // Rank-one update of the trailing block (rows and columns p.. of the new factor).
-    let mut ok = true;
     for j in 0..tail {
         let jj = p + j;
-        let (Some(&ljj), Some(&xj)) = (m.get(jj * k1 + jj), x.get(j)) else {
+        let (Some(&ljj), Some(&xj)) = (m.get(jj * ld + jj), x.get(j)) else {
             return false;
         };
         let r = ComplexField::sqrt(ljj * ljj + xj * xj);
         if !(r > 0.0 && r.is_finite() && ljj != 0.0) {
-            ok = false;
-            break;
+            return false;
         }
         let (c, sn) = (r / ljj, xj / ljj);
-        if let Some(e) = m.get_mut(jj * k1 + jj) {
+        if let Some(e) = m.get_mut(jj * ld + jj) {
             *e = r;
         }
         for i in (j + 1)..tail {
             let ii = p + i;
-            let (Some(lij), Some(xi)) = (m.get(ii * k1 + jj).copied(), x.get(i).copied()) else {
+            let (Some(lij), Some(xi)) = (m.get(ii * ld + jj).copied(), x.get(i).copied()) else {
                 return false;
             };
             let l_new = (lij + sn * xi) / c;
-            if let Some(e) = m.get_mut(ii * k1 + jj) {
+            if let Some(e) = m.get_mut(ii * ld + jj) {
                 *e = l_new;
             }
             if let Some(e) = x.get_mut(i) {
@@ -334,7 +369,7 @@ pub(crate) fn cholesky_delete(m: &mut [f64], k: usize, p: usize, x: &mut [f64]) 
             }
         }
     }
-    ok
+    true
 }
 
 #[cfg(test)]
@@ -396,7 +431,7 @@ mod kernel_tests {
             }
             assert!(cholesky(&mut m, k));
             let mut x = [0.0; 5];
-            assert!(cholesky_delete(&mut m, k, del, &mut x));
+            assert!(cholesky_delete(&mut m, k, k, del, &mut x));
             // The reference: the reduced matrix factored from scratch.
             let keep: alloc::vec::Vec<usize> = (0..k).filter(|&i| i != del).collect();
             let mut r = [0.0; 16];
@@ -408,8 +443,93 @@ mod kernel_tests {
             assert!(cholesky(&mut r, 4));
             for p in 0..4 {
                 for q in 0..=p {
-                    let (a, b) = (m[p * 4 + q], r[p * 4 + q]);
+                    let (a, b) = (m[p * 5 + q], r[p * 4 + q]);
                     assert!((a - b).abs() < 1e-12, "del {del} ({p}, {q}): {a} vs {b}");
+                }
+            }
+        }
+    }
+
+    /// A 7 x 7 positive definite test matrix: `G G'` for a lower `G` with a dominant diagonal.
+    fn spd7(p: usize, q: usize) -> f64 {
+        let g = |i: usize, j: usize| -> f64 {
+            if j > i {
+                0.0
+            } else if i == j {
+                2.0 + 0.25 * i as f64
+            } else {
+                ((3 * i + 5 * j) % 7) as f64 * 0.125 - 0.375
+            }
+        };
+        (0..7).map(|r| g(p, r) * g(q, r)).sum()
+    }
+
+    #[test]
+    fn cholesky_rows_continues_bit_for_bit_with_a_stride() {
+        // The factor of a reduced matrix (positions 0, 2, 3, 5 of the 7 x 7, stride 9):
+        // rows 0..2 kept from the factor of a larger one with the same leading variables,
+        // the rest continued, equal bit for bit to the factor from scratch.
+        let (ld, keep_big, keep) = (9usize, [0usize, 2, 3, 4, 6, 5], [0usize, 2, 3, 5]);
+        let fill = |m: &mut [f64], vars: &[usize], from: usize| {
+            for (p, &i) in vars.iter().enumerate().skip(from) {
+                for (q, &j) in vars.iter().enumerate().take(p + 1) {
+                    m[p * ld + q] = spd7(i, j);
+                }
+            }
+        };
+        let mut m = [f64::NAN; 81];
+        fill(&mut m, &keep_big, 0);
+        assert!(cholesky_rows(&mut m, ld, keep_big.len(), 0));
+        fill(&mut m, &keep, 3);
+        assert!(cholesky_rows(&mut m, ld, keep.len(), 3));
+        let mut r = [0.0; 16];
+        for (p, &i) in keep.iter().enumerate() {
+            for (q, &j) in keep.iter().enumerate().take(p + 1) {
+                r[p * 4 + q] = spd7(i, j);
+            }
+        }
+        assert!(cholesky(&mut r, 4));
+        for p in 0..4 {
+            for q in 0..=p {
+                assert_eq!(m[p * ld + q].to_bits(), r[p * 4 + q].to_bits(), "({p}, {q})");
+            }
+        }
+        // And its solve with the stride is the solve of the packed one.
+        let (mut v, mut w) = ([1.0, -2.0, 0.5, 3.0], [1.0, -2.0, 0.5, 3.0]);
+        cholesky_solve_ld(&m, ld, 4, &mut v);
+        cholesky_solve(&r, 4, &mut w);
+        assert_eq!(v.map(f64::to_bits), w.map(f64::to_bits));
+    }
+
+    #[test]
+    fn cholesky_delete_with_a_stride_keeps_the_rows_above() {
+        let (ld, k) = (8usize, 7usize);
+        for del in 0..k {
+            let mut m = [f64::NAN; 64];
+            for p in 0..k {
+                for q in 0..=p {
+                    m[p * ld + q] = spd7(p, q);
+                }
+            }
+            assert!(cholesky_rows(&mut m, ld, k, 0));
+            let before = m;
+            let mut x = [0.0; 7];
+            assert!(cholesky_delete(&mut m, ld, k, del, &mut x));
+            let keep: alloc::vec::Vec<usize> = (0..k).filter(|&i| i != del).collect();
+            let mut r = [0.0; 36];
+            for (p, &i) in keep.iter().enumerate() {
+                for (q, &j) in keep.iter().enumerate().take(p + 1) {
+                    r[p * 6 + q] = spd7(i, j);
+                }
+            }
+            assert!(cholesky(&mut r, 6));
+            for p in 0..6 {
+                for q in 0..=p {
+                    let (a, b) = (m[p * ld + q], r[p * 6 + q]);
+                    assert!((a - b).abs() < 1e-12, "del {del} ({p}, {q}): {a} vs {b}");
+                    if p < del {
+                        assert_eq!(a.to_bits(), before[p * ld + q].to_bits());
+                    }
                 }
             }
         }

@@ -21,8 +21,8 @@
 use alloc::vec::Vec;
 
 use super::linalg::{
-    axpy, cholesky, cholesky_delete, cholesky_solve, cols_mul_add, copy_common, dot, nonzero_range,
-    pack_lower, unpack_lower,
+    axpy, cholesky, cholesky_backward, cholesky_delete, cholesky_forward, cholesky_rows,
+    cholesky_solve, cols_mul_add, copy_common, dot, nonzero_range, pack_lower, unpack_lower,
 };
 use super::CommandStatus;
 use crate::error::Error;
@@ -137,6 +137,11 @@ pub(crate) struct Newton {
     free: Vec<usize>,
     n_free: usize,
     rhs: Vec<f64>,
+    /// The forward substitution `G y = -grad_F` of the last reduced solve, and how many of its
+    /// leading entries still hold for the factor in `m` and this iteration's gradient (the
+    /// rows a shrunk factor kept: [`cholesky_forward`]).
+    fwd: Vec<f64>,
+    fwd_rows: usize,
 }
 
 /// The derivative of `phi(z + alpha dir)`, its slope and the change of the objective.
@@ -213,6 +218,8 @@ impl Newton {
             free: alloc::vec![0; nz],
             n_free: 0,
             rhs: alloc::vec![0.0; nz],
+            fwd: alloc::vec![0.0; nz],
+            fwd_rows: 0,
         };
         // H must be positive definite: the Newton system relies on it.
         if !cholesky(&mut s.m, nz) {
@@ -410,6 +417,8 @@ impl Newton {
             {
                 *fx = (*zi <= *lo && *gi > 0.0) || (*zi >= *hi && *gi < 0.0);
             }
+            // A new gradient: no forward substitution carries over.
+            self.fwd_rows = 0;
             let mut ok = true;
             for _ in 0..FIX_ROUNDS {
                 if !self.factor_reduced() {
@@ -491,42 +500,80 @@ impl Newton {
     }
 
     /// Factors the Newton matrix restricted to the free (not `fixed`) variables, gathered
-    /// into the leading `k x k` of `m` (k = the free count: usually a handful once the bounds
-    /// hold, so the factorization costs `k^3 / 6`, not `nz^3 / 6`), unless `m` already holds
-    /// that factor. False when it is not numerically positive definite.
+    /// into the leading `k x k` of `m` (row stride `nz`; k = the free count: usually a handful
+    /// once the bounds hold, so the factorization costs `k^3 / 6`, not `nz^3 / 6`), unless `m`
+    /// already holds that factor. The free variables are taken last first (decreasing index):
+    /// the variables the fixed-set rounds add are mostly the plan's first blocks (saturated
+    /// after the impulse), which then sit at the factor's end, where taking them out costs
+    /// least ([`Newton::shrink_factor`]). False when it is not numerically positive definite.
     #[inline(never)]
     fn factor_reduced(&mut self) -> bool {
         if self.factored && self.factored_fixed == self.fixed {
             return true;
         }
-        // Only variables added to the fixed set since the factorization: delete their rows and
-        // columns from the factor (O(k^2) each), last first so the earlier positions hold.
-        // One added variable only: several are cheaper to refactor than to delete one by one.
         let added_only = self.factored
             && self
                 .factored_fixed
                 .iter()
                 .zip(&self.fixed)
-                .all(|(was, is)| !*was || *is)
-            && self
-                .factored_fixed
-                .iter()
-                .zip(&self.fixed)
-                .filter(|(was, is)| *was != *is)
-                .count()
-                == 1;
-        if added_only {
-            let mut ok = true;
-            let mut p = self.n_free;
+                .all(|(was, is)| !*was || *is);
+        if added_only && self.shrink_factor() {
+            copy_common_bool(&mut self.factored_fixed, &self.fixed);
+            return true;
+        }
+        let mut k = 0usize;
+        for (j, fx) in self.fixed.iter().enumerate().rev() {
+            if !*fx {
+                if let Some(e) = self.free.get_mut(k) {
+                    *e = j;
+                    k += 1;
+                }
+            }
+        }
+        self.n_free = k;
+        self.fwd_rows = 0;
+        copy_common_bool(&mut self.factored_fixed, &self.fixed);
+        if k == 0 {
+            self.factored = true;
+            return true;
+        }
+        self.gather_reduced(0, k);
+        self.factored = cholesky_rows(&mut self.m, self.nz.max(1), k, 0);
+        self.factored
+    }
+
+    /// The factor of the current free set from the one in `m`, made with a fixed set the
+    /// current one contains: either the newly fixed variables' rows and columns deleted from
+    /// it (`cholesky_delete`, last first so the earlier positions hold: rank-one updates of
+    /// the rows below each) or the factor recomputed from the first of them on (the rows above
+    /// it stay: [`cholesky_rows`]), whichever [`delete_cost`] / [`refactor_cost`] say is
+    /// cheaper. False when that failed (the caller then factors from scratch).
+    fn shrink_factor(&mut self) -> bool {
+        let ld = self.nz.max(1);
+        let k = self.n_free.min(self.free.len());
+        let (mut first, mut kc, mut del) = (k, k, 0usize);
+        for p in (0..k).rev() {
+            let j = self.free.get(p).copied().unwrap_or(0);
+            if self.fixed.get(j).copied().unwrap_or(false) {
+                del += delete_cost(kc, p);
+                kc -= 1;
+                first = p;
+            }
+        }
+        if first >= k {
+            return false;
+        }
+        if del <= refactor_cost(first, kc) {
+            let mut p = k;
             while p > 0 {
                 p -= 1;
                 let j = self.free.get(p).copied().unwrap_or(0);
                 if !self.fixed.get(j).copied().unwrap_or(false) {
                     continue;
                 }
-                if !cholesky_delete(&mut self.m, self.n_free, p, &mut self.rhs) {
-                    ok = false;
-                    break;
+                self.fwd_rows = self.fwd_rows.min(p);
+                if !cholesky_delete(&mut self.m, ld, self.n_free, p, &mut self.rhs) {
+                    return false;
                 }
                 // Drop entry p of the free list (moved past its end, which is not read).
                 let n = self.n_free;
@@ -537,51 +584,65 @@ impl Newton {
                 }
                 self.n_free = n.saturating_sub(1);
             }
-            if ok {
-                copy_common_bool(&mut self.factored_fixed, &self.fixed);
-                return true;
-            }
-        }
-        let mut k = 0usize;
-        for (j, fx) in self.fixed.iter().enumerate() {
-            if !*fx {
-                if let Some(e) = self.free.get_mut(k) {
-                    *e = j;
-                    k += 1;
-                }
-            }
-        }
-        self.n_free = k;
-        copy_common_bool(&mut self.factored_fixed, &self.fixed);
-        if k == 0 {
-            self.factored = true;
             return true;
         }
-        let free = self.free.get(..k).unwrap_or(&[]);
-        for (p, &i) in free.iter().enumerate() {
-            let base = i * (i + 1) / 2;
-            for (q, &j) in free.iter().enumerate().take(p + 1) {
-                if let (Some(e), Some(&v)) = (self.m.get_mut(p * k + q), self.mfull.get(base + j)) {
-                    *e = v;
+        // Compact the free list (order kept) from `first` on; rows above it are unchanged.
+        self.fwd_rows = self.fwd_rows.min(first);
+        let mut n = first;
+        for p in first..k {
+            let j = self.free.get(p).copied().unwrap_or(0);
+            if !self.fixed.get(j).copied().unwrap_or(false) {
+                if let Some(e) = self.free.get_mut(n) {
+                    *e = j;
                 }
+                n += 1;
             }
         }
-        self.factored = cholesky(&mut self.m, k);
-        self.factored
+        self.n_free = n;
+        if n == 0 {
+            return true;
+        }
+        self.gather_reduced(first, n);
+        cholesky_rows(&mut self.m, ld, n, first)
+    }
+
+    /// Rows `from..k` of the Newton matrix restricted to the free list (the lower triangle,
+    /// row p at `p nz` of `m`), from the packed `mfull`.
+    #[inline(never)]
+    fn gather_reduced(&mut self, from: usize, k: usize) {
+        let ld = self.nz.max(1);
+        let free = self.free.get(..k).unwrap_or(&[]);
+        for (p, &i) in free.iter().enumerate().skip(from) {
+            let Some(row) = self.m.get_mut(p * ld..p * ld + p + 1) else {
+                return;
+            };
+            for (e, &j) in row.iter_mut().zip(free) {
+                let (hi, lo) = if i >= j { (i, j) } else { (j, i) };
+                *e = self.mfull.get(hi * (hi + 1) / 2 + lo).copied().unwrap_or(0.0);
+            }
+        }
     }
 
     /// `dir = -M_FF^{-1} grad_F` on the free variables (the factor from
-    /// [`Newton::factor_reduced`]), zero on the fixed ones.
+    /// [`Newton::factor_reduced`]), zero on the fixed ones. The forward substitution starts
+    /// after the entries that still hold (`fwd_rows`).
     #[inline(never)]
     fn solve_reduced(&mut self) {
-        let k = self.n_free;
+        let ld = self.nz.max(1);
+        let k = self.n_free.min(self.free.len());
+        let from = self.fwd_rows.min(k);
         self.dir.iter_mut().for_each(|d| *d = 0.0);
         let free = self.free.get(..k).unwrap_or(&[]);
-        for (r, &j) in self.rhs.iter_mut().zip(free) {
-            *r = -self.grad.get(j).copied().unwrap_or(0.0);
+        if let (Some(y), Some(fr)) = (self.fwd.get_mut(from..k), free.get(from..)) {
+            for (r, &j) in y.iter_mut().zip(fr) {
+                *r = -self.grad.get(j).copied().unwrap_or(0.0);
+            }
         }
-        if let (Some(rhs), Some(m)) = (self.rhs.get_mut(..k), self.m.get(..k * k)) {
-            cholesky_solve(m, k, rhs);
+        cholesky_forward(&self.m, ld, k, from, &mut self.fwd);
+        self.fwd_rows = k;
+        copy_common(&mut self.rhs, &self.fwd);
+        if let Some(rhs) = self.rhs.get_mut(..k) {
+            cholesky_backward(&self.m, ld, k, rhs);
         }
         for (r, &j) in self.rhs.iter().zip(free) {
             if let Some(d) = self.dir.get_mut(j) {
@@ -1055,6 +1116,21 @@ fn line_point(sw: &[[f64; 3]], fx: &LineFixed, alpha: f64) -> LinePoint {
         d2,
         dphi,
     }
+}
+
+/// The estimated work (instructions, about) of deleting position `p` from a `k x k` factor:
+/// the `r = k - 1 - p` rows below move up (`r p + r^2 / 2` entries) and take a rank-one
+/// update (`r^2 / 2` entries of about 8 instructions, `r` square roots).
+fn delete_cost(k: usize, p: usize) -> usize {
+    let r = k.saturating_sub(p + 1);
+    2 * r * p + 5 * r * r + 20 * r
+}
+
+/// The estimated work of factoring rows `from..k` of a `k x k` matrix: row i is gathered
+/// (`i + 1` entries), `i` dot products of lengths `0..i` (`i^2 / 2` multiply-adds), `i`
+/// divisions and a square root.
+fn refactor_cost(from: usize, k: usize) -> usize {
+    (from..k).map(|i| i * i + 20 * i + 20).sum()
 }
 
 /// `dst = src` over the common length (flags).
