@@ -44,6 +44,10 @@ pub(crate) fn copy_common(dst: &mut [f64], src: &[f64]) {
 /// multiply-adds).
 #[inline]
 pub(crate) fn axpy(y: &mut [f64], c: f64, x: &[f64]) {
+    let n = y.len().min(x.len());
+    let (Some(y), Some(x)) = (y.get_mut(..n), x.get(..n)) else {
+        return;
+    };
     let mut ys = y.chunks_exact_mut(4);
     let mut xs = x.chunks_exact(4);
     for (yc, xc) in (&mut ys).zip(&mut xs) {
@@ -301,10 +305,8 @@ pub(crate) fn cholesky_backward(m: &[f64], ld: usize, k: usize, v: &mut [f64]) {
             continue;
         };
         *vi /= gii;
-        let yi = *vi;
-        for (hp, gp) in head.iter_mut().zip(row) {
-            *hp -= gp * yi;
-        }
+        // head -= y_i G[i, ..i], as an axpy with -y_i (the same bits: (-y) g = -(y g)).
+        axpy(head, -*vi, row);
     }
 }
 

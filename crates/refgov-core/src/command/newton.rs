@@ -3,9 +3,8 @@
 //! fixed, data-independent bound on its work.
 //!
 //! The Newton matrix is `H + sum w_i a_i a_i'` over the rows active at the iterate, kept by
-//! rank-one updates of the rows whose activity or weight changed (largest `|dw| |a_i|^2`
-//! first, at most `update_cap(rows)` per iteration), factored by a dense Cholesky only when it
-//! changed. The line search minimizes the convex piecewise quadratic along the direction: at
+//! rank-one updates of every row whose activity or weight changed, factored by a dense
+//! Cholesky only when it changed. The line search minimizes the convex piecewise quadratic along the direction: at
 //! most [`MAX_GROW`] doublings beyond the full step and `line_search` safeguarded Newton steps
 //! on its piecewise linear derivative, keeping the best point seen (the objective never
 //! increases). Once the active set is the optimal one a full step ends the solve.
@@ -13,7 +12,7 @@
 //! Every loop's trip count is fixed by the dimensions and the settings (no data-dependent
 //! bracket or step count), so the work per call is bounded by `max_iter` times the cost of one
 //! iteration plus two objective passes (`docs/beyond.md`, "The solver's work bound"): per
-//! iteration one gradient pass over the active rows, at most `update_cap(rows)` rank-one
+//! iteration one gradient pass over the active rows, at most `rows` rank-one
 //! updates (`nz^2 / 2` each), one Cholesky (`nz^3 / 6`), one solve, one product with the rows
 //! (`rows x nz`) and at most `2 + MAX_GROW + line_search` passes over the rows. The products
 //! run over the transposed rows, four columns per pass (vectorizable).
@@ -64,14 +63,6 @@ const BREAK_SNAP: f64 = 1e-12;
 /// 30 of `CommandOptions::default()` did; 8 lost 12 % on the rate-limited case.
 pub(crate) const PATH_EVALS: u32 = 16;
 
-/// Rank-one updates of the Newton matrix per iteration: every changed row (a cap below `rows`
-/// was tried: a matrix that lags newly active stiff rows (weights up to 1e11) sends the step
-/// far past the line minimum, and the bounded line search then stalls, so the penalized plans
-/// stopped certifying; docs/beyond.md, "The solver's work bound").
-pub(crate) fn update_cap(rows: usize) -> usize {
-    rows.max(1)
-}
-
 /// Problem matrices (fixed) and the solver's workspace (sized once).
 #[derive(Debug, Clone)]
 pub(crate) struct Newton {
@@ -84,10 +75,23 @@ pub(crate) struct Newton {
     /// The rows transposed (nz x rows): the products `A v` as `nz` axpys over the rows
     /// (contiguous, vectorizable), where row-wise dot products of length nz are not.
     at: Vec<f64>,
-    /// `|a_i|^2` per row (the rank-one updates' priority).
-    anorm2: Vec<f64>,
-    /// Per row, the first and last index of a nonzero entry (the rank-one updates' extent).
+    /// The rows that are not the exact negation of an earlier row (the band's two sides,
+    /// `y <= r* + tol` and `-y <= -(r* - tol)`, are such pairs), transposed like `at`
+    /// (nz x `n_prim`): `A dir` is computed over these only and the mirrored rows take the
+    /// negated value (exact), about half the work on the band designs.
+    at_prim: Vec<f64>,
+    n_prim: usize,
+    /// Runs of rows taken from consecutive entries of the product over `at_prim`:
+    /// `(first row, first entry, length, negated)` (the band designs: three runs).
+    mirror_runs: Vec<(usize, usize, usize, bool)>,
+    /// `A_prim dir` (n_prim entries).
+    t_prim: Vec<f64>,
+    /// Per primary row, the first and last index of a nonzero entry (the rank-one updates'
+    /// extent).
     extent: Vec<(usize, usize)>,
+    /// Per primary row, the change of its `a_i a_i'` weight in `mfull` this iteration (a
+    /// row and its mirror share one update).
+    pdelta: Vec<f64>,
     /// Effective hinge weights of this solve (set by the caller).
     pub(crate) w: Vec<f64>,
     /// Cost gradient constant of this solve (set by the caller).
@@ -109,19 +113,19 @@ pub(crate) struct Newton {
     mfull: Vec<f64>,
     /// `H`'s lower triangle packed the same way.
     hpacked: Vec<f64>,
-    /// Per row, `a_i a_i'`'s lower triangle packed the same way (rows x nz (nz + 1) / 2): a
-    /// rank-one update of `mfull` is one contiguous axpy (vectorized), where the same update
-    /// computed from `a_i` walks `nz` short rows.
+    /// Per primary row (`at_prim`'s; a mirrored row has the same `a_i a_i'`, bit for bit),
+    /// `a_i a_i'`'s lower triangle packed the same way (n_prim x nz (nz + 1) / 2): a rank-one
+    /// update of `mfull` is one contiguous axpy (vectorized), where the same update computed
+    /// from `a_i` walks `nz` short rows.
     outer: Vec<f64>,
+    /// Per row, its primary's entry (in `outer`).
+    prim_of: Vec<usize>,
     /// The weight with which each row is currently included in `mfull`.
     contrib: Vec<f64>,
     /// Rank-one updates since `mfull` was last recomputed.
     updates: usize,
     /// Whether `m` holds the factor of the current `mfull` (no update since).
     factored: bool,
-    /// This iteration's rows to update (at most nz) and their priorities.
-    pick: Vec<usize>,
-    pick_score: Vec<f64>,
     /// The line search's switching rows (`[s, t, w]`, compacted; rows entries).
     sw: Vec<[f64; 3]>,
     /// Simple bounds of the variables (`CommandSolver::Bounds`; +-inf where none).
@@ -158,14 +162,12 @@ impl Newton {
     /// Copies the matrices and sizes the workspace; `h` must be positive definite.
     pub(crate) fn new(h: &[f64], a: &[f64], mu: &[f64], nz: usize) -> Result<Self, Error> {
         let rows = mu.len();
-        let anorm2 = a.chunks_exact(nz.max(1)).map(|r| dot(r, r)).collect();
-        let extent = a.chunks_exact(nz.max(1)).map(nonzero_range).collect();
         let tri = nz * (nz + 1) / 2;
-        let mut outer = alloc::vec![0.0; rows * tri];
-        for (row, o) in a
-            .chunks_exact(nz.max(1))
-            .zip(outer.chunks_exact_mut(tri.max(1)))
-        {
+        let (mirror, prim) = mirrored_rows(a, nz);
+        let n_prim = prim.len();
+        let mut outer = alloc::vec![0.0; n_prim * tri];
+        for (&i, o) in prim.iter().zip(outer.chunks_exact_mut(tri.max(1))) {
+            let row = a.get(i * nz..(i + 1) * nz).unwrap_or(&[]);
             pack_lower(o, nz, |p, q| {
                 row.get(p).copied().unwrap_or(0.0) * row.get(q).copied().unwrap_or(0.0)
             });
@@ -182,14 +184,29 @@ impl Newton {
                 }
             }
         }
+        let mut at_prim = alloc::vec![0.0; n_prim * nz];
+        for (p, &i) in prim.iter().enumerate() {
+            for k in 0..nz {
+                if let (Some(e), Some(&v)) = (at_prim.get_mut(k * n_prim + p), a.get(i * nz + k)) {
+                    *e = v;
+                }
+            }
+        }
         let mut s = Self {
             nz,
             rows,
             h: h.to_vec(),
             a: a.to_vec(),
             at,
-            anorm2,
-            extent,
+            at_prim,
+            n_prim,
+            mirror_runs: runs_of(&mirror),
+            t_prim: alloc::vec![0.0; n_prim],
+            extent: prim
+                .iter()
+                .map(|&i| nonzero_range(a.get(i * nz..(i + 1) * nz).unwrap_or(&[])))
+                .collect(),
+            pdelta: alloc::vec![0.0; n_prim],
             w: mu.to_vec(),
             f: alloc::vec![0.0; nz],
             b: alloc::vec![0.0; rows],
@@ -204,11 +221,10 @@ impl Newton {
             mfull: hpacked.clone(),
             hpacked,
             outer,
+            prim_of: mirror.iter().map(|m| m.0).collect(),
             contrib: alloc::vec![0.0; rows],
             updates: 0,
             factored: false,
-            pick: alloc::vec![0; update_cap(rows)],
-            pick_score: alloc::vec![0.0; update_cap(rows)],
             sw: alloc::vec![[0.0; 3]; rows],
             lo: alloc::vec![f64::NEG_INFINITY; nz],
             hi: alloc::vec![f64::INFINITY; nz],
@@ -666,8 +682,7 @@ impl Newton {
         let nz = self.nz.max(1);
         let rows = self.rows;
         sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
-        self.t.iter_mut().for_each(|v| *v = 0.0);
-        cols_mul_add(&self.at, rows, &self.dir, &mut self.t);
+        self.rows_times_dir();
         // Breakpoints: where each moving variable reaches its bound, sorted (insertion sort:
         // at most nz entries).
         let mut n_br = 0usize;
@@ -880,6 +895,30 @@ impl Newton {
         }
     }
 
+    /// `t = A dir`: the product over the rows that are not mirrored ones, then each row its
+    /// entry, negated for a mirrored row (`0 - v`: the same bits, zero's sign included, as the
+    /// product over that row: every product of its own is the exact negation).
+    #[inline(never)]
+    fn rows_times_dir(&mut self) {
+        self.t_prim.iter_mut().for_each(|v| *v = 0.0);
+        cols_mul_add(&self.at_prim, self.n_prim, &self.dir, &mut self.t_prim);
+        for &(row, k, len, neg) in &self.mirror_runs {
+            let (Some(dst), Some(src)) = (
+                self.t.get_mut(row..row + len),
+                self.t_prim.get(k..k + len),
+            ) else {
+                continue;
+            };
+            if neg {
+                for (d, v) in dst.iter_mut().zip(src) {
+                    *d = 0.0 - v;
+                }
+            } else {
+                copy_common(dst, src);
+            }
+        }
+    }
+
     /// `grad = hz + sum over the active rows of w_i s_i a_i`.
     #[inline(never)]
     fn gradient(&mut self) {
@@ -892,79 +931,57 @@ impl Newton {
         }
     }
 
-    /// Brings `mfull` toward `H + sum w_i a_i a_i'` over the active rows by at most `update_cap(nz)`
-    /// rank-one updates: the rows whose weight in it is off by the most (`|dw| |a_i|^2`).
-    /// Returns the number of rows left for later iterations.
+    /// Brings `mfull` to `H + sum w_i a_i a_i'` over the active rows: every row whose weight in
+    /// it changed (a cap below `rows` per iteration was tried: a matrix that lags newly active
+    /// stiff rows, weights up to 1e11, sends the step far past the line minimum, and the
+    /// bounded line search then stalls, so the penalized plans stopped certifying;
+    /// docs/beyond.md, "The solver's work bound"), one rank-one update per primary row (a row
+    /// and its mirror have the same `a_i a_i'`: a band row that hands over to its other side
+    /// is one update, none when the weights are equal), so at most `n_prim` per iteration.
+    /// Returns the number of rows left for later iterations: none.
     #[inline(never)]
     fn sync_newton_matrix(&mut self) -> usize {
-        let cap = self.pick.len();
-        let mut n_pick = 0usize;
-        let mut changed = 0usize;
-        // Slot of the smallest priority among the picks once the picks are full.
-        let (mut min_slot, mut min_score) = (0usize, f64::INFINITY);
-        for (i, ((si, wi), (ci, ni))) in self
+        let tri = self.mfull.len();
+        for (((si, wi), ci), &k) in self
             .s
             .iter()
             .zip(&self.w)
-            .zip(self.contrib.iter().zip(&self.anorm2))
-            .enumerate()
+            .zip(self.contrib.iter_mut())
+            .zip(&self.prim_of)
         {
             let want = if *si > 0.0 { *wi } else { 0.0 };
-            let delta = want - ci;
+            let delta = want - *ci;
+            if delta != 0.0 {
+                if let Some(d) = self.pdelta.get_mut(k) {
+                    *d += delta;
+                }
+                *ci = want;
+            }
+        }
+        let mut changed = false;
+        for (k, (d, &(first, last))) in self.pdelta.iter_mut().zip(&self.extent).enumerate() {
+            let delta = *d;
             if delta == 0.0 {
                 continue;
             }
-            changed += 1;
-            let score = delta.abs() * ni;
-            if n_pick < cap {
-                if let (Some(p), Some(q)) =
-                    (self.pick.get_mut(n_pick), self.pick_score.get_mut(n_pick))
-                {
-                    *p = i;
-                    *q = score;
-                }
-                n_pick += 1;
-                if n_pick == cap {
-                    (min_slot, min_score) = min_of(&self.pick_score);
-                }
-            } else if score > min_score {
-                if let (Some(p), Some(q)) = (
-                    self.pick.get_mut(min_slot),
-                    self.pick_score.get_mut(min_slot),
-                ) {
-                    *p = i;
-                    *q = score;
-                }
-                (min_slot, min_score) = min_of(&self.pick_score);
-            }
-        }
-        for &i in self.pick.iter().take(n_pick) {
-            let (Some(si), Some(wi), Some(ci)) =
-                (self.s.get(i), self.w.get(i), self.contrib.get_mut(i))
-            else {
-                continue;
-            };
-            let want = if *si > 0.0 { *wi } else { 0.0 };
-            let delta = want - *ci;
-            let tri = self.mfull.len();
-            let Some(o) = self.outer.get(i * tri..(i + 1) * tri) else {
-                continue;
-            };
+            *d = 0.0;
             // Only the rows `first..=last` of the triangle can be nonzero.
-            let Some(&(first, last)) = self.extent.get(i) else {
-                continue;
-            };
             if first <= last {
                 let (lo, hi) = (first * (first + 1) / 2, (last + 1) * (last + 2) / 2);
-                if let (Some(m), Some(o)) = (self.mfull.get_mut(lo..hi), o.get(lo..hi)) {
+                if let (Some(m), Some(o)) = (
+                    self.mfull.get_mut(lo..hi),
+                    self.outer.get(k * tri + lo..k * tri + hi),
+                ) {
                     axpy(m, delta, o);
                 }
             }
-            self.factored = false;
-            *ci = want;
+            changed = true;
             self.updates += 1;
         }
-        changed - n_pick
+        if changed {
+            self.factored = false;
+        }
+        0
     }
 
     /// Recomputes `mfull = H` with no active rows (drops the rounding of many updates).
@@ -991,8 +1008,7 @@ impl Newton {
     fn line_search(&mut self, line_search_evals: u32) -> Option<LinePoint> {
         let nz = self.nz.max(1);
         sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
-        self.t.iter_mut().for_each(|v| *v = 0.0);
-        cols_mul_add(&self.at, self.rows, &self.dir, &mut self.t);
+        self.rows_times_dir();
         // The search never looks beyond ALPHA_MAX: a row whose kink lies at or beyond it is
         // fixed over the whole search (active or not).
         let (fixed, n_sw) = self.line_fixed(ALPHA_MAX);
@@ -1133,20 +1149,51 @@ fn refactor_cost(from: usize, k: usize) -> usize {
     (from..k).map(|i| i * i + 20 * i + 20).sum()
 }
 
+/// Per row of the `rows x nz` matrix `a`, its entry among the rows that are not the exact
+/// negation of an earlier one (the primaries) and whether it is such a negation; and the
+/// primaries' indices. A zero row is its own primary.
+fn mirrored_rows(a: &[f64], nz: usize) -> (Vec<(usize, bool)>, Vec<usize>) {
+    let rows: Vec<&[f64]> = a.chunks_exact(nz.max(1)).collect();
+    let mut prim: Vec<usize> = Vec::new();
+    let mut mirror = Vec::with_capacity(rows.len());
+    for (j, rj) in rows.iter().enumerate() {
+        let nonzero = rj.iter().any(|&v| v != 0.0);
+        let of = prim.iter().position(|&i| {
+            nonzero
+                && rows
+                    .get(i)
+                    .is_some_and(|ri| ri.iter().zip(rj.iter()).all(|(x, y)| *x == -*y))
+        });
+        match of {
+            Some(p) => mirror.push((p, true)),
+            None => {
+                mirror.push((prim.len(), false));
+                prim.push(j);
+            }
+        }
+    }
+    (mirror, prim)
+}
+
+/// The per-row map of [`mirrored_rows`] as runs `(first row, first entry, length, negated)`
+/// of rows whose entries are consecutive with the same sign.
+fn runs_of(mirror: &[(usize, bool)]) -> Vec<(usize, usize, usize, bool)> {
+    let mut runs: Vec<(usize, usize, usize, bool)> = Vec::new();
+    for (row, &(k, neg)) in mirror.iter().enumerate() {
+        if let Some(last) = runs.last_mut() {
+            if last.3 == neg && last.0 + last.2 == row && last.1 + last.2 == k {
+                last.2 += 1;
+                continue;
+            }
+        }
+        runs.push((row, k, 1, neg));
+    }
+    runs
+}
+
 /// `dst = src` over the common length (flags).
 fn copy_common_bool(dst: &mut [bool], src: &[bool]) {
     for (d, s) in dst.iter_mut().zip(src) {
         *d = *s;
     }
-}
-
-/// The slot and value of the smallest entry (first of ties; `(0, inf)` when empty).
-fn min_of(v: &[f64]) -> (usize, f64) {
-    let mut out = (0usize, f64::INFINITY);
-    for (k, &x) in v.iter().enumerate() {
-        if x < out.1 {
-            out = (k, x);
-        }
-    }
-    out
 }
