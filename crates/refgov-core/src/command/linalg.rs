@@ -493,7 +493,11 @@ mod kernel_tests {
         assert!(cholesky(&mut r, 4));
         for p in 0..4 {
             for q in 0..=p {
-                assert_eq!(m[p * ld + q].to_bits(), r[p * 4 + q].to_bits(), "({p}, {q})");
+                assert_eq!(
+                    m[p * ld + q].to_bits(),
+                    r[p * 4 + q].to_bits(),
+                    "({p}, {q})"
+                );
             }
         }
         // And its solve with the stride is the solve of the packed one.

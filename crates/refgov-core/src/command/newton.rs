@@ -634,7 +634,11 @@ impl Newton {
             };
             for (e, &j) in row.iter_mut().zip(free) {
                 let (hi, lo) = if i >= j { (i, j) } else { (j, i) };
-                *e = self.mfull.get(hi * (hi + 1) / 2 + lo).copied().unwrap_or(0.0);
+                *e = self
+                    .mfull
+                    .get(hi * (hi + 1) / 2 + lo)
+                    .copied()
+                    .unwrap_or(0.0);
             }
         }
     }
@@ -903,10 +907,9 @@ impl Newton {
         self.t_prim.iter_mut().for_each(|v| *v = 0.0);
         cols_mul_add(&self.at_prim, self.n_prim, &self.dir, &mut self.t_prim);
         for &(row, k, len, neg) in &self.mirror_runs {
-            let (Some(dst), Some(src)) = (
-                self.t.get_mut(row..row + len),
-                self.t_prim.get(k..k + len),
-            ) else {
+            let (Some(dst), Some(src)) =
+                (self.t.get_mut(row..row + len), self.t_prim.get(k..k + len))
+            else {
                 continue;
             };
             if neg {
@@ -1134,19 +1137,19 @@ fn line_point(sw: &[[f64; 3]], fx: &LineFixed, alpha: f64) -> LinePoint {
     }
 }
 
-/// The estimated work (instructions, about) of deleting position `p` from a `k x k` factor:
-/// the `r = k - 1 - p` rows below move up (`r p + r^2 / 2` entries) and take a rank-one
-/// update (`r^2 / 2` entries of about 8 instructions, `r` square roots).
+/// The work of deleting position `p` from a `k x k` factor, in instructions (fitted to
+/// callgrind counts of `cholesky_delete` for k <= 22, within 10 % for `r >= 1`): the
+/// `r = k - 1 - p` rows below move up and take a rank-one update.
 fn delete_cost(k: usize, p: usize) -> usize {
     let r = k.saturating_sub(p + 1);
-    2 * r * p + 5 * r * r + 20 * r
+    50 + 100 * r + 11 * r * r + r * p
 }
 
-/// The estimated work of factoring rows `from..k` of a `k x k` matrix: row i is gathered
-/// (`i + 1` entries), `i` dot products of lengths `0..i` (`i^2 / 2` multiply-adds), `i`
-/// divisions and a square root.
+/// The work of factoring rows `from..k`, in instructions (fitted to callgrind counts of
+/// `cholesky_rows` and `gather_reduced`): row i costs about `2.25 i^2 + 26 i + 65` to factor
+/// and `21 (i + 1)` to gather.
 fn refactor_cost(from: usize, k: usize) -> usize {
-    (from..k).map(|i| i * i + 20 * i + 20).sum()
+    (from..k).map(|i| (9 * i * i) / 4 + 47 * i + 86).sum()
 }
 
 /// Per row of the `rows x nz` matrix `a`, its entry among the rows that are not the exact
