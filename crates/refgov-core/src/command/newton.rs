@@ -38,7 +38,10 @@ const ALPHA_MAX: f64 = (1u32 << MAX_GROW) as f64;
 
 /// The bounds solver's fixed-set rounds per iteration: reduced factorizations and solves
 /// (the first with the variables whose gradient points out of their bound fixed, then with
-/// those the direction would move out of theirs). A variable the direction still moves out
+/// those the direction would move out of theirs). The first round factors from scratch, the
+/// later ones only shrink that factor ([`Newton::factor_reduced`]: deletions or a refactor
+/// from the first newly fixed variable on), so the rounds' worst case is one factorization
+/// and `FIX_ROUNDS - 1` shrinks (docs/beyond.md, "The fixed-set rounds on one factor"). A variable the direction still moves out
 /// of its bound after the last round stays there (its direction zeroed, as the projected path
 /// would stop it at once). Was `nz + 1`; 8 settles as `nz + 1` did on every case of
 /// `scripts/command_ratios.py --rt-design` at 10 iterations, 2 lost up to 23 % (docs/beyond.md,
@@ -398,7 +401,8 @@ impl Newton {
     /// [`Newton::solve`] with the simple bounds kept exactly (`CommandSolver::Bounds`; the
     /// bound rows are not among the rows here): projected Newton. Each iteration fixes the
     /// variables at a bound whose gradient points out of it (and those the reduced direction
-    /// would move out of it, refactoring: at most [`FIX_ROUNDS`] factorizations), solves the
+    /// would move out of it: at most [`FIX_ROUNDS`] rounds, the later ones shrinking the first
+    /// round's factor), solves the
     /// Newton system on the free ones, and minimizes along the projected path
     /// `P(z + alpha dir)` ([`Newton::path_search`]), which crosses the bounds it meets on the
     /// way (at most [`MAX_PIECES`] pieces).
@@ -791,6 +795,13 @@ impl Newton {
             if let Some(col) = self.h.get(j * nz..(j + 1) * nz) {
                 axpy(&mut self.hdir, -dj, col);
             }
+        }
+        // The moves along the pieces add up `a dir_j` piece by piece: a variable whose
+        // breakpoint lies just past the stop can end an ulp beyond its bound (rate_rt's first
+        // sample after the impulse, benches/qp-compare: 8.9e-16). The projected path never
+        // leaves the box: project (exact; s and hz keep the rounding-level difference).
+        for ((zi, lo), hi) in self.z.iter_mut().zip(&self.lo).zip(&self.hi) {
+            *zi = zi.max(*lo).min(*hi);
         }
         (total < 0.0).then_some((total, moved, cut))
     }
@@ -1198,5 +1209,96 @@ fn runs_of(mirror: &[(usize, bool)]) -> Vec<(usize, usize, usize, bool)> {
 fn copy_common_bool(dst: &mut [bool], src: &[bool]) {
     for (d, s) in dst.iter_mut().zip(src) {
         *d = *s;
+    }
+}
+
+#[cfg(test)]
+mod solver_tests {
+    use super::*;
+
+    /// A 6-variable problem: `H` diagonally dominant, rows 0..3 and their exact negations
+    /// (rows 4..7, in another order), one row of its own.
+    fn problem() -> (Vec<f64>, Vec<f64>, usize) {
+        let nz = 6;
+        let h: Vec<f64> = (0..nz * nz)
+            .map(|e| {
+                let (p, q) = (e / nz, e % nz);
+                if p == q {
+                    4.0 + p as f64
+                } else {
+                    0.3 / (1.0 + (p + q) as f64)
+                }
+            })
+            .collect();
+        let base = [
+            [1.0, -0.5, 0.25, 0.0, 2.0, -1.5],
+            [0.0, 3.0, -0.7, 1.1, 0.0, 0.4],
+            [0.9, 0.0, 0.0, -2.2, 0.6, 0.0],
+        ];
+        let mut a = Vec::new();
+        for r in &base {
+            a.extend_from_slice(r);
+        }
+        for r in [&base[1], &base[0], &base[2]] {
+            a.extend(r.iter().map(|v| -v));
+        }
+        a.extend_from_slice(&[0.5, 0.5, -0.5, 0.5, 0.0, 1.0]);
+        (h, a, nz)
+    }
+
+    #[test]
+    fn mirrored_rows_take_the_negated_product_bit_for_bit() {
+        let (h, a, nz) = problem();
+        let rows = a.len() / nz;
+        let mut n = Newton::new(&h, &a, &alloc::vec![1.0; rows], nz).unwrap();
+        assert_eq!(n.n_prim, 4);
+        n.dir = alloc::vec![0.3, -1.7, 2.5e-3, 0.0, 11.0, -0.25];
+        n.rows_times_dir();
+        let mut full = alloc::vec![0.0; rows];
+        cols_mul_add(&n.at, rows, &n.dir, &mut full);
+        assert_eq!(
+            n.t.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            full.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn shrunk_factor_is_the_reduced_factor() {
+        // Fix variables round by round as solve_bounds does (a growing fixed set) and compare
+        // the factor shrink_factor leaves with the reduced matrix factored from scratch.
+        let (h, a, nz) = problem();
+        let rows = a.len() / nz;
+        let mut n = Newton::new(&h, &a, &alloc::vec![2.0; rows], nz).unwrap();
+        // Rows 0, 2 and 6 active: mfull = H + 2 (a0 a0' + a2 a2' + a6 a6').
+        n.s = (0..rows)
+            .map(|i| if [0, 2, 6].contains(&i) { 1.0 } else { -1.0 })
+            .collect();
+        n.sync_newton_matrix();
+        for order in [[0usize, 1, 5, 2], [5, 4, 0, 3], [1, 2, 3, 4]] {
+            n.fixed.iter_mut().for_each(|f| *f = false);
+            n.factored = false;
+            assert!(n.factor_reduced());
+            for &j in &order {
+                n.fixed[j] = true;
+                assert!(n.factor_reduced());
+                let k = n.n_free;
+                let free = &n.free[..k];
+                assert!(free.windows(2).all(|w| w[0] > w[1]), "last first");
+                let mut r = alloc::vec![0.0; k * k];
+                for (p, &i) in free.iter().enumerate() {
+                    for (q, &l) in free.iter().enumerate().take(p + 1) {
+                        let (hi, lo) = if i >= l { (i, l) } else { (l, i) };
+                        r[p * k + q] = n.mfull[hi * (hi + 1) / 2 + lo];
+                    }
+                }
+                assert!(cholesky(&mut r, k));
+                for p in 0..k {
+                    for q in 0..=p {
+                        let (x, y) = (n.m[p * nz + q], r[p * k + q]);
+                        assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0), "{order:?} {j}");
+                    }
+                }
+            }
+        }
     }
 }
