@@ -72,15 +72,28 @@ KERNELS_AT = {"rows": 162, "nz": 21}
 FIX_ROUNDS, MAX_PIECES, PATH_EVALS = 8, 6, 16
 
 
-def work_bound(rows: int, nz: int, max_iter: int, certify: float = 9.6e3) -> dict[str, float]:
+def work_bound(
+    rows: int,
+    nz: int,
+    max_iter: int,
+    certify: float = 9.6e3,
+    primaries: int | None = None,
+) -> dict[str, float]:
     """The bounds solver's data-independent instruction bound per step [instructions], scaled
     from the per-call figures at the default design's size (:data:`KERNELS_AT`) with each
     kernel's own dimension: ``form + 2 evaluate + certification + max_iter x [gradient + sync +
-    FIX_ROUNDS (factor_reduced + solve_reduced) + path + MAX_PIECES (line_fixed + 2 line_point
-    + crossing) + (nz - 5) crossings + PATH_EVALS line_point]``.
+    rounds + path + MAX_PIECES (line_fixed + 2 line_point + crossing) + (nz - 5) crossings +
+    PATH_EVALS line_point]``.
 
     ``rows``: rows of the solve (the design's rows less its simple |u| bounds), ``certify``:
-    the certification's fixed cost (9.6 k at 1 ms, 44.7 k at 0.1 ms, measured)."""
+    the certification's fixed cost (9.6 k at 1 ms, 44.7 k at 0.1 ms, measured).
+    ``primaries``: None gives the fourth pass's formula (docs/beyond.md, "The bounds solver's
+    cost model and its fixed caps": ``rows`` rank-one updates, ``FIX_ROUNDS`` factorizations
+    and solves); a count gives the sixth pass's ("The fixed-set rounds on one factor, and the
+    band's pairs"): at most ``primaries`` updates (the rows less their mirrored band partners)
+    and the rounds as one factorization and solve (21.7 k at nz 21) plus seven shrinking rounds
+    (61 k at nz 21), both scaled by nz^2 (above the nz^3 of a factorization at nz < 21: small
+    factorizations' overheads)."""
     r0, n0 = KERNELS_AT["rows"], KERNELS_AT["nz"]
     rn = (rows * nz) / (r0 * n0)  # one pass over the rows
     tri = (nz * (nz + 1)) / (n0 * (n0 + 1))  # packed triangle
@@ -89,8 +102,10 @@ def work_bound(rows: int, nz: int, max_iter: int, certify: float = 9.6e3) -> dic
     rr = rows / r0
     per_iter = {
         "gradient": 8.9e3 * rn,
-        "sync": 5e3 * rr + 0.4e3 * tri * rows,
-        "rounds": FIX_ROUNDS * (17.2e3 * cube + 3.4e3 * sq),
+        "sync": 5e3 * rr + 0.4e3 * tri * (rows if primaries is None else primaries),
+        "rounds": FIX_ROUNDS * (17.2e3 * cube + 3.4e3 * sq)
+        if primaries is None
+        else (21.7e3 + 61e3) * sq,
         "path": 6e3 * rn,
         "pieces": MAX_PIECES * (3.6e3 * sq + 4.1e3 * rr + 1e3 * nz / n0)
         + max(nz - 5, 0) * 1e3 * nz / n0,
@@ -130,12 +145,30 @@ def callgrind_steps(bin_path: str, case: str, json_flag: str, json_file: Path, n
         return [c for _, c in counts]
 
 
+def _is_bound(data: dict[str, Any]) -> np.ndarray:
+    a, bx, br = np.asarray(data["a"]), np.asarray(data["bx"]), np.asarray(data["br"])
+    one = np.sum(a != 0.0, axis=1) == 1
+    return one & np.all(bx == 0.0, axis=1) & (br == 0.0)
+
+
 def simple_bounds(data: dict[str, Any]) -> int:
     """Rows of an export that are simple bounds of one variable (no state or r* term): the
     bounds solver keeps them out of its row passes."""
-    a, bx, br = np.asarray(data["a"]), np.asarray(data["bx"]), np.asarray(data["br"])
-    one = np.sum(a != 0.0, axis=1) == 1
-    return int(np.sum(one & np.all(bx == 0.0, axis=1) & (br == 0.0)))
+    return int(np.sum(_is_bound(data)))
+
+
+def mirrored(data: dict[str, Any]) -> int:
+    """Rows of the solve (not simple bounds) whose ``a`` row is the exact negation of an
+    earlier one's (the band's pairs; the sixth pass's solver shares their products and
+    updates)."""
+    a = np.asarray(data["a"])[~_is_bound(data)] + 0.0  # + 0.0: -0.0 as 0.0
+    seen: set[bytes] = set()
+    count = 0
+    for row in a:
+        if (0.0 - row).tobytes() in seen:
+            count += 1
+        seen.add(row.tobytes())
+    return count
 
 
 def cost(bin_path: str, design_kw: dict[str, Any], budget: int) -> dict[str, Any]:
@@ -166,6 +199,8 @@ def cost(bin_path: str, design_kw: dict[str, Any], budget: int) -> dict[str, Any
             steps = np.asarray(callgrind_steps(bin_path, case, flag, path, n))
             solve_rows = len(data["b0"]) - simple_bounds(data)
             bound = work_bound(solve_rows, data["nz"], budget, cert)
+            prim = solve_rows - mirrored(data)
+            bound6 = work_bound(solve_rows, data["nz"], budget, cert, primaries=prim)
             out[key] = {
                 "nz": data["nz"],
                 "rows": data["rows"],
@@ -175,6 +210,8 @@ def cost(bin_path: str, design_kw: dict[str, Any], budget: int) -> dict[str, Any
                 "worst": int(steps.max()) if len(steps) else None,
                 "worst_sample": int(steps.argmax()) if len(steps) else None,
                 "bound": bound["bound"],
+                "primaries": prim,
+                "bound_pass6": bound6["bound"],
             }
     return out
 
