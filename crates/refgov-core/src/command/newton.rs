@@ -92,9 +92,6 @@ pub(crate) struct Newton {
     /// Per primary row, the first and last index of a nonzero entry (the rank-one updates'
     /// extent).
     extent: Vec<(usize, usize)>,
-    /// Per primary row, the change of its `a_i a_i'` weight in `mfull` this iteration (a
-    /// row and its mirror share one update).
-    pdelta: Vec<f64>,
     /// Effective hinge weights of this solve (set by the caller).
     pub(crate) w: Vec<f64>,
     /// Cost gradient constant of this solve (set by the caller).
@@ -209,7 +206,6 @@ impl Newton {
                 .iter()
                 .map(|&i| nonzero_range(a.get(i * nz..(i + 1) * nz).unwrap_or(&[])))
                 .collect(),
-            pdelta: alloc::vec![0.0; n_prim],
             w: mu.to_vec(),
             f: alloc::vec![0.0; nz],
             b: alloc::vec![0.0; rows],
@@ -945,17 +941,20 @@ impl Newton {
         }
     }
 
-    /// Brings `mfull` to `H + sum w_i a_i a_i'` over the active rows: every row whose weight in
-    /// it changed (a cap below `rows` per iteration was tried: a matrix that lags newly active
-    /// stiff rows, weights up to 1e11, sends the step far past the line minimum, and the
-    /// bounded line search then stalls, so the penalized plans stopped certifying;
-    /// docs/beyond.md, "The solver's work bound"), one rank-one update per primary row (a row
-    /// and its mirror have the same `a_i a_i'`: a band row that hands over to its other side
-    /// is one update, none when the weights are equal), so at most `n_prim` per iteration.
-    /// Returns the number of rows left for later iterations: none.
+    /// Brings `mfull` to `H + sum w_i a_i a_i'` over the active rows: one rank-one update for
+    /// every row whose weight in it changed, in row order (a cap below `rows` per iteration was
+    /// tried: a matrix that lags newly active stiff rows, weights up to 1e11, sends the step far
+    /// past the line minimum, and the bounded line search then stalls, so the penalized plans
+    /// stopped certifying; docs/beyond.md, "The solver's work bound"). A row and its mirror
+    /// share their packed `a_i a_i'` (`prim_of`). Merging a pair's two updates into one (a band
+    /// row handing over to its other side) was tried: it halves the bound's updates but is not
+    /// bit for bit the per-row updates, and the loop-against-simulation check of the penalty
+    /// design (tests/test_rt_command.py) relies on those bits. Returns the number of rows left
+    /// for later iterations: none.
     #[inline(never)]
     fn sync_newton_matrix(&mut self) -> usize {
         let tri = self.mfull.len();
+        let mut changed = false;
         for (((si, wi), ci), &k) in self
             .s
             .iter()
@@ -965,31 +964,23 @@ impl Newton {
         {
             let want = if *si > 0.0 { *wi } else { 0.0 };
             let delta = want - *ci;
-            if delta != 0.0 {
-                if let Some(d) = self.pdelta.get_mut(k) {
-                    *d += delta;
-                }
-                *ci = want;
-            }
-        }
-        let mut changed = false;
-        for (k, (d, &(first, last))) in self.pdelta.iter_mut().zip(&self.extent).enumerate() {
-            let delta = *d;
             if delta == 0.0 {
                 continue;
             }
-            *d = 0.0;
             // Only the rows `first..=last` of the triangle can be nonzero.
-            if first <= last {
-                let (lo, hi) = (first * (first + 1) / 2, (last + 1) * (last + 2) / 2);
-                if let (Some(m), Some(o)) = (
-                    self.mfull.get_mut(lo..hi),
-                    self.outer.get(k * tri + lo..k * tri + hi),
-                ) {
-                    axpy(m, delta, o);
+            if let Some(&(first, last)) = self.extent.get(k) {
+                if first <= last {
+                    let (lo, hi) = (first * (first + 1) / 2, (last + 1) * (last + 2) / 2);
+                    if let (Some(m), Some(o)) = (
+                        self.mfull.get_mut(lo..hi),
+                        self.outer.get(k * tri + lo..k * tri + hi),
+                    ) {
+                        axpy(m, delta, o);
+                    }
                 }
             }
             changed = true;
+            *ci = want;
             self.updates += 1;
         }
         if changed {
