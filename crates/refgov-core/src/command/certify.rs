@@ -271,14 +271,21 @@ struct Brake {
     ma: Vec<f64>,
     mb: f64,
     /// Every linear functional one braking sample needs, as one matrix `G` of `rows` rows
-    /// (stored by columns, n of `rows` entries, for [`cols_mul_add`]): `Au` (n rows), the
+    /// (row-major, a column per state of `support`): `Au` (a row per state of `support`),
+    /// the
     /// outputs without the controller output in them (`ps`: `c x + e r*` within
     /// `[slo, shi]`, slack included), those with it divided by their `ku` (`pu`: they admit
     /// `u` in `[ulo - c x - e r*, uhi - c x - e r*]`), then `m` and `m Au`; `ge` the rows'
     /// `e` (zero but for the outputs).
-    gt: Vec<f64>,
+    g: Vec<f64>,
     ge: Vec<f64>,
     rows: usize,
+    /// The states `G` reads (its columns; `Au`'s rows and columns restricted to them) and
+    /// `Bu` on them: the simulation's state.
+    support: Vec<usize>,
+    bu: Vec<f64>,
+    /// `Au`'s rows of the support over every state (the step from the governor's state).
+    first: Vec<f64>,
     slo: Vec<f64>,
     shi: Vec<f64>,
     ulo: Vec<f64>,
@@ -447,7 +454,7 @@ impl Certifier {
             pw = mat_mul(&pw, &au, n);
         }
         let au_n = pw;
-        let brake = lead_output(&cx, &ku, c, &slack, &au, &bu, n);
+        let brake = lead_output(&cx, &ku, c, &slack, (&au, &bu, l, d), n);
         let brake_rows = brake.as_ref().map_or(0, |b| b.rows);
         // Terminal rows: normalized by |g|, grouped by the sign of g.
         let mut groups: [Vec<TerminalRow>; 3] = [Vec::new(), Vec::new(), Vec::new()];
@@ -879,42 +886,42 @@ impl Certifier {
         if self.brake.is_none() {
             return true;
         }
-        // bx = Au x + Bu u.
-        let n = self.n.max(1);
-        for ((xn, row), bu) in self
-            .bx
-            .iter_mut()
-            .zip(self.au.chunks_exact(n))
-            .zip(&self.bu)
-        {
-            *xn = dot_small(row, x, bu * u);
+        // bx = Au x + Bu u on the support.
+        if let Some(brake) = &self.brake {
+            let rows = brake.first.chunks_exact(self.n.max(1)).zip(&brake.bu);
+            for (xn, (row, bu)) in self.bx.iter_mut().zip(rows) {
+                *xn = dot_small(row, x, bu * u);
+            }
         }
         self.brake_from_bx(r_star)
     }
 
     /// Whether braking from the state in `bx` keeps every limit at every sample until the
-    /// motion turns (the stage stops), within `N + 1` samples, each one pass of `G x` (`n`
-    /// columns of `n + p + 2` rows) and O(p + n) tests (its trajectory overwrites `bx`).
+    /// motion turns (the stage stops), within `N + 1` samples, each one product `G x` (at
+    /// most `(n + p + 2) n` multiply-adds) and `O(p + n)` tests (its trajectory overwrites
+    /// `bx`).
     fn brake_from_bx(&mut self, r_star: f64) -> bool {
         let Self {
             brake,
             bx,
             bout,
-            bu,
             horizon,
-            n,
             ..
         } = self;
         let Some(brake) = brake else {
             return true;
         };
-        let (n, ps, pu) = (*n, brake.slo.len(), brake.ulo.len());
+        let (n, ps, pu) = (brake.support.len(), brake.slo.len(), brake.ulo.len());
+        let Some(bx) = bx.get_mut(..n) else {
+            return false;
+        };
         let mut s0 = 0.0;
         for j in 0..=*horizon {
-            for (o, e) in bout.iter_mut().zip(&brake.ge) {
-                *o = e * r_star;
+            // Row by row: a handful of states, where a column pass costs more in setup.
+            let g = brake.g.chunks_exact(n.max(1)).zip(&brake.ge);
+            for (o, (row, e)) in bout.iter_mut().zip(g) {
+                *o = dot_small(row, bx, e * r_star);
             }
-            cols_mul_add(&brake.gt, brake.rows, bx, bout);
             let (Some(ax), Some(srows), Some(urows), Some(&s), Some(&t)) = (
                 bout.get(..n),
                 bout.get(n..n + ps),
@@ -962,7 +969,7 @@ impl Certifier {
             if !u.is_finite() {
                 return false;
             }
-            for ((x, a), b) in bx.iter_mut().zip(ax).zip(bu.iter()) {
+            for ((x, a), b) in bx.iter_mut().zip(ax).zip(&brake.bu) {
                 *x = a + b * u;
             }
         }
@@ -978,10 +985,23 @@ fn lead_output(
     ku: &[f64],
     c: &CheckData<'_>,
     slack: &[f64],
-    au: &[f64],
-    bu: &[f64],
+    (au, bu, l, d): (&[f64], &[f64], &[f64], f64),
     n: usize,
 ) -> Option<Brake> {
+    // `Au = A - B L / D` where the two terms cancel (the plant's rows in the controller's
+    // states, the last output's row: zero in exact arithmetic) is rounding: taken as zero, so
+    // that the braking model reads only the states that matter.
+    let mut au = au.to_vec();
+    let bu = bu.to_vec();
+    for i in 0..n {
+        for q in 0..n {
+            let (t1, t2) = (c.a[i * n + q], c.b[i] * l[q] / d);
+            if (t1 - t2).abs() <= 64.0 * f64::EPSILON * (t1.abs() + t2.abs()) {
+                au[i * n + q] = 0.0;
+            }
+        }
+    }
+    let (au, bu) = (&au[..], &bu[..]);
     let ez = c.ez;
     let mut rows = cx.chunks_exact(n.max(1)).zip(ku).zip(ez).enumerate();
     let (index, ((row, _), ez)) =
@@ -999,21 +1019,42 @@ fn lead_output(
     };
     let ma = times_au(&m);
     let mb: f64 = m.iter().zip(bu).map(|(a, b)| a * b).sum();
+    // The states braking's rows depend on (the plant's and the last output's for a stage
+    // loop, not the controller's: in the u-parametrization nothing reads them), closed under
+    // the model: the simulation runs on those only.
+    let mut used: Vec<bool> = (0..n)
+        .map(|q| cx.chunks_exact(n.max(1)).any(|r| r[q] != 0.0) || m[q] != 0.0 || ma[q] != 0.0)
+        .collect();
+    loop {
+        let grow: Vec<usize> = (0..n)
+            .filter(|&q| !used[q] && (0..n).any(|i| used[i] && au[i * n + q] != 0.0))
+            .collect();
+        if grow.is_empty() {
+            break;
+        }
+        grow.iter().for_each(|&q| used[q] = true);
+    }
+    let support: Vec<usize> = (0..n).filter(|&q| used[q]).collect();
+    let ns = support.len();
+    let on_support = |row: &[f64]| -> Vec<f64> { support.iter().map(|&q| row[q]).collect() };
     // G's rows (row-major here, transposed below) and their e.
-    let mut g: Vec<f64> = au.to_vec();
-    let mut ge = alloc::vec![0.0; n];
+    let mut g: Vec<f64> = Vec::new();
+    for &i in &support {
+        g.extend(on_support(&au[i * n..(i + 1) * n]));
+    }
+    let mut ge = alloc::vec![0.0; ns];
     let (mut slo, mut shi, mut ulo, mut uhi) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut urows: Vec<f64> = Vec::new();
     let mut ue: Vec<f64> = Vec::new();
     for (i, row) in cx.chunks_exact(n.max(1)).enumerate() {
         let (k, e, lo, hi) = (ku[i], c.ez[i], c.lo[i], c.hi[i]);
         if k == 0.0 {
-            g.extend_from_slice(row);
+            g.extend(on_support(row));
             ge.push(e);
             slo.push(lo - slack[i]);
             shi.push(hi + slack[i]);
         } else {
-            urows.extend(row.iter().map(|v| v / k));
+            urows.extend(on_support(row).iter().map(|v| v / k));
             ue.push(e / k);
             let (a, b) = (lo / k, hi / k);
             ulo.push(a.min(b));
@@ -1022,8 +1063,13 @@ fn lead_output(
     }
     g.extend_from_slice(&urows);
     ge.extend_from_slice(&ue);
-    g.extend_from_slice(&m);
-    g.extend_from_slice(&ma);
+    g.extend(on_support(&m));
+    g.extend(on_support(&ma));
+    let bu_s = on_support(bu);
+    let first: Vec<f64> = support
+        .iter()
+        .flat_map(|&i| au[i * n..(i + 1) * n].iter().copied())
+        .collect();
     ge.extend_from_slice(&[0.0, 0.0]);
     let rows = ge.len();
     let finite = g.iter().chain(&ge).all(|v| v.is_finite());
@@ -1032,25 +1078,17 @@ fn lead_output(
         m,
         ma,
         mb,
-        gt: transpose_rows(&g, rows, n),
+        g,
         ge,
         rows,
+        support,
+        bu: bu_s,
+        first,
         slo,
         shi,
         ulo,
         uhi,
     })
-}
-
-/// The row-major `rows x n` matrix `g` by columns (`n x rows`, row-major). Construction only.
-fn transpose_rows(g: &[f64], rows: usize, n: usize) -> Vec<f64> {
-    let mut t = alloc::vec![0.0; rows * n];
-    for i in 0..rows {
-        for q in 0..n {
-            t[q * rows + i] = g[i * n + q];
-        }
-    }
-    t
 }
 
 /// `c + a . b` in one running sum: the state rows' simulation has n of 4-6, where the
