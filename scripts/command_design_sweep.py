@@ -90,9 +90,11 @@ def work_bound(
     ``primaries``: None gives the fourth pass's formula (docs/beyond.md, "The bounds solver's
     cost model and its fixed caps": ``rows`` rank-one updates, ``FIX_ROUNDS`` factorizations
     and solves); a count gives the sixth pass's ("The fixed-set rounds on one factor, and the
-    band's pairs"): at most ``primaries`` updates (the rows less their mirrored band partners)
-    and the rounds as one factorization and solve (21.7 k at nz 21) plus seven shrinking rounds
-    (61 k at nz 21), both scaled by nz^2 (above the nz^3 of a factorization at nz < 21: small
+    band's pairs"): still one rank-one update per changed row (``rows``: a pair's rows share
+    one packed outer product, not the update; one update per pair was tried and dropped, as it
+    changed the penalty solver's bits), so ``primaries`` only marks the pass; and the rounds
+    as one factorization and solve (21.7 k at nz 21) plus seven shrinking rounds (61 k at nz
+    21), both scaled by nz^2 (above the nz^3 of a factorization at nz < 21: small
     factorizations' overheads)."""
     r0, n0 = KERNELS_AT["rows"], KERNELS_AT["nz"]
     rn = (rows * nz) / (r0 * n0)  # one pass over the rows
@@ -102,7 +104,7 @@ def work_bound(
     rr = rows / r0
     per_iter = {
         "gradient": 8.9e3 * rn,
-        "sync": 5e3 * rr + 0.4e3 * tri * (rows if primaries is None else primaries),
+        "sync": 5e3 * rr + 0.4e3 * tri * rows,
         "rounds": FIX_ROUNDS * (17.2e3 * cube + 3.4e3 * sq)
         if primaries is None
         else (21.7e3 + 61e3) * sq,
