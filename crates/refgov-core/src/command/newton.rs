@@ -316,7 +316,7 @@ impl Newton {
         for it in 1..=max_iter {
             iterations = it;
             self.gradient();
-            let pending = self.sync_newton_matrix();
+            self.sync_newton_matrix();
             if !self.factored {
                 unpack_lower(&mut self.m, nz, &self.mfull);
                 self.factored = cholesky(&mut self.m, nz);
@@ -334,16 +334,12 @@ impl Newton {
                 *d = -g;
             }
             cholesky_solve(&self.m, nz, &mut self.dir);
-            // Newton decrement: at (rounding level of) zero the iterate is the minimizer.
-            // A matrix that still lags the active set (`pending` rows) can make both tests
-            // pass early: then the next iteration updates it further instead.
+            // Newton decrement: at (rounding level of) zero the iterate is the minimizer (the
+            // matrix is in step with the active set: every changed row was updated).
             let decrement = -dot(&self.grad, &self.dir);
             if decrement <= 1e-13 * phi.abs().max(1.0) {
-                if pending == 0 {
-                    status = CommandStatus::Converged;
-                    break;
-                }
-                continue;
+                status = CommandStatus::Converged;
+                break;
             }
             let Some(step) = self.line_search(line_search) else {
                 if self.updates > 0 && !retried {
@@ -380,7 +376,7 @@ impl Newton {
                 break;
             }
             phi = new_phi;
-            if moved <= 1e-12 * (1.0 + size) && pending == 0 {
+            if moved <= 1e-12 * (1.0 + size) {
                 status = CommandStatus::Converged;
                 break;
             }
@@ -423,7 +419,7 @@ impl Newton {
         for it in 1..=max_iter {
             iterations = it;
             self.gradient();
-            let pending = self.sync_newton_matrix();
+            self.sync_newton_matrix();
             for (((fx, zi), gi), (lo, hi)) in self
                 .fixed
                 .iter_mut()
@@ -483,11 +479,8 @@ impl Newton {
             }
             let decrement = -dot(&self.grad, &self.dir);
             if decrement <= 1e-13 * phi.abs().max(1.0) {
-                if pending == 0 {
-                    status = CommandStatus::Converged;
-                    break;
-                }
-                continue;
+                status = CommandStatus::Converged;
+                break;
             }
             let z_before_max = self.z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
             let Some((dphi, moved, cut)) = self.path_search(line_search) else {
@@ -507,7 +500,7 @@ impl Newton {
             phi = new_phi;
             // A search cut by the piece cap has not reached the path's minimum: a small move
             // then says nothing about convergence.
-            if moved <= 1e-12 * (1.0 + z_before_max) && pending == 0 && !cut {
+            if moved <= 1e-12 * (1.0 + z_before_max) && !cut {
                 status = CommandStatus::Converged;
                 break;
             }
@@ -949,10 +942,9 @@ impl Newton {
     /// share their packed `a_i a_i'` (`prim_of`). Merging a pair's two updates into one (a band
     /// row handing over to its other side) was tried: it halves the bound's updates but is not
     /// bit for bit the per-row updates, and the loop-against-simulation check of the penalty
-    /// design (tests/test_rt_command.py) relies on those bits. Returns the number of rows left
-    /// for later iterations: none.
+    /// design (tests/test_rt_command.py) relies on those bits.
     #[inline(never)]
-    fn sync_newton_matrix(&mut self) -> usize {
+    fn sync_newton_matrix(&mut self) {
         let tri = self.mfull.len();
         let mut changed = false;
         for (((si, wi), ci), &k) in self
@@ -986,7 +978,6 @@ impl Newton {
         if changed {
             self.factored = false;
         }
-        0
     }
 
     /// Recomputes `mfull = H` with no active rows (drops the rounding of many updates).
