@@ -825,23 +825,16 @@ impl Certifier {
     }
 
     /// Braking's output at `x` ([`Brake`]): the one that zeroes the next sample's motion,
-    /// within this sample's limits (NaN without a lead output or when they admit none).
-    pub(crate) fn brake_output(&self, x: &[f64], r_star: f64) -> f64 {
+    /// within this sample's limits `[lo, hi]` (the caller's [`Certifier::current_interval`]);
+    /// NaN without a lead output or when the interval is empty.
+    pub(crate) fn brake_output(&self, x: &[f64], lo: f64, hi: f64) -> f64 {
         let Some(brake) = &self.brake else {
             return f64::NAN;
         };
-        let (lo, hi, _) = self.current_interval(x, r_star);
         if lo > hi || lo.is_nan() || hi.is_nan() {
             return f64::NAN;
         }
-        let target = -dot_small(&brake.ma, x, 0.0) / brake.mb;
-        let u = if target < lo {
-            lo
-        } else if target > hi {
-            hi
-        } else {
-            target
-        };
+        let u = clamp(-dot_small(&brake.ma, x, 0.0) / brake.mb, lo, hi);
         if u.is_finite() {
             u
         } else {
@@ -958,14 +951,7 @@ impl Certifier {
             }
             // The output that zeroes the next sample's motion, within this sample's limits:
             // the limit opposing the motion until the stage is nearly stopped.
-            let target = -t / brake.mb;
-            let u = if target < lo {
-                lo
-            } else if target > hi {
-                hi
-            } else {
-                target
-            };
+            let u = clamp(-t / brake.mb, lo, hi);
             if !u.is_finite() {
                 return false;
             }
@@ -974,6 +960,18 @@ impl Certifier {
             }
         }
         false
+    }
+}
+
+/// `v` moved into `[lo, hi]` (`lo <= hi`, not NaN: checked by the callers), without
+/// `f64::clamp`'s panic path; a NaN `v` stays NaN.
+fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
+    if v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
     }
 }
 

@@ -520,13 +520,9 @@ impl CommandGovernor {
             if !brake {
                 return (u_c, g, false, (z0 - lx) / *d);
             }
-            // Braking's output is within [lo, hi] by construction (the rounding margin aside).
-            let u_b = cert.brake_output(x, r_star);
-            let u = if u_b.is_finite() {
-                u_b.max(lo).min(hi)
-            } else {
-                u_c
-            };
+            // Braking's output, within this sample's limits (the rounding margin included).
+            let u_b = cert.brake_output(x, lo, hi);
+            let u = if u_b.is_finite() { u_b } else { u_c };
             return (u, g, false, (u - lx) / *d);
         }
         let (lo, hi) = cert.u_interval(x, r_star);
