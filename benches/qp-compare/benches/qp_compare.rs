@@ -4,7 +4,26 @@
 //! cargo bench --manifest-path benches/qp-compare/Cargo.toml --bench qp_compare -- \
 //!     [--json FILE [--merge]] [--cycles N] [--own-cycles N] [--daqp-cycles N]
 //!     [--cases paper,rate_rt] [--agree-stride S] [--quick]
+//!     [--solvers own_rt,daqp,admm_25,...] [--admm-iters 10,15,25,50,100,0]
+//!     [--admm-rho curv:C:CB:PASSES | weight:C:CB | geo:C:CB] [--admm-alpha A] [--admm-cycles N]
+//!     [--admm-keep-duals] [--callgrind STEPS]
 //! ```
+//!
+//! `--callgrind STEPS`: no timing and no report; each selected solver (`--solvers`, `--cases`)
+//! runs its closed loop once for STEPS samples, each sample inside `callgrind_one_step`
+//! (`problem`, the solve, `step_with_plan`; the own solver `step`), for per-step instruction
+//! counts:
+//!
+//! ```text
+//! valgrind --tool=callgrind --callgrind-out-file=/tmp/cg/cg.%p \
+//!     --toggle-collect='*callgrind_one_step*' --dump-after='*callgrind_one_step*' \
+//!     $BIN --callgrind 600 --cases paper_rt --solvers admm_25 --admm-iters 25
+//! ```
+//!
+//! `admm_K`: the fixed-cost ADMM of `refgov_qp_compare::admm` at K iterations per sample
+//! (`--admm-iters`, 0 for `admm`: until its residuals are below 1e-6, at most 20,000);
+//! `--solvers` keeps only the listed keys (`own_rt`, `own_full`, `clarabel`, `osqp`,
+//! `osqp_1e-6`, `daqp`, `admm_K`, `admm`).
 //!
 //! (a relative `--json FILE` is taken from the repository root)
 //!
@@ -53,6 +72,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use refgov_core::command::{CommandGovernor, CommandGuarantee, CommandSolver};
+use refgov_qp_compare::admm::{Admm, AdmmSettings, RhoRule};
 use refgov_qp_compare::cases::{self, Case};
 use refgov_qp_compare::qp::{self, Qp};
 use refgov_qp_compare::solvers::{clarabel_settings, Clarabel, QpSolver};
@@ -66,6 +86,39 @@ struct Args {
     cases: Option<Vec<String>>,
     agree_stride: usize,
     merge: bool,
+    solvers: Option<Vec<String>>,
+    admm_iters: Vec<u32>,
+    admm: AdmmSettings,
+    admm_cycles: Option<usize>,
+    callgrind: Option<usize>,
+    dump: Option<String>,
+}
+
+/// `curv:C:CB:PASSES`, `weight:C:CB` or `geo:C:CB`.
+fn parse_rho(s: &str) -> RhoRule {
+    let parts: Vec<&str> = s.split(':').collect();
+    let f = |i: usize, d: f64| -> f64 {
+        parts
+            .get(i)
+            .map(|v| v.parse().unwrap_or_else(|_| panic!("--admm-rho: bad number {v}")))
+            .unwrap_or(d)
+    };
+    match parts[0] {
+        "curv" => RhoRule::Curvature {
+            c: f(1, 1.0),
+            cb: f(2, 1.0),
+            passes: f(3, 2.0) as u32,
+        },
+        "weight" => RhoRule::Weight {
+            c: f(1, 1e-3),
+            cb: f(2, 1.0),
+        },
+        "geo" => RhoRule::Geometric {
+            c: f(1, 1.0),
+            cb: f(2, 1.0),
+        },
+        other => panic!("--admm-rho: unknown rule {other}"),
+    }
 }
 
 fn parse_args() -> Args {
@@ -77,6 +130,12 @@ fn parse_args() -> Args {
         cases: None,
         agree_stride: 1,
         merge: false,
+        solvers: None,
+        admm_iters: vec![10, 15, 25, 50, 100, 1000],
+        admm: AdmmSettings::default(),
+        admm_cycles: None,
+        callgrind: None,
+        dump: None,
     };
     let mut it = std::env::args().skip(1);
     let num = |v: Option<String>, flag: &str| -> usize {
@@ -100,6 +159,34 @@ fn parse_args() -> Args {
             }
             "--agree-stride" => a.agree_stride = num(it.next(), "--agree-stride").max(1),
             "--merge" => a.merge = true,
+            "--solvers" => {
+                a.solvers = Some(
+                    it.next()
+                        .expect("--solvers needs keys")
+                        .split(',')
+                        .map(String::from)
+                        .collect(),
+                )
+            }
+            "--admm-iters" => {
+                a.admm_iters = it
+                    .next()
+                    .expect("--admm-iters needs counts")
+                    .split(',')
+                    .map(|v| v.parse().expect("--admm-iters: integers"))
+                    .collect()
+            }
+            "--admm-rho" => a.admm.rho = parse_rho(&it.next().expect("--admm-rho needs a rule")),
+            "--admm-alpha" => {
+                a.admm.alpha = it
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .expect("--admm-alpha needs a number")
+            }
+            "--admm-cycles" => a.admm_cycles = Some(num(it.next(), "--admm-cycles").max(1)),
+            "--admm-keep-duals" => a.admm.keep_duals = true,
+            "--dump-problems" => a.dump = Some(it.next().expect("--dump-problems needs a file")),
+            "--callgrind" => a.callgrind = Some(num(it.next(), "--callgrind")),
             "--quick" => {
                 a.cycles = 2;
                 a.own_cycles = 5;
@@ -124,6 +211,8 @@ enum Config {
     /// DAQP at its defaults.
     #[cfg(feature = "daqp")]
     Daqp,
+    /// The fixed-cost ADMM (`iters` fixed, or until converged with `tol`).
+    Admm(AdmmSettings),
 }
 
 impl Config {
@@ -147,6 +236,8 @@ impl Config {
             Config::Osqp(true) => "osqp_1e-6".into(),
             #[cfg(feature = "daqp")]
             Config::Daqp => "daqp".into(),
+            Config::Admm(s) if s.tol.is_some() => "admm".into(),
+            Config::Admm(s) => format!("admm_{}", s.iters),
         }
     }
 
@@ -173,6 +264,11 @@ impl Config {
             #[cfg(feature = "daqp")]
             Config::Daqp => Some(Box::new(refgov_qp_compare::solvers::Daqp::new(
                 &self.name(case),
+            ))),
+            Config::Admm(s) => Some(Box::new(Admm::new(
+                &self.name(case),
+                s,
+                case.max_weights(),
             ))),
         }
     }
@@ -295,6 +391,52 @@ fn closed_loop(case: &Case, config: Config, max_iter: u32, cycles: usize) -> Run
         }
     }
     run
+}
+
+/// One governor step with `solver` (None: the own solver's `step`), out of line so that
+/// callgrind can count it alone (`--toggle-collect='*callgrind_one_step*'`).
+#[inline(never)]
+fn callgrind_one_step(
+    gov: &mut CommandGovernor,
+    solver: Option<&mut Box<dyn QpSolver>>,
+    x: &[f64],
+    r_star: f64,
+    z: &mut [f64],
+) -> f64 {
+    match solver {
+        Some(s) => {
+            let out = match gov.problem(x, r_star) {
+                Ok(p) => s.solve(&p, z),
+                Err(_) => return f64::NAN,
+            };
+            gov.step_with_plan(x, r_star, z, out.iterations).r
+        }
+        None => gov.step(x, r_star).r,
+    }
+}
+
+/// `--callgrind STEPS`: the closed loop once, each step through [`callgrind_one_step`].
+fn callgrind_loop(case: &Case, config: Config, max_iter: u32, steps: usize) {
+    let lp = &case.lp;
+    let mut gov = case.governor(max_iter);
+    let mut x = vec![0.0; lp.n];
+    let mut tmp = vec![0.0; lp.n];
+    let mut z = vec![0.0; gov.nz()];
+    let mut solver = config.solver(case);
+    if let Some(s) = solver.as_mut() {
+        let p = gov.problem(&x, case.r_star).expect("valid state");
+        s.prepare(&p);
+    }
+    for k in 0..steps.min(case.w.len()) {
+        let r = black_box(callgrind_one_step(
+            &mut gov,
+            solver.as_mut(),
+            black_box(&x),
+            case.r_star,
+            &mut z,
+        ));
+        lp.advance(&mut x, r, case.w[k], &mut tmp);
+    }
 }
 
 fn median_u64(v: &[u64]) -> f64 {
@@ -519,6 +661,53 @@ fn main() {
         configs.extend([Config::Osqp(false), Config::Osqp(true)]);
         #[cfg(feature = "daqp")]
         configs.push(Config::Daqp);
+        for &k in &args.admm_iters {
+            let mut s = args.admm;
+            if k == 0 {
+                s.iters = 20_000;
+                s.tol = Some(1e-6);
+            } else {
+                s.iters = k;
+            }
+            configs.push(Config::Admm(s));
+        }
+        if let Some(keep) = &args.solvers {
+            configs.retain(|c| keep.contains(&c.key(case)));
+        }
+        if let Some(path) = &args.dump {
+            // The own converged loop's problems and answers (for offline study of a solver).
+            let run = closed_loop(case, Config::Own(60), 60, 1);
+            let probs: Vec<Value> = run
+                .problems
+                .iter()
+                .zip(&run.answers)
+                .enumerate()
+                .filter(|(k, _)| compared(*k, args.agree_stride))
+                .map(|(k, (p, z))| {
+                    let fin = |v: &[f64]| v.iter().map(|x| if x.is_finite() { *x } else { x.signum() * 1e300 }).collect::<Vec<_>>();
+                    json!({"k": k, "f": p.f, "b": p.b, "w": fin(&p.w), "lo": fin(&p.lo), "hi": fin(&p.hi),
+                           "warm": p.warm, "z": z, "phi": qp::objective(&p.view(), z)})
+                })
+                .collect();
+            let p0 = &run.problems[0];
+            let doc = json!({"nz": p0.nz, "rows": p0.rows, "h": p0.h, "a": p0.a,
+                             "wmax": case.max_weights(), "problems": probs});
+            let file = format!("{path}.{}.json", case.name);
+            std::fs::write(&file, doc.to_string()).expect("write dump");
+            println!("wrote {file}");
+            continue;
+        }
+        if let Some(steps) = args.callgrind {
+            for &config in &configs {
+                let max_iter = match config {
+                    Config::Own(it) => it,
+                    _ => 60,
+                };
+                println!("callgrind: {} {}, {steps} steps", case.name, config.name(case));
+                callgrind_loop(case, config, max_iter, steps);
+            }
+            continue;
+        }
         let mut results = Vec::new();
         let mut problem_ns = Vec::new();
         println!(
@@ -534,6 +723,7 @@ fn main() {
                 Config::Own(it) => (it, args.own_cycles),
                 #[cfg(feature = "daqp")]
                 Config::Daqp => (60, args.daqp_cycles.unwrap_or(args.own_cycles)),
+                Config::Admm(_) => (60, args.admm_cycles.unwrap_or(args.own_cycles)),
                 _ => (60, args.cycles),
             };
             let t = Instant::now();
@@ -583,6 +773,10 @@ fn main() {
                 "key": config.key(case),
                 "solver": name,
                 "max_iter": matches!(config, Config::Own(_)).then_some(max_iter),
+                "settings": match config {
+                    Config::Admm(s) => Some(format!("{s:?}")),
+                    _ => None,
+                },
                 "cycles": cycles,
                 "step_median_ns": median_u64(&run.step_ns),
                 "step_worst_ns": run.step_ns[worst],
@@ -629,6 +823,9 @@ fn main() {
             "problem_and_plan_median_ns": median_u64(&problem_ns),
             "results": results,
         }));
+    }
+    if args.callgrind.is_some() {
+        return;
     }
     let report = json!({
         "benchmark": "qp_compare",

@@ -221,6 +221,21 @@ impl Case {
         (!r.is_empty()).then_some(&r[..])
     }
 
+    /// Per design row (the rows of `CommandGovernor::problem`, in order), the largest weight
+    /// the row can get: `mu`, or `mu_late` for a deadline row when larger.
+    pub fn max_weights(&self) -> Vec<f64> {
+        let d = &self.data;
+        (0..d.mu.len())
+            .map(|i| {
+                let late = match (d.step_of.get(i), d.mu_late.get(i)) {
+                    (Some(&j), Some(&m)) if j >= 0 => m,
+                    _ => 0.0,
+                };
+                d.mu[i].max(late)
+            })
+            .collect()
+    }
+
     /// The governor `refgov.command.core_governor(design, max_iter)` builds (the design's
     /// solver).
     pub fn governor(&self, max_iter: u32) -> CommandGovernor {
