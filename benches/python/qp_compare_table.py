@@ -1,6 +1,7 @@
 """Print the solver comparison's table (docs/beyond.md) from benches/results/qp_compare.json.
 
-Usage: ``python benches/python/qp_compare_table.py [FILE] [--previous] [--cases a,b]``. One
+Usage: ``python benches/python/qp_compare_table.py [FILE] [--previous] [--cases a,b]
+[--admm [--callgrind FILE]]``. One
 markdown table per case: each solver's median and worst step [us] (the whole governor step; the
 worst is the largest per-sample minimum over the cycles), the library call alone, iterations,
 closed-loop settling at sample resolution and its ratio to the bound, unsolved samples, and the
@@ -8,6 +9,12 @@ agreement with the tight reference (objective gap, applied force); then per own 
 verdict of issue 11: the best library's worst sample among those that settle at the same sample,
 over the own worst sample. Each case carries the commit it ran on; with ``--previous`` also the
 earlier runs of replaced cases (``qp_compare --merge``).
+
+With ``--admm`` (for ``benches/results/qp_compare_admm.json``): per case the fixed-cost ADMM at
+each budget beside the own solver and DAQP: settling and its ratio to the bound, the samples
+without a certified plan and those that applied the shifted plan, the step time, and with
+``--callgrind FILE`` (``benches/qp-compare/scripts/callgrind_admm.sh``) the instructions per
+step, one ADMM iteration's cost and the fixed part (docs/beyond.md, "A fixed-cost solver").
 """
 
 from __future__ import annotations
@@ -121,15 +128,59 @@ def table(case: dict[str, Any], doc: dict[str, Any] | None = None) -> str:
     return "\n".join(lines)
 
 
+def admm_table(case: dict[str, Any], cg: dict[str, Any]) -> str:
+    """The fixed-cost ADMM against the own solver and DAQP on one case (``--admm``)."""
+    name = case["case"]
+    lines = [
+        f"**{name}** ({case['limits']}; bound {1e3 * case['time_optimal_s']:.2f} ms)",
+        "",
+        "| solver | settling [ms] (/ bound) | uncertified | shifted | step median / worst [us] "
+        "| instructions per step median / max (step) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in case["results"]:
+        ratio = r["ratio_to_bound"]
+        settle = _ms(r["settling_samples_s"]) + (f" ({ratio:.3f})" if ratio else "")
+        unc = r["guarantee_current_sample"] + r["guarantee_none"]
+        c = cg.get(f"{name}/{r['key']}")
+        ins = "-"
+        if c is not None:
+            ins = f"{c['median'] / 1e3:,.0f} k / {c['max'] / 1e3:,.0f} k ({c['max_step']})"
+        lines.append(
+            f"| {r['solver']} | {settle} | {unc} | {r['shifted_samples']} | "
+            f"{_us(r['step_median_ns'])} / {_us(r['step_worst_ns'])} | {ins} |"
+        )
+    lo, hi = cg.get(f"{name}/admm_10"), cg.get(f"{name}/admm_100")
+    if lo and hi:
+        per = (hi["median"] - lo["median"]) / 90
+        fixed = lo["median"] - 10 * per
+        lines += [
+            "",
+            f"- {name}: one ADMM iteration {per / 1e3:.1f} k instructions, the fixed part "
+            f"(problem, setup, warm start, step_with_plan) {fixed / 1e3:.0f} k: the bound at K "
+            f"iterations is {fixed / 1e3:.0f} k + K x {per / 1e3:.1f} k",
+        ]
+    return "\n".join(lines)
+
+
 def main() -> None:
     """Print every case's table (and with --previous the replaced runs') and the verdicts."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("file", nargs="?", type=Path, default=DEFAULT)
     ap.add_argument("--previous", action="store_true", help="also the replaced runs' tables")
     ap.add_argument("--cases", default="", help="only these cases (comma-separated)")
+    ap.add_argument("--admm", action="store_true", help="the fixed-cost ADMM's table")
+    ap.add_argument("--callgrind", type=Path, help="per-step counts (callgrind_admm.sh)")
     args = ap.parse_args()
     doc = json.loads(args.file.read_text())
     names = [c for c in args.cases.split(",") if c]
+    if args.admm:
+        cg = json.loads(args.callgrind.read_text()) if args.callgrind else {}
+        for case in doc["cases"]:
+            if not names or case["case"] in names:
+                print(admm_table(case, cg))
+                print()
+        return
     print(f"(us; timer {doc['timer_ns']} ns)\n")
     groups = [doc["cases"]] + ([doc.get("previous", [])] if args.previous else [])
     for group in groups:

@@ -100,7 +100,10 @@ fn parse_rho(s: &str) -> RhoRule {
     let f = |i: usize, d: f64| -> f64 {
         parts
             .get(i)
-            .map(|v| v.parse().unwrap_or_else(|_| panic!("--admm-rho: bad number {v}")))
+            .map(|v| {
+                v.parse()
+                    .unwrap_or_else(|_| panic!("--admm-rho: bad number {v}"))
+            })
             .unwrap_or(d)
     };
     match parts[0] {
@@ -265,11 +268,7 @@ impl Config {
             Config::Daqp => Some(Box::new(refgov_qp_compare::solvers::Daqp::new(
                 &self.name(case),
             ))),
-            Config::Admm(s) => Some(Box::new(Admm::new(
-                &self.name(case),
-                s,
-                case.max_weights(),
-            ))),
+            Config::Admm(s) => Some(Box::new(Admm::new(&self.name(case), s, case.max_weights()))),
         }
     }
 }
@@ -703,7 +702,11 @@ fn main() {
                     Config::Own(it) => it,
                     _ => 60,
                 };
-                println!("callgrind: {} {}, {steps} steps", case.name, config.name(case));
+                println!(
+                    "callgrind: {} {}, {steps} steps",
+                    case.name,
+                    config.name(case)
+                );
                 callgrind_loop(case, config, max_iter, steps);
             }
             continue;

@@ -131,9 +131,8 @@ impl TwoSided {
                 continue;
             }
             used[k] = true;
-            let partner = (k + 1..keep.len()).find(|&l| {
-                !used[l] && row(keep[l]).iter().zip(row(i)).all(|(x, y)| *x == -*y)
-            });
+            let partner = (k + 1..keep.len())
+                .find(|&l| !used[l] && row(keep[l]).iter().zip(row(i)).all(|(x, y)| *x == -*y));
             if let Some(l) = partner {
                 used[l] = true;
             }
@@ -285,6 +284,17 @@ fn rows_combination(out: &mut [f64], m: &[f64], x: &[f64]) {
     }
 }
 
+/// `M += sum_k rho_k a_k a_k'` for the row-major `rows` (nz columns).
+fn add_rows(mm: &mut [f64], nz: usize, rows: &[f64], rho: &[f64]) {
+    for (a, r) in rows.chunks_exact(nz).zip(rho) {
+        for (mrow, ai) in mm.chunks_exact_mut(nz).zip(a) {
+            for (mij, aj) in mrow.iter_mut().zip(a) {
+                *mij += r * ai * aj;
+            }
+        }
+    }
+}
+
 /// `a' M a` for the row-major symmetric `m`.
 fn quad(m: &[f64], a: &[f64]) -> f64 {
     let n = a.len();
@@ -309,14 +319,7 @@ pub fn penalties(
     let hdiag = |j: usize| h[j * nz + j];
     let with = |rho: &[f64], rb: &[f64]| {
         let mut mm = h.to_vec();
-        for k in 0..m {
-            let a = row(k);
-            for i in 0..nz {
-                for j in 0..nz {
-                    mm[i * nz + j] += rho[k] * a[i] * a[j];
-                }
-            }
-        }
+        add_rows(&mut mm, nz, &rows.a, rho);
         for j in 0..nz {
             mm[j * nz + j] += rb[j];
         }
@@ -489,14 +492,7 @@ impl Admm {
         let hmean = (0..nz).map(|j| p.h[j * nz + j]).sum::<f64>() / nz.max(1) as f64;
         let sigma = self.settings.sigma * hmean;
         let mut pm = p.h.to_vec();
-        for k in 0..m {
-            let a = &rows.a[k * nz..(k + 1) * nz];
-            for i in 0..nz {
-                for j in 0..nz {
-                    pm[i * nz + j] += rho[k] * a[i] * a[j];
-                }
-            }
-        }
+        add_rows(&mut pm, nz, &rows.a, &rho);
         for j in 0..nz {
             pm[j * nz + j] += rho_b[j] + sigma;
         }
@@ -564,31 +560,32 @@ fn prox(t: f64, bh: f64, bl: f64, kh: f64, kl: f64) -> f64 {
     t - kh * (t - bh).max(0.0) + kl * (bl - t).max(0.0)
 }
 
-/// The exact prox for an inverted pair (`bl > bh`: both sides can be active at once).
+/// The exact prox of a two-sided row with finite `bh`, `bl` in any order (used for an
+/// inverted pair, `bl > bh`, where both sides can act at once): `rho (y - t) + wh max(0, y -
+/// bh) - wl max(0, bl - y)` is increasing and linear between the breakpoints, so the root is
+/// the one region's linear solution that lands in that region.
 fn prox_general(t: f64, rho: f64, bh: f64, bl: f64, wh: f64, wl: f64) -> f64 {
-    // Regions: y < bh (only the lower side can act), bh <= y <= bl (both), y > bl (upper).
     let solve = |up: bool, lo: bool| {
         let (wu, wd) = (if up { wh } else { 0.0 }, if lo { wl } else { 0.0 });
-        if wu.is_infinite() || wd.is_infinite() {
-            return if wu.is_infinite() && wd.is_infinite() {
-                0.5 * (bh + bl)
-            } else if wu.is_infinite() {
-                bh
-            } else {
-                bl
-            };
+        match (wu.is_infinite(), wd.is_infinite()) {
+            (true, true) => 0.5 * (bh + bl),
+            (true, false) => bh,
+            (false, true) => bl,
+            (false, false) => (rho * t + wu * bh + wd * bl) / (rho + wu + wd),
         }
-        (rho * t + wu * bh + wd * bl) / (rho + wu + wd)
     };
-    let y0 = solve(false, true);
-    if y0 <= bh {
-        return y0;
+    let (c1, c2) = (bh.min(bl), bh.max(bl));
+    // Below c1, above c2, between (each side's activity is fixed inside a region).
+    let below = solve(c1 > bh, c1 <= bl);
+    if below < c1 {
+        return below;
     }
-    let y2 = solve(true, false);
-    if y2 >= bl {
-        return y2;
+    let above = solve(c2 >= bh, c2 < bl);
+    if above > c2 {
+        return above;
     }
-    solve(true, true).max(bh).min(bl)
+    let mid = 0.5 * (c1 + c2);
+    solve(mid > bh, mid < bl).max(c1).min(c2)
 }
 
 impl State {
@@ -685,14 +682,14 @@ impl State {
                 *q = sd.rho * yn - *lam;
             }
         }
-        for k in 0..self.rows.len() {
+        for (k, &axk) in ax.iter().enumerate() {
             if !(self.any_inverted || residuals) {
                 break;
             }
             if residuals {
-                r_prim = r_prim.max((ax[k] - self.y[k]).abs());
+                r_prim = r_prim.max((axk - self.y[k]).abs());
             }
-            let yh = alpha * ax[k] + (1.0 - alpha) * self.y[k];
+            let yh = alpha * axk + (1.0 - alpha) * self.y[k];
             let t = yh + self.lam[k] * self.inv_rho[k];
             let y = if self.inverted[k] {
                 prox_general(
@@ -724,13 +721,8 @@ impl State {
         if residuals {
             // Stationarity of the x-step's point: H z + f + A' lambda + mu.
             let mut g = core::mem::take(&mut self.grad);
-            for i in 0..nz {
-                g[i] = p.h[i * nz..(i + 1) * nz]
-                    .iter()
-                    .zip(&znew)
-                    .map(|(x, y)| x * y)
-                    .sum::<f64>()
-                    + p.f[i];
+            for ((gi, hrow), fi) in g.iter_mut().zip(p.h.chunks_exact(nz)).zip(p.f) {
+                *gi = hrow.iter().zip(&znew).map(|(x, y)| x * y).sum::<f64>() + fi;
             }
             for (l, a) in self.lam.iter().zip(self.rows.a.chunks_exact(nz)) {
                 for (gi, x) in g.iter_mut().zip(a) {
@@ -794,8 +786,8 @@ impl QpSolver for Admm {
                 }
             }
         }
-        for j in 0..p.nz {
-            z[j] = s.z[j].max(p.lo[j]).min(p.hi[j]);
+        for (((zj, sz), lo), hi) in z.iter_mut().zip(&s.z).zip(p.lo).zip(p.hi) {
+            *zj = sz.max(*lo).min(*hi);
         }
         if !z.iter().all(|v| v.is_finite()) {
             z.copy_from_slice(p.warm);
@@ -813,5 +805,52 @@ impl QpSolver for Admm {
 
     fn rebuilds(&self) -> u32 {
         self.rebuilds
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{prox, prox_general};
+
+    /// `rho (y - t) + wh max(0, y - bh) - wl max(0, bl - y)`: zero at the prox.
+    fn residual(y: f64, t: f64, rho: f64, bh: f64, bl: f64, wh: f64, wl: f64) -> f64 {
+        rho * (y - t) + wh * (y - bh).max(0.0) - wl * (bl - y).max(0.0)
+    }
+
+    #[test]
+    fn prox_solves_the_row_problem() {
+        let rho = 3.0;
+        for &(bh, bl, wh, wl) in &[
+            (1.0, -1.0, 10.0, 1e6),
+            (0.5, 0.2, 0.0, 4.0),
+            (2.0, -1e300, 1e3, 0.0),
+        ] {
+            let (kh, kl) = (wh / (wh + rho), wl / (wl + rho));
+            for i in -40..=40 {
+                let t = 0.1 * f64::from(i);
+                let y = prox(t, bh, bl, kh, kl);
+                let r = residual(y, t, rho, bh, bl, wh, wl);
+                assert!(
+                    r.abs() <= 1e-9 * (1.0 + wh + wl),
+                    "t {t}: y {y}, residual {r}"
+                );
+                let g = prox_general(t, rho, bh, bl, wh, wl);
+                assert!(
+                    (g - y).abs() <= 1e-12 * (1.0 + y.abs()),
+                    "t {t}: {g} vs {y}"
+                );
+            }
+        }
+        // An inverted pair (bl > bh): both sides act between them.
+        let (bh, bl, wh, wl) = (-0.5, 0.5, 2.0, 5.0);
+        for i in -40..=40 {
+            let t = 0.1 * f64::from(i);
+            let y = prox_general(t, rho, bh, bl, wh, wl);
+            let r = residual(y, t, rho, bh, bl, wh, wl);
+            assert!(r.abs() <= 1e-12, "t {t}: y {y}, residual {r}");
+        }
+        // A hard side is the projection.
+        assert_eq!(prox(5.0, 1.0, -1.0, 1.0, 0.0), 1.0);
+        assert_eq!(prox_general(5.0, rho, 1.0, -1.0, f64::INFINITY, 0.0), 1.0);
     }
 }
