@@ -211,7 +211,8 @@ pub fn spd_inverse(m: &[f64], n: usize) -> Option<Vec<f64>> {
 
 /// `out += v0 c0 + v1 c1 + v2 c2 + v3 c3`, four entries at a time as fixed-size lanes (no
 /// bounds check in the loop: packed multiply-adds, two lanes on baseline x86-64, four with
-/// AVX2).
+/// AVX2). The core's kernel of the same name (`command::linalg`, crate-private) copied, so that
+/// the experiment's iteration costs what a core variant built on it would.
 #[inline(always)]
 fn quad_mul_add(out: &mut [f64], c: [&[f64]; 4], v: [f64; 4]) {
     let n = c.iter().fold(out.len(), |n, ci| n.min(ci.len()));
