@@ -26,7 +26,9 @@
 //!
 //! `x_N` is affine in the plan, `x_N = Au^N x + Q z`, so without state outputs there is no
 //! simulation at all. The terminal rows are divided by `|g|` once and sorted by the sign of
-//! `g`, so the admitted `r_c` interval is a min and a max over rows (no division per row).
+//! `g`, so the admitted `r_c` interval is a min and a max over rows (no division per row);
+//! a row and its mirror (`-h`, `-g`, `-e`: the two sides of one output at one step, which
+//! every terminal set of `refgov.command.terminal_set` consists of) share one product `h x`.
 //! The shifted plan's check reuses what the plan's own check proved: its samples `0 .. N-2`
 //! are the checked plan's samples `1 .. N-1` (box and rate rows hold unchanged; only the new
 //! last sample and the rate row at the state are tested), and its terminal state is the
@@ -227,12 +229,13 @@ pub(crate) struct Certifier {
     /// `Au^N` (n x n) and the plan's columns of `x_N`, one per variable (nv x n).
     au_n: Vec<f64>,
     qt: Vec<f64>,
-    /// Terminal rows in three groups, each a minimum over rows of `m + e r* + h x`
-    /// ([`rows_min`] layout, chunks of [`LANES`] rows; slack included in m): `t_up`, the rows
-    /// with `g > 0` divided by g (they admit `r_c <= min`); `t_dn`, those with `g < 0` divided
-    /// by g and negated (`r_c >= -min`); `t_zero`, `g = 0` (`min >= 0`).
-    t_up: Vec<f64>,
-    t_dn: Vec<f64>,
+    /// Terminal rows as two-sided pairs ([`pairs_min`] layout, chunks of [`LANES`] pairs;
+    /// slack included in m), each row a value `m + e r* + h x`: `t_rc`, the rows with `g != 0`
+    /// divided by `|g|`, a `g > 0` row (it admits `r_c <=` its value) paired with its mirror
+    /// `g < 0` row (`r_c >= -`its value), which shares `d = e r* + h x`; `t_zero`, the rows
+    /// with `g = 0` (value `>= 0`), paired the same way. A row without a mirror has a side
+    /// that never attains the minimum.
+    t_rc: Vec<f64>,
     t_zero: Vec<f64>,
     /// Bounds of the rows' data (largest |m|, |e|, sum of |h|), against overflow.
     t_bound: [f64; 3],
@@ -456,7 +459,7 @@ impl Certifier {
         let au_n = pw;
         let brake = lead_output(&cx, &ku, c, &slack, (&au, &bu, l, d), n);
         let brake_rows = brake.as_ref().map_or(0, |b| b.rows);
-        // Terminal rows: normalized by |g|, grouped by the sign of g.
+        // Terminal rows: normalized by |g|, grouped by the sign of g, then paired.
         let mut groups: [Vec<TerminalRow>; 3] = [Vec::new(), Vec::new(), Vec::new()];
         let mut t_bound = [0.0f64; 3];
         for i in 0..nt {
@@ -480,7 +483,13 @@ impl Certifier {
             let strict = (1.0 - NEW_PLAN_SLACK) * s * scale;
             groups[group].push(TerminalRow { m, e, h, strict });
         }
-        let [t_up, t_dn, t_zero] = groups.map(|rows| chunk_rows(&rows, n));
+        let [up, dn, zero] = groups;
+        let t_rc = chunk_pairs(&pair_rows(up, dn), n);
+        // The g = 0 rows: one side each (split by the sign of their first nonzero
+        // coefficient, so that a row and its mirror land on opposite sides).
+        let (z_up, z_dn): (Vec<TerminalRow>, Vec<TerminalRow>) =
+            zero.into_iter().partition(|r| leading_positive(r));
+        let t_zero = chunk_pairs(&pair_rows(z_up, z_dn), n);
         Ok(Self {
             n,
             p,
@@ -510,8 +519,7 @@ impl Certifier {
             d,
             au_n,
             qt,
-            t_up,
-            t_dn,
+            t_rc,
             t_zero,
             t_bound,
             pred_x: alloc::vec![0.0; n],
@@ -529,6 +537,26 @@ impl Certifier {
     #[cfg(test)]
     pub(crate) fn state_outputs(&self) -> usize {
         self.s_ku.len()
+    }
+
+    /// The terminal rows' layout: (pairs with both sides, rows without a mirror), over the
+    /// `g != 0` and the `g = 0` rows.
+    #[cfg(test)]
+    pub(crate) fn terminal_pairs(&self) -> (usize, usize) {
+        let (mut both, mut single) = (0, 0);
+        for data in [&self.t_rc, &self.t_zero] {
+            for chunk in data.chunks_exact(LANES * (self.n + 5)) {
+                for i in 0..LANES {
+                    let real = [chunk[i] != f64::MAX, chunk[2 * LANES + i] != f64::MAX];
+                    match real {
+                        [true, true] => both += 1,
+                        [false, false] => {}
+                        _ => single += 1,
+                    }
+                }
+            }
+        }
+        (both, single)
     }
 
     /// The state outputs at `x` with controller output `u` keep their limits (slack in
@@ -603,11 +631,10 @@ impl Certifier {
             return None;
         }
         let n = self.n;
-        let k = if new_plan { 1.0 } else { 0.0 };
-        let hi = rows_min(&self.t_up, n, &self.xn, r_star, k);
-        let lo = -rows_min(&self.t_dn, n, &self.xn, r_star, k);
-        let zero = rows_min(&self.t_zero, n, &self.xn, r_star, k);
-        (zero >= 0.0 && lo <= hi).then_some((lo, hi))
+        let (up, dn) = pairs_min(&self.t_rc, n, &self.xn, r_star, new_plan);
+        let (hi, lo) = (up, -dn);
+        let (z_up, z_dn) = pairs_min(&self.t_zero, n, &self.xn, r_star, new_plan);
+        (z_up >= 0.0 && z_dn >= 0.0 && lo <= hi).then_some((lo, hi))
     }
 
     /// The terminal part of a check: `r_c` (given, or the admitted one nearest to `r_star`)
@@ -1108,18 +1135,87 @@ const LANES: usize = 8;
 /// smaller than the band, plus rounding.
 const NEW_PLAN_SLACK: f64 = 1e-3;
 
-/// The rows `(m, e, h)` in the layout of [`rows_min`]: per chunk of [`LANES`] rows, the
-/// LANES m, the LANES e, then each state's LANES h; the last chunk padded with rows that never
-/// attain the minimum (`m = f64::MAX`, `e = h = 0`).
-fn chunk_rows(rows: &[TerminalRow], n: usize) -> Vec<f64> {
+/// One terminal row, normalized and signed for its group: `m + e r* + h x >= r_c` (or `>= 0`),
+/// `m` with the held plan's slack; `strict` is what a new plan's check takes off `m` again.
+struct TerminalRow {
+    m: f64,
+    e: f64,
+    h: Vec<f64>,
+    strict: f64,
+}
+
+/// Two rows sharing `d = e r* + h x`: the values `m_up + d` and `m_dn - d`, `m` for a held
+/// plan's check and `m - strict` for a new plan's, on each side.
+struct PairRow {
+    up: [f64; 2],
+    dn: [f64; 2],
+    e: f64,
+    h: Vec<f64>,
+}
+
+/// A side that never attains the minimum of [`pairs_min`]: `f64::MAX +- d` is at least
+/// `f64::MAX - 1e300` (or `+inf`) for the bounded `d` of a check, above every real row value.
+const NEVER: [f64; 2] = [f64::MAX; 2];
+
+/// Pairs each row of `up` with the first unused row of `dn` that is its mirror (`h` and `e`
+/// negated exactly: then the mirror's value is `m_dn - d`, `d` the first row's `e r + h x`,
+/// exactly in real arithmetic). Rows without a mirror get a `NEVER` side (construction only,
+/// quadratic in the rows: a mismatch is seen at its first coefficient, as a rule).
+fn pair_rows(up: Vec<TerminalRow>, dn: Vec<TerminalRow>) -> Vec<PairRow> {
+    let sides = |r: &TerminalRow| [r.m, r.m - r.strict];
+    let mirror = |a: &TerminalRow, b: &TerminalRow| {
+        a.e == -b.e && a.h.len() == b.h.len() && a.h.iter().zip(&b.h).all(|(x, y)| *x == -*y)
+    };
+    let mut used = alloc::vec![false; dn.len()];
+    let mut out = Vec::with_capacity(up.len().max(dn.len()));
+    for a in &up {
+        let partner = (0..dn.len()).find(|&j| !used[j] && mirror(a, &dn[j]));
+        let dn_side = partner.map_or(NEVER, |j| {
+            used[j] = true;
+            sides(&dn[j])
+        });
+        out.push(PairRow {
+            up: sides(a),
+            dn: dn_side,
+            e: a.e,
+            h: a.h.clone(),
+        });
+    }
+    for (b, _) in dn.iter().zip(&used).filter(|(_, &u)| !u) {
+        out.push(PairRow {
+            up: NEVER,
+            dn: sides(b),
+            e: -b.e,
+            h: b.h.iter().map(|v| -v).collect(),
+        });
+    }
+    out
+}
+
+/// Whether a `g = 0` row's first nonzero coefficient (over `h`, then `e`) is positive: a row
+/// and its mirror fall on opposite sides, so [`pair_rows`] can pair them.
+fn leading_positive(r: &TerminalRow) -> bool {
+    r.h.iter()
+        .chain(core::iter::once(&r.e))
+        .find(|v| **v != 0.0)
+        .is_some_and(|v| *v > 0.0)
+}
+
+/// The pairs in the layout of [`pairs_min`]: per chunk of [`LANES`] pairs, the LANES `m_up`
+/// (held plan), the LANES `m_up - strict` (new plan), the same two for `m_dn`, the LANES `e`,
+/// then each state's LANES `h`; the last chunk padded with pairs that never attain the
+/// minimum (`m = f64::MAX`, `e = h = 0`).
+fn chunk_pairs(rows: &[PairRow], n: usize) -> Vec<f64> {
     let mut out = Vec::new();
     for chunk in rows.chunks(LANES) {
         let at = |i: usize| chunk.get(i);
-        for i in 0..LANES {
-            out.push(at(i).map_or(f64::MAX, |r| r.m));
-        }
-        for i in 0..LANES {
-            out.push(at(i).map_or(0.0, |r| r.strict));
+        let sides: [fn(&PairRow) -> [f64; 2]; 2] = [|r| r.up, |r| r.dn];
+        for side in sides {
+            for k in 0..2 {
+                for i in 0..LANES {
+                    out.push(at(i).map_or(f64::MAX, |r| side(r)[k]));
+                }
+            }
         }
         for i in 0..LANES {
             out.push(at(i).map_or(0.0, |r| r.e));
@@ -1133,51 +1229,47 @@ fn chunk_rows(rows: &[TerminalRow], n: usize) -> Vec<f64> {
     out
 }
 
-/// One terminal row, normalized and signed for its group: `m + e r* + h x >= r_c` (or `>= 0`),
-/// `m` with the held plan's slack; `strict` is what a new plan's check takes off `m` again.
-struct TerminalRow {
-    m: f64,
-    e: f64,
-    h: Vec<f64>,
-    strict: f64,
-}
-
-/// The minimum over the rows of `m - k strict + e r + h x` (`+inf` without rows; `k` = 1 for
-/// a new plan's check, 0 for the held plan's), [`LANES`] rows at a time in independent lanes
-/// (packed multiply-adds and minima). Values are finite (the caller bounds them), so the `<`
-/// minimum is the true one.
+/// The minima over the pairs of `m_up + d` and of `m_dn - d`, `d = e r + h x` (`+inf`
+/// without rows; `m` less the strict slack for a new plan's check, `strict`), [`LANES`] pairs
+/// at a time in independent lanes (packed multiply-adds and minima): one product `h x` for
+/// two rows. Values are finite or `+inf` (the caller bounds `d`), so the `<` minimum is the
+/// true one.
 #[inline]
-fn rows_min(data: &[f64], n: usize, x: &[f64], r: f64, k: f64) -> f64 {
-    let mut acc = [f64::INFINITY; LANES];
+fn pairs_min(data: &[f64], n: usize, x: &[f64], r: f64, strict: bool) -> (f64, f64) {
+    let mut up = [f64::INFINITY; LANES];
+    let mut dn = [f64::INFINITY; LANES];
     let lanes = |s: &[f64]| <&[f64; LANES]>::try_from(s).ok().copied();
-    for chunk in data.chunks_exact((LANES * (n + 3)).max(1)) {
+    let sel = usize::from(strict);
+    for chunk in data.chunks_exact((LANES * (n + 5)).max(1)) {
         let mut parts = chunk.chunks_exact(LANES);
+        let mut next = || parts.next().and_then(lanes);
         // Fixed-size lanes: the loops below unroll into packed operations.
-        let (Some(m), Some(st), Some(e)) = (
-            parts.next().and_then(lanes),
-            parts.next().and_then(lanes),
-            parts.next().and_then(lanes),
-        ) else {
+        let (Some(u0), Some(u1), Some(d0), Some(d1), Some(e)) =
+            (next(), next(), next(), next(), next())
+        else {
             break;
         };
-        let mut v = [0.0; LANES];
+        let (mu, md) = if sel == 0 { (u0, d0) } else { (u1, d1) };
+        let mut d = [0.0; LANES];
         for i in 0..LANES {
-            v[i] = (m[i] - k * st[i]) + e[i] * r;
+            d[i] = e[i] * r;
         }
         for (col, &xq) in parts.zip(x) {
             let Some(h) = lanes(col) else {
                 break;
             };
             for i in 0..LANES {
-                v[i] += h[i] * xq;
+                d[i] += h[i] * xq;
             }
         }
         for i in 0..LANES {
-            acc[i] = if v[i] < acc[i] { v[i] } else { acc[i] };
+            let (a, b) = (mu[i] + d[i], md[i] - d[i]);
+            up[i] = if a < up[i] { a } else { up[i] };
+            dn[i] = if b < dn[i] { b } else { dn[i] };
         }
     }
-    acc.iter()
-        .fold(f64::INFINITY, |a, &v| if v < a { v } else { a })
+    let min = |v: [f64; LANES]| v.iter().fold(f64::INFINITY, |a, &v| if v < a { v } else { a });
+    (min(up), min(dn))
 }
 
 fn identity(n: usize) -> Vec<f64> {

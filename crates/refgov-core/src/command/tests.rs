@@ -297,12 +297,25 @@ fn classified_check_decides_as_the_full_simulation() {
     let mut rng = Lcg(11);
     let nz = 7;
     let block_of: Vec<u32> = (0..14u32).map(|j| (j / 2).min(nz as u32 - 1)).collect();
+    // 10 random rows, then the mirrors (h, g, e negated, another m) of rows 0..6 (row 3 with
+    // g = 0, row 5 with e = 0): the check pairs a row with its mirror, and takes the rest,
+    // rows 7..9, alone (terminal_pairs).
     let nt = 10;
-    let th: Vec<f64> = (0..nt * n).map(|_| 0.2 * rng.sym()).collect();
+    let mirrored = 7;
+    let mut th: Vec<f64> = (0..nt * n).map(|_| 0.2 * rng.sym()).collect();
     let mut tg: Vec<f64> = (0..nt).map(|_| rng.sym()).collect();
     tg[3] = 0.0;
-    let tm = alloc::vec![1.0; nt];
-    let te: Vec<f64> = (0..nt).map(|_| 0.1 * rng.sym()).collect();
+    let mut tm = alloc::vec![1.0; nt];
+    let mut te: Vec<f64> = (0..nt).map(|_| 0.1 * rng.sym()).collect();
+    te[5] = 0.0;
+    for i in 0..mirrored {
+        let row: Vec<f64> = th[i * n..(i + 1) * n].iter().map(|v| -v).collect();
+        th.extend(row);
+        tg.push(-tg[i]);
+        tm.push(0.7);
+        te.push(-te[i]);
+    }
+    let nt = nt + mirrored;
     for outputs in [3usize, 1, 2] {
         let mut counts = [0usize; 4];
         let check = CheckData {
@@ -323,6 +336,7 @@ fn classified_check_decides_as_the_full_simulation() {
         };
         let mut cert = Certifier::new(&check, n, nz, &l, d).unwrap();
         assert_eq!(cert.state_outputs(), usize::from(outputs == 3));
+        assert_eq!(cert.terminal_pairs(), (mirrored, nt - 2 * mirrored));
         for trial in 0..6000 {
             let s = [0.3, 1.0, 3.0][trial % 3];
             let x: Vec<f64> = (0..n).map(|_| s * rng.sym()).collect();
