@@ -235,8 +235,8 @@ pub(crate) struct Certifier {
     /// `g < 0` row (`r_c >= -`its value), which shares `d = e r* + h x`; `t_zero`, the rows
     /// with `g = 0` (value `>= 0`), paired the same way. A row without a mirror has a side
     /// that never attains the minimum.
-    t_rc: Vec<f64>,
-    t_zero: Vec<f64>,
+    t_rc: Vec<Lanes>,
+    t_zero: Vec<Lanes>,
     /// Bounds of the rows' data (largest |m|, |e|, sum of |h|), against overflow.
     t_bound: [f64; 3],
     /// The held (shifted) plan's predicted state for the coming sample and its predicted
@@ -488,7 +488,7 @@ impl Certifier {
         // The g = 0 rows: one side each (split by the sign of their first nonzero
         // coefficient, so that a row and its mirror land on opposite sides).
         let (z_up, z_dn): (Vec<TerminalRow>, Vec<TerminalRow>) =
-            zero.into_iter().partition(|r| leading_positive(r));
+            zero.into_iter().partition(leading_positive);
         let t_zero = chunk_pairs(&pair_rows(z_up, z_dn), n);
         Ok(Self {
             n,
@@ -545,10 +545,9 @@ impl Certifier {
     pub(crate) fn terminal_pairs(&self) -> (usize, usize) {
         let (mut both, mut single) = (0, 0);
         for data in [&self.t_rc, &self.t_zero] {
-            for chunk in data.chunks_exact(LANES * (self.n + 5)) {
+            for chunk in data.chunks_exact(self.n + 5) {
                 for i in 0..LANES {
-                    let real = [chunk[i] != f64::MAX, chunk[2 * LANES + i] != f64::MAX];
-                    match real {
+                    match [chunk[0].0[i] != f64::MAX, chunk[2].0[i] != f64::MAX] {
                         [true, true] => both += 1,
                         [false, false] => {}
                         _ => single += 1,
@@ -1124,7 +1123,13 @@ fn dot_small(a: &[f64], b: &[f64], c: f64) -> f64 {
 }
 
 /// Rows per chunk of the terminal rows' layout.
-const LANES: usize = 8;
+const LANES: usize = 4;
+
+/// One quantity of [`LANES`] terminal pairs, aligned so that the packed operations can read
+/// it in place (SSE2 takes a memory operand only when it is 16-byte aligned).
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct Lanes([f64; LANES]);
 
 /// The share of the terminal rows' slack (`terminal_tol` of the rhs) a new plan may use; a held
 /// (shifted) plan may use all of it. The exact terminal set is invariant, but the slack band
@@ -1201,29 +1206,23 @@ fn leading_positive(r: &TerminalRow) -> bool {
         .is_some_and(|v| *v > 0.0)
 }
 
-/// The pairs in the layout of [`pairs_min`]: per chunk of [`LANES`] pairs, the LANES `m_up`
-/// (held plan), the LANES `m_up - strict` (new plan), the same two for `m_dn`, the LANES `e`,
-/// then each state's LANES `h`; the last chunk padded with pairs that never attain the
-/// minimum (`m = f64::MAX`, `e = h = 0`).
-fn chunk_pairs(rows: &[PairRow], n: usize) -> Vec<f64> {
+/// The pairs in the layout of [`pairs_min`]: per chunk of [`LANES`] pairs, `n + 5` lane
+/// arrays: `m_up` (held plan), `m_up - strict` (new plan), the same two for `m_dn`, `e`, then
+/// each state's `h`; the last chunk padded with pairs that never attain the minimum
+/// (`m = f64::MAX`, `e = h = 0`).
+fn chunk_pairs(rows: &[PairRow], n: usize) -> Vec<Lanes> {
     let mut out = Vec::new();
     for chunk in rows.chunks(LANES) {
-        let at = |i: usize| chunk.get(i);
-        let sides: [fn(&PairRow) -> [f64; 2]; 2] = [|r| r.up, |r| r.dn];
-        for side in sides {
-            for k in 0..2 {
-                for i in 0..LANES {
-                    out.push(at(i).map_or(f64::MAX, |r| side(r)[k]));
-                }
-            }
-        }
-        for i in 0..LANES {
-            out.push(at(i).map_or(0.0, |r| r.e));
-        }
+        let lanes = |f: &dyn Fn(&PairRow) -> f64, pad: f64| {
+            Lanes(core::array::from_fn(|i| chunk.get(i).map_or(pad, f)))
+        };
+        out.push(lanes(&|r| r.up[0], f64::MAX));
+        out.push(lanes(&|r| r.up[1], f64::MAX));
+        out.push(lanes(&|r| r.dn[0], f64::MAX));
+        out.push(lanes(&|r| r.dn[1], f64::MAX));
+        out.push(lanes(&|r| r.e, 0.0));
         for q in 0..n {
-            for i in 0..LANES {
-                out.push(at(i).map_or(0.0, |r| r.h[q]));
-            }
+            out.push(lanes(&|r| r.h[q], 0.0));
         }
     }
     out
@@ -1233,33 +1232,54 @@ fn chunk_pairs(rows: &[PairRow], n: usize) -> Vec<f64> {
 /// without rows; `m` less the strict slack for a new plan's check, `strict`), [`LANES`] pairs
 /// at a time in independent lanes (packed multiply-adds and minima): one product `h x` for
 /// two rows. Values are finite or `+inf` (the caller bounds `d`), so the `<` minimum is the
-/// true one.
+/// true one. The loop sizes of a stage model (n = 1..8) get their own unrolled kernel, with
+/// `x` held in registers across the chunks; the same arithmetic in the same order.
 #[inline]
-fn pairs_min(data: &[f64], n: usize, x: &[f64], r: f64, strict: bool) -> (f64, f64) {
+fn pairs_min(data: &[Lanes], n: usize, x: &[f64], r: f64, strict: bool) -> (f64, f64) {
+    macro_rules! fixed {
+        ($($k:literal)*) => {
+            match n {
+                $($k => match <&[f64; $k]>::try_from(x) {
+                    Ok(x) => pairs_kernel(data, x, r, strict),
+                    Err(_) => pairs_kernel_any(data, n, x, r, strict),
+                },)*
+                _ => pairs_kernel_any(data, n, x, r, strict),
+            }
+        };
+    }
+    let (up, dn) = fixed!(1 2 3 4 5 6 7 8);
+    let min = |v: [f64; LANES]| {
+        v.iter()
+            .fold(f64::INFINITY, |a, &v| if v < a { v } else { a })
+    };
+    (min(up), min(dn))
+}
+
+/// [`pairs_min`]'s lanes for `N` states.
+#[inline]
+fn pairs_kernel<const N: usize>(
+    data: &[Lanes],
+    x: &[f64; N],
+    r: f64,
+    strict: bool,
+) -> ([f64; LANES], [f64; LANES]) {
     let mut up = [f64::INFINITY; LANES];
     let mut dn = [f64::INFINITY; LANES];
-    let lanes = |s: &[f64]| <&[f64; LANES]>::try_from(s).ok().copied();
-    let sel = usize::from(strict);
-    for chunk in data.chunks_exact((LANES * (n + 5)).max(1)) {
-        let mut parts = chunk.chunks_exact(LANES);
-        let mut next = || parts.next().and_then(lanes);
-        // Fixed-size lanes: the loops below unroll into packed operations.
-        let (Some(u0), Some(u1), Some(d0), Some(d1), Some(e)) =
-            (next(), next(), next(), next(), next())
-        else {
+    for chunk in data.chunks_exact(N + 5) {
+        let [Lanes(u0), Lanes(u1), Lanes(d0), Lanes(d1), Lanes(e), h @ ..] = chunk else {
             break;
         };
-        let (mu, md) = if sel == 0 { (u0, d0) } else { (u1, d1) };
+        let Ok(h) = <&[Lanes; N]>::try_from(h) else {
+            break;
+        };
+        let (mu, md) = if strict { (u1, d1) } else { (u0, d0) };
         let mut d = [0.0; LANES];
         for i in 0..LANES {
             d[i] = e[i] * r;
         }
-        for (col, &xq) in parts.zip(x) {
-            let Some(h) = lanes(col) else {
-                break;
-            };
+        for (Lanes(col), &xq) in h.iter().zip(x) {
             for i in 0..LANES {
-                d[i] += h[i] * xq;
+                d[i] += col[i] * xq;
             }
         }
         for i in 0..LANES {
@@ -1268,8 +1288,40 @@ fn pairs_min(data: &[f64], n: usize, x: &[f64], r: f64, strict: bool) -> (f64, f
             dn[i] = if b < dn[i] { b } else { dn[i] };
         }
     }
-    let min = |v: [f64; LANES]| v.iter().fold(f64::INFINITY, |a, &v| if v < a { v } else { a });
-    (min(up), min(dn))
+    (up, dn)
+}
+
+/// [`pairs_min`]'s lanes for any number of states.
+fn pairs_kernel_any(
+    data: &[Lanes],
+    n: usize,
+    x: &[f64],
+    r: f64,
+    strict: bool,
+) -> ([f64; LANES], [f64; LANES]) {
+    let mut up = [f64::INFINITY; LANES];
+    let mut dn = [f64::INFINITY; LANES];
+    for chunk in data.chunks_exact(n + 5) {
+        let [Lanes(u0), Lanes(u1), Lanes(d0), Lanes(d1), Lanes(e), h @ ..] = chunk else {
+            break;
+        };
+        let (mu, md) = if strict { (u1, d1) } else { (u0, d0) };
+        let mut d = [0.0; LANES];
+        for i in 0..LANES {
+            d[i] = e[i] * r;
+        }
+        for (Lanes(col), &xq) in h.iter().zip(x) {
+            for i in 0..LANES {
+                d[i] += col[i] * xq;
+            }
+        }
+        for i in 0..LANES {
+            let (a, b) = (mu[i] + d[i], md[i] - d[i]);
+            up[i] = if a < up[i] { a } else { up[i] };
+            dn[i] = if b < dn[i] { b } else { dn[i] };
+        }
+    }
+    (up, dn)
 }
 
 fn identity(n: usize) -> Vec<f64> {
@@ -1298,4 +1350,95 @@ fn mat_mul(p: &[f64], q: &[f64], n: usize) -> Vec<f64> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod kernel_tests {
+    use super::{chunk_pairs, pair_rows, pairs_kernel_any, pairs_min, TerminalRow, LANES};
+    use alloc::vec::Vec;
+
+    /// The fixed-size kernels (n = 1..8) and the general one (any n) give the minima of the
+    /// rows' values, bit for bit alike, with mirrored and unmirrored rows, both slacks.
+    #[test]
+    fn pair_kernels_are_the_rows_minima() {
+        let mut seed = 5u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for n in 1..=10 {
+            for rows in [0, 1, 3, LANES, 2 * LANES + 1] {
+                let mk = |rnd: &mut dyn FnMut() -> f64| TerminalRow {
+                    m: 1.0 + rnd(),
+                    e: rnd(),
+                    h: (0..n).map(|_| rnd()).collect(),
+                    strict: 1e-3 * (1.0 + rnd()),
+                };
+                let up: Vec<TerminalRow> = (0..rows).map(|_| mk(&mut rnd)).collect();
+                // Mirrors of every other up row, and one row of its own.
+                let mut dn: Vec<TerminalRow> = up
+                    .iter()
+                    .step_by(2)
+                    .map(|r| TerminalRow {
+                        m: 0.5 + rnd().abs(),
+                        e: -r.e,
+                        h: r.h.iter().map(|v| -v).collect(),
+                        strict: 2e-3,
+                    })
+                    .collect();
+                dn.push(mk(&mut rnd));
+                let want = |rows: &[TerminalRow], x: &[f64], r: f64, k: f64| {
+                    rows.iter()
+                        .map(|t| {
+                            t.m - k * t.strict
+                                + t.e * r
+                                + t.h.iter().zip(x).map(|(a, b)| a * b).sum::<f64>()
+                        })
+                        .fold(f64::INFINITY, f64::min)
+                };
+                let pairs = pair_rows(
+                    up.iter().map(clone_row).collect(),
+                    dn.iter().map(clone_row).collect(),
+                );
+                // Every up row, its mirror with it where it has one, and the unmirrored one.
+                assert_eq!(pairs.len(), rows + 1);
+                let data = chunk_pairs(&pairs, n);
+                for _ in 0..20 {
+                    let x: Vec<f64> = (0..n).map(|_| 3.0 * rnd()).collect();
+                    let r = rnd();
+                    for strict in [false, true] {
+                        let k = if strict { 1.0 } else { 0.0 };
+                        let (a, b) = pairs_min(&data, n, &x, r, strict);
+                        let (ua, ub) = pairs_kernel_any(&data, n, &x, r, strict);
+                        let fold =
+                            |v: [f64; LANES]| v.iter().copied().fold(f64::INFINITY, f64::min);
+                        assert_eq!(
+                            (a.to_bits(), b.to_bits()),
+                            (fold(ua).to_bits(), fold(ub).to_bits())
+                        );
+                        let tol = 1e-12 * (1.0 + 4.0 * n as f64);
+                        // Without up rows only NEVER sides: above every real value.
+                        let up_ok = if rows == 0 {
+                            a >= 1e300
+                        } else {
+                            (a - want(&up, &x, r, k)).abs() <= tol
+                        };
+                        assert!(up_ok, "n {n} rows {rows}: {a} {}", want(&up, &x, r, k));
+                        assert!((b - want(&dn, &x, r, k)).abs() <= tol);
+                    }
+                }
+            }
+        }
+    }
+
+    fn clone_row(r: &TerminalRow) -> TerminalRow {
+        TerminalRow {
+            m: r.m,
+            e: r.e,
+            h: r.h.clone(),
+            strict: r.strict,
+        }
+    }
 }
