@@ -45,9 +45,7 @@ def _design(name: str) -> dict:
         # A steady-state term is real, not the rounding of a true 0, when it is so relative
         # to its terms and binds for some |r| below 1e6 m (refgov.admissible's criterion).
         gt = h @ xss + g
-        real = (np.abs(gt) > 1e-9 * (np.abs(g) + np.abs(h) @ np.abs(xss))) & (
-            np.abs(gt) * 1e6 > m
-        )
+        real = (np.abs(gt) > 1e-9 * (np.abs(g) + np.abs(h) @ np.abs(xss))) & (np.abs(gt) * 1e6 > m)
         return np.hstack([h, np.where(real, gt, 0.0)[:, None]]) / m[:, None]
 
     a_raw, a_pr = rows(raw.h, raw.g, raw.m), rows(pruned.h, pruned.g, pruned.m)
