@@ -1301,7 +1301,8 @@ fn pairs_kernel_any(
 ) -> ([f64; LANES], [f64; LANES]) {
     let mut up = [f64::INFINITY; LANES];
     let mut dn = [f64::INFINITY; LANES];
-    for chunk in data.chunks_exact(n + 5) {
+    // (Saturating: never a zero chunk size, so no panic path, even for an absurd n.)
+    for chunk in data.chunks_exact(n.saturating_add(5)) {
         let [Lanes(u0), Lanes(u1), Lanes(d0), Lanes(d1), Lanes(e), h @ ..] = chunk else {
             break;
         };
