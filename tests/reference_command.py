@@ -16,6 +16,10 @@ from refgov.models import ClosedLoop
 #: Doublings of the step beyond the full Newton step (Rust ``newton::MAX_GROW``).
 MAX_GROW = 2
 
+#: Misses in a row by budget-stopped solves that keep the deadline in time (Rust
+#: ``deadline::BUDGET_MISSES``).
+BUDGET_MISSES = 20
+
 
 class NumpyCommandGovernor:
     """The per-sample solve in numpy, step for step the algorithm of the Rust core (slow;
@@ -50,6 +54,7 @@ class NumpyCommandGovernor:
         self.hold = 0
         self.tried = False
         self.slips = 0
+        self.budget_misses = 0
         self.max_deadline = int(design.step_of.max()) + 1 if design.step_of.size else 0
         self.w = design.mu.copy()
         # The weight with which each row is in the Newton matrix (Rust ``contrib``), kept
@@ -180,6 +185,14 @@ class NumpyCommandGovernor:
             bad = (dz.step_of >= 0) & (s > self.deadline_tol)
             settle = int(dz.step_of[bad].max()) + 1 if np.any(bad) else 0
             met = not np.any(bad & (dz.step_of >= deadline))
+            converged = self.status == "converged"
+            if not met and not converged and deadline > 0 and self.budget_misses < BUDGET_MISSES:
+                # The iterate is not there yet: the same deadline in time, the state as it was
+                # (Rust deadline.rs).
+                self.budget_misses += 1
+                self.deadline = int(min(max(deadline - 1, 0), self.max_deadline))
+                return z
+            self.budget_misses = 0
             if met:
                 self.tried, self.slips = False, 0
                 tighten = 2
@@ -191,7 +204,7 @@ class NumpyCommandGovernor:
                 self.hold = self.deadline_hold
                 self.tried, self.slips = deadline > 0, 0
                 nxt = deadline
-            elif self.tried and self.slips < self.deadline_hold:
+            elif self.tried and converged and self.slips < self.deadline_hold:
                 # Missed again right after a failed try: one sample later (Rust deadline.rs).
                 self.slips += 1
                 nxt = deadline
@@ -330,12 +343,26 @@ class NumpyCommandGovernor:
         z = self.solve(np.asarray(x, dtype=float), float(r_star))
         self.plan = z.copy()
         u0 = self._certified_u0(np.asarray(x, dtype=float), float(r_star), z)
-        # Warm start for the next sample: shift the one-sample blocks by one.
+        self.z = _warm_start(dz, z)
+        return (u0 - float(dz.l_row @ x)) / dz.d
+
+
+def _warm_start(dz: CommandDesign, z: np.ndarray) -> np.ndarray:
+    """The next sample's warm start (Rust governor.rs ``warm_start``): with certification data,
+    the plan one sample on projected onto the blocks, each block's value the mean of the
+    shifted plan over its samples; without, the leading one-sample blocks shifted by one."""
+    out = z.copy()
+    if dz.check is None:
         ones = next((k for k, bl in enumerate(dz.blocks) if bl != 1), len(dz.blocks))
         if ones > 1:
-            self.z = z.copy()
-            self.z[: ones - 1] = z[1:ones]
-        return (u0 - float(dz.l_row @ x)) / dz.d
+            out[: ones - 1] = z[1:ones]
+        return out
+    block_of = np.asarray(dz.check["block_of"], dtype=int)
+    # The plan per horizon sample, one sample on (the last sample's value held).
+    shifted = z[block_of[np.minimum(np.arange(1, len(block_of) + 1), len(block_of) - 1)]]
+    for k in np.unique(block_of):
+        out[k] = float(np.mean(shifted[block_of == k]))
+    return out
 
 
 def _inner(lo: float, hi: float, lx: float) -> tuple[float, float]:

@@ -172,11 +172,13 @@ def test_impossible_disturbances_are_reported_where_a_limit_breaks(name):
     assert broken > 0
 
 
-@pytest.mark.parametrize("name", ["stroke_72um", "all_three"])
-def test_numpy_twin_chooses_the_same_output(name):
+@pytest.mark.parametrize(("name", "impulse"), [("stroke_72um", 104.0), ("all_three", 100.0)])
+def test_numpy_twin_chooses_the_same_output(name, impulse):
     # The core's choice of the applied output (governor.rs `choose`) against the twin's
     # (tests/reference_command.py `_certified_u0`), from the same state and solver answer, at
-    # every sample of a one-iteration impulse response.
+    # every sample of a one-iteration impulse response. 104 N on the stroke stage (the least
+    # excursion ~68 um, within the 72 um): since the warm start is the shifted plan projected
+    # onto the blocks, the one-iteration iterate after 100 N never needs braking there.
     cl, cons, design = _design(name)
     acl = augment(cl, cons)
     gov = core_governor(design, max_iter=1)
@@ -193,5 +195,5 @@ def test_numpy_twin_chooses_the_same_output(name):
             assert u_twin == pytest.approx(u, rel=1e-9, abs=1e-12), k
             lo, hi, _ = twin._interval(x, 0.0)
             braked += int(abs(u - np.clip(z[0], lo, hi)) > 1e-9)
-        x = acl.a @ x + acl.b * dec.r + acl.bw * (100.0 if k == 0 else 0.0)
+        x = acl.a @ x + acl.b * dec.r + acl.bw * (impulse if k == 0 else 0.0)
     assert braked > 0

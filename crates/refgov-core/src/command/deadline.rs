@@ -11,10 +11,24 @@
 //! far later (a lightly damped mode rings at the band's edge long after the landing); then the
 //! deadline slips one sample per sample, at most `deadline_hold` times, before it takes the
 //! plan's own settling time (docs/beyond.md section 8, "The resonance stage").
+//!
+//! A miss by a solve that stopped at its iteration budget is no news about the deadline: the
+//! iterate is not there yet, and the next sample's solve goes on from it. The deadline then
+//! stays where it is in time (one sample nearer) and the search's state is unchanged, for at
+//! most [`BUDGET_MISSES`] such samples in a row. Counted as misses, they cost the search a
+//! sample back and `deadline_hold` samples of slower tries each, at random samples of the
+//! braking, and the settling at a small budget jumped with the budget (up to 1.15x the bound
+//! at 4-8 iterations; docs/beyond.md, "The settling at a small budget").
 
 use alloc::vec::Vec;
 
 use super::CommandOptions;
+
+/// Misses in a row by solves that stopped at their budget that keep the deadline in time;
+/// the next one counts (a deadline no budget reaches is given up, 20 ms at 1 kHz). With 20
+/// (and 30, 50, 99) every case of scripts/command_ratios.py settles within 1.009x of the
+/// bound at 5-60 iterations; 4, the search's old state, gave 1.15x at 4 iterations.
+pub(crate) const BUDGET_MISSES: u32 = 20;
 
 /// The deadline search's state and the band rows' data.
 #[derive(Debug, Clone)]
@@ -33,6 +47,8 @@ pub(crate) struct DeadlineSearch {
     tried: bool,
     /// Samples the deadline has slipped since that failed try.
     slips: u32,
+    /// Misses in a row by solves that stopped at their budget (see [`BUDGET_MISSES`]).
+    budget_misses: u32,
 }
 
 impl DeadlineSearch {
@@ -48,6 +64,7 @@ impl DeadlineSearch {
             hold: 0,
             tried: false,
             slips: 0,
+            budget_misses: 0,
         }
     }
 
@@ -62,6 +79,7 @@ impl DeadlineSearch {
         self.hold = 0;
         self.tried = false;
         self.slips = 0;
+        self.budget_misses = 0;
     }
 
     /// Writes this sample's hinge weights into `w`.
@@ -99,6 +117,13 @@ impl DeadlineSearch {
                 }
             }
         }
+        if !met && !converged && deadline > 0 && self.budget_misses < BUDGET_MISSES {
+            // The iterate is not there yet: the same deadline in time, the state as it was.
+            self.budget_misses += 1;
+            self.deadline = (deadline - 1).max(0).min(self.max_deadline);
+            return met;
+        }
+        self.budget_misses = 0;
         let next = if met {
             self.tried = false;
             self.slips = 0;

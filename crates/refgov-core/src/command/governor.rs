@@ -41,6 +41,9 @@ pub struct CommandGovernor {
     plan_rc: f64,
     /// Whether `plan_u` holds a certified plan.
     plan_valid: bool,
+    /// The warm start's blocks (with certification data): per run of equal `block_of`
+    /// entries, its variable, the next run's variable (its own for the last) and its length.
+    warm: Vec<(usize, usize, f64)>,
     /// Simple bounds of the decision variables as [`CommandProblem`] states them (nz each):
     /// +-inf with [`CommandSolver::Penalty`], the bound rows' with [`CommandSolver::Bounds`].
     lo: Vec<f64>,
@@ -124,6 +127,7 @@ impl CommandGovernor {
             None => None,
         };
         let horizon = check.map_or(0, |c| c.block_of.len());
+        let warm = check.map_or(Vec::new(), |c| warm_runs(c.block_of));
         if options.max_iter == 0 || options.line_search == 0 {
             return Err(Error::Range("max_iter/line_search", "must be at least 1"));
         }
@@ -207,6 +211,7 @@ impl CommandGovernor {
             cert,
             plan_rc: 0.0,
             plan_valid: false,
+            warm,
             lo,
             hi,
             full,
@@ -387,6 +392,21 @@ impl CommandGovernor {
         z: &[f64],
         iterations: u32,
     ) -> CommandDecision {
+        self.step_with_answer(x, r_star, z, iterations, CommandStatus::Converged)
+    }
+
+    /// [`CommandGovernor::step_with_plan`] with the answer's status as given (how the solve
+    /// that found `z` ended): a [`CommandStatus::Budget`] answer's deadline miss is taken as
+    /// the budget's, as the own solve's is (the `deadline` module). With the own solver's
+    /// answer and status, exactly [`CommandGovernor::step`].
+    pub fn step_with_answer(
+        &mut self,
+        x: &[f64],
+        r_star: f64,
+        z: &[f64],
+        iterations: u32,
+        status: CommandStatus,
+    ) -> CommandDecision {
         if !self.valid_input(x, r_star)
             || z.len() != self.solver.nz
             || !z.iter().all(|v| v.is_finite())
@@ -395,7 +415,7 @@ impl CommandGovernor {
         }
         self.form(x, r_star);
         self.solver.z.copy_from_slice(z);
-        self.finish(x, r_star, iterations, CommandStatus::Converged)
+        self.finish(x, r_star, iterations, status)
     }
 
     /// Everything of a step after the solve (the answer in `solver.z`): the objective and
@@ -435,12 +455,46 @@ impl CommandGovernor {
         };
         self.last_r = r;
         copy_common(&mut self.last_plan, &self.solver.z);
-        // Warm start for the next sample: the leading one-sample blocks move up by one.
-        let shift = self.options.shift;
-        if shift > 1 && shift <= self.solver.z.len() {
-            self.solver.z.copy_within(1..shift, 0);
-        }
+        self.warm_start();
         decision
+    }
+
+    /// The next sample's warm start from the plan in `last_plan`: that plan one sample on,
+    /// projected onto the blocks (each block's value the mean of the plan over the samples it
+    /// covers next time: its own value on all but the last, the next block's on that). The
+    /// leading one-sample blocks move up by one, exactly; the others move by `1 / length` of
+    /// the step to the next block. Keeping the longer blocks in place instead (as before)
+    /// moved the plan's braking and landing by up to a block at every sample, and a small
+    /// budget then never caught up with the optimum again on the rate-limited stage
+    /// (docs/beyond.md, "The settling at a small budget"). Without certification data (no
+    /// blocks known here) the leading `shift` one-sample blocks move up by one.
+    fn warm_start(&mut self) {
+        let Self {
+            solver,
+            last_plan,
+            warm,
+            lo,
+            hi,
+            options,
+            ..
+        } = self;
+        if warm.is_empty() {
+            let shift = options.shift;
+            if shift > 1 && shift <= solver.z.len() {
+                solver.z.copy_within(1..shift, 0);
+            }
+            return;
+        }
+        for &(k, next, len) in warm.iter() {
+            let (Some(&a), Some(&b)) = (last_plan.get(k), last_plan.get(next)) else {
+                continue;
+            };
+            let (Some(zk), Some(&l), Some(&h)) = (solver.z.get_mut(k), lo.get(k), hi.get(k)) else {
+                continue;
+            };
+            // Within [a, b] up to rounding, so within the bounds: the clamp only undoes that.
+            *zk = (a + (b - a) / len).max(l).min(h);
+        }
     }
 
     /// The controller output to apply from the solver's iterate: the iterate's plan if it is
@@ -632,6 +686,22 @@ fn simple_bounds(data: &CommandData<'_>, nz: usize, n: usize) -> (Vec<bool>, Vec
         }
     }
     (flag, lo, hi)
+}
+
+/// The runs of equal entries of `block_of` (per horizon sample, its variable) for the warm
+/// start: `(variable, the next run's variable or its own for the last run, run length)`.
+fn warm_runs(block_of: &[u32]) -> Vec<(usize, usize, f64)> {
+    let mut runs: Vec<(usize, usize, f64)> = Vec::new();
+    let mut start = 0usize;
+    for (j, &k) in block_of.iter().enumerate() {
+        let next = block_of.get(j + 1).copied();
+        if next != Some(k) {
+            let k = k as usize;
+            runs.push((k, next.map_or(k, |v| v as usize), (j + 1 - start) as f64));
+            start = j + 1;
+        }
+    }
+    runs
 }
 
 /// `sign * M'` of the row-major `rows x cols` matrix `m`, row-major (`cols x rows`).

@@ -178,13 +178,18 @@ fn step_is_problem_plus_own_solve_plus_step_with_plan() {
             shadow.solver.f.copy_from_slice(p.f);
             shadow.solver.b.copy_from_slice(p.b);
             shadow.solver.w.copy_from_slice(p.w);
-            let (_, it, _) = shadow.solver.solve(max_iter, opts.line_search);
+            let (_, it, status) = shadow.solver.solve(max_iter, opts.line_search);
             let z = shadow.solver.z.clone();
             shadow.solver.z.copy_from_slice(&warm);
             // `problem` leaves the state alone: asking twice gives the same problem.
             let again = ext.problem(x, r_star).unwrap();
             assert_eq!(again.warm, &z_warm_of(&shadow)[..]);
-            let got = ext.step_with_plan(x, r_star, &z, it);
+            // With the answer's status: a budget-stopped answer's miss is the budget's.
+            let got = if status == CommandStatus::Converged {
+                ext.step_with_plan(x, r_star, &z, it)
+            } else {
+                ext.step_with_answer(x, r_star, &z, it, status)
+            };
             let same = CommandDecision {
                 status: want.status,
                 ..got
