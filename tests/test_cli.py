@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from refgov import cli
+from refgov.command import RT_MAX_ITER
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +83,7 @@ def test_reproduce_prints_the_table(capsys) -> None:
     (cg,) = [ln for ln in lines if ln.startswith("Planned command governor ")]
     settle_ms, ratio = float(cg.split()[3]), float(cg.split()[4])
     assert ratio == pytest.approx(settle_ms / bound_ms, abs=2e-3) and ratio <= 1.2
-    for label in ("Planned CG, 10 iterations (RT)", "CG, one constant reference"):
+    for label in (f"Planned CG, {RT_MAX_ITER} iterations (RT)", "CG, one constant reference"):
         assert label in text
 
 

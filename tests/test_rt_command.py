@@ -24,10 +24,10 @@ def simulated_and_looped(ideal_loop):
     """The closed-loop simulation and the 1 ms loop on the ideal stage of one command governor
     design, both at the real-time budget, after the same 100 N impulse (400 samples)."""
 
-    def both(cl, cg):
+    def both(cl, cg, budget=RT_MAX_ITER):
         w = impulse_train(400, 100.0)
-        want = simulate_rust(cl, cg, w, max_iter=RT_MAX_ITER)
-        got = ideal_loop(cl, w, governor=core_governor(cg, max_iter=RT_MAX_ITER))
+        want = simulate_rust(cl, cg, w, max_iter=budget)
+        got = ideal_loop(cl, w, governor=core_governor(cg, max_iter=budget))
         return want, got
 
     return both
@@ -38,11 +38,15 @@ def test_ideal_stage_matches_simulate_command(setup, simulated_and_looped):
     what the closed-loop simulation computes, sample by sample.
 
     On the design without certification and untightened limit rows, every row a penalty
-    (solver "penalty"; the bounds solver keeps the bounds exactly instead): there the budget-limited
-    iterate's first output lies beyond the limit and the clamp makes both loops apply exactly
-    -6 N. With the rows tightened (the certified default) the 10-iteration iterate is applied
-    as it is, and it is not continuous in the state (the active set of an unfinished solve):
-    states that differ by 1e-21 end 1e-10 m apart, checked below to 1e-8 m."""
+    (solver "penalty"; the bounds solver keeps the bounds exactly instead), at 10 iterations:
+    there the budget-limited iterate's first output lies beyond the limit and the clamp makes
+    both loops apply exactly -6 N. (At 3-8 iterations it does not: the unfinished solve gives
+    -0.48 N in one loop and -6 N in the other at sample 2, from states 1.7e-21 apart.) With the
+    rows tightened (the certified default) the real-time iterate is applied as it is, and it is
+    not continuous in the state (the active set of an unfinished solve): states that differ by
+    1e-21 end up to 1e-7 m apart (9e-8 m at 10 iterations, where a solve ends converged at its
+    10th iteration in one loop and at the budget in the other; 3e-14 m at the real-time 5),
+    checked below to 1e-8 m."""
     cl, rows, _ = setup
     # The design before issue 11's real-time defaults (64 ms, rest and tail band rows, every
     # limit row at box_weight): its budget-limited iterates are the ones clamped to -6 N.
@@ -50,7 +54,7 @@ def test_ideal_stage_matches_simulate_command(setup, simulated_and_looped):
     cg = design_command_governor(
         cl, U_LIM, admissible=rows, certify=False, hard_margin=0.0, solver="penalty", **before
     )
-    want, got = simulated_and_looped(cl, cg)
+    want, got = simulated_and_looped(cl, cg, budget=10)
     np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(got["r"], want["r"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(got["u"], want["u"], rtol=0, atol=1e-5)

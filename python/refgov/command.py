@@ -148,10 +148,12 @@ class CommandDesign:
         }
 
 
-#: Newton iteration budget of the real-time operating point (``command_rt``): within 1.05x of
-#: the bound on every case of scripts/command_ratios.py with the default design (docs/beyond.md
-#: section 8, "The design for the real-time solve").
-RT_MAX_ITER = 10
+#: Newton iteration budget of the real-time operating point (``command_rt``): every case of
+#: scripts/command_ratios.py within 1.009x of the bound at 5 iterations and at every budget from
+#: 5 to 60 with the default design (4: 1.067x on the 150 N case; docs/beyond.md, "The settling
+#: at a small budget (issue 11, seventh pass)"). 10 before the warm start on the blocks and the
+#: budget-stopped misses that keep the deadline.
+RT_MAX_ITER = 5
 
 
 #: The sample period [s] the command governor's per-sample settings are stated for (the paper's
