@@ -25,7 +25,9 @@ and ``paper_rt`` / ``rate_rt``: the same stage, impulse and limits with
 rate rows with a margin, the bounds solver: the |u| rows are simple bounds of the problem).
 The design's ``solver`` is in ``design`` (the benchmark's own solver runs it).
 
-Usage: ``python benches/python/export_qp_compare.py [--out FILE] [--cases paper,rate_rt]``.
+Usage: ``python benches/python/export_qp_compare.py [--out FILE] [--cases paper,rate_rt]
+[--bar]`` (``--bar``: the issue's other real-time bar cases, ``BAR_CASES``, into
+``data/cases_bar.json``).
 """
 
 from __future__ import annotations
@@ -54,6 +56,17 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "paper_rt": ({}, command.RT_DESIGN),
     "rate_rt": ({"du_max": 2.0}, command.RT_DESIGN),
 }
+#: The issue's other cases of the real-time bar (``scripts/command_ratios.py``) with
+#: ``RT_DESIGN``, for the fixed-cost ADMM's study (``--bar``: written to ``BAR_OUT``, not to the
+#: file the library tests read). The 0.1 ms case keeps 600 samples too (60 ms: it settles in ~40).
+BAR_CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "impulse_150N_rt": ({"impulse": 150.0}, command.RT_DESIGN),
+    "u_lim_4N_rt": ({"u_lim": 4.0}, command.RT_DESIGN),
+    "mass_28kg_rt": ({"mass": 28.0}, command.RT_DESIGN),
+    "all_three_rt": ({"stroke": 72e-6, "v_max": 7.5e-3, "du_max": 2.0}, command.RT_DESIGN),
+    "ts_0.1ms_rt": ({"ts": 1e-4, "impulse_width": 1e-3}, command.RT_DESIGN),
+}
+BAR_OUT = OUT.with_name("cases_bar.json")
 #: Samples kept of each run (as benches/data/command.json): the governor settles in about 40.
 SAMPLES = 600
 
@@ -127,13 +140,17 @@ def main() -> None:
     """Build the cases and write the JSON file."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--cases", default=None)
+    ap.add_argument("--bar", action="store_true", help="the other bar cases (BAR_CASES)")
     args = ap.parse_args()
-    names = [c for c in args.cases.split(",") if c]
+    table = BAR_CASES if args.bar else CASES
+    if args.bar and args.out == OUT:
+        args.out = BAR_OUT
+    names = [c for c in (args.cases or ",".join(table)).split(",") if c]
     data = {
         "description": "command governor cases for the solver comparison (issue 11)",
         "source": "refgov.study.run_study + refgov.command.core_governor_kwargs",
-        "cases": [_jsonable(case_data(n, *CASES[n])) for n in names],
+        "cases": [_jsonable(case_data(n, *table[n])) for n in names],
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(data, separators=(",", ":")) + "\n")

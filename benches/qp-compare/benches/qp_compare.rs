@@ -6,8 +6,12 @@
 //!     [--cases paper,rate_rt] [--agree-stride S] [--quick]
 //!     [--solvers own_rt,daqp,admm_25,...] [--admm-iters 10,15,25,50,100,0]
 //!     [--admm-rho curv:C:CB:PASSES | weight:C:CB | geo:C:CB] [--admm-alpha A] [--admm-cycles N]
-//!     [--admm-keep-duals] [--callgrind STEPS]
+//!     [--admm-keep-duals] [--callgrind STEPS] [--cases-file FILE]
 //! ```
+//!
+//! `--cases-file FILE` (relative: from the repository root) reads the cases from FILE instead of
+//! `data/cases.json` (e.g. `data/cases_bar.json`, the issue's other bar cases: `python
+//! benches/python/export_qp_compare.py --bar`).
 //!
 //! `--callgrind STEPS`: no timing and no report; each selected solver (`--solvers`, `--cases`)
 //! runs its closed loop once for STEPS samples, each sample inside `callgrind_one_step`
@@ -92,6 +96,7 @@ struct Args {
     admm_cycles: Option<usize>,
     callgrind: Option<usize>,
     dump: Option<String>,
+    cases_file: Option<String>,
 }
 
 /// `curv:C:CB:PASSES`, `weight:C:CB` or `geo:C:CB`.
@@ -139,6 +144,7 @@ fn parse_args() -> Args {
         admm_cycles: None,
         callgrind: None,
         dump: None,
+        cases_file: None,
     };
     let mut it = std::env::args().skip(1);
     let num = |v: Option<String>, flag: &str| -> usize {
@@ -188,6 +194,7 @@ fn parse_args() -> Args {
             }
             "--admm-cycles" => a.admm_cycles = Some(num(it.next(), "--admm-cycles").max(1)),
             "--admm-keep-duals" => a.admm.keep_duals = true,
+            "--cases-file" => a.cases_file = Some(it.next().expect("--cases-file needs a file")),
             "--dump-problems" => a.dump = Some(it.next().expect("--dump-problems needs a file")),
             "--callgrind" => a.callgrind = Some(num(it.next(), "--callgrind")),
             "--quick" => {
@@ -647,7 +654,11 @@ fn main() {
     let args = parse_args();
     let run_info = provenance();
     println!("run: {run_info}");
-    let mut all = cases::load(cases::CASES_JSON).unwrap_or_else(|e| panic!("{e}"));
+    let file = args.cases_file.as_deref().map_or_else(
+        || cases::CASES_JSON.into(),
+        |f| repo_path(f).to_string_lossy().into_owned(),
+    );
+    let mut all = cases::load(&file).unwrap_or_else(|e| panic!("{e}"));
     if let Some(names) = &args.cases {
         all.retain(|c| names.contains(&c.name));
     }
