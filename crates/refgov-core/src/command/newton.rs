@@ -113,6 +113,8 @@ pub(crate) struct Newton {
     mfull: Vec<f64>,
     /// `H`'s lower triangle packed the same way.
     hpacked: Vec<f64>,
+    /// Where row p of a packed triangle starts, `p (p + 1) / 2` (nz entries).
+    tri_start: Vec<usize>,
     /// Per primary row (`at_prim`'s; a mirrored row has the same `a_i a_i'`, bit for bit),
     /// `a_i a_i'`'s lower triangle packed the same way (n_prim x nz (nz + 1) / 2): a rank-one
     /// update of `mfull` is one contiguous axpy (vectorized), where the same update computed
@@ -126,8 +128,9 @@ pub(crate) struct Newton {
     updates: usize,
     /// Whether `m` holds the factor of the current `mfull` (no update since).
     factored: bool,
-    /// The line search's switching rows (`[s, t, w]`, compacted; rows entries).
-    sw: Vec<[f64; 3]>,
+    /// The line search's switching rows by columns (compacted; [`SW_COLS`] blocks of `rows`
+    /// entries: `s`, `t`, `w`, `w t`, `w t t`; [`SwitchRows`]).
+    sw: Vec<f64>,
     /// Simple bounds of the variables (`CommandSolver::Bounds`; +-inf where none).
     lo: Vec<f64>,
     hi: Vec<f64>,
@@ -219,12 +222,13 @@ impl Newton {
             m: h.to_vec(),
             mfull: hpacked.clone(),
             hpacked,
+            tri_start: (0..nz).map(|p| p * (p + 1) / 2).collect(),
             outer,
             prim_of: mirror.iter().map(|m| m.0).collect(),
             contrib: alloc::vec![0.0; rows],
             updates: 0,
             factored: false,
-            sw: alloc::vec![[0.0; 3]; rows],
+            sw: alloc::vec![0.0; SW_COLS * rows],
             lo: alloc::vec![f64::NEG_INFINITY; nz],
             hi: alloc::vec![f64::INFINITY; nz],
             fixed: alloc::vec![false; nz],
@@ -628,8 +632,9 @@ impl Newton {
             for (e, &j) in row.iter_mut().zip(free) {
                 let (hi, lo) = if i >= j { (i, j) } else { (j, i) };
                 *e = self
-                    .mfull
-                    .get(hi * (hi + 1) / 2 + lo)
+                    .tri_start
+                    .get(hi)
+                    .and_then(|&at| self.mfull.get(at.wrapping_add(lo)))
                     .copied()
                     .unwrap_or(0.0);
             }
@@ -806,6 +811,16 @@ impl Newton {
         // (c0 + 2 alpha c1 + alpha^2 c2) / 2; pen0 is the whole penalty at alpha = 0.
         let (mut pen0, mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0, 0.0);
         let mut n_sw = 0usize;
+        let mut cols = self.sw.chunks_exact_mut(self.rows.max(1));
+        let (Some(sw_s), Some(sw_t), Some(sw_w), Some(sw_wt), Some(sw_wtt)) = (
+            cols.next(),
+            cols.next(),
+            cols.next(),
+            cols.next(),
+            cols.next(),
+        ) else {
+            return (LineFixed::default(), 0);
+        };
         for ((si, ti), wi) in self.s.iter().zip(&self.t).zip(&self.w) {
             let (si, ti, wi) = (*si, *ti, *wi);
             if si > 0.0 {
@@ -818,8 +833,16 @@ impl Newton {
                 c1 += wi * si * ti;
                 c2 += wi * ti * ti;
             } else if on_at_0 || at_end > 0.0 {
-                if let Some(e) = self.sw.get_mut(n_sw) {
-                    *e = [si, ti, wi];
+                if let (Some(s), Some(t), Some(w), Some(wt), Some(wtt)) = (
+                    sw_s.get_mut(n_sw),
+                    sw_t.get_mut(n_sw),
+                    sw_w.get_mut(n_sw),
+                    sw_wt.get_mut(n_sw),
+                    sw_wtt.get_mut(n_sw),
+                ) {
+                    // `w t` and `w t t` as the evaluation formed them (`(w t) m`, `(w t) t`).
+                    let p = wi * ti;
+                    (*s, *t, *w, *wt, *wtt) = (si, ti, wi, p, p * ti);
                     n_sw += 1;
                 }
             }
@@ -842,8 +865,8 @@ impl Newton {
     #[inline(never)]
     fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool) {
         let (fixed, n_sw) = self.line_fixed(span);
-        let sw = self.sw.get(..n_sw).unwrap_or(&[]);
-        let eval = |alpha: f64| line_point(sw, &fixed, alpha);
+        let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
+        let eval = |alpha: f64| line_point(&sw, &fixed, alpha);
         let at0 = eval(0.0);
         if at0.d1.is_nan() || at0.d1 >= 0.0 {
             return (0.0, 0.0, true);
@@ -946,37 +969,66 @@ impl Newton {
     #[inline(never)]
     fn sync_newton_matrix(&mut self) {
         let tri = self.mfull.len();
-        let mut changed = false;
-        for (((si, wi), ci), &k) in self
-            .s
+        let n = [self.w.len(), self.contrib.len(), self.prim_of.len()]
             .iter()
-            .zip(&self.w)
-            .zip(self.contrib.iter_mut())
-            .zip(&self.prim_of)
-        {
-            let want = if *si > 0.0 { *wi } else { 0.0 };
+            .fold(self.s.len(), |n, &l| n.min(l));
+        let (Some(s), Some(w), Some(contrib), Some(prim_of)) = (
+            self.s.get(..n),
+            self.w.get(..n),
+            self.contrib.get_mut(..n),
+            self.prim_of.get(..n),
+        ) else {
+            return;
+        };
+        let (mfull, outer, extent) = (&mut self.mfull, &self.outer, &self.extent);
+        let mut updates = 0usize;
+        // The rows whose weight changed, in row order: four at a time tested branch-free for a
+        // change (most rows keep theirs), then the rows of a block that has one, one by one.
+        let mut update = |si: f64, wi: f64, ci: &mut f64, k: usize| {
+            let want = if si > 0.0 { wi } else { 0.0 };
             let delta = want - *ci;
             if delta == 0.0 {
-                continue;
+                return;
             }
             // Only the rows `first..=last` of the triangle can be nonzero.
-            if let Some(&(first, last)) = self.extent.get(k) {
+            if let Some(&(first, last)) = extent.get(k) {
                 if first <= last {
                     let (lo, hi) = (first * (first + 1) / 2, (last + 1) * (last + 2) / 2);
-                    if let (Some(m), Some(o)) = (
-                        self.mfull.get_mut(lo..hi),
-                        self.outer.get(k * tri + lo..k * tri + hi),
-                    ) {
+                    if let (Some(m), Some(o)) =
+                        (mfull.get_mut(lo..hi), outer.get(k * tri + lo..k * tri + hi))
+                    {
                         axpy(m, delta, o);
                     }
                 }
             }
-            changed = true;
             *ci = want;
-            self.updates += 1;
+            updates += 1;
+        };
+        let (s4, w4, k4) = (
+            s.chunks_exact(4),
+            w.chunks_exact(4),
+            prim_of.chunks_exact(4),
+        );
+        let (sr, wr, kr) = (s4.remainder(), w4.remainder(), k4.remainder());
+        let mut c4 = contrib.chunks_exact_mut(4);
+        for ((sb, wb), (cb, kb)) in s4.zip(w4).zip((&mut c4).zip(k4)) {
+            let mut changed = false;
+            for ((si, wi), ci) in sb.iter().zip(wb).zip(cb.iter()) {
+                let want = if *si > 0.0 { *wi } else { 0.0 };
+                changed |= want - *ci != 0.0;
+            }
+            if changed {
+                for (((si, wi), ci), &k) in sb.iter().zip(wb).zip(cb.iter_mut()).zip(kb) {
+                    update(*si, *wi, ci, k);
+                }
+            }
         }
-        if changed {
+        for (((si, wi), ci), &k) in sr.iter().zip(wr).zip(c4.into_remainder()).zip(kr) {
+            update(*si, *wi, ci, k);
+        }
+        if updates > 0 {
             self.factored = false;
+            self.updates += updates;
         }
     }
 
@@ -1008,8 +1060,8 @@ impl Newton {
         // The search never looks beyond ALPHA_MAX: a row whose kink lies at or beyond it is
         // fixed over the whole search (active or not).
         let (fixed, n_sw) = self.line_fixed(ALPHA_MAX);
-        let sw = self.sw.get(..n_sw).unwrap_or(&[]);
-        let eval = |alpha: f64| line_point(sw, &fixed, alpha);
+        let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
+        let eval = |alpha: f64| line_point(&sw, &fixed, alpha);
         let at0 = eval(0.0);
         if at0.d1.is_nan() || at0.d1 >= 0.0 {
             return None;
@@ -1067,7 +1119,7 @@ impl Newton {
 }
 
 /// The parts of the line function that do not depend on the switching rows.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct LineFixed {
     /// `dir' H dir`.
     dhd: f64,
@@ -1087,40 +1139,121 @@ fn sym_mul(h: &[f64], k: usize, v: &[f64], out: &mut [f64]) {
     cols_mul_add(h, k, v, out);
 }
 
-/// The line search's evaluation at `alpha`: the fixed rows in closed form, one pass over the
-/// switching rows `sw` (`[s, t, w]` each).
-#[inline(never)]
-fn line_point(sw: &[[f64; 3]], fx: &LineFixed, alpha: f64) -> LinePoint {
-    let mut d1 = alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2;
-    let mut d2 = fx.dhd + fx.c2;
-    let mut pen = fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2);
-    // Branch-free, two rows per step with separate sums (the compiler pairs them into
-    // packed operations): the rows' activity along the line is data, so a branch on it
-    // mispredicts.
-    let (mut e1, mut e2, mut epen) = (0.0, 0.0, 0.0);
-    let mut pairs = sw.chunks_exact(2);
-    for pr in &mut pairs {
-        if let (Some(&[sa, ta, wa]), Some(&[sb, tb, wb])) = (pr.first(), pr.get(1)) {
-            let (va, vb) = (sa + alpha * ta, sb + alpha * tb);
-            let (ma, mb) = (va.max(0.0), vb.max(0.0));
-            d1 += wa * ta * ma;
-            e1 += wb * tb * mb;
-            d2 += if va > 0.0 { wa * ta * ta } else { 0.0 };
-            e2 += if vb > 0.0 { wb * tb * tb } else { 0.0 };
-            pen += wa * ma * ma;
-            epen += wb * mb * mb;
+/// Column blocks of [`Newton`]'s switching-row buffer (`s`, `t`, `w`, `w t`, `w t t`).
+const SW_COLS: usize = 5;
+
+/// The line search's switching rows by columns (each `n` long): contiguous lanes for the
+/// evaluation's packed arithmetic (two rows per SSE2 register, four per AVX2 one), and the
+/// products `w t` and `w t t` that do not depend on the step formed once per search instead of
+/// once per evaluation.
+#[derive(Debug, Clone, Copy)]
+struct SwitchRows<'a> {
+    s: &'a [f64],
+    t: &'a [f64],
+    w: &'a [f64],
+    wt: &'a [f64],
+    wtt: &'a [f64],
+}
+
+impl<'a> SwitchRows<'a> {
+    /// The first `n` rows of the buffer `sw` ([`SW_COLS`] blocks of `rows` entries).
+    fn of(sw: &'a [f64], rows: usize, n: usize) -> Self {
+        let mut cols = sw
+            .chunks_exact(rows.max(1))
+            .map(|c| c.get(..n).unwrap_or(&[]));
+        let mut next = || cols.next().unwrap_or(&[]);
+        let (s, t, w, wt, wtt) = (next(), next(), next(), next(), next());
+        let n = [t.len(), w.len(), wt.len(), wtt.len()]
+            .iter()
+            .fold(s.len(), |n, &l| n.min(l));
+        let cut = |c: &'a [f64]| c.get(..n).unwrap_or(&[]);
+        Self {
+            s: cut(s),
+            t: cut(t),
+            w: cut(w),
+            wt: cut(wt),
+            wtt: cut(wtt),
         }
     }
-    if let Some(&[si, ti, wi]) = pairs.remainder().first() {
-        let v = si + alpha * ti;
-        let m = v.max(0.0);
-        d1 += wi * ti * m;
-        d2 += if v > 0.0 { wi * ti * ti } else { 0.0 };
-        pen += wi * m * m;
+}
+
+/// One switching row's terms at `alpha`: `(w t) m`, `w t t` if active, `(w m) m`, with
+/// `m = max(0, s + alpha t)` (the products and their order the sums have always used).
+#[inline(always)]
+fn row_terms(s: f64, t: f64, w: f64, wt: f64, wtt: f64, alpha: f64) -> [f64; 3] {
+    let v = s + alpha * t;
+    let m = v.max(0.0);
+    [wt * m, if v > 0.0 { wtt } else { 0.0 }, w * m * m]
+}
+
+/// The line search's evaluation at `alpha`: the fixed rows in closed form, one pass over the
+/// switching rows `sw`.
+///
+/// Branch-free (the rows' activity along the line is data, so a branch on it mispredicts),
+/// with two partial sums per quantity, the even rows in one, the odd rows in the other, in row
+/// order. The terms of four rows are formed side by side (one AVX2 register per quantity, two
+/// SSE2 ones) and then added into the two sums in row order, so the sums and their rounding are
+/// the same in every build.
+#[inline(never)]
+fn line_point(sw: &SwitchRows<'_>, fx: &LineFixed, alpha: f64) -> LinePoint {
+    // [even rows' sum, odd rows' sum] of d1, d2 and the penalty.
+    let mut d1 = [alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2, 0.0];
+    let mut d2 = [fx.dhd + fx.c2, 0.0];
+    let mut pen = [fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2), 0.0];
+    let (s4, t4, w4, wt4, wtt4) = (
+        sw.s.chunks_exact(4),
+        sw.t.chunks_exact(4),
+        sw.w.chunks_exact(4),
+        sw.wt.chunks_exact(4),
+        sw.wtt.chunks_exact(4),
+    );
+    let rem = (
+        s4.remainder(),
+        t4.remainder(),
+        w4.remainder(),
+        wt4.remainder(),
+        wtt4.remainder(),
+    );
+    for ((s, t), (w, (wt, wtt))) in s4.zip(t4).zip(w4.zip(wt4.zip(wtt4))) {
+        let (Ok(s), Ok(t), Ok(w), Ok(wt), Ok(wtt)) = (
+            <&[f64; 4]>::try_from(s),
+            <&[f64; 4]>::try_from(t),
+            <&[f64; 4]>::try_from(w),
+            <&[f64; 4]>::try_from(wt),
+            <&[f64; 4]>::try_from(wtt),
+        ) else {
+            continue;
+        };
+        let mut e = [[0.0f64; 4]; 3];
+        for l in 0..4 {
+            let [a, b, c] = row_terms(s[l], t[l], w[l], wt[l], wtt[l], alpha);
+            e[0][l] = a;
+            e[1][l] = b;
+            e[2][l] = c;
+        }
+        for (acc, e) in [&mut d1, &mut d2, &mut pen].into_iter().zip(&e) {
+            acc[0] += e[0];
+            acc[1] += e[1];
+            acc[0] += e[2];
+            acc[1] += e[3];
+        }
     }
-    d1 += e1;
-    d2 += e2;
-    pen += epen;
+    let (s, t, w, wt, wtt) = rem;
+    for (l, ((s, t), (w, (wt, wtt)))) in s
+        .iter()
+        .zip(t)
+        .zip(w.iter().zip(wt.iter().zip(wtt)))
+        .enumerate()
+    {
+        let [a, b, c] = row_terms(*s, *t, *w, *wt, *wtt, alpha);
+        let k = l & 1;
+        if let (Some(x), Some(y), Some(z)) = (d1.get_mut(k), d2.get_mut(k), pen.get_mut(k)) {
+            *x += a;
+            *y += b;
+            *z += c;
+        }
+    }
+    let (d1, d2, pen) = (d1[0] + d1[1], d2[0] + d2[1], pen[0] + pen[1]);
     let dphi = alpha * (fx.gd + 0.5 * alpha * fx.dhd) + 0.5 * (pen - fx.pen0);
     LinePoint {
         alpha,
