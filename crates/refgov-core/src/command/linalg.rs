@@ -232,19 +232,7 @@ pub(crate) fn cholesky_rows(m: &mut [f64], ld: usize, k: usize, start: usize) ->
         let Some(row) = rest.get_mut(..k) else {
             return false;
         };
-        // Entries j of row i below the diagonal, four at a time while four are left
-        // ([`four_entries`]), then one by one.
-        let mut j = 0usize;
-        while j + 4 <= i {
-            if !four_entries(row, done, ld, j) {
-                return false;
-            }
-            j += 4;
-        }
-        for j in j..i {
-            let Some(rj) = done.get(j * ld..j * ld + j + 1) else {
-                return false;
-            };
+        for (j, rj) in done.chunks_exact(ld).enumerate() {
             let (Some(li), Some(lj), Some(&gjj)) = (row.get(..j), rj.get(..j), rj.get(j)) else {
                 return false;
             };
@@ -267,74 +255,6 @@ pub(crate) fn cholesky_rows(m: &mut [f64], ld: usize, k: usize, start: usize) ->
             return false;
         }
         *e = ComplexField::sqrt(diag);
-    }
-    true
-}
-
-/// Entries `j0..j0 + 4` of the factor's row `row` (its entries `..j0` final), from the
-/// factor's rows `j0..j0 + 4` in `done` (stride `ld`): each is `(row_j - l_i . l_j) / g_jj`
-/// with the dot product of [`dot_short`] (two partial sums, even and odd terms, in index
-/// order), bit for bit. The four products share their common part, terms `..j0`: one pass
-/// over `row` for all four, two terms of each per step (a pair of lanes per row: two AVX2
-/// registers or four SSE2 ones for eight multiply-adds); the terms `j0..j` that the entries
-/// just computed add follow one by one. False if a row is missing.
-#[inline(always)]
-fn four_entries(row: &mut [f64], done: &[f64], ld: usize, j0: usize) -> bool {
-    let lane = |l: usize| done.get((j0 + l) * ld..(j0 + l) * ld + j0 + l + 1);
-    let (Some(r0), Some(r1), Some(r2), Some(r3)) = (lane(0), lane(1), lane(2), lane(3)) else {
-        return false;
-    };
-    let rl = [r0, r1, r2, r3];
-    let (Some(a), Some(p0), Some(p1), Some(p2), Some(p3)) = (
-        row.get(..j0),
-        r0.get(..j0),
-        r1.get(..j0),
-        r2.get(..j0),
-        r3.get(..j0),
-    ) else {
-        return false;
-    };
-    // acc[2 l + q]: lane l's sum of the terms with index parity q.
-    let mut acc = [0.0f64; 8];
-    let pairs = a
-        .chunks_exact(2)
-        .zip(p0.chunks_exact(2).zip(p1.chunks_exact(2)))
-        .zip(p2.chunks_exact(2).zip(p3.chunks_exact(2)));
-    for ((x, (y0, y1)), (y2, y3)) in pairs {
-        let (Ok(x), Ok(y0), Ok(y1), Ok(y2), Ok(y3)) = (
-            <&[f64; 2]>::try_from(x),
-            <&[f64; 2]>::try_from(y0),
-            <&[f64; 2]>::try_from(y1),
-            <&[f64; 2]>::try_from(y2),
-            <&[f64; 2]>::try_from(y3),
-        ) else {
-            continue;
-        };
-        let y = [y0[0], y0[1], y1[0], y1[1], y2[0], y2[1], y3[0], y3[1]];
-        for (q, (acc, y)) in acc.iter_mut().zip(y).enumerate() {
-            *acc += x[q & 1] * y;
-        }
-    }
-    for (l, rj) in rl.iter().enumerate() {
-        let j = j0 + l;
-        // The terms j0..j of lane l (this chunk's entries already computed).
-        for c in j0..j {
-            let (Some(&x), Some(&y), Some(s)) =
-                (row.get(c), rj.get(c), acc.get_mut(2 * l + (c & 1)))
-            else {
-                return false;
-            };
-            *s += x * y;
-        }
-        let (Some(&s0), Some(&s1), Some(&gjj), Some(e)) = (
-            acc.get(2 * l),
-            acc.get(2 * l + 1),
-            rj.get(j),
-            row.get_mut(j),
-        ) else {
-            return false;
-        };
-        *e = (*e - (s0 + s1)) / gjj;
     }
     true
 }
@@ -585,72 +505,6 @@ mod kernel_tests {
         cholesky_solve_ld(&m, ld, 4, &mut v);
         cholesky_solve(&r, 4, &mut w);
         assert_eq!(v.map(f64::to_bits), w.map(f64::to_bits));
-    }
-
-    /// The row-by-row factorization as it was before the four-entry kernel (one
-    /// [`dot_short`] per entry): the reference the kernel must equal bit for bit.
-    fn cholesky_rows_one_by_one(m: &mut [f64], ld: usize, k: usize, start: usize) -> bool {
-        for i in start..k {
-            let (done, rest) = m.split_at_mut(i * ld);
-            let row = &mut rest[..k];
-            for (j, rj) in done.chunks_exact(ld).enumerate() {
-                let v = dot_short(&row[..j], &rj[..j]);
-                row[j] = (row[j] - v) / rj[j];
-            }
-            let diag = row[i] - dot_short(&row[..i], &row[..i]);
-            if !(diag > 0.0 && diag.is_finite()) {
-                return false;
-            }
-            row[i] = diag.sqrt();
-        }
-        true
-    }
-
-    #[test]
-    fn four_entry_factorization_is_the_one_by_one_factorization_bit_for_bit() {
-        // Random positive definite matrices of every size up to 23 (all remainders of the
-        // four-entry chunks), strides k and k + 3, from scratch and continued from a row.
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut uniform = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        for k in 1..=23usize {
-            for ld in [k, k + 3] {
-                let g: alloc::vec::Vec<f64> = (0..k * k).map(|_| uniform()).collect();
-                let mut a = alloc::vec![f64::NAN; ld * k];
-                for p in 0..k {
-                    for q in 0..=p {
-                        let mut v: f64 = (0..k).map(|r| g[p * k + r] * g[q * k + r]).sum();
-                        if p == q {
-                            v += 0.5;
-                        }
-                        a[p * ld + q] = v;
-                    }
-                }
-                for start in [0, k / 2] {
-                    let (mut x, mut y) = (a.clone(), a.clone());
-                    assert!(cholesky_rows_one_by_one(&mut x, ld, k, 0));
-                    assert!(cholesky_rows_one_by_one(&mut y, ld, start, 0));
-                    assert!(cholesky_rows(&mut y, ld, k, start));
-                    for p in 0..k {
-                        for q in 0..=p {
-                            assert_eq!(
-                                x[p * ld + q].to_bits(),
-                                y[p * ld + q].to_bits(),
-                                "k {k} ld {ld} start {start} ({p}, {q})"
-                            );
-                        }
-                    }
-                }
-                // Not positive definite: fails at the same row either way.
-                let mut bad = a.clone();
-                bad[(k - 1) * ld + k - 1] = -1.0;
-                assert!(!cholesky_rows(&mut bad, ld, k, 0));
-            }
-        }
     }
 
     #[test]

@@ -131,6 +131,8 @@ pub(crate) struct Newton {
     /// The line search's switching rows by columns (compacted; [`SW_COLS`] blocks of `rows`
     /// entries: `s`, `t`, `w`, `w t`, `w t t`; [`SwitchRows`]).
     sw: Vec<f64>,
+    /// The line search evaluation's scratch (3 rows entries).
+    terms: Vec<f64>,
     /// Simple bounds of the variables (`CommandSolver::Bounds`; +-inf where none).
     lo: Vec<f64>,
     hi: Vec<f64>,
@@ -159,6 +161,19 @@ struct LinePoint {
     d2: f64,
     /// `phi(z + alpha dir) - phi(z)`.
     dphi: f64,
+}
+
+impl LinePoint {
+    /// No evaluation (a workspace too short, which construction rules out): NaN, which the
+    /// searches treat as no descent.
+    fn nan(alpha: f64) -> Self {
+        Self {
+            alpha,
+            d1: f64::NAN,
+            d2: f64::NAN,
+            dphi: f64::NAN,
+        }
+    }
 }
 
 impl Newton {
@@ -229,6 +244,7 @@ impl Newton {
             updates: 0,
             factored: false,
             sw: alloc::vec![0.0; SW_COLS * rows],
+            terms: alloc::vec![0.0; 3 * rows],
             lo: alloc::vec![f64::NEG_INFINITY; nz],
             hi: alloc::vec![f64::INFINITY; nz],
             fixed: alloc::vec![false; nz],
@@ -866,7 +882,8 @@ impl Newton {
     fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool) {
         let (fixed, n_sw) = self.line_fixed(span);
         let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
-        let eval = |alpha: f64| line_point(&sw, &fixed, alpha);
+        let terms = &mut self.terms;
+        let mut eval = |alpha: f64| line_point(&sw, terms, &fixed, alpha);
         let at0 = eval(0.0);
         if at0.d1.is_nan() || at0.d1 >= 0.0 {
             return (0.0, 0.0, true);
@@ -969,66 +986,37 @@ impl Newton {
     #[inline(never)]
     fn sync_newton_matrix(&mut self) {
         let tri = self.mfull.len();
-        let n = [self.w.len(), self.contrib.len(), self.prim_of.len()]
+        let mut changed = false;
+        for (((si, wi), ci), &k) in self
+            .s
             .iter()
-            .fold(self.s.len(), |n, &l| n.min(l));
-        let (Some(s), Some(w), Some(contrib), Some(prim_of)) = (
-            self.s.get(..n),
-            self.w.get(..n),
-            self.contrib.get_mut(..n),
-            self.prim_of.get(..n),
-        ) else {
-            return;
-        };
-        let (mfull, outer, extent) = (&mut self.mfull, &self.outer, &self.extent);
-        let mut updates = 0usize;
-        // The rows whose weight changed, in row order: four at a time tested branch-free for a
-        // change (most rows keep theirs), then the rows of a block that has one, one by one.
-        let mut update = |si: f64, wi: f64, ci: &mut f64, k: usize| {
-            let want = if si > 0.0 { wi } else { 0.0 };
+            .zip(&self.w)
+            .zip(self.contrib.iter_mut())
+            .zip(&self.prim_of)
+        {
+            let want = if *si > 0.0 { *wi } else { 0.0 };
             let delta = want - *ci;
             if delta == 0.0 {
-                return;
+                continue;
             }
             // Only the rows `first..=last` of the triangle can be nonzero.
-            if let Some(&(first, last)) = extent.get(k) {
+            if let Some(&(first, last)) = self.extent.get(k) {
                 if first <= last {
                     let (lo, hi) = (first * (first + 1) / 2, (last + 1) * (last + 2) / 2);
-                    if let (Some(m), Some(o)) =
-                        (mfull.get_mut(lo..hi), outer.get(k * tri + lo..k * tri + hi))
-                    {
+                    if let (Some(m), Some(o)) = (
+                        self.mfull.get_mut(lo..hi),
+                        self.outer.get(k * tri + lo..k * tri + hi),
+                    ) {
                         axpy(m, delta, o);
                     }
                 }
             }
+            changed = true;
             *ci = want;
-            updates += 1;
-        };
-        let (s4, w4, k4) = (
-            s.chunks_exact(4),
-            w.chunks_exact(4),
-            prim_of.chunks_exact(4),
-        );
-        let (sr, wr, kr) = (s4.remainder(), w4.remainder(), k4.remainder());
-        let mut c4 = contrib.chunks_exact_mut(4);
-        for ((sb, wb), (cb, kb)) in s4.zip(w4).zip((&mut c4).zip(k4)) {
-            let mut changed = false;
-            for ((si, wi), ci) in sb.iter().zip(wb).zip(cb.iter()) {
-                let want = if *si > 0.0 { *wi } else { 0.0 };
-                changed |= want - *ci != 0.0;
-            }
-            if changed {
-                for (((si, wi), ci), &k) in sb.iter().zip(wb).zip(cb.iter_mut()).zip(kb) {
-                    update(*si, *wi, ci, k);
-                }
-            }
+            self.updates += 1;
         }
-        for (((si, wi), ci), &k) in sr.iter().zip(wr).zip(c4.into_remainder()).zip(kr) {
-            update(*si, *wi, ci, k);
-        }
-        if updates > 0 {
+        if changed {
             self.factored = false;
-            self.updates += updates;
         }
     }
 
@@ -1061,7 +1049,8 @@ impl Newton {
         // fixed over the whole search (active or not).
         let (fixed, n_sw) = self.line_fixed(ALPHA_MAX);
         let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
-        let eval = |alpha: f64| line_point(&sw, &fixed, alpha);
+        let terms = &mut self.terms;
+        let mut eval = |alpha: f64| line_point(&sw, terms, &fixed, alpha);
         let at0 = eval(0.0);
         if at0.d1.is_nan() || at0.d1 >= 0.0 {
             return None;
@@ -1177,80 +1166,58 @@ impl<'a> SwitchRows<'a> {
     }
 }
 
-/// One switching row's terms at `alpha`: `(w t) m`, `w t t` if active, `(w m) m`, with
-/// `m = max(0, s + alpha t)` (the products and their order the sums have always used).
-#[inline(always)]
-fn row_terms(s: f64, t: f64, w: f64, wt: f64, wtt: f64, alpha: f64) -> [f64; 3] {
-    let v = s + alpha * t;
-    let m = v.max(0.0);
-    [wt * m, if v > 0.0 { wtt } else { 0.0 }, w * m * m]
-}
-
 /// The line search's evaluation at `alpha`: the fixed rows in closed form, one pass over the
-/// switching rows `sw`.
+/// switching rows `sw`; `terms` is scratch (`3 n`, n the rows of `sw`).
 ///
 /// Branch-free (the rows' activity along the line is data, so a branch on it mispredicts),
-/// with two partial sums per quantity, the even rows in one, the odd rows in the other, in row
-/// order. The terms of four rows are formed side by side (one AVX2 register per quantity, two
-/// SSE2 ones) and then added into the two sums in row order, so the sums and their rounding are
-/// the same in every build.
+/// in two passes: the rows' terms `(w t) m`, `w t t` if active and `(w m) m` (with
+/// `m = max(0, s + alpha t)`: the products and their order the sums have always used) formed
+/// side by side into `terms` (four rows per AVX2 register, two per SSE2 one), then added into
+/// two partial sums per quantity, the even rows in one, the odd rows in the other, in row order:
+/// the same sums and rounding in every build.
 #[inline(never)]
-fn line_point(sw: &SwitchRows<'_>, fx: &LineFixed, alpha: f64) -> LinePoint {
+fn line_point(sw: &SwitchRows<'_>, terms: &mut [f64], fx: &LineFixed, alpha: f64) -> LinePoint {
+    let n = sw.s.len();
+    let Some((e1, rest)) = terms.split_at_mut_checked(n) else {
+        return LinePoint::nan(alpha);
+    };
+    let Some((e2, rest)) = rest.split_at_mut_checked(n) else {
+        return LinePoint::nan(alpha);
+    };
+    let Some(ep) = rest.get_mut(..n) else {
+        return LinePoint::nan(alpha);
+    };
+    let rows =
+        sw.s.iter()
+            .zip(sw.t)
+            .zip(sw.w.iter().zip(sw.wt.iter().zip(sw.wtt)));
+    let out = e1.iter_mut().zip(e2.iter_mut().zip(ep.iter_mut()));
+    for (((s, t), (w, (wt, wtt))), (e1, (e2, ep))) in rows.zip(out) {
+        let v = s + alpha * t;
+        let m = v.max(0.0);
+        *e1 = wt * m;
+        *e2 = if v > 0.0 { *wtt } else { 0.0 };
+        *ep = w * m * m;
+    }
     // [even rows' sum, odd rows' sum] of d1, d2 and the penalty.
     let mut d1 = [alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2, 0.0];
     let mut d2 = [fx.dhd + fx.c2, 0.0];
     let mut pen = [fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2), 0.0];
-    let (s4, t4, w4, wt4, wtt4) = (
-        sw.s.chunks_exact(4),
-        sw.t.chunks_exact(4),
-        sw.w.chunks_exact(4),
-        sw.wt.chunks_exact(4),
-        sw.wtt.chunks_exact(4),
-    );
-    let rem = (
-        s4.remainder(),
-        t4.remainder(),
-        w4.remainder(),
-        wt4.remainder(),
-        wtt4.remainder(),
-    );
-    for ((s, t), (w, (wt, wtt))) in s4.zip(t4).zip(w4.zip(wt4.zip(wtt4))) {
-        let (Ok(s), Ok(t), Ok(w), Ok(wt), Ok(wtt)) = (
-            <&[f64; 4]>::try_from(s),
-            <&[f64; 4]>::try_from(t),
-            <&[f64; 4]>::try_from(w),
-            <&[f64; 4]>::try_from(wt),
-            <&[f64; 4]>::try_from(wtt),
-        ) else {
-            continue;
-        };
-        let mut e = [[0.0f64; 4]; 3];
-        for l in 0..4 {
-            let [a, b, c] = row_terms(s[l], t[l], w[l], wt[l], wtt[l], alpha);
-            e[0][l] = a;
-            e[1][l] = b;
-            e[2][l] = c;
-        }
-        for (acc, e) in [&mut d1, &mut d2, &mut pen].into_iter().zip(&e) {
-            acc[0] += e[0];
-            acc[1] += e[1];
-            acc[0] += e[2];
-            acc[1] += e[3];
-        }
-    }
-    let (s, t, w, wt, wtt) = rem;
-    for (l, ((s, t), (w, (wt, wtt)))) in s
-        .iter()
-        .zip(t)
-        .zip(w.iter().zip(wt.iter().zip(wtt)))
-        .enumerate()
+    for (acc, e) in [&mut d1, &mut d2, &mut pen]
+        .into_iter()
+        .zip([&*e1, &*e2, &*ep])
     {
-        let [a, b, c] = row_terms(*s, *t, *w, *wt, *wtt, alpha);
-        let k = l & 1;
-        if let (Some(x), Some(y), Some(z)) = (d1.get_mut(k), d2.get_mut(k), pen.get_mut(k)) {
-            *x += a;
-            *y += b;
-            *z += c;
+        let pairs = e.chunks_exact(2);
+        let last = pairs.remainder().first().copied();
+        for p in pairs {
+            if let Ok(&[a, b]) = <&[f64; 2]>::try_from(p) {
+                acc[0] += a;
+                acc[1] += b;
+            }
+        }
+        // The last row of an odd count is an even one.
+        if let Some(last) = last {
+            acc[0] += last;
         }
     }
     let (d1, d2, pen) = (d1[0] + d1[1], d2[0] + d2[1], pen[0] + pen[1]);
