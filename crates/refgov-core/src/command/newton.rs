@@ -1166,6 +1166,18 @@ impl<'a> SwitchRows<'a> {
     }
 }
 
+/// One switching row's terms at `alpha`: `(w t) m`, `w t t` if active (`v > 0`) and `(w m) m`,
+/// with `v = s + alpha t` and `m = max(0, v)`: the products, in the order the sums have always
+/// used. The activity selects `w t t` by a bit mask (exactly the value or +0), so that the
+/// compiler keeps the lanes' loop branch-free and packed.
+#[inline(always)]
+fn row_terms(s: f64, t: f64, w: f64, wt: f64, wtt: f64, alpha: f64) -> [f64; 3] {
+    let v = s + alpha * t;
+    let m = v.max(0.0);
+    let on = u64::from(v > 0.0).wrapping_neg();
+    [wt * m, f64::from_bits(wtt.to_bits() & on), w * m * m]
+}
+
 /// The line search's evaluation at `alpha`: the fixed rows in closed form, one pass over the
 /// switching rows `sw`; `terms` is scratch (`3 n`, n the rows of `sw`).
 ///
@@ -1193,32 +1205,37 @@ fn line_point(sw: &SwitchRows<'_>, terms: &mut [f64], fx: &LineFixed, alpha: f64
             .zip(sw.w.iter().zip(sw.wt.iter().zip(sw.wtt)));
     let out = e1.iter_mut().zip(e2.iter_mut().zip(ep.iter_mut()));
     for (((s, t), (w, (wt, wtt))), (e1, (e2, ep))) in rows.zip(out) {
-        let v = s + alpha * t;
-        let m = v.max(0.0);
-        *e1 = wt * m;
-        *e2 = if v > 0.0 { *wtt } else { 0.0 };
-        *ep = w * m * m;
+        [*e1, *e2, *ep] = row_terms(*s, *t, *w, *wt, *wtt, alpha);
     }
-    // [even rows' sum, odd rows' sum] of d1, d2 and the penalty.
+    // [even rows' sum, odd rows' sum] of d1, d2 and the penalty, the three side by side.
     let mut d1 = [alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2, 0.0];
     let mut d2 = [fx.dhd + fx.c2, 0.0];
     let mut pen = [fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2), 0.0];
-    for (acc, e) in [&mut d1, &mut d2, &mut pen]
-        .into_iter()
-        .zip([&*e1, &*e2, &*ep])
-    {
-        let pairs = e.chunks_exact(2);
-        let last = pairs.remainder().first().copied();
-        for p in pairs {
-            if let Ok(&[a, b]) = <&[f64; 2]>::try_from(p) {
-                acc[0] += a;
-                acc[1] += b;
-            }
+    let (p1, p2, pp) = (e1.chunks_exact(2), e2.chunks_exact(2), ep.chunks_exact(2));
+    let last = (
+        p1.remainder().first().copied(),
+        p2.remainder().first().copied(),
+        pp.remainder().first().copied(),
+    );
+    for (a, (b, c)) in p1.zip(p2.zip(pp)) {
+        if let (Ok(a), Ok(b), Ok(c)) = (
+            <&[f64; 2]>::try_from(a),
+            <&[f64; 2]>::try_from(b),
+            <&[f64; 2]>::try_from(c),
+        ) {
+            d1[0] += a[0];
+            d1[1] += a[1];
+            d2[0] += b[0];
+            d2[1] += b[1];
+            pen[0] += c[0];
+            pen[1] += c[1];
         }
-        // The last row of an odd count is an even one.
-        if let Some(last) = last {
-            acc[0] += last;
-        }
+    }
+    // The last row of an odd count is an even one.
+    if let (Some(a), Some(b), Some(c)) = last {
+        d1[0] += a;
+        d2[0] += b;
+        pen[0] += c;
     }
     let (d1, d2, pen) = (d1[0] + d1[1], d2[0] + d2[1], pen[0] + pen[1]);
     let dphi = alpha * (fx.gd + 0.5 * alpha * fx.dhd) + 0.5 * (pen - fx.pen0);
