@@ -66,7 +66,7 @@ pub(crate) fn axpy(y: &mut [f64], c: f64, x: &[f64]) {
 /// `y += c0 x0`, then `+= c1 x1`, `+= c2 x2`, `+= c3 x3` (over the common length), in one pass:
 /// each entry takes the four products in that order, so the result is bit for bit four
 /// [`axpy`] calls, with one load and store of `y` per four multiply-adds instead of four.
-#[inline(never)]
+#[inline]
 pub(crate) fn axpy4(y: &mut [f64], c: [f64; 4], x: [&[f64]; 4]) {
     let n = x.iter().fold(y.len(), |n, xi| n.min(xi.len()));
     let (Some(y), Some(x0), Some(x1), Some(x2), Some(x3)) = (
@@ -367,10 +367,12 @@ pub(crate) fn cholesky_backward(m: &[f64], ld: usize, k: usize, v: &mut [f64]) {
             if let Some(cq) = c.get_mut(q) {
                 *cq = y;
             }
-            // The block's entries above row r (rows r - 1 .. i - 4).
+            // The block's entries above row r (rows r - 1 .. i - 4: at most three, plain).
             let lo = i - 4;
             if let (Some(h), Some(gs)) = (head.get_mut(lo..), g.get(lo..r)) {
-                axpy(h, y, gs);
+                for (h, g) in h.iter_mut().zip(gs) {
+                    *h += y * g;
+                }
             }
         }
         if let Some(head) = v.get_mut(..i - 4) {
