@@ -827,16 +827,10 @@ impl Newton {
         // (c0 + 2 alpha c1 + alpha^2 c2) / 2; pen0 is the whole penalty at alpha = 0.
         let (mut pen0, mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0, 0.0);
         let mut n_sw = 0usize;
+        // The five column blocks (empty when there are no rows).
         let mut cols = self.sw.chunks_exact_mut(self.rows.max(1));
-        let (Some(sw_s), Some(sw_t), Some(sw_w), Some(sw_wt), Some(sw_wtt)) = (
-            cols.next(),
-            cols.next(),
-            cols.next(),
-            cols.next(),
-            cols.next(),
-        ) else {
-            return (LineFixed::default(), 0);
-        };
+        let mut col = || cols.next().unwrap_or_default();
+        let (sw_s, sw_t, sw_w, sw_wt, sw_wtt) = (col(), col(), col(), col(), col());
         for ((si, ti), wi) in self.s.iter().zip(&self.t).zip(&self.w) {
             let (si, ti, wi) = (*si, *ti, *wi);
             if si > 0.0 {
@@ -1123,7 +1117,7 @@ impl Newton {
 }
 
 /// The parts of the line function that do not depend on the switching rows.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 struct LineFixed {
     /// `dir' H dir`.
     dhd: f64,
