@@ -27,7 +27,8 @@ fn export_has_both_budgets_and_consistent_sizes() {
         .iter()
         .map(|r| (r.name.as_str(), r.max_iter))
         .collect();
-    assert_eq!(budgets, vec![("rt", 10), ("full", 60)]);
+    // `refgov.command.RT_MAX_ITER` (5 since issue 11's seventh pass) and the default 60.
+    assert_eq!(budgets, vec![("rt", 5), ("full", 60)]);
     for run in &b.runs {
         let len = run.r.len();
         assert_eq!(run.states.len(), len * b.n);
