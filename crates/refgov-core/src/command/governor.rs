@@ -691,7 +691,14 @@ fn simple_bounds(data: &CommandData<'_>, nz: usize, n: usize) -> (Vec<bool>, Vec
 /// The runs of equal entries of `block_of` (per horizon sample, its variable) for the warm
 /// start: `(variable, the next run's variable or its own for the last run, run length)`.
 fn warm_runs(block_of: &[u32]) -> Vec<(usize, usize, f64)> {
-    let mut runs: Vec<(usize, usize, f64)> = Vec::new();
+    // One allocation of the exact size (the C ABI's workspace is measured by a dry run of the
+    // construction: no growth reallocations).
+    let count = block_of
+        .iter()
+        .enumerate()
+        .filter(|&(j, &k)| block_of.get(j + 1).copied() != Some(k))
+        .count();
+    let mut runs: Vec<(usize, usize, f64)> = Vec::with_capacity(count);
     let mut start = 0usize;
     for (j, &k) in block_of.iter().enumerate() {
         let next = block_of.get(j + 1).copied();
