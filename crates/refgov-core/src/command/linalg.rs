@@ -63,54 +63,6 @@ pub(crate) fn axpy(y: &mut [f64], c: f64, x: &[f64]) {
     }
 }
 
-/// `y += c0 x0`, then `+= c1 x1`, `+= c2 x2`, `+= c3 x3` (over the common length), in one pass:
-/// each entry takes the four products in that order, so the result is bit for bit four
-/// [`axpy`] calls, with one load and store of `y` per four multiply-adds instead of four.
-#[inline]
-pub(crate) fn axpy4(y: &mut [f64], c: [f64; 4], x: [&[f64]; 4]) {
-    let n = x.iter().fold(y.len(), |n, xi| n.min(xi.len()));
-    let (Some(y), Some(x0), Some(x1), Some(x2), Some(x3)) = (
-        y.get_mut(..n),
-        x[0].get(..n),
-        x[1].get(..n),
-        x[2].get(..n),
-        x[3].get(..n),
-    ) else {
-        return;
-    };
-    let mut yc = y.chunks_exact_mut(4);
-    let (mut a0, mut a1, mut a2, mut a3) = (
-        x0.chunks_exact(4),
-        x1.chunks_exact(4),
-        x2.chunks_exact(4),
-        x3.chunks_exact(4),
-    );
-    for (o, ((x0, x1), (x2, x3))) in
-        (&mut yc).zip((&mut a0).zip(&mut a1).zip((&mut a2).zip(&mut a3)))
-    {
-        let (Ok(o), Ok(x0), Ok(x1), Ok(x2), Ok(x3)) = (
-            <&mut [f64; 4]>::try_from(o),
-            <&[f64; 4]>::try_from(x0),
-            <&[f64; 4]>::try_from(x1),
-            <&[f64; 4]>::try_from(x2),
-            <&[f64; 4]>::try_from(x3),
-        ) else {
-            continue;
-        };
-        for l in 0..4 {
-            o[l] = (((o[l] + c[0] * x0[l]) + c[1] * x1[l]) + c[2] * x2[l]) + c[3] * x3[l];
-        }
-    }
-    let tails = a0
-        .remainder()
-        .iter()
-        .zip(a1.remainder())
-        .zip(a2.remainder().iter().zip(a3.remainder()));
-    for (o, ((x0, x1), (x2, x3))) in yc.into_remainder().iter_mut().zip(tails) {
-        *o = (((*o + c[0] * x0) + c[1] * x1) + c[2] * x2) + c[3] * x3;
-    }
-}
-
 /// Fills the packed lower triangle `out` (row p: `p + 1` entries at `p (p + 1) / 2`) of the
 /// `k x k` matrix with entries `entry(p, q)`, `q <= p`.
 pub(crate) fn pack_lower(out: &mut [f64], k: usize, entry: impl Fn(usize, usize) -> f64) {
@@ -345,52 +297,16 @@ pub(crate) fn cholesky_backward(m: &[f64], ld: usize, k: usize, v: &mut [f64]) {
     let Some(m) = m.get(..ld * k) else {
         return;
     };
-    let ld = ld.max(1);
-    let row = |i: usize| m.get(i * ld..(i + 1) * ld).unwrap_or(&[]);
-    // Four rows at a time from the last: their own entries one by one (each y final once the
-    // rows below it are removed from it), then the four removed from the entries above in one
-    // pass ([`axpy4`], rows in the same order: the same bits as one axpy per row).
-    let mut i = k;
-    while i >= 4 {
-        let (g3, g2, g1, g0) = (row(i - 1), row(i - 2), row(i - 3), row(i - 4));
-        let mut c = [0.0f64; 4];
-        for (q, g) in [g3, g2, g1, g0].into_iter().enumerate() {
-            let r = i - 1 - q;
-            let Some((head, tail)) = v.split_at_mut_checked(r) else {
-                return;
-            };
-            let (Some(vr), Some(&grr)) = (tail.first_mut(), g.get(r)) else {
-                return;
-            };
-            *vr /= grr;
-            let y = -*vr;
-            if let Some(cq) = c.get_mut(q) {
-                *cq = y;
-            }
-            // The block's entries above row r (rows r - 1 .. i - 4: at most three, plain).
-            let lo = i - 4;
-            if let (Some(h), Some(gs)) = (head.get_mut(lo..), g.get(lo..r)) {
-                for (h, g) in h.iter_mut().zip(gs) {
-                    *h += y * g;
-                }
-            }
-        }
-        if let Some(head) = v.get_mut(..i - 4) {
-            axpy4(head, c, [g3, g2, g1, g0]);
-        }
-        i -= 4;
-    }
-    for r in (0..i).rev() {
-        let g = row(r);
-        let Some((head, tail)) = v.split_at_mut_checked(r) else {
+    for (i, row) in m.chunks_exact(ld.max(1)).enumerate().rev() {
+        let Some((head, tail)) = v.split_at_mut_checked(i) else {
             continue;
         };
-        let (Some(vr), Some(&grr)) = (tail.first_mut(), g.get(r)) else {
+        let (Some(vi), Some(&gii)) = (tail.first_mut(), row.get(i)) else {
             continue;
         };
-        *vr /= grr;
-        // head -= y_r G[r, ..r], as an axpy with -y_r (the same bits: (-y) g = -(y g)).
-        axpy(head, -*vr, g);
+        *vi /= gii;
+        // head -= y_i G[i, ..i], as an axpy with -y_i (the same bits: (-y) g = -(y g)).
+        axpy(head, -*vi, row);
     }
 }
 
@@ -469,70 +385,6 @@ mod kernel_tests {
         assert_eq!(dot_short(&a, &b), 6.0);
         assert_eq!(dot_short(&b, &a), 6.0);
         assert_eq!(dot_short(&a[..1], &b), 1.0);
-    }
-
-    #[test]
-    fn axpy4_is_four_axpys_bit_for_bit() {
-        let x: [alloc::vec::Vec<f64>; 4] = core::array::from_fn(|k| {
-            (0..23)
-                .map(|i| ((i * 7 + k * 3) % 11) as f64 * 0.37 - 1.9 + 1e-9 * k as f64)
-                .collect()
-        });
-        let c = [1.0 / 3.0, -2.7, 1e-7, 5.5e3];
-        for n in [0usize, 1, 3, 4, 5, 8, 21, 23] {
-            let mut y: alloc::vec::Vec<f64> = (0..n).map(|i| 0.1 * i as f64 - 0.7).collect();
-            let mut z = y.clone();
-            axpy4(&mut y, c, [&x[0], &x[1], &x[2], &x[3]]);
-            for k in 0..4 {
-                axpy(&mut z, c[k], &x[k]);
-            }
-            let bits = |v: &[f64]| {
-                v.iter()
-                    .map(|e| e.to_bits())
-                    .collect::<alloc::vec::Vec<_>>()
-            };
-            assert_eq!(bits(&y), bits(&z), "n {n}");
-        }
-    }
-
-    #[test]
-    fn blocked_backward_solve_is_the_row_by_row_solve_bit_for_bit() {
-        for (k, ld) in [
-            (1usize, 1usize),
-            (3, 5),
-            (4, 4),
-            (5, 7),
-            (8, 8),
-            (9, 9),
-            (21, 22),
-            (23, 23),
-        ] {
-            let g: alloc::vec::Vec<f64> = (0..ld * k)
-                .map(|e| {
-                    let (p, q) = (e / ld, e % ld);
-                    if q == p {
-                        1.5 + 0.1 * p as f64
-                    } else {
-                        ((p * 5 + q * 3) % 7) as f64 * 0.21 - 0.6
-                    }
-                })
-                .collect();
-            let mut v: alloc::vec::Vec<f64> = (0..k).map(|i| 0.3 * i as f64 - 1.1).collect();
-            let mut w = v.clone();
-            cholesky_backward(&g, ld, k, &mut v);
-            for r in (0..k).rev() {
-                w[r] /= g[r * ld + r];
-                let y = -w[r];
-                let (head, _) = w.split_at_mut(r);
-                axpy(head, y, &g[r * ld..r * ld + r]);
-            }
-            let bits = |v: &[f64]| {
-                v.iter()
-                    .map(|e| e.to_bits())
-                    .collect::<alloc::vec::Vec<_>>()
-            };
-            assert_eq!(bits(&v), bits(&w), "k {k} ld {ld}");
-        }
     }
 
     #[test]

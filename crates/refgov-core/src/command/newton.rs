@@ -20,7 +20,7 @@
 use alloc::vec::Vec;
 
 use super::linalg::{
-    axpy, axpy4, cholesky, cholesky_backward, cholesky_delete, cholesky_forward, cholesky_rows,
+    axpy, cholesky, cholesky_backward, cholesky_delete, cholesky_forward, cholesky_rows,
     cholesky_solve, cols_mul_add, copy_common, dot, nonzero_range, pack_lower, unpack_lower,
 };
 use super::CommandStatus;
@@ -961,25 +961,10 @@ impl Newton {
     fn gradient(&mut self) {
         let nz = self.nz.max(1);
         copy_common(&mut self.grad, &self.hz);
-        // The active rows' terms in row order, four rows per pass over `grad` (`axpy4`: the
-        // same sums as one axpy per row), the last up to three one by one.
-        let mut c = [0.0f64; 4];
-        let mut x: [&[f64]; 4] = [&[]; 4];
-        let mut k = 0usize;
         for ((row, si), wi) in self.a.chunks_exact(nz).zip(&self.s).zip(&self.w) {
             if *si > 0.0 && *wi > 0.0 {
-                if let (Some(ck), Some(xk)) = (c.get_mut(k), x.get_mut(k)) {
-                    (*ck, *xk) = (wi * si, row);
-                    k += 1;
-                }
-                if k == 4 {
-                    axpy4(&mut self.grad, c, x);
-                    k = 0;
-                }
+                axpy(&mut self.grad, wi * si, row);
             }
-        }
-        for (ck, xk) in c.iter().zip(x).take(k) {
-            axpy(&mut self.grad, *ck, xk);
         }
     }
 
