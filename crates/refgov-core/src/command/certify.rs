@@ -1126,9 +1126,12 @@ fn dot_small(a: &[f64], b: &[f64], c: f64) -> f64 {
 const LANES: usize = 4;
 
 /// One quantity of [`LANES`] terminal pairs, aligned so that the packed operations can read
-/// it in place (SSE2 takes a memory operand only when it is 16-byte aligned).
+/// it in place (SSE2 takes a memory operand only when it is 16-byte aligned). Not more than
+/// 16: the C ABI's workspace dry run is exact only for alignments up to its bump pointer's
+/// 16 bytes (a 64-byte alignment made `refgov_workspace_size` depend on the buffer's address,
+/// and `tests/c/test_capi.c` found `need - 1` bytes enough).
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(64))]
+#[repr(C, align(16))]
 struct Lanes([f64; LANES]);
 
 /// The share of the terminal rows' slack (`terminal_tol` of the rhs) a new plan may use; a held
