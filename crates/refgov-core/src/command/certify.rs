@@ -1275,23 +1275,41 @@ fn pairs_kernel<const N: usize>(
         let Ok(h) = <&[Lanes; N]>::try_from(h) else {
             break;
         };
-        let (mu, md) = if strict { (u1, d1) } else { (u0, d0) };
-        let mut d = [0.0; LANES];
-        for i in 0..LANES {
-            d[i] = e[i] * r;
-        }
-        for (Lanes(col), &xq) in h.iter().zip(x) {
-            for i in 0..LANES {
-                d[i] += col[i] * xq;
-            }
-        }
-        for i in 0..LANES {
-            let (a, b) = (mu[i] + d[i], md[i] - d[i]);
-            up[i] = if a < up[i] { a } else { up[i] };
-            dn[i] = if b < dn[i] { b } else { dn[i] };
-        }
+        pair_chunk([u0, u1, d0, d1, e], h, x, r, strict, &mut up, &mut dn);
     }
     (up, dn)
+}
+
+/// One chunk of [`LANES`] pairs (`head`: the held and the new plan's upper and lower
+/// right-hand sides, then `e`): `d = e r* + h x` per lane, and the upper side's `m_up + d` and
+/// the lower side's `m_dn - d` into the running minima. Shared by both kernels and inlined, so
+/// the fixed-size one keeps its unrolled loops.
+#[inline(always)]
+fn pair_chunk(
+    head: [&[f64; LANES]; 5],
+    h: &[Lanes],
+    x: &[f64],
+    r: f64,
+    strict: bool,
+    up: &mut [f64; LANES],
+    dn: &mut [f64; LANES],
+) {
+    let [u0, u1, d0, d1, e] = head;
+    let (mu, md) = if strict { (u1, d1) } else { (u0, d0) };
+    let mut d = [0.0; LANES];
+    for i in 0..LANES {
+        d[i] = e[i] * r;
+    }
+    for (Lanes(col), &xq) in h.iter().zip(x) {
+        for i in 0..LANES {
+            d[i] += col[i] * xq;
+        }
+    }
+    for i in 0..LANES {
+        let (a, b) = (mu[i] + d[i], md[i] - d[i]);
+        up[i] = if a < up[i] { a } else { up[i] };
+        dn[i] = if b < dn[i] { b } else { dn[i] };
+    }
 }
 
 /// [`pairs_min`]'s lanes for any number of states.
@@ -1309,21 +1327,7 @@ fn pairs_kernel_any(
         let [Lanes(u0), Lanes(u1), Lanes(d0), Lanes(d1), Lanes(e), h @ ..] = chunk else {
             break;
         };
-        let (mu, md) = if strict { (u1, d1) } else { (u0, d0) };
-        let mut d = [0.0; LANES];
-        for i in 0..LANES {
-            d[i] = e[i] * r;
-        }
-        for (Lanes(col), &xq) in h.iter().zip(x) {
-            for i in 0..LANES {
-                d[i] += col[i] * xq;
-            }
-        }
-        for i in 0..LANES {
-            let (a, b) = (mu[i] + d[i], md[i] - d[i]);
-            up[i] = if a < up[i] { a } else { up[i] };
-            dn[i] = if b < dn[i] { b } else { dn[i] };
-        }
+        pair_chunk([u0, u1, d0, d1, e], h, x, r, strict, &mut up, &mut dn);
     }
     (up, dn)
 }
