@@ -250,7 +250,10 @@ class NumpyCommandGovernor:
             # broken, braking while that makes it smaller.
             if self._lead() is None:
                 return u
-            brake = not self._stops(self._next(x, u), r_star) if ok else self._moving_out(x, r_star)
+            if ok:
+                brake = not self._stops(self._next(x, u), r_star)
+            else:
+                brake = self._moving_out(x, r_star, u)
             if not brake:
                 return u
             ub = self._brake_output(x, r_star)
@@ -322,19 +325,23 @@ class NumpyCommandGovernor:
             x = self._next(x, u)
         return False
 
-    def _moving_out(self, x: np.ndarray, r_star: float) -> bool:
+    def _moving_out(self, x: np.ndarray, r_star: float, u: float) -> bool:
         """With a limit broken at ``x``: the lead within its limits, or past one and moving
-        further out."""
+        further out (at rest there: the candidate output ``u`` [N] would move it out)."""
         lead = self._lead()
         assert lead is not None
         c, i = self.dz.check, lead[0]
         z = float(c["cz"][i] @ x + c["ez"][i] * r_star)
         slack = c["tol"] * max(abs(c["lo"][i]), abs(c["hi"][i]))
         s = self._motion(x)
+        # At rest past it (a motion within the rounding slack): the motion the candidate
+        # output starts decides (Rust certify.rs `moving_out`).
+        if abs(s) <= slack:
+            s = self._motion(self._next(x, u))
         if z > c["hi"][i] + slack:
-            return s > 0
+            return s > slack
         if z < c["lo"][i] - slack:
-            return s < 0
+            return s < -slack
         return True
 
     def step(self, x: np.ndarray, r_star: float) -> float:

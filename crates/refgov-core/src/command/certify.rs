@@ -870,8 +870,11 @@ impl Certifier {
 
     /// At a state where a limit is already broken: whether braking makes it smaller, i.e.
     /// the lead output is within its limits (another one, the speed, is past: braking only
-    /// lowers it) or is past one and moving further out.
-    pub(crate) fn moving_out(&self, x: &[f64], r_star: f64) -> bool {
+    /// lowers it) or is past one and moving further out. At rest past it (a motion within the
+    /// row's rounding slack, of either sign), the motion that the candidate output `u` starts
+    /// decides: braking holds the stage if `u` would move it further out, and `u` lets it back
+    /// in otherwise (the sign of a rounding must not decide).
+    pub(crate) fn moving_out(&self, x: &[f64], r_star: f64, u: f64) -> bool {
         let Some(brake) = &self.brake else {
             return false;
         };
@@ -888,10 +891,15 @@ impl Certifier {
         };
         let z = dot_small(row, x, ez * r_star);
         let s = dot_small(&brake.m, x, 0.0);
+        let s = if s.abs() <= *slack {
+            dot_small(&brake.ma, x, brake.mb * u)
+        } else {
+            s
+        };
         if z > hi + slack {
-            s > 0.0
+            s > *slack
         } else if z < lo - slack {
-            s < 0.0
+            s < -*slack
         } else {
             true
         }

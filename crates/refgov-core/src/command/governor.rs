@@ -569,7 +569,7 @@ impl CommandGovernor {
                 && if ok {
                     !cert.stops_after(x, u_c, r_star)
                 } else {
-                    cert.moving_out(x, r_star)
+                    cert.moving_out(x, r_star, u_c)
                 };
             if !brake {
                 return (u_c, g, false, (z0 - lx) / *d);

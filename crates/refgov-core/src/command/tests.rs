@@ -543,9 +543,23 @@ fn braking_fallback_keeps_the_stroke_against_an_adversarial_answer() {
             none += 1;
         }
         if x[1] > 0.0 {
-            assert!(dec.u < 0.0, "braking while moving out: u = {}", dec.u);
+            assert!(
+                dec.u < 0.0,
+                "braking while moving out: u = {} x = {x:?}",
+                dec.u
+            );
         }
         x = step(x, dec.u);
     }
     assert!(none > 0);
+    // At rest past the stroke (the speed a rounding from 0, of either sign): an answer that
+    // moves the stage back in is applied, one that moves it further out is braked (held).
+    for v in [0.0, 1e-15, -1e-15] {
+        let x = [s + 1.0, v];
+        let back = g.step_with_plan(&x, 0.0, &[-1.0; 4], 1);
+        assert_eq!(back.guarantee, CommandGuarantee::None);
+        assert!((back.u + 1.0).abs() < 1e-12, "v = {v}: back in, u = {}", back.u);
+        let out = g.step_with_plan(&x, 0.0, &push, 1);
+        assert!(out.u.abs() < 1e-9, "v = {v}: held, u = {}", out.u);
+    }
 }
