@@ -69,7 +69,54 @@ for _k, (_loop, _imp, _ul) in STUDY_CASES.items():
 #: solve, nz = 21), with the size each scales with (the worst case: every row active and
 #: switching, every cap reached).
 KERNELS_AT = {"rows": 162, "nz": 21}
-FIX_ROUNDS, MAX_PIECES, PATH_EVALS = 8, 6, 16
+
+#: The bounds solver's caps per iteration (crates/refgov-core/src/command/newton.rs, the
+#: constants of the same names; docs/beyond.md, "The capped iteration and its bound").
+FIX_ROUNDS, MAX_PIECES, PATH_EVALS, MAX_SWITCHING = 5, 4, 8, 48
+MAX_CROSSINGS = MAX_PIECES - 1
+
+
+def line_point_cost(n: int) -> float:
+    """Instructions of one line evaluation over ``n`` switching rows (``line_point``,
+    callgrind, 100 calls each at n = 0, 48 and 160: 92 + 16.3 n)."""
+    return 92.0 + 16.3 * n
+
+
+def _delete_cost(k: int, p: int) -> int:
+    """newton.rs ``delete_cost``: deleting position p of a k x k factor (fitted to callgrind)."""
+    r = max(k - (p + 1), 0)
+    return 50 + 100 * r + 11 * r * r + r * p
+
+
+def _refactor_cost(first: int, k: int) -> int:
+    """newton.rs ``refactor_cost``: factoring rows first..k, gathers included (fitted)."""
+    return sum((9 * i * i) // 4 + 47 * i + 86 for i in range(first, k))
+
+
+def shrink_rounds_cost(nz: int, rounds: int, margin: float = 1.05) -> float:
+    """The worst total of ``rounds`` shrinking fixed-set rounds from a factor of size ``nz``
+    [instructions]: each removes m >= 1 variables at the factor's front (where both options
+    cost most: deletions of r = k - m rows below, or the refactor from row 0), takes the cheaper
+    of the two estimates (as ``shrink_factor`` does; ``margin`` for their fit) and solves at the
+    new size (forward + backward, 3.9 k at 21, by k^2); a maximum over the removed counts by
+    dynamic programming over the factor size (docs/beyond.md, "The fixed-set rounds on one
+    factor": 60 k for 7 rounds at nz 21, this recursion 58.6 k with margin 1)."""
+    memo: dict[tuple[int, int], float] = {}
+
+    def worst(r: int, k: int) -> float:
+        if r == 0 or k == 0:
+            return 0.0
+        if (r, k) not in memo:
+            best = 0.0
+            for m in range(1, k + 1):
+                n = k - m
+                dele = sum(_delete_cost(k - (m - 1 - p), p) for p in range(m))
+                cost = margin * min(dele, _refactor_cost(0, n)) + 3.9e3 * (n / 21) ** 2
+                best = max(best, cost + worst(r - 1, n))
+            memo[(r, k)] = best
+        return memo[(r, k)]
+
+    return worst(rounds, nz)
 
 
 def work_bound(
@@ -82,36 +129,31 @@ def work_bound(
     """The bounds solver's data-independent instruction bound per step [instructions], scaled
     from the per-call figures at the default design's size (:data:`KERNELS_AT`) with each
     kernel's own dimension: ``form + 2 evaluate + certification + max_iter x [gradient + sync +
-    rounds + path + MAX_PIECES (line_fixed + 2 line_point + crossing) + (nz - 5) crossings +
-    PATH_EVALS line_point]``.
+    rounds + path + MAX_PIECES (line_fixed + 2 line_point) + MAX_CROSSINGS crossings +
+    PATH_EVALS line_point]``, every line evaluation over at most ``MAX_SWITCHING`` rows
+    (docs/beyond.md, "The capped iteration and its bound (issue 11, eighth pass)").
 
     ``rows``: rows of the solve (the design's rows less its simple |u| bounds), ``certify``:
     the certification's fixed cost (9.6 k at 1 ms, 44.7 k at 0.1 ms, measured).
-    ``primaries``: None gives the fourth pass's formula (docs/beyond.md, "The bounds solver's
-    cost model and its fixed caps": ``rows`` rank-one updates, ``FIX_ROUNDS`` factorizations
-    and solves); a count gives the sixth pass's ("The fixed-set rounds on one factor, and the
-    band's pairs"): still one rank-one update per changed row (``rows``: a pair's rows share
-    one packed outer product, not the update; one update per pair was tried and dropped, as it
-    changed the penalty solver's bits), so ``primaries`` only marks the pass; and the rounds
-    as one factorization and solve (21.7 k at nz 21) plus seven shrinking rounds (61 k at nz
-    21), both scaled by nz^2 (above the nz^3 of a factorization at nz < 21: small
-    factorizations' overheads)."""
+    ``primaries``: kept for the sweep files' ``bound_pass6`` (the sixth pass marked itself by
+    it; the formula is the same): still one rank-one update per changed row (``rows``: a
+    pair's rows share one packed outer product, not the update). The rounds: one
+    factorization and solve from scratch (21.7 k at nz 21, by nz^2) and ``FIX_ROUNDS - 1``
+    shrinking rounds (:func:`shrink_rounds_cost`)."""
+    del primaries  # the same formula either way (see above)
     r0, n0 = KERNELS_AT["rows"], KERNELS_AT["nz"]
     rn = (rows * nz) / (r0 * n0)  # one pass over the rows
     tri = (nz * (nz + 1)) / (n0 * (n0 + 1))  # packed triangle
-    cube = (nz**3) / (n0**3)  # factorization
     sq = (nz**2) / (n0**2)
     rr = rows / r0
+    lp = line_point_cost(min(MAX_SWITCHING, rows))
     per_iter = {
         "gradient": 8.9e3 * rn,
         "sync": 5e3 * rr + 0.4e3 * tri * rows,
-        "rounds": FIX_ROUNDS * (17.2e3 * cube + 3.4e3 * sq)
-        if primaries is None
-        else (21.7e3 + 61e3) * sq,
+        "rounds": 21.7e3 * sq + shrink_rounds_cost(nz, FIX_ROUNDS - 1),
         "path": 6e3 * rn,
-        "pieces": MAX_PIECES * (3.6e3 * sq + 4.1e3 * rr + 1e3 * nz / n0)
-        + max(nz - 5, 0) * 1e3 * nz / n0,
-        "evals": PATH_EVALS * 2.1e3 * rr,
+        "pieces": MAX_PIECES * (3.6e3 * rr + 2 * lp) + MAX_CROSSINGS * 1e3 * rr,
+        "evals": PATH_EVALS * lp,
     }
     fixed = 4.2e3 * rn + 2 * 10.2e3 * (rows * nz + nz * nz) / (r0 * n0 + n0 * n0) + certify
     it = sum(per_iter.values())

@@ -11,11 +11,16 @@
 //!
 //! Every loop's trip count is fixed by the dimensions and the settings (no data-dependent
 //! bracket or step count), so the work per call is bounded by `max_iter` times the cost of one
-//! iteration plus two objective passes (`docs/beyond.md`, "The solver's work bound"): per
-//! iteration one gradient pass over the active rows, at most `rows` rank-one
-//! updates (`nz^2 / 2` each), one Cholesky (`nz^3 / 6`), one solve, one product with the rows
-//! (`rows x nz`) and at most `2 + MAX_GROW + line_search` passes over the rows. The products
-//! run over the transposed rows, four columns per pass (vectorizable).
+//! iteration plus two objective passes. The bounds solver's iteration (the real-time one,
+//! [`Newton::solve_bounds`]) is capped where the data would set the count: one gradient pass
+//! over the active rows, at most `rows` rank-one updates (`nz^2 / 2` each), one factorization
+//! and at most [`FIX_ROUNDS`] - 1 shrinks of it, one product with the rows, at most
+//! [`MAX_PIECES`] path pieces (one classification pass over the rows and two line evaluations
+//! each), [`MAX_CROSSINGS`] breakpoint crossings and [`PATH_EVALS`] further evaluations, every
+//! evaluation over at most [`MAX_SWITCHING`] rows; `scripts/command_design_sweep.py`
+//! (`work_bound`) states the bound in instructions (docs/beyond.md, "The capped iteration and
+//! its bound"). The products run over the transposed rows, four columns per pass
+//! (vectorizable).
 
 use alloc::vec::Vec;
 
@@ -43,18 +48,20 @@ const ALPHA_MAX: f64 = (1u32 << MAX_GROW) as f64;
 /// from the first newly fixed variable on), so the rounds' worst case is one factorization
 /// and `FIX_ROUNDS - 1` shrinks (docs/beyond.md, "The fixed-set rounds on one factor"). A variable the direction still moves out
 /// of its bound after the last round stays there (its direction zeroed, as the projected path
-/// would stop it at once). Was `nz + 1`; 8 settles as `nz + 1` did on every case of
-/// `scripts/command_ratios.py --rt-design` at 10 iterations, 2 lost up to 23 % (docs/beyond.md,
-/// "The solver's work bound").
-pub(crate) const FIX_ROUNDS: usize = 8;
+/// would stop it at once). Was `nz + 1`, then 8 (as `nz + 1` at 10 iterations); 5 settles as 8
+/// did at the real-time budget of 5 iterations, 4 lost 7 % and 2-3 up to 16 % on the 150 N case
+/// (docs/beyond.md, "The capped iteration and its bound").
+pub(crate) const FIX_ROUNDS: usize = 5;
 
 /// The bounds solver's path pieces of positive length per search: the search stops at the
 /// last piece's end, a point no worse than any before it, and the next iteration goes on from
 /// there (without calling that converged). Breakpoints at the path's start (within
 /// [`BREAK_SNAP`]) are crossed at once and take no piece: a cap of 6 that counted those
 /// slivers stopped the rate case's first sample after the impulse at 35x the optimum
-/// (benches/qp-compare's check); counting only real pieces, it reaches the optimum there.
-pub(crate) const MAX_PIECES: usize = 6;
+/// (benches/qp-compare's check); counting only real pieces, it reaches the optimum there. Was 6;
+/// 4 settles as 6 did at 5 iterations, 2-3 lost 1-2 % (docs/beyond.md, "The capped iteration
+/// and its bound").
+pub(crate) const MAX_PIECES: usize = 4;
 
 /// Breakpoints of the projected path closer to its start than this (a fraction of the Newton
 /// step: a variable a rounding away from its bound, where a piece minimum landed just short of
@@ -62,9 +69,24 @@ pub(crate) const MAX_PIECES: usize = 6;
 const BREAK_SNAP: f64 = 1e-12;
 
 /// The bounds solver's safeguarded Newton steps per path search (shared by its pieces; at
-/// most `line_search`): each is one evaluation over the switching rows. 16 settles as the
-/// 30 of `CommandOptions::default()` did; 8 lost 12 % on the rate-limited case.
-pub(crate) const PATH_EVALS: u32 = 16;
+/// most `line_search`): each is one evaluation over the switching rows. 16 settled as the
+/// 30 of `CommandOptions::default()` did at 10 iterations (8 lost 12 % on the rate-limited case
+/// there); at the real-time budget of 5 iterations 8 settles as 16 does, 6 loses 6.7 %
+/// (docs/beyond.md, "The capped iteration and its bound").
+pub(crate) const PATH_EVALS: u32 = 8;
+
+/// Switching rows per line evaluation of the bounds solver's path search (a row with its kink
+/// inside the piece). The first [`MAX_SWITCHING`] of a piece are kept exact; a further one stays
+/// in its state at the piece's start, and the piece then ends at the first kink of such a row:
+/// exact up to there, and a new piece (counted against [`MAX_PIECES`]) goes on from that point.
+/// 48 settles as no cap did at 5 iterations (docs/beyond.md, "The capped iteration and its
+/// bound"); 24 and 32 lost 6.7 % on the 150 N case.
+pub(crate) const MAX_SWITCHING: usize = 48;
+
+/// Breakpoint crossings per path search (each an update of `A dir` and `H dir` by one column):
+/// one fewer than the pieces, so that a crossing is only ever paid for a piece; at the cap the
+/// search stops at the breakpoint (cut: a point no worse than before).
+pub(crate) const MAX_CROSSINGS: usize = MAX_PIECES - 1;
 
 /// Problem matrices (fixed) and the solver's workspace (sized once).
 #[derive(Debug, Clone)]
@@ -699,32 +721,37 @@ impl Newton {
     fn path_search(&mut self, line_search: u32) -> Option<(f64, f64, bool)> {
         let nz = self.nz.max(1);
         let rows = self.rows;
-        sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
-        self.rows_times_dir();
-        // Breakpoints: where each moving variable reaches its bound, sorted (insertion sort:
-        // at most nz entries).
+        // Breakpoints: where each moving variable reaches its bound. Those at the path's start
+        // (within BREAK_SNAP) are crossed before the products with the direction (the
+        // variable at its bound, its direction zeroed): no piece and no crossing update.
         let mut n_br = 0usize;
         for (j, ((zi, d), (lo, hi))) in self
             .z
-            .iter()
-            .zip(&self.dir)
+            .iter_mut()
+            .zip(self.dir.iter_mut())
             .zip(self.lo.iter().zip(&self.hi))
             .enumerate()
         {
             let tb = if *d > 0.0 {
-                (hi - zi) / d
+                (hi - *zi) / *d
             } else if *d < 0.0 {
-                (lo - zi) / d
+                (lo - *zi) / *d
             } else {
                 f64::INFINITY
             };
-            if tb < ALPHA_MAX {
+            if tb <= BREAK_SNAP {
+                *zi = if *d > 0.0 { *hi } else { *lo };
+                *d = 0.0;
+            } else if tb < ALPHA_MAX {
                 if let Some(e) = self.breaks.get_mut(n_br) {
-                    *e = (j, if tb <= BREAK_SNAP { 0.0 } else { tb });
+                    *e = (j, tb);
                     n_br += 1;
                 }
             }
         }
+        sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
+        self.rows_times_dir();
+        // Sorted (insertion sort: at most nz entries).
         if let Some(br) = self.breaks.get_mut(..n_br) {
             for k in 1..br.len() {
                 let mut i = k;
@@ -746,6 +773,7 @@ impl Newton {
         let mut at = 0.0f64;
         let mut k = 0usize;
         let mut pieces = 0usize;
+        let mut crossings = 0usize;
         let mut cut = false;
         loop {
             let next = if k < n_br {
@@ -757,7 +785,7 @@ impl Newton {
             let mut inside = false;
             if span > 0.0 {
                 pieces += 1;
-                let (a, dphi, stop) = self.segment(span, &mut evals_left);
+                let (a, dphi, stop, reach) = self.segment(span, &mut evals_left);
                 if a > 0.0 {
                     for ((zk, hzk), (dk, hdk)) in self
                         .z
@@ -776,12 +804,21 @@ impl Newton {
                     total += dphi;
                     at += a;
                 }
+                if !stop && reach < span && a >= reach {
+                    // The switching cap ended the piece short of the breakpoint, still
+                    // descending: a new piece from here, on the same stretch of the path.
+                    if pieces >= MAX_PIECES {
+                        cut = true;
+                        break;
+                    }
+                    continue;
+                }
                 inside = stop || a < span;
             }
             if inside || k >= n_br || next >= ALPHA_MAX {
                 break;
             }
-            if pieces >= MAX_PIECES {
+            if pieces >= MAX_PIECES || crossings >= MAX_CROSSINGS {
                 cut = true;
                 break;
             }
@@ -790,6 +827,7 @@ impl Newton {
                 break;
             };
             k += 1;
+            crossings += 1;
             let dj = self.dir.get(j).copied().unwrap_or(0.0);
             if let (Some(zj), Some(&lo), Some(&hi)) =
                 (self.z.get_mut(j), self.lo.get(j), self.hi.get(j))
@@ -820,13 +858,15 @@ impl Newton {
     /// `s`, `hz` at `z`), in one pass over the rows: a row active over the whole span adds a
     /// fixed quadratic, a row inactive over it nothing; the rows with a kink inside it are
     /// compacted into `sw`. Returns the fixed part and the number of switching rows.
-    fn line_fixed(&mut self, span: f64) -> (LineFixed, usize) {
+    fn line_fixed(&mut self, span: f64, cap: usize) -> (LineFixed, usize, f64) {
         let dhd = dot(&self.dir, &self.hdir);
         let gd = dot(&self.dir, &self.hz);
         // Rows active all along contribute w (s + alpha t)^2 / 2, i.e.
         // (c0 + 2 alpha c1 + alpha^2 c2) / 2; pen0 is the whole penalty at alpha = 0.
         let (mut pen0, mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0, 0.0);
         let mut n_sw = 0usize;
+        // Where the rows kept exact end: the first kink of a switching row past the cap.
+        let mut reach = span;
         // The five column blocks (empty when there are no rows).
         let mut cols = self.sw.chunks_exact_mut(self.rows.max(1));
         let mut col = || cols.next().unwrap_or_default();
@@ -838,12 +878,25 @@ impl Newton {
             }
             let at_end = si + span * ti;
             let on_at_0 = si > 0.0 || (si == 0.0 && ti > 0.0);
-            if on_at_0 && at_end >= 0.0 {
+            let switching = !(on_at_0 && at_end >= 0.0) && (on_at_0 || at_end > 0.0);
+            // A switching row past the cap: in its state at the start up to its kink, where
+            // the piece then ends; one a rounding away from its kink (a line minimum that
+            // landed on it) in its state after the kink (so that it ends no piece at a sliver).
+            let over = switching && n_sw >= cap;
+            let kink = if over { -si / ti } else { span };
+            let after = over && kink <= BREAK_SNAP * span;
+            if (on_at_0 && (at_end >= 0.0 || (over && !after))) || (after && ti > 0.0) {
+                // Active all along (over the span, or up to where the piece ends).
                 c0 += wi * si * si;
                 c1 += wi * si * ti;
                 c2 += wi * ti * ti;
-            } else if on_at_0 || at_end > 0.0 {
-                if let (Some(s), Some(t), Some(w), Some(wt), Some(wtt)) = (
+            }
+            if switching {
+                if over {
+                    if !after {
+                        reach = reach.min(kink);
+                    }
+                } else if let (Some(s), Some(t), Some(w), Some(wt), Some(wtt)) = (
                     sw_s.get_mut(n_sw),
                     sw_t.get_mut(n_sw),
                     sw_w.get_mut(n_sw),
@@ -865,7 +918,7 @@ impl Newton {
             c1,
             c2,
         };
-        (fixed, n_sw)
+        (fixed, n_sw, reach.min(span))
     }
 
     /// The minimum of the convex piecewise quadratic `phi(z + a dir)` over `0 <= a <= span`
@@ -873,22 +926,22 @@ impl Newton {
     /// derivative vanishes there)`. Its safeguarded Newton steps draw on `evals` (shared by
     /// the path's pieces).
     #[inline(never)]
-    fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool) {
-        let (fixed, n_sw) = self.line_fixed(span);
+    fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool, f64) {
+        let (fixed, n_sw, span) = self.line_fixed(span, MAX_SWITCHING);
         let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
         let terms = &mut self.terms;
         let mut eval = |alpha: f64| line_point(&sw, terms, &fixed, alpha);
         let at0 = eval(0.0);
         if at0.d1.is_nan() || at0.d1 >= 0.0 {
-            return (0.0, 0.0, true);
+            return (0.0, 0.0, true, span);
         }
         let mut p = eval(span);
         if p.d1 <= 0.0 {
             // Still descending at the end of the piece (or flat): the whole piece.
             return if p.dphi < 0.0 {
-                (span, p.dphi, p.d1 == 0.0)
+                (span, p.dphi, p.d1 == 0.0, span)
             } else {
-                (0.0, 0.0, true)
+                (0.0, 0.0, true, span)
             };
         }
         let mut best = at0;
@@ -927,9 +980,9 @@ impl Newton {
             keep(&mut best, p);
         }
         if best.alpha > 0.0 {
-            (best.alpha, best.dphi, true)
+            (best.alpha, best.dphi, true, span)
         } else {
-            (0.0, 0.0, true)
+            (0.0, 0.0, true, span)
         }
     }
 
@@ -1041,7 +1094,7 @@ impl Newton {
         self.rows_times_dir();
         // The search never looks beyond ALPHA_MAX: a row whose kink lies at or beyond it is
         // fixed over the whole search (active or not).
-        let (fixed, n_sw) = self.line_fixed(ALPHA_MAX);
+        let (fixed, n_sw, _) = self.line_fixed(ALPHA_MAX, usize::MAX);
         let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
         let terms = &mut self.terms;
         let mut eval = |alpha: f64| line_point(&sw, terms, &fixed, alpha);
@@ -1391,6 +1444,124 @@ mod solver_tests {
                         assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0), "{order:?} {j}");
                     }
                 }
+            }
+        }
+    }
+
+    /// A deterministic pseudo-random sequence in [-1, 1) (no dependency in the core's tests).
+    fn noise(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// `problem()`'s H with `rows` random rows.
+    fn random_rows(rows: usize, seed: &mut u64) -> (Vec<f64>, Vec<f64>, usize) {
+        let (h, _, nz) = problem();
+        let a = (0..rows * nz).map(|_| noise(seed)).collect();
+        (h, a, nz)
+    }
+
+    #[test]
+    fn capped_line_is_exact_up_to_its_reach() {
+        // Many switching rows, a cap of 3: the capped classification's line function equals
+        // the uncapped one on [0, reach], and reach is the first kink of a row left out.
+        let mut seed = 7u64;
+        let (h, a, nz) = random_rows(40, &mut seed);
+        let rows = a.len() / nz;
+        let mut n = Newton::new(&h, &a, &alloc::vec![3.0; rows], nz).unwrap();
+        for trial in 0..20 {
+            n.s = (0..rows).map(|_| noise(&mut seed)).collect();
+            n.dir = (0..nz).map(|_| noise(&mut seed)).collect();
+            n.hz = (0..nz).map(|_| noise(&mut seed)).collect();
+            sym_mul(&n.h, nz, &n.dir, &mut n.hdir);
+            n.rows_times_dir();
+            let span = 2.0;
+            let (fx_all, n_all, reach_all) = n.line_fixed(span, usize::MAX);
+            assert_eq!(reach_all, span);
+            let sw_all: Vec<f64> = n.sw.clone();
+            let (fx_cap, n_cap, reach) = n.line_fixed(span, 3);
+            let sw_cap: Vec<f64> = n.sw.clone();
+            assert!(n_all > 3, "trial {trial}: {n_all} switching rows");
+            assert_eq!(n_cap, 3);
+            // The first kink of the switching rows after the first three.
+            let mut kinks = Vec::new();
+            for (si, ti) in n.s.iter().zip(&n.t) {
+                let on0 = *si > 0.0 || (*si == 0.0 && *ti > 0.0);
+                let end = si + span * ti;
+                if !(on0 && end >= 0.0) && (on0 || end > 0.0) {
+                    kinks.push(-si / ti);
+                }
+            }
+            let first_out = kinks[3..].iter().fold(f64::INFINITY, |m, &k| m.min(k));
+            assert_eq!(reach, first_out.min(span));
+            assert!(reach > 0.0);
+            let mut terms = alloc::vec![0.0; 3 * rows];
+            for q in 0..=8 {
+                let alpha = reach * q as f64 / 8.0;
+                let all = line_point(
+                    &SwitchRows::of(&sw_all, rows, n_all),
+                    &mut terms,
+                    &fx_all,
+                    alpha,
+                );
+                let cap = line_point(
+                    &SwitchRows::of(&sw_cap, rows, n_cap),
+                    &mut terms,
+                    &fx_cap,
+                    alpha,
+                );
+                // At reach itself (a kink) the slope d2 is one-sided: d1 and dphi only.
+                let d2 = if q < 8 { (all.d2, cap.d2) } else { (0.0, 0.0) };
+                for (x, y) in [(all.d1, cap.d1), d2, (all.dphi, cap.dphi)] {
+                    assert!(
+                        (x - y).abs() <= 1e-12 * (1.0 + x.abs()),
+                        "trial {trial} at {alpha} (reach {reach}, q {q}): {all:?} vs {cap:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn capped_bounds_solver_descends_and_converges() {
+        // 400 rows (more switching rows than MAX_SWITCHING), box bounds: from the same start,
+        // each further iteration never raises the objective, the iterate stays in the box, and
+        // enough iterations reach the minimizer (a projected gradient at rounding level).
+        let mut seed = 11u64;
+        let (h, a, nz) = random_rows(400, &mut seed);
+        let rows = a.len() / nz;
+        let mut base = Newton::new(&h, &a, &alloc::vec![50.0; rows], nz).unwrap();
+        base.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        for trial in 0..10 {
+            base.f = (0..nz).map(|_| 4.0 * noise(&mut seed)).collect();
+            base.b = (0..rows).map(|_| 0.1 * noise(&mut seed)).collect();
+            base.z = (0..nz).map(|_| 0.3 * noise(&mut seed)).collect();
+            let mut last = f64::INFINITY;
+            for it in 1..=6 {
+                let mut n = base.clone();
+                let (phi, _, _) = n.solve_bounds(it, 30);
+                assert!(phi <= last, "trial {trial}: {phi} after {it} > {last}");
+                assert!(n.z.iter().all(|v| (-0.4..=0.3).contains(v)));
+                let again = n.evaluate();
+                assert!(
+                    (again - phi).abs() <= 1e-9 * (1.0 + phi.abs()),
+                    "{again} vs {phi}"
+                );
+                last = phi;
+            }
+            let mut n = base.clone();
+            let (_, _, status) = n.solve_bounds(300, 30);
+            assert_eq!(status, CommandStatus::Converged, "trial {trial}");
+            n.evaluate();
+            n.gradient();
+            for ((g, z), (lo, hi)) in n.grad.iter().zip(&n.z).zip(n.lo.iter().zip(&n.hi)) {
+                let free = (*z > *lo || *g < 0.0) && (*z < *hi || *g > 0.0);
+                assert!(
+                    !free || g.abs() <= 1e-6,
+                    "trial {trial}: gradient {g} at {z}"
+                );
             }
         }
     }
