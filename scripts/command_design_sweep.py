@@ -82,6 +82,34 @@ def line_point_cost(n: int) -> float:
     return 92.0 + 16.3 * n
 
 
+def update_cost(entries: int) -> float:
+    """Instructions of one rank-one update of the packed Newton matrix over ``entries`` entries
+    of its triangle (``sync_newton_matrix``'s axpy: 0.4 k for the full 231 at nz 21)."""
+    return 40.0 + 1.6 * entries
+
+
+def line_fixed_cost(rows: int) -> float:
+    """Instructions of one classification pass of the path search (``line_fixed``) over
+    ``rows`` rows, its worst case (callgrind, 100 calls at 160 rows: every row switching and
+    112 of them past the cap, 6.9 k; every row switching under the cap 6.4 k, active 5.1 k,
+    inactive 3.1 k)."""
+    return 100.0 + 43.0 * rows
+
+
+def packed_extents(a: np.ndarray) -> list[int]:
+    """Per row of ``a`` (rows x nz), the entries of the packed triangle its rank-one update
+    touches (rows and columns first..last of its nonzero entries: newton.rs ``extent``)."""
+    out = []
+    for row in np.asarray(a):
+        nzi = np.flatnonzero(row)
+        if nzi.size == 0:
+            out.append(0)
+            continue
+        first, last = int(nzi[0]), int(nzi[-1])
+        out.append((last + 1) * (last + 2) // 2 - first * (first + 1) // 2)
+    return out
+
+
 def _delete_cost(k: int, p: int) -> int:
     """newton.rs ``delete_cost``: deleting position p of a k x k factor (fitted to callgrind)."""
     r = max(k - (p + 1), 0)
@@ -125,6 +153,8 @@ def work_bound(
     max_iter: int,
     certify: float = 9.6e3,
     primaries: int | None = None,
+    caps: dict[str, int] | None = None,
+    extents: list[int] | None = None,
 ) -> dict[str, float]:
     """The bounds solver's data-independent instruction bound per step [instructions], scaled
     from the per-call figures at the default design's size (:data:`KERNELS_AT`) with each
@@ -139,21 +169,36 @@ def work_bound(
     it; the formula is the same): still one rank-one update per changed row (``rows``: a
     pair's rows share one packed outer product, not the update). The rounds: one
     factorization and solve from scratch (21.7 k at nz 21, by nz^2) and ``FIX_ROUNDS - 1``
-    shrinking rounds (:func:`shrink_rounds_cost`)."""
+    shrinking rounds (:func:`shrink_rounds_cost`). ``caps``: other values of the caps
+    (``rounds``, ``pieces``, ``evals``, ``switching``, ``crossings``, and ``updates``, the
+    rank-one updates per iteration, ``rows`` in the solver) for the comparison table of
+    docs/beyond.md; the solver's own by default. ``extents``: per row of the solve, the packed
+    entries its update touches (:func:`packed_extents`, fixed by the design's structure; the
+    largest ``updates`` of them are paid); None: the full triangle for every row."""
     del primaries  # the same formula either way (see above)
+    c = {
+        "rounds": FIX_ROUNDS,
+        "pieces": MAX_PIECES,
+        "evals": PATH_EVALS,
+        "switching": MAX_SWITCHING,
+        "crossings": MAX_CROSSINGS,
+        "updates": rows,
+        **(caps or {}),
+    }
     r0, n0 = KERNELS_AT["rows"], KERNELS_AT["nz"]
     rn = (rows * nz) / (r0 * n0)  # one pass over the rows
-    tri = (nz * (nz + 1)) / (n0 * (n0 + 1))  # packed triangle
     sq = (nz**2) / (n0**2)
     rr = rows / r0
-    lp = line_point_cost(min(MAX_SWITCHING, rows))
+    lp = line_point_cost(min(c["switching"], rows))
+    full = (nz * (nz + 1)) // 2
+    ext = sorted(extents if extents is not None else [full] * rows, reverse=True)
     per_iter = {
         "gradient": 8.9e3 * rn,
-        "sync": 5e3 * rr + 0.4e3 * tri * rows,
-        "rounds": 21.7e3 * sq + shrink_rounds_cost(nz, FIX_ROUNDS - 1),
+        "sync": 5e3 * rr + sum(update_cost(e) for e in ext[: c["updates"]]),
+        "rounds": 21.7e3 * sq + shrink_rounds_cost(nz, c["rounds"] - 1),
         "path": 6e3 * rn,
-        "pieces": MAX_PIECES * (3.6e3 * rr + 2 * lp) + MAX_CROSSINGS * 1e3 * rr,
-        "evals": PATH_EVALS * lp,
+        "pieces": c["pieces"] * (line_fixed_cost(rows) + 2 * lp) + c["crossings"] * 1e3 * rr,
+        "evals": c["evals"] * lp,
     }
     fixed = 4.2e3 * rn + 2 * 10.2e3 * (rows * nz + nz * nz) / (r0 * n0 + n0 * n0) + certify
     it = sum(per_iter.values())
@@ -242,7 +287,8 @@ def cost(bin_path: str, design_kw: dict[str, Any], budget: int) -> dict[str, Any
             path.write_text(json.dumps(data, separators=(",", ":")) + "\n")
             steps = np.asarray(callgrind_steps(bin_path, case, flag, path, n))
             solve_rows = len(data["b0"]) - simple_bounds(data)
-            bound = work_bound(solve_rows, data["nz"], budget, cert)
+            ext = packed_extents(np.asarray(data["a"])[~_is_bound(data)])
+            bound = work_bound(solve_rows, data["nz"], budget, cert, extents=ext)
             prim = solve_rows - mirrored(data)
             bound6 = work_bound(solve_rows, data["nz"], budget, cert, primaries=prim)
             out[key] = {

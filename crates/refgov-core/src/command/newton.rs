@@ -878,21 +878,23 @@ impl Newton {
             }
             let at_end = si + span * ti;
             let on_at_0 = si > 0.0 || (si == 0.0 && ti > 0.0);
-            let switching = !(on_at_0 && at_end >= 0.0) && (on_at_0 || at_end > 0.0);
-            // A switching row past the cap: in its state at the start up to its kink, where
-            // the piece then ends; one a rounding away from its kink (a line minimum that
-            // landed on it) in its state after the kink (so that it ends no piece at a sliver).
-            let over = switching && n_sw >= cap;
-            let kink = if over { -si / ti } else { span };
-            let after = over && kink <= BREAK_SNAP * span;
-            if (on_at_0 && (at_end >= 0.0 || (over && !after))) || (after && ti > 0.0) {
-                // Active all along (over the span, or up to where the piece ends).
+            if on_at_0 && at_end >= 0.0 {
                 c0 += wi * si * si;
                 c1 += wi * si * ti;
                 c2 += wi * ti * ti;
-            }
-            if switching {
-                if over {
+            } else if on_at_0 || at_end > 0.0 {
+                if n_sw >= cap {
+                    // A switching row past the cap: in its state at the start up to its kink,
+                    // where the piece then ends; one a rounding away from its kink (a line
+                    // minimum that landed on it) in its state after the kink, so that it ends
+                    // no piece at a sliver.
+                    let kink = -si / ti;
+                    let after = kink <= BREAK_SNAP * span;
+                    if (on_at_0 && !after) || (after && ti > 0.0) {
+                        c0 += wi * si * si;
+                        c1 += wi * si * ti;
+                        c2 += wi * ti * ti;
+                    }
                     if !after {
                         reach = reach.min(kink);
                     }
