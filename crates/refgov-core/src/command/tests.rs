@@ -558,7 +558,11 @@ fn braking_fallback_keeps_the_stroke_against_an_adversarial_answer() {
         let x = [s + 1.0, v];
         let back = g.step_with_plan(&x, 0.0, &[-1.0; 4], 1);
         assert_eq!(back.guarantee, CommandGuarantee::None);
-        assert!((back.u + 1.0).abs() < 1e-12, "v = {v}: back in, u = {}", back.u);
+        assert!(
+            (back.u + 1.0).abs() < 1e-12,
+            "v = {v}: back in, u = {}",
+            back.u
+        );
         let out = g.step_with_plan(&x, 0.0, &push, 1);
         assert!(out.u.abs() < 1e-9, "v = {v}: held, u = {}", out.u);
     }
