@@ -173,17 +173,18 @@ def test_impossible_disturbances_are_reported_where_a_limit_breaks(name):
 
 
 @pytest.mark.parametrize(
-    ("name", "impulse"), [("stroke_72um", 104.0), ("stroke_72um", 108.0), ("all_three", 100.0)]
+    ("name", "impulse"), [("stroke_72um", 107.0), ("stroke_72um", 108.0), ("all_three", 100.0)]
 )
 def test_numpy_twin_chooses_the_same_output(name, impulse):
     # The core's choice of the applied output (governor.rs `choose`) against the twin's
     # (tests/reference_command.py `_certified_u0`), from the same state and solver answer, at
-    # every sample of a one-iteration impulse response. 104 N on the stroke stage (the least
-    # excursion ~68 um, within the 72 um): since the warm start is the shifted plan projected
-    # onto the blocks, the one-iteration iterate after 100 N never needs braking there. 108 N
-    # (least excursion ~73.3 um, past the stroke): the stage comes to rest past the stroke,
-    # where its motion is a rounding from 0 of either sign; both sides must read that as at
-    # rest (let back in), not as moving out (braked in place).
+    # every sample of a one-iteration impulse response. 107 N on the stroke stage (within the
+    # 72 um, no sample "none"; 17 braking samples with the lean 13-variable design, none at
+    # 104 N, which braked with the 21-variable one): since the warm start is the shifted plan
+    # projected onto the blocks, the one-iteration iterate after 100 N never needs braking there.
+    # 108 N (least excursion ~73.3 um, past the stroke): the stage comes to rest past the
+    # stroke, where its motion is a rounding from 0 of either sign; both sides must read that
+    # as at rest (let back in), not as moving out (braked in place).
     cl, cons, design = _design(name)
     acl = augment(cl, cons)
     gov = core_governor(design, max_iter=1)

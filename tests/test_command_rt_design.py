@@ -1,9 +1,10 @@
 """The default design is the design for the real-time solve (refgov.command.RT_DESIGN;
-docs/beyond.md section 8, "The design for the real-time solve"): at the real-time budget it
-settles within the issue's 1.05x of the bound (measured: paper 1.0026, 150 N 1.0017, rate
-2 N/sample 1.0233; the design before, refgov.command.LEGACY_DESIGN, 1.081 / 1.088 / 1.009),
-keeping every limit and certifying every sample after the impulse; the design before stays
-reachable by explicit arguments."""
+docs/beyond.md section 8, "The design for the real-time solve", and "The leaner real-time
+design (issue 11, eighth pass)"): with the blocks the plant calls for (refgov.command.rt_blocks:
+13 variables for a rigid body) it settles at the real-time budget within the issue's 1.05x of
+the bound (measured at 5 iterations: paper 1.0029, 150 N 1.0019, rate 2 N/sample 1.0229),
+keeping every limit and certifying every sample after the braking's first ones; the design
+before stays reachable by explicit arguments."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import pytest
 from refgov import command as cg
 from refgov.constraints import Constraints
 from refgov.metrics import evaluate
-from refgov.models import paper_loop
+from refgov.models import Controller, Plant, build_closed_loop, paper_loop
 from refgov.optimal import time_optimal_settling
 
 KEYS = ("h", "fx", "fr", "a", "b0", "bx", "br", "mu", "step_of", "mu_late")
@@ -38,8 +39,10 @@ def test_the_default_design_settles_near_the_bound_at_the_real_time_budget(impul
     tr = cg.simulate_rust(cl, design, w, max_iter=cg.RT_MAX_ITER)
     settle = evaluate(p, tr, w).settling_s
     assert settle is not None and bound - 1e-6 <= settle <= 1.05 * bound
-    # Every later sample applies a certified plan (the rate case: 2 samples after the impulse).
-    assert np.sum(np.asarray(tr["guarantee"])[1:] != 0) <= 2
+    # Every later sample applies a certified plan; in the rate case the first 5 samples of the
+    # braking apply the shifted plan (feasible by construction; 2 with the 21-variable design).
+    guarantee = np.asarray(tr["guarantee"])
+    assert np.sum(guarantee[1:] != 0) <= 5 and np.all(guarantee[6:] == 0)
     u = np.asarray(tr["u"])
     assert np.max(np.abs(u)) <= 6.0 * (1 + 1e-9)
     if "du_max" in limits:
@@ -65,7 +68,14 @@ def test_the_legacy_design_is_the_design_before():
     old = cg.design_command_governor(cl, 6.0, certify=False, **cg.LEGACY_DESIGN)
     new = cg.design_command_governor(cl, 6.0, certify=False)
     assert old.solver == "penalty" and sum(old.blocks) == 64 and old.nz == 20
-    assert old.info["rows"] == 232 and new.info["rows"] == 202
+    # The default: the lean blocks of a rigid body (13 variables), band rows every 1 ms.
+    lean = len(
+        cg.default_blocks(
+            1e-3, ones=cg.LEAN_BLOCKS["block_ones"], group=cg.LEAN_BLOCKS["block_group"]
+        )
+    )
+    assert new.nz == lean < 21 and new.info["rows"] == 2 * 80 + 2 * lean
+    assert old.info["rows"] == 232
     band = old.step_of >= 0
     assert int(band.sum()) == 188 and int(np.max(old.step_of)) > 64  # the tail's band rows
     assert np.all(new.step_of < 81)  # no band rows after the 80-sample horizon
@@ -89,9 +99,7 @@ def test_the_design_size_knobs_shape_the_blocks_and_the_band_rows():
         cg.default_blocks(1e-3, ones=0)
     cl = paper_loop()
     base = cg.design_command_governor(cl, 6.0, certify=False)
-    same = cg.design_command_governor(
-        cl, 6.0, certify=False, block_ones=8, block_group=4, band_spacing_s=1e-3
-    )
+    same = cg.design_command_governor(cl, 6.0, certify=False, band_spacing_s=1e-3, **cg.LEAN_BLOCKS)
     for k in KEYS:
         np.testing.assert_array_equal(getattr(base, k), getattr(same, k))
     small = cg.design_command_governor(
@@ -120,3 +128,33 @@ def test_the_smallest_design_of_the_sweep_settles_at_six_iterations():
     assert settle is not None and bound - 1e-6 <= settle <= 1.05 * bound
     assert np.max(np.abs(tr["u"])) <= 6.0 * (1 + 1e-9)
     assert np.all(np.asarray(tr["guarantee"])[1:] == 0)
+
+
+def _resonance_loop():
+    # tests/test_study.py's stage: a collocated 150 Hz mode (damping 0.05) on the 14 kg body.
+    m, ts, wr, zr = 14.0, 1e-3, 2 * np.pi * 150.0, 0.05
+    num = np.polyadd([1.0, 2 * zr * wr, wr**2], [0.3 * m, 0.0, 0.0])
+    den = np.polymul([m, 0.0, 0.0], [1.0, 2 * zr * wr, wr**2])
+    return build_closed_loop(Plant.from_transfer_function(num, den, ts), Controller.pid(m, 10, ts))
+
+
+def test_the_blocks_follow_the_plant():
+    """The design rule (docs/beyond.md, "The leaner real-time design (issue 11, eighth pass)"):
+    a rigid body gets the lean blocks at any sample period and mass, a plant with a lightly
+    damped mode the full ones (8 one-sample moves, groups of 4), unless the caller gives them."""
+    for cl in (paper_loop(), paper_loop(mass=3.0), paper_loop(ts=1e-4)):
+        assert cg.lightly_damped_modes(cl.plant) == []
+        assert cg.rt_blocks(cl) == cg.LEAN_BLOCKS
+        d = cg.design_command_governor(cl, 6.0, certify=False)
+        assert (d.info["block_ones"], d.info["block_group"]) == tuple(cg.LEAN_BLOCKS.values())
+    res = _resonance_loop()
+    ((f, zeta),) = cg.lightly_damped_modes(res.plant)
+    assert f == pytest.approx(150.0, rel=1e-9) and zeta == pytest.approx(0.05, rel=1e-9)
+    assert cg.lightly_damped_modes(res.plant, damping=0.04) == []
+    assert cg.rt_blocks(res) == cg.RESONANT_BLOCKS
+    d = cg.design_command_governor(res, 6.0, certify=False)
+    assert d.nz == 21 and d.blocks[:9] == (1,) * 8 + (2,)
+    # Given explicitly, the caller's shape wins (the design before, bit for bit).
+    cl = paper_loop()
+    full = cg.design_command_governor(cl, 6.0, certify=False, **cg.RESONANT_BLOCKS)
+    assert full.nz == 21 and full.info["rows"] == 202

@@ -65,6 +65,11 @@ __all__ = [
     "core_governor",
     "core_governor_kwargs",
     "default_blocks",
+    "LEAN_BLOCKS",
+    "MODE_DAMPING",
+    "RESONANT_BLOCKS",
+    "lightly_damped_modes",
+    "rt_blocks",
     "time_settings",
     "simulate_constant_cg",
     "simulate_rust",
@@ -190,11 +195,14 @@ LIMIT_MARGIN = {"stroke": 3e-2, "stroke_mid": 3e-2, "v": 3e-2, "du": 3e-2}
 #: ``design_command_governor(cl, u_lim, **RT_DESIGN)`` is the default design, spelled out): 80 ms
 #: horizon (:data:`HORIZON_S`), the rest terminal as a quadratic cost (``rest_weight``) and no
 #: tail band rows (kinks that flipped every sample), the rate, stroke and speed rows at
-#: :data:`LIMIT_WEIGHT` / :data:`LIMIT_MARGIN`, and the bounds solver. Within 1.05x of the
-#: bound at 10 iterations on every case of scripts/command_ratios.py (worst 1.0233, the rate
-#: limit), 1.009x at 60 (docs/beyond.md section 8, "The design for the real-time solve").
+#: :data:`LIMIT_WEIGHT` / :data:`LIMIT_MARGIN`, the bounds solver, and the blocks' shape by the
+#: plant (``None``: :func:`rt_blocks`, the lean 13 variables for a rigid body). Every case of
+#: scripts/command_ratios.py within 1.042x of the bound at 4 and 5 iterations, 1.018x at 60
+#: (docs/beyond.md, "The leaner real-time design (issue 11, eighth pass)").
 RT_DESIGN: dict[str, Any] = {
     "horizon_s": HORIZON_S,
+    "block_ones": None,
+    "block_group": None,
     "rest_weight": 100.0,
     "tail_band": False,
     "limit_weight": LIMIT_WEIGHT,
@@ -203,12 +211,15 @@ RT_DESIGN: dict[str, Any] = {
 }
 
 #: The design before issue 11's real-time work, reachable by explicit arguments
-#: (``design_command_governor(cl, u_lim, **LEGACY_DESIGN)``): 64 ms horizon, the rest terminal
+#: (``design_command_governor(cl, u_lim, **LEGACY_DESIGN)``): 64 ms horizon in 8 one-sample
+#: moves and groups of 4 blocks (20 variables at 1 ms), the rest terminal
 #: as 4 stiff hinge rows, band rows in the tail too, every limit row at ``box_weight`` and
 #: ``hard_margin``, the penalty solver. 1.0025x of the bound at 60 iterations on the paper's
 #: case, 1.081x at 10 (1.173x on the 28 kg stage).
 LEGACY_DESIGN: dict[str, Any] = {
     "horizon_s": 64e-3,
+    "block_ones": 8,
+    "block_group": 4,
     "rest_weight": None,
     "tail_band": True,
     "limit_weight": None,
@@ -228,6 +239,54 @@ TAIL_S = 0.3
 #: iterations for any value in 0.25-0.4 um (docs/beyond.md section 8, "The deadline's
 #: tolerance").
 DEADLINE_TOL = 0.3e-6
+
+
+#: The default blocks' shape (:func:`default_blocks`' ``ones``, ``group``) of a stage without a
+#: lightly damped mode (a rigid body): 4 one-sample moves, then groups of 2 blocks of 2, 4, 8,
+#: 16 ms (13 variables at 1 ms and at 0.1 ms instead of 21 / 22). Every case of
+#: scripts/command_ratios.py within 1.042x of the bound at 4 and 5 iterations (1.018x at 60);
+#: the worst step 235 k / 248 k instructions at 5 iterations (1 ms / 0.1 ms) instead of
+#: 371 k / 391 k, 212 k / 222 k at 4 (docs/beyond.md, "The leaner real-time design (issue 11,
+#: eighth pass)").
+LEAN_BLOCKS: dict[str, int] = {"block_ones": 4, "block_group": 2}
+
+#: The default blocks' shape of a stage with a lightly damped mode (:func:`rt_blocks`): 8
+#: one-sample moves, groups of 4 (the design before the eighth pass). With the lean blocks the
+#: first 2 ms block starts 4 ms after the sample, within one period of a 150 Hz mode (6.7 ms):
+#: the plan can hardly shape the force at the mode's frequency, and the 150 Hz stage of
+#: tests/test_study.py settled at 1.22x its bound at 60 iterations (its bar: 1.2x) against
+#: 1.047x with these.
+RESONANT_BLOCKS: dict[str, int] = {"block_ones": 8, "block_group": 4}
+
+#: Damping ratio below which a plant mode counts as lightly damped (:func:`rt_blocks`).
+MODE_DAMPING = 0.3
+
+
+def lightly_damped_modes(plant: Any, damping: float = MODE_DAMPING) -> list[tuple[float, float]]:
+    """The plant's oscillatory modes with a damping ratio below ``damping``: ``(frequency [Hz],
+    damping ratio)`` per complex pole pair (and per negative real pole, a mode at the Nyquist
+    frequency), from the continuous poles ``log(z) / ts`` of the plant's ``ap``. A rigid body
+    (poles at z = 1) has none."""
+    z = np.linalg.eigvals(np.asarray(plant.ap, dtype=float)).astype(complex)
+    out = []
+    for zi in z:
+        if zi.imag < 0.0 or (zi.imag == 0.0 and zi.real >= 0.0) or abs(zi) == 0.0:
+            continue  # one per pair; real non-negative poles do not oscillate
+        s = np.log(zi) / plant.ts
+        zeta = -s.real / abs(s)
+        if zeta < damping:
+            out.append((abs(s) / (2 * np.pi), float(zeta)))
+    return out
+
+
+def rt_blocks(cl: ClosedLoop) -> dict[str, int]:
+    """The default blocks' shape for the loop ``cl`` (the design rule of
+    :func:`design_command_governor` when ``block_ones`` / ``block_group`` are not given):
+    :data:`RESONANT_BLOCKS` if the plant has a lightly damped mode
+    (:func:`lightly_damped_modes`), else :data:`LEAN_BLOCKS`. Offline, from the plant model the
+    design already has, so a user gets the stage's design from ``design_command_governor(cl,
+    limits)`` (and ``refgov design`` / ``refgov reproduce``) without choosing it."""
+    return dict(RESONANT_BLOCKS if lightly_damped_modes(cl.plant) else LEAN_BLOCKS)
 
 
 def default_blocks(
@@ -361,8 +420,8 @@ def design_command_governor(
     tail_band: bool = False,
     horizon_s: float = HORIZON_S,
     band_doubling: int | None = None,
-    block_ones: int = 8,
-    block_group: int = 4,
+    block_ones: int | None = None,
+    block_group: int | None = None,
     block_first_s: float = 2 * DESIGN_TS,
     band_spacing_s: float | None = None,
     limit_weight: dict[str, float] | None = LIMIT_WEIGHT,
@@ -444,9 +503,10 @@ def design_command_governor(
         band_doubling: if given, the band rows' stride doubles after every ``band_doubling``
             rows (fewer rows far out; measured: slower convergence, not the default).
         block_ones, block_group, block_first_s: the shape of the default blocks
-            (:func:`default_blocks`' ``ones``, ``group``, ``first_s``; 8, 4, 2 ms): fewer
-            variables make every pass of the solve cheaper (docs/beyond.md, "A design for the
-            20 us budget"); ignored when ``blocks`` is given.
+            (:func:`default_blocks`' ``ones``, ``group``, ``first_s``; default: by the plant,
+            :func:`rt_blocks`: 4, 2 for a rigid body, 8, 4 with a lightly damped mode; 2 ms):
+            fewer variables make every pass of the solve cheaper (docs/beyond.md, "The leaner
+            real-time design (issue 11, eighth pass)"); ignored when ``blocks`` is given.
         band_spacing_s: time [s] between band rows in the horizon (default None:
             :data:`DESIGN_TS`, or ``band_stride`` if given): the band rows are most of the
             solve's rows.
@@ -465,6 +525,9 @@ def design_command_governor(
             raise ValueError(f"u_lim: must be positive and finite, got {u_lim!r}")
         cons = Constraints(u_lim=float(u_lim))
     u_lim = cons.u_abs
+    rule = rt_blocks(cl)
+    block_ones = rule["block_ones"] if block_ones is None else int(block_ones)
+    block_group = rule["block_group"] if block_group is None else int(block_group)
     cl = augment(cl, cons)
     ts_plan = cl.ts if time_based else DESIGN_TS
     per_time = time_settings(ts_plan)

@@ -1,0 +1,153 @@
+"""The lean real-time design's acceptance sweep (issue 11, eighth pass): for each candidate
+design (keywords of :func:`refgov.command.design_command_governor`), the settling against the
+bound on every case of ``scripts/command_ratios.py`` at the given budgets, and the study's
+stages that depend on the design (``tests/test_study.py``: the 150 Hz resonance stage and the
+3 kg stage, both budgets ``command`` 60 and ``command_rt``), with the design's size.
+
+The study stages run :func:`refgov.study.run_study` itself with the candidate as the default
+design (the module's ``design_command_governor`` wrapped for the run), so the figures are the
+tests' own. The candidate ``{}`` is the default design, whose blocks follow the plant
+(:func:`refgov.command.rt_blocks`: the design rule, docs/beyond.md, "The leaner real-time design
+(issue 11, eighth pass)"); a candidate with ``block_ones`` / ``block_group`` fixes them.
+
+Usage::
+
+    python scripts/command_lean_design.py --candidates '{"lean": {"block_ones": 2}}' \\
+        [--budgets 3,4,5,10,60] [--cases default,...|none] [--study resonance,mass3|none]
+        [--out FILE.jsonl] [--latency-bin BIN --cost-budgets 3,4,5]
+
+``--latency-bin``: the per-step callgrind counts of the candidate's own replay at 1 ms and
+0.1 ms and the work bound (``scripts/command_design_sweep.py``'s ``cost``), per budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from refgov import command as cg
+from refgov.models import Controller, Plant, build_closed_loop
+from refgov.study import StudyParams, run_study
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(path: Path, name: str) -> Any:
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+ratios = _load(ROOT / "scripts" / "command_ratios.py", "command_ratios")
+sweep = _load(ROOT / "scripts" / "command_design_sweep.py", "command_design_sweep")
+
+
+def resonance_loop() -> Any:
+    """tests/test_study.py's stage with a collocated 150 Hz mode (P = 1/(M s^2) + 0.3/(s^2 +
+    2 zeta w s + w^2), M = 14 kg, zeta = 0.05) under the paper's PID (10 Hz, 1 ms)."""
+    m, ts, wr, zr = 14.0, 1e-3, 2 * np.pi * 150.0, 0.05
+    num = np.polyadd([1.0, 2 * zr * wr, wr**2], [0.3 * m, 0.0, 0.0])
+    den = np.polymul([m, 0.0, 0.0], [1.0, 2 * zr * wr, wr**2])
+    return build_closed_loop(Plant.from_transfer_function(num, den, ts), Controller.pid(m, 10, ts))
+
+
+STUDY = {
+    "resonance": (lambda: {"loop": resonance_loop()}, {}),
+    "mass3": (lambda: {}, {"mass": 3.0}),
+}
+
+
+def study_case(name: str, design_kw: dict[str, Any]) -> dict[str, Any]:
+    """One study stage with the candidate as the default design."""
+    loop_kw, params_kw = STUDY[name]
+    orig = cg.design_command_governor
+    cg.design_command_governor = functools.partial(orig, **design_kw)  # type: ignore
+    try:
+        st = run_study(StudyParams(**params_kw), variants=False, **loop_kw())
+    finally:
+        cg.design_command_governor = orig  # type: ignore[assignment]
+    b = st.time_optimal_s
+    out: dict[str, Any] = {"case": name, "bound_ms": b * 1e3}
+    for key in ("command", "command_rt"):
+        s = st.methods[key].metrics.settling_s
+        out[key] = None if s is None else s / b
+    return out
+
+
+def main() -> None:
+    """Runs the candidates and prints one line per case."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--candidates", default='{"default": {}}', help="name: design kw (JSON)")
+    ap.add_argument("--budgets", default="3,4,5,10,60", help="Newton iteration budgets")
+    ap.add_argument("--cases", default=",".join(ratios.CASES), help="command_ratios cases|none")
+    ap.add_argument("--study", default="resonance,mass3", help="study stages|none")
+    ap.add_argument("--out", type=Path, default=None, help="JSON lines appended here")
+    ap.add_argument("--latency-bin", default=None, help="latency bench binary (callgrind)")
+    ap.add_argument("--cost-budgets", default="3,4,5", help="budgets of the callgrind runs")
+    args = ap.parse_args()
+    budgets = [int(b) for b in args.budgets.split(",")]
+    cands = json.loads(args.candidates)
+    for name, kw in cands.items():
+        rec: dict[str, Any] = {"name": name, "design": kw, "ratios": {}, "study": {}}
+        t0 = time.time()
+        if args.cases != "none":
+            for case in args.cases.split(","):
+                rs = ratios.run_case(case, budgets, kw)
+                rec["nz"] = rec.get("nz", rs[0]["nz"])
+                rec["rows"] = rec.get("rows", rs[0]["rows"])
+                line = " ".join(
+                    f"{r['budget']}:" + ("-" if r["ratio"] is None else f"{r['ratio']:.4f}")
+                    for r in rs
+                )
+                rec["ratios"][case] = {str(r["budget"]): r["ratio"] for r in rs} | {
+                    "uncertified": sum(r["uncertified"] for r in rs)
+                }
+                rec["ratios"][case]["excess"] = max(r["excess"] for r in rs)
+                print(
+                    f"{name:10s} {case:15s} nz {rs[0]['nz']:3d} rows {rs[0]['rows']:4d} {line} "
+                    f"unc {rec['ratios'][case]['uncertified']} "
+                    f"exc {rec['ratios'][case]['excess']:.1e}",
+                    flush=True,
+                )
+        if args.study != "none":
+            for st in args.study.split(","):
+                r = study_case(st, kw)
+                rec["study"][st] = r
+                print(
+                    f"{name:10s} study {st:10s} bound {r['bound_ms']:.2f} ms  60 it. "
+                    f"{r['command']}  rt {r['command_rt']}",
+                    flush=True,
+                )
+        if args.latency_bin:
+            rec["cost"] = {}
+            for b in (int(v) for v in args.cost_budgets.split(",")):
+                c = sweep.cost(args.latency_bin, kw, b)
+                rec["cost"][str(b)] = c
+                print(
+                    f"{name:10s} cost {b} it.: 1 ms median {c['1khz']['median']:.0f} worst "
+                    f"{c['1khz']['worst']} (sample {c['1khz']['worst_sample']}) bound "
+                    f"{c['1khz']['bound']:.0f} | 0.1 ms median {c['10khz']['median']:.0f} worst "
+                    f"{c['10khz']['worst']} (sample {c['10khz']['worst_sample']}) bound "
+                    f"{c['10khz']['bound']:.0f} | nz {c['1khz']['nz']}/{c['10khz']['nz']} "
+                    f"solve rows {c['1khz']['solve_rows']}/{c['10khz']['solve_rows']}",
+                    flush=True,
+                )
+        rec["wall_s"] = time.time() - t0
+        if args.out:
+            with args.out.open("a") as fh:
+                fh.write(json.dumps(rec) + "\n")
+
+
+if __name__ == "__main__":
+    main()
