@@ -6,15 +6,17 @@ stages that depend on the design (``tests/test_study.py``: the 150 Hz resonance 
 
 The study stages run :func:`refgov.study.run_study` itself with the candidate as the default
 design (the module's ``design_command_governor`` wrapped for the run), so the figures are the
-tests' own. The candidate ``{}`` is the default design, whose blocks follow the plant
-(:func:`refgov.command.rt_blocks`: the design rule, docs/beyond.md, "The leaner real-time design
-(issue 11, eighth pass)"); a candidate with ``block_ones`` / ``block_group`` fixes them.
+tests' own. The candidate ``{}`` is the default design, whose size follows the plant
+(:func:`refgov.command.design_size`: the design rule, docs/beyond.md, "The leaner real-time
+design (issue 11, eighth pass)"); ``block_ones`` / ``block_group`` / ``band_doubling`` in a
+candidate fix them.
 
 Usage::
 
     python scripts/command_lean_design.py --candidates '{"lean": {"block_ones": 2}}' \\
         [--budgets 3,4,5,10,60] [--cases default,...|none] [--study resonance,mass3|none]
         [--out FILE.jsonl] [--latency-bin BIN --cost-budgets 3,4,5]
+    python scripts/command_lean_design.py --table FILE.jsonl [--table-costs COSTS.jsonl]
 
 ``--latency-bin``: the per-step callgrind counts of the candidate's own replay at 1 ms and
 0.1 ms and the work bound (``scripts/command_design_sweep.py``'s ``cost``), per budget.
@@ -85,6 +87,59 @@ def study_case(name: str, design_kw: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def table(sweep: Path, costs: Path | None = None) -> str:
+    """Markdown table of a sweep's JSON lines (and of a ``--latency-bin`` run's, by name)."""
+    recs = [json.loads(x) for x in sweep.read_text().splitlines() if x.strip()]
+    cost: dict[str, dict[str, Any]] = {}
+    if costs is not None:
+        for x in costs.read_text().splitlines():
+            if x.strip():
+                r = json.loads(x)
+                cost.setdefault(r["name"], {}).update(r.get("cost", {}))
+    budgets = ["3", "4", "5", "10", "60"]
+    head = (
+        "| candidate | nz | rows | "
+        + " | ".join(f"worst of 11, {b} it." for b in budgets)
+        + " | 150 Hz stage 60 it. / 5 it. | 3 kg stage 60 it. / 5 it. "
+        "| worst step 1 ms / 0.1 ms, 4 it. | 5 it. | work bound 5 it. |"
+    )
+    lines = [head, "|" + "---|" * (len(budgets) + 8)]
+
+    def k(v: float | None) -> str:
+        return "-" if v is None else f"{v / 1e3:,.0f} k"
+
+    for r in recs:
+        cells = []
+        for b in budgets:
+            vals = {c: v.get(b) for c, v in r["ratios"].items()}
+            worst = max(vals, key=lambda c: np.inf if vals[c] is None else vals[c])
+            w = vals[worst]
+            txt = "not settled" if w is None else f"{w:.4f}"
+            cells.append(f"**{txt}** ({worst})" if w is None or w > 1.05 else f"{txt} ({worst})")
+        st = r["study"]
+
+        def pair(name: str, st: dict[str, Any] = st) -> str:
+            if name not in st:
+                return "-"
+            a, b = st[name]["command"], st[name]["command_rt"]
+            return f"{a:.3f} / {b:.3f}"
+
+        c = cost.get(r["name"], {})
+        c4, c5 = c.get("4"), c.get("5")
+        lines.append(
+            f"| {r['name']} | {r['nz']} | {r['rows']} | "
+            + " | ".join(cells)
+            + f" | {pair('resonance')} | {pair('mass3')} | "
+            + (f"{k(c4['1khz']['worst'])} / {k(c4['10khz']['worst'])}" if c4 else "-")
+            + " | "
+            + (f"{k(c5['1khz']['worst'])} / {k(c5['10khz']['worst'])}" if c5 else "-")
+            + " | "
+            + (f"{k(c5['1khz']['bound'])} / {k(c5['10khz']['bound'])}" if c5 else "-")
+            + " |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     """Runs the candidates and prints one line per case."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -95,7 +150,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, help="JSON lines appended here")
     ap.add_argument("--latency-bin", default=None, help="latency bench binary (callgrind)")
     ap.add_argument("--cost-budgets", default="3,4,5", help="budgets of the callgrind runs")
+    ap.add_argument("--table", type=Path, default=None, help="print the table of a sweep file")
+    ap.add_argument("--table-costs", type=Path, default=None, help="... with these costs")
     args = ap.parse_args()
+    if args.table:
+        print(table(args.table, args.table_costs))
+        return
     budgets = [int(b) for b in args.budgets.split(",")]
     cands = json.loads(args.candidates)
     for name, kw in cands.items():

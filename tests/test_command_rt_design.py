@@ -1,8 +1,9 @@
 """The default design is the design for the real-time solve (refgov.command.RT_DESIGN;
 docs/beyond.md section 8, "The design for the real-time solve", and "The leaner real-time
-design (issue 11, eighth pass)"): with the blocks the plant calls for (refgov.command.rt_blocks:
-13 variables for a rigid body) it settles at the real-time budget within the issue's 1.05x of
-the bound (measured at 5 iterations: paper 1.0029, 150 N 1.0019, rate 2 N/sample 1.0229),
+design (issue 11, eighth pass)"): with the size the plant calls for (refgov.command.design_size:
+13 variables and 82 band rows for a rigid body) it settles at the real-time budget within the
+issue's 1.05x of the bound (measured at 5 iterations: paper 1.0029, 150 N 1.0016, rate
+2 N/sample 1.0256),
 keeping every limit and certifying every sample after the braking's first ones; the design
 before stays reachable by explicit arguments."""
 
@@ -68,13 +69,13 @@ def test_the_legacy_design_is_the_design_before():
     old = cg.design_command_governor(cl, 6.0, certify=False, **cg.LEGACY_DESIGN)
     new = cg.design_command_governor(cl, 6.0, certify=False)
     assert old.solver == "penalty" and sum(old.blocks) == 64 and old.nz == 20
-    # The default: the lean blocks of a rigid body (13 variables), band rows every 1 ms.
-    lean = len(
-        cg.default_blocks(
-            1e-3, ones=cg.LEAN_BLOCKS["block_ones"], group=cg.LEAN_BLOCKS["block_group"]
-        )
+    # The default: the lean size of a rigid body, 13 variables and 41 band rows' pairs (1 ms
+    # apart for 16 ms, then 2 ms, then 4 ms; the last horizon sample's).
+    assert new.nz == 13 and new.info["rows"] == 2 * 41 + 2 * 13
+    assert np.array_equal(
+        np.unique(new.step_of[new.step_of >= 0]) - 1,
+        np.r_[0:16, 16:48:2, 48:80:4, 79],
     )
-    assert new.nz == lean < 21 and new.info["rows"] == 2 * 80 + 2 * lean
     assert old.info["rows"] == 232
     band = old.step_of >= 0
     assert int(band.sum()) == 188 and int(np.max(old.step_of)) > 64  # the tail's band rows
@@ -99,17 +100,19 @@ def test_the_design_size_knobs_shape_the_blocks_and_the_band_rows():
         cg.default_blocks(1e-3, ones=0)
     cl = paper_loop()
     base = cg.design_command_governor(cl, 6.0, certify=False)
-    same = cg.design_command_governor(cl, 6.0, certify=False, band_spacing_s=1e-3, **cg.LEAN_BLOCKS)
+    same = cg.design_command_governor(cl, 6.0, certify=False, band_spacing_s=1e-3, **cg.LEAN_SIZE)
     for k in KEYS:
         np.testing.assert_array_equal(getattr(base, k), getattr(same, k))
     small = cg.design_command_governor(
-        cl, 6.0, certify=False, block_ones=2, block_group=2, band_spacing_s=2e-3
+        cl, 6.0, certify=False, block_ones=2, block_group=2, band_spacing_s=2e-3, band_doubling=0
     )
     assert small.nz == 11 and small.info["band_stride"] == 2
     # band rows every 2 ms and at the last horizon sample (41), the |u| bounds of 11 variables
     assert small.info["rows"] == 2 * 41 + 2 * 11
     with pytest.raises(ValueError, match="band_spacing_s"):
         cg.design_command_governor(cl, 6.0, certify=False, band_spacing_s=0.0)
+    with pytest.raises(ValueError, match="band_doubling"):
+        cg.design_command_governor(cl, 6.0, certify=False, band_doubling=-1)
 
 
 def test_the_smallest_design_of_the_sweep_settles_at_six_iterations():
@@ -138,23 +141,24 @@ def _resonance_loop():
     return build_closed_loop(Plant.from_transfer_function(num, den, ts), Controller.pid(m, 10, ts))
 
 
-def test_the_blocks_follow_the_plant():
+def test_the_design_size_follows_the_plant():
     """The design rule (docs/beyond.md, "The leaner real-time design (issue 11, eighth pass)"):
-    a rigid body gets the lean blocks at any sample period and mass, a plant with a lightly
-    damped mode the full ones (8 one-sample moves, groups of 4), unless the caller gives them."""
+    a rigid body gets the lean size at any sample period and mass, a plant with a lightly
+    damped mode the full one (8 one-sample moves, groups of 4, band rows 1 ms apart), unless
+    the caller gives them."""
     for cl in (paper_loop(), paper_loop(mass=3.0), paper_loop(ts=1e-4)):
         assert cg.lightly_damped_modes(cl.plant) == []
-        assert cg.rt_blocks(cl) == cg.LEAN_BLOCKS
+        assert cg.design_size(cl) == cg.LEAN_SIZE
         d = cg.design_command_governor(cl, 6.0, certify=False)
-        assert (d.info["block_ones"], d.info["block_group"]) == tuple(cg.LEAN_BLOCKS.values())
+        assert {k: d.info[k] for k in cg.LEAN_SIZE} == cg.LEAN_SIZE and d.nz == 13
     res = _resonance_loop()
     ((f, zeta),) = cg.lightly_damped_modes(res.plant)
     assert f == pytest.approx(150.0, rel=1e-9) and zeta == pytest.approx(0.05, rel=1e-9)
     assert cg.lightly_damped_modes(res.plant, damping=0.04) == []
-    assert cg.rt_blocks(res) == cg.RESONANT_BLOCKS
+    assert cg.design_size(res) == cg.RESONANT_SIZE
     d = cg.design_command_governor(res, 6.0, certify=False)
-    assert d.nz == 21 and d.blocks[:9] == (1,) * 8 + (2,)
-    # Given explicitly, the caller's shape wins (the design before, bit for bit).
+    assert d.nz == 21 and d.blocks[:9] == (1,) * 8 + (2,) and d.info["rows"] == 202
+    # Given explicitly, the caller's size wins (the design before, bit for bit).
     cl = paper_loop()
-    full = cg.design_command_governor(cl, 6.0, certify=False, **cg.RESONANT_BLOCKS)
+    full = cg.design_command_governor(cl, 6.0, certify=False, **cg.RESONANT_SIZE)
     assert full.nz == 21 and full.info["rows"] == 202

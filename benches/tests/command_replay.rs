@@ -16,8 +16,9 @@ fn bench() -> CommandBench {
 #[test]
 fn export_has_both_budgets_and_consistent_sizes() {
     let b = bench();
-    // The default design (RT_DESIGN): 21 variables over 80 ms, its runs with the bounds solver.
-    assert_eq!((b.n, b.nz), (4, 21));
+    // The default design (RT_DESIGN; the rigid body's lean size, refgov.command.design_size):
+    // 13 variables over 80 ms, its runs with the bounds solver.
+    assert_eq!((b.n, b.nz), (4, 13));
     assert_eq!(b.solver, refgov_core::command::CommandSolver::Bounds);
     assert_eq!(b.data.h.len(), b.nz * b.nz);
     assert_eq!(b.data.a.len(), b.rows * b.nz);

@@ -65,11 +65,11 @@ __all__ = [
     "core_governor",
     "core_governor_kwargs",
     "default_blocks",
-    "LEAN_BLOCKS",
+    "LEAN_SIZE",
     "MODE_DAMPING",
-    "RESONANT_BLOCKS",
+    "RESONANT_SIZE",
+    "design_size",
     "lightly_damped_modes",
-    "rt_blocks",
     "time_settings",
     "simulate_constant_cg",
     "simulate_rust",
@@ -196,13 +196,14 @@ LIMIT_MARGIN = {"stroke": 3e-2, "stroke_mid": 3e-2, "v": 3e-2, "du": 3e-2}
 #: horizon (:data:`HORIZON_S`), the rest terminal as a quadratic cost (``rest_weight``) and no
 #: tail band rows (kinks that flipped every sample), the rate, stroke and speed rows at
 #: :data:`LIMIT_WEIGHT` / :data:`LIMIT_MARGIN`, the bounds solver, and the blocks' shape by the
-#: plant (``None``: :func:`rt_blocks`, the lean 13 variables for a rigid body). Every case of
-#: scripts/command_ratios.py within 1.042x of the bound at 4 and 5 iterations, 1.018x at 60
+#: plant (``None``: :func:`design_size`, for a rigid body 13 variables and 82 band rows). Every
+#: case of scripts/command_ratios.py within 1.029x of the bound at 5 iterations, 1.019x at 60
 #: (docs/beyond.md, "The leaner real-time design (issue 11, eighth pass)").
 RT_DESIGN: dict[str, Any] = {
     "horizon_s": HORIZON_S,
     "block_ones": None,
     "block_group": None,
+    "band_doubling": None,
     "rest_weight": 100.0,
     "tail_band": False,
     "limit_weight": LIMIT_WEIGHT,
@@ -212,7 +213,7 @@ RT_DESIGN: dict[str, Any] = {
 
 #: The design before issue 11's real-time work, reachable by explicit arguments
 #: (``design_command_governor(cl, u_lim, **LEGACY_DESIGN)``): 64 ms horizon in 8 one-sample
-#: moves and groups of 4 blocks (20 variables at 1 ms), the rest terminal
+#: moves and groups of 4 blocks (20 variables at 1 ms), band rows every 1 ms, the rest terminal
 #: as 4 stiff hinge rows, band rows in the tail too, every limit row at ``box_weight`` and
 #: ``hard_margin``, the penalty solver. 1.0025x of the bound at 60 iterations on the paper's
 #: case, 1.081x at 10 (1.173x on the 28 kg stage).
@@ -220,6 +221,7 @@ LEGACY_DESIGN: dict[str, Any] = {
     "horizon_s": 64e-3,
     "block_ones": 8,
     "block_group": 4,
+    "band_doubling": 0,
     "rest_weight": None,
     "tail_band": True,
     "limit_weight": None,
@@ -241,24 +243,26 @@ TAIL_S = 0.3
 DEADLINE_TOL = 0.3e-6
 
 
-#: The default blocks' shape (:func:`default_blocks`' ``ones``, ``group``) of a stage without a
-#: lightly damped mode (a rigid body): 4 one-sample moves, then groups of 2 blocks of 2, 4, 8,
-#: 16 ms (13 variables at 1 ms and at 0.1 ms instead of 21 / 22). Every case of
-#: scripts/command_ratios.py within 1.042x of the bound at 4 and 5 iterations (1.018x at 60);
-#: the worst step 235 k / 248 k instructions at 5 iterations (1 ms / 0.1 ms) instead of
-#: 371 k / 391 k, 212 k / 222 k at 4 (docs/beyond.md, "The leaner real-time design (issue 11,
-#: eighth pass)").
-LEAN_BLOCKS: dict[str, int] = {"block_ones": 4, "block_group": 2}
+#: The default design size of a stage without a lightly damped mode (a rigid body;
+#: :func:`design_size`): 4 one-sample moves, then groups of 2 blocks of 2, 4, 8, 16 ms (13
+#: variables at 1 ms and at 0.1 ms instead of 21 / 22), and the band rows' stride doubling after
+#: every 16 rows (1 ms apart for the first 16 ms, 2 ms to 46 ms, 4 ms to the horizon: 82 band
+#: rows instead of 160). At 5 iterations every case of scripts/command_ratios.py within 1.029x
+#: of the bound (1.019x at 60, 1.14x at 4), the worst step 153 k / 167 k instructions (1 ms /
+#: 0.1 ms) instead of 371 k / 391 k, the work bound 0.57 M / 0.60 M instead of 1.78 M / 2.00 M
+#: (docs/beyond.md, "The leaner real-time design (issue 11, eighth pass)").
+LEAN_SIZE: dict[str, int] = {"block_ones": 4, "block_group": 2, "band_doubling": 16}
 
-#: The default blocks' shape of a stage with a lightly damped mode (:func:`rt_blocks`): 8
-#: one-sample moves, groups of 4 (the design before the eighth pass). With the lean blocks the
-#: first 2 ms block starts 4 ms after the sample, within one period of a 150 Hz mode (6.7 ms):
-#: the plan can hardly shape the force at the mode's frequency, and the 150 Hz stage of
-#: tests/test_study.py settled at 1.22x its bound at 60 iterations (its bar: 1.2x) against
-#: 1.047x with these.
-RESONANT_BLOCKS: dict[str, int] = {"block_ones": 8, "block_group": 4}
+#: The default design size of a stage with a lightly damped mode (:func:`design_size`): 8
+#: one-sample moves, groups of 4, band rows 1 ms apart over the whole horizon (the design
+#: before the eighth pass). With the lean size the first 2 ms block starts 4 ms after the
+#: sample, within one period of a 150 Hz mode (6.7 ms), so the plan can hardly shape the force
+#: at the mode's frequency: the 150 Hz stage of tests/test_study.py settled at 1.145x its bound
+#: at 5 iterations and 1.094x at 60 (4 ones without the doubling: 1.22x at 60, over its 1.2x
+#: bar) against 1.022x / 1.047x with this size.
+RESONANT_SIZE: dict[str, int] = {"block_ones": 8, "block_group": 4, "band_doubling": 0}
 
-#: Damping ratio below which a plant mode counts as lightly damped (:func:`rt_blocks`).
+#: Damping ratio below which a plant mode counts as lightly damped (:func:`design_size`).
 MODE_DAMPING = 0.3
 
 
@@ -279,14 +283,14 @@ def lightly_damped_modes(plant: Any, damping: float = MODE_DAMPING) -> list[tupl
     return out
 
 
-def rt_blocks(cl: ClosedLoop) -> dict[str, int]:
-    """The default blocks' shape for the loop ``cl`` (the design rule of
-    :func:`design_command_governor` when ``block_ones`` / ``block_group`` are not given):
-    :data:`RESONANT_BLOCKS` if the plant has a lightly damped mode
-    (:func:`lightly_damped_modes`), else :data:`LEAN_BLOCKS`. Offline, from the plant model the
+def design_size(cl: ClosedLoop) -> dict[str, int]:
+    """The default size of the design for the loop ``cl`` (the design rule of
+    :func:`design_command_governor` for ``block_ones``, ``block_group`` and ``band_doubling``
+    not given): :data:`RESONANT_SIZE` if the plant has a lightly damped mode
+    (:func:`lightly_damped_modes`), else :data:`LEAN_SIZE`. Offline, from the plant model the
     design already has, so a user gets the stage's design from ``design_command_governor(cl,
-    limits)`` (and ``refgov design`` / ``refgov reproduce``) without choosing it."""
-    return dict(RESONANT_BLOCKS if lightly_damped_modes(cl.plant) else LEAN_BLOCKS)
+    limits)`` (and from ``refgov design`` / ``refgov reproduce``) without choosing it."""
+    return dict(RESONANT_SIZE if lightly_damped_modes(cl.plant) else LEAN_SIZE)
 
 
 def default_blocks(
@@ -500,11 +504,12 @@ def design_command_governor(
             flip together each sample; the tail stays in the cost; :data:`LEGACY_DESIGN`:
             True).
         horizon_s: the default blocks' horizon [s] (:data:`HORIZON_S`).
-        band_doubling: if given, the band rows' stride doubles after every ``band_doubling``
-            rows (fewer rows far out; measured: slower convergence, not the default).
+        band_doubling: the band rows' stride doubles after every ``band_doubling`` rows
+            (fewer rows far out; 0: the same stride over the whole horizon; default: by the
+            plant, :func:`design_size`: 16 for a rigid body, 0 with a lightly damped mode).
         block_ones, block_group, block_first_s: the shape of the default blocks
             (:func:`default_blocks`' ``ones``, ``group``, ``first_s``; default: by the plant,
-            :func:`rt_blocks`: 4, 2 for a rigid body, 8, 4 with a lightly damped mode; 2 ms):
+            :func:`design_size`: 4, 2 for a rigid body, 8, 4 with a lightly damped mode; 2 ms):
             fewer variables make every pass of the solve cheaper (docs/beyond.md, "The leaner
             real-time design (issue 11, eighth pass)"); ignored when ``blocks`` is given.
         band_spacing_s: time [s] between band rows in the horizon (default None:
@@ -525,9 +530,12 @@ def design_command_governor(
             raise ValueError(f"u_lim: must be positive and finite, got {u_lim!r}")
         cons = Constraints(u_lim=float(u_lim))
     u_lim = cons.u_abs
-    rule = rt_blocks(cl)
+    rule = design_size(cl)
     block_ones = rule["block_ones"] if block_ones is None else int(block_ones)
     block_group = rule["block_group"] if block_group is None else int(block_group)
+    band_doubling = rule["band_doubling"] if band_doubling is None else int(band_doubling)
+    if band_doubling < 0:
+        raise ValueError(f"band_doubling: must be >= 0 (0: no doubling), got {band_doubling!r}")
     cl = augment(cl, cons)
     ts_plan = cl.ts if time_based else DESIGN_TS
     per_time = time_settings(ts_plan)
