@@ -237,6 +237,12 @@ pub(crate) struct Certifier {
     /// that never attains the minimum.
     t_rc: Vec<Lanes>,
     t_zero: Vec<Lanes>,
+    /// The `g != 0` pairs' groups ([`GroupBound`], [`GROUP_CHUNKS`] chunks of `t_rc` each),
+    /// their centres' `h` and weights of `|x|` (2n per group), and which groups the last
+    /// terminal test scanned row by row.
+    t_groups: Vec<GroupBound>,
+    t_group_h: Vec<f64>,
+    t_seen: Vec<bool>,
     /// Bounds of the rows' data (largest |m|, |e|, sum of |h|), against overflow.
     t_bound: [f64; 3],
     /// The held (shifted) plan's predicted state for the coming sample and its predicted
@@ -484,7 +490,9 @@ impl Certifier {
             groups[group].push(TerminalRow { m, e, h, strict });
         }
         let [up, dn, zero] = groups;
-        let t_rc = chunk_pairs(&pair_rows(up, dn), n);
+        let rc_pairs = pair_rows(up, dn);
+        let t_rc = chunk_pairs(&rc_pairs, n);
+        let (t_groups, t_group_h) = group_bounds(&rc_pairs, n);
         // The g = 0 rows: one side each (split by the sign of their first nonzero
         // coefficient, so that a row and its mirror land on opposite sides).
         let (z_up, z_dn): (Vec<TerminalRow>, Vec<TerminalRow>) =
@@ -521,6 +529,9 @@ impl Certifier {
             qt,
             t_rc,
             t_zero,
+            t_seen: alloc::vec![false; t_groups.len()],
+            t_groups,
+            t_group_h,
             t_bound,
             pred_x: alloc::vec![0.0; n],
             pred_xn: alloc::vec![0.0; n],
@@ -613,12 +624,78 @@ impl Certifier {
             .all(|(row, q)| row.holds(u0, x.get(*q).copied().unwrap_or(f64::NAN)))
     }
 
-    /// The interval `[lo, hi]` of terminal references admitted at `xn` (all rows with
-    /// `g = 0` holding), or None: three minima over the grouped rows, no division.
+    /// An interval `[lo, hi]` of terminal references admitted at `xn` (all rows with
+    /// `g = 0` holding) that decides `target` (the new plan's r*, the held plan's `r_c`)
+    /// exactly as the whole admitted interval does, or None where that one is empty.
+    ///
+    /// Per group of pairs ([`GroupBound`]) one product with its centre bounds every row's
+    /// computed value from below; a group whose bound does not admit `target` is scanned row
+    /// by row (the full scan's kernel, the same values). Then every row not scanned admits
+    /// `target`, so a side whose scanned minimum is below its threshold has that minimum as
+    /// its exact minimum, and a side whose minimum admits it admits it everywhere. Both
+    /// sides admitting: `[target, target]` (the admitted interval contains it). Both not:
+    /// empty, as the exact ends say. One side not, for a new plan (whose `r_c` is then the
+    /// other side's exact end if the interval is not empty): the groups not yet scanned too,
+    /// the exact interval. For a held plan one side not admitting `r_c` rejects it whatever
+    /// the other side's exact end. The work: the groups' bounds, plus at most every row once.
     #[inline(never)]
-    fn terminal_interval(&self, r_star: f64, new_plan: bool) -> Option<(f64, f64)> {
-        // Every row value finite (no overflow, so no NaN that a minimum would skip): the
-        // state within 1e150 and the rows' bound below 1e300.
+    fn terminal_interval(
+        &mut self,
+        r_star: f64,
+        new_plan: bool,
+        target: f64,
+    ) -> Option<(f64, f64)> {
+        self.terminal_guard(r_star)?;
+        let Self {
+            n,
+            xn,
+            t_rc,
+            t_zero,
+            t_groups,
+            t_group_h,
+            t_seen,
+            ..
+        } = self;
+        let n = *n;
+        let (z_up, z_dn) = pairs_min(t_zero, n, xn, r_star, new_plan);
+        if !(z_up >= 0.0 && z_dn >= 0.0) {
+            return None;
+        }
+        let stride = n.saturating_add(5).saturating_mul(GROUP_CHUNKS);
+        let (mut up, mut dn) = (f64::INFINITY, f64::INFINITY);
+        let mut all = true;
+        let groups = t_groups.iter().zip(t_group_h.chunks_exact(2 * n.max(1)));
+        for ((g, hw), (data, seen)) in groups.zip(t_rc.chunks(stride).zip(t_seen.iter_mut())) {
+            *seen = !group_admits(g, hw, xn, r_star, new_plan, target);
+            if *seen {
+                let (a, b) = pairs_min(data, n, xn, r_star, new_plan);
+                up = up.min(a);
+                dn = dn.min(b);
+            } else {
+                all = false;
+            }
+        }
+        let (up_ok, dn_ok) = (up >= target, dn >= -target);
+        if up_ok && dn_ok {
+            return Some((target, target));
+        }
+        if new_plan && up_ok != dn_ok && !all {
+            for (data, seen) in t_rc.chunks(stride).zip(t_seen.iter()) {
+                if !*seen {
+                    let (a, b) = pairs_min(data, n, xn, r_star, new_plan);
+                    up = up.min(a);
+                    dn = dn.min(b);
+                }
+            }
+        }
+        let (hi, lo) = (up, -dn);
+        (lo <= hi).then_some((lo, hi))
+    }
+
+    /// Some if every row value is finite (no overflow, so no NaN that a minimum would skip):
+    /// the state within 1e150 and the rows' bound below 1e300; else None.
+    #[inline]
+    fn terminal_guard(&self, r_star: f64) -> Option<()> {
         let lim = 1e150;
         if !self.xn.iter().all(|v| v.abs() <= lim) {
             return None;
@@ -629,11 +706,7 @@ impl Certifier {
         if mb + eb * r_star.abs() + hb * xmax >= 1e300 || r_star.is_nan() {
             return None;
         }
-        let n = self.n;
-        let (up, dn) = pairs_min(&self.t_rc, n, &self.xn, r_star, new_plan);
-        let (hi, lo) = (up, -dn);
-        let (z_up, z_dn) = pairs_min(&self.t_zero, n, &self.xn, r_star, new_plan);
-        (z_up >= 0.0 && z_dn >= 0.0 && lo <= hi).then_some((lo, hi))
+        Some(())
     }
 
     /// The terminal part of a check: `r_c` (given, or the admitted one nearest to `r_star`)
@@ -641,7 +714,7 @@ impl Certifier {
     fn terminal(&mut self, r_star: f64, r_c: Option<f64>) -> Option<Certified> {
         // A new plan (no r_c given) meets the rows with the strict slack, a held one with the
         // full slack (NEW_PLAN_SLACK).
-        let (lo, hi) = self.terminal_interval(r_star, r_c.is_none())?;
+        let (lo, hi) = self.terminal_interval(r_star, r_c.is_none(), r_c.unwrap_or(r_star))?;
         let r_c = match r_c {
             Some(rc) => rc,
             // `clamp`'s own arithmetic, without its panic on unordered bounds (lo <= hi).
@@ -1208,6 +1281,116 @@ fn pair_rows(up: Vec<TerminalRow>, dn: Vec<TerminalRow>) -> Vec<PairRow> {
     out
 }
 
+/// Chunks of `g != 0` pairs per group of [`Certifier::terminal_interval`]'s bound: one
+/// product with the group's centre for `GROUP_CHUNKS * LANES` pairs. The rows of a terminal
+/// set are the sampled limits of the terminal mode's response, ordered by the sample, so
+/// neighbours' `h` are close and a group's radius small but where `g` passes zero (the rows
+/// divided by a small `|g|`): 32 pairs, 3 groups for the 76 pairs at 1 ms, 24 for the 768 at
+/// 0.1 ms (docs/beyond.md, "The fixed part of the step").
+const GROUP_CHUNKS: usize = 8;
+
+/// A group of terminal pairs, bounded: every pair's `e` within `e_rad` of `e_mid`, its `h`
+/// within `h_rad[q]` of the centre's `h_mid[q]` per state. At `x` an upper side's exact value
+/// `m + e r* + h x` is at least `m_min + c - rad` and a lower side's (`m - e r* - h x`) at
+/// least `m_min - c - rad`, with `c = e_mid r* + h_mid x` and `rad = e_rad |r*| + sum_q
+/// h_rad[q] |x_q|`. The computed values, and the bound as computed, are within a rounding
+/// margin `k (m_abs + e_abs |r*| + sum_q h_abs[q] |x_q|)` of the exact ones, `k = 16 (n + 8)
+/// eps`: a row value is n + 2 roundings of terms within that scale (`gamma_(n+2)`), the
+/// bound about as many again, 16x room. The margin is folded into the weights: `w0 = k
+/// m_abs`, `we = e_rad + k e_abs` and (with the centre, `Certifier::t_group_h`) `w_h[q] =
+/// h_rad[q] + k h_abs[q]`.
+#[derive(Debug, Clone, Copy)]
+struct GroupBound {
+    /// The least `m` per side and slack: upper held, upper new plan, lower held, lower new
+    /// plan (`+inf` with no row on that side: a `NEVER` side attains no minimum).
+    m_min: [f64; 4],
+    e_mid: f64,
+    w0: f64,
+    we: f64,
+}
+
+/// Whether the group's bound proves that every row of the group admits `target` (every
+/// computed upper side `>= target`, every lower side `>= -target`); false says nothing.
+/// `hw`: the centre's `h_mid` then the weights `w_h` (n each); `x` within the guard.
+#[inline]
+fn group_admits(
+    g: &GroupBound,
+    hw: &[f64],
+    x: &[f64],
+    r: f64,
+    new_plan: bool,
+    target: f64,
+) -> bool {
+    let n = x.len();
+    let (Some(hm), Some(wh)) = (hw.get(..n), hw.get(n..2 * n)) else {
+        return false;
+    };
+    let c = dot_small(hm, x, g.e_mid * r);
+    let w = wh
+        .iter()
+        .zip(x)
+        .fold(g.w0 + g.we * r.abs(), |s, (a, b)| s + a * b.abs());
+    let side = usize::from(new_plan);
+    let (mu, md) = (g.m_min[side], g.m_min[2 + side]);
+    // Written so that NaN fails.
+    mu + c - w >= target && md - c - w >= -target
+}
+
+/// The groups of `GROUP_CHUNKS * LANES` consecutive pairs (the chunks of [`chunk_pairs`])
+/// and per group its centre's `h` and weights (2n), in the pairs' order (construction
+/// only). The radii are rounded up by a relative 1e-12 (far above their own rounding), so
+/// that they bound the exact deviations.
+fn group_bounds(pairs: &[PairRow], n: usize) -> (Vec<GroupBound>, Vec<f64>) {
+    let size = GROUP_CHUNKS * LANES;
+    let mut groups = Vec::with_capacity(pairs.len().div_ceil(size));
+    let mut centres = Vec::with_capacity(groups.capacity() * 2 * n);
+    let up = 1.0 + 1e-12;
+    let k = 16.0 * (n as f64 + 8.0) * f64::EPSILON;
+    for chunk in pairs.chunks(size) {
+        let mut m_min = [f64::INFINITY; 4];
+        let (mut m_abs, mut e_abs) = (0.0f64, 0.0f64);
+        let (mut e_lo, mut e_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut h_lo = alloc::vec![f64::INFINITY; n];
+        let mut h_hi = alloc::vec![f64::NEG_INFINITY; n];
+        for r in chunk {
+            for (k, &m) in r.up.iter().chain(&r.dn).enumerate() {
+                if m != f64::MAX {
+                    m_min[k] = m_min[k].min(m);
+                    m_abs = m_abs.max(m.abs());
+                }
+            }
+            e_lo = e_lo.min(r.e);
+            e_hi = e_hi.max(r.e);
+            e_abs = e_abs.max(r.e.abs());
+            for ((lo, hi), &h) in h_lo.iter_mut().zip(h_hi.iter_mut()).zip(&r.h) {
+                *lo = lo.min(h);
+                *hi = hi.max(h);
+            }
+        }
+        let e_mid = 0.5 * (e_lo + e_hi);
+        let h_mid: Vec<f64> = h_lo.iter().zip(&h_hi).map(|(a, b)| 0.5 * (a + b)).collect();
+        let mut e_rad = 0.0f64;
+        let mut h_rad = alloc::vec![0.0f64; n];
+        for r in chunk {
+            e_rad = e_rad.max((r.e - e_mid).abs());
+            for ((rad, a), b) in h_rad.iter_mut().zip(&r.h).zip(&h_mid) {
+                *rad = rad.max((a - b).abs());
+            }
+        }
+        groups.push(GroupBound {
+            m_min,
+            e_mid,
+            w0: k * m_abs,
+            we: e_rad * up + k * e_abs,
+        });
+        centres.extend_from_slice(&h_mid);
+        for ((rad, lo), hi) in h_rad.iter().zip(&h_lo).zip(&h_hi) {
+            centres.push(rad * up + k * lo.abs().max(hi.abs()));
+        }
+    }
+    (groups, centres)
+}
+
 /// Whether a `g = 0` row's first nonzero coefficient (over `h`, then `e`) is positive: a row
 /// and its mirror fall on opposite sides, so [`pair_rows`] can pair them.
 fn leading_positive(r: &TerminalRow) -> bool {
@@ -1370,7 +1553,11 @@ fn mat_mul(p: &[f64], q: &[f64], n: usize) -> Vec<f64> {
 
 #[cfg(test)]
 mod kernel_tests {
-    use super::{chunk_pairs, pair_rows, pairs_kernel_any, pairs_min, TerminalRow, LANES};
+    use super::super::linalg::dot;
+    use super::{
+        chunk_pairs, group_admits, group_bounds, pair_rows, pairs_kernel_any, pairs_min,
+        TerminalRow, GROUP_CHUNKS, LANES,
+    };
     use alloc::vec::Vec;
 
     /// The fixed-size kernels (n = 1..8) and the general one (any n) give the minima of the
@@ -1447,6 +1634,213 @@ mod kernel_tests {
                 }
             }
         }
+    }
+
+    /// The groups' threshold test never admits a target that the full scan's interval does
+    /// not contain (the full scan's minima of the computed row values, both slacks), on rows
+    /// as a terminal set has them (the sampled response of a stable mode, mirrored, some
+    /// rows without a mirror) and on random rows, at states from 1e-9 to 1e3 and targets on
+    /// and a few ulps around the interval's ends; and it does admit where the margin is
+    /// wide (so that the fast path is taken at all).
+    #[test]
+    fn group_threshold_test_implies_the_full_scan() {
+        let mut seed = 17u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        // The midpoint of the interval at a small state of smooth rows: admitted, as a rule.
+        let (mut admitted, mut tested) = (0usize, 0usize);
+        for n in 1..=6 {
+            for (rows, smooth) in [
+                (3, false),
+                (GROUP_CHUNKS * LANES + 5, true),
+                (200, true),
+                (77, false),
+            ] {
+                // h_k = c M^k of a damped rotation-like map, scaled per row (by |g|).
+                let mut state: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                let mut row = |k: usize, rnd: &mut dyn FnMut() -> f64| {
+                    if smooth {
+                        let next: Vec<f64> = (0..n)
+                            .map(|q| 0.97 * state[q] + 0.05 * state[(q + 1) % n])
+                            .collect();
+                        state = next;
+                    }
+                    TerminalRow {
+                        m: 0.5 + rnd().abs() + 1e-3 * k as f64,
+                        e: if smooth { 0.3 } else { rnd() },
+                        h: if smooth {
+                            state.clone()
+                        } else {
+                            (0..n).map(|_| rnd()).collect()
+                        },
+                        strict: 1e-6 * (1.0 + rnd().abs()),
+                    }
+                };
+                let up: Vec<TerminalRow> = (0..rows).map(|k| row(k, &mut rnd)).collect();
+                let mut dn: Vec<TerminalRow> = up
+                    .iter()
+                    .take(rows - 1)
+                    .map(|r| TerminalRow {
+                        m: r.m * (0.5 + rnd().abs()),
+                        e: -r.e,
+                        h: r.h.iter().map(|v| -v).collect(),
+                        strict: r.strict,
+                    })
+                    .collect();
+                dn.push(row(rows, &mut rnd));
+                let pairs = pair_rows(up, dn);
+                let data = chunk_pairs(&pairs, n);
+                let (groups, centres) = group_bounds(&pairs, n);
+                for trial in 0..400 {
+                    let s = [1e-9, 1e-3, 0.1, 1.0, 30.0, 1e3][trial % 6];
+                    let x: Vec<f64> = (0..n).map(|_| s * rnd()).collect();
+                    let r = [0.0, 0.1 * rnd(), 2.0 * rnd()][trial % 3];
+                    for new_plan in [false, true] {
+                        let (up, dn) = pairs_min(&data, n, &x, r, new_plan);
+                        let (lo, hi) = (-dn, up);
+                        let ulps = |v: f64, k: i64| f64::from_bits((v.to_bits() as i64 + k) as u64);
+                        let mut targets = alloc::vec![r, 0.5 * (lo + hi), lo, hi];
+                        for k in [1, 2, 8] {
+                            targets.extend([ulps(lo, k), ulps(lo, -k), ulps(hi, k), ulps(hi, -k)]);
+                        }
+                        for (i, t) in targets.into_iter().enumerate() {
+                            let ok = groups
+                                .iter()
+                                .zip(centres.chunks_exact(2 * n))
+                                .all(|(g, hw)| group_admits(g, hw, &x, r, new_plan, t));
+                            if i == 1 && smooth && s <= 0.1 && lo < hi {
+                                tested += 1;
+                                admitted += usize::from(ok);
+                            }
+                            if ok {
+                                assert!(
+                                    lo <= t && t <= hi,
+                                    "n {n} rows {rows}: {t} admitted outside [{lo}, {hi}]"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(admitted > tested / 2, "{admitted} of {tested}");
+    }
+
+    /// The grouped terminal test decides every terminal reference as the full scan's
+    /// interval does, bit for bit (`r_c` and `u_next`), for new and held plans, on a terminal
+    /// set of 600 mirrored rows whose `g` passes zero (rows divided by a small `|g|`, the
+    /// groups that the bound cannot decide) and 9 rows without a mirror, at states from
+    /// 1e-9 to 10 and at states that make the nearest admitted `r_c` each end of the interval.
+    #[test]
+    fn grouped_terminal_test_decides_as_the_full_scan() {
+        use super::{Certifier, CheckData};
+        let mut seed = 23u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let n = 3;
+        let a = [0.95, 0.1, 0.0, -0.1, 0.9, 0.05, 0.0, 0.0, 0.8];
+        let b = [0.0, 0.1, 0.2];
+        let l = [0.3, -0.2, 0.1];
+        let d = 1.5;
+        // Rows k = 0..300: +-(h_k x + g_k r_c) <= 1, h_k = c M^k, g_k = cos(k / 40) (through
+        // zero twice); 9 more rows alone.
+        let (mut th, mut tg, mut tm, mut te) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut hk = [1.0, -0.5, 0.25];
+        for k in 0..300 {
+            let g = (k as f64 / 40.0).cos() + 1e-3;
+            for sign in [1.0, -1.0] {
+                th.extend(hk.iter().map(|v| sign * v));
+                tg.push(sign * g);
+                tm.push(if sign > 0.0 { 1.0 } else { 0.8 });
+                te.push(sign * 0.2);
+            }
+            hk = [
+                0.97 * hk[0] + 0.05 * hk[1],
+                -0.05 * hk[0] + 0.97 * hk[1],
+                0.9 * hk[2] + 0.01 * hk[0],
+            ];
+        }
+        for _ in 0..9 {
+            th.extend((0..n).map(|_| rnd()));
+            tg.push(rnd());
+            tm.push(1.0 + rnd().abs());
+            te.push(0.1 * rnd());
+        }
+        let check = CheckData {
+            a: &a,
+            b: &b,
+            cz: &l,
+            dz: &[d],
+            ez: &[0.0],
+            lo: &[-5.0],
+            hi: &[5.0],
+            block_of: &[0, 1, 1],
+            th: &th,
+            tg: &tg,
+            tm: &tm,
+            te: &te,
+            tol: 1e-10,
+            terminal_tol: 1e-8,
+        };
+        let mut cert = Certifier::new(&check, n, 2, &l, d).unwrap();
+        let full = |cert: &Certifier, r: f64, new_plan: bool| {
+            let (up, dn) = pairs_min(&cert.t_rc, n, &cert.xn, r, new_plan);
+            let (z_up, z_dn) = pairs_min(&cert.t_zero, n, &cert.xn, r, new_plan);
+            let (lo, hi) = (-dn, up);
+            (z_up >= 0.0 && z_dn >= 0.0 && lo <= hi).then_some((lo, hi))
+        };
+        let (mut kinds, mut fast) = ([0usize; 3], 0usize);
+        for trial in 0..20000 {
+            let s = [1e-9, 1e-4, 0.01, 0.3, 1.0, 10.0][trial % 6];
+            let x: Vec<f64> = (0..n).map(|_| s * rnd()).collect();
+            cert.xn.copy_from_slice(&x);
+            let r = [0.0, rnd(), 5.0 * rnd()][trial % 3];
+            // The reference: the full interval, clamp for a new plan, test for a held one.
+            let want_new = full(&cert, r, true).and_then(|(lo, hi)| {
+                let rc = if r < lo {
+                    lo
+                } else if r > hi {
+                    hi
+                } else {
+                    r
+                };
+                kinds[usize::from(rc == lo) + 2 * usize::from(rc == hi && rc != lo)] += 1;
+                Some((rc, dot(&l, &x) + d * rc))
+            });
+            let got = cert.terminal(r, None).map(|c| (c.r_c, c.u_next));
+            assert_eq!(
+                got.map(|(a, b)| (a.to_bits(), b.to_bits())),
+                want_new.map(|(a, b)| (a.to_bits(), b.to_bits())),
+                "trial {trial}: new plan at {x:?}, r* {r}"
+            );
+            fast += cert.t_seen.iter().filter(|v| !**v).count();
+            let held = full(&cert, r, false);
+            for rc in [
+                r,
+                0.5 * rnd(),
+                held.map_or(0.0, |v| v.0),
+                held.map_or(0.0, |v| v.1),
+            ] {
+                let want = held.is_some_and(|(lo, hi)| rc >= lo && rc <= hi);
+                let got = cert.terminal(r, Some(rc));
+                assert_eq!(got.is_some(), want, "trial {trial}: held r_c {rc} at {x:?}");
+                if let Some(c) = got {
+                    assert_eq!(c.u_next.to_bits(), (dot(&l, &x) + d * rc).to_bits());
+                }
+            }
+        }
+        // r_c = r*, at the lower end, at the upper end: all three occur; and the bound
+        // decides groups without a scan often.
+        assert!(kinds.iter().all(|&k| k > 100), "{kinds:?}");
+        assert!(fast > 20000, "{fast}");
     }
 
     fn clone_row(r: &TerminalRow) -> TerminalRow {

@@ -420,7 +420,10 @@ impl CommandGovernor {
 
     /// Everything of a step after the solve (the answer in `solver.z`): the objective and
     /// hinge excesses recomputed from `z` (so an external answer is treated exactly as the
-    /// own one), the deadline update, the choice of the applied plan, the warm start.
+    /// own one), the deadline update, the choice of the applied plan, the warm start. Out of
+    /// line, as `form`, so that callgrind tells the step's fixed part from the solve
+    /// (docs/beyond.md, "The fixed part of the step").
+    #[inline(never)]
     fn finish(
         &mut self,
         x: &[f64],
@@ -468,6 +471,7 @@ impl CommandGovernor {
     /// budget then never caught up with the optimum again on the rate-limited stage
     /// (docs/beyond.md, "The settling at a small budget"). Without certification data (no
     /// blocks known here) the leading `shift` one-sample blocks move up by one.
+    #[inline(never)]
     fn warm_start(&mut self) {
         let Self {
             solver,
