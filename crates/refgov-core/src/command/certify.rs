@@ -1804,7 +1804,7 @@ mod kernel_tests {
             cert.xn.copy_from_slice(&x);
             let r = [0.0, rnd(), 5.0 * rnd()][trial % 3];
             // The reference: the full interval, clamp for a new plan, test for a held one.
-            let want_new = full(&cert, r, true).and_then(|(lo, hi)| {
+            let want_new = full(&cert, r, true).map(|(lo, hi)| {
                 let rc = if r < lo {
                     lo
                 } else if r > hi {
@@ -1813,7 +1813,7 @@ mod kernel_tests {
                     r
                 };
                 kinds[usize::from(rc == lo) + 2 * usize::from(rc == hi && rc != lo)] += 1;
-                Some((rc, dot(&l, &x) + d * rc))
+                (rc, dot(&l, &x) + d * rc)
             });
             let got = cert.terminal(r, None).map(|c| (c.r_c, c.u_next));
             assert_eq!(
