@@ -662,31 +662,22 @@ impl Certifier {
             return None;
         }
         let stride = n.saturating_add(5).saturating_mul(GROUP_CHUNKS);
-        let (mut up, mut dn) = (f64::INFINITY, f64::INFINITY);
-        let mut all = true;
         let groups = t_groups.iter().zip(t_group_h.chunks_exact(2 * n.max(1)));
-        for ((g, hw), (data, seen)) in groups.zip(t_rc.chunks(stride).zip(t_seen.iter_mut())) {
+        let mut all = true;
+        for ((g, hw), seen) in groups.zip(t_seen.iter_mut()) {
             *seen = !group_admits(g, hw, xn, r_star, new_plan, target);
-            if *seen {
-                let (a, b) = pairs_min(data, n, xn, r_star, new_plan);
-                up = up.min(a);
-                dn = dn.min(b);
-            } else {
-                all = false;
-            }
+            all &= *seen;
         }
+        let scan = |seen: bool| scan_groups(t_rc, stride, t_seen, seen, (n, xn, r_star, new_plan));
+        let (mut up, mut dn) = scan(true);
         let (up_ok, dn_ok) = (up >= target, dn >= -target);
         if up_ok && dn_ok {
             return Some((target, target));
         }
         if new_plan && up_ok != dn_ok && !all {
-            for (data, seen) in t_rc.chunks(stride).zip(t_seen.iter()) {
-                if !*seen {
-                    let (a, b) = pairs_min(data, n, xn, r_star, new_plan);
-                    up = up.min(a);
-                    dn = dn.min(b);
-                }
-            }
+            let (a, b) = scan(false);
+            up = up.min(a);
+            dn = dn.min(b);
         }
         let (hi, lo) = (up, -dn);
         (lo <= hi).then_some((lo, hi))
@@ -1334,6 +1325,37 @@ fn group_admits(
     let (mu, md) = (g.m_min[side], g.m_min[2 + side]);
     // Written so that NaN fails.
     mu + c - w >= target && md - c - w >= -target
+}
+
+/// [`pairs_min`] over the groups of `data` (`stride` entries each) whose flag in `seen` is
+/// `want`, one call per run of such groups (so that a scan of every group costs one full
+/// scan, not a call per group); `+inf` without one.
+fn scan_groups(
+    data: &[Lanes],
+    stride: usize,
+    seen: &[bool],
+    want: bool,
+    (n, x, r, strict): (usize, &[f64], f64, bool),
+) -> (f64, f64) {
+    let (mut up, mut dn) = (f64::INFINITY, f64::INFINITY);
+    let mut start = None;
+    for i in 0..=seen.len() {
+        let inside = seen.get(i).is_some_and(|&v| v == want);
+        match (inside, start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                let (a, b) = (s.saturating_mul(stride), i.saturating_mul(stride));
+                if let Some(run) = data.get(a..b.min(data.len())) {
+                    let (u, d) = pairs_min(run, n, x, r, strict);
+                    up = up.min(u);
+                    dn = dn.min(d);
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    (up, dn)
 }
 
 /// The groups of `GROUP_CHUNKS * LANES` consecutive pairs (the chunks of [`chunk_pairs`])
