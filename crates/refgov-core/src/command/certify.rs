@@ -662,12 +662,12 @@ impl Certifier {
             return None;
         }
         let stride = n.saturating_add(5).saturating_mul(GROUP_CHUNKS);
-        let groups = t_groups.iter().zip(t_group_h.chunks_exact(2 * n.max(1)));
-        let mut all = true;
-        for ((g, hw), seen) in groups.zip(t_seen.iter_mut()) {
-            *seen = !group_admits(g, hw, xn, r_star, new_plan, target);
-            all &= *seen;
-        }
+        let all = groups_seen(
+            (t_groups, t_group_h),
+            xn,
+            (r_star, new_plan, target),
+            t_seen,
+        );
         let scan = |seen: bool| scan_groups(t_rc, stride, t_seen, seen, (n, xn, r_star, new_plan));
         let (mut up, mut dn) = scan(true);
         let (up_ok, dn_ok) = (up >= target, dn >= -target);
@@ -1325,6 +1325,75 @@ fn group_admits(
     let (mu, md) = (g.m_min[side], g.m_min[2 + side]);
     // Written so that NaN fails.
     mu + c - w >= target && md - c - w >= -target
+}
+
+/// Marks in `seen` the groups whose bound does not admit `target` ([`group_admits`] for
+/// each; `hw` the groups' centres and weights, 2n each); returns whether every group is
+/// marked. The loop sizes of a stage model (n = 1..8) get their own kernel, with `x` and
+/// `|x|` in registers across the groups.
+fn groups_seen(
+    (groups, hw): (&[GroupBound], &[f64]),
+    x: &[f64],
+    (r, new_plan, target): (f64, bool, f64),
+    seen: &mut [bool],
+) -> bool {
+    macro_rules! fixed {
+        ($($k:literal)*) => {
+            match x.len() {
+                $($k => match <&[f64; $k]>::try_from(x) {
+                    Ok(x) => groups_seen_n(groups, hw, x, (r, new_plan, target), seen),
+                    Err(_) => false,
+                },)*
+                _ => {
+                    let mut all = true;
+                    let n2 = 2 * x.len().max(1);
+                    for ((g, hw), s) in groups.iter().zip(hw.chunks_exact(n2)).zip(seen.iter_mut()) {
+                        *s = !group_admits(g, hw, x, r, new_plan, target);
+                        all &= *s;
+                    }
+                    all
+                }
+            }
+        };
+    }
+    seen.iter_mut().for_each(|s| *s = true);
+    fixed!(1 2 3 4 5 6 7 8)
+}
+
+/// [`groups_seen`] for `N` states: [`group_admits`]'s arithmetic, unrolled.
+#[inline]
+fn groups_seen_n<const N: usize>(
+    groups: &[GroupBound],
+    hw: &[f64],
+    x: &[f64; N],
+    (r, new_plan, target): (f64, bool, f64),
+    seen: &mut [bool],
+) -> bool {
+    let xa: [f64; N] = core::array::from_fn(|q| x[q].abs());
+    let ra = r.abs();
+    let side = usize::from(new_plan);
+    let mut all = true;
+    for ((g, hw), s) in groups
+        .iter()
+        .zip(hw.chunks_exact(2 * N))
+        .zip(seen.iter_mut())
+    {
+        let (hm, wh) = hw.split_at(N);
+        let (Ok(hm), Ok(wh)) = (<&[f64; N]>::try_from(hm), <&[f64; N]>::try_from(wh)) else {
+            break;
+        };
+        let mut c = g.e_mid * r;
+        let mut w = g.w0 + g.we * ra;
+        for q in 0..N {
+            c += hm[q] * x[q];
+            w += wh[q] * xa[q];
+        }
+        let (mu, md) = (g.m_min[side], g.m_min[2 + side]);
+        // Written so that NaN fails.
+        *s = !(mu + c - w >= target && md - c - w >= -target);
+        all &= *s;
+    }
+    all
 }
 
 /// [`pairs_min`] over the groups of `data` (`stride` entries each) whose flag in `seen` is
