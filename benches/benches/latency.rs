@@ -35,6 +35,10 @@
 //! runs it. Use N = 1000 for one cycle with `--callgrind-one`.
 //! The command cases build the solver the export names (its `"solver"` key; the penalty solver
 //! for files without it); `--solver penalty|bounds` overrides it on the same exported states.
+//! The command cases run with the export's work budget (`"work_budget"` of the run, none when
+//! absent); `--work-budget N` overrides it (instructions per step) with `--callgrind-one`, and
+//! `--work-log FILE` then writes each step's charged work by kind (iteration, gradient, sync,
+//! factor, solve, path), one line per step (docs/beyond.md, "The work budget").
 //! `--command-json FILE` / `--command-10khz-json FILE` replay another export (for example the
 //! real-time design's, docs/performance.md) instead of `benches/data/command*.json`.
 //! `--callgrind-one N --precision f32` counts the single-precision step of the paper case
@@ -82,6 +86,11 @@ struct Args {
     f32: bool,
     /// `--solver`: overrides the export's own `"solver"`.
     solver: Option<CommandSolver>,
+    /// `--work-budget N`: overrides the run's own work budget (instructions per step).
+    work_budget: Option<u32>,
+    /// `--work-log FILE`: with `--callgrind-one`, each step's charged work by kind, one line
+    /// per step (written outside the counted frame).
+    work_log: Option<PathBuf>,
     /// `--command-json` / `--command-10khz-json`: the exports the command cases replay.
     command_json: String,
     command_10khz_json: String,
@@ -113,6 +122,8 @@ fn parse_args() -> Args {
         state: None,
         f32: false,
         solver: None,
+        work_budget: None,
+        work_log: None,
         command_json: COMMAND_JSON.into(),
         command_10khz_json: COMMAND_10KHZ_JSON.into(),
     };
@@ -139,6 +150,11 @@ fn parse_args() -> Args {
                     _ => panic!("--solver needs penalty or bounds"),
                 }
             }
+            "--work-budget" => {
+                a.work_budget =
+                    Some(num(it.next(), "--work-budget").min(u64::from(u32::MAX)) as u32)
+            }
+            "--work-log" => a.work_log = Some(it.next().expect("--work-log needs a file").into()),
             "--command-json" => {
                 a.command_json = it.next().expect("--command-json needs a file");
             }
@@ -440,6 +456,7 @@ fn callgrind_command_steps(
     run: &CommandRun,
     n: usize,
     steps: u64,
+    mut work_log: Option<&mut String>,
 ) -> f64 {
     let len = run.states.len() / n;
     let mut acc = 0.0;
@@ -449,6 +466,12 @@ fn callgrind_command_steps(
             gov.reset(0.0).expect("finite");
         }
         acc += callgrind_one_step(gov, black_box(&run.states[k * n..(k + 1) * n]));
+        if let Some(log) = work_log.as_deref_mut() {
+            let w = gov.work_charged();
+            let line: Vec<String> = w.iter().map(u32::to_string).collect();
+            log.push_str(&line.join(" "));
+            log.push('\n');
+        }
     }
     acc
 }
@@ -465,7 +488,7 @@ fn command_case(bench: &CommandBench, name: &str, key: &str, steps: u64) -> Stri
     let run = command_run(bench, key);
     let n = bench.n;
     let len = run.states.len() / n;
-    let mut gov = bench.governor(run.max_iter);
+    let mut gov = bench.governor_with(run.max_iter, run.work_budget);
     // Warm-up: one cycle (caches, branch predictors, CPU frequency).
     time_command_steps(&mut gov, run, n, len as u64, &mut Histogram::new(), &mut []);
     let mut hist = Histogram::new();
@@ -645,10 +668,16 @@ fn main() {
                 bench.solver = solver;
             }
             let run = command_run(&bench, key);
-            let mut gov = bench.governor(run.max_iter);
-            let acc = callgrind_command_steps(&mut gov, run, bench.n, steps);
+            let budget = args.work_budget.unwrap_or(run.work_budget);
+            let mut gov = bench.governor_with(run.max_iter, budget);
+            let mut log = args.work_log.as_ref().map(|_| String::new());
+            let acc = callgrind_command_steps(&mut gov, run, bench.n, steps, log.as_mut());
+            if let (Some(path), Some(log)) = (&args.work_log, log) {
+                std::fs::write(path, log).expect("--work-log: writable file");
+            }
             println!(
-                "{name}: {steps} steps (nz {}, {} rows, max_iter {}), checksum {acc:e}",
+                "{name}: {steps} steps (nz {}, {} rows, max_iter {}, work budget {budget}), \
+                 checksum {acc:e}",
                 bench.nz, bench.rows, run.max_iter
             );
             return;

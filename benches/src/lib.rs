@@ -382,6 +382,9 @@ pub struct CommandRun {
     pub r: Vec<f64>,
     /// Newton iterations used at each sample.
     pub iterations: Vec<u32>,
+    /// The bounds solver's work budget per step the run used (instructions; the file's
+    /// optional `"work_budget"`, none when absent).
+    pub work_budget: u32,
 }
 
 /// The command governor's design (the arguments of `CommandGovernor::new`) and its own
@@ -476,6 +479,10 @@ impl CommandBench {
                     .iter()
                     .map(|&v| v as u32)
                     .collect(),
+                work_budget: match run.get("work_budget") {
+                    None | Some(Json::Null) => refgov_core::command::NO_WORK_BUDGET,
+                    Some(v) => v.num().ok_or("work_budget: not a number")? as u32,
+                },
             });
         }
         Ok(Self {
@@ -519,8 +526,18 @@ impl CommandBench {
     /// `deadline_tol`, other options at their defaults, as in the Python binding), certifying
     /// when the file has `check`.
     pub fn governor(&self, max_iter: u32) -> refgov_core::command::CommandGovernor {
+        self.governor_with(max_iter, refgov_core::command::NO_WORK_BUDGET)
+    }
+
+    /// [`CommandBench::governor`] with a work budget per step (instructions).
+    pub fn governor_with(
+        &self,
+        max_iter: u32,
+        work_budget: u32,
+    ) -> refgov_core::command::CommandGovernor {
         let options = refgov_core::command::CommandOptions {
             max_iter,
+            work_budget,
             shift: self.shift,
             deadline_tol: self.deadline_tol,
             solver: self.solver,

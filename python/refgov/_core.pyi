@@ -307,11 +307,15 @@ class CommandGovernor:
         deadline_tol: float = 0.2,
         check: dict[str, Any] | None = None,
         solver: Literal["penalty", "bounds"] = "penalty",
+        work_budget: int | None = None,
     ) -> Self: ...
     def step(self, x: _ArrayLike, r_star: float) -> CommandDecision:
         """One step for closed-loop state x (n,) and original reference r_star [m]."""
     def certified_plan(self) -> tuple[np.ndarray, float] | None:
         """The certified plan for the coming sample (u (N,) [N], r_c [m]), or None."""
+    def work_charged(self) -> tuple[int, int, int, int, int, int]:
+        """The last step's bounds-solve work charged against its budget [instructions]:
+        (iteration, gradient, sync, factor, solve, path)."""
     @property
     def certifies(self) -> bool:
         """Whether the governor was built with certification data (``check``)."""
@@ -429,6 +433,7 @@ def write_command_bundle(
     check: dict[str, Any] | None = None,
     loop_blocks: dict[str, Any] | None = None,
     solver: Literal["penalty", "bounds"] = "penalty",
+    work_budget: int | None = None,
 ) -> bytes:
     """A command-governor bundle: the arguments of CommandGovernor(...) (check, the
     certification data, included: the bundle then holds every limit of the design and the

@@ -930,3 +930,35 @@ fn command_solver_round_trips_as_an_optional_section() {
         assert!(same_bits(a.r, b.r), "{a:?} {b:?}");
     }
 }
+
+/// The work budget travels in the optional `cmd_work_budget` section the same way: absent
+/// without a budget, present and read back with one, and a loaded governor then decides bit
+/// for bit like a direct one with that budget.
+#[test]
+fn command_work_budget_round_trips_as_an_optional_section() {
+    let c = cmd();
+    let plain = CommandOptions {
+        solver: CommandSolver::Bounds,
+        ..cmd_options()
+    };
+    let without = write_command(&c.design(plain, PROV), Precision::F64).unwrap();
+    let opts = CommandOptions {
+        work_budget: 3_000,
+        ..plain
+    };
+    let bytes = write_command(&c.design(opts, PROV), Precision::F64).unwrap();
+    assert!(bytes.len() > without.len());
+    assert_eq!(bundle::command_options(&parse(&bytes).unwrap()), opts);
+    assert_eq!(
+        bundle::command_options(&parse(&without).unwrap()).work_budget,
+        refgov_core::command::NO_WORK_BUDGET
+    );
+    let mut from_bundle = load(&bytes).unwrap().governor;
+    let mut direct = CommandGovernor::new(c.data(), opts).unwrap();
+    for (k, x) in states(4, 100, 5).iter().enumerate() {
+        let r_star = [0.0, 1e-3, -0.5][k % 3];
+        let (a, b) = (from_bundle.step(x, r_star), direct.step(x, r_star));
+        assert!(same_bits(a.r, b.r), "{a:?} {b:?}");
+        assert!(from_bundle.work_charged().iter().sum::<u32>() <= 3_000);
+    }
+}

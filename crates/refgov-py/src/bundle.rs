@@ -206,7 +206,7 @@ pub fn write_scalar_bundle<'py>(
                     b_loop=None, c_loop=None, step_of=None, mu_late=None, max_iter=60,
                     line_search=30, shift=0, r0=0.0, deadline_grow=0, deadline_hold=4,
                     deadline_tol=0.2, provenance=None, precision="f64", check=None,
-                    loop_blocks=None, solver="penalty"))]
+                    loop_blocks=None, solver="penalty", work_budget=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_command_bundle<'py>(
     py: Python<'py>,
@@ -239,6 +239,7 @@ pub fn write_command_bundle<'py>(
     check: Option<&Bound<'py, PyDict>>,
     loop_blocks: Option<&Bound<'py, PyDict>>,
     solver: &str,
+    work_budget: Option<i64>,
 ) -> PyResult<Bound<'py, PyBytes>> {
     let check = check.map(check_from_dict).transpose()?;
     let blocks = loop_blocks.map(Blocks::from_dict).transpose()?;
@@ -265,6 +266,7 @@ pub fn write_command_bundle<'py>(
         deadline_hold,
         deadline_tol,
         solver,
+        work_budget,
     )?;
     let a_loop = flat_f64(&crate::convert::square("a_loop", a_loop)?);
     let opt_vec = |name: &str, v: Option<&Bound<'py, PyAny>>| -> PyResult<Vec<f64>> {
@@ -380,6 +382,9 @@ pub fn read_bundle<'py>(py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyD
             options.set_item("deadline_hold", o.deadline_hold)?;
             options.set_item("deadline_tol", o.deadline_tol)?;
             options.set_item("solver", crate::command::solver_name(o.solver))?;
+            if o.work_budget != refgov_core::command::NO_WORK_BUDGET {
+                options.set_item("work_budget", o.work_budget)?;
+            }
         }
     }
     out.set_item("options", options)?;

@@ -171,8 +171,15 @@ impl CommandParts {
         deadline_hold: i64,
         deadline_tol: f64,
         solver: &str,
+        work_budget: Option<i64>,
     ) -> PyResult<Self> {
         let solver = solver_of(solver)?;
+        let work_budget = match work_budget {
+            None => core::command::NO_WORK_BUDGET,
+            Some(b) => u32::try_from(b).map_err(|_| {
+                PyValueError::new_err(format!("work_budget: must be in 0..2^32, got {b}"))
+            })?,
+        };
         let (h, sh) = flat("h", h, 2)?;
         let (fx, sfx) = flat("fx", fx, 2)?;
         let (fr, _) = flat("fr", fr, 1)?;
@@ -230,6 +237,7 @@ impl CommandParts {
             })?,
             deadline_tol: finite("deadline_tol", deadline_tol)?,
             solver,
+            work_budget,
         };
         Ok(Self {
             data: CommandDataOwned {
@@ -274,7 +282,7 @@ impl CommandGovernor {
     #[pyo3(signature = (h, fx, fr, a, b0, bx, br, mu, l_row, d, u_lim, *, step_of=None,
                         mu_late=None, max_iter=60, line_search=30, shift=0, r0=0.0,
                         deadline_grow=0, deadline_hold=4, deadline_tol=0.2, check=None,
-                        solver="penalty"))]
+                        solver="penalty", work_budget=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         h: &Bound<'_, PyAny>,
@@ -299,6 +307,7 @@ impl CommandGovernor {
         deadline_tol: f64,
         check: Option<&Bound<'_, PyDict>>,
         solver: &str,
+        work_budget: Option<i64>,
     ) -> PyResult<Self> {
         let parts = CommandParts::new(
             h,
@@ -322,6 +331,7 @@ impl CommandGovernor {
             deadline_hold,
             deadline_tol,
             solver,
+            work_budget,
         )?;
         let Some(check) = check else {
             return Ok(Self::from_core(parts.build()?));
@@ -348,6 +358,12 @@ impl CommandGovernor {
         self.inner
             .certified_plan()
             .map(|(u, rc)| (u.to_vec().into_pyarray(py), rc))
+    }
+
+    /// The work the last step's bounds solve charged against its work budget
+    /// [instructions], by kind: ``(iteration, gradient, sync, factor, solve, path)``.
+    fn work_charged(&self) -> [u32; 6] {
+        self.inner.work_charged()
     }
 
     /// Whether the governor certifies its plans (built with ``check``).

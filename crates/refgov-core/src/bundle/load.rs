@@ -440,6 +440,10 @@ pub fn command_options(view: &View<'_>) -> CommandOptions {
             .and_then(|s| s.get(0))
             .and_then(|c| CommandSolver::from_code(c as u32))
             .unwrap_or_default(),
+        work_budget: view
+            .ints(tag::CMD_WORK_BUDGET)
+            .and_then(|s| s.get(0))
+            .map_or(crate::command::NO_WORK_BUDGET, |b| b as u32),
     }
 }
 

@@ -372,6 +372,10 @@ pub mod tag {
     /// Command: the per-sample algorithm's code (u32, 1; optional: absent means 0, the
     /// penalty solver; see [`crate::command::CommandSolver`]).
     pub const CMD_SOLVER: u16 = 53;
+    /// Command: the bounds solver's work budget per step in instructions (u32, 1; optional:
+    /// absent means none, [`crate::command::NO_WORK_BUDGET`]; see
+    /// [`crate::command::CommandOptions::work_budget`]).
+    pub const CMD_WORK_BUDGET: u16 = 54;
 }
 
 /// The loop-block sections (all present or none).
@@ -403,7 +407,7 @@ const CHECK_TAGS: [u16; 13] = [
 ];
 
 /// Highest tag number + 1 (size of the section table a [`View`] keeps).
-const TAGS: usize = 54;
+const TAGS: usize = 55;
 
 // Every known tag indexes the section table (checked at compile time).
 const _: () = {
@@ -430,7 +434,7 @@ enum Use {
     Required,
 }
 
-const SPECS: [Spec; 47] = {
+const SPECS: [Spec; 48] = {
     use Use::{No, Optional as Opt, Required as Req};
     const fn s(tag: u16, name: &'static str, ty: u8, scalar: Use, command: Use) -> Spec {
         Spec {
@@ -489,6 +493,7 @@ const SPECS: [Spec; 47] = {
         s(tag::PLANT_B, "plant_b", ty::REAL, Opt, Opt),
         s(tag::PLANT_C, "plant_c", ty::REAL, Opt, Opt),
         s(tag::CMD_SOLVER, "cmd_solver", ty::U32, No, Opt),
+        s(tag::CMD_WORK_BUDGET, "cmd_work_budget", ty::U32, No, Opt),
     ]
 };
 
@@ -1087,7 +1092,7 @@ fn expected_count(view: &View<'_>, t: u16) -> usize {
         tag::WEIGHTS => view.horizon,
         tag::OPTIONS => 6,
         tag::CMD_OPTIONS => 5,
-        tag::CMD_SOLVER => 1,
+        tag::CMD_SOLVER | tag::CMD_WORK_BUDGET => 1,
         tag::OPTIONS_REAL => 2,
         tag::CMD_H => nz * nz,
         tag::FX => nz * n,

@@ -477,6 +477,10 @@ pub fn write_command_certified(
     if o.solver != crate::command::CommandSolver::Penalty {
         w.u32s(tag::CMD_SOLVER, &[o.solver as u32])?;
     }
+    // Likewise only a work budget: bundles without one stay as they were.
+    if o.work_budget != crate::command::NO_WORK_BUDGET {
+        w.u32s(tag::CMD_WORK_BUDGET, &[o.work_budget])?;
+    }
     w.provenance(design.provenance)?;
     verified(w.finish()?)
 }

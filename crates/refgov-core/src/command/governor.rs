@@ -244,6 +244,19 @@ impl CommandGovernor {
         self.options.max_iter = max_iter.max(1);
     }
 
+    /// Sets the bounds solver's work budget per step (instructions;
+    /// [`super::NO_WORK_BUDGET`]: none).
+    pub fn set_work_budget(&mut self, work_budget: u32) {
+        self.options.work_budget = work_budget;
+    }
+
+    /// The work the last step's bounds solve charged against its budget (instructions), by
+    /// kind: the iterations' own passes, `gradient`, `sync_newton_matrix`,
+    /// `factor_reduced`, `solve_reduced`, `path_search` (all zero for the penalty solver).
+    pub fn work_charged(&self) -> [u32; 6] {
+        *self.solver.work_charged()
+    }
+
     /// Whether the governor certifies its plans (built with check data).
     pub fn certifies(&self) -> bool {
         self.cert.is_some()
@@ -330,7 +343,10 @@ impl CommandGovernor {
         let (max_iter, line_search) = (self.options.max_iter, self.options.line_search);
         let (_, iterations, status) = match self.options.solver {
             CommandSolver::Penalty => self.solver.solve(max_iter, line_search),
-            CommandSolver::Bounds => self.solver.solve_bounds(max_iter, line_search),
+            CommandSolver::Bounds => {
+                self.solver
+                    .solve_bounds(max_iter, line_search, self.options.work_budget)
+            }
         };
         self.finish(x, r_star, iterations, status)
     }

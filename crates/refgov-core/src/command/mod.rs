@@ -155,7 +155,18 @@ pub struct CommandOptions {
     pub deadline_tol: f64,
     /// The per-sample algorithm (default: [`CommandSolver::Penalty`]).
     pub solver: CommandSolver,
+    /// The bounds solver's work budget per step, in instructions ([`NO_WORK_BUDGET`]: none,
+    /// the default): every kernel of its iterations pays its worst-case cost for its
+    /// dimensions before it runs, and one that would pass the budget ends the solve as the
+    /// iteration budget does ([`CommandStatus::Budget`]), so the iterations never cost more
+    /// (docs/beyond.md, "The work budget (issue 11, ninth pass)"). `max_iter` stays an upper
+    /// limit. Not used by the penalty solver.
+    pub work_budget: u32,
 }
+
+/// [`CommandOptions::work_budget`] without a budget: the iteration count alone bounds the
+/// solve.
+pub const NO_WORK_BUDGET: u32 = u32::MAX;
 
 /// The per-sample algorithm of the command governor (docs/beyond.md, "The solver's work
 /// bound").
@@ -196,6 +207,7 @@ impl Default for CommandOptions {
             deadline_hold: 4,
             deadline_tol: 0.2,
             solver: CommandSolver::Penalty,
+            work_budget: NO_WORK_BUDGET,
         }
     }
 }

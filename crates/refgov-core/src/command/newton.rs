@@ -28,7 +28,7 @@ use super::linalg::{
     axpy, cholesky, cholesky_backward, cholesky_delete, cholesky_forward, cholesky_rows,
     cholesky_solve, cols_mul_add, copy_common, dot, nonzero_range, pack_lower, unpack_lower,
 };
-use super::CommandStatus;
+use super::{CommandStatus, NO_WORK_BUDGET};
 use crate::error::Error;
 
 /// Rank-one updates of the Newton matrix after which it is recomputed from scratch at the
@@ -87,6 +87,94 @@ pub(crate) const MAX_SWITCHING: usize = 48;
 /// one fewer than the pieces, so that a crossing is only ever paid for a piece; at the cap the
 /// search stops at the breakpoint (cut: a point no worse than before).
 pub(crate) const MAX_CROSSINGS: usize = MAX_PIECES - 1;
+
+/// The kinds of work the bounds solver charges against its per-step work budget
+/// ([`Newton::work_charged`]'s entries): the iteration's own passes over the variables and
+/// its control flow, `gradient`, `sync_newton_matrix` (and a rebuild), the fixed-set rounds'
+/// factorizations (`factor_reduced`), their solves (`solve_reduced`) and the path search
+/// (`path_search`: its products, pieces, evaluations and crossings).
+pub(crate) const WORK_KINDS: usize = 6;
+const W_ITER: usize = 0;
+const W_GRADIENT: usize = 1;
+const W_SYNC: usize = 2;
+const W_FACTOR: usize = 3;
+const W_SOLVE: usize = 4;
+const W_PATH: usize = 5;
+
+/// The work charges, in instructions (callgrind `Ir` of this crate's release build; each an
+/// upper bound of its kernel's count at every size a design can have, checked by callgrind per
+/// call and per replayed step: docs/beyond.md, "The work budget (issue 11, ninth pass)").
+/// Each is paid before its kernel runs, as a function of the kernel's dimensions only.
+mod charge {
+    /// `u32` from a count (saturating: a charge never wraps).
+    fn sat(v: usize) -> u32 {
+        u32::try_from(v).unwrap_or(u32::MAX)
+    }
+
+    /// One iteration's own passes over the `nz` variables (the fixed flags, the direction's
+    /// zeroing, the decrement, the move's size) and its control flow.
+    pub(super) fn iteration(nz: usize) -> u32 {
+        sat(200 + 30 * nz)
+    }
+
+    /// `gradient`: a copy of nz entries and one axpy of `nz` per active row, every row active.
+    pub(super) fn gradient(rows: usize, nz: usize) -> u32 {
+        sat(100 + rows * (14 + 3 * nz))
+    }
+
+    /// `sync_newton_matrix`'s scan over the rows (the updates are charged one by one).
+    pub(super) fn sync_scan(rows: usize) -> u32 {
+        sat(60 + 12 * rows)
+    }
+
+    /// One rank-one update of the packed Newton matrix over `entries` entries.
+    pub(super) fn update(entries: usize) -> u32 {
+        sat(50 + 2 * entries)
+    }
+
+    /// `rebuild_newton_matrix`: the packed triangle copied, the rows' weights zeroed.
+    pub(super) fn rebuild(tri: usize, rows: usize) -> u32 {
+        sat(60 + 2 * tri + 2 * rows)
+    }
+
+    /// One fixed-set round's factorization (`factor_reduced`) ending with `k` free variables
+    /// of `nz`, whichever way it goes (nothing, deletions, a refactor from a row on, a
+    /// factorization from scratch): the factorization from scratch at `k` (gather and
+    /// Cholesky, newton.rs `refactor_cost`) with a margin for the deletions' fit, and the
+    /// passes over the variables.
+    pub(super) fn factor(k: usize, nz: usize) -> u32 {
+        let full: usize = (0..k).map(|i| (9 * i * i) / 4 + 47 * i + 86).sum();
+        sat(300 + 30 * nz + full + full / 4)
+    }
+
+    /// One reduced solve (`solve_reduced`) at `k` free variables of `nz`: forward and backward
+    /// substitution, the direction zeroed and scattered.
+    pub(super) fn solve(k: usize, nz: usize) -> u32 {
+        sat(150 + 12 * nz + 40 * k + 10 * k * k)
+    }
+
+    /// `path_search`'s start: the breakpoints, `H dir`, `A dir` over the primary rows and
+    /// the mirrored runs, the breakpoints' insertion sort (worst order), the final projection.
+    pub(super) fn path(rows: usize, prim: usize, nz: usize) -> u32 {
+        sat(400 + 40 * nz + 8 * nz * nz + 2 * prim * nz + 6 * rows)
+    }
+
+    /// One path piece: the classification pass over the rows (`line_fixed`, its worst case),
+    /// the move along the piece and the piece's control flow.
+    pub(super) fn piece(rows: usize, nz: usize) -> u32 {
+        sat(300 + 48 * rows + 8 * nz)
+    }
+
+    /// One line evaluation over `n` switching rows (`line_point`) and its step's control flow.
+    pub(super) fn eval(n: usize) -> u32 {
+        sat(160 + 18 * n)
+    }
+
+    /// One breakpoint crossing: `A dir` and `H dir` updated by one column.
+    pub(super) fn crossing(rows: usize, nz: usize) -> u32 {
+        sat(100 + 3 * rows + 3 * nz)
+    }
+}
 
 /// Problem matrices (fixed) and the solver's workspace (sized once).
 #[derive(Debug, Clone)]
@@ -173,6 +261,12 @@ pub(crate) struct Newton {
     /// rows a shrunk factor kept: [`cholesky_forward`]).
     fwd: Vec<f64>,
     fwd_rows: usize,
+    /// The work budget left in this solve (instructions; [`Newton::solve_bounds`]).
+    work_left: u32,
+    /// Whether a charge could not be paid in this solve (it then ends budget-stopped).
+    out_of_work: bool,
+    /// The work charged in the last bounds solve, by kind ([`WORK_KINDS`]).
+    work_charged: [u32; WORK_KINDS],
 }
 
 /// The derivative of `phi(z + alpha dir)`, its slope and the change of the objective.
@@ -277,6 +371,9 @@ impl Newton {
             rhs: alloc::vec![0.0; nz],
             fwd: alloc::vec![0.0; nz],
             fwd_rows: 0,
+            work_left: NO_WORK_BUDGET,
+            out_of_work: false,
+            work_charged: [0; WORK_KINDS],
         };
         // H must be positive definite: the Newton system relies on it.
         if !cholesky(&mut s.m, nz) {
@@ -352,6 +449,9 @@ impl Newton {
         // hz = H z + f (the smooth part of the gradient) and s = a z - b, kept up to date
         // along the steps so an iteration needs only the products with the direction.
         let mut phi = self.evaluate_from_warm_start();
+        // The penalty solver has no work budget (its bound is the iteration count's).
+        self.work_left = NO_WORK_BUDGET;
+        self.work_charged = [0; WORK_KINDS];
         let mut status = CommandStatus::Budget;
         let mut iterations = 0;
         let mut retried = false;
@@ -440,10 +540,19 @@ impl Newton {
     /// Newton system on the free ones, and minimizes along the projected path
     /// `P(z + alpha dir)` ([`Newton::path_search`]), which crosses the bounds it meets on the
     /// way (at most [`MAX_PIECES`] pieces).
+    ///
+    /// `work_budget` (instructions, [`NO_WORK_BUDGET`] for none): every kernel of the
+    /// iterations pays its worst-case cost for its dimensions (the `charge` module) before it
+    /// runs; one whose charge would pass the budget is not started and the solve ends as at
+    /// its iteration budget ([`CommandStatus::Budget`]) at the best point so far (a path
+    /// search stopped inside keeps its best point, no worse than the start, in the box). So
+    /// the iterations' work never passes the budget; with the budget never reached the solve
+    /// is the unbudgeted one, bit for bit.
     pub(crate) fn solve_bounds(
         &mut self,
         max_iter: u32,
         line_search: u32,
+        work_budget: u32,
     ) -> (f64, u32, CommandStatus) {
         if !self.z.iter().all(|v| v.is_finite()) {
             self.z.iter_mut().for_each(|v| *v = 0.0);
@@ -454,14 +563,65 @@ impl Newton {
         if self.updates > REBUILD_AFTER {
             self.rebuild_newton_matrix();
         }
-        let mut phi = self.evaluate_from_warm_start();
+        let phi = self.evaluate_from_warm_start();
+        self.work_left = work_budget;
+        self.out_of_work = false;
+        self.work_charged = [0; WORK_KINDS];
+        self.bounds_iterations(phi, max_iter, line_search)
+    }
+
+    /// Pays `cost` of kind `kind` from the work budget, or (when it would pass it) marks the
+    /// solve out of work and pays nothing.
+    #[inline(always)]
+    fn charge(&mut self, kind: usize, cost: u32) -> bool {
+        if cost > self.work_left {
+            self.out_of_work = true;
+            return false;
+        }
+        self.work_left -= cost;
+        if let Some(c) = self.work_charged.get_mut(kind) {
+            *c = c.saturating_add(cost);
+        }
+        true
+    }
+
+    /// The work charged in the last bounds solve (instructions), by kind: the iteration's own
+    /// passes, `gradient`, `sync_newton_matrix`, `factor_reduced`, `solve_reduced`,
+    /// `path_search`.
+    pub(crate) fn work_charged(&self) -> &[u32; WORK_KINDS] {
+        &self.work_charged
+    }
+
+    /// Free variables (not `fixed`).
+    fn free_count(&self) -> usize {
+        self.fixed.iter().filter(|f| !**f).count()
+    }
+
+    /// [`Newton::solve_bounds`]' iterations from `z` (objective `phi`, `s` and `hz` at `z`),
+    /// out of line: every instruction in it is paid from the work budget (callgrind counts it
+    /// alone with `--toggle-collect='*bounds_iterations*'`).
+    #[inline(never)]
+    fn bounds_iterations(
+        &mut self,
+        mut phi: f64,
+        max_iter: u32,
+        line_search: u32,
+    ) -> (f64, u32, CommandStatus) {
+        let (rows, nz) = (self.rows, self.nz);
         let mut status = CommandStatus::Budget;
         let mut iterations = 0;
         let mut retried = false;
         for it in 1..=max_iter {
+            if !self.charge(W_ITER, charge::iteration(nz))
+                || !self.charge(W_GRADIENT, charge::gradient(rows, nz))
+            {
+                break;
+            }
             iterations = it;
             self.gradient();
-            self.sync_newton_matrix();
+            if !self.sync_newton_matrix() {
+                break;
+            }
             for (((fx, zi), gi), (lo, hi)) in self
                 .fixed
                 .iter_mut()
@@ -475,7 +635,11 @@ impl Newton {
             self.fwd_rows = 0;
             let mut ok = true;
             for _ in 0..FIX_ROUNDS {
-                if !self.factor_reduced() {
+                let k = self.free_count();
+                if !self.charge(W_FACTOR, charge::factor(k, nz))
+                    || !self.factor_reduced()
+                    || !self.charge(W_SOLVE, charge::solve(k, nz))
+                {
                     ok = false;
                     break;
                 }
@@ -497,13 +661,21 @@ impl Newton {
                     break;
                 }
             }
+            if self.out_of_work {
+                break;
+            }
             if !ok {
-                if self.updates > 0 && !retried {
+                if self.updates > 0
+                    && !retried
+                    && self.charge(W_SYNC, charge::rebuild(self.mfull.len(), rows))
+                {
                     retried = true;
                     self.rebuild_newton_matrix();
                     continue;
                 }
-                status = CommandStatus::Stalled;
+                if !self.out_of_work {
+                    status = CommandStatus::Stalled;
+                }
                 break;
             }
             // Fixed variables do not move; a free one at its bound that the direction still
@@ -525,13 +697,29 @@ impl Newton {
                 break;
             }
             let z_before_max = self.z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let Some((dphi, moved, cut)) = self.path_search(line_search) else {
-                if self.updates > 0 && !retried {
+            let searched = self.path_search(line_search);
+            if self.out_of_work {
+                // Stopped inside the search: its best point (no worse than the start).
+                if let Some((dphi, _, _)) = searched {
+                    let new_phi = phi + dphi;
+                    if new_phi.is_finite() {
+                        phi = new_phi;
+                    }
+                }
+                break;
+            }
+            let Some((dphi, moved, cut)) = searched else {
+                if self.updates > 0
+                    && !retried
+                    && self.charge(W_SYNC, charge::rebuild(self.mfull.len(), rows))
+                {
                     retried = true;
                     self.rebuild_newton_matrix();
                     continue;
                 }
-                status = CommandStatus::Stalled;
+                if !self.out_of_work {
+                    status = CommandStatus::Stalled;
+                }
                 break;
             };
             let new_phi = phi + dphi;
@@ -568,9 +756,17 @@ impl Newton {
                 .iter()
                 .zip(&self.fixed)
                 .all(|(was, is)| !*was || *is);
-        if added_only && self.shrink_factor() {
-            copy_common_bool(&mut self.factored_fixed, &self.fixed);
-            return true;
+        if added_only {
+            if self.shrink_factor() {
+                copy_common_bool(&mut self.factored_fixed, &self.fixed);
+                return true;
+            }
+            // The shrink failed (a deletion not numerically positive definite): the
+            // factorization from scratch below is a second charge.
+            let k = self.free_count();
+            if !self.charge(W_FACTOR, charge::factor(k, self.nz)) {
+                return false;
+            }
         }
         let mut k = 0usize;
         for (j, fx) in self.fixed.iter().enumerate().rev() {
@@ -717,10 +913,17 @@ impl Newton {
     /// `z` (and `s`, `hz`) there; returns the change of the objective, the largest change of a
     /// variable and whether the piece cap cut the walk, None without a decrease (`z`
     /// unchanged then).
+    ///
+    /// Its start, each piece, each evaluation and each crossing are paid from the work budget
+    /// first; one that cannot be paid ends the search there (as the piece cap does, `cut`),
+    /// with the solve out of work (None at the start: `z` unchanged).
     #[inline(never)]
     fn path_search(&mut self, line_search: u32) -> Option<(f64, f64, bool)> {
         let nz = self.nz.max(1);
         let rows = self.rows;
+        if !self.charge(W_PATH, charge::path(rows, self.n_prim, self.nz)) {
+            return None;
+        }
         // Breakpoints: where each moving variable reaches its bound. Those at the path's start
         // (within BREAK_SNAP) are crossed before the products with the direction (the
         // variable at its bound, its direction zeroed): no piece and no crossing update.
@@ -784,6 +987,10 @@ impl Newton {
             let span = next - at;
             let mut inside = false;
             if span > 0.0 {
+                if !self.charge(W_PATH, charge::piece(rows, self.nz)) {
+                    cut = true;
+                    break;
+                }
                 pieces += 1;
                 let (a, dphi, stop, reach) = self.segment(span, &mut evals_left);
                 if a > 0.0 {
@@ -804,6 +1011,11 @@ impl Newton {
                     total += dphi;
                     at += a;
                 }
+                if self.out_of_work {
+                    // An evaluation could not be paid: the piece's best point so far.
+                    cut = true;
+                    break;
+                }
                 if !stop && reach < span && a >= reach {
                     // The switching cap ended the piece short of the breakpoint, still
                     // descending: a new piece from here, on the same stretch of the path.
@@ -818,7 +1030,10 @@ impl Newton {
             if inside || k >= n_br || next >= ALPHA_MAX {
                 break;
             }
-            if pieces >= MAX_PIECES || crossings >= MAX_CROSSINGS {
+            if pieces >= MAX_PIECES
+                || crossings >= MAX_CROSSINGS
+                || !self.charge(W_PATH, charge::crossing(rows, self.nz))
+            {
                 cut = true;
                 break;
             }
@@ -927,9 +1142,22 @@ impl Newton {
     /// (`t` = A dir, `hdir` = H dir, `s`, `hz` at `z`): `(a, phi change, whether the
     /// derivative vanishes there)`. Its safeguarded Newton steps draw on `evals` (shared by
     /// the path's pieces).
+    ///
+    /// Each evaluation is paid from the work budget first (by the piece's switching rows);
+    /// one that cannot be paid ends the piece at its best point so far, the solve out of work.
     #[inline(never)]
     fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool, f64) {
         let (fixed, n_sw, span) = self.line_fixed(span, MAX_SWITCHING);
+        let cost = charge::eval(n_sw);
+        // The two evaluations every piece makes (at its start and its end), paid together.
+        let two = cost.saturating_mul(2);
+        if two > self.work_left {
+            self.out_of_work = true;
+            return (0.0, 0.0, true, span);
+        }
+        self.work_left -= two;
+        let (left, charged) = (&mut self.work_left, &mut self.work_charged[W_PATH]);
+        *charged = charged.saturating_add(two);
         let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
         let terms = &mut self.terms;
         let mut eval = |alpha: f64| line_point(&sw, terms, &fixed, alpha);
@@ -977,6 +1205,12 @@ impl Newton {
             if hi - lo <= 1e-15 * hi || (alpha - p.alpha).abs() <= 1e-12 * p.alpha {
                 break;
             }
+            if cost > *left {
+                self.out_of_work = true;
+                break;
+            }
+            *left -= cost;
+            *charged = charged.saturating_add(cost);
             *evals -= 1;
             p = eval(alpha);
             keep(&mut best, p);
@@ -1032,41 +1266,61 @@ impl Newton {
     /// row handing over to its other side) was tried: it halves the bound's updates but is not
     /// bit for bit the per-row updates, and the loop-against-simulation check of the penalty
     /// design (tests/test_rt_command.py) relies on those bits.
+    ///
+    /// Each update is paid from the work budget before it is made (the scan before it
+    /// starts); false when one could not be paid (the matrix then holds the rows updated so
+    /// far, each row's `contrib` its weight in it, so the next sync goes on from there).
     #[inline(never)]
-    fn sync_newton_matrix(&mut self) {
+    fn sync_newton_matrix(&mut self) -> bool {
+        if !self.charge(W_SYNC, charge::sync_scan(self.rows)) {
+            return false;
+        }
         let tri = self.mfull.len();
         let mut changed = false;
-        for (((si, wi), ci), &k) in self
-            .s
-            .iter()
-            .zip(&self.w)
-            .zip(self.contrib.iter_mut())
-            .zip(&self.prim_of)
-        {
-            let want = if *si > 0.0 { *wi } else { 0.0 };
-            let delta = want - *ci;
+        let mut paid = true;
+        for i in 0..self.prim_of.len() {
+            let (Some(&k), Some(&si), Some(&wi), Some(&ci)) = (
+                self.prim_of.get(i),
+                self.s.get(i),
+                self.w.get(i),
+                self.contrib.get(i),
+            ) else {
+                break;
+            };
+            let want = if si > 0.0 { wi } else { 0.0 };
+            let delta = want - ci;
             if delta == 0.0 {
                 continue;
             }
             // Only the rows `first..=last` of the triangle can be nonzero.
-            if let Some(&(first, last)) = self.extent.get(k) {
-                if first <= last {
-                    let (lo, hi) = (first * (first + 1) / 2, (last + 1) * (last + 2) / 2);
-                    if let (Some(m), Some(o)) = (
-                        self.mfull.get_mut(lo..hi),
-                        self.outer.get(k * tri + lo..k * tri + hi),
-                    ) {
-                        axpy(m, delta, o);
-                    }
+            let (lo, hi) = match self.extent.get(k) {
+                Some(&(first, last)) if first <= last => {
+                    (first * (first + 1) / 2, (last + 1) * (last + 2) / 2)
+                }
+                _ => (0, 0),
+            };
+            if !self.charge(W_SYNC, charge::update(hi - lo)) {
+                paid = false;
+                break;
+            }
+            if hi > lo {
+                if let (Some(m), Some(o)) = (
+                    self.mfull.get_mut(lo..hi),
+                    self.outer.get(k * tri + lo..k * tri + hi),
+                ) {
+                    axpy(m, delta, o);
                 }
             }
             changed = true;
-            *ci = want;
+            if let Some(c) = self.contrib.get_mut(i) {
+                *c = want;
+            }
             self.updates += 1;
         }
         if changed {
             self.factored = false;
         }
+        paid
     }
 
     /// Recomputes `mfull = H` with no active rows (drops the rounding of many updates).
@@ -1543,7 +1797,7 @@ mod solver_tests {
             let mut last = f64::INFINITY;
             for it in 1..=6 {
                 let mut n = base.clone();
-                let (phi, _, _) = n.solve_bounds(it, 30);
+                let (phi, _, _) = n.solve_bounds(it, 30, NO_WORK_BUDGET);
                 assert!(phi <= last, "trial {trial}: {phi} after {it} > {last}");
                 assert!(n.z.iter().all(|v| (-0.4..=0.3).contains(v)));
                 let again = n.evaluate();
@@ -1554,7 +1808,7 @@ mod solver_tests {
                 last = phi;
             }
             let mut n = base.clone();
-            let (_, _, status) = n.solve_bounds(300, 30);
+            let (_, _, status) = n.solve_bounds(300, 30, NO_WORK_BUDGET);
             assert_eq!(status, CommandStatus::Converged, "trial {trial}");
             n.evaluate();
             n.gradient();
@@ -1566,5 +1820,61 @@ mod solver_tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn budget_stopped_solve_is_no_worse_and_in_its_box() {
+        // The 400-row problem at work budgets from nothing to more than the solve needs: the
+        // charged total never passes the budget, the answer is in the box and no worse than
+        // the start, a budget-stopped solve says so, and with a budget the solve never
+        // reaches the answer is the unbudgeted one, bit for bit.
+        let mut seed = 23u64;
+        let (h, a, nz) = random_rows(400, &mut seed);
+        let rows = a.len() / nz;
+        let mut base = Newton::new(&h, &a, &alloc::vec![50.0; rows], nz).unwrap();
+        base.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        let mut stopped = 0;
+        for trial in 0..10 {
+            base.f = (0..nz).map(|_| 4.0 * noise(&mut seed)).collect();
+            base.b = (0..rows).map(|_| 0.1 * noise(&mut seed)).collect();
+            base.z = (0..nz).map(|_| 0.3 * noise(&mut seed)).collect();
+            let mut start = base.clone();
+            let phi0 = start.evaluate();
+            let mut free = base.clone();
+            let (phi_free, it_free, st_free) = free.solve_bounds(6, 30, NO_WORK_BUDGET);
+            let needed: u32 = free.work_charged().iter().sum();
+            assert!(needed > 0);
+            let mut budget = 0u32;
+            while budget <= needed + 1000 {
+                let mut n = base.clone();
+                let (phi, it, status) = n.solve_bounds(6, 30, budget);
+                let charged: u32 = n.work_charged().iter().sum();
+                assert!(charged <= budget, "trial {trial}: {charged} > {budget}");
+                assert!(n.z.iter().all(|v| (-0.4..=0.3).contains(v)));
+                assert!(phi <= phi0, "trial {trial} at {budget}: {phi} > {phi0}");
+                let again = n.evaluate();
+                assert!(
+                    (again - phi).abs() <= 1e-9 * (1.0 + phi.abs()),
+                    "{again} vs {phi}"
+                );
+                if n.out_of_work {
+                    stopped += 1;
+                    assert_eq!(status, CommandStatus::Budget);
+                } else {
+                    assert_eq!(charged, needed);
+                    assert_eq!(
+                        (phi.to_bits(), it, status),
+                        (phi_free.to_bits(), it_free, st_free)
+                    );
+                    assert!(n
+                        .z
+                        .iter()
+                        .zip(&free.z)
+                        .all(|(x, y)| x.to_bits() == y.to_bits()));
+                }
+                budget += 1 + needed / 97;
+            }
+        }
+        assert!(stopped > 100, "{stopped} budget-stopped solves");
     }
 }
