@@ -10,11 +10,13 @@ samples and the largest excess over any limit (0: every limit kept at every samp
 between samples too).
 
 Usage: ``python scripts/command_ratios.py [--cases default,150N,...] [--deadline-tol 0.3e-6]
-[--budgets 60,10] [--solver penalty|bounds] [--rt-design | --legacy-design]
-[--design '{"horizon_s": 0.08}']``
+[--budgets 60,10] [--work-budgets 40000,60000,none] [--solver penalty|bounds]
+[--rt-design | --legacy-design] [--design '{"horizon_s": 0.08}']``
 (about 1-2 min CPU for every case; the limit cases' terminal sets and the 10 kHz design take
 most of it). ``--deadline-tol`` overrides the design's (:data:`refgov.command.DEADLINE_TOL`),
 ``--solver`` the design's solver (default: the design's, :data:`refgov.command.SOLVER`),
+``--work-budgets`` runs each iteration budget at each of the bounds solver's work budgets per
+step (instructions; docs/beyond.md, "The work budget (issue 11, ninth pass)"),
 ``--design`` any keyword of :func:`refgov.command.design_command_governor` (JSON;
 ``--rt-design`` starts from :data:`refgov.command.RT_DESIGN`, the default design spelled out,
 ``--legacy-design`` from :data:`refgov.command.LEGACY_DESIGN`), to compare settings side by side
@@ -65,9 +67,15 @@ def excess(cl: Any, cons: Constraints, trace: dict[str, Any], w: np.ndarray) -> 
 
 
 def run_case(
-    name: str, budgets: list[int], design_kw: dict[str, Any], solver: str | None = None
+    name: str,
+    budgets: list[int],
+    design_kw: dict[str, Any],
+    solver: str | None = None,
+    work_budgets: list[int | None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Every budget of one case: settling, ratio, size, uncertified samples, excess."""
+    """Every budget of one case: settling, ratio, size, uncertified samples, excess.
+    ``work_budgets``: the bounds solver's work budgets per step [instructions] to run each
+    iteration budget at (None: no work budget, the default)."""
     loop_kw, impulse, u_lim, limits, ts, width = CASES[name]
     cl = paper_loop(ts=ts, **loop_kw)
     cons = Constraints(u_lim=u_lim, **limits)
@@ -82,14 +90,16 @@ def run_case(
     design = cg.design_command_governor(cl, cons if limits else u_lim, **design_kw)
     t_design = time.process_time() - t0
     out = []
-    for budget in budgets:
-        tr = cg.simulate_rust(cl, design, w, max_iter=budget, solver=solver or design.solver)
+    for budget, work in [(b, wb) for b in budgets for wb in work_budgets or [None]]:
+        kw = {} if work is None else {"work_budget": work}
+        tr = cg.simulate_rust(cl, design, w, max_iter=budget, solver=solver or design.solver, **kw)
         tr = {k: np.asarray(v) for k, v in tr.items()}
         s = evaluate(p, tr, w).settling_s
         out.append(
             {
                 "case": name,
                 "budget": budget,
+                "work_budget": work,
                 "bound_ms": bound * 1e3,
                 "settling_ms": None if s is None else s * 1e3,
                 "ratio": None if s is None else s / bound,
@@ -109,6 +119,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES), help="comma list of " + ", ".join(CASES))
     ap.add_argument("--budgets", default=f"60,{cg.RT_MAX_ITER}", help="Newton iteration budgets")
+    ap.add_argument(
+        "--work-budgets",
+        default=None,
+        help="bounds solver's work budgets per step [instructions], comma list ('none': none)",
+    )
     ap.add_argument("--deadline-tol", type=float, default=None, help="design's deadline_tol [m]")
     ap.add_argument(
         "--solver", default=None, help="per-sample algorithm: penalty or bounds (the design's)"
@@ -130,19 +145,23 @@ def main() -> None:
     if args.deadline_tol is not None:
         design_kw["deadline_tol"] = args.deadline_tol
     budgets = [int(b) for b in args.budgets.split(",")]
+    works: list[int | None] | None = None
+    if args.work_budgets:
+        works = [None if v == "none" else int(v) for v in args.work_budgets.split(",")]
     tol = design_kw.get("deadline_tol", cg.DEADLINE_TOL)
     solver = args.solver or design_kw.get("solver", cg.SOLVER)
     print(f"deadline_tol {tol * 1e6:g} um, solver {solver}, design {design_kw}")
     print(
-        f"{'case':15s} {'it.':>4s} {'bound':>7s} {'settling':>8s} {'/bound':>7s} {'nz':>3s} "
-        f"{'rows':>5s} {'N':>4s} {'uncert.':>7s} {'excess':>7s}"
+        f"{'case':15s} {'it.':>4s} {'work':>7s} {'bound':>7s} {'settling':>8s} {'/bound':>7s} "
+        f"{'nz':>3s} {'rows':>5s} {'N':>4s} {'uncert.':>7s} {'excess':>7s}"
     )
     for name in args.cases.split(","):
-        for r in run_case(name, budgets, design_kw, args.solver):
+        for r in run_case(name, budgets, design_kw, args.solver, works):
             s = "-" if r["settling_ms"] is None else f"{r['settling_ms']:8.2f}"
             q = "-" if r["ratio"] is None else f"{r['ratio']:7.4f}"
+            wb = "-" if r["work_budget"] is None else str(r["work_budget"])
             print(
-                f"{r['case']:15s} {r['budget']:4d} {r['bound_ms']:7.2f} {s:>8s} {q:>7s} "
+                f"{r['case']:15s} {r['budget']:4d} {wb:>7s} {r['bound_ms']:7.2f} {s:>8s} {q:>7s} "
                 f"{r['nz']:3d} {r['rows']:5d} {r['horizon']:4d} {r['uncertified']:7d} "
                 f"{r['excess']:7.1e}",
                 flush=True,

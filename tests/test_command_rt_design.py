@@ -162,3 +162,30 @@ def test_the_design_size_follows_the_plant():
     cl = paper_loop()
     full = cg.design_command_governor(cl, 6.0, certify=False, **cg.RESONANT_SIZE)
     assert full.nz == 21 and full.info["rows"] == 202
+
+
+def test_the_work_budget_bounds_the_charged_work_and_changes_nothing_unreached():
+    # docs/beyond.md, "The work budget (issue 11, ninth pass)": a budget the solves never
+    # reach gives the run without one, bit for bit; a small one stops solves (their charged
+    # work never passes it) and the governor still keeps |u| <= u_lim at every sample.
+    cl = paper_loop()
+    design = cg.design_command_governor(cl, 6.0)
+    w = np.zeros(120)
+    w[0] = 100.0
+    free = cg.simulate_rust(cl, design, w, max_iter=cg.RT_MAX_ITER)
+    huge = cg.simulate_rust(cl, design, w, max_iter=cg.RT_MAX_ITER, work_budget=2**32 - 2)
+    for key in ("r", "u", "iterations", "status"):
+        assert np.array_equal(np.asarray(free[key]), np.asarray(huge[key])), key
+    budget = 30_000
+    small = cg.simulate_rust(cl, design, w, max_iter=cg.RT_MAX_ITER, work_budget=budget)
+    assert np.max(np.abs(np.asarray(small["u"]))) <= 6.0 * (1 + 1e-9)
+    assert np.sum(np.asarray(small["status"]) == 1) > np.sum(np.asarray(free["status"]) == 1)
+    gov = cg.core_governor(design, max_iter=cg.RT_MAX_ITER, work_budget=budget)
+    x = np.zeros(gov.n)
+    charged = []
+    for k in range(60):
+        d = gov.step(x, 0.0 if k else 1e-4)
+        charged.append(sum(gov.work_charged()))
+        x = x + 1e-6 * np.sin(k + np.arange(gov.n))
+        assert np.isfinite(d.r)
+    assert 0 < max(charged) <= budget

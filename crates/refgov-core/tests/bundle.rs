@@ -953,12 +953,15 @@ fn command_work_budget_round_trips_as_an_optional_section() {
         bundle::command_options(&parse(&without).unwrap()).work_budget,
         refgov_core::command::NO_WORK_BUDGET
     );
-    let mut from_bundle = load(&bytes).unwrap().governor;
+    let AnyGovernor::Command(mut from_bundle) = load(&bytes).unwrap().governor else {
+        panic!("not a command governor");
+    };
     let mut direct = CommandGovernor::new(c.data(), opts).unwrap();
     for (k, x) in states(4, 100, 5).iter().enumerate() {
         let r_star = [0.0, 1e-3, -0.5][k % 3];
         let (a, b) = (from_bundle.step(x, r_star), direct.step(x, r_star));
         assert!(same_bits(a.r, b.r), "{a:?} {b:?}");
+        assert_eq!(from_bundle.work_charged(), direct.work_charged());
         assert!(from_bundle.work_charged().iter().sum::<u32>() <= 3_000);
     }
 }

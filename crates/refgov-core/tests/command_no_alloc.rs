@@ -5,7 +5,9 @@ mod common;
 
 use alloc_count::{allocations, Counting};
 use common::random_command::{Lcg, RandomCommand};
-use refgov_core::command::{CheckDataOwned, CommandGovernor, CommandOptions, CommandSolver};
+use refgov_core::command::{
+    CheckDataOwned, CommandGovernor, CommandOptions, CommandSolver, NO_WORK_BUDGET,
+};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -63,13 +65,18 @@ fn command_step_never_allocates() {
     check.cz[..n].copy_from_slice(&l);
     let check = check.as_data();
     let cases = [(1, false), (10, false), (60, false), (1, true), (10, true)];
-    for ((max_iter, with_check), solver) in cases
-        .into_iter()
-        .flat_map(|c| [(c, CommandSolver::Penalty), (c, CommandSolver::Bounds)])
-    {
+    // The bounds solver also with a work budget that stops its solves (budget-stopped paths).
+    for ((max_iter, with_check), solver, work_budget) in cases.into_iter().flat_map(|c| {
+        [
+            (c, CommandSolver::Penalty, NO_WORK_BUDGET),
+            (c, CommandSolver::Bounds, NO_WORK_BUDGET),
+            (c, CommandSolver::Bounds, 4_000),
+        ]
+    }) {
         let opts = CommandOptions {
             max_iter,
             solver,
+            work_budget,
             ..Default::default()
         };
         let mut gov = CommandGovernor::with_check(data, with_check.then_some(check), opts).unwrap();

@@ -114,22 +114,28 @@ mod charge {
     /// One iteration's own passes over the `nz` variables (the fixed flags, the direction's
     /// zeroing, the decrement, the move's size) and its control flow.
     pub(super) fn iteration(nz: usize) -> u32 {
-        sat(200 + 30 * nz)
+        sat(360 + 28 * nz)
     }
 
-    /// `gradient`: a copy of nz entries and one axpy of `nz` per active row, every row active.
-    pub(super) fn gradient(rows: usize, nz: usize) -> u32 {
-        sat(100 + rows * (14 + 3 * nz))
+    /// One fixed-set round's own pass over the variables (the newly fixed ones) and its
+    /// control flow.
+    pub(super) fn round(nz: usize) -> u32 {
+        sat(90 + 18 * nz)
+    }
+
+    /// `gradient`: a copy of nz entries, a test per row and one axpy of `nz` per active row.
+    pub(super) fn gradient(rows: usize, active: usize, nz: usize) -> u32 {
+        sat(80 + 8 * rows + active * (30 + 4 * nz))
     }
 
     /// `sync_newton_matrix`'s scan over the rows (the updates are charged one by one).
     pub(super) fn sync_scan(rows: usize) -> u32 {
-        sat(60 + 12 * rows)
+        sat(100 + 20 * rows)
     }
 
     /// One rank-one update of the packed Newton matrix over `entries` entries.
     pub(super) fn update(entries: usize) -> u32 {
-        sat(50 + 2 * entries)
+        sat(120 + 4 * entries)
     }
 
     /// `rebuild_newton_matrix`: the packed triangle copied, the rows' weights zeroed.
@@ -137,14 +143,21 @@ mod charge {
         sat(60 + 2 * tri + 2 * rows)
     }
 
-    /// One fixed-set round's factorization (`factor_reduced`) ending with `k` free variables
-    /// of `nz`, whichever way it goes (nothing, deletions, a refactor from a row on, a
-    /// factorization from scratch): the factorization from scratch at `k` (gather and
-    /// Cholesky, newton.rs `refactor_cost`) with a margin for the deletions' fit, and the
-    /// passes over the variables.
-    pub(super) fn factor(k: usize, nz: usize) -> u32 {
-        let full: usize = (0..k).map(|i| (9 * i * i) / 4 + 47 * i + 86).sum();
-        sat(300 + 30 * nz + full + full / 4)
+    /// `factor_reduced`'s comparison of the fixed sets and the shrink's scan of the free list.
+    pub(super) fn factor_scan(nz: usize) -> u32 {
+        sat(180 + 20 * nz)
+    }
+
+    /// A factorization of rows whose estimate is `est` (`refactor_cost`: the gathers and the
+    /// Cholesky rows) with a margin for its fit, and the free list's compaction over `len`.
+    pub(super) fn refactor(est: usize, len: usize) -> u32 {
+        sat(250 + 12 * len + est + est / 3)
+    }
+
+    /// `m` deletions from a factor of `k` whose estimates add up to `est` (`delete_cost`)
+    /// with a margin for their fit, and each one's shift of the free list.
+    pub(super) fn deletions(est: usize, m: usize, k: usize) -> u32 {
+        sat(150 + est + est / 3 + m * (100 + 6 * k))
     }
 
     /// One reduced solve (`solve_reduced`) at `k` free variables of `nz`: forward and backward
@@ -265,6 +278,8 @@ pub(crate) struct Newton {
     work_left: u32,
     /// Whether a charge could not be paid in this solve (it then ends budget-stopped).
     out_of_work: bool,
+    /// The active rows at the last sync (`s > 0`, `w > 0`), by which the gradient is charged.
+    active_rows: usize,
     /// The work charged in the last bounds solve, by kind ([`WORK_KINDS`]).
     work_charged: [u32; WORK_KINDS],
 }
@@ -373,6 +388,7 @@ impl Newton {
             fwd_rows: 0,
             work_left: NO_WORK_BUDGET,
             out_of_work: false,
+            active_rows: 0,
             work_charged: [0; WORK_KINDS],
         };
         // H must be positive definite: the Newton system relies on it.
@@ -612,16 +628,18 @@ impl Newton {
         let mut iterations = 0;
         let mut retried = false;
         for it in 1..=max_iter {
-            if !self.charge(W_ITER, charge::iteration(nz))
-                || !self.charge(W_GRADIENT, charge::gradient(rows, nz))
-            {
+            if !self.charge(W_ITER, charge::iteration(nz)) {
                 break;
             }
             iterations = it;
-            self.gradient();
-            if !self.sync_newton_matrix() {
+            // The sync before the gradient (neither reads what the other writes): its scan
+            // counts the active rows, by which the gradient is charged.
+            if !self.sync_newton_matrix()
+                || !self.charge(W_GRADIENT, charge::gradient(rows, self.active_rows, nz))
+            {
                 break;
             }
+            self.gradient();
             for (((fx, zi), gi), (lo, hi)) in self
                 .fixed
                 .iter_mut()
@@ -635,11 +653,11 @@ impl Newton {
             self.fwd_rows = 0;
             let mut ok = true;
             for _ in 0..FIX_ROUNDS {
-                let k = self.free_count();
-                if !self.charge(W_FACTOR, charge::factor(k, nz))
-                    || !self.factor_reduced()
-                    || !self.charge(W_SOLVE, charge::solve(k, nz))
-                {
+                if !self.charge(W_ITER, charge::round(nz)) {
+                    ok = false;
+                    break;
+                }
+                if !self.factor_reduced() || !self.charge(W_SOLVE, charge::solve(self.n_free, nz)) {
                     ok = false;
                     break;
                 }
@@ -745,8 +763,16 @@ impl Newton {
     /// the variables the fixed-set rounds add are mostly the plan's first blocks (saturated
     /// after the impulse), which then sit at the factor's end, where taking them out costs
     /// least ([`Newton::shrink_factor`]). False when it is not numerically positive definite.
+    ///
+    /// Its scan of the fixed sets, and then the way it takes (deletions, a refactor from a
+    /// row on, a factorization from scratch), are paid from the work budget first, by their
+    /// cost estimates ([`delete_cost`], [`refactor_cost`]) with a margin; false (the solve out
+    /// of work) when one cannot be paid.
     #[inline(never)]
     fn factor_reduced(&mut self) -> bool {
+        if !self.charge(W_FACTOR, charge::factor_scan(self.nz)) {
+            return false;
+        }
         if self.factored && self.factored_fixed == self.fixed {
             return true;
         }
@@ -761,12 +787,15 @@ impl Newton {
                 copy_common_bool(&mut self.factored_fixed, &self.fixed);
                 return true;
             }
-            // The shrink failed (a deletion not numerically positive definite): the
-            // factorization from scratch below is a second charge.
-            let k = self.free_count();
-            if !self.charge(W_FACTOR, charge::factor(k, self.nz)) {
+            if self.out_of_work {
                 return false;
             }
+            // The shrink failed (a deletion not numerically positive definite): the
+            // factorization from scratch below, charged on its own.
+        }
+        let k_new = self.free_count();
+        if !self.charge(W_FACTOR, charge::refactor(refactor_cost(0, k_new), self.nz)) {
+            return false;
         }
         let mut k = 0usize;
         for (j, fx) in self.fixed.iter().enumerate().rev() {
@@ -810,7 +839,16 @@ impl Newton {
         if first >= k {
             return false;
         }
-        if del <= refactor_cost(first, kc) {
+        let deletes = del <= refactor_cost(first, kc);
+        let cost = if deletes {
+            charge::deletions(del, k - kc, k)
+        } else {
+            charge::refactor(refactor_cost(first, kc), k)
+        };
+        if !self.charge(W_FACTOR, cost) {
+            return false;
+        }
+        if deletes {
             let mut p = k;
             while p > 0 {
                 p -= 1;
@@ -1278,17 +1316,19 @@ impl Newton {
         let tri = self.mfull.len();
         let mut changed = false;
         let mut paid = true;
-        for i in 0..self.prim_of.len() {
-            let (Some(&k), Some(&si), Some(&wi), Some(&ci)) = (
-                self.prim_of.get(i),
-                self.s.get(i),
-                self.w.get(i),
-                self.contrib.get(i),
-            ) else {
-                break;
-            };
-            let want = if si > 0.0 { wi } else { 0.0 };
-            let delta = want - ci;
+        let (left, charged) = (&mut self.work_left, &mut self.work_charged[W_SYNC]);
+        let mut active = 0usize;
+        for (((si, wi), ci), &k) in self
+            .s
+            .iter()
+            .zip(&self.w)
+            .zip(self.contrib.iter_mut())
+            .zip(&self.prim_of)
+        {
+            let want = if *si > 0.0 { *wi } else { 0.0 };
+            // The gradient's active rows (`gradient`'s test).
+            active += usize::from(*si > 0.0 && *wi > 0.0);
+            let delta = want - *ci;
             if delta == 0.0 {
                 continue;
             }
@@ -1299,26 +1339,29 @@ impl Newton {
                 }
                 _ => (0, 0),
             };
-            if !self.charge(W_SYNC, charge::update(hi - lo)) {
+            let cost = charge::update(hi - lo);
+            if cost > *left {
                 paid = false;
                 break;
             }
-            if hi > lo {
-                if let (Some(m), Some(o)) = (
-                    self.mfull.get_mut(lo..hi),
-                    self.outer.get(k * tri + lo..k * tri + hi),
-                ) {
-                    axpy(m, delta, o);
-                }
+            *left -= cost;
+            *charged = charged.saturating_add(cost);
+            if let (Some(m), Some(o)) = (
+                self.mfull.get_mut(lo..hi),
+                self.outer.get(k * tri + lo..k * tri + hi),
+            ) {
+                axpy(m, delta, o);
             }
             changed = true;
-            if let Some(c) = self.contrib.get_mut(i) {
-                *c = want;
-            }
+            *ci = want;
             self.updates += 1;
         }
+        self.active_rows = active;
         if changed {
             self.factored = false;
+        }
+        if !paid {
+            self.out_of_work = true;
         }
         paid
     }
