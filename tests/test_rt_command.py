@@ -45,8 +45,8 @@ def test_ideal_stage_matches_simulate_command(setup, simulated_and_looped):
     rows tightened (the certified default) the real-time iterate is applied as it is, and it is
     not continuous in the state (the active set of an unfinished solve): states that differ by
     1e-21 end up to 1e-7 m apart (9e-8 m at 10 iterations, where a solve ends converged at its
-    10th iteration in one loop and at the budget in the other; 3e-14 m at the real-time 5),
-    checked below to 1e-8 m."""
+    10th iteration in one loop and at the budget in the other; 1.2e-8 m at the real-time 5
+    with the lean design, 3e-14 m with the 21-variable one), checked below to 1e-7 m."""
     cl, rows, _ = setup
     # The design before issue 11's real-time defaults (64 ms, rest and tail band rows, every
     # limit row at box_weight): its budget-limited iterates are the ones clamped to -6 N.
@@ -65,9 +65,17 @@ def test_ideal_stage_matches_simulate_command(setup, simulated_and_looped):
 
 
 def test_ideal_stage_certified_governor_settles_as_in_simulation(setup, simulated_and_looped):
+    """The certified default design: at the full budget (60 iterations, every solve converged)
+    the loop computes the simulation's positions (7.7e-14 m apart with the lean design); at the
+    real-time budget to the 1e-7 m of the unfinished solve's discontinuity (see above: with the
+    lean design both loops' 5-iteration solves stop at the budget at sample 30, 0.17 N apart
+    from states 1e-20 apart, and the positions end 1.2e-8 m apart; 3 iterations 1e-14 m, 4
+    1.1e-8 m, 6 1.2e-12 m)."""
     cl, _, cg = setup
+    want, got = simulated_and_looped(cl, cg, budget=60)
+    np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-12)
     want, got = simulated_and_looped(cl, cg)
-    np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(got["y"], want["y"], rtol=0, atol=1e-7)
     assert np.all(np.abs(got["u"]) <= U_LIM * (1 + 1e-9))
 
 
