@@ -742,17 +742,20 @@ impl Certifier {
         if !self.first_rate_ok(x, at(self.first)) {
             return None;
         }
-        for &(k0, k1) in &self.pairs {
-            let (w, v) = (at(k0), at(k1));
-            if !self.rate_rows.iter().all(|(row, _)| row.holds(v, w)) {
-                return None;
+        // (Without rate rows the pairs have nothing to test.)
+        if !self.rate_rows.is_empty() {
+            for &(k0, k1) in &self.pairs {
+                let (w, v) = (at(k0), at(k1));
+                if !self.rate_rows.iter().all(|(row, _)| row.holds(v, w)) {
+                    return None;
+                }
             }
         }
         if self.s_ku.is_empty() {
             // x_N = Au^N x + Q z, no simulation.
             mat_vec(&self.au_n, x, &mut self.xn);
             let nv = self.qt.len() / self.n.max(1);
-            cols_mul_add(&self.qt, self.n, z.get(..nv).unwrap_or(&[]), &mut self.xn);
+            plan_columns(&self.qt, self.n, z.get(..nv).unwrap_or(&[]), &mut self.xn);
         } else if !self.simulate_blocks(x, r_star, z) {
             return None;
         }
@@ -1185,6 +1188,64 @@ fn lead_output(
         ulo,
         uhi,
     })
+}
+
+/// `out += Q z` for the plan's columns `qt` (one of `out.len() = n` per variable): exactly
+/// [`cols_mul_add`]'s arithmetic (per entry, each quad of columns added as `(v0 c0 + v1 c1) +
+/// (v2 c2 + v3 c3)`, then the remaining columns one by one), bit for bit, with a kernel per
+/// loop size (n = 1..8) that keeps `out` in registers: `cols_mul_add`'s passes over a column
+/// of 4 cost more in setup than in products (441 instructions for 13 columns).
+fn plan_columns(qt: &[f64], n: usize, z: &[f64], out: &mut [f64]) {
+    macro_rules! fixed {
+        ($($k:literal)*) => {
+            match n {
+                $($k => match <&mut [f64; $k]>::try_from(&mut *out) {
+                    Ok(o) => plan_columns_n(qt, z, o),
+                    Err(_) => cols_mul_add(qt, n, z, out),
+                },)*
+                _ => cols_mul_add(qt, n, z, out),
+            }
+        };
+    }
+    fixed!(1 2 3 4 5 6 7 8)
+}
+
+/// [`plan_columns`] for `N` states.
+#[inline]
+fn plan_columns_n<const N: usize>(qt: &[f64], z: &[f64], out: &mut [f64; N]) {
+    let mut o = *out;
+    let quads = qt.chunks_exact(4 * N);
+    let rest = quads.remainder();
+    let zq = z.chunks_exact(4);
+    let zr = zq.remainder();
+    for (block, v) in quads.zip(zq) {
+        let mut cs = block.chunks_exact(N);
+        let (Some(c0), Some(c1), Some(c2), Some(c3)) = (cs.next(), cs.next(), cs.next(), cs.next())
+        else {
+            break;
+        };
+        let (Ok(c0), Ok(c1), Ok(c2), Ok(c3), Ok(v)) = (
+            <&[f64; N]>::try_from(c0),
+            <&[f64; N]>::try_from(c1),
+            <&[f64; N]>::try_from(c2),
+            <&[f64; N]>::try_from(c3),
+            <&[f64; 4]>::try_from(v),
+        ) else {
+            break;
+        };
+        for l in 0..N {
+            o[l] += (v[0] * c0[l] + v[1] * c1[l]) + (v[2] * c2[l] + v[3] * c3[l]);
+        }
+    }
+    for (col, &v) in rest.chunks_exact(N).zip(zr) {
+        let Ok(col) = <&[f64; N]>::try_from(col) else {
+            break;
+        };
+        for l in 0..N {
+            o[l] += v * col[l];
+        }
+    }
+    *out = o;
 }
 
 /// `c + a . b` in one running sum: the state rows' simulation has n of 4-6, where the
@@ -1932,6 +1993,35 @@ mod kernel_tests {
         // decides groups without a scan often.
         assert!(kinds.iter().all(|&k| k > 100), "{kinds:?}");
         assert!(fast > 20000, "{fast}");
+    }
+
+    /// `plan_columns` (the fixed-size kernels and the general path) gives `cols_mul_add`'s
+    /// sums bit for bit, for 1..10 states and 0..14 plan variables.
+    #[test]
+    fn plan_columns_are_cols_mul_add() {
+        use super::super::linalg::cols_mul_add;
+        use super::plan_columns;
+        let mut seed = 31u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for n in 1..=10 {
+            for nv in 0..=14 {
+                for _ in 0..5 {
+                    let qt: Vec<f64> = (0..nv * n).map(|_| 1e3 * rnd()).collect();
+                    let z: Vec<f64> = (0..nv).map(|_| 7.0 * rnd()).collect();
+                    let start: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                    let (mut a, mut b) = (start.clone(), start);
+                    plan_columns(&qt, n, &z, &mut a);
+                    cols_mul_add(&qt, n, &z, &mut b);
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&a), bits(&b), "n {n} nv {nv}");
+                }
+            }
+        }
     }
 
     fn clone_row(r: &TerminalRow) -> TerminalRow {
