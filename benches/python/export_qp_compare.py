@@ -55,6 +55,9 @@ CASES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "rate": ({"du_max": 2.0}, BEFORE),
     "paper_rt": ({}, command.RT_DESIGN),
     "rate_rt": ({"du_max": 2.0}, command.RT_DESIGN),
+    # The paper's case at 0.1 ms (10 kHz: the 100 N impulse over 10 samples); 600 samples are
+    # 60 ms, it settles in about 37.
+    "paper_rt_10khz": ({"ts": 1e-4, "impulse_width": 1e-3}, command.RT_DESIGN),
 }
 #: The issue's other cases of the real-time bar (``scripts/command_ratios.py``) with
 #: ``RT_DESIGN``, for the fixed-cost ADMM's study (``--bar``: written to ``BAR_OUT``, not to the

@@ -2,7 +2,7 @@
 //! `H` and rows do not change from sample to sample, the band and rate rows are exact pairs),
 //! and that it solves the per-sample problem: run long enough from the own solver's warm start
 //! it reaches the own converged objective on the governed impulse response's samples (but for
-//! the two right after the impulse, where it is still about 3 % above it after 4000
+//! the two right after the impulse, where it is still 5-7 % above it after 4000
 //! iterations: the finding that decides docs/beyond.md "A fixed-cost solver"), and a few
 //! iterations never break a bound. Every case of `data/cases.json`; seconds in the `ci`
 //! profile (`scripts/test.sh`).
@@ -109,9 +109,11 @@ fn long_runs_reach_the_own_optimum_and_short_ones_keep_the_bounds() {
             // The own answer is the optimum (it is clarabel's: tests/against_libraries.rs), so
             // the gap is never below rounding. Right after the impulse (samples 1, 2: every
             // band row and bound active at once, H's condition number 1e11) ADMM is still
-            // about 3 % above it after 4000 iterations (measured: 2.9e-2 / 8.0e-3 on
-            // paper_rt, 3.0e-2 / 3.5e-2 on rate_rt); elsewhere it reaches it to 1e-9.
-            let allowed = if k == 1 || k == 2 { 5e-2 } else { 1e-8 };
+            // 5-7 % above it after 4000 iterations on the lean design (measured: 6.9e-2 /
+            // 5.4e-2 on paper_rt, 4.8e-2 / 5.9e-2 on rate_rt; 2.9e-2 / 3.5e-2 at most with
+            // the 21 variables before); elsewhere it reaches it to 1e-9 (at 0.1 ms,
+            // paper_rt_10khz, the impulse spread over 10 samples: 4.7e-8 at sample 1).
+            let allowed = if k == 1 || k == 2 { 1e-1 } else { 1e-8 };
             assert!(
                 gap >= -1e-9 && gap <= allowed,
                 "{} sample {k}: ADMM objective {phi} against the own {phi_own} (gap {gap:.2e})",
