@@ -1,14 +1,18 @@
 """Print the solver comparison's table (docs/beyond.md) from benches/results/qp_compare.json.
 
 Usage: ``python benches/python/qp_compare_table.py [FILE] [--previous] [--cases a,b]
-[--admm [--callgrind FILE]]``. One
+[--callgrind FILE] [--admm]``. One
 markdown table per case: each solver's median and worst step [us] (the whole governor step; the
 worst is the largest per-sample minimum over the cycles), the library call alone, iterations,
 closed-loop settling at sample resolution and its ratio to the bound, unsolved samples, and the
 agreement with the tight reference (objective gap, applied force); then per own setting the
 verdict of issue 11: the best library's worst sample among those that settle at the same sample,
-over the own worst sample. Each case carries the commit it ran on; with ``--previous`` also the
-earlier runs of replaced cases (``qp_compare --merge``).
+over the own worst sample; last the summary of those verdicts, one row per case and own
+setting. With ``--callgrind FILE`` (``benches/qp-compare/scripts/callgrind_libs.sh``) the
+tables also give each solver's instructions per step (median / max, the step of the max) and
+the verdicts the same ratio in instructions (the largest step of each: a stable figure where the
+shared machine's wall clock is not). Each case carries the commit it ran on; with
+``--previous`` also the earlier runs of replaced cases (``qp_compare --merge``).
 
 With ``--admm`` (for ``benches/results/qp_compare_admm.json``): per case the fixed-cost ADMM at
 each budget beside the own solver and DAQP: settling and its ratio to the bound, the samples
@@ -64,15 +68,33 @@ def _header(case: dict[str, Any], doc: dict[str, Any]) -> str:
     )
 
 
-def verdict(case: dict[str, Any]) -> list[str]:
+def _cg(cg: dict[str, Any] | None, case: dict[str, Any], r: dict[str, Any]) -> Any:
+    """The callgrind entry of solver ``r`` on ``case`` (None when not counted)."""
+    return (cg or {}).get(f"{case['case']}/{r['key']}")
+
+
+def _k(v: float) -> str:
+    """An instruction count in thousands."""
+    return f"{v / 1e3:,.0f} k"
+
+
+def _same_settling(case: dict[str, Any], own: dict[str, Any]) -> list[dict[str, Any]]:
+    """The libraries whose closed loop settles at the own setting's sample."""
+    settle = own["settling_samples_s"]
+    libs = [r for r in case["results"] if r["max_iter"] is None]
+    return [r for r in libs if settle is not None and r["settling_samples_s"] == settle]
+
+
+def verdict(case: dict[str, Any], cg: dict[str, Any] | None = None) -> list[str]:
     """Per own setting: the libraries that settle at the same sample, the best of them at the
-    worst sample, and own worst / that (issue 11's bar: >= 5x)."""
+    worst sample, and own worst / that (issue 11's bar: >= 5x); with ``cg`` the same ratio of
+    the largest steps' instruction counts."""
     results = case["results"]
     libs = [r for r in results if r["max_iter"] is None]
     out = []
     for own in (r for r in results if r["max_iter"] is not None):
         settle = own["settling_samples_s"]
-        same = [r for r in libs if settle is not None and r["settling_samples_s"] == settle]
+        same = _same_settling(case, own)
         best_any = min(libs, key=lambda r: r["step_worst_ns"], default=None)
         line = f"- {case['case']}, {own['solver']}: worst {_us(own['step_worst_ns'])} us, "
         line += f"settling {_ms(settle)} ms; "
@@ -85,6 +107,13 @@ def verdict(case: dict[str, Any]) -> list[str]:
                 f"{_us(best['step_worst_ns'])} us: **{ratio:.1f}x** "
                 f"({'met' if ratio >= 5 else 'not met'})"
             )
+            c_own, c_best = _cg(cg, case, own), _cg(cg, case, best)
+            if c_own and c_best:
+                line += (
+                    f"; instructions at the largest step: own {_k(c_own['max'])} (step "
+                    f"{c_own['max_step']}), {best['solver']} {_k(c_best['max'])} (step "
+                    f"{c_best['max_step']}): **{c_best['max'] / c_own['max']:.1f}x**"
+                )
         else:
             line += "no library settles at the same sample"
         if best_any is not None:
@@ -98,15 +127,18 @@ def verdict(case: dict[str, Any]) -> list[str]:
     return out
 
 
-def table(case: dict[str, Any], doc: dict[str, Any] | None = None) -> str:
-    """The markdown table of one case."""
+def table(
+    case: dict[str, Any], doc: dict[str, Any] | None = None, cg: dict[str, Any] | None = None
+) -> str:
+    """The markdown table of one case (with ``cg``: and the instructions per step)."""
+    extra = " instructions per step median / max (step) |" if cg else ""
     lines = [
         _header(case, doc or {}),
         "",
         "| solver | step median | step worst (sample) | library call median / worst | "
         "iterations median / max | settling [ms] (/ bound) | unsolved | objective gap max | "
-        "max \\|du_0\\| [N] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "max \\|du_0\\| [N] |" + extra,
+        "|---|---|---|---|---|---|---|---|---|" + ("---|" if cg else ""),
     ]
     for r in case["results"]:
         a = r["agreement"]
@@ -122,9 +154,53 @@ def table(case: dict[str, Any], doc: dict[str, Any] | None = None) -> str:
             f"({r['step_worst_sample']}) | {call} | {r['iterations_median']} / "
             f"{r['iterations_max']} | {settle} | {r['unsolved_samples']} | "
             f"{a['objective_gap_max']:.1e} | {a['max_abs_du0_n']:.1e} |"
+            + (_ins(_cg(cg, case, r)) if cg else "")
         )
     lines.append("")
-    lines.extend(verdict(case))
+    lines.extend(verdict(case, cg))
+    return "\n".join(lines)
+
+
+def _ins(c: dict[str, Any] | None) -> str:
+    """The instructions column of one solver ("-" when not counted)."""
+    if c is None:
+        return " - |"
+    return f" {_k(c['median'])} / {_k(c['max'])} ({c['max_step']}) |"
+
+
+def summary(cases: list[dict[str, Any]], cg: dict[str, Any] | None = None) -> str:
+    """The verdicts of every case in one markdown table: per own setting, the best library at
+    the same settling sample, the ratio of the worst samples (and of the largest steps'
+    instructions with ``cg``) and whether issue 11's 5x bar holds."""
+    lines = [
+        "| case | budget | own worst [us] | own settling [ms] (/ bound) | libraries that settle "
+        "the same | best of them, worst [us] | ratio | instructions own / best (ratio) | bar |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for case in cases:
+        for own in (r for r in case["results"] if r["max_iter"] is not None):
+            same = _same_settling(case, own)
+            ratio = own["ratio_to_bound"]
+            settle = _ms(own["settling_samples_s"]) + (f" ({ratio:.3f})" if ratio else "")
+            budget = f"{own['max_iter']} it." + (" (real time)" if own["key"] == "own_rt" else "")
+            row = f"| `{case['case']}` | {budget} | {_us(own['step_worst_ns'])} | {settle} | "
+            if not same:
+                libs = [r for r in case["results"] if r["max_iter"] is None]
+                near = ", ".join(f"{r['solver']} {_ms(r['settling_samples_s'])}" for r in libs)
+                lines.append(row + f"none ({near}) | - | - | - | **not at equal settling** |")
+                continue
+            best = min(same, key=lambda r: r["step_worst_ns"])
+            x = best["step_worst_ns"] / own["step_worst_ns"]
+            c_own, c_best = _cg(cg, case, own), _cg(cg, case, best)
+            ins = "-"
+            if c_own and c_best:
+                x_ins = c_best["max"] / c_own["max"]
+                ins = f"{_k(c_own['max'])} / {_k(c_best['max'])} ({x_ins:.1f}x)"
+            names = ", ".join(r["solver"] for r in same)
+            lines.append(
+                row + f"{names} | {best['solver']} {_us(best['step_worst_ns'])} | **{x:.1f}x** | "
+                f"{ins} | {'met' if x >= 5 else '**not met**'} |"
+            )
     return "\n".join(lines)
 
 
@@ -170,12 +246,15 @@ def main() -> None:
     ap.add_argument("--previous", action="store_true", help="also the replaced runs' tables")
     ap.add_argument("--cases", default="", help="only these cases (comma-separated)")
     ap.add_argument("--admm", action="store_true", help="the fixed-cost ADMM's table")
-    ap.add_argument("--callgrind", type=Path, help="per-step counts (callgrind_admm.sh)")
+    ap.add_argument(
+        "--callgrind", type=Path, help="per-step counts (callgrind_libs.sh, callgrind_admm.sh)"
+    )
     args = ap.parse_args()
     doc = json.loads(args.file.read_text())
     names = [c for c in args.cases.split(",") if c]
+    cg = json.loads(args.callgrind.read_text()) if args.callgrind else None
     if args.admm:
-        cg = json.loads(args.callgrind.read_text()) if args.callgrind else {}
+        cg = cg or {}
         for case in doc["cases"]:
             if not names or case["case"] in names:
                 print(admm_table(case, cg))
@@ -186,8 +265,9 @@ def main() -> None:
     for group in groups:
         for case in group:
             if not names or case["case"] in names:
-                print(table(case, doc))
+                print(table(case, doc, cg))
                 print()
+    print(summary([c for c in doc["cases"] if not names or c["case"] in names], cg))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,60 @@
+#!/bin/bash
+# Per-step instruction counts (callgrind) of the own solver and the libraries in the harness's
+# closed loop (docs/beyond.md, "The solver against the libraries"): a stable figure for the
+# worst samples where wall clock on a shared machine is not. Each step is `problem`, the solve
+# and `step_with_plan` (own: `step`), counted alone (`--toggle-collect`) and dumped per step;
+# one process per case and solver, every sample of the case.
+#
+#   bash benches/qp-compare/scripts/callgrind_libs.sh OUT.json [CASES [SOLVERS [STEPS]]]
+#
+# CASES: comma-separated (default paper_rt,rate_rt,paper_rt_10khz); SOLVERS: the harness's
+# `--solvers` keys (default own_rt,own_full,daqp); STEPS: samples per run (default 600, all).
+# OUT.json: per "case/solver" the step count, median, max, the step of the max, min and the
+# count of every step (`per_step`), so a step's count can be read beside its timing.
+set -euo pipefail
+OUT=$1
+CASES=${2:-paper_rt,rate_rt,paper_rt_10khz}
+SOLVERS=${3:-own_rt,own_full,daqp}
+STEPS=${4:-600}
+HERE=$(cd "$(dirname "$0")/.." && pwd)
+BIN=$(cargo bench --manifest-path "$HERE/Cargo.toml" --bench qp_compare --no-run --message-format=json 2>/dev/null \
+  | python3 -c 'import json,sys
+for l in sys.stdin:
+    m=json.loads(l)
+    if m.get("reason")=="compiler-artifact" and m.get("executable") and m["target"]["name"]=="qp_compare": print(m["executable"])')
+TMP=$(mktemp -d)
+echo "{" > "$OUT.tmp"
+first=1
+for case in ${CASES//,/ }; do
+  for cfg in ${SOLVERS//,/ }; do
+    rm -f "$TMP"/cg.*
+    valgrind --tool=callgrind --callgrind-out-file="$TMP/cg.%p" \
+      --toggle-collect='*callgrind_one_step*' --dump-after='qp_compare::callgrind_one_step' \
+      "$BIN" --callgrind "$STEPS" --cases "$case" --solvers "$cfg" > "$TMP/log" 2>&1
+    row=$(python3 - "$TMP" <<'PY'
+import glob, json, re, statistics, sys
+counts = []
+for f in glob.glob(sys.argv[1] + "/cg.*.*"):
+    part = int(re.search(r"\.(\d+)$", f).group(1))
+    total = int(re.search(r"^summary:\s*(\d+)", open(f).read(), re.M).group(1))
+    counts.append((part, total))
+c = [t for _, t in sorted(counts)]
+print(json.dumps({"steps": len(c), "median": int(statistics.median(c)), "max": max(c),
+                  "max_step": c.index(max(c)), "min": min(c), "per_step": c}))
+PY
+)
+    [ $first = 1 ] || echo "," >> "$OUT.tmp"
+    first=0
+    printf '"%s/%s": %s' "$case" "$cfg" "$row" >> "$OUT.tmp"
+    echo "$case $cfg $(python3 -c 'import json,sys; d=json.loads(sys.argv[1]); d.pop("per_step"); print(d)' "$row")"
+  done
+done
+echo "}" >> "$OUT.tmp"
+python3 - "$OUT.tmp" "$OUT" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+# One line per entry: the per-step lists stay readable in a diff.
+body = ",\n".join(f" {json.dumps(k)}: {json.dumps(v)}" for k, v in d.items())
+open(sys.argv[2], "w").write("{\n" + body + "\n}\n")
+PY
+rm -rf "$TMP" "$OUT.tmp"
