@@ -41,7 +41,11 @@ def _us(v: Any) -> str:
 
 
 def _ms(v: Any) -> str:
-    return "never" if v is None else f"{1e3 * float(v):.0f}"
+    """s as whole ms, or to 0.1 ms when not whole (the 0.1 ms cases' sample resolution)."""
+    if v is None:
+        return "never"
+    ms = 1e3 * float(v)
+    return f"{ms:.0f}" if abs(ms - round(ms)) < 1e-6 else f"{ms:.1f}"
 
 
 def _header(case: dict[str, Any], doc: dict[str, Any]) -> str:

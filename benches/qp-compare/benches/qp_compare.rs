@@ -36,9 +36,9 @@
 //! cores, most of it clarabel and its reference). Data: `python
 //! benches/python/export_qp_compare.py` writes `data/cases.json` from the Python design on the
 //! current tree: `paper`, `rate` (the design before `RT_DESIGN`, penalty solver) and
-//! `paper_rt`, `rate_rt` (`RT_DESIGN`, the bounds solver: the |u| rows are simple bounds,
-//! which clarabel and OSQP take as constraint rows and DAQP as its simple bounds). The own
-//! solver runs the design's solver.
+//! `paper_rt`, `rate_rt`, `paper_rt_10khz` (`RT_DESIGN`, the bounds solver: the |u| rows are
+//! simple bounds, which clarabel and OSQP take as constraint rows and DAQP as its simple
+//! bounds; the last at 0.1 ms). The own solver runs the design's solver.
 //!
 //! `--merge` keeps the cases of an existing `--json FILE` that this run does not run, and keeps
 //! the entries this run replaces in its `previous` list (each case entry carries the commit it

@@ -7,13 +7,14 @@
 #
 #   bash benches/qp-compare/scripts/callgrind_libs.sh OUT.json [CASES [SOLVERS [STEPS]]]
 #
-# CASES: comma-separated (default paper_rt,rate_rt,paper_rt_10khz); SOLVERS: the harness's
+# CASES: comma-separated (default: the five of data/cases.json); SOLVERS: the harness's
 # `--solvers` keys (default own_rt,own_full,daqp); STEPS: samples per run (default 600, all).
 # OUT.json: per "case/solver" the step count, median, max, the step of the max, min and the
-# count of every step (`per_step`), so a step's count can be read beside its timing.
+# count of every step (`per_step`), so a step's count can be read beside its timing. An
+# existing OUT.json keeps its other entries (those of this run replace theirs).
 set -euo pipefail
 OUT=$1
-CASES=${2:-paper_rt,rate_rt,paper_rt_10khz}
+CASES=${2:-paper,rate,paper_rt,rate_rt,paper_rt_10khz}
 SOLVERS=${3:-own_rt,own_full,daqp}
 STEPS=${4:-600}
 HERE=$(cd "$(dirname "$0")/.." && pwd)
@@ -51,8 +52,9 @@ PY
 done
 echo "}" >> "$OUT.tmp"
 python3 - "$OUT.tmp" "$OUT" <<'PY'
-import json, sys
-d = json.load(open(sys.argv[1]))
+import json, os, sys
+d = json.load(open(sys.argv[2])) if os.path.exists(sys.argv[2]) else {}
+d.update(json.load(open(sys.argv[1])))
 # One line per entry: the per-step lists stay readable in a diff.
 body = ",\n".join(f" {json.dumps(k)}: {json.dumps(v)}" for k, v in d.items())
 open(sys.argv[2], "w").write("{\n" + body + "\n}\n")

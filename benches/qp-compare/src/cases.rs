@@ -58,7 +58,7 @@ impl Loop {
 /// One case.
 #[derive(Debug, Clone)]
 pub struct Case {
-    /// "paper", "rate", "paper_rt", "rate_rt".
+    /// "paper", "rate", "paper_rt", "rate_rt", "paper_rt_10khz".
     pub name: String,
     /// The limits, as `refgov` describes them.
     pub limits: String,

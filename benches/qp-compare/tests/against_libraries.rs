@@ -3,9 +3,9 @@
 //! own solver's answer at the full budget must be the optimum clarabel finds at tight
 //! tolerances (and DAQP's, when built), and the slack form must be the hinge problem itself.
 //! Every case of `data/cases.json`: the design before (`paper`, `rate`: the penalty solver, all
-//! rows hinges) and `RT_DESIGN` (`paper_rt`, `rate_rt`: the bounds solver, whose |u| rows are
-//! simple bounds: constraint rows for clarabel, DAQP's simple bounds); the own solver is the
-//! design's.
+//! rows hinges) and `RT_DESIGN` (`paper_rt`, `rate_rt`, `paper_rt_10khz`: the bounds solver,
+//! whose |u| rows are simple bounds: constraint rows for clarabel, DAQP's simple bounds); the
+//! own solver is the design's.
 //!
 //! `scripts/test.sh` runs the DAQP and slack-form tests (`--no-default-features --features
 //! daqp`: seconds to build and run); the clarabel test needs the clarabel build (about 2 CPU
