@@ -24,7 +24,7 @@ for l in sys.stdin:
     m=json.loads(l)
     if m.get("reason")=="compiler-artifact" and m.get("executable") and m["target"]["name"]=="qp_compare": print(m["executable"])')
 TMP=$(mktemp -d)
-echo "{" > "$OUT.tmp"
+echo "{" > "$TMP/out.json"
 first=1
 for case in ${CASES//,/ }; do
   for cfg in ${SOLVERS//,/ }; do
@@ -44,14 +44,14 @@ print(json.dumps({"steps": len(c), "median": int(statistics.median(c)), "max": m
                   "max_step": c.index(max(c)), "min": min(c), "per_step": c}))
 PY
 )
-    [ $first = 1 ] || echo "," >> "$OUT.tmp"
+    [ $first = 1 ] || echo "," >> "$TMP/out.json"
     first=0
-    printf '"%s/%s": %s' "$case" "$cfg" "$row" >> "$OUT.tmp"
+    printf '"%s/%s": %s' "$case" "$cfg" "$row" >> "$TMP/out.json"
     echo "$case $cfg $(python3 -c 'import json,sys; d=json.loads(sys.argv[1]); d.pop("per_step"); print(d)' "$row")"
   done
 done
-echo "}" >> "$OUT.tmp"
-python3 - "$OUT.tmp" "$OUT" <<'PY'
+echo "}" >> "$TMP/out.json"
+python3 - "$TMP/out.json" "$OUT" <<'PY'
 import json, os, sys
 d = json.load(open(sys.argv[2])) if os.path.exists(sys.argv[2]) else {}
 d.update(json.load(open(sys.argv[1])))
@@ -59,4 +59,4 @@ d.update(json.load(open(sys.argv[1])))
 body = ",\n".join(f" {json.dumps(k)}: {json.dumps(v)}" for k, v in d.items())
 open(sys.argv[2], "w").write("{\n" + body + "\n}\n")
 PY
-rm -rf "$TMP" "$OUT.tmp"
+rm -rf "$TMP"
