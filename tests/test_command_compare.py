@@ -2,17 +2,17 @@
 and the single-constant command governor, on the defaults and other stages, impulses, limits.
 
 Measured (this test's cases, settling [ms] and ratio to the time-optimal bound; planned CG
-with 60 / 10 Newton iterations per sample, the default design (refgov.command.RT_DESIGN);
-``python scripts/command_ratios.py`` prints the planned CG's columns, ``--legacy-design`` the
-design before, whose 10-iteration column was 1.081 / 1.005 / 1.088 / 1.084 / 1.173 / 1.081):
+with 60 Newton iterations per sample and at the real-time budget (RT_MAX_ITER = 5), the
+default design (refgov.command.RT_DESIGN, sized by design_size: 13 variables for these rigid
+bodies); ``python scripts/command_ratios.py`` prints the planned CG's columns):
 
-    case           bound  planned CG    planned, 10 it Proposed 2     SRG            const. CG
-    default        39.08  39.18 (1.003) 39.18 (1.003)  93.79 (2.400)  93.79 (2.400) 172.2 (4.41)
-    impulse 50 N   19.15  19.27 (1.006) 19.24 (1.005)  28.27 (1.477)  28.27 (1.477) 160.1 (8.36)
-    impulse 150 N  59.13  59.25 (1.002) 59.23 (1.002) 147.92 (2.501) 147.92 (2.501) 158.4 (2.68)
-    u_lim 4 N      58.51  58.57 (1.001) 58.57 (1.001) 147.54 (2.521) 147.54 (2.521) 153.7 (2.63)
-    M 28 kg        38.00  38.25 (1.007) 38.24 (1.006)  92.92 (2.446)  92.92 (2.446) 156.2 (4.11)
-    PID 20 Hz      39.08  39.18 (1.003) 39.18 (1.003)  53.12 (1.359)  53.12 (1.359)  99.1 (2.54)
+    case           bound  planned CG    planned, 5 it  Proposed 2     SRG            const. CG
+    default        39.08  39.24 (1.004) 39.19 (1.003)  93.79 (2.400)  93.79 (2.400) 172.2 (4.41)
+    impulse 50 N   19.15  19.38 (1.012) 19.24 (1.005)  28.27 (1.477)  28.27 (1.477) 160.1 (8.36)
+    impulse 150 N  59.13  59.31 (1.003) 59.23 (1.002) 147.92 (2.501) 147.92 (2.501) 158.4 (2.68)
+    u_lim 4 N      58.51  58.83 (1.005) 58.68 (1.003) 147.54 (2.521) 147.54 (2.521) 153.7 (2.63)
+    M 28 kg        38.00  38.29 (1.008) 38.21 (1.006)  92.92 (2.446)  92.92 (2.446) 156.2 (4.11)
+    PID 20 Hz      39.08  39.24 (1.004) 39.19 (1.003)  53.12 (1.359)  53.12 (1.359)  99.1 (2.54)
 
 Both budgets are asserted within the issue's 1.05x of the bound (issue 11: the real-time
 setting on every parameter set of this test).
