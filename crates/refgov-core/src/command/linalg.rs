@@ -294,19 +294,37 @@ pub(crate) fn cholesky_forward(m: &[f64], ld: usize, k: usize, from: usize, v: &
 /// `G'`, i.e. rows of `G`: `y_i` final, then removed from the entries above.
 #[inline(never)]
 pub(crate) fn cholesky_backward(m: &[f64], ld: usize, k: usize, v: &mut [f64]) {
-    let Some(m) = m.get(..ld * k) else {
+    if m.len() < ld * k {
         return;
-    };
-    for (i, row) in m.chunks_exact(ld.max(1)).enumerate().rev() {
-        let Some((head, tail)) = v.split_at_mut_checked(i) else {
+    }
+    // Row i by its index (`i ld`): `chunks_exact(ld).enumerate().rev()` divided by `ld` for
+    // every row. The rows a short `v` or `ld` leaves out are skipped, as before.
+    for i in (0..k.min(ld).min(v.len())).rev() {
+        let (Some(row), Some((head, tail))) =
+            (m.get(i * ld..i * ld + i + 1), v.split_at_mut_checked(i))
+        else {
             continue;
         };
-        let (Some(vi), Some(&gii)) = (tail.first_mut(), row.get(i)) else {
+        let (Some(vi), Some((&gii, row))) = (tail.first_mut(), row.split_last()) else {
             continue;
         };
         *vi /= gii;
         // head -= y_i G[i, ..i], as an axpy with -y_i (the same bits: (-y) g = -(y g)).
-        axpy(head, -*vi, row);
+        axpy_short(head, -*vi, row);
+    }
+}
+
+/// `y += c x` over the common length for the short rows of the factor (lengths 0..k): two
+/// lanes at a time, without the setup of [`axpy`]'s four-lane loop that dominates at these
+/// lengths. Each entry takes the same one product and add as in [`axpy`] (the same bits).
+#[inline(always)]
+fn axpy_short(y: &mut [f64], c: f64, x: &[f64]) {
+    let n = y.len().min(x.len());
+    let (Some(y), Some(x)) = (y.get_mut(..n), x.get(..n)) else {
+        return;
+    };
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += c * xi;
     }
 }
 
