@@ -250,8 +250,10 @@ pub(crate) fn cholesky_rows(m: &mut [f64], ld: usize, k: usize, start: usize) ->
             return false;
         };
         let diag = *e - v;
-        // Written so that NaN fails.
-        if !(diag > 0.0 && diag.is_finite()) {
+        // `0 < diag < inf`, written so that NaN fails. `diag * 0 == 0` is `diag.is_finite()`
+        // as two float operations: `is_finite` (or `< inf`) next to `> 0` is folded into an
+        // integer class test of ~20 instructions per row.
+        if !(diag > 0.0 && diag * 0.0 == 0.0) {
             return false;
         }
         *e = ComplexField::sqrt(diag);
