@@ -297,6 +297,7 @@ struct LinePoint {
 impl LinePoint {
     /// No evaluation (a workspace too short, which construction rules out): NaN, which the
     /// searches treat as no descent.
+    #[cfg(target_feature = "avx2")]
     fn nan(alpha: f64) -> Self {
         Self {
             alpha,
@@ -1533,6 +1534,7 @@ fn row_terms(s: f64, t: f64, w: f64, wt: f64, wtt: f64, alpha: f64) -> [f64; 3] 
 /// side by side into `terms` (four rows per AVX2 register, two per SSE2 one), then added into
 /// two partial sums per quantity, the even rows in one, the odd rows in the other, in row order:
 /// the same sums and rounding in every build.
+#[cfg(target_feature = "avx2")]
 #[inline(never)]
 fn line_point(sw: &SwitchRows<'_>, terms: &mut [f64], fx: &LineFixed, alpha: f64) -> LinePoint {
     let n = sw.s.len();
@@ -1582,6 +1584,68 @@ fn line_point(sw: &SwitchRows<'_>, terms: &mut [f64], fx: &LineFixed, alpha: f64
         d1[0] += a;
         d2[0] += b;
         pen[0] += c;
+    }
+    let (d1, d2, pen) = (d1[0] + d1[1], d2[0] + d2[1], pen[0] + pen[1]);
+    let dphi = alpha * (fx.gd + 0.5 * alpha * fx.dhd) + 0.5 * (pen - fx.pen0);
+    LinePoint {
+        alpha,
+        d1,
+        d2,
+        dphi,
+    }
+}
+
+/// The evaluation above without AVX2 (the default x86-64 build): the same terms and the same
+/// sums in the same order, in one pass, two rows at a time (the even row's terms into the
+/// first partial sums, the odd row's into the second). With two lanes per register the
+/// two-pass form's stores and loads of `terms` cost more than its packing gains (the line
+/// evaluations of the worst step: 20,258 -> 18,536 instructions at 0.1 ms, 8,433 -> 7,676 at
+/// 1 kHz; docs/beyond.md, "The worst step's kernels at the lean size"); `terms` is unused.
+#[cfg(not(target_feature = "avx2"))]
+#[inline(never)]
+fn line_point(sw: &SwitchRows<'_>, _terms: &mut [f64], fx: &LineFixed, alpha: f64) -> LinePoint {
+    // [even rows' sum, odd rows' sum] of d1, d2 and the penalty, the three side by side.
+    let mut d1 = [alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2, 0.0];
+    let mut d2 = [fx.dhd + fx.c2, 0.0];
+    let mut pen = [fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2), 0.0];
+    let (s, t, w, wt, wtt) = (
+        sw.s.chunks_exact(2),
+        sw.t.chunks_exact(2),
+        sw.w.chunks_exact(2),
+        sw.wt.chunks_exact(2),
+        sw.wtt.chunks_exact(2),
+    );
+    let last = (
+        s.remainder().first().copied(),
+        t.remainder().first().copied(),
+        w.remainder().first().copied(),
+        wt.remainder().first().copied(),
+        wtt.remainder().first().copied(),
+    );
+    for ((s, t), (w, (wt, wtt))) in s.zip(t).zip(w.zip(wt.zip(wtt))) {
+        if let (Ok(s), Ok(t), Ok(w), Ok(wt), Ok(wtt)) = (
+            <&[f64; 2]>::try_from(s),
+            <&[f64; 2]>::try_from(t),
+            <&[f64; 2]>::try_from(w),
+            <&[f64; 2]>::try_from(wt),
+            <&[f64; 2]>::try_from(wtt),
+        ) {
+            let a = row_terms(s[0], t[0], w[0], wt[0], wtt[0], alpha);
+            let b = row_terms(s[1], t[1], w[1], wt[1], wtt[1], alpha);
+            d1[0] += a[0];
+            d1[1] += b[0];
+            d2[0] += a[1];
+            d2[1] += b[1];
+            pen[0] += a[2];
+            pen[1] += b[2];
+        }
+    }
+    // The last row of an odd count is an even one.
+    if let (Some(s), Some(t), Some(w), Some(wt), Some(wtt)) = last {
+        let a = row_terms(s, t, w, wt, wtt, alpha);
+        d1[0] += a[0];
+        d2[0] += a[1];
+        pen[0] += a[2];
     }
     let (d1, d2, pen) = (d1[0] + d1[1], d2[0] + d2[1], pen[0] + pen[1]);
     let dphi = alpha * (fx.gd + 0.5 * alpha * fx.dhd) + 0.5 * (pen - fx.pen0);
