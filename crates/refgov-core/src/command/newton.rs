@@ -1668,8 +1668,29 @@ fn delete_cost(k: usize, p: usize) -> usize {
 /// The work of factoring rows `from..k`, in instructions (fitted to callgrind counts of
 /// `cholesky_rows` and `gather_reduced`): row i costs about `2.25 i^2 + 26 i + 65` to factor
 /// and `21 (i + 1)` to gather.
+/// The sum over `from..k` in closed form (the same integer as the loop
+/// `(from..k).map(|i| (9 * i * i) / 4 + 47 * i + 86).sum()`, which the factorization's every
+/// shrink paid for per row; test `refactor_cost_is_the_sum_of_its_rows`).
 fn refactor_cost(from: usize, k: usize) -> usize {
-    (from..k).map(|i| (9 * i * i) / 4 + 47 * i + 86).sum()
+    if from >= k {
+        return 0;
+    }
+    refactor_prefix(k) - refactor_prefix(from)
+}
+
+/// `sum_{i < n} (floor(9 i^2 / 4) + 47 i + 86)`: `floor(9 i^2 / 4) = 2 i^2 + floor(i^2 / 4)`,
+/// with `sum_{i < n} i^2 = (n - 1) n (2n - 1) / 6` and
+/// `sum_{i < n} floor(i^2 / 4) = floor((n - 1)(n + 1)(2n - 3) / 24)`.
+fn refactor_prefix(n: usize) -> usize {
+    if n == 0 {
+        return 0;
+    }
+    let quarters = if n >= 2 {
+        (n - 1) * (n + 1) * (2 * n - 3) / 24
+    } else {
+        0
+    };
+    (n - 1) * n * (2 * n - 1) / 3 + quarters + 47 * n * (n - 1) / 2 + 86 * n
 }
 
 /// Per row of the `rows x nz` matrix `a`, its entry among the rows that are not the exact
@@ -1723,6 +1744,16 @@ fn copy_common_bool(dst: &mut [bool], src: &[bool]) {
 
 #[cfg(test)]
 mod solver_tests {
+
+    #[test]
+    fn refactor_cost_is_the_sum_of_its_rows() {
+        for k in 0..200usize {
+            for from in 0..=k + 1 {
+                let sum: usize = (from..k).map(|i| (9 * i * i) / 4 + 47 * i + 86).sum();
+                assert_eq!(refactor_cost(from, k), sum, "from {from}, k {k}");
+            }
+        }
+    }
     use super::*;
 
     /// A 6-variable problem: `H` diagonally dominant, rows 0..3 and their exact negations
