@@ -1712,17 +1712,22 @@ mod kernel_tests {
     };
     use alloc::vec::Vec;
 
-    /// The fixed-size kernels (n = 1..8) and the general one (any n) give the minima of the
-    /// rows' values, bit for bit alike, with mirrored and unmirrored rows, both slacks.
-    #[test]
-    fn pair_kernels_are_the_rows_minima() {
-        let mut seed = 5u64;
-        let mut rnd = move || {
+    /// A seeded generator of uniform numbers in [-1, 1) (Knuth's MMIX LCG): the tests'
+    /// random states and rows, the same sequence on every run.
+    fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
             seed = seed
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        }
+    }
+
+    /// The fixed-size kernels (n = 1..8) and the general one (any n) give the minima of the
+    /// rows' values, bit for bit alike, with mirrored and unmirrored rows, both slacks.
+    #[test]
+    fn pair_kernels_are_the_rows_minima() {
+        let mut rnd = uniform(5);
         for n in 1..=10 {
             for rows in [0, 1, 3, LANES, 2 * LANES + 1] {
                 let mk = |rnd: &mut dyn FnMut() -> f64| TerminalRow {
@@ -1796,13 +1801,7 @@ mod kernel_tests {
     /// wide (so that the fast path is taken at all).
     #[test]
     fn group_threshold_test_implies_the_full_scan() {
-        let mut seed = 17u64;
-        let mut rnd = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rnd = uniform(17);
         // The midpoint of the interval at a small state of smooth rows: admitted, as a rule.
         let (mut admitted, mut tested) = (0usize, 0usize);
         for n in 1..=6 {
@@ -1890,13 +1889,7 @@ mod kernel_tests {
     #[test]
     fn grouped_terminal_test_decides_as_the_full_scan() {
         use super::{Certifier, CheckData};
-        let mut seed = 23u64;
-        let mut rnd = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rnd = uniform(23);
         let n = 3;
         let a = [0.95, 0.1, 0.0, -0.1, 0.9, 0.05, 0.0, 0.0, 0.8];
         let b = [0.0, 0.1, 0.2];
@@ -2001,13 +1994,7 @@ mod kernel_tests {
     fn plan_columns_are_cols_mul_add() {
         use super::super::linalg::cols_mul_add;
         use super::plan_columns;
-        let mut seed = 31u64;
-        let mut rnd = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rnd = uniform(31);
         for n in 1..=10 {
             for nv in 0..=14 {
                 for _ in 0..5 {
