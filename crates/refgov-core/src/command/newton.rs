@@ -1112,7 +1112,12 @@ impl Newton {
     /// `s`, `hz` at `z`), in one pass over the rows: a row active over the whole span adds a
     /// fixed quadratic, a row inactive over it nothing; the rows with a kink inside it are
     /// compacted into `sw`. Returns the fixed part and the number of switching rows.
-    fn line_fixed(&mut self, span: f64, cap: usize) -> (LineFixed, usize, f64) {
+    ///
+    /// `PEN0`: whether to form `pen0` and `c0` (the penalty at 0 and the fixed rows' part of
+    /// it). The path search does without ([`Newton::segment`]: `c0` cancels in the objective's
+    /// change, and `pen0` is then the switching rows' penalty at 0, from the first evaluation):
+    /// two fewer terms per row.
+    fn line_fixed<const PEN0: bool>(&mut self, span: f64, cap: usize) -> (LineFixed, usize, f64) {
         let dhd = dot(&self.dir, &self.hdir);
         let gd = dot(&self.dir, &self.hz);
         // Rows active all along contribute w (s + alpha t)^2 / 2, i.e.
@@ -1127,13 +1132,15 @@ impl Newton {
         let (sw_s, sw_t, sw_w, sw_wt, sw_wtt) = (col(), col(), col(), col(), col());
         for ((si, ti), wi) in self.s.iter().zip(&self.t).zip(&self.w) {
             let (si, ti, wi) = (*si, *ti, *wi);
-            if si > 0.0 {
+            if PEN0 && si > 0.0 {
                 pen0 += wi * si * si;
             }
             let at_end = si + span * ti;
             let on_at_0 = si > 0.0 || (si == 0.0 && ti > 0.0);
             if on_at_0 && at_end >= 0.0 {
-                c0 += wi * si * si;
+                if PEN0 {
+                    c0 += wi * si * si;
+                }
                 c1 += wi * si * ti;
                 c2 += wi * ti * ti;
             } else if on_at_0 || at_end > 0.0 {
@@ -1145,7 +1152,9 @@ impl Newton {
                     let kink = -si / ti;
                     let after = kink <= BREAK_SNAP * span;
                     if (on_at_0 && !after) || (after && ti > 0.0) {
-                        c0 += wi * si * si;
+                        if PEN0 {
+                            c0 += wi * si * si;
+                        }
                         c1 += wi * si * ti;
                         c2 += wi * ti * ti;
                     }
@@ -1186,7 +1195,7 @@ impl Newton {
     /// one that cannot be paid ends the piece at its best point so far, the solve out of work.
     #[inline(never)]
     fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool, f64) {
-        let (fixed, n_sw, span) = self.line_fixed(span, MAX_SWITCHING);
+        let (mut fixed, n_sw, span) = self.line_fixed::<false>(span, MAX_SWITCHING);
         let cost = charge::eval(n_sw);
         // The two evaluations every piece makes (at its start and its end), paid together.
         let two = cost.saturating_mul(2);
@@ -1199,8 +1208,13 @@ impl Newton {
         *charged = charged.saturating_add(two);
         let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
         let terms = &mut self.terms;
+        // Without `c0` and `pen0` the evaluation at 0 gives half the switching rows' penalty
+        // there (`dphi`, exact): that is `pen0` for the fixed part without `c0` (the fixed
+        // rows' `c0` cancels in every change), and the change at 0 is 0.
+        let at0 = line_point(&sw, terms, &fixed, 0.0);
+        fixed.pen0 = 2.0 * at0.dphi;
+        let at0 = LinePoint { dphi: 0.0, ..at0 };
         let mut eval = |alpha: f64| line_point(&sw, terms, &fixed, alpha);
-        let at0 = eval(0.0);
         if at0.d1.is_nan() || at0.d1 >= 0.0 {
             return (0.0, 0.0, true, span);
         }
@@ -1394,7 +1408,7 @@ impl Newton {
         self.rows_times_dir();
         // The search never looks beyond ALPHA_MAX: a row whose kink lies at or beyond it is
         // fixed over the whole search (active or not).
-        let (fixed, n_sw, _) = self.line_fixed(ALPHA_MAX, usize::MAX);
+        let (fixed, n_sw, _) = self.line_fixed::<true>(ALPHA_MAX, usize::MAX);
         let sw = SwitchRows::of(&self.sw, self.rows, n_sw);
         let terms = &mut self.terms;
         let mut eval = |alpha: f64| line_point(&sw, terms, &fixed, alpha);
@@ -1872,10 +1886,10 @@ mod solver_tests {
             sym_mul(&n.h, nz, &n.dir, &mut n.hdir);
             n.rows_times_dir();
             let span = 2.0;
-            let (fx_all, n_all, reach_all) = n.line_fixed(span, usize::MAX);
+            let (fx_all, n_all, reach_all) = n.line_fixed::<true>(span, usize::MAX);
             assert_eq!(reach_all, span);
             let sw_all: Vec<f64> = n.sw.clone();
-            let (fx_cap, n_cap, reach) = n.line_fixed(span, 3);
+            let (fx_cap, n_cap, reach) = n.line_fixed::<true>(span, 3);
             let sw_cap: Vec<f64> = n.sw.clone();
             assert!(n_all > 3, "trial {trial}: {n_all} switching rows");
             assert_eq!(n_cap, 3);
