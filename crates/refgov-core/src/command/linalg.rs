@@ -160,6 +160,49 @@ pub(crate) fn cols_mul_add(cols: &[f64], len: usize, v: &[f64], out: &mut [f64])
     }
 }
 
+/// [`cols_mul_add`] without the passes whose `v_k` are all zero (a pass of four columns, or a
+/// remainder column): the bounds solver's direction is zero on its fixed variables, half of
+/// them in the lean design's worst step, and those are mostly the plan's first blocks (the
+/// first pass). The same passes over the same columns otherwise, so the same bits: a skipped
+/// pass would have added exact zeros to sums that start at `+0` or hold a sum of products,
+/// never `-0` where the skipped zero were `+0`.
+#[inline(never)]
+pub(crate) fn cols_mul_add_moving(cols: &[f64], len: usize, v: &[f64], out: &mut [f64]) {
+    if len == 0 {
+        return;
+    }
+    let out = match out.get_mut(..len) {
+        Some(o) => o,
+        None => return,
+    };
+    let quads = cols.chunks_exact(4 * len);
+    let rest = quads.remainder();
+    let vq = v.chunks_exact(4);
+    let vr = vq.remainder();
+    for (block, vk) in quads.zip(vq) {
+        let Ok(&[v0, v1, v2, v3]) = <&[f64; 4]>::try_from(vk) else {
+            return;
+        };
+        if v0 == 0.0 && v1 == 0.0 && v2 == 0.0 && v3 == 0.0 {
+            continue;
+        }
+        let (Some(c0), Some(c1), Some(c2), Some(c3)) = (
+            block.get(..len),
+            block.get(len..2 * len),
+            block.get(2 * len..3 * len),
+            block.get(3 * len..4 * len),
+        ) else {
+            return;
+        };
+        quad_mul_add(out, [c0, c1, c2, c3], [v0, v1, v2, v3]);
+    }
+    for (col, &vk) in rest.chunks_exact(len).zip(vr) {
+        if vk != 0.0 {
+            axpy(out, vk, col);
+        }
+    }
+}
+
 /// `out += v0 c0 + v1 c1 + v2 c2 + v3 c3` (all of `out`'s length), four entries at a time.
 #[inline(always)]
 fn quad_mul_add(out: &mut [f64], c: [&[f64]; 4], v: [f64; 4]) {

@@ -26,7 +26,8 @@ use alloc::vec::Vec;
 
 use super::linalg::{
     axpy, cholesky, cholesky_backward, cholesky_delete, cholesky_forward, cholesky_rows,
-    cholesky_solve, cols_mul_add, copy_common, dot, nonzero_range, pack_lower, unpack_lower,
+    cholesky_solve, cols_mul_add, cols_mul_add_moving, copy_common, dot, nonzero_range, pack_lower,
+    unpack_lower,
 };
 use super::{CommandStatus, NO_WORK_BUDGET};
 use crate::error::Error;
@@ -991,7 +992,9 @@ impl Newton {
                 }
             }
         }
-        sym_mul(&self.h, nz, &self.dir, &mut self.hdir);
+        // H dir over the moving variables' columns (the fixed ones' direction is zero).
+        self.hdir.iter_mut().for_each(|o| *o = 0.0);
+        cols_mul_add_moving(&self.h, nz, &self.dir, &mut self.hdir);
         self.rows_times_dir();
         // Sorted (insertion sort: at most nz entries).
         if let Some(br) = self.breaks.get_mut(..n_br) {
@@ -1281,7 +1284,8 @@ impl Newton {
     #[inline(never)]
     fn rows_times_dir(&mut self) {
         self.t_prim.iter_mut().for_each(|v| *v = 0.0);
-        cols_mul_add(&self.at_prim, self.n_prim, &self.dir, &mut self.t_prim);
+        // The fixed variables' columns skipped (their direction is zero).
+        cols_mul_add_moving(&self.at_prim, self.n_prim, &self.dir, &mut self.t_prim);
         for &(row, k, len, neg) in &self.mirror_runs {
             let (Some(dst), Some(src)) =
                 (self.t.get_mut(row..row + len), self.t_prim.get(k..k + len))
