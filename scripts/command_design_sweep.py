@@ -147,6 +147,14 @@ def shrink_rounds_cost(nz: int, rounds: int, margin: float = 1.05) -> float:
     return worst(rounds, nz)
 
 
+def carry_cost(nz: int) -> float:
+    """Instructions of the bounds solver's carried set per iteration, its worst case
+    (newton.rs ``next_carry``, its charge ``150 + 20 nz + held (40 + 24 k)`` with ``held`` of
+    the ``nz`` variables held at a bound and ``k = nz - held`` free, maximized over ``held``;
+    docs/beyond.md, "Fewer fixed-set rounds (issue 11, tenth pass)")."""
+    return float(max(150 + 20 * nz + h * (40 + 24 * (nz - h)) for h in range(nz + 1)))
+
+
 def work_bound(
     rows: int,
     nz: int,
@@ -160,7 +168,7 @@ def work_bound(
     from the per-call figures at the default design's size (:data:`KERNELS_AT`) with each
     kernel's own dimension: ``form + 2 evaluate + certification + max_iter x [gradient + sync +
     rounds + path + MAX_PIECES (line_fixed + 2 line_point) + MAX_CROSSINGS crossings +
-    PATH_EVALS line_point]``, every line evaluation over at most ``MAX_SWITCHING`` rows
+    PATH_EVALS line_point + carry]``, every line evaluation over at most ``MAX_SWITCHING`` rows
     (docs/beyond.md, "The capped iteration and its bound (issue 11, eighth pass)").
 
     ``rows``: rows of the solve (the design's rows less its simple |u| bounds), ``certify``:
@@ -199,6 +207,7 @@ def work_bound(
         "path": 6e3 * rn,
         "pieces": c["pieces"] * (line_fixed_cost(rows) + 2 * lp) + c["crossings"] * 1e3 * rr,
         "evals": c["evals"] * lp,
+        "carry": carry_cost(nz),
     }
     fixed = 4.2e3 * rn + 2 * 10.2e3 * (rows * nz + nz * nz) / (r0 * n0 + n0 * n0) + certify
     it = sum(per_iter.values())

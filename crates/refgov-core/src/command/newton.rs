@@ -112,16 +112,23 @@ mod charge {
         u32::try_from(v).unwrap_or(u32::MAX)
     }
 
-    /// One iteration's own passes over the `nz` variables (the fixed flags, the direction's
-    /// zeroing, the decrement, the move's size) and its control flow.
+    /// One iteration's own passes over the `nz` variables (the fixed flags and the carry, the
+    /// direction's zeroing and the next carry, the decrement, the move's size) and its control
+    /// flow.
     pub(super) fn iteration(nz: usize) -> u32 {
-        sat(360 + 28 * nz)
+        sat(400 + 40 * nz)
     }
 
     /// One fixed-set round's own pass over the variables (the newly fixed ones) and its
     /// control flow.
     pub(super) fn round(nz: usize) -> u32 {
         sat(90 + 18 * nz)
+    }
+
+    /// The carried set's check: a pass over the `nz` variables and, per checked one (`n` of
+    /// them), its multiplier over the `k` free ones.
+    pub(super) fn multipliers(n: usize, k: usize, nz: usize) -> u32 {
+        sat(150 + 20 * nz + n * (40 + 24 * k))
     }
 
     /// `gradient`: a copy of nz entries, a test per row and one axpy of `nz` per active row.
@@ -264,6 +271,13 @@ pub(crate) struct Newton {
     fixed: Vec<bool>,
     /// The fixed set the factor in `m` was made with.
     factored_fixed: Vec<bool>,
+    /// Variables at a bound that the last iteration held there for its direction (fixed by
+    /// its rounds, not by the gradient): the next iteration fixes them from its first round
+    /// on while they stay at that bound, their gradient does not point out of it and their
+    /// multiplier had the sign that keeps them ([`Newton::bounds_iterations`]).
+    carry: Vec<bool>,
+    /// `dir` on the factor's free list, gathered (`next_carry`'s multipliers).
+    dfree: Vec<f64>,
     /// The projected path's breakpoints: variable and step at which it reaches its bound.
     breaks: Vec<(usize, f64)>,
     /// The free variables of the reduced factor (first `n_free`), and its right-hand side.
@@ -382,6 +396,8 @@ impl Newton {
             hi: alloc::vec![f64::INFINITY; nz],
             fixed: alloc::vec![false; nz],
             factored_fixed: alloc::vec![false; nz],
+            carry: alloc::vec![false; nz],
+            dfree: alloc::vec![0.0; nz],
             breaks: alloc::vec![(0, 0.0); nz],
             free: alloc::vec![0; nz],
             n_free: 0,
@@ -413,6 +429,7 @@ impl Newton {
     /// Forgets the iterate (zero) and the Newton matrix's updates.
     pub(crate) fn reset(&mut self) {
         self.z.iter_mut().for_each(|v| *v = 0.0);
+        self.carry.iter_mut().for_each(|c| *c = false);
         self.rebuild_newton_matrix();
     }
 
@@ -642,14 +659,22 @@ impl Newton {
                 break;
             }
             self.gradient();
-            for (((fx, zi), gi), (lo, hi)) in self
+            // The gradient's rule, and the carried variables still at their bound (the rounds
+            // would otherwise find them again, one cascade at a time). A carried variable
+            // whose gradient points into the box is what a convergence claim must not hold.
+            let mut held_in = false;
+            for ((((fx, c), zi), gi), (lo, hi)) in self
                 .fixed
                 .iter_mut()
+                .zip(self.carry.iter_mut())
                 .zip(&self.z)
                 .zip(&self.grad)
                 .zip(self.lo.iter().zip(&self.hi))
             {
-                *fx = (*zi <= *lo && *gi > 0.0) || (*zi >= *hi && *gi < 0.0);
+                let out = (*zi <= *lo && *gi > 0.0) || (*zi >= *hi && *gi < 0.0);
+                *c = *c && !out && (*zi <= *lo || *zi >= *hi);
+                *fx = out || *c;
+                held_in |= *c && *gi != 0.0;
             }
             // A new gradient: no forward substitution carries over.
             self.fwd_rows = 0;
@@ -700,19 +725,41 @@ impl Newton {
             }
             // Fixed variables do not move; a free one at its bound that the direction still
             // moves out of (after the last round) stops there at once on the projected path:
-            // zeroed here, so it takes no piece of the path search.
-            for ((d, fx), (zi, (lo, hi))) in self
+            // zeroed here, so it takes no piece of the path search. Both are the next
+            // iteration's carry; of the fixed ones the gradient's rule did not hold, only
+            // those whose multiplier keeps them there (`next_carry`).
+            let mut check = 0usize;
+            for (((d, fx), c), ((zi, gi), (lo, hi))) in self
                 .dir
                 .iter_mut()
                 .zip(&self.fixed)
-                .zip(self.z.iter().zip(self.lo.iter().zip(&self.hi)))
+                .zip(self.carry.iter_mut())
+                .zip(
+                    self.z
+                        .iter()
+                        .zip(&self.grad)
+                        .zip(self.lo.iter().zip(&self.hi)),
+                )
             {
-                if *fx || (*zi <= *lo && *d < 0.0) || (*zi >= *hi && *d > 0.0) {
+                let stop = *fx || (*zi <= *lo && *d < 0.0) || (*zi >= *hi && *d > 0.0);
+                if stop {
                     *d = 0.0;
                 }
+                *c = stop;
+                check +=
+                    usize::from(*fx && !((*zi <= *lo && *gi > 0.0) || (*zi >= *hi && *gi < 0.0)));
+            }
+            if check > 0 && !self.next_carry(check) {
+                break;
             }
             let decrement = -dot(&self.grad, &self.dir);
             if decrement <= 1e-13 * phi.abs().max(1.0) {
+                if held_in {
+                    // Not a minimum: a carried variable's gradient points into the box. The
+                    // next iteration starts from the gradient's rule alone.
+                    self.carry.iter_mut().for_each(|c| *c = false);
+                    continue;
+                }
                 status = CommandStatus::Converged;
                 break;
             }
@@ -751,11 +798,73 @@ impl Newton {
             // A search cut by the piece cap has not reached the path's minimum: a small move
             // then says nothing about convergence.
             if moved <= 1e-12 * (1.0 + z_before_max) && !cut {
+                if held_in {
+                    self.carry.iter_mut().for_each(|c| *c = false);
+                    continue;
+                }
                 status = CommandStatus::Converged;
                 break;
             }
         }
         (phi, iterations, status)
+    }
+
+    /// Of the next iteration's carry (this iteration's final fixed set and the variables the
+    /// round cap stopped; `dir` final, zero on them), releases the `check` fixed variables the
+    /// gradient's rule did not hold (the carried ones and those the rounds fixed) whose
+    /// multiplier `g_j + (M dir)_j` (the Newton model's gradient at the step) has the sign that
+    /// would move them into the box, as an active-set method releases a constraint: their
+    /// release alone would give them a direction into the box. A variable the gradient's rule
+    /// held is carried as it is: while its gradient points out of its bound the rule holds it
+    /// anyway, and if it turned, the iteration that holds it by the carry checks it. False when
+    /// its charge cannot be paid (the solve out of work).
+    #[inline(never)]
+    fn next_carry(&mut self, check: usize) -> bool {
+        let k = self.n_free.min(self.free.len());
+        if !self.charge(W_ITER, charge::multipliers(check, k, self.nz)) {
+            return false;
+        }
+        let Self {
+            z,
+            lo,
+            hi,
+            fixed,
+            dir,
+            grad,
+            carry,
+            free,
+            mfull,
+            dfree,
+            ..
+        } = self;
+        // `dir` is zero off the factor's free list: `(M dir)_j` sums over that list only, its
+        // entries gathered once (`dfree`, in the list's order).
+        let free = free.get(..k).unwrap_or(&[]);
+        for (df, &i) in dfree.iter_mut().zip(free) {
+            *df = dir.get(i).copied().unwrap_or(0.0);
+        }
+        let dfree = dfree.get(..k).unwrap_or(&[]);
+        for (j, (((c, &fx), (&zi, &g)), (&lo, &hi))) in carry
+            .iter_mut()
+            .zip(fixed.iter())
+            .zip(z.iter().zip(grad.iter()))
+            .zip(lo.iter().zip(hi.iter()))
+            .enumerate()
+        {
+            let (at_lo, at_hi) = (zi <= lo, zi >= hi);
+            if !fx || (at_lo && g > 0.0) || (at_hi && g < 0.0) {
+                continue;
+            }
+            // Entry (j, i) of the packed lower triangle: row max(i, j), column min(i, j).
+            let tj = j * (j + 1) / 2;
+            let mut lam = g;
+            for (&i, &d) in free.iter().zip(dfree) {
+                let at = if i <= j { tj + i } else { i * (i + 1) / 2 + j };
+                lam += mfull.get(at).copied().unwrap_or(0.0) * d;
+            }
+            *c = (at_lo && lam >= 0.0) || (at_hi && lam <= 0.0);
+        }
+        true
     }
 
     /// Factors the Newton matrix restricted to the free (not `fixed`) variables, gathered
@@ -1976,6 +2085,60 @@ mod solver_tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn carried_fixed_set_reaches_the_minimizer() {
+        // One solver over a sequence of problems, as the governor runs it: each solve starts
+        // from the last one's iterate and carried fixed set. Every other problem negates the
+        // cost's linear term, so that variables carried at a bound then have gradients into the
+        // box: no solve may claim convergence short of the minimizer (a projected gradient at
+        // rounding level), and each reaches the objective of a solve without a carry.
+        let mut seed = 23u64;
+        let (h, a, nz) = random_rows(60, &mut seed);
+        let rows = a.len() / nz;
+        let mut base = Newton::new(&h, &a, &alloc::vec![2.0; rows], nz).unwrap();
+        base.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        let mut n = base.clone();
+        let mut f: Vec<f64> = (0..nz).map(|_| 40.0 * noise(&mut seed)).collect();
+        let mut carried_any = false;
+        for trial in 0..12 {
+            if trial % 2 == 1 {
+                f.iter_mut().for_each(|v| *v = -*v);
+            } else {
+                f = (0..nz).map(|_| 40.0 * noise(&mut seed)).collect();
+            }
+            let b: Vec<f64> = (0..rows).map(|_| 0.1 * noise(&mut seed)).collect();
+            carried_any |= n.carry.iter().any(|c| *c);
+            copy_common(&mut n.f, &f);
+            copy_common(&mut n.b, &b);
+            let (phi, _, status) = n.solve_bounds(300, 30, NO_WORK_BUDGET);
+            assert_eq!(status, CommandStatus::Converged, "trial {trial}");
+            let mut fresh = base.clone();
+            copy_common(&mut fresh.f, &f);
+            copy_common(&mut fresh.b, &b);
+            let (phi_fresh, _, _) = fresh.solve_bounds(300, 30, NO_WORK_BUDGET);
+            assert!(
+                (phi - phi_fresh).abs() <= 1e-9 * (1.0 + phi_fresh.abs()),
+                "trial {trial}: {phi} vs {phi_fresh} without a carry"
+            );
+            let mut check = n.clone();
+            check.evaluate();
+            check.gradient();
+            for ((g, z), (lo, hi)) in check
+                .grad
+                .iter()
+                .zip(&check.z)
+                .zip(check.lo.iter().zip(&check.hi))
+            {
+                let free = (*z > *lo || *g < 0.0) && (*z < *hi || *g > 0.0);
+                assert!(
+                    !free || g.abs() <= 1e-6,
+                    "trial {trial}: gradient {g} at {z}"
+                );
+            }
+        }
+        assert!(carried_any, "no solve started with a carried set");
     }
 
     #[test]
