@@ -131,9 +131,11 @@ mod charge {
         sat(150 + 20 * nz + n * (40 + 24 * k))
     }
 
-    /// `gradient`: a copy of nz entries, a test per row and one axpy of `nz` per active row.
+    /// `gradient`: a copy of nz entries, a test per row and one axpy of `nz` per active row
+    /// (or, with 9 to 16 variables, the accumulators' setup and their update per active row,
+    /// at most that).
     pub(super) fn gradient(rows: usize, active: usize, nz: usize) -> u32 {
-        sat(80 + 8 * rows + active * (30 + 4 * nz))
+        sat(400 + 10 * rows + active * (30 + 4 * nz))
     }
 
     /// `sync_newton_matrix`'s scan over the rows (the updates are charged one by one).
@@ -220,6 +222,10 @@ pub(crate) struct Newton {
     mirror_runs: Vec<(usize, usize, usize, bool)>,
     /// `A_prim dir` (n_prim entries).
     t_prim: Vec<f64>,
+    /// The rows zero-padded to `a_stride` (a multiple of [`GRAD_LANES`]) entries each
+    /// ([`Newton::gradient`]).
+    a_pad: Vec<f64>,
+    a_stride: usize,
     /// Per primary row, the first and last index of a nonzero entry (the rank-one updates'
     /// extent).
     extent: Vec<(usize, usize)>,
@@ -367,6 +373,15 @@ impl Newton {
             n_prim,
             mirror_runs: runs_of(&mirror),
             t_prim: alloc::vec![0.0; n_prim],
+            a_pad: {
+                let stride = nz.div_ceil(GRAD_LANES).max(1) * GRAD_LANES;
+                let mut p = alloc::vec![0.0; rows * stride];
+                for (dst, src) in p.chunks_exact_mut(stride).zip(a.chunks_exact(nz.max(1))) {
+                    copy_common(dst, src);
+                }
+                p
+            },
+            a_stride: nz.div_ceil(GRAD_LANES).max(1) * GRAD_LANES,
             extent: prim
                 .iter()
                 .map(|&i| nonzero_range(a.get(i * nz..(i + 1) * nz).unwrap_or(&[])))
@@ -1411,9 +1426,53 @@ impl Newton {
         }
     }
 
-    /// `grad = hz + sum over the active rows of w_i s_i a_i`.
+    /// `grad = hz + sum over the active rows of w_i s_i a_i`: with 9 to 16 variables (the
+    /// lean design's 13) all of `grad` held in registers over the rows
+    /// ([`Newton::gradient_blocked`]); otherwise an axpy per active row.
     #[inline(never)]
     fn gradient(&mut self) {
+        if self.a_stride == 2 * GRAD_LANES {
+            self.gradient_blocked();
+        } else {
+            self.gradient_axpy();
+        }
+    }
+
+    /// [`Newton::gradient`] with `grad` in two blocks of [`GRAD_LANES`] accumulators (eight
+    /// SSE2 registers) over the rows zero-padded to 16 entries (`a_pad`), instead of an axpy
+    /// of `nz` per active row that loads and stores `grad` every time. Each entry adds the
+    /// same products in the same order as the axpys (bit for bit; the padding's lanes are
+    /// dropped).
+    #[inline(always)]
+    fn gradient_blocked(&mut self) {
+        let (mut a0, mut a1) = ([0.0f64; GRAD_LANES], [0.0f64; GRAD_LANES]);
+        for (a, h) in a0.iter_mut().chain(a1.iter_mut()).zip(&self.hz) {
+            *a = *h;
+        }
+        for ((row, si), wi) in self
+            .a_pad
+            .chunks_exact(2 * GRAD_LANES)
+            .zip(&self.s)
+            .zip(&self.w)
+        {
+            if *si > 0.0 && *wi > 0.0 {
+                let c = wi * si;
+                let Ok(row) = <&[f64; 2 * GRAD_LANES]>::try_from(row) else {
+                    continue;
+                };
+                for l in 0..GRAD_LANES {
+                    a0[l] += c * row[l];
+                    a1[l] += c * row[GRAD_LANES + l];
+                }
+            }
+        }
+        for (g, a) in self.grad.iter_mut().zip(a0.iter().chain(&a1)) {
+            *g = *a;
+        }
+    }
+
+    /// [`Newton::gradient`] as an axpy per active row (more than `3 GRAD_LANES` variables).
+    fn gradient_axpy(&mut self) {
         let nz = self.nz.max(1);
         copy_common(&mut self.grad, &self.hz);
         for ((row, si), wi) in self.a.chunks_exact(nz).zip(&self.s).zip(&self.w) {
@@ -1580,6 +1639,10 @@ impl Newton {
         (best.alpha > 0.0).then_some(best)
     }
 }
+
+/// Entries of the gradient per block of accumulators ([`Newton::gradient_blocked`]): eight
+/// doubles, four SSE2 registers (two AVX ones).
+const GRAD_LANES: usize = 8;
 
 /// The parts of the line function that do not depend on the switching rows.
 #[derive(Debug, Clone, Copy)]
@@ -1982,6 +2045,33 @@ mod solver_tests {
         let (h, _, nz) = problem();
         let a = (0..rows * nz).map(|_| noise(seed)).collect();
         (h, a, nz)
+    }
+
+    #[test]
+    fn blocked_gradient_is_the_axpy_gradient_bit_for_bit() {
+        // 13 variables (two blocks of accumulators): the same gradient as the axpy per row.
+        let mut seed = 5u64;
+        for nz in [9usize, 13, 16] {
+            let h: Vec<f64> = (0..nz * nz)
+                .map(|e| if e / nz == e % nz { 4.0 } else { 0.01 })
+                .collect();
+            let rows = 60;
+            let a: Vec<f64> = (0..rows * nz).map(|_| noise(&mut seed)).collect();
+            let mut n = Newton::new(&h, &a, &alloc::vec![7.0; rows], nz).unwrap();
+            assert_eq!(n.a_stride, 16);
+            for _ in 0..10 {
+                n.s = (0..rows).map(|_| noise(&mut seed)).collect();
+                n.w = (0..rows).map(|_| 1e3 * noise(&mut seed).abs()).collect();
+                n.hz = (0..nz).map(|_| noise(&mut seed)).collect();
+                n.gradient();
+                let blocked = n.grad.clone();
+                n.gradient_axpy();
+                assert_eq!(
+                    blocked.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    n.grad.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                );
+            }
+        }
     }
 
     #[test]
