@@ -677,7 +677,9 @@ impl Newton {
             // The gradient's rule, and the carried variables still at their bound (the rounds
             // would otherwise find them again, one cascade at a time). A carried variable
             // whose gradient points into the box is what a convergence claim must not hold.
-            let mut held_in = false;
+            // `check`: the held variables the gradient's rule does not hold (carried, or fixed
+            // by a round below), whose multipliers `next_carry` checks.
+            let (mut held_in, mut check) = (false, 0usize);
             for ((((fx, c), zi), gi), (lo, hi)) in self
                 .fixed
                 .iter_mut()
@@ -690,6 +692,7 @@ impl Newton {
                 *c = *c && !out && (*zi <= *lo || *zi >= *hi);
                 *fx = out || *c;
                 held_in |= *c && *gi != 0.0;
+                check += usize::from(*c);
             }
             // A new gradient: no forward substitution carries over.
             self.fwd_rows = 0;
@@ -715,6 +718,7 @@ impl Newton {
                     if !*fx && ((*zi <= *lo && *d < 0.0) || (*zi >= *hi && *d > 0.0)) {
                         *fx = true;
                         more = true;
+                        check += 1;
                     }
                 }
                 if !more {
@@ -743,26 +747,16 @@ impl Newton {
             // zeroed here, so it takes no piece of the path search. Both are the next
             // iteration's carry; of the fixed ones the gradient's rule did not hold, only
             // those whose multiplier keeps them there (`next_carry`).
-            let mut check = 0usize;
-            for (((d, fx), c), ((zi, gi), (lo, hi))) in self
-                .dir
-                .iter_mut()
-                .zip(&self.fixed)
-                .zip(self.carry.iter_mut())
-                .zip(
-                    self.z
-                        .iter()
-                        .zip(&self.grad)
-                        .zip(self.lo.iter().zip(&self.hi)),
-                )
-            {
+            for ((d, fx), (c, (zi, (lo, hi)))) in self.dir.iter_mut().zip(&self.fixed).zip(
+                self.carry
+                    .iter_mut()
+                    .zip(self.z.iter().zip(self.lo.iter().zip(&self.hi))),
+            ) {
                 let stop = *fx || (*zi <= *lo && *d < 0.0) || (*zi >= *hi && *d > 0.0);
                 if stop {
                     *d = 0.0;
                 }
                 *c = stop;
-                check +=
-                    usize::from(*fx && !((*zi <= *lo && *gi > 0.0) || (*zi >= *hi && *gi < 0.0)));
             }
             if check > 0 && !self.next_carry(check) {
                 break;
