@@ -1251,8 +1251,7 @@ impl Newton {
         let mut cols = self.sw.chunks_exact_mut(self.rows.max(1));
         let mut col = || cols.next().unwrap_or_default();
         let (sw_s, sw_t, sw_w, sw_wt, sw_wtt) = (col(), col(), col(), col(), col());
-        for ((si, ti), wi) in self.s.iter().zip(&self.t).zip(&self.w) {
-            let (si, ti, wi) = (*si, *ti, *wi);
+        let mut classify = |si: f64, ti: f64, wi: f64| {
             if PEN0 && si > 0.0 {
                 pen0 += wi * si * si;
             }
@@ -1295,6 +1294,43 @@ impl Newton {
                     n_sw += 1;
                 }
             }
+        };
+        // Blocks of four rows: a block where every row is inactive over the whole span
+        // (`s < 0` and `s + span t <= 0`, NaN included: the classification adds nothing for
+        // such a row) is passed over with one vectorizable test, the common case in the
+        // path's pieces; the others go row by row in order (the same sums, bit for bit).
+        let n = self.s.len().min(self.t.len()).min(self.w.len());
+        let (s_all, t_all, w_all) = (
+            self.s.get(..n).unwrap_or_default(),
+            self.t.get(..n).unwrap_or_default(),
+            self.w.get(..n).unwrap_or_default(),
+        );
+        let (s_b, t_b, w_b) = (
+            s_all.chunks_exact(4),
+            t_all.chunks_exact(4),
+            w_all.chunks_exact(4),
+        );
+        let rest = (s_b.remainder(), t_b.remainder(), w_b.remainder());
+        for ((sb, tb), wb) in s_b.zip(t_b).zip(w_b) {
+            let (Ok(sb), Ok(tb), Ok(wb)) = (
+                <&[f64; 4]>::try_from(sb),
+                <&[f64; 4]>::try_from(tb),
+                <&[f64; 4]>::try_from(wb),
+            ) else {
+                continue;
+            };
+            let mut keep = false;
+            for (&si, &ti) in sb.iter().zip(tb) {
+                keep |= (si >= 0.0) | (si + span * ti > 0.0);
+            }
+            if keep {
+                for ((&si, &ti), &wi) in sb.iter().zip(tb).zip(wb) {
+                    classify(si, ti, wi);
+                }
+            }
+        }
+        for ((&si, &ti), &wi) in rest.0.iter().zip(rest.1).zip(rest.2) {
+            classify(si, ti, wi);
         }
         let fixed = LineFixed {
             dhd,
