@@ -72,7 +72,7 @@ KERNELS_AT = {"rows": 162, "nz": 21}
 
 #: The bounds solver's caps per iteration (crates/refgov-core/src/command/newton.rs, the
 #: constants of the same names; docs/beyond.md, "The capped iteration and its bound").
-FIX_ROUNDS, MAX_PIECES, PATH_EVALS, MAX_SWITCHING = 5, 4, 8, 48
+FIX_ROUNDS, MAX_PIECES, PATH_EVALS, MAX_SWITCHING = 5, 3, 8, 48
 MAX_CROSSINGS = MAX_PIECES - 1
 
 
@@ -91,9 +91,9 @@ def update_cost(entries: int) -> float:
 def line_fixed_cost(rows: int) -> float:
     """Instructions of one classification pass of the path search (``line_fixed``) over
     ``rows`` rows, its worst case (callgrind, 100 calls at 160 rows: every row switching and
-    112 of them past the cap, 6.9 k; every row switching under the cap 6.4 k, active 5.1 k,
-    inactive 3.1 k)."""
-    return 100.0 + 43.0 * rows
+    112 of them past the cap, 7.5 k with the test of four rows at a time in front of the
+    classification, newton.rs test ``line_fixed_worst_case``; 6.9 k before it)."""
+    return 100.0 + 47.0 * rows
 
 
 def packed_extents(a: np.ndarray) -> list[int]:

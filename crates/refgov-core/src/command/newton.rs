@@ -59,10 +59,12 @@ pub(crate) const FIX_ROUNDS: usize = 5;
 /// there (without calling that converged). Breakpoints at the path's start (within
 /// [`BREAK_SNAP`]) are crossed at once and take no piece: a cap of 6 that counted those
 /// slivers stopped the rate case's first sample after the impulse at 35x the optimum
-/// (benches/qp-compare's check); counting only real pieces, it reaches the optimum there. Was 6;
-/// 4 settles as 6 did at 5 iterations, 2-3 lost 1-2 % (docs/beyond.md, "The capped iteration
-/// and its bound").
-pub(crate) const MAX_PIECES: usize = 4;
+/// (benches/qp-compare's check); counting only real pieces, it reaches the optimum there. Was 6,
+/// then 4; with the lean design and the carried fixed set 3 settles as 4 did at 5 iterations
+/// (worst of the 11 cases 1.0306 against 1.0303) and takes a piece and a crossing off the worst
+/// step's searches, 2 lost 10 % on the stroke case (docs/beyond.md, "The path search's pieces
+/// after the carried fixed set").
+pub(crate) const MAX_PIECES: usize = 3;
 
 /// Breakpoints of the projected path closer to its start than this (a fraction of the Newton
 /// step: a variable a rounding away from its bound, where a piece minimum landed just short of
@@ -2102,6 +2104,125 @@ mod solver_tests {
                 );
             }
         }
+    }
+
+    /// The classification row by row (the pass before the blocks of four): fixed part,
+    /// switching rows compacted, reach.
+    fn line_fixed_rows(n: &Newton, span: f64, cap: usize) -> ([f64; 3], Vec<[f64; 5]>, f64) {
+        let (mut pen0, mut c1, mut c2) = (0.0f64, 0.0f64, 0.0f64);
+        let mut sw = Vec::new();
+        let mut reach = span;
+        for ((&si, &ti), &wi) in n.s.iter().zip(&n.t).zip(&n.w) {
+            if si > 0.0 {
+                pen0 += wi * si * si;
+            }
+            let at_end = si + span * ti;
+            let on_at_0 = si > 0.0 || (si == 0.0 && ti > 0.0);
+            if on_at_0 && at_end >= 0.0 {
+                c1 += wi * si * ti;
+                c2 += wi * ti * ti;
+            } else if on_at_0 || at_end > 0.0 {
+                if sw.len() >= cap {
+                    let kink = -si / ti;
+                    let after = kink <= BREAK_SNAP * span;
+                    if (on_at_0 && !after) || (after && ti > 0.0) {
+                        c1 += wi * si * ti;
+                        c2 += wi * ti * ti;
+                    }
+                    if !after {
+                        reach = reach.min(kink);
+                    }
+                } else {
+                    let p = wi * ti;
+                    sw.push([si, ti, wi, p, p * ti]);
+                }
+            }
+        }
+        ([pen0, c1, c2], sw, reach.min(span))
+    }
+
+    #[test]
+    fn blocked_classification_is_the_row_pass_bit_for_bit() {
+        // Rows of every kind (inactive over the span, active, switching, at 0, NaN), runs of
+        // inactive blocks among them and a remainder (161 rows): the same fixed part, the same
+        // switching rows in the same order and the same reach, bit for bit, with and without
+        // the switching cap.
+        let mut seed = 11u64;
+        let (h, a, nz) = random_rows(161, &mut seed);
+        let rows = a.len() / nz;
+        let mut n = Newton::new(&h, &a, &alloc::vec![3.0; rows], nz).unwrap();
+        for trial in 0..40 {
+            let (mut s, mut t) = (Vec::new(), Vec::new());
+            for i in 0..rows {
+                let (u, v) = (noise(&mut seed), noise(&mut seed));
+                let (si, ti) = match (i / 8 + trial) % 5 {
+                    0 | 1 => (-1.0 - u.abs(), -v.abs()), // inactive all along
+                    2 => (u, v),
+                    3 => (if i % 3 == 0 { 0.0 } else { -0.1 * u.abs() }, v),
+                    _ => (if i % 7 == 0 { f64::NAN } else { u.abs() }, -v.abs()),
+                };
+                s.push(si);
+                t.push(ti);
+            }
+            n.s = s;
+            n.t = t;
+            n.w = (0..rows).map(|_| 1.0 + noise(&mut seed).abs()).collect();
+            for cap in [usize::MAX, 48, 3] {
+                let span = 0.5 + noise(&mut seed).abs();
+                let (fx, n_sw, reach) = n.line_fixed::<true>(span, cap);
+                let (want, sw, want_reach) = line_fixed_rows(&n, span, cap);
+                let got = [fx.pen0, fx.c1, fx.c2];
+                for (g, w) in got.iter().zip(&want) {
+                    assert_eq!(
+                        g.to_bits(),
+                        w.to_bits(),
+                        "trial {trial} cap {cap}: {got:?} {want:?}"
+                    );
+                }
+                assert_eq!(
+                    reach.to_bits(),
+                    want_reach.to_bits(),
+                    "trial {trial} cap {cap}"
+                );
+                assert_eq!(n_sw, sw.len(), "trial {trial} cap {cap}");
+                for (k, row) in sw.iter().enumerate() {
+                    for (c, v) in row.iter().enumerate() {
+                        assert_eq!(
+                            n.sw[c * rows + k].to_bits(),
+                            v.to_bits(),
+                            "trial {trial} row {k}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The classification's worst case for the bound (`work_bound`'s `line_fixed_cost`):
+    /// 160 rows, every one switching, 112 past the cap; 100 calls, to be counted under
+    /// callgrind (`--toggle-collect='*line_fixed_worst_case*'`, docs/beyond.md, "The path
+    /// search's pieces after the carried fixed set").
+    #[test]
+    #[ignore = "an instruction count under callgrind"]
+    fn line_fixed_worst_case() {
+        let mut seed = 13u64;
+        let (h, a, nz) = random_rows(160, &mut seed);
+        let rows = a.len() / nz;
+        let mut n = Newton::new(&h, &a, &alloc::vec![3.0; rows], nz).unwrap();
+        let span = 2.0;
+        n.s = (0..rows).map(|_| 1.0 + noise(&mut seed).abs()).collect();
+        n.t =
+            n.s.iter()
+                .map(|si| -si / span * (1.5 + noise(&mut seed).abs()))
+                .collect();
+        let mut sum = 0.0;
+        for _ in 0..100 {
+            let (fx, n_sw, reach) =
+                n.line_fixed::<false>(core::hint::black_box(span), MAX_SWITCHING);
+            assert_eq!(n_sw, MAX_SWITCHING);
+            sum += fx.c1 + reach;
+        }
+        assert!(sum.is_finite());
     }
 
     #[test]
