@@ -91,9 +91,9 @@ def update_cost(entries: int) -> float:
 def line_fixed_cost(rows: int) -> float:
     """Instructions of one classification pass of the path search (``line_fixed``) over
     ``rows`` rows, its worst case (callgrind, 100 calls at 160 rows: every row switching and
-    112 of them past the cap, 7.5 k with the test of four rows at a time in front of the
+    112 of them past the cap, 7.3 k with the test of four rows at a time in front of the
     classification, newton.rs test ``line_fixed_worst_case``; 6.9 k before it)."""
-    return 100.0 + 47.0 * rows
+    return 100.0 + 45.0 * rows
 
 
 def packed_extents(a: np.ndarray) -> list[int]:

@@ -1321,10 +1321,14 @@ impl Newton {
             ) else {
                 continue;
             };
-            let mut keep = false;
-            for (&si, &ti) in sb.iter().zip(tb) {
-                keep |= (si >= 0.0) | (si + span * ti > 0.0);
+            // `max(s, s + span t) >= 0` as `e > s ? e : s` (one max instruction; NaN at the
+            // end gives `s`, a NaN `s` itself: skipped, as the rows pass would).
+            let mut m = [0.0f64; 4];
+            for ((mi, &si), &ti) in m.iter_mut().zip(sb).zip(tb) {
+                let e = si + span * ti;
+                *mi = if e > si { e } else { si };
             }
+            let keep = m.iter().fold(false, |k, &mi| k | (mi >= 0.0));
             if keep {
                 for ((&si, &ti), &wi) in sb.iter().zip(tb).zip(wb) {
                     classify(si, ti, wi);
@@ -2156,10 +2160,15 @@ mod solver_tests {
             for i in 0..rows {
                 let (u, v) = (noise(&mut seed), noise(&mut seed));
                 let (si, ti) = match (i / 8 + trial) % 5 {
-                    0 | 1 => (-1.0 - u.abs(), -v.abs()), // inactive all along
+                    // Inactive all along, now and then with one row active at 0 and a NaN
+                    // direction alone in its block (to be kept).
+                    0 | 1 if i % 13 == 0 => (u.abs(), f64::NAN),
+                    0 | 1 => (-1.0 - u.abs(), -v.abs()),
                     2 => (u, v),
                     3 => (if i % 3 == 0 { 0.0 } else { -0.1 * u.abs() }, v),
-                    _ => (if i % 7 == 0 { f64::NAN } else { u.abs() }, -v.abs()),
+                    _ if i % 7 == 0 => (f64::NAN, -v.abs()),
+                    _ if i % 11 == 0 => (u, f64::NAN),
+                    _ => (u.abs(), -v.abs()),
                 };
                 s.push(si);
                 t.push(ti);
