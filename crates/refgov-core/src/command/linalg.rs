@@ -130,34 +130,7 @@ fn dot_short(a: &[f64], b: &[f64]) -> f64 {
 /// baseline x86-64 target, four with AVX2 and FMA).
 #[inline(never)]
 pub(crate) fn cols_mul_add(cols: &[f64], len: usize, v: &[f64], out: &mut [f64]) {
-    if len == 0 {
-        return;
-    }
-    let out = match out.get_mut(..len) {
-        Some(o) => o,
-        None => return,
-    };
-    let quads = cols.chunks_exact(4 * len);
-    let rest = quads.remainder();
-    let vq = v.chunks_exact(4);
-    let vr = vq.remainder();
-    for (block, vk) in quads.zip(vq) {
-        let (Some(c0), Some(c1), Some(c2), Some(c3)) = (
-            block.get(..len),
-            block.get(len..2 * len),
-            block.get(2 * len..3 * len),
-            block.get(3 * len..4 * len),
-        ) else {
-            return;
-        };
-        let Ok(&[v0, v1, v2, v3]) = <&[f64; 4]>::try_from(vk) else {
-            return;
-        };
-        quad_mul_add(out, [c0, c1, c2, c3], [v0, v1, v2, v3]);
-    }
-    for (col, &vk) in rest.chunks_exact(len).zip(vr) {
-        axpy(out, vk, col);
-    }
+    cols_mul_add_passes::<false>(cols, len, v, out);
 }
 
 /// [`cols_mul_add`] without the passes whose `v_k` are all zero (a pass of four columns, or a
@@ -168,6 +141,18 @@ pub(crate) fn cols_mul_add(cols: &[f64], len: usize, v: &[f64], out: &mut [f64])
 /// never `-0` where the skipped zero were `+0`.
 #[inline(never)]
 pub(crate) fn cols_mul_add_moving(cols: &[f64], len: usize, v: &[f64], out: &mut [f64]) {
+    cols_mul_add_passes::<true>(cols, len, v, out);
+}
+
+/// The passes of [`cols_mul_add`]; with `SKIP_ZERO` those whose `v_k` are all zero are left
+/// out ([`cols_mul_add_moving`]). One body for both, compiled twice (the test is a constant).
+#[inline(always)]
+fn cols_mul_add_passes<const SKIP_ZERO: bool>(
+    cols: &[f64],
+    len: usize,
+    v: &[f64],
+    out: &mut [f64],
+) {
     if len == 0 {
         return;
     }
@@ -183,7 +168,7 @@ pub(crate) fn cols_mul_add_moving(cols: &[f64], len: usize, v: &[f64], out: &mut
         let Ok(&[v0, v1, v2, v3]) = <&[f64; 4]>::try_from(vk) else {
             return;
         };
-        if v0 == 0.0 && v1 == 0.0 && v2 == 0.0 && v3 == 0.0 {
+        if SKIP_ZERO && v0 == 0.0 && v1 == 0.0 && v2 == 0.0 && v3 == 0.0 {
             continue;
         }
         let (Some(c0), Some(c1), Some(c2), Some(c3)) = (
@@ -197,7 +182,7 @@ pub(crate) fn cols_mul_add_moving(cols: &[f64], len: usize, v: &[f64], out: &mut
         quad_mul_add(out, [c0, c1, c2, c3], [v0, v1, v2, v3]);
     }
     for (col, &vk) in rest.chunks_exact(len).zip(vr) {
-        if vk != 0.0 {
+        if !SKIP_ZERO || vk != 0.0 {
             axpy(out, vk, col);
         }
     }

@@ -2083,6 +2083,16 @@ mod solver_tests {
         (h, a, nz)
     }
 
+    /// A bounds-solver problem on `rows` random rows of weight `mu`, every variable in
+    /// `[-0.4, 0.3]`: the solver, its variables and its rows.
+    fn boxed_problem(rows: usize, mu: f64, seed: &mut u64) -> (Newton, usize, usize) {
+        let (h, a, nz) = random_rows(rows, seed);
+        let rows = a.len() / nz;
+        let mut n = Newton::new(&h, &a, &alloc::vec![mu; rows], nz).unwrap();
+        n.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        (n, nz, rows)
+    }
+
     #[test]
     fn blocked_gradient_is_the_axpy_gradient_bit_for_bit() {
         // 13 variables (two blocks of accumulators): the same gradient as the axpy per row.
@@ -2301,10 +2311,7 @@ mod solver_tests {
         // each further iteration never raises the objective, the iterate stays in the box, and
         // enough iterations reach the minimizer (a projected gradient at rounding level).
         let mut seed = 11u64;
-        let (h, a, nz) = random_rows(400, &mut seed);
-        let rows = a.len() / nz;
-        let mut base = Newton::new(&h, &a, &alloc::vec![50.0; rows], nz).unwrap();
-        base.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        let (mut base, nz, rows) = boxed_problem(400, 50.0, &mut seed);
         for trial in 0..10 {
             base.f = (0..nz).map(|_| 4.0 * noise(&mut seed)).collect();
             base.b = (0..rows).map(|_| 0.1 * noise(&mut seed)).collect();
@@ -2345,10 +2352,7 @@ mod solver_tests {
         // box: no solve may claim convergence short of the minimizer (a projected gradient at
         // rounding level), and each reaches the objective of a solve without a carry.
         let mut seed = 23u64;
-        let (h, a, nz) = random_rows(60, &mut seed);
-        let rows = a.len() / nz;
-        let mut base = Newton::new(&h, &a, &alloc::vec![2.0; rows], nz).unwrap();
-        base.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        let (base, nz, rows) = boxed_problem(60, 2.0, &mut seed);
         let mut n = base.clone();
         let mut f: Vec<f64> = (0..nz).map(|_| 40.0 * noise(&mut seed)).collect();
         let mut carried_any = false;
@@ -2398,10 +2402,7 @@ mod solver_tests {
         // the start, a budget-stopped solve says so, and with a budget the solve never
         // reaches the answer is the unbudgeted one, bit for bit.
         let mut seed = 23u64;
-        let (h, a, nz) = random_rows(400, &mut seed);
-        let rows = a.len() / nz;
-        let mut base = Newton::new(&h, &a, &alloc::vec![50.0; rows], nz).unwrap();
-        base.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        let (mut base, nz, rows) = boxed_problem(400, 50.0, &mut seed);
         let mut stopped = 0;
         for trial in 0..10 {
             base.f = (0..nz).map(|_| 4.0 * noise(&mut seed)).collect();
