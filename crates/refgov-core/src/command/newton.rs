@@ -2086,10 +2086,17 @@ mod solver_tests {
     /// A bounds-solver problem on `rows` random rows of weight `mu`, every variable in
     /// `[-0.4, 0.3]`: the solver, its variables and its rows.
     fn boxed_problem(rows: usize, mu: f64, seed: &mut u64) -> (Newton, usize, usize) {
+        let (mut n, nz, rows) = random_problem(rows, mu, seed);
+        n.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        (n, nz, rows)
+    }
+
+    /// A solver on `rows` random rows of weight `mu` (no bounds): the solver, its variables
+    /// and its rows.
+    fn random_problem(rows: usize, mu: f64, seed: &mut u64) -> (Newton, usize, usize) {
         let (h, a, nz) = random_rows(rows, seed);
         let rows = a.len() / nz;
-        let mut n = Newton::new(&h, &a, &alloc::vec![mu; rows], nz).unwrap();
-        n.set_bounds(&alloc::vec![-0.4; nz], &alloc::vec![0.3; nz]);
+        let n = Newton::new(&h, &a, &alloc::vec![mu; rows], nz).unwrap();
         (n, nz, rows)
     }
 
@@ -2162,9 +2169,7 @@ mod solver_tests {
         // switching rows in the same order and the same reach, bit for bit, with and without
         // the switching cap.
         let mut seed = 11u64;
-        let (h, a, nz) = random_rows(161, &mut seed);
-        let rows = a.len() / nz;
-        let mut n = Newton::new(&h, &a, &alloc::vec![3.0; rows], nz).unwrap();
+        let (mut n, _, rows) = random_problem(161, 3.0, &mut seed);
         for trial in 0..40 {
             let (mut s, mut t) = (Vec::new(), Vec::new());
             for i in 0..rows {
@@ -2225,9 +2230,7 @@ mod solver_tests {
     #[ignore = "an instruction count under callgrind"]
     fn line_fixed_worst_case() {
         let mut seed = 13u64;
-        let (h, a, nz) = random_rows(160, &mut seed);
-        let rows = a.len() / nz;
-        let mut n = Newton::new(&h, &a, &alloc::vec![3.0; rows], nz).unwrap();
+        let (mut n, _, rows) = random_problem(160, 3.0, &mut seed);
         let span = 2.0;
         n.s = (0..rows).map(|_| 1.0 + noise(&mut seed).abs()).collect();
         n.t =
@@ -2249,9 +2252,7 @@ mod solver_tests {
         // Many switching rows, a cap of 3: the capped classification's line function equals
         // the uncapped one on [0, reach], and reach is the first kink of a row left out.
         let mut seed = 7u64;
-        let (h, a, nz) = random_rows(40, &mut seed);
-        let rows = a.len() / nz;
-        let mut n = Newton::new(&h, &a, &alloc::vec![3.0; rows], nz).unwrap();
+        let (mut n, nz, rows) = random_problem(40, 3.0, &mut seed);
         for trial in 0..20 {
             n.s = (0..rows).map(|_| noise(&mut seed)).collect();
             n.dir = (0..nz).map(|_| noise(&mut seed)).collect();
