@@ -10,11 +10,7 @@
 set -euo pipefail
 OUT=$1; shift
 HERE=$(cd "$(dirname "$0")/.." && pwd)
-BIN=$(cargo bench --manifest-path "$HERE/Cargo.toml" --bench qp_compare --no-run --message-format=json 2>/dev/null \
-  | python3 -c 'import json,sys
-for l in sys.stdin:
-    m=json.loads(l)
-    if m.get("reason")=="compiler-artifact" and m.get("executable") and m["target"]["name"]=="qp_compare": print(m["executable"])')
+. "$(dirname "$0")/harness_bin.sh"   # sets BIN
 TMP=$(mktemp -d)
 echo "{" > "$OUT.tmp"
 first=1

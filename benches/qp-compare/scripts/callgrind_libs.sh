@@ -18,11 +18,7 @@ CASES=${2:-paper,rate,paper_rt,rate_rt,paper_rt_10khz}
 SOLVERS=${3:-own_rt,own_full,daqp}
 STEPS=${4:-600}
 HERE=$(cd "$(dirname "$0")/.." && pwd)
-BIN=$(cargo bench --manifest-path "$HERE/Cargo.toml" --bench qp_compare --no-run --message-format=json 2>/dev/null \
-  | python3 -c 'import json,sys
-for l in sys.stdin:
-    m=json.loads(l)
-    if m.get("reason")=="compiler-artifact" and m.get("executable") and m["target"]["name"]=="qp_compare": print(m["executable"])')
+. "$(dirname "$0")/harness_bin.sh"   # sets BIN
 TMP=$(mktemp -d)
 echo "{" > "$TMP/out.json"
 first=1
