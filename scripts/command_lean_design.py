@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import argparse
 import functools
-import importlib.util
+import importlib
 import json
 import sys
 import time
@@ -42,17 +42,10 @@ from refgov.study import StudyParams, run_study
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load(path: Path, name: str) -> Any:
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-ratios = _load(ROOT / "scripts" / "command_ratios.py", "command_ratios")
-sweep = _load(ROOT / "scripts" / "command_design_sweep.py", "command_design_sweep")
+# The sweep's module (which loads command_ratios as it does for itself): its helpers, not a copy.
+sys.path.insert(0, str(ROOT / "scripts"))
+sweep = importlib.import_module("command_design_sweep")
+ratios = sweep.ratios
 
 
 def resonance_loop() -> Any:
