@@ -1751,6 +1751,36 @@ fn row_terms(s: f64, t: f64, w: f64, wt: f64, wtt: f64, alpha: f64) -> [f64; 3] 
     [wt * m, f64::from_bits(wtt.to_bits() & on), w * m * m]
 }
 
+/// The line evaluation's partial sums before the switching rows: `[d1, d2, penalty]`, each
+/// as [even rows' sum, odd rows' sum], the fixed rows' closed form in the even one.
+#[inline(always)]
+fn line_sums_start(fx: &LineFixed, alpha: f64) -> [[f64; 2]; 3] {
+    [
+        [alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2, 0.0],
+        [fx.dhd + fx.c2, 0.0],
+        [fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2), 0.0],
+    ]
+}
+
+/// The line point at `alpha` from the evaluation's partial sums (even, odd).
+#[inline(always)]
+fn line_point_of(
+    fx: &LineFixed,
+    alpha: f64,
+    d1: [f64; 2],
+    d2: [f64; 2],
+    pen: [f64; 2],
+) -> LinePoint {
+    let (d1, d2, pen) = (d1[0] + d1[1], d2[0] + d2[1], pen[0] + pen[1]);
+    let dphi = alpha * (fx.gd + 0.5 * alpha * fx.dhd) + 0.5 * (pen - fx.pen0);
+    LinePoint {
+        alpha,
+        d1,
+        d2,
+        dphi,
+    }
+}
+
 /// The line search's evaluation at `alpha`: the fixed rows in closed form, one pass over the
 /// switching rows `sw`; `terms` is scratch (`3 n`, n the rows of `sw`).
 ///
@@ -1782,9 +1812,7 @@ fn line_point(sw: &SwitchRows<'_>, terms: &mut [f64], fx: &LineFixed, alpha: f64
         [*e1, *e2, *ep] = row_terms(*s, *t, *w, *wt, *wtt, alpha);
     }
     // [even rows' sum, odd rows' sum] of d1, d2 and the penalty, the three side by side.
-    let mut d1 = [alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2, 0.0];
-    let mut d2 = [fx.dhd + fx.c2, 0.0];
-    let mut pen = [fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2), 0.0];
+    let [mut d1, mut d2, mut pen] = line_sums_start(fx, alpha);
     let (p1, p2, pp) = (e1.chunks_exact(2), e2.chunks_exact(2), ep.chunks_exact(2));
     let last = (
         p1.remainder().first().copied(),
@@ -1811,14 +1839,7 @@ fn line_point(sw: &SwitchRows<'_>, terms: &mut [f64], fx: &LineFixed, alpha: f64
         d2[0] += b;
         pen[0] += c;
     }
-    let (d1, d2, pen) = (d1[0] + d1[1], d2[0] + d2[1], pen[0] + pen[1]);
-    let dphi = alpha * (fx.gd + 0.5 * alpha * fx.dhd) + 0.5 * (pen - fx.pen0);
-    LinePoint {
-        alpha,
-        d1,
-        d2,
-        dphi,
-    }
+    line_point_of(fx, alpha, d1, d2, pen)
 }
 
 /// The evaluation above without AVX2 (the default x86-64 build): the same terms and the same
@@ -1831,9 +1852,7 @@ fn line_point(sw: &SwitchRows<'_>, terms: &mut [f64], fx: &LineFixed, alpha: f64
 #[inline(never)]
 fn line_point(sw: &SwitchRows<'_>, _terms: &mut [f64], fx: &LineFixed, alpha: f64) -> LinePoint {
     // [even rows' sum, odd rows' sum] of d1, d2 and the penalty, the three side by side.
-    let mut d1 = [alpha * fx.dhd + fx.gd + fx.c1 + alpha * fx.c2, 0.0];
-    let mut d2 = [fx.dhd + fx.c2, 0.0];
-    let mut pen = [fx.c0 + alpha * (2.0 * fx.c1 + alpha * fx.c2), 0.0];
+    let [mut d1, mut d2, mut pen] = line_sums_start(fx, alpha);
     let (s, t, w, wt, wtt) = (
         sw.s.chunks_exact(2),
         sw.t.chunks_exact(2),
@@ -1873,14 +1892,7 @@ fn line_point(sw: &SwitchRows<'_>, _terms: &mut [f64], fx: &LineFixed, alpha: f6
         d2[0] += a[1];
         pen[0] += a[2];
     }
-    let (d1, d2, pen) = (d1[0] + d1[1], d2[0] + d2[1], pen[0] + pen[1]);
-    let dphi = alpha * (fx.gd + 0.5 * alpha * fx.dhd) + 0.5 * (pen - fx.pen0);
-    LinePoint {
-        alpha,
-        d1,
-        d2,
-        dphi,
-    }
+    line_point_of(fx, alpha, d1, d2, pen)
 }
 
 /// The work of deleting position `p` from a `k x k` factor, in instructions (fitted to
