@@ -18,28 +18,13 @@ CASES=${2:-paper,rate,paper_rt,rate_rt,paper_rt_10khz}
 SOLVERS=${3:-own_rt,own_full,daqp}
 STEPS=${4:-600}
 HERE=$(cd "$(dirname "$0")/.." && pwd)
-. "$(dirname "$0")/harness_bin.sh"   # sets BIN
+. "$(dirname "$0")/harness_bin.sh"   # BIN, profile_steps
 TMP=$(mktemp -d)
 echo "{" > "$TMP/out.json"
 first=1
 for case in ${CASES//,/ }; do
   for cfg in ${SOLVERS//,/ }; do
-    rm -f "$TMP"/cg.*
-    valgrind --tool=callgrind --callgrind-out-file="$TMP/cg.%p" \
-      --toggle-collect='*callgrind_one_step*' --dump-after='qp_compare::callgrind_one_step' \
-      "$BIN" --callgrind "$STEPS" --cases "$case" --solvers "$cfg" > "$TMP/log" 2>&1
-    row=$(python3 - "$TMP" <<'PY'
-import glob, json, re, statistics, sys
-counts = []
-for f in glob.glob(sys.argv[1] + "/cg.*.*"):
-    part = int(re.search(r"\.(\d+)$", f).group(1))
-    total = int(re.search(r"^summary:\s*(\d+)", open(f).read(), re.M).group(1))
-    counts.append((part, total))
-c = [t for _, t in sorted(counts)]
-print(json.dumps({"steps": len(c), "median": int(statistics.median(c)), "max": max(c),
-                  "max_step": c.index(max(c)), "min": min(c), "per_step": c}))
-PY
-)
+    row=$(profile_steps "$TMP" "$STEPS" "$case" "$cfg")
     [ $first = 1 ] || echo "," >> "$TMP/out.json"
     first=0
     printf '"%s/%s": %s' "$case" "$cfg" "$row" >> "$TMP/out.json"
