@@ -365,6 +365,8 @@ impl Newton {
                 }
             }
         }
+        // The gradient's padded row length (`gradient_blocked`): whole lanes.
+        let a_stride = nz.div_ceil(GRAD_LANES).max(1) * GRAD_LANES;
         let mut s = Self {
             nz,
             rows,
@@ -376,14 +378,13 @@ impl Newton {
             mirror_runs: runs_of(&mirror),
             t_prim: alloc::vec![0.0; n_prim],
             a_pad: {
-                let stride = nz.div_ceil(GRAD_LANES).max(1) * GRAD_LANES;
-                let mut p = alloc::vec![0.0; rows * stride];
-                for (dst, src) in p.chunks_exact_mut(stride).zip(a.chunks_exact(nz.max(1))) {
+                let mut p = alloc::vec![0.0; rows * a_stride];
+                for (dst, src) in p.chunks_exact_mut(a_stride).zip(a.chunks_exact(nz.max(1))) {
                     copy_common(dst, src);
                 }
                 p
             },
-            a_stride: nz.div_ceil(GRAD_LANES).max(1) * GRAD_LANES,
+            a_stride,
             extent: prim
                 .iter()
                 .map(|&i| nonzero_range(a.get(i * nz..(i + 1) * nz).unwrap_or(&[])))
