@@ -38,7 +38,9 @@ def main() -> None:
     ap.add_argument("--png", type=Path, default=ROOT / "docs" / "img" / "beyond_command_10khz.png")
     ap.add_argument("--samples", type=int, default=5000, help="samples simulated (0.1 ms each)")
     ap.add_argument(
-        "--budgets", default=f"60,{cg.RT_MAX_ITER}", help="Newton iteration budgets, comma list"
+        "--budgets",
+        default=f"60,{cg.rt_max_iter(TS)}",
+        help="Newton iteration budgets, comma list (default 60 and refgov.command.rt_max_iter)",
     )
     args = ap.parse_args()
     budgets = [int(v) for v in args.budgets.split(",")]

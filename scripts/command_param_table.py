@@ -31,8 +31,8 @@ CASES: dict[str, tuple[dict[str, float], float, float]] = {
 
 
 def row(name: str, samples: int = 600) -> str:
-    """One Markdown row: case, bound [ms], settling [ms] (ratio) at 60 and RT_MAX_ITER
-    iterations."""
+    """One Markdown row: case, bound [ms], settling [ms] (ratio) at 60 iterations and the
+    real-time budget (:func:`refgov.command.rt_max_iter`)."""
     kw, impulse, u_lim = CASES[name]
     cl = paper_loop(**kw)
     p = cl.plant
@@ -41,7 +41,7 @@ def row(name: str, samples: int = 600) -> str:
     w = np.zeros(samples)
     w[0] = impulse
     cells = []
-    for budget in (60, cg.RT_MAX_ITER):
+    for budget in (60, cg.rt_max_iter(p.ts)):
         tr = {k: np.asarray(v) for k, v in cg.simulate_rust(cl, design, w, max_iter=budget).items()}
         s = evaluate(p, tr, w).settling_s
         cells.append("-" if s is None else f"{s * 1e3:.2f} ({s / bound:.3f})")

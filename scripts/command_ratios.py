@@ -3,14 +3,15 @@ issue-11 bar names (docs/beyond.md section 8, "The deadline's tolerance"): the p
 ``tests/test_command_compare.py``, the paper's case with the issue's limits (each alone and all
 three) and the paper's stage at 0.1 ms (100 N x 1 ms as 10 samples).
 
-For each case and budget (60 Newton iterations, the real-time :data:`refgov.command.RT_MAX_ITER`)
+For each case and budget (60 Newton iterations, the real-time setting ``rt``: the budget of
+:func:`refgov.command.rt_max_iter` at the case's sample period, 5 at 1 ms and 3 at 0.1 ms)
 it prints the settling [ms], its ratio to the bound with the same limits, the design's size
 (nz variables, hinge rows), the samples whose applied plan is not certified for all future
 samples and the largest excess over any limit (0: every limit kept at every sample, the stroke
 between samples too).
 
 Usage: ``python scripts/command_ratios.py [--cases default,150N,...] [--deadline-tol 0.3e-6]
-[--budgets 60,10] [--work-budgets 40000,60000,none] [--solver penalty|bounds]
+[--budgets 60,rt,10] [--work-budgets 40000,60000,none] [--solver penalty|bounds]
 [--rt-design | --legacy-design] [--design '{"horizon_s": 0.08}']``
 (about 1-2 min CPU for every case; the limit cases' terminal sets and the 10 kHz design take
 most of it). ``--deadline-tol`` overrides the design's (:data:`refgov.command.DEADLINE_TOL`),
@@ -68,14 +69,16 @@ def excess(cl: Any, cons: Constraints, trace: dict[str, Any], w: np.ndarray) -> 
 
 def run_case(
     name: str,
-    budgets: list[int],
+    budgets: list[int | str],
     design_kw: dict[str, Any],
     solver: str | None = None,
     work_budgets: list[int | None] | None = None,
 ) -> list[dict[str, Any]]:
     """Every budget of one case: settling, ratio, size, uncertified samples, excess.
-    ``work_budgets``: the bounds solver's work budgets per step [instructions] to run each
-    iteration budget at (None: no work budget, the default)."""
+    ``budgets``: Newton iterations per sample, ``"rt"`` for the real-time setting at the case's
+    sample period (:func:`refgov.command.rt_max_iter`); ``work_budgets``: the bounds solver's
+    work budgets per step [instructions] to run each iteration budget at (None: no work budget,
+    the default)."""
     loop_kw, impulse, u_lim, limits, ts, width = CASES[name]
     cl = paper_loop(ts=ts, **loop_kw)
     cons = Constraints(u_lim=u_lim, **limits)
@@ -90,7 +93,8 @@ def run_case(
     design = cg.design_command_governor(cl, cons if limits else u_lim, **design_kw)
     t_design = time.process_time() - t0
     out = []
-    for budget, work in [(b, wb) for b in budgets for wb in work_budgets or [None]]:
+    its = [cg.rt_max_iter(ts) if b == "rt" else int(b) for b in budgets]
+    for budget, work in [(b, wb) for b in its for wb in work_budgets or [None]]:
         kw = {} if work is None else {"work_budget": work}
         tr = cg.simulate_rust(cl, design, w, max_iter=budget, solver=solver or design.solver, **kw)
         tr = {k: np.asarray(v) for k, v in tr.items()}
@@ -118,7 +122,11 @@ def main() -> None:
     """Runs the cases and prints one line per case and budget."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES), help="comma list of " + ", ".join(CASES))
-    ap.add_argument("--budgets", default=f"60,{cg.RT_MAX_ITER}", help="Newton iteration budgets")
+    ap.add_argument(
+        "--budgets",
+        default="60,rt",
+        help="Newton iteration budgets ('rt': refgov.command.rt_max_iter at each case's period)",
+    )
     ap.add_argument(
         "--work-budgets",
         default=None,
@@ -144,7 +152,7 @@ def main() -> None:
     design_kw = {**base, **json.loads(args.design)}
     if args.deadline_tol is not None:
         design_kw["deadline_tol"] = args.deadline_tol
-    budgets = [int(b) for b in args.budgets.split(",")]
+    budgets: list[int | str] = [b if b == "rt" else int(b) for b in args.budgets.split(",")]
     works: list[int | None] | None = None
     if args.work_budgets:
         works = [None if v == "none" else int(v) for v in args.work_budgets.split(",")]

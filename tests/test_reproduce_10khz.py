@@ -6,13 +6,14 @@ about 37.5 ms, the PID about 176 ms); the full 3 s run is in docs/beyond.md sect
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from refgov import command as cg
 from refgov.metrics import evaluate
 from refgov.models import paper_loop
 
 
-def test_reproduce_at_10_khz_runs_every_method(reproduce, reproduce_methods) -> None:
+def test_reproduce_at_10_khz_runs_every_method(reproduce, reproduce_methods, capsys) -> None:
     run = reproduce("--ts", "1e-4", "--impulse-width", "1e-3", "--duration", "0.3", traces=True)
     assert run.rc == 0
     doc = run.doc
@@ -30,10 +31,26 @@ def test_reproduce_at_10_khz_runs_every_method(reproduce, reproduce_methods) -> 
         assert np.max(np.abs(tr[f"{key}_u"])) <= 6.0 * (1 + 1e-9)
     # The PID alone settles as at 1 ms (FACTS: 176.8 ms there; 176.0 ms at 0.1 ms).
     assert 0.170 <= m["conventional1"]["settling_s"] <= 0.180
-    # The command governors (the time-based design: 80 ms in 22 blocks) settle within the
-    # issue's 1.05x of the bound. Measured 1.0005 at both budgets (60 and RT_MAX_ITER).
+    # The command governors (the time-based design: 80 ms in 13 variables) settle within the
+    # issue's 1.05x of the bound. Measured 1.0010 at both budgets (60 and the real-time
+    # setting at 0.1 ms, rt_max_iter(1e-4) = 3 iterations).
     for key in ("command", "command_rt"):
         assert m[key]["ratio_to_bound"] is not None and m[key]["ratio_to_bound"] <= 1.05, key
+    # The real-time row runs the budget of the 0.1 ms setting and says so.
+    assert m["command_rt"]["max_iterations"] == cg.rt_max_iter(1e-4) == 3
+    assert "Planned CG, 3 iterations (RT)" in capsys.readouterr().out
+
+
+def test_the_real_time_budget_depends_on_the_sample_period() -> None:
+    """rt_max_iter: the 1 ms value (RT_MAX_ITER, 5) above 0.5 ms, 3 at 0.5 ms and below (the
+    boundary as a computed period too), and a bad period is refused."""
+    assert cg.rt_max_iter(1e-3) == cg.RT_MAX_ITER == 5
+    assert cg.rt_max_iter(2e-3) == cg.rt_max_iter(0.75e-3) == 5
+    assert cg.rt_max_iter(0.5e-3) == cg.rt_max_iter(1 / 2000) == 3
+    assert cg.rt_max_iter(0.2e-3) == cg.rt_max_iter(1e-4) == cg.rt_max_iter(5e-5) == 3
+    for bad in (0.0, -1e-3, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="ts"):
+            cg.rt_max_iter(bad)
 
 
 def test_the_time_based_design_is_the_1_ms_design_at_1_ms() -> None:

@@ -12,7 +12,8 @@ Usage: ``python benches/python/export_bench_data.py [--out benches/data/paper.js
 [--what all|paper|command|command_10khz] [--design JSON] [--rt-budget N]``
 (``--design``: other keywords of ``refgov.command.design_command_governor`` for the command
 exports, for example ``'{"block_ones": 4}'``; ``--rt-budget``: the ``rt`` run's budget, default
-``RT_MAX_ITER``; docs/beyond.md, "A design for the 20 us budget").
+the real-time setting at the export's sample period, ``refgov.command.rt_max_iter(ts)``: 5 at
+1 ms, 3 at 0.1 ms; docs/beyond.md, "A design for the 20 us budget").
 The loop, rows and trajectories come from ``refgov`` (``models``, ``admissible`` and the Rust
 ``_core.simulate``). Pruning is an exact LP redundancy test in (x, r); for the paper's
 kappa = 75 set it removes no row (every row is a facet), so the two paper cases carry the same
@@ -23,8 +24,8 @@ loop and limit, ``refgov.command.design_command_governor(paper_loop(), 6.0)`` wi
 settings: every argument of the Rust ``CommandGovernor::new`` (``h``, ``fx``, ``fr``, ``a``,
 ``b0``, ``bx``, ``br``, ``mu``, ``step_of``, ``mu_late``, ``l_row``, ``d``, ``u_lim``, the
 warm-start ``shift`` that ``refgov.command.core_governor`` passes and the design's deadline
-tolerance ``deadline_tol`` [um]), and for each iteration
-budget (``RT_MAX_ITER`` = 10 and the default 60) the governed 100 N impulse response it produces
+tolerance ``deadline_tol`` [um]), and for each iteration budget (the real-time
+``rt_max_iter(ts)`` and the default 60) the governed 100 N impulse response it produces
 itself, in sample order (``states``, ``r``, ``u``, ``iterations``, ``status``), from
 ``refgov.command.simulate_rust``. Its states depend on the budget (warm starts, deadline search),
 so each budget's case replays its own trajectory.
@@ -54,9 +55,11 @@ KAPPA = 75  # FACTS.md: determination index of the constant-reference set for |u
 U_LIM_N = 6.0
 IMPULSE_N = 100.0
 COMMAND_SAMPLES = 600  # as refgov.command.compare_methods (refgov reproduce)
-COMMAND_BUDGETS = {"rt": command.RT_MAX_ITER, "full": 60}  # 60: CommandOptions::default()
+COMMAND_BUDGETS = {"rt": command.rt_max_iter(1e-3), "full": 60}  # 60: CommandOptions::default()
 TS_10KHZ = 1e-4  # s
 IMPULSE_SAMPLES_10KHZ = 10  # 100 N for 1 ms
+#: The 0.1 ms exports' budgets: the real-time setting at that period (refgov.command.rt_max_iter).
+COMMAND_10KHZ_BUDGETS = {"rt": command.rt_max_iter(TS_10KHZ), "full": 60}
 COMMAND_10KHZ_SAMPLES = 1000  # 100 ms: settled (the bound is 36.9 ms)
 
 
@@ -205,12 +208,14 @@ def main() -> None:
     ap.add_argument(
         "--rt-budget",
         type=int,
-        default=command.RT_MAX_ITER,
-        help="iteration budget of the exports' 'rt' run (default refgov.command.RT_MAX_ITER)",
+        default=None,
+        help="iteration budget of the exports' 'rt' run (default the real-time setting at the "
+        "export's sample period, refgov.command.rt_max_iter: 5 at 1 ms, 3 at 0.1 ms)",
     )
     args = ap.parse_args()
     design_kw = json.loads(args.design)
-    budgets = {**COMMAND_BUDGETS, "rt": args.rt_budget}
+    rt = {} if args.rt_budget is None else {"rt": args.rt_budget}
+    budgets = {**COMMAND_BUDGETS, **rt}
 
     if args.what == "command_10khz":
         write_command(
@@ -221,7 +226,7 @@ def main() -> None:
             time_based=True,
             with_check=True,
             design_kw=design_kw,
-            budgets=budgets,
+            budgets={**COMMAND_10KHZ_BUDGETS, **rt},
         )
         return
     if args.what in ("all", "command"):

@@ -14,7 +14,9 @@ docs/beyond.md "The solver against the libraries") reads this file. Per case (SI
   the settling band ``tol`` [m], the sample time ``ts`` [s];
 * ``time_optimal_s``: the bound with the case's limits; ``python``: the settling [s] of
   the design's own closed loop (``refgov.command.simulate_rust``, the Rust core from Python) at
-  60 iterations (``command``) and at ``RT_MAX_ITER`` (``command_rt``), and its applied
+  60 iterations (``command``) and at the real-time setting of the case's sample period
+  (``command_rt``: ``refgov.command.rt_max_iter(ts)``, 5 at 1 ms, 3 at 0.1 ms; the case's
+  ``rt_max_iter``, the benchmark's ``own_rt``), and its applied
   references ``python.r``, which the benchmark's own-solver closed loop must reproduce.
 
 Cases (``CASES``): ``paper`` (|u| <= 6 N) and ``rate`` (|u| <= 6 N and |u_k - u_{k-1}| <= 2 N
@@ -110,7 +112,8 @@ def case_data(name: str, limits: dict[str, Any], design_kw: dict[str, Any]) -> d
     for k in ("max_iter", "r0"):
         kw.pop(k, None)
     w = np.asarray(st.w)
-    budgets = {"command": 60, "command_rt": command.RT_MAX_ITER}
+    rt_max_iter = command.rt_max_iter(cl.ts)
+    budgets = {"command": 60, "command_rt": rt_max_iter}
     py: dict[str, Any] = {"r": {}}
     for key, budget in budgets.items():
         trace = command.simulate_rust(cl, design, w, max_iter=budget)
@@ -120,7 +123,7 @@ def case_data(name: str, limits: dict[str, Any], design_kw: dict[str, Any]) -> d
         "name": name,
         "limits": cons.describe(),
         "design": kw,
-        "rt_max_iter": command.RT_MAX_ITER,
+        "rt_max_iter": rt_max_iter,
         "loop": {
             "a": cl.a,
             "b": np.ravel(cl.b),

@@ -216,7 +216,7 @@ def _num(v: float | None, scale: float = 1.0, fmt: str = ".2f") -> str:
 
 def format_table(study: Any) -> str:
     """The printed table: every method beside the paper's figures and the time-optimal bound."""
-    from refgov.study import BOUND_LABEL, LABELS, PAPER, StudyParams
+    from refgov.study import BOUND_LABEL, PAPER, StudyParams
 
     p = study.params
     # The paper's figures only stand beside a run of the paper's own setting.
@@ -267,7 +267,7 @@ def format_table(study: Any) -> str:
         m = res.metrics
         ratio = study.ratio_to_bound(key)
         lines.append(
-            f"{LABELS.get(key, key):{w}s} {_ms(m.settling_s):>11s} "
+            f"{res.label:{w}s} {_ms(m.settling_s):>11s} "
             f"{'' if ratio is None else f'{ratio:.3f}':>7s} "
             f"{'' if sim is None else f'{sim * 1e3:.3g}':>9s} "
             f"{'' if exp is None else f'{exp * 1e3:.3g}':>9s} "
@@ -313,8 +313,6 @@ def format_table(study: Any) -> str:
 
 def format_limits(study: Any) -> list[str]:
     """The constrained quantities of every method beside the limits and the least peaks."""
-    from refgov.study import LABELS
-
     cons = study.constraints
     w = 38
     lines = [f"limits: {cons.describe()} (the stroke at and between samples)"]
@@ -335,10 +333,10 @@ def format_limits(study: Any) -> list[str]:
     def cnt(v: int | None) -> str:
         return "-" if v is None else str(v)
 
-    for key, res in study.methods.items():
+    for res in study.methods.values():
         e = res.extra
         lines.append(
-            f"{LABELS.get(key, key):{w}s} {_num(e['max_abs_u']):>8s} "
+            f"{res.label:{w}s} {_num(e['max_abs_u']):>8s} "
             f"{_num(e['max_abs_stroke'], 1e6, '.1f'):>8s} {_num(e['max_abs_v'], 1e3):>8s} "
             f"{_num(e['max_abs_du']):>8s}  {cnt(e['samples_over_u_lim'])} / "
             f"{cnt(e['samples_over_stroke'])} / {cnt(e['samples_over_v_max'])} / "

@@ -54,6 +54,8 @@ __all__ = [
     "LIMIT_MARGIN",
     "LIMIT_WEIGHT",
     "RT_DESIGN",
+    "RT_FAST_MAX_ITER",
+    "RT_FAST_TS",
     "RT_MAX_ITER",
     "SOLVER",
     "TAIL_S",
@@ -61,6 +63,7 @@ __all__ = [
     "compare_methods",
     "plot_comparison",
     "design_command_governor",
+    "rt_max_iter",
     "run_command_governor",
     "core_governor",
     "core_governor_kwargs",
@@ -159,6 +162,42 @@ class CommandDesign:
 #: at a small budget (issue 11, seventh pass)"). 10 before the warm start on the blocks and the
 #: budget-stopped misses that keep the deadline.
 RT_MAX_ITER = 5
+
+#: Newton iteration budget of the real-time operating point at a sample period of at most
+#: :data:`RT_FAST_TS` (:func:`rt_max_iter`).
+RT_FAST_MAX_ITER = 3
+
+#: The longest sample period [s] that takes :data:`RT_FAST_MAX_ITER` iterations
+#: (:func:`rt_max_iter`): two samples or more per 1 ms of plan time.
+RT_FAST_TS = 0.5e-3
+
+
+def rt_max_iter(ts: float) -> int:
+    """The real-time setting's Newton iteration budget per sample at the sample period ``ts``
+    [s]: :data:`RT_MAX_ITER` (5) for ``ts > RT_FAST_TS`` (the 1 ms loop), :data:`RT_FAST_MAX_ITER`
+    (3) for ``ts <= RT_FAST_TS`` (0.5 ms, 2 kHz, and faster).
+
+    The rule counts iterations per unit of plan time. The time-based design
+    (:func:`time_settings`) plans over the same 80 ms at every period, so from one sample to
+    the next the problem moves by ``ts`` of plan time, and the warm start (the shifted plan,
+    the carried fixed set) is closer the shorter ``ts`` is. At ``ts <= 0.5 ms`` three
+    iterations per sample are 6 or more per millisecond of plan time, more than the 1 ms loop's
+    5; fewer than 3 per sample are not enough at any period (one to two iterations move too
+    few variables onto or off their bounds after the disturbance; docs/beyond.md, "The
+    settling at 1-3 iterations"). 4 is not used: at 1 ms and at 0.5 ms it loses 6-7 % on the
+    150 N and 4 N cases where 3 and 5 do not.
+
+    Measured (the paper's stage, 100 N x 1 ms, |u| <= 6 N, the default design; settling over
+    the time-optimal bound, 0 samples over the limit in every run; docs/beyond.md, "The 10 kHz
+    real-time setting (issue 11, eleventh pass)"): at 0.1 ms 3 iterations 1.0010x (2: 1.0171x,
+    5 and 60: 1.0010x); at 0.2 ms 1.0037x (5: 1.0012x); at 0.5 ms 1.0020x (5: 1.0033x); at
+    0.75 ms, where the rule keeps 5, 3 iterations were measured too (the docs' table). The
+    worst step at 0.1 ms falls from 131.6 k to 92.6 k instructions.
+    """
+    if not (np.isfinite(ts) and ts > 0):
+        raise ValueError(f"ts: must be positive and finite, got {ts!r}")
+    # A relative margin: 0.5 ms computed as 1 / 2000 is the same period.
+    return RT_FAST_MAX_ITER if ts <= RT_FAST_TS * (1 + 1e-9) else RT_MAX_ITER
 
 
 #: The sample period [s] the command governor's per-sample settings are stated for (the paper's
@@ -954,7 +993,7 @@ def compare_methods(
     scalar governor (rbar = previous reference) and the single-constant command governor.
 
     ``command`` uses the default budget (60 Newton iterations per sample), ``command_rt`` the
-    real-time one (:data:`RT_MAX_ITER`).
+    real-time one (:func:`rt_max_iter` at the loop's sample period).
 
     Returns ``{"time_optimal_s", "methods": {key: metrics dict + ratio_to_bound}}``; the bound
     is computed (:func:`refgov.optimal.time_optimal_settling`) unless given.
@@ -972,7 +1011,8 @@ def compare_methods(
         bound = time_optimal_settling(p.ap, p.bp, p.cp, impulse, u_lim, ts=p.ts)
     methods: dict[str, Any] = {}
     design = design_command_governor(cl, u_lim, admissible=aset, **(design_kw or {}))
-    for key, budget in (("command", {}), ("command_rt", {"max_iter": RT_MAX_ITER})):
+    rt_budget = {"max_iter": rt_max_iter(cl.ts)}
+    for key, budget in (("command", {}), ("command_rt", rt_budget)):
         trace = simulate_rust(cl, design, w, **{**(solver_kw or {}), **budget})
         methods[key] = _metrics(cl, trace, w, bound)
         methods[key]["budget_samples"] = int(np.sum(np.asarray(trace["status"]) == 1))
@@ -1013,10 +1053,11 @@ def plot_comparison(
     opt = time_optimal(p.ap, p.bp, p.cp, impulse, u_lim, ts=p.ts)
     design = design_command_governor(cl, u_lim, admissible=aset)
     full = simulate_rust(cl, design, w)
-    rt = simulate_rust(cl, design, w, max_iter=RT_MAX_ITER)
+    rt_it = rt_max_iter(p.ts)
+    rt = simulate_rust(cl, design, w, max_iter=rt_it)
     runs = {
         f"planned CG ({_ms(cl, full, w)})": full,
-        f"planned CG, {RT_MAX_ITER} it ({_ms(cl, rt, w)})": rt,
+        f"planned CG, {rt_it} it ({_ms(cl, rt, w)})": rt,
     }
     p2 = simulate(**cl.sim_blocks(), w=w, r_star=0.0, governor=build_governor(cl, aset))
     runs[f"Proposed 2 ({_ms(cl, p2, w)})"] = p2

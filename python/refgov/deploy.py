@@ -171,7 +171,8 @@ def design(
         governor: ``"scalar"`` (the paper's Proposed 2: sign-aware alpha, nearest fallback)
             or ``"command"`` (the planned command governor).
         max_iter: Newton iterations per sample of the command governor (default the
-            real-time budget :data:`refgov.command.RT_MAX_ITER`); not for ``"scalar"``.
+            real-time budget at the design's sample period,
+            :func:`refgov.command.rt_max_iter`); not for ``"scalar"``.
         precision: ``"f64"``, or ``"f32"`` (scalar governor only): the rows certified for
             the single-precision step on the state box of :func:`refgov.precision.state_box`
             (docs/precision.md); the in-memory governor is then a ``GovernorF32``.
@@ -252,7 +253,7 @@ def design(
                 "f32 is for the scalar governor only: the command governor's Newton step has "
                 "no certified single-precision bound (docs/precision.md)",
             )
-        budget = cg.RT_MAX_ITER if max_iter is None else max_iter
+        budget = cg.rt_max_iter(cl.ts) if max_iter is None else max_iter
         if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
             raise ParameterError("max_iter", f"must be an integer >= 1, got {budget!r}")
         cons = params.constraints()

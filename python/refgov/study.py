@@ -17,7 +17,7 @@ proposed2_fallback_hold    sign-aware, hold the last reference when no alpha is 
 proposed2_fallback_rbar    sign-aware, apply alpha = 0 (r = rbar) when none is admissible
 proposed2_srg              classic scalar governor: rbar = last applied reference
 command                    planned command governor (issue 6, docs/beyond.md), 60 iterations
-command_rt                 ... real-time budget, :data:`refgov.command.RT_MAX_ITER` iterations
+command_rt                 ... real-time budget, :func:`refgov.command.rt_max_iter` iterations
 command_constant           command governor with one constant reference (``clamp(r*, R(x))``)
 ========================== ============================================================
 
@@ -90,6 +90,16 @@ LABELS: dict[str, str] = {
     "command_rt": f"Planned CG, {cg.RT_MAX_ITER} iterations (RT)",
     "command_constant": "CG, one constant reference",
 }
+
+
+def method_label(key: str, ts: float = cg.DESIGN_TS) -> str:
+    """The table's label of method ``key`` in a loop with sample period ``ts`` [s]: the real-time
+    command governor's names its budget at that period (:func:`refgov.command.rt_max_iter`),
+    every other label is :data:`LABELS`'."""
+    if key == "command_rt":
+        return f"Planned CG, {cg.rt_max_iter(ts)} iterations (RT)"
+    return LABELS.get(key, key)
+
 
 #: Label of the time-optimal bound in the table and the figures.
 BOUND_LABEL = "time-optimal bound (LP), |u| <= u_lim"
@@ -406,7 +416,8 @@ def _run_traced(
         extra["invalid_samples"] = int(np.sum(status == 3))
     else:  # constant-reference CG: 1 = no constant reference admissible, current-sample rule
         extra["fallback_samples"] = int(np.sum(status == 1))
-    return MethodResult(key=key, label=LABELS.get(key, key), metrics=m, trace=trace, extra=extra)
+    label = method_label(key, params.ts)
+    return MethodResult(key=key, label=label, metrics=m, trace=trace, extra=extra)
 
 
 # Settings of the bound (those of refgov.optimal's defaults, reported in the JSON).
@@ -569,7 +580,7 @@ def run_study(
                     f"only ({type(err).__name__})"
                 )
         if design is not None:
-            for key, budget in (("command", 60), ("command_rt", cg.RT_MAX_ITER)):
+            for key, budget in (("command", 60), ("command_rt", cg.rt_max_iter(cl.ts))):
                 trace = cg.simulate_rust(cl, design, w, max_iter=budget)
                 methods[key] = _run_traced(key, cl, w, params, trace)
         methods["command_constant"] = _run_traced(

@@ -74,7 +74,7 @@ pub struct Case {
     pub solver: CommandSolver,
     /// Certification data (None: the design has none).
     pub check: Option<CheckDataOwned>,
-    /// The real-time budget (`refgov.command.RT_MAX_ITER`).
+    /// The real-time budget at the case's sample period (`refgov.command.rt_max_iter(ts)`).
     pub rt_max_iter: u32,
     /// The loop.
     pub lp: Loop,

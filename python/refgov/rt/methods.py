@@ -25,7 +25,7 @@ METHODS: tuple[str, ...] = (
 
 
 #: The planned command governor (``refgov.command``, issue 6): real-time budget
-#: (``RT_MAX_ITER`` Newton iterations per sample) and the default 60.
+#: (``refgov.command.rt_max_iter(ts)`` Newton iterations per sample) and the default 60.
 COMMAND_METHODS: tuple[str, ...] = ("command_rt", "command")
 
 
@@ -124,9 +124,9 @@ def method_options(
             raise ValueError("rows: proposed2 needs the admissible-set rows")
         return {"governor": build_governor(cl, rows, **gov)}
     if method in COMMAND_METHODS:
-        from refgov.command import RT_MAX_ITER, core_governor
+        from refgov.command import core_governor, rt_max_iter
 
-        budget = RT_MAX_ITER if method == "command_rt" else 60
+        budget = rt_max_iter(cl.ts) if method == "command_rt" else 60
         made = _command_design(cl, design_limits, rows)
         return {"governor": core_governor(made, max_iter=budget)}
     raise ValueError(f"method: unknown {method!r}, expected one of {METHODS}")
