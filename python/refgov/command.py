@@ -189,10 +189,11 @@ def rt_max_iter(ts: float) -> int:
 
     Measured (the paper's stage, 100 N x 1 ms, |u| <= 6 N, the default design; settling over
     the time-optimal bound, 0 samples over the limit in every run; docs/beyond.md, "The 10 kHz
-    real-time setting (issue 11, eleventh pass)"): at 0.1 ms 3 iterations 1.0010x (2: 1.0171x,
-    5 and 60: 1.0010x); at 0.2 ms 1.0037x (5: 1.0012x); at 0.5 ms 1.0020x (5: 1.0033x); at
-    0.75 ms, where the rule keeps 5, 3 iterations were measured too (the docs' table). The
-    worst step at 0.1 ms falls from 131.6 k to 92.6 k instructions.
+    real-time setting (issue 11, eleventh pass)"; scripts/command_rt_periods.py): at 0.1 ms 3
+    iterations 1.0010x (2: 1.0171x, 5 and 60: 1.0010x); at 0.2 ms 1.0037x (5: 1.0012x); at
+    0.5 ms 1.0020x (5: 1.0033x); at 0.75 ms, where the rule keeps 5, 1.0042x (3 the same; the
+    4 N case 1.0008x at 5, 1.0057x at 3); at 1 ms 3 iterations lose the rate-limited cases
+    (1.53x). The worst step at 0.1 ms falls from 131.6 k to 92.6 k instructions.
     """
     if not (np.isfinite(ts) and ts > 0):
         raise ValueError(f"ts: must be positive and finite, got {ts!r}")
