@@ -231,6 +231,11 @@ pub(crate) struct Newton {
     /// Per primary row, the first and last index of a nonzero entry (the rank-one updates'
     /// extent).
     extent: Vec<(usize, usize)>,
+    /// Per primary row, its rank-one update: the packed triangle's entries `lo..lo + len`
+    /// that the extent can touch, where they start in `outer`, and the update's charge
+    /// (`charge::update(len)`), computed once (`sync_newton_matrix`'s loop then only looks
+    /// them up).
+    update_of: Vec<(usize, usize, usize, u32)>,
     /// Effective hinge weights of this solve (set by the caller).
     pub(crate) w: Vec<f64>,
     /// Cost gradient constant of this solve (set by the caller).
@@ -389,6 +394,7 @@ impl Newton {
                 .iter()
                 .map(|&i| nonzero_range(a.get(i * nz..(i + 1) * nz).unwrap_or(&[])))
                 .collect(),
+            update_of: Vec::new(),
             w: mu.to_vec(),
             f: alloc::vec![0.0; nz],
             b: alloc::vec![0.0; rows],
@@ -427,6 +433,20 @@ impl Newton {
             active_rows: 0,
             work_charged: [0; WORK_KINDS],
         };
+        s.update_of = s
+            .extent
+            .iter()
+            .enumerate()
+            .map(|(k, &(first, last))| {
+                // Only the rows `first..=last` of the triangle can be nonzero.
+                let (lo, hi) = if first <= last {
+                    (first * (first + 1) / 2, (last + 1) * (last + 2) / 2)
+                } else {
+                    (0, 0)
+                };
+                (lo, hi - lo, k * tri + lo, charge::update(hi - lo))
+            })
+            .collect();
         // H must be positive definite: the Newton system relies on it.
         if !cholesky(&mut s.m, nz) {
             return Err(Error::Range("h", "must be positive definite"));
@@ -1537,11 +1557,9 @@ impl Newton {
         if !self.charge(W_SYNC, charge::sync_scan(self.rows)) {
             return false;
         }
-        let tri = self.mfull.len();
-        let mut changed = false;
         let mut paid = true;
         let (left, charged) = (&mut self.work_left, &mut self.work_charged[W_SYNC]);
-        let mut active = 0usize;
+        let (mut active, mut updates) = (0usize, 0usize);
         for (((si, wi), ci), &k) in self
             .s
             .iter()
@@ -1556,14 +1574,9 @@ impl Newton {
             if delta == 0.0 {
                 continue;
             }
-            // Only the rows `first..=last` of the triangle can be nonzero.
-            let (lo, hi) = match self.extent.get(k) {
-                Some(&(first, last)) if first <= last => {
-                    (first * (first + 1) / 2, (last + 1) * (last + 2) / 2)
-                }
-                _ => (0, 0),
+            let Some(&(lo, len, at, cost)) = self.update_of.get(k) else {
+                continue;
             };
-            let cost = charge::update(hi - lo);
             if cost > *left {
                 paid = false;
                 break;
@@ -1571,17 +1584,17 @@ impl Newton {
             *left -= cost;
             *charged = charged.saturating_add(cost);
             if let (Some(m), Some(o)) = (
-                self.mfull.get_mut(lo..hi),
-                self.outer.get(k * tri + lo..k * tri + hi),
+                self.mfull.get_mut(lo..lo + len),
+                self.outer.get(at..at + len),
             ) {
                 axpy(m, delta, o);
             }
-            changed = true;
             *ci = want;
-            self.updates += 1;
+            updates += 1;
         }
         self.active_rows = active;
-        if changed {
+        self.updates += updates;
+        if updates > 0 {
             self.factored = false;
         }
         if !paid {
