@@ -30,6 +30,15 @@ use super::CommandOptions;
 /// bound at 5-60 iterations; 4, the search's old state, gave 1.15x at 4 iterations.
 pub(crate) const BUDGET_MISSES: u32 = 20;
 
+/// How close to `deadline_tol` (times `max(1, |deadline_tol|)`, in the rows' units) a deadline
+/// row's excess from the solve may be before the step recomputes the excesses from the plan
+/// ([`DeadlineSearch::near_tol`]): the own solve keeps `s = a z - b` along its steps, which
+/// agrees with the recomputed one to rounding (at most 1e-13 in the core's contract test,
+/// `step_is_problem_plus_own_solve_plus_step_with_plan`), so outside this margin both give the
+/// same deadline decision, and inside it the step decides from the recomputed excesses, as an
+/// external answer's step does (docs/beyond.md, "The sync at 10 kHz").
+pub(crate) const DEADLINE_RECHECK: f64 = 1e-9;
+
 /// The deadline search's state and the band rows' data.
 #[derive(Debug, Clone)]
 pub(crate) struct DeadlineSearch {
@@ -97,6 +106,17 @@ impl DeadlineSearch {
                 mu
             };
         }
+    }
+
+    /// Whether a deadline row's excess in `s` lies within [`DEADLINE_RECHECK`] of `tol` (the
+    /// deadline's threshold, `deadline_tol`), where an excess off by rounding could change
+    /// [`DeadlineSearch::update`]'s decision. False without deadline rows.
+    pub(crate) fn near_tol(&self, s: &[f64], tol: f64) -> bool {
+        let margin = DEADLINE_RECHECK * tol.abs().max(1.0);
+        self.active()
+            && s.iter()
+                .zip(&self.step_of)
+                .any(|(&si, &j)| j >= 0 && (si - tol).abs() <= margin)
     }
 
     /// After a solve with hinge excesses `s` (`a z - b`): whether the plan met the deadline it

@@ -341,14 +341,15 @@ impl CommandGovernor {
         }
         self.form(x, r_star);
         let (max_iter, line_search) = (self.options.max_iter, self.options.line_search);
-        let (_, iterations, status) = match self.options.solver {
+        let (phi, iterations, status) = match self.options.solver {
             CommandSolver::Penalty => self.solver.solve(max_iter, line_search),
             CommandSolver::Bounds => {
                 self.solver
                     .solve_bounds(max_iter, line_search, self.options.work_budget)
             }
         };
-        self.finish(x, r_star, iterations, status)
+        // The solve's own objective and `s = A z - b` (kept along its steps).
+        self.finish(x, r_star, iterations, status, Some(phi))
     }
 
     /// Forms this sample's problem exactly as [`CommandGovernor::step`] would, without
@@ -431,14 +432,19 @@ impl CommandGovernor {
         }
         self.form(x, r_star);
         self.solver.z.copy_from_slice(z);
-        self.finish(x, r_star, iterations, status)
+        self.finish(x, r_star, iterations, status, None)
     }
 
     /// Everything of a step after the solve (the answer in `solver.z`): the objective and
-    /// hinge excesses recomputed from `z` (so an external answer is treated exactly as the
-    /// own one), the deadline update, the choice of the applied plan, the warm start. Out of
-    /// line, as `form`, so that callgrind tells the step's fixed part from the solve
-    /// (docs/beyond.md, "The fixed part of the step").
+    /// hinge excesses (`phi`: the own solve's, which kept both along its steps; None: an
+    /// external answer, both recomputed from `z`), the deadline update, the choice of the
+    /// applied plan, the warm start. The two differ at rounding level only; the plan's choice
+    /// and the certification read `z` alone, and the deadline reads `s` against
+    /// `deadline_tol`, so with a deadline row's excess within [`DEADLINE_RECHECK`](super::deadline::DEADLINE_RECHECK) of it both
+    /// are recomputed here too: the decision is the recomputed one's bit for bit, its `cost`
+    /// the solve's to rounding (docs/beyond.md, "The sync at 10 kHz"). Out of line, as
+    /// `form`, so that callgrind tells the step's fixed part from the solve (docs/beyond.md,
+    /// "The fixed part of the step").
     #[inline(never)]
     fn finish(
         &mut self,
@@ -446,9 +452,19 @@ impl CommandGovernor {
         r_star: f64,
         iterations: u32,
         status: CommandStatus,
+        phi: Option<f64>,
     ) -> CommandDecision {
         let deadline = self.deadline.deadline;
-        let phi = self.solver.evaluate();
+        let phi = match phi {
+            Some(phi)
+                if !self
+                    .deadline
+                    .near_tol(&self.solver.s, self.options.deadline_tol) =>
+            {
+                phi
+            }
+            _ => self.solver.evaluate(),
+        };
         let met = self.deadline.update(
             &self.solver.s,
             &self.options,
