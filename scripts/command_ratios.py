@@ -17,7 +17,8 @@ Usage: ``python scripts/command_ratios.py [--cases default,150N,...] [--deadline
 most of it). ``--deadline-tol`` overrides the design's (:data:`refgov.command.DEADLINE_TOL`),
 ``--solver`` the design's solver (default: the design's, :data:`refgov.command.SOLVER`),
 ``--work-budgets`` runs each iteration budget at each of the bounds solver's work budgets per
-step (instructions; docs/beyond.md, "The work budget (issue 11, ninth pass)"),
+step (instructions, ``rt``: the real-time setting's, :func:`refgov.command.rt_work_budget`;
+docs/beyond.md, "The work budget (issue 11, ninth pass)", "A bound that fits 20 us"),
 ``--design`` any keyword of :func:`refgov.command.design_command_governor` (JSON;
 ``--rt-design`` starts from :data:`refgov.command.RT_DESIGN`, the default design spelled out,
 ``--legacy-design`` from :data:`refgov.command.LEGACY_DESIGN`), to compare settings side by side
@@ -72,13 +73,14 @@ def run_case(
     budgets: list[int | str],
     design_kw: dict[str, Any],
     solver: str | None = None,
-    work_budgets: list[int | None] | None = None,
+    work_budgets: list[int | str | None] | None = None,
 ) -> list[dict[str, Any]]:
     """Every budget of one case: settling, ratio, size, uncertified samples, excess.
     ``budgets``: Newton iterations per sample, ``"rt"`` for the real-time setting at the case's
     sample period (:func:`refgov.command.rt_max_iter`); ``work_budgets``: the bounds solver's
     work budgets per step [instructions] to run each iteration budget at (None: no work budget,
-    the default)."""
+    the default; ``"rt"``: the real-time setting's, :func:`refgov.command.rt_work_budget` of the
+    case's design)."""
     loop_kw, impulse, u_lim, limits, ts, width = CASES[name]
     cl = paper_loop(ts=ts, **loop_kw)
     cons = Constraints(u_lim=u_lim, **limits)
@@ -94,7 +96,8 @@ def run_case(
     t_design = time.process_time() - t0
     out = []
     its = [cg.rt_max_iter(ts) if b == "rt" else int(b) for b in budgets]
-    for budget, work in [(b, wb) for b in its for wb in work_budgets or [None]]:
+    for budget, wb in [(b, wb) for b in its for wb in work_budgets or [None]]:
+        work = cg.rt_work_budget(design) if wb == "rt" else wb
         kw = {} if work is None else {"work_budget": work}
         tr = cg.simulate_rust(cl, design, w, max_iter=budget, solver=solver or design.solver, **kw)
         tr = {k: np.asarray(v) for k, v in tr.items()}
@@ -130,7 +133,8 @@ def main() -> None:
     ap.add_argument(
         "--work-budgets",
         default=None,
-        help="bounds solver's work budgets per step [instructions], comma list ('none': none)",
+        help="bounds solver's work budgets per step [instructions], comma list ('none': none, "
+        "'rt': refgov.command.rt_work_budget of each case's design)",
     )
     ap.add_argument("--deadline-tol", type=float, default=None, help="design's deadline_tol [m]")
     ap.add_argument(
@@ -153,14 +157,17 @@ def main() -> None:
     if args.deadline_tol is not None:
         design_kw["deadline_tol"] = args.deadline_tol
     budgets: list[int | str] = [b if b == "rt" else int(b) for b in args.budgets.split(",")]
-    works: list[int | None] | None = None
+    works: list[int | str | None] | None = None
     if args.work_budgets:
-        works = [None if v == "none" else int(v) for v in args.work_budgets.split(",")]
+        works = [
+            None if v == "none" else v if v == "rt" else int(v)
+            for v in args.work_budgets.split(",")
+        ]
     tol = design_kw.get("deadline_tol", cg.DEADLINE_TOL)
     solver = args.solver or design_kw.get("solver", cg.SOLVER)
     print(f"deadline_tol {tol * 1e6:g} um, solver {solver}, design {design_kw}")
     print(
-        f"{'case':15s} {'it.':>4s} {'work':>7s} {'bound':>7s} {'settling':>8s} {'/bound':>7s} "
+        f"{'case':15s} {'it.':>4s} {'work':>8s} {'bound':>7s} {'settling':>8s} {'/bound':>7s} "
         f"{'nz':>3s} {'rows':>5s} {'N':>4s} {'uncert.':>7s} {'excess':>7s}"
     )
     for name in args.cases.split(","):
@@ -169,7 +176,7 @@ def main() -> None:
             q = "-" if r["ratio"] is None else f"{r['ratio']:7.4f}"
             wb = "-" if r["work_budget"] is None else str(r["work_budget"])
             print(
-                f"{r['case']:15s} {r['budget']:4d} {wb:>7s} {r['bound_ms']:7.2f} {s:>8s} {q:>7s} "
+                f"{r['case']:15s} {r['budget']:4d} {wb:>8s} {r['bound_ms']:7.2f} {s:>8s} {q:>7s} "
                 f"{r['nz']:3d} {r['rows']:5d} {r['horizon']:4d} {r['uncertified']:7d} "
                 f"{r['excess']:7.1e}",
                 flush=True,

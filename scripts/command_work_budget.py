@@ -114,7 +114,8 @@ def check(
         over = [(k, t, sum(c)) for k, (t, c) in enumerate(pairs) if t > sum(c)]
         ratio = [t / sum(c) for t, c in zip(totals, charged, strict=True) if sum(c) > 0]
         worst_kind = dict.fromkeys(KINDS, 0.0)
-        for f, t, c in zip(profiles, totals, charged, strict=True):
+        worst_step = dict.fromkeys(KINDS, -1)
+        for step, (f, t, c) in enumerate(zip(profiles, totals, charged, strict=True)):
             if t == 0:
                 continue
             inc = _inclusive(f)
@@ -122,8 +123,8 @@ def check(
             # The iteration's kind also pays the free-variable counts charged with `factor`:
             # compare the two together there.
             for kind, cost in zip(KINDS, c, strict=True):
-                if cost > 0:
-                    worst_kind[kind] = max(worst_kind[kind], inc[kind] / cost)
+                if cost > 0 and inc[kind] / cost > worst_kind[kind]:
+                    worst_kind[kind], worst_step[kind] = inc[kind] / cost, step
     out = {
         "steps": float(len(totals)),
         "steps_over": float(len(over)),
@@ -140,7 +141,10 @@ def check(
         f"{out['worst_charged']:.0f}"
     )
     for k in KINDS:
-        print(f"  {k:10s} largest callgrind / charge in a step {worst_kind[k]:.3f}")
+        print(
+            f"  {k:10s} largest callgrind / charge in a step {worst_kind[k]:.3f} "
+            f"(step {worst_step[k]})"
+        )
     return out
 
 

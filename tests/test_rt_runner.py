@@ -15,7 +15,7 @@ import pytest
 
 from refgov import _core
 from refgov.cli import main
-from refgov.command import RT_MAX_ITER, core_governor_kwargs
+from refgov.command import RT_MAX_ITER, core_governor_kwargs, rt_work_budget
 from refgov.deploy import loop_blocks
 from refgov.design import governor_kwargs
 from refgov.rt import design, run
@@ -43,7 +43,8 @@ def bundles(tmp_path_factory) -> dict[str, Path]:
     scalar = _core.write_scalar_bundle(
         **governor_kwargs(cl, rows), u_lim=6.0, ts=cl.ts, provenance=prov
     )
-    cmd = core_governor_kwargs(_command_design(cl, 6.0, rows), max_iter=RT_MAX_ITER)
+    made = _command_design(cl, 6.0, rows)
+    cmd = core_governor_kwargs(made, max_iter=RT_MAX_ITER, work_budget=rt_work_budget(made))
     command = _core.write_command_bundle(
         **cmd, a_loop=cl.a, b_loop=cl.b, c_loop=cl.c, ts=cl.ts, provenance=prov
     )

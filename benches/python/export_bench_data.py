@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from refgov import _core, admissible, command, models
+from refgov.constraints import Constraints
 
 ROOT = Path(__file__).resolve().parents[2]
 KAPPA = 75  # FACTS.md: determination index of the constant-reference set for |u| <= 6 N
@@ -100,15 +101,23 @@ def command_data(
     with_check: bool = False,
     design_kw: dict | None = None,
     budgets: dict[str, int] | None = None,
+    limits: dict[str, float] | None = None,
+    work_budgets: dict[str, int | None] | None = None,
 ) -> dict:
     """The command governor's design and its own governed impulse responses (SI units), for
     the paper's stage at the sample period ``ts`` [s], the impulse lasting ``impulse_samples``;
     ``with_check``: the certification data too (key ``check``); ``design_kw``: other keywords
     of ``design_command_governor`` (default: none, the default design); ``budgets``: the runs'
-    iteration budgets by name (default :data:`COMMAND_BUDGETS`)."""
+    iteration budgets by name (default :data:`COMMAND_BUDGETS`); ``limits``: the other limits
+    of :class:`refgov.constraints.Constraints` (``stroke`` [m], ``v_max`` [m/s], ``du_max``
+    [N per sample]; default none: ``|u| <= 6 N`` only); ``work_budgets``: the runs' work
+    budgets per step by name [instructions] (default: the real-time setting's,
+    :func:`refgov.command.rt_work_budget`, for ``rt``, none for the others; a name mapped to
+    None: none)."""
     cl = models.paper_loop(ts=ts)
+    cons = Constraints(u_lim=U_LIM_N, **limits) if limits else U_LIM_N
     design = command.design_command_governor(
-        cl, U_LIM_N, **{"time_based": time_based, **(design_kw or {})}
+        cl, cons, **{"time_based": time_based, **(design_kw or {})}
     )
     kw = design.core_kwargs()
     # core_governor's warm start: the leading one-sample blocks shift by one sample.
@@ -127,6 +136,7 @@ def command_data(
             f"own governed response to 100 N for {impulse_samples} samples, in order"
         ),
         "source": f"refgov.command.design_command_governor({call}, 6.0{extra}"
+        + (f", Constraints(u_lim=6.0, **{limits!r})" if limits else "")
         + "".join(f", {k}={v!r}" for k, v in (design_kw or {}).items())
         + "), refgov.command.simulate_rust",
         "ts": ts,
@@ -156,10 +166,16 @@ def command_data(
             for k, v in design.check.items()
         }
     data["budgets"] = {}
+    works = dict(work_budgets or {})
+    if "rt" not in works:
+        works["rt"] = command.rt_work_budget(design)
     for name, max_iter in (budgets or COMMAND_BUDGETS).items():
-        tr = command.simulate_rust(cl, design, w, max_iter=max_iter)
+        work = works.get(name)
+        kw = {} if work is None else {"work_budget": work}
+        tr = command.simulate_rust(cl, design, w, max_iter=max_iter, **kw)
         data["budgets"][name] = {
             "max_iter": max_iter,
+            "work_budget": work,
             "states": np.asarray(tr["x"]).tolist(),
             "r": np.asarray(tr["r"]).tolist(),
             "u": np.asarray(tr["u"]).tolist(),
@@ -179,7 +195,8 @@ def write_command(out: Path, samples: int = COMMAND_SAMPLES, **kw: object) -> No
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(data, separators=(",", ":")) + "\n")
     runs = ", ".join(
-        f"{k}: max_iter {v['max_iter']}, {max(v['iterations'])} iterations at most, "
+        f"{k}: max_iter {v['max_iter']}, work budget {v['work_budget']}, "
+        f"{max(v['iterations'])} iterations at most, "
         f"peak |u| {v['u_peak']:.6f} N"
         for k, v in data["budgets"].items()
     )
@@ -206,6 +223,18 @@ def main() -> None:
         "exports; default: the default design)",
     )
     ap.add_argument(
+        "--constraints",
+        default="{}",
+        help="other limits of the command exports as JSON (refgov.constraints.Constraints: "
+        '"stroke" [m], "v_max" [m/s], "du_max" [N per sample]; default none)',
+    )
+    ap.add_argument(
+        "--rt-work-budget",
+        default=None,
+        help="work budget per step of the 'rt' run [instructions] ('none': none; default "
+        "refgov.command.rt_work_budget of the design)",
+    )
+    ap.add_argument(
         "--rt-budget",
         type=int,
         default=None,
@@ -216,6 +245,10 @@ def main() -> None:
     design_kw = json.loads(args.design)
     rt = {} if args.rt_budget is None else {"rt": args.rt_budget}
     budgets = {**COMMAND_BUDGETS, **rt}
+    limits = json.loads(args.constraints)
+    works: dict[str, int | None] = {}
+    if args.rt_work_budget is not None:
+        works["rt"] = None if args.rt_work_budget == "none" else int(args.rt_work_budget)
 
     if args.what == "command_10khz":
         write_command(
@@ -227,6 +260,8 @@ def main() -> None:
             with_check=True,
             design_kw=design_kw,
             budgets={**COMMAND_10KHZ_BUDGETS, **rt},
+            limits=limits,
+            work_budgets=works,
         )
         return
     if args.what in ("all", "command"):
@@ -237,6 +272,8 @@ def main() -> None:
             with_check=True,
             design_kw=design_kw,
             budgets=budgets,
+            limits=limits,
+            work_budgets=works,
         )
     if args.what == "command":
         return

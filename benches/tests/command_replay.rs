@@ -30,6 +30,14 @@ fn export_has_both_budgets_and_consistent_sizes() {
         .collect();
     // `refgov.command.RT_MAX_ITER` (5 since issue 11's seventh pass) and the default 60.
     assert_eq!(budgets, vec![("rt", 5), ("full", 60)]);
+    // The real-time run carries the real-time setting's work budget
+    // (`refgov.command.rt_work_budget`), the full run none.
+    let work: Vec<bool> = b
+        .runs
+        .iter()
+        .map(|r| r.work_budget != refgov_core::command::NO_WORK_BUDGET)
+        .collect();
+    assert_eq!(work, vec![true, false]);
     for run in &b.runs {
         let len = run.r.len();
         assert_eq!(run.states.len(), len * b.n);
@@ -44,7 +52,7 @@ fn rust_governor_reproduces_the_exported_runs_cyclically() {
     let b = bench();
     let n = b.n;
     for run in &b.runs {
-        let mut gov = b.governor(run.max_iter);
+        let mut gov = b.governor_with(run.max_iter, run.work_budget);
         let len = run.r.len();
         for cycle in 0..2 {
             gov.reset(0.0).unwrap();

@@ -56,7 +56,10 @@ __all__ = [
     "RT_DESIGN",
     "RT_FAST_MAX_ITER",
     "RT_FAST_TS",
+    "RT_ITER_WORK_REF",
     "RT_MAX_ITER",
+    "RT_MIN_BUDGET",
+    "RT_STEP_WORK",
     "SOLVER",
     "TAIL_S",
     "CommandDesign",
@@ -65,6 +68,8 @@ __all__ = [
     "design_command_governor",
     "rt_max_iter",
     "run_command_governor",
+    "rt_step_bound",
+    "rt_work_budget",
     "core_governor",
     "core_governor_kwargs",
     "default_blocks",
@@ -199,6 +204,57 @@ def rt_max_iter(ts: float) -> int:
         raise ValueError(f"ts: must be positive and finite, got {ts!r}")
     # A relative margin: 0.5 ms computed as 1 / 2000 is the same period.
     return RT_FAST_MAX_ITER if ts <= RT_FAST_TS * (1 + 1e-9) else RT_MAX_ITER
+#: The real-time setting's bound on the work of one step [instructions] for designs of the
+#: default size (callgrind ``Ir``; about 19 us at the ~9.2 instructions per ns of the latency
+#: bench's worst sample): :func:`rt_work_budget` gives the bounds solver the rest after the
+#: fixed part's bound (docs/beyond.md, "A bound that fits 20 us: the real-time work budget
+#: (issue 11, eleventh pass)").
+RT_STEP_WORK = 175_000
+
+#: The per-iteration work of the solver's cost model (:func:`refgov.work.work_bound`, every cap
+#: reached) up to which a design counts as of the default size (the default design: 65.7 k at
+#: 1 ms, 66.2 k at 0.1 ms); a larger design's step bound is :data:`RT_STEP_WORK` scaled by its
+#: own model's ratio to this (the stroke / speed / rate rows: 2.6x / 1.8x / 1.8x, all three
+#: 4.3x), so that it gets as many of its own worst iterations as a default-size one.
+RT_ITER_WORK_REF = 70_000.0
+
+#: The least work budget per step [instructions] of a default-size design (scaled as the step
+#: bound for larger ones): the default-size cases settle within 1.006x from about 130 k
+#: (1.10x at 120 k on the paper's case at 5 iterations), the rate limit needs about 200 k
+#: (1.8x this); where a design's fixed part's bound leaves less of its step bound, the budget
+#: is this and the step bound grows by the difference.
+RT_MIN_BUDGET = 120_000
+
+
+def rt_work_budget(design: CommandDesign) -> int:
+    """The real-time setting's work budget per step [instructions] for ``design``: a function
+    of the design's dimensions only, so that the whole step is bounded by construction by
+    ``fixed + budget`` (:func:`rt_step_bound`). The step bound is :data:`RT_STEP_WORK`, scaled
+    up for designs whose cost model per iteration exceeds :data:`RT_ITER_WORK_REF`; the budget
+    is that less the fixed part's bound (:func:`refgov.work.fixed_bound`), at least
+    :data:`RT_MIN_BUDGET` (scaled the same). Independent of the iteration count: with fewer
+    iterations the count caps the work first."""
+    return int(rt_step_bound(design)["budget"])
+
+
+def rt_step_bound(design: CommandDesign) -> dict[str, float]:
+    """The real-time setting's data-independent bound per step [instructions]: ``fixed`` (the
+    work outside the iterations, :func:`refgov.work.fixed_bound`), ``budget`` (the iterations'
+    work budget, every kernel charged its worst case before it runs), ``step`` (their sum),
+    ``scale`` (the step bound over :data:`RT_STEP_WORK`) and the model's ``per_iteration``."""
+    from refgov.work import step_bounds
+
+    b = step_bounds(design, RT_MAX_ITER)
+    scale = max(1.0, b["per_iteration"] / RT_ITER_WORK_REF)
+    step = float(int(RT_STEP_WORK * scale))
+    budget = float(max(int(step - b["fixed"]), int(RT_MIN_BUDGET * scale)))
+    return {
+        "fixed": float(int(b["fixed"]) + 1),
+        "budget": budget,
+        "step": float(int(b["fixed"]) + 1) + budget,
+        "scale": scale,
+        "per_iteration": b["per_iteration"],
+    }
 
 
 #: The sample period [s] the command governor's per-sample settings are stated for (the paper's
@@ -994,7 +1050,8 @@ def compare_methods(
     scalar governor (rbar = previous reference) and the single-constant command governor.
 
     ``command`` uses the default budget (60 Newton iterations per sample), ``command_rt`` the
-    real-time one (:func:`rt_max_iter` at the loop's sample period).
+    real-time setting (:func:`rt_max_iter` iterations at the loop's sample period and the work
+    budget :func:`rt_work_budget`).
 
     Returns ``{"time_optimal_s", "methods": {key: metrics dict + ratio_to_bound}}``; the bound
     is computed (:func:`refgov.optimal.time_optimal_settling`) unless given.
@@ -1012,7 +1069,7 @@ def compare_methods(
         bound = time_optimal_settling(p.ap, p.bp, p.cp, impulse, u_lim, ts=p.ts)
     methods: dict[str, Any] = {}
     design = design_command_governor(cl, u_lim, admissible=aset, **(design_kw or {}))
-    rt_budget = {"max_iter": rt_max_iter(cl.ts)}
+    rt_budget = {"max_iter": rt_max_iter(cl.ts), "work_budget": rt_work_budget(design)}
     for key, budget in (("command", {}), ("command_rt", rt_budget)):
         trace = simulate_rust(cl, design, w, **{**(solver_kw or {}), **budget})
         methods[key] = _metrics(cl, trace, w, bound)
@@ -1055,7 +1112,7 @@ def plot_comparison(
     design = design_command_governor(cl, u_lim, admissible=aset)
     full = simulate_rust(cl, design, w)
     rt_it = rt_max_iter(p.ts)
-    rt = simulate_rust(cl, design, w, max_iter=rt_it)
+    rt = simulate_rust(cl, design, w, max_iter=rt_it, work_budget=rt_work_budget(design))
     runs = {
         f"planned CG ({_ms(cl, full, w)})": full,
         f"planned CG, {rt_it} it ({_ms(cl, rt, w)})": rt,

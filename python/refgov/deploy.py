@@ -171,8 +171,10 @@ def design(
         governor: ``"scalar"`` (the paper's Proposed 2: sign-aware alpha, nearest fallback)
             or ``"command"`` (the planned command governor).
         max_iter: Newton iterations per sample of the command governor (default the
-            real-time budget at the design's sample period,
-            :func:`refgov.command.rt_max_iter`); not for ``"scalar"``.
+            real-time setting: :func:`refgov.command.rt_max_iter` iterations at the design's
+            sample period and the work budget per step :func:`refgov.command.rt_work_budget`,
+            bundle tag 54; a given ``max_iter`` runs without a work budget); not for
+            ``"scalar"``.
         precision: ``"f64"``, or ``"f32"`` (scalar governor only): the rows certified for
             the single-precision step on the state box of :func:`refgov.precision.state_box`
             (docs/precision.md); the in-memory governor is then a ``GovernorF32``.
@@ -264,13 +266,17 @@ def design(
         cmd = cg.design_command_governor(cl, limits, admissible=rows)
         if cmd.check is None:
             raise ValueError("command design: no certification data (certify=False)")
-        kwargs = cg.core_governor_kwargs(cmd, max_iter=budget)
+        # The real-time setting (no max_iter given) carries its work budget (tag 54), so the
+        # deployed step is bounded by construction as the in-memory one.
+        work = cg.rt_work_budget(cmd) if max_iter is None else None
+        kwargs = cg.core_governor_kwargs(cmd, max_iter=budget, work_budget=work)
         gov = _core.CommandGovernor(**kwargs)
         extra.update(
             {
                 "nz": cmd.nz,
                 "blocks": sum(cmd.blocks),
                 "max_iter": budget,
+                "work_budget": work,
                 "certified_outputs": len(cmd.check["dz"]),
                 "terminal_rows": len(cmd.check["tm"]),
             }

@@ -150,9 +150,11 @@ mod charge {
         sat(120 + 4 * entries)
     }
 
-    /// `rebuild_newton_matrix`: the packed triangle copied, the rows' weights zeroed.
+    /// `rebuild_newton_matrix`: the packed triangle copied, the rows' weights zeroed. Both
+    /// are `memcpy` / `memset`, whose `rep movsb` / `rep stosb` callgrind counts once per
+    /// byte: 8 per entry (2 per entry before, 1.36x over on the stroke design's 402 rows).
     pub(super) fn rebuild(tri: usize, rows: usize) -> u32 {
-        sat(60 + 2 * tri + 2 * rows)
+        sat(100 + 10 * tri + 10 * rows)
     }
 
     /// `factor_reduced`'s comparison of the fixed sets and the shrink's scan of the free list.
@@ -1604,6 +1606,9 @@ impl Newton {
     }
 
     /// Recomputes `mfull = H` with no active rows (drops the rounding of many updates).
+    // Out of line (rarely run: a retry, or after `REBUILD_AFTER` updates), so that callgrind
+    // counts it apart, with the sync it is charged with.
+    #[inline(never)]
     fn rebuild_newton_matrix(&mut self) {
         copy_common(&mut self.mfull, &self.hpacked);
         self.contrib.iter_mut().for_each(|c| *c = 0.0);

@@ -1,0 +1,94 @@
+"""The real-time setting's data-independent work bound (issue 11, eleventh pass): the work
+budget per step of :func:`refgov.command.rt_work_budget`, a function of the design only, and
+the fixed part's bound (:func:`refgov.work.fixed_bound`) beside the callgrind counts it must
+stay above (docs/beyond.md, "A bound that fits 20 us: the real-time work budget")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from refgov import _core, work
+from refgov import command as cg
+from refgov.constraints import Constraints
+from refgov.models import paper_loop
+
+#: Instructions per ns of the latency bench's worst sample on this machine (docs/performance.md,
+#: "The 20 us bar met"): the step bound in us at that rate.
+IR_PER_NS = 9.2
+
+
+@pytest.fixture(scope="module")
+def paper_design() -> cg.CommandDesign:
+    return cg.design_command_governor(paper_loop(), 6.0)
+
+
+def test_the_default_design_step_bound_fits_20_us_at_both_rates(paper_design):
+    for design in (paper_design, cg.design_command_governor(paper_loop(ts=1e-4), 6.0)):
+        b = cg.rt_step_bound(design)
+        assert b["scale"] == 1.0
+        assert b["step"] <= cg.RT_STEP_WORK + 1
+        assert b["step"] / IR_PER_NS / 1e3 < 20.0
+        assert b["budget"] == cg.rt_work_budget(design) >= cg.RT_MIN_BUDGET
+        assert b["step"] == b["fixed"] + b["budget"]
+
+
+def test_the_budget_is_a_function_of_the_design_only(paper_design):
+    # The same design gives the same budget, and so does its bundle's export dict.
+    again = cg.design_command_governor(paper_loop(), 6.0)
+    assert cg.rt_work_budget(again) == cg.rt_work_budget(paper_design)
+    d = {k: getattr(paper_design, k) for k in ("a", "bx", "br", "l_row", "check", "blocks")}
+    assert work.step_bounds(d, 5) == work.step_bounds(paper_design, 5)
+
+
+def test_a_limit_design_gets_a_scaled_bound(paper_design):
+    cons = Constraints(u_lim=6.0, stroke=72e-6, v_max=7.5e-3, du_max=2.0)
+    big = cg.design_command_governor(paper_loop(), cons)
+    b, ref = cg.rt_step_bound(big), cg.rt_step_bound(paper_design)
+    assert b["scale"] > 4.0 and b["budget"] >= cg.RT_MIN_BUDGET * b["scale"]
+    assert b["budget"] > 3 * ref["budget"] and b["fixed"] > ref["fixed"]
+
+
+#: The largest work outside the iterations over every replayed step at work budget 0
+#: (``scripts/command_work_budget.py fixed --budget 0``; main 8c75b89, the bench's exports and
+#: ``export_bench_data.py --constraints``), by design: (limits, ts) -> instructions.
+MEASURED_FIXED = {
+    ((), 1e-3): 17_757,
+    ((), 1e-4): 28_219,
+    ((("stroke", 72e-6),), 1e-3): 86_539,
+    ((("v_max", 7.5e-3),), 1e-3): 76_602,
+    ((("du_max", 2.0),), 1e-3): 34_482,
+    ((("stroke", 72e-6), ("v_max", 7.5e-3), ("du_max", 2.0)), 1e-3): 115_166,
+}
+
+
+@pytest.mark.parametrize("key", list(MEASURED_FIXED), ids=lambda k: f"{len(k[0])}lim-{k[1]:g}")
+def test_the_fixed_bound_is_above_the_measured_fixed_part(key):
+    limits, ts = key
+    cons = Constraints(u_lim=6.0, **dict(limits)) if limits else 6.0
+    design = cg.design_command_governor(paper_loop(ts=ts), cons)
+    fixed = work.step_bounds(design, cg.RT_MAX_ITER)["fixed"]
+    assert fixed >= 1.2 * MEASURED_FIXED[key]
+
+
+def test_the_bundle_carries_the_real_time_budget():
+    from refgov.deploy import design
+
+    made = design(governor="command")
+    opts = dict(_core.read_bundle(made.bundle))["options"]
+    assert opts["max_iter"] == cg.RT_MAX_ITER
+    assert opts["work_budget"] == made.extra["work_budget"] > 0
+    assert opts["work_budget"] >= cg.RT_MIN_BUDGET
+    # A given iteration count runs without a budget (no tag 54).
+    other = design(governor="command", max_iter=7)
+    assert "work_budget" not in dict(_core.read_bundle(other.bundle))["options"]
+
+
+def test_the_real_time_run_keeps_its_limits_under_the_budget(paper_design):
+    cl = paper_loop()
+    w = np.zeros(120)
+    w[0] = 100.0
+    tr = cg.simulate_rust(
+        cl, paper_design, w, max_iter=cg.RT_MAX_ITER, work_budget=cg.rt_work_budget(paper_design)
+    )
+    assert np.max(np.abs(np.asarray(tr["u"]))) <= 6.0 * (1 + 1e-9)
