@@ -31,8 +31,9 @@ CASES: dict[str, tuple[dict[str, float], float, float]] = {
 
 
 def row(name: str, samples: int = 600) -> str:
-    """One Markdown row: case, bound [ms], settling [ms] (ratio) at 60 iterations and the
-    real-time budget (:func:`refgov.command.rt_max_iter`)."""
+    """One Markdown row: case, bound [ms], settling [ms] (ratio) at 60 iterations, at the
+    real-time iteration budget (:func:`refgov.command.rt_max_iter`) and at the real-time
+    setting (that budget and the work budget :func:`refgov.command.rt_work_budget`)."""
     kw, impulse, u_lim = CASES[name]
     cl = paper_loop(**kw)
     p = cl.plant
@@ -41,17 +42,25 @@ def row(name: str, samples: int = 600) -> str:
     w = np.zeros(samples)
     w[0] = impulse
     cells = []
-    for budget in (60, cg.rt_max_iter(p.ts)):
-        tr = {k: np.asarray(v) for k, v in cg.simulate_rust(cl, design, w, max_iter=budget).items()}
+    rt = cg.rt_max_iter(p.ts)
+    for kw_run in (
+        {"max_iter": 60},
+        {"max_iter": rt},
+        {"max_iter": rt, "work_budget": cg.rt_work_budget(design)},
+    ):
+        tr = {k: np.asarray(v) for k, v in cg.simulate_rust(cl, design, w, **kw_run).items()}
         s = evaluate(p, tr, w).settling_s
         cells.append("-" if s is None else f"{s * 1e3:.2f} ({s / bound:.3f})")
-    return f"| {name} | {bound * 1e3:.2f} | {cells[0]} | {cells[1]} |"
+    return f"| {name} | {bound * 1e3:.2f} | " + " | ".join(cells) + " |"
 
 
 def main() -> None:
     """Prints the rows."""
-    print("| case | bound | planned, 60 it | planned, 5 it (real time) |")
-    print("|---|---|---|---|")
+    print(
+        "| case | bound | planned, 60 it | planned, 5 it | planned, 5 it and "
+        "rt_work_budget (real time) |"
+    )
+    print("|---|---|---|---|---|")
     for name in CASES:
         print(row(name), flush=True)
 

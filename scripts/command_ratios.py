@@ -97,7 +97,8 @@ def run_case(
     out = []
     its = [cg.rt_max_iter(ts) if b == "rt" else int(b) for b in budgets]
     for budget, wb in [(b, wb) for b in its for wb in work_budgets or [None]]:
-        work = cg.rt_work_budget(design) if wb == "rt" else wb
+        # "rt": the real-time setting's budget; "rtx0.9": that times 0.9 (its neighbourhood).
+        work = int(cg.rt_work_budget(design) * float(wb[3:] or 1.0)) if isinstance(wb, str) else wb
         kw = {} if work is None else {"work_budget": work}
         tr = cg.simulate_rust(cl, design, w, max_iter=budget, solver=solver or design.solver, **kw)
         tr = {k: np.asarray(v) for k, v in tr.items()}
@@ -134,7 +135,7 @@ def main() -> None:
         "--work-budgets",
         default=None,
         help="bounds solver's work budgets per step [instructions], comma list ('none': none, "
-        "'rt': refgov.command.rt_work_budget of each case's design)",
+        "'rt': refgov.command.rt_work_budget of each case's design, 'rtx0.9': that times 0.9)",
     )
     ap.add_argument("--deadline-tol", type=float, default=None, help="design's deadline_tol [m]")
     ap.add_argument(
@@ -160,7 +161,7 @@ def main() -> None:
     works: list[int | str | None] | None = None
     if args.work_budgets:
         works = [
-            None if v == "none" else v if v == "rt" else int(v)
+            None if v == "none" else v if v.startswith("rt") else int(v)
             for v in args.work_budgets.split(",")
         ]
     tol = design_kw.get("deadline_tol", cg.DEADLINE_TOL)

@@ -5,8 +5,9 @@ neighbours in frequency, damping and gain (docs/beyond.md section 8, "The resona
 
 For each stage and budget it prints the ratio of the settling time to the time-optimal bound
 (100 N impulse, |u| <= 6 N, 600 samples). Usage: ``python scripts/command_resonance.py
-[--budgets 60,10] [--legacy-design] [--design '{"late_weight": 3e6}']`` (about 1 min CPU per
-design).
+[--budgets 60,10] [--rt-work] [--legacy-design] [--design '{"late_weight": 3e6}']``
+(``--rt-work``: also the real-time setting with its work budget,
+:func:`refgov.command.rt_work_budget`; about 1 min CPU per design).
 """
 
 from __future__ import annotations
@@ -49,6 +50,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--budgets", default=f"60,{cg.RT_MAX_ITER}", help="Newton iteration budgets")
     ap.add_argument("--legacy-design", action="store_true", help="refgov.command.LEGACY_DESIGN")
+    ap.add_argument(
+        "--rt-work",
+        action="store_true",
+        help="also the real-time setting: rt_max_iter and refgov.command.rt_work_budget",
+    )
     ap.add_argument("--design", default="{}", help="design keywords as JSON")
     args = ap.parse_args()
     kw = {**(cg.LEGACY_DESIGN if args.legacy_design else {}), **json.loads(args.design)}
@@ -61,10 +67,14 @@ def main() -> None:
         bound = time_optimal_settling(p.ap, p.bp, p.cp, 100.0, 6.0, ts=p.ts)
         design = cg.design_command_governor(cl, 6.0, **kw)
         line = f"{f_hz:5.0f} Hz zeta {zeta:.2f} gain {gain:.1f}  bound {bound * 1e3:6.2f} ms:"
-        for budget in budgets:
-            tr = cg.simulate_rust(cl, design, w, max_iter=budget)
+        runs = [(f"{b} it.", {"max_iter": b}) for b in budgets]
+        if args.rt_work:
+            rt = {"max_iter": cg.rt_max_iter(p.ts), "work_budget": cg.rt_work_budget(design)}
+            runs.append((f"{rt['max_iter']} it. + work {rt['work_budget']}", rt))
+        for label, run in runs:
+            tr = cg.simulate_rust(cl, design, w, **run)
             s = evaluate(p, {k: np.asarray(v) for k, v in tr.items()}, w).settling_s
-            line += f"  {budget} it. " + ("never" if s is None else f"{s / bound:.3f}")
+            line += f"  {label} " + ("never" if s is None else f"{s / bound:.3f}")
         print(line, flush=True)
 
 

@@ -27,7 +27,8 @@ def test_the_default_design_step_bound_fits_20_us_at_both_rates(paper_design):
     for design in (paper_design, cg.design_command_governor(paper_loop(ts=1e-4), 6.0)):
         b = cg.rt_step_bound(design)
         assert b["scale"] == 1.0
-        assert b["step"] <= cg.RT_STEP_WORK + 1
+        # The fixed total, or the fixed part's bound plus the least budget (0.1 ms).
+        assert b["step"] <= max(cg.RT_STEP_WORK, b["fixed"] + cg.RT_MIN_BUDGET) + 1
         assert b["step"] / IR_PER_NS / 1e3 < 20.0
         assert b["budget"] == cg.rt_work_budget(design) >= cg.RT_MIN_BUDGET
         assert b["step"] == b["fixed"] + b["budget"]
@@ -45,7 +46,7 @@ def test_a_limit_design_gets_a_scaled_bound(paper_design):
     cons = Constraints(u_lim=6.0, stroke=72e-6, v_max=7.5e-3, du_max=2.0)
     big = cg.design_command_governor(paper_loop(), cons)
     b, ref = cg.rt_step_bound(big), cg.rt_step_bound(paper_design)
-    assert b["scale"] > 4.0 and b["budget"] >= cg.RT_MIN_BUDGET * b["scale"]
+    assert b["scale"] > 4.0 and b["budget"] >= int(cg.RT_MIN_BUDGET * b["scale"])
     assert b["budget"] > 3 * ref["budget"] and b["fixed"] > ref["fixed"]
 
 

@@ -204,6 +204,8 @@ def rt_max_iter(ts: float) -> int:
         raise ValueError(f"ts: must be positive and finite, got {ts!r}")
     # A relative margin: 0.5 ms computed as 1 / 2000 is the same period.
     return RT_FAST_MAX_ITER if ts <= RT_FAST_TS * (1 + 1e-9) else RT_MAX_ITER
+
+
 #: The real-time setting's bound on the work of one step [instructions] for designs of the
 #: default size (callgrind ``Ir``; about 19 us at the ~9.2 instructions per ns of the latency
 #: bench's worst sample): :func:`rt_work_budget` gives the bounds solver the rest after the
@@ -219,11 +221,12 @@ RT_STEP_WORK = 175_000
 RT_ITER_WORK_REF = 70_000.0
 
 #: The least work budget per step [instructions] of a default-size design (scaled as the step
-#: bound for larger ones): the default-size cases settle within 1.006x from about 130 k
-#: (1.10x at 120 k on the paper's case at 5 iterations), the rate limit needs about 200 k
-#: (1.8x this); where a design's fixed part's bound leaves less of its step bound, the budget
-#: is this and the step bound grows by the difference.
-RT_MIN_BUDGET = 120_000
+#: bound for larger ones): the default-size cases settle within 1.006x from about 130 k at 5
+#: iterations (1.10x at 120 k on the paper's case); where a design's fixed part's bound leaves
+#: less of its step bound (the 0.1 ms design's terminal set, the limit designs' certification),
+#: the budget is this and the step bound grows by the difference (docs/beyond.md, "A bound that
+#: fits 20 us").
+RT_MIN_BUDGET = 130_000
 
 
 def rt_work_budget(design: CommandDesign) -> int:

@@ -45,9 +45,11 @@ def update_cost(entries: int) -> float:
 def line_fixed_cost(rows: int) -> float:
     """Instructions of one classification pass of the path search (``line_fixed``) over
     ``rows`` rows, its worst case (callgrind, 100 calls at 160 rows: every row switching and
-    112 of them past the cap, 7.3 k with the test of four rows at a time in front of the
-    classification, newton.rs test ``line_fixed_worst_case``; 6.9 k before it)."""
-    return 100.0 + 45.0 * rows
+    112 of them past the cap, 7.5 k with the test of four rows at a time in front of the
+    classification and the counts of the piece's refund, newton.rs test
+    ``line_fixed_worst_case``; 7.3 k before the refund's counts, 6.9 k before the block
+    test)."""
+    return 100.0 + 47.0 * rows
 
 
 def packed_extents(a: np.ndarray) -> list[int]:
@@ -173,7 +175,8 @@ def is_bound(data: dict[str, Any]) -> np.ndarray:
     whether it is a simple bound of one variable (no state or r* term)."""
     a, bx, br = np.asarray(data["a"]), np.asarray(data["bx"]), np.asarray(data["br"])
     one = np.sum(a != 0.0, axis=1) == 1
-    return one & np.all(bx == 0.0, axis=1) & (br == 0.0)
+    out: np.ndarray = one & np.all(bx == 0.0, axis=1) & (br == 0.0)
+    return out
 
 
 def simple_bounds(data: dict[str, Any]) -> int:
@@ -239,7 +242,10 @@ def design_dims(design: Any) -> dict[str, Any]:
     :class:`refgov.command.CommandDesign` (or an export's dict with the same keys): rows of
     the solve (the design's rows less its simple bounds), their packed extents, the design's
     rows, variables, states, horizon samples, certified outputs and terminal rows."""
-    get = design.get if isinstance(design, dict) else lambda k: getattr(design, k)
+
+    def get(key: str) -> Any:
+        return design.get(key) if isinstance(design, dict) else getattr(design, key)
+
     a, bx, br = np.asarray(get("a")), np.asarray(get("bx")), np.asarray(get("br"))
     bound = is_bound({"a": a, "bx": bx, "br": br})
     check = get("check")

@@ -133,11 +133,13 @@ mod charge {
         sat(150 + 20 * nz + n * (40 + 24 * k))
     }
 
-    /// `gradient`: a copy of nz entries, a test per row and one axpy of `nz` per active row
-    /// (or, with 9 to 16 variables, the accumulators' setup and their update per active row,
-    /// at most that).
-    pub(super) fn gradient(rows: usize, active: usize, nz: usize) -> u32 {
-        sat(400 + 10 * rows + active * (30 + 4 * nz))
+    /// `gradient`: a copy of nz entries, a test per row and one axpy of `nz` per active row;
+    /// with 9 to 16 variables (`blocked`, the accumulators in registers over rows padded to
+    /// 16) the update per active row is 40 whatever nz (30 by callgrind at nz 13, tests
+    /// `gradient_all_active` / `gradient_none_active`: 1,546 + 30 per active row at 160 rows).
+    pub(super) fn gradient(rows: usize, active: usize, nz: usize, blocked: bool) -> u32 {
+        let per_row = if blocked { 40 } else { 30 + 4 * nz };
+        sat(400 + 10 * rows + active * per_row)
     }
 
     /// `sync_newton_matrix`'s scan over the rows (the updates are charged one by one).
@@ -163,15 +165,18 @@ mod charge {
     }
 
     /// A factorization of rows whose estimate is `est` (`refactor_cost`: the gathers and the
-    /// Cholesky rows) with a margin for its fit, and the free list's compaction over `len`.
+    /// Cholesky rows) with a margin of a fifth for its fit (a third before the eleventh pass:
+    /// callgrind / charge at most 0.75 per step on every replay, the default and the limit
+    /// designs), and the free list's compaction over `len`.
     pub(super) fn refactor(est: usize, len: usize) -> u32 {
-        sat(250 + 12 * len + est + est / 3)
+        sat(250 + 12 * len + est + est / 5)
     }
 
     /// `m` deletions from a factor of `k` whose estimates add up to `est` (`delete_cost`)
-    /// with a margin for their fit, and each one's shift of the free list.
+    /// with a margin of a fifth for their fit (as [`refactor`]), and each one's shift of the
+    /// free list.
     pub(super) fn deletions(est: usize, m: usize, k: usize) -> u32 {
-        sat(150 + est + est / 3 + m * (100 + 6 * k))
+        sat(150 + est + est / 5 + m * (100 + 6 * k))
     }
 
     /// One reduced solve (`solve_reduced`) at `k` free variables of `nz`: forward and backward
@@ -180,16 +185,31 @@ mod charge {
         sat(150 + 12 * nz + 40 * k + 10 * k * k)
     }
 
-    /// `path_search`'s start: the breakpoints, `H dir`, `A dir` over the primary rows and
-    /// the mirrored runs, the breakpoints' insertion sort (worst order), the final projection.
-    pub(super) fn path(rows: usize, prim: usize, nz: usize) -> u32 {
-        sat(400 + 40 * nz + 8 * nz * nz + 2 * prim * nz + 6 * rows)
+    /// `path_search`'s start: the breakpoints, `H dir`, `A dir` over the primary rows (the
+    /// product zeroed first: a `memset`, which callgrind counts per byte, 8 per row) and the
+    /// `runs` mirrored runs (each a loop or a `memcpy` call of its own: about 40 a run on the
+    /// limit designs, whose 160 runs are of one row each), the breakpoints' insertion sort
+    /// (worst order), the final projection.
+    pub(super) fn path(rows: usize, prim: usize, nz: usize, runs: usize) -> u32 {
+        sat(400 + 40 * nz + 8 * nz * nz + 2 * prim * nz + 8 * prim + 8 * rows + 50 * runs)
     }
 
     /// One path piece: the classification pass over the rows (`line_fixed`, its worst case),
     /// the move along the piece and the piece's control flow.
     pub(super) fn piece(rows: usize, nz: usize) -> u32 {
         sat(300 + 48 * rows + 8 * nz)
+    }
+
+    /// What [`piece`] charged and a classification did not spend, returned to the budget
+    /// once the pass has run (so that the charge stays an upper bound of the piece's work and
+    /// the budget buys the work done; by callgrind, 100 calls at 160 rows each):
+    /// per block of four rows passed over with its one test, the four rows' worst case (45
+    /// each, `line_fixed`'s worst case of 100 + 45 per row, test `line_fixed_worst_case`) less
+    /// the test's (at most 30; 27, `line_fixed_skipped_case`), and per row classified that
+    /// neither switched nor passed the cap 18 (such a row costs at most 27 with its block's
+    /// test; 25, `line_fixed_active_case`).
+    pub(super) fn piece_refund(skipped_blocks: usize, plain_rows: usize) -> u32 {
+        sat(150 * skipped_blocks + 18 * plain_rows)
     }
 
     /// One line evaluation over `n` switching rows (`line_point`) and its step's control flow.
@@ -694,7 +714,10 @@ impl Newton {
             // The sync before the gradient (neither reads what the other writes): its scan
             // counts the active rows, by which the gradient is charged.
             if !self.sync_newton_matrix()
-                || !self.charge(W_GRADIENT, charge::gradient(rows, self.active_rows, nz))
+                || !self.charge(
+                    W_GRADIENT,
+                    charge::gradient(rows, self.active_rows, nz, self.a_stride == 2 * GRAD_LANES),
+                )
             {
                 break;
             }
@@ -1104,7 +1127,10 @@ impl Newton {
     fn path_search(&mut self, line_search: u32) -> Option<(f64, f64, bool)> {
         let nz = self.nz.max(1);
         let rows = self.rows;
-        if !self.charge(W_PATH, charge::path(rows, self.n_prim, self.nz)) {
+        if !self.charge(
+            W_PATH,
+            charge::path(rows, self.n_prim, self.nz, self.mirror_runs.len()),
+        ) {
             return None;
         }
         // Breakpoints: where each moving variable reaches its bound. Those at the path's start
@@ -1270,6 +1296,8 @@ impl Newton {
         // (c0 + 2 alpha c1 + alpha^2 c2) / 2; pen0 is the whole penalty at alpha = 0.
         let (mut pen0, mut c0, mut c1, mut c2) = (0.0, 0.0, 0.0, 0.0);
         let mut n_sw = 0usize;
+        // Switching rows past the cap (the piece's refund counts the rows that are neither).
+        let mut over = 0usize;
         // Where the rows kept exact end: the first kink of a switching row past the cap.
         let mut reach = span;
         // The five column blocks (empty when there are no rows).
@@ -1290,6 +1318,7 @@ impl Newton {
                 c2 += wi * ti * ti;
             } else if on_at_0 || at_end > 0.0 {
                 if n_sw >= cap {
+                    over += 1;
                     // A switching row past the cap: in its state at the start up to its kink,
                     // where the piece then ends; one a rounding away from its kink (a line
                     // minimum that landed on it) in its state after the kink, so that it ends
@@ -1336,6 +1365,7 @@ impl Newton {
             w_all.chunks_exact(4),
         );
         let rest = (s_b.remainder(), t_b.remainder(), w_b.remainder());
+        let mut skipped = 0usize;
         for ((sb, tb), wb) in s_b.zip(t_b).zip(w_b) {
             let (Ok(sb), Ok(tb), Ok(wb)) = (
                 <&[f64; 4]>::try_from(sb),
@@ -1356,6 +1386,8 @@ impl Newton {
                 for ((&si, &ti), &wi) in sb.iter().zip(tb).zip(wb) {
                     classify(si, ti, wi);
                 }
+            } else {
+                skipped += 1;
             }
         }
         for ((&si, &ti), &wi) in rest.0.iter().zip(rest.1).zip(rest.2) {
@@ -1368,6 +1400,8 @@ impl Newton {
             c0,
             c1,
             c2,
+            skipped,
+            plain: n.saturating_sub(4 * skipped + n_sw + over),
         };
         (fixed, n_sw, reach.min(span))
     }
@@ -1382,6 +1416,13 @@ impl Newton {
     #[inline(never)]
     fn segment(&mut self, span: f64, evals: &mut u32) -> (f64, f64, bool, f64) {
         let (mut fixed, n_sw, span) = self.line_fixed::<false>(span, MAX_SWITCHING);
+        // The piece was charged every row's worst case before it ran (`path_search`); the
+        // blocks passed over cost less, known now: returned to the budget.
+        let refund = charge::piece_refund(fixed.skipped, fixed.plain);
+        self.work_left = self.work_left.saturating_add(refund);
+        if let Some(c) = self.work_charged.get_mut(W_PATH) {
+            *c = c.saturating_sub(refund);
+        }
         let cost = charge::eval(n_sw);
         // The two evaluations every piece makes (at its start and its end), paid together.
         let two = cost.saturating_mul(2);
@@ -1712,6 +1753,10 @@ struct LineFixed {
     c0: f64,
     c1: f64,
     c2: f64,
+    /// Blocks of four rows the pass went over with one test, and the rows it classified
+    /// that neither switch nor passed the cap (the piece's refund).
+    skipped: usize,
+    plain: usize,
 }
 
 /// `out = H v` for the symmetric `k x k` row-major `h` (as a sum of its rows, axpys).
@@ -2276,6 +2321,110 @@ mod solver_tests {
             sum += fx.c1 + reach;
         }
         assert!(sum.is_finite());
+    }
+
+    /// The classification's best case (every block passed over with its one test): 160 rows,
+    /// every one inactive over the span; 100 calls under callgrind
+    /// (`--toggle-collect='*line_fixed_skipped_case*'`): what a skipped block costs, the
+    /// refund of `charge::piece_refund` (docs/beyond.md, "A bound that fits 20 us").
+    #[test]
+    #[ignore = "an instruction count under callgrind"]
+    fn line_fixed_skipped_case() {
+        let mut seed = 13u64;
+        let (mut n, _, rows) = random_problem(160, 3.0, &mut seed);
+        let span = 2.0;
+        n.s = (0..rows).map(|_| -1.0 - noise(&mut seed).abs()).collect();
+        n.t = (0..rows).map(|_| -noise(&mut seed).abs()).collect();
+        let mut sum = 0.0;
+        for _ in 0..100 {
+            let (fx, n_sw, reach) = n.line_fixed::<false>(core::hint::black_box(span), 48);
+            assert_eq!(n_sw, 0);
+            sum += fx.c1 + reach;
+        }
+        assert!(sum.is_finite());
+    }
+
+    /// The gradient at 13 variables (the blocked kernel) over 160 rows, every row active
+    /// (`gradient_all_active`) or none (`gradient_none_active`); 100 calls each under
+    /// callgrind (`--toggle-collect='*gradient_*_active*'`): `charge::gradient`'s shape.
+    fn gradient_case(active: bool) {
+        let mut seed = 5u64;
+        let nz = 13;
+        let h: Vec<f64> = (0..nz * nz)
+            .map(|e| if e / nz == e % nz { 4.0 } else { 0.01 })
+            .collect();
+        let rows = 160;
+        let a: Vec<f64> = (0..rows * nz).map(|_| noise(&mut seed)).collect();
+        let mut n = Newton::new(&h, &a, &alloc::vec![7.0; rows], nz).unwrap();
+        let sign = if active { 1.0 } else { -1.0 };
+        n.s = (0..rows)
+            .map(|_| sign * (0.1 + noise(&mut seed).abs()))
+            .collect();
+        n.w = alloc::vec![7.0; rows];
+        n.hz = (0..nz).map(|_| noise(&mut seed)).collect();
+        let mut sum = 0.0;
+        for _ in 0..100 {
+            core::hint::black_box(&mut n).gradient();
+            sum += n.grad[0];
+        }
+        assert!(sum.is_finite());
+    }
+
+    /// The classification with every row active over the whole span (every block kept, no
+    /// row switching): 160 rows, 100 calls under callgrind
+    /// (`--toggle-collect='*Newton::line_fixed'`): what a kept row that does not switch
+    /// costs (`charge::piece_refund`).
+    #[test]
+    #[ignore = "an instruction count under callgrind"]
+    fn line_fixed_active_case() {
+        let mut seed = 13u64;
+        let (mut n, _, rows) = random_problem(160, 3.0, &mut seed);
+        let span = 2.0;
+        n.s = (0..rows).map(|_| 1.0 + noise(&mut seed).abs()).collect();
+        n.t = (0..rows).map(|_| 0.1 * noise(&mut seed)).collect();
+        let mut sum = 0.0;
+        for _ in 0..100 {
+            let (fx, n_sw, reach) = n.line_fixed::<false>(core::hint::black_box(span), 48);
+            assert_eq!(n_sw, 0);
+            sum += fx.c1 + reach;
+        }
+        assert!(sum.is_finite());
+    }
+
+    /// `A dir` over 160 primary rows (no mirrored ones) of 13 variables, every direction entry
+    /// nonzero; 100 calls under callgrind (`--toggle-collect='*Newton::rows_times_dir'`):
+    /// `charge::path`'s product term.
+    #[test]
+    #[ignore = "an instruction count under callgrind"]
+    fn rows_times_dir_dense() {
+        let mut seed = 9u64;
+        let nz = 13;
+        let h: Vec<f64> = (0..nz * nz)
+            .map(|e| if e / nz == e % nz { 4.0 } else { 0.01 })
+            .collect();
+        let rows = 160;
+        let a: Vec<f64> = (0..rows * nz).map(|_| noise(&mut seed)).collect();
+        let mut n = Newton::new(&h, &a, &alloc::vec![7.0; rows], nz).unwrap();
+        assert_eq!(n.n_prim, rows);
+        n.dir = (0..nz).map(|_| 0.5 + noise(&mut seed).abs()).collect();
+        let mut sum = 0.0;
+        for _ in 0..100 {
+            core::hint::black_box(&mut n).rows_times_dir();
+            sum += n.t[0];
+        }
+        assert!(sum.is_finite());
+    }
+
+    #[test]
+    #[ignore = "an instruction count under callgrind"]
+    fn gradient_all_active() {
+        gradient_case(true);
+    }
+
+    #[test]
+    #[ignore = "an instruction count under callgrind"]
+    fn gradient_none_active() {
+        gradient_case(false);
     }
 
     #[test]
