@@ -260,3 +260,24 @@ def test_reproduce_combined_json_and_traces(tmp_path, capsys) -> None:
     assert p2["samples_over_u_lim"] == 0 and p2["samples_over_stroke"] == 0
     assert p2["samples_over_v_max"] == 0 and p2["samples_over_du_max"] == 0
     assert p2["max_abs_stroke"] <= 72e-6
+
+
+def test_constant_cg_holds_a_finite_reference_when_the_stroke_breaks(tmp_path) -> None:
+    """The textbook one-constant-reference CG cannot keep a 72 um stroke after the impulse:
+    once the stroke is broken no reference reaches it this sample (the current sample's
+    interval is (inf, -inf)). It holds its previous reference and the broken samples are
+    counted, with no non-finite value anywhere (it used to take r = -inf and diverge)."""
+    import json
+    import warnings
+
+    js = tmp_path / "r.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no inf / NaN arithmetic in the run
+        assert (
+            cli.main(["reproduce", "--stroke", "72e-6", "--duration", "1", "--json", str(js)]) == 0
+        )
+    m = json.loads(js.read_text())["methods"]["command_constant"]
+    assert m["held_samples"] >= 1 and m["samples_over_stroke"] >= 1
+    assert m["max_abs_u"] <= 6.0 * (1 + 1e-9)
+    assert np.isfinite(m["max_abs_stroke"]) and m["max_abs_stroke"] < 80e-6
+    assert m["settling_s"] is not None

@@ -1005,6 +1005,9 @@ def simulate_constant_cg(
     sample's limit when held (``clamp(r*, R(x))``, R(x) the admissible interval of the
     maximal output admissible set); when R(x) is empty (right after the impulse) the one
     nearest to ``r*`` that keeps the current sample's limit (the contract's "nearest" rule).
+    When not even that exists (a limit on the state alone, e.g. the stroke, is already broken
+    and no reference reaches it this sample) it holds the previous reference, status 2: a
+    finite reference, and the broken limit counted by the caller, not an infinite one.
     """
     from refgov.admissible import interval
 
@@ -1020,8 +1023,12 @@ def simulate_constant_cg(
             r = min(max(r_star, lo), hi)
         else:
             lo, hi = interval(aset, x, rows=aset.q)
-            r = min(max(r_star, lo), hi)
-            out["status"][k] = 1
+            if np.isfinite(lo) or np.isfinite(hi) or lo <= hi:
+                r = min(max(r_star, lo), hi)
+                out["status"][k] = 1
+            else:  # (inf, -inf): a state-only row broken, no reference helps this sample
+                r = out["r"][k - 1] if k else r_star
+                out["status"][k] = 2
         out["r"][k], out["u"][k], out["y"][k] = r, float(cl.l @ x + cl.d * r), float(cl.c @ x)
         x = cl.a @ x + cl.b * r + cl.bw * w[k]
     out["x"] = xs

@@ -414,8 +414,10 @@ def _run_traced(
         extra["budget_samples"] = int(np.sum(status == 1))
         extra["stalled_samples"] = int(np.sum(status == 2))
         extra["invalid_samples"] = int(np.sum(status == 3))
-    else:  # constant-reference CG: 1 = no constant reference admissible, current-sample rule
+    else:  # constant-reference CG: 1 = no constant reference admissible, current-sample rule;
+        # 2 = not even the current sample's limits reachable (a state limit broken): held
         extra["fallback_samples"] = int(np.sum(status == 1))
+        extra["held_samples"] = int(np.sum(status == 2))
     label = method_label(key, params.ts)
     return MethodResult(key=key, label=label, metrics=m, trace=trace, extra=extra)
 
