@@ -33,10 +33,13 @@ pub(crate) const BUDGET_MISSES: u32 = 20;
 /// How close to `deadline_tol` (times `max(1, |deadline_tol|)`, in the rows' units) a deadline
 /// row's excess from the solve may be before the step recomputes the excesses from the plan
 /// ([`DeadlineSearch::near_tol`]): the own solve keeps `s = a z - b` along its steps, which
-/// agrees with the recomputed one to rounding (at most 1e-13 in the core's contract test,
-/// `step_is_problem_plus_own_solve_plus_step_with_plan`), so outside this margin both give the
-/// same deadline decision, and inside it the step decides from the recomputed excesses, as an
-/// external answer's step does (docs/beyond.md, "The sync at 10 kHz").
+/// agrees with the recomputed one to rounding (2.6e-15 relative in the core's contract test,
+/// `step_is_problem_plus_own_solve_plus_step_with_plan`; at most 1.4e-13 on the bench's
+/// replays, the bounds solver), so outside this margin both give the same deadline decision,
+/// and inside it the step decides from the recomputed excesses, as an external answer's step
+/// does. A margin, not a proof: the bounds solver's path search also moves a variable within
+/// `BREAK_SNAP` of its bound onto it without updating `s` (by at most 1e-12 of its step;
+/// docs/beyond.md, "The sync at 10 kHz").
 pub(crate) const DEADLINE_RECHECK: f64 = 1e-9;
 
 /// The deadline search's state and the band rows' data.
