@@ -12,8 +12,28 @@ deadline, the certification, the warm start): per step the whole step's instruct
 the iterations' at a work budget (``--budget``, default 0: no kernel of the iterations runs)
 [instructions], its largest over the replay.
 
+``fixed-worst``: drives the paths of the fixed part the replays never take, on purpose, and
+measures each part by callgrind against :func:`refgov.work.fixed_bound`'s part. From the
+export's ``rt`` run it builds one sequence of states (each step's scenario named): the replay,
+kicks (a replayed state, then that state moved by a random vector of 1e-5 to 30 times the
+run's per-state scale: the plan certified a sample before fails, the shifted one is checked,
+the fallback decides, the terminal groups' bounds fail and the rows are scanned), states far
+outside (1 to 1000 times the scale, every sample: no plan held, the fallback and its braking
+test), huge valid states (1e149, then a replayed one: the objective at the warm start
+overflows and is evaluated again from zero) and invalid ones (1e200, beyond the
+input limit; the bench's JSON has no NaN, and a NaN state takes the same test), and replays
+it at work budget 0 (no iteration runs: the solver's plan is the warm start) and at the run's
+own budget (the real-time setting's, the whole step against ``rt_step_bound``; the replay
+long enough for the solve's rebuild of the Newton matrix, after 4096 updates). Per part
+(``form``, the objective passes, the two checks, the braking test, the rest of ``choose``, the
+rest of the step outside the iterations: the deadline update, the warm start, the solve's
+setup and its rebuild of the Newton matrix) the largest inclusive count over every step
+against its bound.
+
 Usage::
 
+    python scripts/command_work_budget.py fixed-worst --bin BIN --case paper_command_rt \
+        [--command-json FILE] [--steps-per-scenario 60]
     python scripts/command_work_budget.py check --bin BIN --case paper_command_rt \\
         [--budget N] [--command-json FILE] [--steps 600]
     python scripts/command_work_budget.py fixed --bin BIN --case paper_command_rt_10khz
@@ -26,10 +46,13 @@ docs/beyond.md, "The work budget (issue 11, ninth pass)".
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import subprocess
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -166,16 +189,179 @@ def fixed(bin_path: str, case: str, steps: int, budget: int, json_args: list[str
     return outside[-1]
 
 
+#: The fixed part's functions callgrind counts per step (inclusive), by part.
+FIXED_FUNCS = {
+    "form": ("CommandGovernor::form",),
+    "evaluate": ("Newton::evaluate",),
+    "choose": ("CommandGovernor::choose",),
+    "checks": ("Certifier::check_plan", "Certifier::check_shifted"),
+    "check_shifted": ("Certifier::check_shifted",),
+    "terminal": ("Certifier::terminal_interval",),
+    "brake": ("Certifier::stops_after",),
+    "iterations": ("Newton::bounds_iterations",),
+}
+
+#: ``fixed-worst``'s scenarios in sequence order: (name, steps as a multiple of
+#: ``--steps-per-scenario``).
+SCENARIOS = (("replay", 6), ("kick", 2), ("far", 1), ("huge", 1), ("invalid", 1))
+
+
+def _inclusive_of(f: Path, funcs: dict[str, tuple[str, ...]]) -> dict[str, int]:
+    """Inclusive instructions of ``funcs``' functions in one profile, per part (summed)."""
+    out = subprocess.run(
+        ["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(f)],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    return {part: sum(_largest(out, n) for n in names) for part, names in funcs.items()}
+
+
+def _largest(annotate: str, name: str) -> int:
+    """A function's inclusive count in ``callgrind_annotate --inclusive=yes`` output: the
+    largest of its entries. It is listed once per source file its code comes from (its own
+    file, and the library files of what was inlined into it: iterators, arithmetic), and once
+    more under its own file with the whole of it (an entry that callgrind_annotate prints
+    without the object); the whole is the largest."""
+    best = 0
+    for line in annotate.splitlines():
+        m = re.match(r"\s*([\d,]+)\s+\([^)]*\)\s+\S*?:(\S+)(\s|$)", line)
+        if m and m.group(2).endswith("::" + name):
+            best = max(best, int(m.group(1).replace(",", "")))
+    return best
+
+
+def worst_states(states: np.ndarray, per: int, seed: int = 11) -> tuple[np.ndarray, list[str]]:
+    """The ``fixed-worst`` sequence from a run's ``states`` (samples x n): per scenario of
+    :data:`SCENARIOS` its states and, per step, the scenario's name."""
+    rng = np.random.default_rng(seed)
+    n = states.shape[1]
+    scale = np.maximum(np.abs(states).max(axis=0), 1e-12)
+    seq: list[np.ndarray] = []
+    names: list[str] = []
+    for name, mult in SCENARIOS:
+        k = per * mult
+        if name == "replay":
+            rows = [states[j % len(states)] for j in range(k)]
+        elif name == "kick":
+            # A replayed state (its plan certified), then the same state moved: magnitudes
+            # log-uniform over 1e-5 .. 30 times the scale, random directions.
+            rows = []
+            for j in range(k // 2):
+                x = states[(7 * j) % len(states)]
+                mag = 10.0 ** rng.uniform(-5.0, np.log10(30.0))
+                rows += [x, x + mag * scale * rng.standard_normal(n)]
+        elif name == "far":
+            mags = 10.0 ** rng.uniform(0.0, 3.0, size=(k, 1))
+            rows = list(mags * scale * rng.choice([-1.0, 1.0], size=(k, n)))
+        elif name == "huge":
+            rows = []
+            for j in range(k // 2):
+                # Within the input limit (1e150): the rows' excesses overflow, so the warm
+                # start's objective is not finite and is evaluated again from zero.
+                rows += [1e149 * rng.choice([-1.0, 1.0], size=n), states[j]]
+        else:  # invalid: beyond the input limit
+            rows = [np.full(n, 1e200) * rng.choice([-1.0, 1.0], size=n) for _ in range(k)]
+        seq += rows
+        names += [name] * len(rows)
+    return np.array(seq), names
+
+
+def fixed_worst(bin_path: str, case: str, export: Path, per: int) -> dict[str, dict[str, float]]:
+    """Drives the fixed part's paths (:func:`worst_states`) at work budget 0 and at the
+    ``rt`` run's own budget, and prints per part the largest count over every step against
+    :func:`refgov.work.fixed_bound`'s part, and the whole step against ``fixed + budget``.
+    Returns, per budget, the largest count per part."""
+    from refgov.work import design_dims, fixed_bound
+
+    data = json.loads(export.read_text())
+    run = data["budgets"]["rt"]
+    budget = run.get("work_budget")
+    states, names = worst_states(np.asarray(run["states"], dtype=float), per)
+    d = design_dims(data)
+    fb = fixed_bound(
+        d["rows"], d["nz"], d["n"], d["samples"], d["outputs"], d["terminal"], d["outputs"] > 1
+    )
+    bound = {
+        "form": fb["form"],
+        "evaluate": fb["evaluate"],
+        "checks": fb["checks"],
+        "brake": fb["brake"],
+        "choose_rest": fb["copies"],
+        "rest": fb["deadline"] + fb["warm_start"],
+        "fixed": fb["fixed"],
+    }
+    out: dict[str, dict[str, float]] = {}
+    with tempfile.TemporaryDirectory(prefix="cg-fixed-worst-") as tmp:
+        crafted = dict(data)
+        crafted["budgets"] = {
+            "rt": {
+                **run,
+                "states": states.tolist(),
+                "r": [0.0] * len(states),
+                "iterations": [0] * len(states),
+                "u": [0.0] * len(states),
+                "status": [0] * len(states),
+                "guarantee": [0] * len(states),
+            }
+        }
+        path = Path(tmp) / "worst.json"
+        path.write_text(json.dumps(crafted))
+        json_arg = "--command-10khz-json" if "10khz" in case else "--command-json"
+        for b in (0, budget if budget is not None else 4294967295):
+            cg = Path(tmp) / f"b{b}"
+            cg.mkdir()
+            extra = [json_arg, str(path), "--work-budget", str(b)]
+            _run(bin_path, case, len(states), "*callgrind_one_step*", extra, str(cg))
+            profiles = _profiles(str(cg))[: len(states)]
+            worst: dict[str, float] = {}
+            where: dict[str, str] = {}
+            for step, f in enumerate(profiles):
+                inc = _inclusive_of(f, FIXED_FUNCS)
+                total = _total(f)
+                parts = {
+                    "form": inc["form"],
+                    "evaluate": inc["evaluate"],
+                    "checks": inc["checks"],
+                    "brake": inc["brake"],
+                    "choose_rest": inc["choose"] - inc["checks"] - inc["brake"],
+                    "rest": total
+                    - inc["iterations"]
+                    - inc["form"]
+                    - inc["evaluate"]
+                    - inc["choose"],
+                    "fixed": total - inc["iterations"],
+                    "terminal": inc["terminal"],
+                    "check_shifted": inc["check_shifted"],
+                    "step": total,
+                }
+                for k, v in parts.items():
+                    if v > worst.get(k, -1):
+                        worst[k], where[k] = float(v), f"{names[step]} {step}"
+            out[str(b)] = worst
+            print(f"{case} {export.name}: {len(profiles)} steps at work budget {b}")
+            for k, v in worst.items():
+                lim = bound.get(k)
+                if k == "step":
+                    lim = fb["fixed"] + b
+                ratio = f"bound {lim:9.0f}  bound / measured {lim / v:6.2f}" if lim and v else ""
+                print(f"  {k:13s} largest {v:9.0f} ({where[k]:12s}) {ratio}")
+    return out
+
+
 def main() -> None:
     """The command line (see the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("check", "fixed"))
+    ap.add_argument("what", choices=("check", "fixed", "fixed-worst"))
     ap.add_argument("--bin", required=True, help="latency bench binary")
     ap.add_argument("--case", default="paper_command_rt")
     ap.add_argument("--steps", type=int, default=None, help="default: one cycle")
     ap.add_argument("--budget", type=int, default=None, help="work budget (default: the run's)")
     ap.add_argument("--command-json", default=None)
     ap.add_argument("--command-10khz-json", default=None)
+    ap.add_argument(
+        "--steps-per-scenario", type=int, default=60, help="fixed-worst: steps per scenario"
+    )
     args = ap.parse_args()
     steps = args.steps or (1000 if "10khz" in args.case else 600)
     json_args: list[str] = []
@@ -183,6 +369,12 @@ def main() -> None:
         json_args += ["--command-json", str(Path(args.command_json).resolve())]
     if args.command_10khz_json:
         json_args += ["--command-10khz-json", str(Path(args.command_10khz_json).resolve())]
+    if args.what == "fixed-worst":
+        export = args.command_10khz_json if "10khz" in args.case else args.command_json
+        default = "command_10khz.json" if "10khz" in args.case else "command.json"
+        path = Path(export) if export else ROOT / "benches" / "data" / default
+        fixed_worst(args.bin, args.case, path, args.steps_per_scenario)
+        return
     if args.what == "check":
         check(args.bin, args.case, steps, args.budget, json_args)
     else:
