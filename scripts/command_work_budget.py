@@ -280,7 +280,14 @@ def fixed_worst(bin_path: str, case: str, export: Path, per: int) -> dict[str, d
     states, names = worst_states(np.asarray(run["states"], dtype=float), per)
     d = design_dims(data)
     fb = fixed_bound(
-        d["rows"], d["nz"], d["n"], d["samples"], d["outputs"], d["terminal"], d["outputs"] > 1
+        d["rows"],
+        d["nz"],
+        d["n"],
+        d["samples"],
+        d["outputs"],
+        d["terminal"],
+        d["outputs"] > 1,
+        d["solve_rows"],
     )
     bound = {
         "form": fb["form"],
@@ -288,7 +295,7 @@ def fixed_worst(bin_path: str, case: str, export: Path, per: int) -> dict[str, d
         "checks": fb["checks"],
         "brake": fb["brake"],
         "choose_rest": fb["copies"],
-        "rest": fb["deadline"] + fb["warm_start"],
+        "rest": fb["deadline"] + fb["warm_start"] + fb.get("setup", 0.0) + fb.get("rebuild", 0.0),
         "fixed": fb["fixed"],
     }
     out: dict[str, dict[str, float]] = {}

@@ -200,7 +200,14 @@ def mirrored(data: dict[str, Any]) -> int:
 
 
 def fixed_bound(
-    rows: int, nz: int, n: int, samples: int, outputs: int, terminal: int, brake: bool
+    rows: int,
+    nz: int,
+    n: int,
+    samples: int,
+    outputs: int,
+    terminal: int,
+    brake: bool,
+    solve_rows: int | None = None,
 ) -> dict[str, float]:
     """The step's work outside the bounds solver's iterations, its worst case by parts
     [instructions]: per part a count linear in that part's own dimensions, its coefficients
@@ -216,20 +223,41 @@ def fixed_bound(
     with limits other than u (``brake``) two braking tests of the fallback (each ``samples +
     1`` products of at most ``(n + outputs + 2) n`` multiply-adds).
 
+    The paths the replays never take were driven on purpose and measured
+    (``scripts/command_work_budget.py fixed-worst``; docs/beyond.md, "The fixed part's worst
+    paths (issue 11, eleventh pass)"): the objective is evaluated up to three times (twice at
+    the warm start when its objective is not finite, the second time from zero, and once more
+    in ``finish`` when a deadline row lies near its tolerance), each pass over the solve's rows;
+    the step's setup (the input test, the warm start's clamp and finiteness test, the
+    decision) and the solve's rebuild of the Newton matrix after ``REBUILD_AFTER`` updates
+    (outside the iterations, so not charged to the budget; its charge's formula, ``charge::
+    rebuild``, as its bound) are paid too.
+
     ``rows``: the design's rows (all of ``a``), ``nz``: its variables, ``n``: closed-loop
     states, ``samples``: the plan's horizon in samples, ``outputs``: the certified outputs
-    (``check``'s ``cz`` rows), ``terminal``: the terminal set's rows."""
-    evaluate = 400.0 + 3.5 * (rows * nz + nz * nz)
+    (``check``'s ``cz`` rows), ``terminal``: the terminal set's rows, ``solve_rows``: the rows
+    of the solve (``rows`` less the simple bounds; default ``rows``)."""
+    sr = rows if solve_rows is None else solve_rows
+    # One objective pass (`Newton::evaluate`, over the solve's rows): 4,374 instructions at 82
+    # rows, 9,996 at 242, 15,376 at 402 (nz 13), every pass 1.12-1.15x below this.
+    evaluate = 1300.0 + 3.0 * (sr * nz + nz * nz)
     scan = 200.0 + 1.2 * (n + 2) * terminal + 60.0 * (terminal // 64 + 1)
     simulate = 5.0 * samples * n * nz if brake else 0.0
     check = 600.0 + 12.0 * nz * outputs * n + simulate + scan
+    # Coefficients against the largest count over every driven path (fixed-worst, main
+    # 4596d7c): form 2,532 / 9,612 / 19,187 at 108 / 428 / 748 rows (1.20-1.25x below);
+    # the rest of the step without the rebuild 2,798-8,896 (1.20-1.25x below deadline +
+    # warm start + setup); the rebuild measured up to about 8 per row of the solve (memset's
+    # rep stosb, counted per byte); copies 1,245 / 2,170 at 80 / 800 samples (1.16-1.20x).
     parts = {
-        "form": 300.0 + 7.0 * rows * (n + 1) + 3.0 * nz * n,
-        "evaluate": 2 * evaluate,
+        "form": 300.0 + 5.0 * rows * (n + 1) + 3.0 * nz * n,
+        "evaluate": 3 * evaluate,
         "deadline": 500.0 + 12.0 * rows,
         "warm_start": 600.0,
+        "setup": 1000.0,
+        "rebuild": 100.0 + 10.0 * (nz * (nz + 1) // 2 + sr),
         "checks": 2 * check,
-        "copies": 1000.0 + 20.0 * n * n + 3.0 * samples,
+        "copies": 1000.0 + 20.0 * n * n + 1.6 * samples,
         "brake": 2 * (samples + 1) * (3.0 * (n + outputs + 2) * n + 10.0 * (outputs + n))
         if brake
         else 0.0,
@@ -274,6 +302,13 @@ def step_bounds(design: Any, max_iter: int) -> dict[str, float]:
     d = design_dims(design)
     wb = work_bound(d["solve_rows"], d["nz"], max_iter, extents=d["extents"])
     fb = fixed_bound(
-        d["rows"], d["nz"], d["n"], d["samples"], d["outputs"], d["terminal"], d["outputs"] > 1
+        d["rows"],
+        d["nz"],
+        d["n"],
+        d["samples"],
+        d["outputs"],
+        d["terminal"],
+        d["outputs"] > 1,
+        d["solve_rows"],
     )
     return {"per_iteration": wb["per_iteration"], "model": wb["bound"], "fixed": fb["fixed"]}
