@@ -50,16 +50,19 @@ def test_a_limit_design_gets_a_scaled_bound(paper_design):
     assert b["budget"] > 3 * ref["budget"] and b["fixed"] > ref["fixed"]
 
 
-#: The largest work outside the iterations over every replayed step at work budget 0
-#: (``scripts/command_work_budget.py fixed --budget 0``; main 8c75b89, the bench's exports and
-#: ``export_bench_data.py --constraints``), by design: (limits, ts) -> instructions.
+#: The largest work outside the iterations over every driven step, at work budget 0 and at
+#: the run's own (``scripts/command_work_budget.py fixed-worst``: the replay, kicks, states
+#: far outside, huge and invalid states; main 4596d7c, the bench's exports and
+#: ``export_bench_data.py --constraints``), by design: (limits, ts) -> instructions. (Before,
+#: the replays alone at budget 0, main 8c75b89: 17,757 / 28,219 / 86,539 / 76,602 / 34,482 /
+#: 115,166.)
 MEASURED_FIXED = {
-    ((), 1e-3): 17_757,
-    ((), 1e-4): 28_219,
-    ((("stroke", 72e-6),), 1e-3): 86_539,
-    ((("v_max", 7.5e-3),), 1e-3): 76_602,
-    ((("du_max", 2.0),), 1e-3): 34_482,
-    ((("stroke", 72e-6), ("v_max", 7.5e-3), ("du_max", 2.0)), 1e-3): 115_166,
+    ((), 1e-3): 18_320,
+    ((), 1e-4): 37_434,
+    ((("stroke", 72e-6),), 1e-3): 74_217,
+    ((("v_max", 7.5e-3),), 1e-3): 68_718,
+    ((("du_max", 2.0),), 1e-3): 31_990,
+    ((("stroke", 72e-6), ("v_max", 7.5e-3), ("du_max", 2.0)), 1e-3): 105_904,
 }
 
 
