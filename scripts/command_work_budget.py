@@ -33,7 +33,7 @@ against its bound.
 Usage::
 
     python scripts/command_work_budget.py fixed-worst --bin BIN --case paper_command_rt \
-        [--command-json FILE] [--steps-per-scenario 60]
+        [--command-json FILE] [--steps-per-scenario 40]
     python scripts/command_work_budget.py check --bin BIN --case paper_command_rt \\
         [--budget N] [--command-json FILE] [--steps 600]
     python scripts/command_work_budget.py fixed --bin BIN --case paper_command_rt_10khz
@@ -367,7 +367,7 @@ def main() -> None:
     ap.add_argument("--command-json", default=None)
     ap.add_argument("--command-10khz-json", default=None)
     ap.add_argument(
-        "--steps-per-scenario", type=int, default=60, help="fixed-worst: steps per scenario"
+        "--steps-per-scenario", type=int, default=40, help="fixed-worst: steps per scenario"
     )
     args = ap.parse_args()
     steps = args.steps or (1000 if "10khz" in args.case else 600)

@@ -207,11 +207,13 @@ def rt_max_iter(ts: float) -> int:
 
 
 #: The real-time setting's bound on the work of one step [instructions] for designs of the
-#: default size (callgrind ``Ir``; about 19 us at the ~9.2 instructions per ns of the latency
+#: default size (callgrind ``Ir``; about 19.6 us at the ~9.2 instructions per ns of the latency
 #: bench's worst sample): :func:`rt_work_budget` gives the bounds solver the rest after the
 #: fixed part's bound (docs/beyond.md, "A bound that fits 20 us: the real-time work budget
-#: (issue 11, eleventh pass)").
-RT_STEP_WORK = 175_000
+#: (issue 11, eleventh pass)"). 180 k since the fixed part's worst paths were paid in full
+#: ("The fixed part's worst paths"): with 175 k the budget fell to 144.8 k and the u_lim 10 N
+#: parameter set, whose largest charged step is 147.2 k, settled at 1.120x (1.001x unbudgeted).
+RT_STEP_WORK = 180_000
 
 #: The per-iteration work of the solver's cost model (:func:`refgov.work.work_bound`, every cap
 #: reached) up to which a design counts as of the default size (the default design: 65.7 k at
