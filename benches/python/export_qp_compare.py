@@ -113,10 +113,13 @@ def case_data(name: str, limits: dict[str, Any], design_kw: dict[str, Any]) -> d
         kw.pop(k, None)
     w = np.asarray(st.w)
     rt_max_iter = command.rt_max_iter(cl.ts)
-    budgets = {"command": 60, "command_rt": rt_max_iter}
+    rt_work_budget = command.rt_work_budget(design)
+    # (iterations, work budget): the real-time setting is both (refgov reproduce's command_rt).
+    budgets = {"command": (60, None), "command_rt": (rt_max_iter, rt_work_budget)}
     py: dict[str, Any] = {"r": {}}
-    for key, budget in budgets.items():
-        trace = command.simulate_rust(cl, design, w, max_iter=budget)
+    for key, (budget, work) in budgets.items():
+        kw_work = {} if work is None else {"work_budget": work}
+        trace = command.simulate_rust(cl, design, w, max_iter=budget, **kw_work)
         py[key] = evaluate(cl.plant, trace, w, 0.0, tol=params.tol).settling_s
         py["r"][key] = np.asarray(trace["r"])[:SAMPLES]
     return {
@@ -124,6 +127,7 @@ def case_data(name: str, limits: dict[str, Any], design_kw: dict[str, Any]) -> d
         "limits": cons.describe(),
         "design": kw,
         "rt_max_iter": rt_max_iter,
+        "rt_work_budget": rt_work_budget,
         "loop": {
             "a": cl.a,
             "b": np.ravel(cl.b),

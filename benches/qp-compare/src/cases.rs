@@ -4,6 +4,7 @@
 
 use refgov_core::command::{
     CheckDataOwned, CommandDataOwned, CommandGovernor, CommandOptions, CommandSolver,
+    NO_WORK_BUDGET,
 };
 use serde_json::Value;
 
@@ -76,6 +77,10 @@ pub struct Case {
     pub check: Option<CheckDataOwned>,
     /// The real-time budget at the case's sample period (`refgov.command.rt_max_iter(ts)`).
     pub rt_max_iter: u32,
+    /// The real-time setting's work budget per step (`refgov.command.rt_work_budget(design)`)
+    /// [instructions], which the governor at `rt_max_iter` runs with; none in files exported
+    /// before it was carried.
+    pub rt_work_budget: u32,
     /// The loop.
     pub lp: Loop,
     /// Disturbance per sample [N].
@@ -185,6 +190,10 @@ impl Case {
             },
             check,
             rt_max_iter: num(get(c, "rt_max_iter")?)? as u32,
+            rt_work_budget: match c.get("rt_work_budget") {
+                None | Some(Value::Null) => NO_WORK_BUDGET,
+                Some(v) => num(v)?.min(f64::from(u32::MAX)) as u32,
+            },
             lp: Loop {
                 n,
                 np: num(get(lp, "np")?)? as usize,
@@ -237,7 +246,8 @@ impl Case {
     }
 
     /// The governor `refgov.command.core_governor(design, max_iter)` builds (the design's
-    /// solver).
+    /// solver); at `rt_max_iter` with the real-time setting's work budget too (`own_rt` is
+    /// the real-time setting exactly).
     pub fn governor(&self, max_iter: u32) -> CommandGovernor {
         let check = self.check.as_ref().map(CheckDataOwned::as_data);
         let options = CommandOptions {
@@ -245,6 +255,11 @@ impl Case {
             shift: self.shift,
             deadline_tol: self.deadline_tol,
             solver: self.solver,
+            work_budget: if max_iter == self.rt_max_iter {
+                self.rt_work_budget
+            } else {
+                NO_WORK_BUDGET
+            },
             ..Default::default()
         };
         CommandGovernor::with_check(self.data.as_data(), check, options)
