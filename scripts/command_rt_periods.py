@@ -6,8 +6,10 @@ the same limits, uncertified samples, excess over any limit). The disturbance is
 case's impulse) for 1 ms, as ``round(1 ms / ts)`` samples (one sample at 0.75 ms).
 
 Usage: ``python scripts/command_rt_periods.py [--cases ts_0.2ms,ts_0.5ms_150N,...]
-[--budgets 2,3,4,5,60]`` (about 1 min CPU for every case at these budgets); ``rt`` in
-``--budgets`` is :func:`refgov.command.rt_max_iter` at each case's period.
+[--budgets 2,3,4,5,60] [--work-budgets none,rt]`` (about 1 min CPU for every case at these
+budgets); ``rt`` in ``--budgets`` is :func:`refgov.command.rt_max_iter` at each case's period,
+in ``--work-budgets`` :func:`refgov.command.rt_work_budget` of each case's design (``none``: no
+work budget, the default).
 """
 
 from __future__ import annotations
@@ -40,15 +42,26 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES), help="comma list of " + ", ".join(CASES))
     ap.add_argument("--budgets", default="2,3,4,5,60", help="Newton iteration budgets, or rt")
+    ap.add_argument(
+        "--work-budgets", default="none", help="work budgets per step [instructions], rt or none"
+    )
     args = ap.parse_args()
     ratios.CASES.update(CASES)
     budgets: list[int | str] = [b if b == "rt" else int(b) for b in args.budgets.split(",")]
-    print(f"{'case':16s} {'it.':>4s} {'bound':>7s} {'/bound':>7s} {'uncert.':>7s} {'excess':>7s}")
+    works: list[int | str | None] = [
+        None if w == "none" else w if w.startswith("rt") else int(w)
+        for w in args.work_budgets.split(",")
+    ]
+    print(
+        f"{'case':16s} {'it.':>4s} {'work':>7s} {'bound':>7s} {'/bound':>7s} {'uncert.':>7s} "
+        f"{'excess':>7s}"
+    )
     for name in args.cases.split(","):
-        for r in ratios.run_case(name, budgets, {}):
+        for r in ratios.run_case(name, budgets, {}, work_budgets=works):
+            wb = "-" if r["work_budget"] is None else str(r["work_budget"])
             q = "-" if r["ratio"] is None else f"{r['ratio']:7.4f}"
             print(
-                f"{r['case']:16s} {r['budget']:4d} {r['bound_ms']:7.2f} {q:>7s} "
+                f"{r['case']:16s} {r['budget']:4d} {wb:>7s} {r['bound_ms']:7.2f} {q:>7s} "
                 f"{r['uncertified']:7d} {r['excess']:7.1e}",
                 flush=True,
             )

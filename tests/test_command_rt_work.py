@@ -30,8 +30,21 @@ def test_the_default_design_step_bound_fits_20_us_at_both_rates(paper_design):
         # The fixed total, or the fixed part's bound plus the least budget (0.1 ms).
         assert b["step"] <= max(cg.RT_STEP_WORK, b["fixed"] + cg.RT_MIN_BUDGET) + 1
         assert b["step"] / IR_PER_NS / 1e3 < 20.0
-        assert b["budget"] == cg.rt_work_budget(design) >= cg.RT_MIN_BUDGET
+        iterations = cg.rt_max_iter(design.info["ts"])
+        least = min(cg.RT_MIN_BUDGET, cg.RT_ITER_BUDGET * iterations)
+        assert b["budget"] == cg.rt_work_budget(design) >= least
+        assert b["budget"] <= cg.RT_ITER_BUDGET * iterations
         assert b["step"] == b["fixed"] + b["budget"]
+
+
+def test_fewer_iterations_get_a_smaller_budget(paper_design):
+    # 3 iterations at 0.1 ms: the per-iteration cap sets the budget (the step bound ~16 us);
+    # at 5 iterations (1 ms) the cap is above the budget and changes nothing.
+    fast = cg.rt_step_bound(cg.design_command_governor(paper_loop(ts=1e-4), 6.0))
+    assert fast["budget"] == cg.RT_ITER_BUDGET * cg.RT_FAST_MAX_ITER
+    assert fast["step"] / IR_PER_NS / 1e3 < 17.0
+    slow = cg.rt_step_bound(paper_design)
+    assert slow["budget"] == cg.RT_STEP_WORK - slow["fixed"] < cg.RT_ITER_BUDGET * cg.RT_MAX_ITER
 
 
 def test_the_budget_is_a_function_of_the_design_only(paper_design):

@@ -58,6 +58,7 @@ __all__ = [
     "RT_FAST_TS",
     "RT_ITER_WORK_REF",
     "RT_MAX_ITER",
+    "RT_ITER_BUDGET",
     "RT_MIN_BUDGET",
     "RT_STEP_WORK",
     "SOLVER",
@@ -230,6 +231,17 @@ RT_ITER_WORK_REF = 70_000.0
 #: fits 20 us").
 RT_MIN_BUDGET = 130_000
 
+#: The most work budget per iteration of the real-time iteration count [instructions] (a
+#: default-size design; scaled as the step bound for larger ones): the budget is at most
+#: ``rt_max_iter(ts)`` times this, so that with fewer iterations (3 at 0.1 ms) the budget and
+#: the step bound shrink with them. At 5 iterations it is above every design's budget (160 k
+#: against the default design's 149.8 k) and changes nothing; at 0.1 ms it gives 96 k instead
+#: of :data:`RT_MIN_BUDGET`, above the 0.1 ms replay's largest charged step (91.4 k, so the
+#: replay is the same bits), and that case settles at 1.0010x from a budget of 80 k
+#: (``python scripts/command_ratios.py --cases ts_0.1ms --budgets rt --work-budgets
+#: 70000,80000,90000,rt``: 1.0148x at 70 k).
+RT_ITER_BUDGET = 32_000
+
 
 def rt_work_budget(design: CommandDesign) -> int:
     """The real-time setting's work budget per step [instructions] for ``design``: a function
@@ -237,8 +249,10 @@ def rt_work_budget(design: CommandDesign) -> int:
     ``fixed + budget`` (:func:`rt_step_bound`). The step bound is :data:`RT_STEP_WORK`, scaled
     up for designs whose cost model per iteration exceeds :data:`RT_ITER_WORK_REF`; the budget
     is that less the fixed part's bound (:func:`refgov.work.fixed_bound`), at least
-    :data:`RT_MIN_BUDGET` (scaled the same). Independent of the iteration count: with fewer
-    iterations the count caps the work first."""
+    :data:`RT_MIN_BUDGET` (scaled the same), and at most :data:`RT_ITER_BUDGET` (scaled the
+    same) per iteration of the real-time count at the design's sample period
+    (:func:`rt_max_iter`): at 5 iterations that cap is above the budget, at 3 (0.1 ms) it sets
+    it (96 k)."""
     return int(rt_step_bound(design)["budget"])
 
 
@@ -252,7 +266,9 @@ def rt_step_bound(design: CommandDesign) -> dict[str, float]:
     b = step_bounds(design, RT_MAX_ITER)
     scale = max(1.0, b["per_iteration"] / RT_ITER_WORK_REF)
     step = float(int(RT_STEP_WORK * scale))
-    budget = float(max(int(step - b["fixed"]), int(RT_MIN_BUDGET * scale)))
+    budget = max(int(step - b["fixed"]), int(RT_MIN_BUDGET * scale))
+    iterations = rt_max_iter(float(design.info.get("ts", DESIGN_TS)))
+    budget = float(min(budget, int(RT_ITER_BUDGET * scale) * iterations))
     return {
         "fixed": float(int(b["fixed"]) + 1),
         "budget": budget,
