@@ -97,14 +97,19 @@ def _total(f: Path) -> int:
     return int(m.group(1)) if m else 0
 
 
-def _inclusive(f: Path) -> dict[str, int]:
-    """Inclusive instructions per kind's kernels in one profile (``callgrind_annotate``)."""
-    out = subprocess.run(
+def _annotate(f: Path) -> str:
+    """``callgrind_annotate``'s inclusive listing of one profile."""
+    return subprocess.run(
         ["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(f)],
         check=True,
         capture_output=True,
         text=True,
     ).stdout
+
+
+def _inclusive(f: Path) -> dict[str, int]:
+    """Inclusive instructions per kind's kernels in one profile (``callgrind_annotate``)."""
+    out = _annotate(f)
     got = dict.fromkeys(KERNELS, 0)
     for line in out.splitlines():
         # `file:function [object]`: the function's own frame, inclusive (the entries without
@@ -208,12 +213,7 @@ SCENARIOS = (("replay", 6), ("kick", 2), ("far", 1), ("huge", 1), ("invalid", 1)
 
 def _inclusive_of(f: Path, funcs: dict[str, tuple[str, ...]]) -> dict[str, int]:
     """Inclusive instructions of ``funcs``' functions in one profile, per part (summed)."""
-    out = subprocess.run(
-        ["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(f)],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
+    out = _annotate(f)
     return {part: sum(_largest(out, n) for n in names) for part, names in funcs.items()}
 
 
@@ -272,23 +272,13 @@ def fixed_worst(bin_path: str, case: str, export: Path, per: int) -> dict[str, d
     ``rt`` run's own budget, and prints per part the largest count over every step against
     :func:`refgov.work.fixed_bound`'s part, and the whole step against ``fixed + budget``.
     Returns, per budget, the largest count per part."""
-    from refgov.work import design_dims, fixed_bound
+    from refgov.work import design_dims, dims_fixed_bound
 
     data = json.loads(export.read_text())
     run = data["budgets"]["rt"]
     budget = run.get("work_budget")
     states, names = worst_states(np.asarray(run["states"], dtype=float), per)
-    d = design_dims(data)
-    fb = fixed_bound(
-        d["rows"],
-        d["nz"],
-        d["n"],
-        d["samples"],
-        d["outputs"],
-        d["terminal"],
-        d["outputs"] > 1,
-        d["solve_rows"],
-    )
+    fb = dims_fixed_bound(design_dims(data))
     bound = {
         "form": fb["form"],
         "evaluate": fb["evaluate"],

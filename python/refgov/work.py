@@ -301,7 +301,14 @@ def step_bounds(design: Any, max_iter: int) -> dict[str, float]:
     part's bound (:func:`fixed_bound`) of a design [instructions]."""
     d = design_dims(design)
     wb = work_bound(d["solve_rows"], d["nz"], max_iter, extents=d["extents"])
-    fb = fixed_bound(
+    fb = dims_fixed_bound(d)
+    return {"per_iteration": wb["per_iteration"], "model": wb["bound"], "fixed": fb["fixed"]}
+
+
+def dims_fixed_bound(d: dict[str, Any]) -> dict[str, float]:
+    """:func:`fixed_bound` of a design's dimensions (:func:`design_dims`) [instructions]: the
+    braking test's parts when the design certifies more outputs than |u| (limits beyond u)."""
+    return fixed_bound(
         d["rows"],
         d["nz"],
         d["n"],
@@ -311,4 +318,3 @@ def step_bounds(design: Any, max_iter: int) -> dict[str, float]:
         d["outputs"] > 1,
         d["solve_rows"],
     )
-    return {"per_iteration": wb["per_iteration"], "model": wb["bound"], "fixed": fb["fixed"]}

@@ -2344,18 +2344,24 @@ mod solver_tests {
         assert!(sum.is_finite());
     }
 
+    /// The callgrind cases' problem: 13 variables (the lean design's), 160 dense random rows
+    /// (none mirrored), a diagonally dominant `H`; returns the solver, `nz` and the rows.
+    fn dense_newton(seed: &mut u64) -> (Newton, usize, usize) {
+        let (nz, rows) = (13, 160);
+        let h: Vec<f64> = (0..nz * nz)
+            .map(|e| if e / nz == e % nz { 4.0 } else { 0.01 })
+            .collect();
+        let a: Vec<f64> = (0..rows * nz).map(|_| noise(seed)).collect();
+        let n = Newton::new(&h, &a, &alloc::vec![7.0; rows], nz).unwrap();
+        (n, nz, rows)
+    }
+
     /// The gradient at 13 variables (the blocked kernel) over 160 rows, every row active
     /// (`gradient_all_active`) or none (`gradient_none_active`); 100 calls each under
     /// callgrind (`--toggle-collect='*gradient_*_active*'`): `charge::gradient`'s shape.
     fn gradient_case(active: bool) {
         let mut seed = 5u64;
-        let nz = 13;
-        let h: Vec<f64> = (0..nz * nz)
-            .map(|e| if e / nz == e % nz { 4.0 } else { 0.01 })
-            .collect();
-        let rows = 160;
-        let a: Vec<f64> = (0..rows * nz).map(|_| noise(&mut seed)).collect();
-        let mut n = Newton::new(&h, &a, &alloc::vec![7.0; rows], nz).unwrap();
+        let (mut n, nz, rows) = dense_newton(&mut seed);
         let sign = if active { 1.0 } else { -1.0 };
         n.s = (0..rows)
             .map(|_| sign * (0.1 + noise(&mut seed).abs()))
@@ -2398,13 +2404,7 @@ mod solver_tests {
     #[ignore = "an instruction count under callgrind"]
     fn rows_times_dir_dense() {
         let mut seed = 9u64;
-        let nz = 13;
-        let h: Vec<f64> = (0..nz * nz)
-            .map(|e| if e / nz == e % nz { 4.0 } else { 0.01 })
-            .collect();
-        let rows = 160;
-        let a: Vec<f64> = (0..rows * nz).map(|_| noise(&mut seed)).collect();
-        let mut n = Newton::new(&h, &a, &alloc::vec![7.0; rows], nz).unwrap();
+        let (mut n, nz, rows) = dense_newton(&mut seed);
         assert_eq!(n.n_prim, rows);
         n.dir = (0..nz).map(|_| 0.5 + noise(&mut seed).abs()).collect();
         let mut sum = 0.0;
