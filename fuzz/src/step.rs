@@ -304,8 +304,19 @@ impl Run<'_, '_> {
             0 => {
                 count(d, 0);
                 let held = held.unwrap_or_else(|| panic!("AllFuture, no plan held: {}", ctx()));
-                if let Err(e) = c.all_future((&d.l, d.d), x, r_star, s.r, held) {
-                    panic!("AllFuture broken: {e}: {}", ctx());
+                // Every future sample where the state's rounding is below the slack. Where it
+                // is not (|x| ~ 1e10 m: u's terms ~ 3e15 N round by ~0.1 N a sample), this
+                // check's own forward simulation drifts from the plan by more than the limits'
+                // slack within a few samples (3.8e-5 m/s on the speed after 6 samples of the
+                // terminal mode, with the work budget's earlier iterate), so there the promise
+                // is checked to rounding only: this sample's rows, as for recursive
+                // feasibility (`rounding_below_slack`, docs/fuzz.md).
+                if c.rounding_below_slack(x, s.r, r_star) {
+                    if let Err(e) = c.all_future((&d.l, d.d), x, r_star, s.r, held) {
+                        panic!("AllFuture broken: {e}: {}", ctx());
+                    }
+                } else if let Err(e) = c.rows_hold(x, s.r, r_star, "now (rounding above slack)") {
+                    panic!("AllFuture broken at this sample: {e}: {}", ctx());
                 }
             }
             1 => {
