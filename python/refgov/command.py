@@ -266,9 +266,9 @@ def rt_step_bound(design: CommandDesign) -> dict[str, float]:
     b = step_bounds(design, RT_MAX_ITER)
     scale = max(1.0, b["per_iteration"] / RT_ITER_WORK_REF)
     step = float(int(RT_STEP_WORK * scale))
-    budget = max(int(step - b["fixed"]), int(RT_MIN_BUDGET * scale))
+    least = max(int(step - b["fixed"]), int(RT_MIN_BUDGET * scale))
     iterations = rt_max_iter(float(design.info.get("ts", DESIGN_TS)))
-    budget = float(min(budget, int(RT_ITER_BUDGET * scale) * iterations))
+    budget = float(min(least, int(RT_ITER_BUDGET * scale) * iterations))
     return {
         "fixed": float(int(b["fixed"]) + 1),
         "budget": budget,
