@@ -2298,6 +2298,13 @@ mod solver_tests {
         }
     }
 
+    /// The callgrind cases' loop: 100 calls of a kernel (`f` returns one of its results), their
+    /// sum kept finite so that the calls are not optimized away.
+    fn hundred_calls(mut f: impl FnMut() -> f64) {
+        let sum: f64 = (0..100).map(|_| f()).sum();
+        assert!(sum.is_finite());
+    }
+
     /// The classification's worst case for the bound (`work_bound`'s `line_fixed_cost`):
     /// 160 rows, every one switching, 112 past the cap; 100 calls, to be counted under
     /// callgrind (`--toggle-collect='*line_fixed_worst_case*'`, docs/beyond.md, "The path
@@ -2313,14 +2320,12 @@ mod solver_tests {
             n.s.iter()
                 .map(|si| -si / span * (1.5 + noise(&mut seed).abs()))
                 .collect();
-        let mut sum = 0.0;
-        for _ in 0..100 {
+        hundred_calls(|| {
             let (fx, n_sw, reach) =
                 n.line_fixed::<false>(core::hint::black_box(span), MAX_SWITCHING);
             assert_eq!(n_sw, MAX_SWITCHING);
-            sum += fx.c1 + reach;
-        }
-        assert!(sum.is_finite());
+            fx.c1 + reach
+        });
     }
 
     /// The classification's best case (every block passed over with its one test): 160 rows,
@@ -2335,13 +2340,11 @@ mod solver_tests {
         let span = 2.0;
         n.s = (0..rows).map(|_| -1.0 - noise(&mut seed).abs()).collect();
         n.t = (0..rows).map(|_| -noise(&mut seed).abs()).collect();
-        let mut sum = 0.0;
-        for _ in 0..100 {
+        hundred_calls(|| {
             let (fx, n_sw, reach) = n.line_fixed::<false>(core::hint::black_box(span), 48);
             assert_eq!(n_sw, 0);
-            sum += fx.c1 + reach;
-        }
-        assert!(sum.is_finite());
+            fx.c1 + reach
+        });
     }
 
     /// The callgrind cases' problem: 13 variables (the lean design's), 160 dense random rows
@@ -2368,12 +2371,10 @@ mod solver_tests {
             .collect();
         n.w = alloc::vec![7.0; rows];
         n.hz = (0..nz).map(|_| noise(&mut seed)).collect();
-        let mut sum = 0.0;
-        for _ in 0..100 {
+        hundred_calls(|| {
             core::hint::black_box(&mut n).gradient();
-            sum += n.grad[0];
-        }
-        assert!(sum.is_finite());
+            n.grad[0]
+        });
     }
 
     /// The classification with every row active over the whole span (every block kept, no
@@ -2388,13 +2389,11 @@ mod solver_tests {
         let span = 2.0;
         n.s = (0..rows).map(|_| 1.0 + noise(&mut seed).abs()).collect();
         n.t = (0..rows).map(|_| 0.1 * noise(&mut seed)).collect();
-        let mut sum = 0.0;
-        for _ in 0..100 {
+        hundred_calls(|| {
             let (fx, n_sw, reach) = n.line_fixed::<false>(core::hint::black_box(span), 48);
             assert_eq!(n_sw, 0);
-            sum += fx.c1 + reach;
-        }
-        assert!(sum.is_finite());
+            fx.c1 + reach
+        });
     }
 
     /// `A dir` over 160 primary rows (no mirrored ones) of 13 variables, every direction entry
@@ -2407,12 +2406,10 @@ mod solver_tests {
         let (mut n, nz, rows) = dense_newton(&mut seed);
         assert_eq!(n.n_prim, rows);
         n.dir = (0..nz).map(|_| 0.5 + noise(&mut seed).abs()).collect();
-        let mut sum = 0.0;
-        for _ in 0..100 {
+        hundred_calls(|| {
             core::hint::black_box(&mut n).rows_times_dir();
-            sum += n.t[0];
-        }
-        assert!(sum.is_finite());
+            n.t[0]
+        });
     }
 
     #[test]
