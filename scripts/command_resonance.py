@@ -69,7 +69,7 @@ def main() -> None:
         line = f"{f_hz:5.0f} Hz zeta {zeta:.2f} gain {gain:.1f}  bound {bound * 1e3:6.2f} ms:"
         runs = [(f"{b} it.", {"max_iter": b}) for b in budgets]
         if args.rt_work:
-            rt = {"max_iter": cg.rt_max_iter(p.ts), "work_budget": cg.rt_work_budget(design)}
+            rt = cg.rt_setting(design)
             runs.append((f"{rt['max_iter']} it. + work {rt['work_budget']}", rt))
         for label, run in runs:
             tr = cg.simulate_rust(cl, design, w, **run)

@@ -69,6 +69,7 @@ __all__ = [
     "design_command_governor",
     "rt_max_iter",
     "run_command_governor",
+    "rt_setting",
     "rt_step_bound",
     "rt_work_budget",
     "core_governor",
@@ -254,6 +255,14 @@ def rt_work_budget(design: CommandDesign) -> int:
     (:func:`rt_max_iter`): at 5 iterations that cap is above the budget, at 3 (0.1 ms) it sets
     it (96 k)."""
     return int(rt_step_bound(design)["budget"])
+
+
+def rt_setting(design: CommandDesign) -> dict[str, int]:
+    """The real-time setting of ``design`` as :func:`simulate_rust` / :func:`core_governor`
+    keywords: ``max_iter`` (:func:`rt_max_iter` at the design's sample period) and
+    ``work_budget`` (:func:`rt_work_budget`)."""
+    ts = float(design.info.get("ts", DESIGN_TS))
+    return {"max_iter": rt_max_iter(ts), "work_budget": rt_work_budget(design)}
 
 
 def rt_step_bound(design: CommandDesign) -> dict[str, float]:
@@ -1097,8 +1106,7 @@ def compare_methods(
         bound = time_optimal_settling(p.ap, p.bp, p.cp, impulse, u_lim, ts=p.ts)
     methods: dict[str, Any] = {}
     design = design_command_governor(cl, u_lim, admissible=aset, **(design_kw or {}))
-    rt_budget = {"max_iter": rt_max_iter(cl.ts), "work_budget": rt_work_budget(design)}
-    for key, budget in (("command", {}), ("command_rt", rt_budget)):
+    for key, budget in (("command", {}), ("command_rt", rt_setting(design))):
         trace = simulate_rust(cl, design, w, **{**(solver_kw or {}), **budget})
         methods[key] = _metrics(cl, trace, w, bound)
         methods[key]["budget_samples"] = int(np.sum(np.asarray(trace["status"]) == 1))
@@ -1139,8 +1147,9 @@ def plot_comparison(
     opt = time_optimal(p.ap, p.bp, p.cp, impulse, u_lim, ts=p.ts)
     design = design_command_governor(cl, u_lim, admissible=aset)
     full = simulate_rust(cl, design, w)
-    rt_it = rt_max_iter(p.ts)
-    rt = simulate_rust(cl, design, w, max_iter=rt_it, work_budget=rt_work_budget(design))
+    rt_kw = rt_setting(design)
+    rt_it = rt_kw["max_iter"]
+    rt = simulate_rust(cl, design, w, **rt_kw)
     runs = {
         f"planned CG ({_ms(cl, full, w)})": full,
         f"planned CG, {rt_it} it ({_ms(cl, rt, w)})": rt,

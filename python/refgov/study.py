@@ -582,8 +582,7 @@ def run_study(
                     f"only ({type(err).__name__})"
                 )
         if design is not None:
-            rt = {"max_iter": cg.rt_max_iter(cl.ts), "work_budget": cg.rt_work_budget(design)}
-            for key, kw in (("command", {"max_iter": 60}), ("command_rt", rt)):
+            for key, kw in (("command", {"max_iter": 60}), ("command_rt", cg.rt_setting(design))):
                 trace = cg.simulate_rust(cl, design, w, **kw)
                 methods[key] = _run_traced(key, cl, w, params, trace)
         methods["command_constant"] = _run_traced(

@@ -38,13 +38,11 @@ def _command_sim_settling(
 ) -> dict[str, float | None]:
     """The command governor (real-time budget) in ``refgov.command.simulate_rust`` (true
     state, no loop): encoder-style settling [s] and max |u| [N]."""
-    from refgov.command import rt_max_iter, rt_work_budget, simulate_rust
+    from refgov.command import rt_setting, simulate_rust
 
     w = impulse_train(n, 100.0)
     design = _command_design(cl, u_lim, rows)
-    tr = simulate_rust(
-        cl, design, w, max_iter=rt_max_iter(cl.ts), work_budget=rt_work_budget(design)
-    )
+    tr = simulate_rust(cl, design, w, **rt_setting(design))
     return {
         "settling_s": settling_samples(tr["y"], cl.plant.ts),
         "max_abs_u": float(np.max(np.abs(tr["u"]))),

@@ -124,12 +124,10 @@ def method_options(
             raise ValueError("rows: proposed2 needs the admissible-set rows")
         return {"governor": build_governor(cl, rows, **gov)}
     if method in COMMAND_METHODS:
-        from refgov.command import core_governor, rt_max_iter, rt_work_budget
+        from refgov.command import core_governor, rt_setting
 
         made = _command_design(cl, design_limits, rows)
         if method == "command_rt":
-            rt_it = rt_max_iter(cl.ts)
-            rt = core_governor(made, max_iter=rt_it, work_budget=rt_work_budget(made))
-            return {"governor": rt}
+            return {"governor": core_governor(made, **rt_setting(made))}
         return {"governor": core_governor(made, max_iter=60)}
     raise ValueError(f"method: unknown {method!r}, expected one of {METHODS}")
