@@ -42,12 +42,8 @@ def row(name: str, samples: int = 600) -> str:
     w = np.zeros(samples)
     w[0] = impulse
     cells = []
-    rt = cg.rt_max_iter(p.ts)
-    for kw_run in (
-        {"max_iter": 60},
-        {"max_iter": rt},
-        {"max_iter": rt, "work_budget": cg.rt_work_budget(design)},
-    ):
+    rt = cg.rt_setting(design)
+    for kw_run in ({"max_iter": 60}, {"max_iter": rt["max_iter"]}, rt):
         tr = {k: np.asarray(v) for k, v in cg.simulate_rust(cl, design, w, **kw_run).items()}
         s = evaluate(p, tr, w).settling_s
         cells.append("-" if s is None else f"{s * 1e3:.2f} ({s / bound:.3f})")
